@@ -1,0 +1,1 @@
+# capture module: see capture/ (issue 4)

@@ -1,0 +1,24 @@
+# mdreg_core: the data model every tool links (frame, intrinsics, PCD and metadata I/O,
+# geometry conventions, noise model, ICP, catalogue).
+add_library(mdreg_core STATIC
+  src/frame.cpp
+  src/files.cpp
+  src/pcd_io.cpp
+  src/metadata.cpp
+  src/geometry.cpp
+  src/noise.cpp
+  src/icp.cpp
+  src/synth.cpp
+  src/catalogue.cpp
+)
+target_include_directories(mdreg_core PUBLIC
+  ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_BINARY_DIR}/generated)
+target_include_directories(mdreg_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(mdreg_core PRIVATE ${PCL_DEFINITIONS})
+target_link_libraries(mdreg_core
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE ${PCL_LIBRARIES} ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} OpenSSL::Crypto Threads::Threads)
+
+add_executable(mdreg-dataset src/dataset_main.cpp src/dataset_commands.cpp)
+target_include_directories(mdreg-dataset SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(mdreg-dataset PRIVATE mdreg_core CLI11::CLI11 TBB::tbb opencv_core opencv_imgproc opencv_imgcodecs)

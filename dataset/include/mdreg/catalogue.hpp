@@ -1,0 +1,103 @@
+// The HDF5 catalogue of scenes and ground-truthed samples (schema: dataset/SCHEMA.md).
+// Readers open it read-only; a writer works on a copy and renames it into place on Commit(), so
+// the previous catalogue survives a crash or kill mid-write.
+#pragma once
+#include <Eigen/Core>
+#include <memory>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mdreg/frame.hpp"
+#include "mdreg/metadata.hpp"
+
+namespace mdreg {
+
+inline constexpr const char* kCatalogueSchema = "mdreg.catalogue";
+inline constexpr int kCatalogueVersion = 1;
+
+enum class GroundTruth { kExact, kEstimated };
+const char* ToString(GroundTruth gt);
+
+struct SceneRecord {
+  std::string name;
+  Frame a, b;                 // both carry the scene intrinsics
+  std::string b_origin;       // "captured" | "synthesized"
+  GroundTruth gt = GroundTruth::kExact;
+  bool is_static = true;
+  // Measured residual motion B <- A (identity for synthesized B).
+  Eigen::Matrix4d T_b_from_a = Eigen::Matrix4d::Identity();
+  Json meta = Json::object();  // provenance, capture metadata, noise model, residual, seeds
+};
+
+struct SampleRecord {
+  std::string scene;
+  std::string name;           // e.g. rot_+005.00
+  double rotation_deg = 0;    // simulated rotation of B about the optical axis
+  GroundTruth gt = GroundTruth::kExact;
+  double reference_angle_deg = 0;  // 2D reference: rotation + residual's optical-axis component
+  Frame frame;                // the rotated B
+  std::vector<std::uint8_t> image_mask;  // H x W, 1 where the rotated image has data
+  Eigen::Matrix3d H_sample_from_a = Eigen::Matrix3d::Identity();
+  Eigen::Matrix4d T_sample_from_a = Eigen::Matrix4d::Identity();
+  std::string Id() const { return scene + "/" + name; }
+};
+
+struct SampleInfo {
+  std::string scene, name;
+  double rotation_deg = 0, reference_angle_deg = 0;
+  GroundTruth gt = GroundTruth::kExact;
+  std::string Id() const { return scene + "/" + name; }
+};
+
+std::string SampleName(double rotation_deg);  // rot_+005.00
+
+class Catalogue {
+ public:
+  // Read-only. Throws mdreg::Error naming the file: missing, not HDF5, wrong schema or version.
+  static Catalogue Open(const std::string& path);
+  ~Catalogue();
+  Catalogue(Catalogue&&) noexcept;
+  Catalogue& operator=(Catalogue&&) noexcept;
+
+  const std::string& path() const;
+  Json attributes() const;  // root attributes (schema, version, tool version, ...)
+  std::vector<std::string> Scenes() const;
+  bool HasScene(const std::string& name) const;
+  // A and B frames, metadata and residual; `with_frames=false` skips the pixel data.
+  SceneRecord LoadScene(const std::string& name, bool with_frames = true) const;
+  std::vector<SampleInfo> Samples(const std::string& scene = "") const;
+  SampleRecord LoadSample(const std::string& scene, const std::string& name) const;
+  SampleRecord LoadSample(const std::string& id) const;  // "scene/name"
+
+ private:
+  struct Impl;
+  explicit Catalogue(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// Edits go to a copy (path + ".tmp-<pid>") that Commit() fsyncs and renames over the original;
+// destroying an uncommitted editor removes the copy and leaves the catalogue as it was.
+class CatalogueEditor {
+ public:
+  // Creates the catalogue if it does not exist. Throws mdreg::Error if the directory is not
+  // writable or the file is not a catalogue.
+  explicit CatalogueEditor(const std::string& path);
+  ~CatalogueEditor();
+  CatalogueEditor(const CatalogueEditor&) = delete;
+  CatalogueEditor& operator=(const CatalogueEditor&) = delete;
+
+  bool HasScene(const std::string& name) const;
+  std::vector<std::string> Scenes() const;
+  SceneRecord LoadScene(const std::string& name, bool with_frames = true) const;
+  void RemoveScene(const std::string& name);
+  void AddScene(const SceneRecord& scene);  // throws if it exists
+  void AddSample(const SampleRecord& sample);  // replaces a sample of the same name
+  void Commit();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mdreg

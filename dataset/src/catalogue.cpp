@@ -1,0 +1,510 @@
+// HDF5 catalogue (schema in dataset/SCHEMA.md). HDF5's C++ API is used directly: the layout is
+// ours and small, and h5py must read it without mdreg, so no wrapper library sits between.
+#include "mdreg/catalogue.hpp"
+
+#include <H5Cpp.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <random>
+
+#include "mdreg/error.hpp"
+#include "mdreg/files.hpp"
+#include "mdreg/version.hpp"
+
+namespace fs = std::filesystem;
+
+namespace mdreg {
+
+const char* ToString(GroundTruth gt) { return gt == GroundTruth::kExact ? "exact" : "estimated"; }
+
+std::string SampleName(double rotation_deg) {
+  char buf[32];
+  if (rotation_deg == 0) rotation_deg = 0;  // no "-000.00"
+  std::snprintf(buf, sizeof buf, "rot_%+07.2f", rotation_deg);
+  return buf;
+}
+
+namespace {
+
+struct Silence {
+  Silence() { H5::Exception::dontPrint(); }
+};
+const Silence kSilence;
+
+std::string NowUtc() {
+  std::time_t t = std::time(nullptr);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+  return buf;
+}
+
+// Identifies a catalogue across copies and renames, so results can name the one they came from.
+std::string RandomId() {
+  std::random_device rd;
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%08x%08x%08x%08x", rd(), rd(), rd(), rd());
+  return buf;
+}
+
+H5::StrType VarString() {
+  H5::StrType t(H5::PredType::C_S1, H5T_VARIABLE);
+  t.setCset(H5T_CSET_UTF8);
+  return t;
+}
+
+template <class Obj>
+void SetAttr(Obj& obj, const std::string& name, const std::string& value) {
+  if (obj.attrExists(name)) obj.removeAttr(name);
+  H5::Attribute a = obj.createAttribute(name, VarString(), H5::DataSpace(H5S_SCALAR));
+  a.write(VarString(), value);
+}
+template <class Obj>
+void SetAttr(Obj& obj, const std::string& name, double value) {
+  if (obj.attrExists(name)) obj.removeAttr(name);
+  H5::Attribute a = obj.createAttribute(name, H5::PredType::NATIVE_DOUBLE, H5::DataSpace(H5S_SCALAR));
+  a.write(H5::PredType::NATIVE_DOUBLE, &value);
+}
+template <class Obj>
+void SetAttrInt(Obj& obj, const std::string& name, long long value) {
+  if (obj.attrExists(name)) obj.removeAttr(name);
+  H5::Attribute a = obj.createAttribute(name, H5::PredType::NATIVE_LLONG, H5::DataSpace(H5S_SCALAR));
+  a.write(H5::PredType::NATIVE_LLONG, &value);
+}
+
+template <class Obj>
+bool HasAttr(const Obj& obj, const std::string& name) {
+  return const_cast<Obj&>(obj).attrExists(name);
+}
+template <class Obj>
+std::string GetAttrString(const Obj& obj, const std::string& name) {
+  H5::Attribute a = const_cast<Obj&>(obj).openAttribute(name);
+  std::string value;
+  H5::StrType t = a.getStrType();
+  if (t.isVariableStr()) {
+    a.read(VarString(), value);
+  } else {
+    std::vector<char> buf(t.getSize() + 1, 0);
+    a.read(t, buf.data());
+    value.assign(buf.data());
+  }
+  return value;
+}
+template <class Obj>
+double GetAttrDouble(const Obj& obj, const std::string& name) {
+  H5::Attribute a = const_cast<Obj&>(obj).openAttribute(name);
+  double v = 0;
+  a.read(H5::PredType::NATIVE_DOUBLE, &v);
+  return v;
+}
+
+bool HasChild(const H5::Group& g, const std::string& name) {
+  return H5Lexists(g.getId(), name.c_str(), H5P_DEFAULT) > 0;
+}
+
+std::vector<std::string> Children(const H5::Group& g) {
+  std::vector<std::string> names;
+  for (hsize_t i = 0; i < g.getNumObjs(); ++i) names.push_back(g.getObjnameByIdx(i));
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+H5::DSetCreatPropList Compressed(const std::vector<hsize_t>& dims) {
+  H5::DSetCreatPropList p;
+  std::vector<hsize_t> chunk = dims;
+  chunk[0] = std::min<hsize_t>(dims[0], 120);
+  p.setChunk(static_cast<int>(chunk.size()), chunk.data());
+  p.setShuffle();
+  p.setDeflate(1);
+  return p;
+}
+
+void WriteText(H5::Group& g, const std::string& name, const std::string& text) {
+  if (HasChild(g, name)) g.unlink(name);
+  H5::DataSet d = g.createDataSet(name, VarString(), H5::DataSpace(H5S_SCALAR));
+  d.write(text, VarString());
+}
+std::string ReadTextDataset(const H5::Group& g, const std::string& name) {
+  H5::DataSet d = g.openDataSet(name);
+  std::string text;
+  d.read(text, VarString());
+  return text;
+}
+
+template <class Matrix>
+void WriteMatrix(H5::Group& g, const std::string& name, const Matrix& m, const std::string& unit) {
+  hsize_t dims[2] = {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())};
+  Eigen::Matrix<double, Matrix::RowsAtCompileTime, Matrix::ColsAtCompileTime, Eigen::RowMajor> row = m;
+  H5::DataSet d = g.createDataSet(name, H5::PredType::IEEE_F64LE, H5::DataSpace(2, dims));
+  d.write(row.data(), H5::PredType::NATIVE_DOUBLE);
+  SetAttr(d, "unit", unit);
+}
+template <int R, int C>
+Eigen::Matrix<double, R, C> ReadMatrix(const H5::Group& g, const std::string& name) {
+  H5::DataSet d = g.openDataSet(name);
+  hsize_t dims[2] = {0, 0};
+  if (d.getSpace().getSimpleExtentNdims() != 2) throw Error("dataset " + name + " is not 2-D");
+  d.getSpace().getSimpleExtentDims(dims);
+  if (dims[0] != R || dims[1] != C) throw Error("dataset " + name + " has the wrong shape");
+  Eigen::Matrix<double, R, C, (C > 1 ? Eigen::RowMajor : Eigen::ColMajor)> row;
+  d.read(row.data(), H5::PredType::NATIVE_DOUBLE);
+  return row;
+}
+
+void WriteFrame(H5::Group& parent, const std::string& name, const Frame& f) {
+  H5::Group g = parent.createGroup(name);
+  std::vector<hsize_t> dims = {static_cast<hsize_t>(f.height), static_cast<hsize_t>(f.width), 3};
+  H5::DataSet rgb = g.createDataSet("rgb", H5::PredType::STD_U8LE, H5::DataSpace(3, dims.data()), Compressed(dims));
+  rgb.write(f.rgb.data(), H5::PredType::NATIVE_UINT8);
+  SetAttr(rgb, "layout", "H x W x 3, R G B, row-major");
+  H5::DataSet xyz = g.createDataSet("xyz", H5::PredType::IEEE_F32LE, H5::DataSpace(3, dims.data()), Compressed(dims));
+  xyz.write(f.xyz.data(), H5::PredType::NATIVE_FLOAT);
+  SetAttr(xyz, "unit", "m");
+  SetAttr(xyz, "frame", "camera: x right, y down, z forward");
+  SetAttr(xyz, "invalid", "NaN");
+}
+
+Frame ReadFrame(const H5::Group& parent, const std::string& name, const Intrinsics& k) {
+  H5::Group g = parent.openGroup(name);
+  H5::DataSet rgb = g.openDataSet("rgb"), xyz = g.openDataSet("xyz");
+  hsize_t dims[3] = {0, 0, 0};
+  if (xyz.getSpace().getSimpleExtentNdims() != 3) throw Error(name + "/xyz is not H x W x 3");
+  xyz.getSpace().getSimpleExtentDims(dims);
+  hsize_t rdims[3] = {0, 0, 0};
+  if (rgb.getSpace().getSimpleExtentNdims() != 3) throw Error(name + "/rgb is not H x W x 3");
+  rgb.getSpace().getSimpleExtentDims(rdims);
+  if (dims[2] != 3 || rdims[0] != dims[0] || rdims[1] != dims[1] || rdims[2] != 3)
+    throw Error(name + ": rgb and xyz shapes disagree");
+  Frame f = Frame::Allocate(static_cast<int>(dims[1]), static_cast<int>(dims[0]), k);
+  xyz.read(f.xyz.data(), H5::PredType::NATIVE_FLOAT);
+  rgb.read(f.rgb.data(), H5::PredType::NATIVE_UINT8);
+  return f;
+}
+
+Intrinsics ReadIntrinsics(const H5::Group& scene) {
+  H5::DataSet d = scene.openDataSet("intrinsics");
+  double v[4];
+  d.read(v, H5::PredType::NATIVE_DOUBLE);
+  Intrinsics k{v[0], v[1], v[2], v[3]};
+  k.Check();
+  return k;
+}
+
+GroundTruth ParseGt(const std::string& s, const std::string& where) {
+  if (s == "exact") return GroundTruth::kExact;
+  if (s == "estimated") return GroundTruth::kEstimated;
+  throw Error(where + ": gt attribute '" + s + "' is neither exact nor estimated");
+}
+
+void CheckSchema(const H5::H5File& file, const std::string& path) {
+  H5::Group root = file.openGroup("/");
+  if (!HasAttr(root, "schema") || GetAttrString(root, "schema") != kCatalogueSchema)
+    throw Error(path + ": not an mdreg catalogue (root attribute schema != " + kCatalogueSchema + ")");
+  if (!HasAttr(root, "schema_version")) throw Error(path + ": catalogue has no schema_version attribute");
+  const int version = static_cast<int>(GetAttrDouble(root, "schema_version"));
+  if (version != kCatalogueVersion)
+    throw Error(path + ": catalogue schema version " + std::to_string(version) + " is not supported (expected " +
+                std::to_string(kCatalogueVersion) + ")");
+  if (!HasChild(root, "scenes")) throw Error(path + ": catalogue has no /scenes group");
+}
+
+SceneRecord ReadScene(const H5::H5File& file, const std::string& name, bool with_frames) {
+  H5::Group scenes = file.openGroup("/scenes");
+  if (!HasChild(scenes, name)) throw Error("no scene '" + name + "' in the catalogue");
+  H5::Group g = scenes.openGroup(name);
+  SceneRecord s;
+  s.name = name;
+  const Intrinsics k = ReadIntrinsics(g);
+  s.b_origin = GetAttrString(g, "b_origin");
+  s.gt = ParseGt(GetAttrString(g, "gt"), "scene " + name);
+  s.is_static = GetAttrDouble(g, "static") != 0;
+  s.T_b_from_a = ReadMatrix<4, 4>(g, "T_b_from_a");
+  s.meta = Json::parse(ReadTextDataset(g, "meta_json"));
+  s.a.intrinsics = s.b.intrinsics = k;
+  if (with_frames) {
+    s.a = ReadFrame(g, "A", k);
+    s.b = ReadFrame(g, "B", k);
+  } else {
+    s.a.width = s.b.width = static_cast<int>(GetAttrDouble(g, "width"));
+    s.a.height = s.b.height = static_cast<int>(GetAttrDouble(g, "height"));
+  }
+  return s;
+}
+
+std::vector<SampleInfo> ListSamples(const H5::H5File& file, const std::string& only) {
+  std::vector<SampleInfo> out;
+  H5::Group scenes = file.openGroup("/scenes");
+  for (const std::string& scene : Children(scenes)) {
+    if (!only.empty() && scene != only) continue;
+    H5::Group g = scenes.openGroup(scene);
+    if (!HasChild(g, "samples")) continue;
+    H5::Group samples = g.openGroup("samples");
+    std::vector<SampleInfo> here;
+    for (const std::string& name : Children(samples)) {
+      H5::Group sg = samples.openGroup(name);
+      SampleInfo info;
+      info.scene = scene;
+      info.name = name;
+      info.rotation_deg = GetAttrDouble(sg, "rotation_deg");
+      info.reference_angle_deg = GetAttrDouble(sg, "reference_angle_deg");
+      info.gt = ParseGt(GetAttrString(sg, "gt"), "sample " + scene + "/" + name);
+      here.push_back(info);
+    }
+    std::sort(here.begin(), here.end(), [](const SampleInfo& a, const SampleInfo& b) { return a.rotation_deg < b.rotation_deg; });
+    out.insert(out.end(), here.begin(), here.end());
+  }
+  if (!only.empty() && out.empty() && !HasChild(scenes, only)) throw Error("no scene '" + only + "' in the catalogue");
+  return out;
+}
+
+SampleRecord ReadSample(const H5::H5File& file, const std::string& scene, const std::string& name) {
+  H5::Group scenes = file.openGroup("/scenes");
+  if (!HasChild(scenes, scene)) throw Error("no scene '" + scene + "' in the catalogue");
+  H5::Group g = scenes.openGroup(scene);
+  if (!HasChild(g, "samples") || !HasChild(g.openGroup("samples"), name))
+    throw Error("no sample '" + scene + "/" + name + "' in the catalogue");
+  H5::Group sg = g.openGroup("samples").openGroup(name);
+  SampleRecord s;
+  s.scene = scene;
+  s.name = name;
+  s.rotation_deg = GetAttrDouble(sg, "rotation_deg");
+  s.reference_angle_deg = GetAttrDouble(sg, "reference_angle_deg");
+  s.gt = ParseGt(GetAttrString(sg, "gt"), "sample " + scene + "/" + name);
+  s.frame = ReadFrame(g.openGroup("samples"), name, ReadIntrinsics(g));
+  H5::DataSet mask = sg.openDataSet("image_mask");
+  s.image_mask.resize(s.frame.Pixels());
+  hsize_t dims[2] = {0, 0};
+  mask.getSpace().getSimpleExtentDims(dims);
+  if (dims[0] != static_cast<hsize_t>(s.frame.height) || dims[1] != static_cast<hsize_t>(s.frame.width))
+    throw Error("sample " + scene + "/" + name + ": image_mask shape disagrees with the frame");
+  mask.read(s.image_mask.data(), H5::PredType::NATIVE_UINT8);
+  s.H_sample_from_a = ReadMatrix<3, 3>(sg, "H_sample_from_a");
+  s.T_sample_from_a = ReadMatrix<4, 4>(sg, "T_sample_from_a");
+  return s;
+}
+
+template <class F>
+auto Guard(const std::string& path, F&& f) -> decltype(f()) {
+  try {
+    return f();
+  } catch (const H5::Exception& e) {
+    throw Error(path + ": HDF5 error in " + e.getFuncName() + ": " + e.getDetailMsg());
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    if (what.rfind(path, 0) == 0) throw;
+    throw Error(path + ": " + what);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(path + ": bad metadata JSON: " + e.what());
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+struct Catalogue::Impl {
+  std::string path;
+  H5::H5File file;
+};
+
+Catalogue::Catalogue(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Catalogue::~Catalogue() = default;
+Catalogue::Catalogue(Catalogue&&) noexcept = default;
+Catalogue& Catalogue::operator=(Catalogue&&) noexcept = default;
+
+Catalogue Catalogue::Open(const std::string& path) {
+  if (!fs::exists(path)) throw Error(path + ": no such catalogue file");
+  return Guard(path, [&] {
+    if (!H5::H5File::isHdf5(path)) throw Error(path + ": not an HDF5 file");
+    auto impl = std::make_unique<Impl>();
+    impl->path = path;
+    impl->file.openFile(path, H5F_ACC_RDONLY);
+    CheckSchema(impl->file, path);
+    return Catalogue(std::move(impl));
+  });
+}
+
+const std::string& Catalogue::path() const { return impl_->path; }
+
+Json Catalogue::attributes() const {
+  return Guard(impl_->path, [&] {
+    H5::Group root = impl_->file.openGroup("/");
+    Json j;
+    for (const char* name : {"schema", "catalogue_id", "tool_version", "created_utc", "modified_utc"})
+      if (HasAttr(root, name)) j[name] = GetAttrString(root, name);
+    j["schema_version"] = static_cast<int>(GetAttrDouble(root, "schema_version"));
+    return j;
+  });
+}
+
+std::vector<std::string> Catalogue::Scenes() const {
+  return Guard(impl_->path, [&] { return Children(impl_->file.openGroup("/scenes")); });
+}
+bool Catalogue::HasScene(const std::string& name) const {
+  return Guard(impl_->path, [&] { return HasChild(impl_->file.openGroup("/scenes"), name); });
+}
+SceneRecord Catalogue::LoadScene(const std::string& name, bool with_frames) const {
+  return Guard(impl_->path, [&] { return ReadScene(impl_->file, name, with_frames); });
+}
+std::vector<SampleInfo> Catalogue::Samples(const std::string& scene) const {
+  return Guard(impl_->path, [&] { return ListSamples(impl_->file, scene); });
+}
+SampleRecord Catalogue::LoadSample(const std::string& scene, const std::string& name) const {
+  return Guard(impl_->path, [&] { return ReadSample(impl_->file, scene, name); });
+}
+SampleRecord Catalogue::LoadSample(const std::string& id) const {
+  const auto slash = id.find('/');
+  if (slash == std::string::npos) throw Error("sample id '" + id + "' is not of the form SCENE/SAMPLE");
+  return LoadSample(id.substr(0, slash), id.substr(slash + 1));
+}
+
+// ---------------------------------------------------------------------------------------------
+struct CatalogueEditor::Impl {
+  std::string path, tmp;
+  H5::H5File file;
+  bool committed = false;
+};
+
+CatalogueEditor::CatalogueEditor(const std::string& path) : impl_(std::make_unique<Impl>()) {
+  impl_->path = path;
+  fs::path p(path);
+  fs::path dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
+  if (!fs::is_directory(dir)) throw Error(path + ": directory " + dir.string() + " does not exist");
+  if (::access(dir.c_str(), W_OK) != 0) throw Error(path + ": directory " + dir.string() + " is not writable");
+  impl_->tmp = (dir / ("." + p.filename().string() + ".tmp-" + std::to_string(::getpid()))).string();
+  Guard(path, [&] {
+    if (fs::exists(path)) {
+      {
+        // Validate before copying so that a foreign file is refused, not overwritten.
+        if (!H5::H5File::isHdf5(path)) throw Error(path + ": exists and is not an HDF5 catalogue");
+        H5::H5File check(path, H5F_ACC_RDONLY);
+        CheckSchema(check, path);
+      }
+      fs::copy_file(path, impl_->tmp, fs::copy_options::overwrite_existing);
+      impl_->file.openFile(impl_->tmp, H5F_ACC_RDWR);
+    } else {
+      H5::FileAccPropList fapl;
+      // Oldest format that holds our layout, so that any HDF5 >= 1.8 (and h5py) reads it.
+      fapl.setLibverBounds(H5F_LIBVER_EARLIEST, H5F_LIBVER_V18);
+      impl_->file = H5::H5File(impl_->tmp, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT, fapl);
+      H5::Group root = impl_->file.openGroup("/");
+      SetAttr(root, "schema", std::string(kCatalogueSchema));
+      SetAttrInt(root, "schema_version", kCatalogueVersion);
+      SetAttr(root, "created_utc", NowUtc());
+      SetAttr(root, "catalogue_id", RandomId());
+      SetAttr(root, "conventions", std::string("see dataset/SCHEMA.md: camera x right, y down, z forward; "
+                                               "H maps A pixels to sample pixels; angles in degrees"));
+      impl_->file.createGroup("/scenes");
+    }
+    return 0;
+  });
+}
+
+CatalogueEditor::~CatalogueEditor() {
+  if (!impl_->committed) {
+    try {
+      impl_->file.close();
+    } catch (...) {
+    }
+    std::error_code ec;
+    fs::remove(impl_->tmp, ec);
+  }
+}
+
+bool CatalogueEditor::HasScene(const std::string& name) const {
+  return Guard(impl_->path, [&] { return HasChild(impl_->file.openGroup("/scenes"), name); });
+}
+std::vector<std::string> CatalogueEditor::Scenes() const {
+  return Guard(impl_->path, [&] { return Children(impl_->file.openGroup("/scenes")); });
+}
+SceneRecord CatalogueEditor::LoadScene(const std::string& name, bool with_frames) const {
+  return Guard(impl_->path, [&] { return ReadScene(impl_->file, name, with_frames); });
+}
+
+void CatalogueEditor::RemoveScene(const std::string& name) {
+  Guard(impl_->path, [&] {
+    H5::Group scenes = impl_->file.openGroup("/scenes");
+    if (HasChild(scenes, name)) scenes.unlink(name);
+    return 0;
+  });
+}
+
+void CatalogueEditor::AddScene(const SceneRecord& s) {
+  CheckPlainName(s.name, "scene name");
+  s.a.Check("scene " + s.name + " A");
+  s.b.Check("scene " + s.name + " B");
+  if (s.a.width != s.b.width || s.a.height != s.b.height)
+    throw Error("scene " + s.name + ": A and B have different sizes");
+  Guard(impl_->path, [&] {
+    H5::Group scenes = impl_->file.openGroup("/scenes");
+    if (HasChild(scenes, s.name)) throw Error("scene '" + s.name + "' already exists (use --replace)");
+    H5::Group g = scenes.createGroup(s.name);
+    SetAttr(g, "b_origin", s.b_origin);
+    SetAttr(g, "gt", std::string(ToString(s.gt)));
+    SetAttrInt(g, "static", s.is_static ? 1 : 0);
+    SetAttrInt(g, "width", s.a.width);
+    SetAttrInt(g, "height", s.a.height);
+    const Intrinsics& k = s.a.intrinsics;
+    double kv[4] = {k.fx, k.fy, k.cx, k.cy};
+    hsize_t four = 4;
+    H5::DataSet kd = g.createDataSet("intrinsics", H5::PredType::IEEE_F64LE, H5::DataSpace(1, &four));
+    kd.write(kv, H5::PredType::NATIVE_DOUBLE);
+    SetAttr(kd, "order", "fx, fy, cx, cy");
+    SetAttr(kd, "unit", "px");
+    WriteMatrix(g, "K", k.K(), "px");
+    WriteMatrix(g, "T_b_from_a", s.T_b_from_a, "m (rotation part unitless)");
+    WriteText(g, "meta_json", s.meta.dump());
+    WriteFrame(g, "A", s.a);
+    WriteFrame(g, "B", s.b);
+    g.createGroup("samples");
+    return 0;
+  });
+}
+
+void CatalogueEditor::AddSample(const SampleRecord& s) {
+  if (s.name.empty() || s.name.find('/') != std::string::npos || s.name[0] == '.')
+    throw Error("sample name '" + s.name + "' is not a plain name");
+  Guard(impl_->path, [&] {
+    H5::Group scenes = impl_->file.openGroup("/scenes");
+    if (!HasChild(scenes, s.scene)) throw Error("no scene '" + s.scene + "' for sample " + s.name);
+    H5::Group samples = scenes.openGroup(s.scene).openGroup("samples");
+    if (HasChild(samples, s.name)) samples.unlink(s.name);
+    s.frame.Check("sample " + s.Id());
+    if (s.image_mask.size() != s.frame.Pixels()) throw Error("sample " + s.Id() + ": image_mask has the wrong size");
+    WriteFrame(samples, s.name, s.frame);
+    H5::Group g = samples.openGroup(s.name);
+    SetAttr(g, "rotation_deg", s.rotation_deg);
+    SetAttr(g, "reference_angle_deg", s.reference_angle_deg);
+    SetAttr(g, "gt", std::string(ToString(s.gt)));
+    hsize_t dims[2] = {static_cast<hsize_t>(s.frame.height), static_cast<hsize_t>(s.frame.width)};
+    std::vector<hsize_t> d(dims, dims + 2);
+    H5::DataSet m = g.createDataSet("image_mask", H5::PredType::STD_U8LE, H5::DataSpace(2, dims), Compressed(d));
+    m.write(s.image_mask.data(), H5::PredType::NATIVE_UINT8);
+    WriteMatrix(g, "H_sample_from_a", s.H_sample_from_a, "px");
+    WriteMatrix(g, "T_sample_from_a", s.T_sample_from_a, "m (rotation part unitless)");
+    return 0;
+  });
+}
+
+void CatalogueEditor::Commit() {
+  Guard(impl_->path, [&] {
+    H5::Group root = impl_->file.openGroup("/");
+    SetAttr(root, "tool_version", std::string(kVersion));
+    SetAttr(root, "modified_utc", NowUtc());
+    root.close();
+    impl_->file.flush(H5F_SCOPE_GLOBAL);
+    impl_->file.close();
+    FsyncPath(impl_->tmp);
+    fs::rename(impl_->tmp, impl_->path);
+    fs::path dir = fs::path(impl_->path).has_parent_path() ? fs::path(impl_->path).parent_path() : fs::path(".");
+    FsyncPath(dir.string());
+    impl_->committed = true;
+    return 0;
+  });
+}
+
+}  // namespace mdreg

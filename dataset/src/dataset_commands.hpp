@@ -1,0 +1,55 @@
+// The subcommands of mdreg-dataset. Each throws mdreg::Error on bad input; main() turns that into
+// a message and a non-zero exit.
+#pragma once
+#include <atomic>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mdreg/frame.hpp"
+#include "mdreg/noise.hpp"
+#include "mdreg/synth.hpp"
+
+namespace mdreg {
+
+extern std::atomic<bool> g_interrupted;  // set by SIGINT/SIGTERM; long loops stop after the current item
+
+struct StaticTolerance {
+  double rotation_deg = 0.02;
+  double translation_m = 0.001;
+};
+
+struct IngestArgs {
+  std::string catalogue, scene, a, b, meta, capture_dir;
+  std::string synthesize_b;           // "" or "kinect"
+  std::string intrinsics;             // "" (meta, else default) | "fit" | "fx,fy,cx,cy"
+  KinectNoiseOptions noise;           // seed in noise.random_seed
+  StaticTolerance tolerance;
+  bool require_static = false;
+  bool replace = false;
+  std::string command_line;
+};
+int RunIngest(const IngestArgs& args);
+
+struct RotateArgs {
+  std::string catalogue, scene;
+  double max_rotation_deg = 60, rotation_res_deg = 5;
+  std::vector<double> rotations;      // explicit list overrides the sweep
+  int threads = 2;
+  bool quiet = false;
+};
+int RunRotate(const RotateArgs& args);
+std::vector<double> RotationSweep(double max_deg, double res_deg);
+
+struct SynthArgs {
+  std::string out;
+  SynthOptions synth;
+  KinectNoiseOptions noise;
+};
+int RunSynth(const SynthArgs& args);
+
+int RunInfo(const std::string& catalogue, bool json);
+int RunVerify(const std::string& catalogue, bool quiet);
+int RunExport(const std::string& catalogue, const std::string& sample, const std::string& out);
+
+}  // namespace mdreg

@@ -1,0 +1,110 @@
+// mdreg-dataset: turns RGB-D snapshot pairs into a catalogue of ground-truthed samples.
+#include <CLI/CLI.hpp>
+
+#include <csignal>
+#include <iostream>
+
+#include "dataset_commands.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/version.hpp"
+
+namespace {
+void OnSignal(int) { mdreg::g_interrupted = true; }
+
+void ParseDepthRange(const std::string& text, mdreg::SynthOptions* o) {
+  const auto colon = text.find(':');
+  if (colon == std::string::npos) throw mdreg::Error("--depth-range '" + text + "' is not MIN:MAX in metres");
+  try {
+    o->min_depth_m = std::stod(text.substr(0, colon));
+    o->max_depth_m = std::stod(text.substr(colon + 1));
+  } catch (const std::exception&) {
+    throw mdreg::Error("--depth-range '" + text + "' is not MIN:MAX in metres");
+  }
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"mdreg-dataset: build and check catalogues of ground-truthed RGB-D registration samples"};
+  app.set_version_flag("--version", std::string("mdreg-dataset ") + mdreg::kVersion);
+  app.require_subcommand(1);
+  std::string command_line;
+  for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
+
+  mdreg::IngestArgs ingest;
+  ingest.command_line = command_line;
+  auto* in = app.add_subcommand("ingest", "add scenes (A/B snapshot pairs) to a catalogue");
+  in->add_option("--catalogue", ingest.catalogue, "catalogue file (HDF5), created if missing")->required();
+  in->add_option("--scene", ingest.scene, "scene name (letters, digits, - _ .)");
+  in->add_option("--a", ingest.a, "snapshot A, organized PCD");
+  in->add_option("--b", ingest.b, "snapshot B of the same static scene, organized PCD");
+  in->add_option("--meta", ingest.meta, "metadata sidecar (meta.json, see capture/META.md)");
+  in->add_option("--synthesize-b", ingest.synthesize_b, "make B from A with a noise model: kinect");
+  in->add_option("--seed", ingest.noise.random_seed, "seed of the synthesized noise")->capture_default_str();
+  in->add_option("--capture-dir", ingest.capture_dir, "ingest every scene directory written by mdreg-capture");
+  in->add_option("--intrinsics", ingest.intrinsics,
+                 "fx,fy,cx,cy in px, or 'fit' (from the cloud); a sidecar's intrinsics take precedence; "
+                 "default: Kinect 525,525,319.5,239.5");
+  in->add_flag("--require-static", ingest.require_static, "fail if A and B are not a static pair");
+  in->add_option("--static-tolerance-deg", ingest.tolerance.rotation_deg, "static if the residual rotation is below (deg)")
+      ->capture_default_str();
+  in->add_option("--static-tolerance-m", ingest.tolerance.translation_m, "static if the residual translation is below (m)")
+      ->capture_default_str();
+  in->add_flag("--replace", ingest.replace, "replace a scene of the same name");
+
+  mdreg::RotateArgs rotate;
+  auto* ro = app.add_subcommand("rotate", "add samples: B rotated about the optical axis, with exact ground truth");
+  ro->add_option("--catalogue", rotate.catalogue, "catalogue file")->required();
+  ro->add_option("--scene", rotate.scene, "only this scene (default: all)");
+  ro->add_option("--max-rotation", rotate.max_rotation_deg, "sweep 0..max inclusive (deg; negative allowed)")->capture_default_str();
+  ro->add_option("--rotation-res", rotate.rotation_res_deg, "sweep step (deg)")->capture_default_str();
+  ro->add_option("--rotations", rotate.rotations, "explicit list of rotations (deg), instead of the sweep")->delimiter(',');
+  ro->add_option("--threads", rotate.threads, "worker threads")->capture_default_str();
+  ro->add_flag("--quiet", rotate.quiet, "no progress line");
+
+  mdreg::SynthArgs synth;
+  std::string depth_range = "0.8:3";
+  auto* sy = app.add_subcommand("synth", "write a synthetic pair (A.pcd, B.pcd, meta.json) of a textured scene");
+  sy->add_option("--out", synth.out, "output directory")->required();
+  sy->add_option("--seed", synth.synth.random_seed, "scene and noise seed")->capture_default_str();
+  sy->add_option("--depth-range", depth_range, "MIN:MAX scene depth (m)")->capture_default_str();
+  sy->add_option("--width", synth.synth.width, "image width (px)")->capture_default_str();
+  sy->add_option("--height", synth.synth.height, "image height (px)")->capture_default_str();
+  sy->add_option("--boxes", synth.synth.boxes, "boxes on the floor")->capture_default_str();
+
+  std::string catalogue, sample, out;
+  bool json = false, quiet = false;
+  auto* info = app.add_subcommand("info", "scenes, samples, sources, metadata and sizes of a catalogue");
+  info->add_option("--catalogue", catalogue, "catalogue file")->required();
+  info->add_flag("--json", json, "machine-readable output");
+  auto* verify = app.add_subcommand("verify", "check shapes, units, ground-truth consistency and metadata");
+  verify->add_option("--catalogue", catalogue, "catalogue file")->required();
+  verify->add_flag("--quiet", quiet, "print only problems");
+  auto* exp = app.add_subcommand("export", "write a sample (and its scene's A) as PCD + PNG + ground-truth JSON");
+  exp->add_option("--catalogue", catalogue, "catalogue file")->required();
+  exp->add_option("--sample", sample, "sample id SCENE/SAMPLE, e.g. milk/rot_+030.00")->required();
+  exp->add_option("--out", out, "output directory")->required();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  try {
+    if (*in) return mdreg::RunIngest(ingest);
+    if (*ro) return mdreg::RunRotate(rotate);
+    if (*sy) {
+      ParseDepthRange(depth_range, &synth.synth);
+      synth.noise.random_seed = synth.synth.random_seed;
+      return mdreg::RunSynth(synth);
+    }
+    if (*info) return mdreg::RunInfo(catalogue, json);
+    if (*verify) return mdreg::RunVerify(catalogue, quiet);
+    if (*exp) return mdreg::RunExport(catalogue, sample, out);
+  } catch (const std::exception& e) {
+    std::cerr << "mdreg-dataset: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,390 @@
+// Dense point-to-plane ICP between organized frames.
+//
+// Sampling, normals and association use the organized structure and PCL (kd-tree, eigen solver);
+// the 6x6 linearised point-to-plane system is solved here so that every iteration is one pass
+// over the correspondences with no intermediate clouds. Two stages: a coarse one on a sparser
+// subset with a wide association radius, then the fine one on all sampled points.
+#include "mdreg/icp.hpp"
+
+#include <pcl/common/centroid.h>
+#include <pcl/common/eigen.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/kdtree/kdtree_flann.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "mdreg/error.hpp"
+
+namespace mdreg {
+
+void IcpOptions::Check() const {
+  auto fail = [](const std::string& field, double value, const std::string& why) {
+    std::ostringstream s;
+    s << "IcpOptions." << field << " = " << value << ": " << why;
+    throw Error(s.str());
+  };
+  if (pixel_step < 1) fail("pixel_step", pixel_step, "must be >= 1");
+  if (!(voxel_m >= 0) || !std::isfinite(voxel_m)) fail("voxel_m", voxel_m, "must be >= 0");
+  if (!(max_correspondence_m > 0) || !std::isfinite(max_correspondence_m))
+    fail("max_correspondence_m", max_correspondence_m, "must be > 0");
+  if (!(coarse_correspondence_m >= 0) || !std::isfinite(coarse_correspondence_m))
+    fail("coarse_correspondence_m", coarse_correspondence_m, "must be >= 0 (0: one stage)");
+  if (coarse_correspondence_m > 0 && coarse_correspondence_m < max_correspondence_m)
+    fail("coarse_correspondence_m", coarse_correspondence_m,
+         "must be 0 or >= max_correspondence_m");
+  if (max_iterations < 1) fail("max_iterations", max_iterations, "must be >= 1");
+  if (!(max_depth_m > 0)) fail("max_depth_m", max_depth_m, "must be > 0");
+  if (!(normal_radius_m >= 0) || !std::isfinite(normal_radius_m))
+    fail("normal_radius_m", normal_radius_m, "must be >= 0 (0: derived from depth)");
+}
+
+namespace {
+
+constexpr std::size_t kMinPoints = 50;          // below this nothing is measurable
+constexpr std::size_t kMinCorrespondences = 20;  // six unknowns, well over-determined
+constexpr int kNormalMinNeighbours = 5;
+constexpr int kNormalMaxHalfWindow = 6;          // cells of the sampled grid
+constexpr double kDerivedRadiusSpacings = 3.0;   // derived normal radius, in point spacings
+constexpr double kCoarseTolRad = 1e-4, kCoarseTolM = 1e-4;
+constexpr double kFineTolRad = 1e-6, kFineTolM = 1e-6;
+constexpr std::size_t kCoarseStride = 4;  // coarse stage uses every 4th source point
+constexpr int kProjectiveHalfWindow = 2;  // fine-stage association window, sampled-grid cells
+
+bool Usable(const float* p, double max_depth_m) {
+  return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0 &&
+         p[2] <= max_depth_m;
+}
+
+struct Sampled {
+  int grid_w = 0, grid_h = 0;
+  std::vector<int> grid;                  // grid_h x grid_w -> index into points, or -1
+  std::vector<Eigen::Vector3f> points;
+};
+
+Sampled SampleOrganized(const Frame& f, int step, double max_depth_m) {
+  Sampled s;
+  s.grid_w = (f.width + step - 1) / step;
+  s.grid_h = (f.height + step - 1) / step;
+  s.grid.assign(static_cast<std::size_t>(s.grid_w) * s.grid_h, -1);
+  for (int gv = 0; gv < s.grid_h; ++gv) {
+    for (int gu = 0; gu < s.grid_w; ++gu) {
+      const float* p = f.Point(gu * step, gv * step);
+      if (!Usable(p, max_depth_m)) continue;
+      s.grid[static_cast<std::size_t>(gv) * s.grid_w + gu] = static_cast<int>(s.points.size());
+      s.points.emplace_back(p[0], p[1], p[2]);
+    }
+  }
+  return s;
+}
+
+// Normals from the organized neighbourhood: the points of a window of the sampled grid that lie
+// within the radius of the centre. Points without a stable normal get NaN.
+std::vector<Eigen::Vector3f> OrganizedNormals(const Sampled& s, double fx, int step,
+                                              double radius_m) {
+  std::vector<Eigen::Vector3f> normals(s.points.size(),
+                                       Eigen::Vector3f::Constant(std::nanf("")));
+  std::vector<int> neighbours;
+  for (int gv = 0; gv < s.grid_h; ++gv) {
+    for (int gu = 0; gu < s.grid_w; ++gu) {
+      const int i = s.grid[static_cast<std::size_t>(gv) * s.grid_w + gu];
+      if (i < 0) continue;
+      const Eigen::Vector3f& p = s.points[i];
+      const double spacing = p.z() * step / fx;
+      const double radius = radius_m > 0 ? radius_m : kDerivedRadiusSpacings * spacing;
+      const int half =
+          std::clamp(static_cast<int>(std::ceil(radius / spacing)), 1, kNormalMaxHalfWindow);
+      const float r2 = static_cast<float>(radius * radius);
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero();
+      int n = 0;
+      for (int dv = -half; dv <= half; ++dv) {
+        const int v = gv + dv;
+        if (v < 0 || v >= s.grid_h) continue;
+        for (int du = -half; du <= half; ++du) {
+          const int u = gu + du;
+          if (u < 0 || u >= s.grid_w) continue;
+          const int j = s.grid[static_cast<std::size_t>(v) * s.grid_w + u];
+          if (j < 0) continue;
+          const Eigen::Vector3f d = s.points[j] - p;
+          if (d.squaredNorm() > r2) continue;
+          // Centred on p for numerical stability.
+          const Eigen::Vector3d dd = d.cast<double>();
+          sum += dd;
+          sum2 += dd * dd.transpose();
+          ++n;
+        }
+      }
+      if (n < kNormalMinNeighbours) continue;
+      const Eigen::Vector3d mean = sum / n;
+      const Eigen::Matrix3d cov = sum2 / n - mean * mean.transpose();
+      double eigen_value = 0;
+      Eigen::Vector3d normal;
+      pcl::eigen33(cov, eigen_value, normal);
+      if (!normal.allFinite()) continue;
+      if (normal.dot(p.cast<double>()) > 0) normal = -normal;  // towards the camera
+      normals[i] = normal.normalized().cast<float>();
+    }
+  }
+  return normals;
+}
+
+std::vector<Eigen::Vector3f> VoxelDownsample(const std::vector<Eigen::Vector3f>& points,
+                                             double voxel_m) {
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  cloud->reserve(points.size());
+  for (const auto& p : points) cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+  pcl::VoxelGrid<pcl::PointXYZ> grid;
+  grid.setInputCloud(cloud);
+  grid.setLeafSize(voxel_m, voxel_m, voxel_m);
+  pcl::PointCloud<pcl::PointXYZ> out;
+  grid.filter(out);
+  std::vector<Eigen::Vector3f> result;
+  result.reserve(out.size());
+  for (const auto& p : out) result.emplace_back(p.x, p.y, p.z);
+  return result;
+}
+
+struct Target {
+  std::vector<Eigen::Vector3f> points, normals;
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  // Organized lookup for the fine stage (empty when a voxel grid broke the organization):
+  // sampled grid cell -> index into points, or -1.
+  std::vector<int> grid;
+  int grid_w = 0, grid_h = 0, step = 1;
+  Intrinsics intrinsics;
+
+  // Nearest target point: exact by kd-tree, or among the cells around the projection of p
+  // (projective association, exact for the small residual motions of the fine stage and about
+  // ten times cheaper). Returns -1 if none within sqrt(max_d2).
+  int Nearest(const Eigen::Vector3d& p, bool projective, float max_d2, float* d2_out) {
+    if (!projective || grid.empty()) {
+      idx_[0] = -1;
+      const pcl::PointXYZ query(static_cast<float>(p.x()), static_cast<float>(p.y()),
+                                static_cast<float>(p.z()));
+      if (tree.nearestKSearch(query, 1, idx_, d2_) != 1 || d2_[0] > max_d2) return -1;
+      *d2_out = d2_[0];
+      return idx_[0];
+    }
+    if (!(p.z() > 0)) return -1;
+    const double u = (intrinsics.fx * p.x() / p.z() + intrinsics.cx) / step;
+    const double v = (intrinsics.fy * p.y() / p.z() + intrinsics.cy) / step;
+    const int gu = static_cast<int>(std::lround(u)), gv = static_cast<int>(std::lround(v));
+    if (gu < -kProjectiveHalfWindow || gv < -kProjectiveHalfWindow ||
+        gu >= grid_w + kProjectiveHalfWindow || gv >= grid_h + kProjectiveHalfWindow)
+      return -1;
+    const Eigen::Vector3f pf = p.cast<float>();
+    int best = -1;
+    float best_d2 = max_d2;
+    for (int y = std::max(0, gv - kProjectiveHalfWindow);
+         y <= std::min(grid_h - 1, gv + kProjectiveHalfWindow); ++y) {
+      for (int x = std::max(0, gu - kProjectiveHalfWindow);
+           x <= std::min(grid_w - 1, gu + kProjectiveHalfWindow); ++x) {
+        const int j = grid[static_cast<std::size_t>(y) * grid_w + x];
+        if (j < 0) continue;
+        const float d2 = (points[j] - pf).squaredNorm();
+        if (d2 <= best_d2) {
+          best_d2 = d2;
+          best = j;
+        }
+      }
+    }
+    if (best >= 0) *d2_out = best_d2;
+    return best;
+  }
+
+ private:
+  std::vector<int> idx_ = std::vector<int>(1);
+  std::vector<float> d2_ = std::vector<float>(1);
+};
+
+struct StageResult {
+  bool ok = false;
+  bool converged = false;
+  std::string reason;
+  int iterations = 0;
+};
+
+// Iterates point-to-plane steps on `source` against `target`, updating T in place.
+StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t stride,
+                     bool projective, Target& target, double max_distance_m, int max_iterations,
+                     double tol_rad, double tol_m, Eigen::Matrix4d& T) {
+  StageResult r;
+  const float max_d2 = static_cast<float>(max_distance_m * max_distance_m);
+  for (int it = 0; it < max_iterations; ++it) {
+    const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+    const Eigen::Vector3d t = T.topRightCorner<3, 1>();
+    Eigen::Matrix<double, 6, 6> AtA = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> Atb = Eigen::Matrix<double, 6, 1>::Zero();
+    std::size_t used = 0;
+    for (std::size_t k = 0; k < source.size(); k += stride) {
+      const Eigen::Vector3d p = R * source[k].cast<double>() + t;
+      float d2 = 0;
+      const int j = target.Nearest(p, projective, max_d2, &d2);
+      if (j < 0) continue;
+      const Eigen::Vector3d n = target.normals[j].cast<double>();
+      const Eigen::Vector3d q = target.points[j].cast<double>();
+      Eigen::Matrix<double, 6, 1> J;
+      J.head<3>() = p.cross(n);
+      J.tail<3>() = n;
+      const double residual = n.dot(q - p);
+      AtA.noalias() += J * J.transpose();
+      Atb.noalias() += J * residual;
+      ++used;
+    }
+    r.iterations = it + 1;
+    if (used < kMinCorrespondences) {
+      r.reason = "only " + std::to_string(used) + " correspondences within " +
+                 std::to_string(max_distance_m) + " m";
+      return r;
+    }
+    Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(AtA);
+    const Eigen::Matrix<double, 6, 1> x = ldlt.solve(Atb);
+    if (ldlt.info() != Eigen::Success || !x.allFinite()) {
+      r.reason = "degenerate geometry: the point-to-plane system is singular";
+      return r;
+    }
+    const double angle = x.head<3>().norm();
+    Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
+    if (angle > 0) {
+      step.topLeftCorner<3, 3>() =
+          Eigen::AngleAxisd(angle, x.head<3>() / angle).toRotationMatrix();
+    }
+    step.topRightCorner<3, 1>() = x.tail<3>();
+    T = step * T;
+    if (angle < tol_rad && x.tail<3>().norm() < tol_m) {
+      r.converged = true;
+      break;
+    }
+  }
+  r.ok = true;
+  if (!r.converged) r.reason = "no convergence in " + std::to_string(max_iterations) + " iterations";
+  return r;
+}
+
+}  // namespace
+
+IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOptions& options,
+                          const Eigen::Matrix4d& initial) {
+  const auto t0 = std::chrono::steady_clock::now();
+  options.Check();
+  source.Check("ICP source");
+  target.Check("ICP target");
+  IcpResult result;
+  result.T_target_from_source = initial;
+  auto finish = [&](const std::string& reason) {
+    result.reason = reason;
+    result.converged = reason.empty();
+    result.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return result;
+  };
+  if (!initial.allFinite()) return finish("initial transform is not finite");
+
+  const Sampled src_grid = SampleOrganized(source, options.pixel_step, options.max_depth_m);
+  const Sampled tgt_grid = SampleOrganized(target, options.pixel_step, options.max_depth_m);
+  std::vector<Eigen::Vector3f> src = src_grid.points;
+  Target tgt;
+  {
+    std::vector<Eigen::Vector3f> normals =
+        OrganizedNormals(tgt_grid, target.intrinsics.fx, options.pixel_step,
+                         options.normal_radius_m);
+    std::vector<int> renumber(tgt_grid.points.size(), -1);
+    for (std::size_t i = 0; i < tgt_grid.points.size(); ++i) {
+      if (!std::isfinite(normals[i].x())) continue;
+      renumber[i] = static_cast<int>(tgt.points.size());
+      tgt.points.push_back(tgt_grid.points[i]);
+      tgt.normals.push_back(normals[i]);
+    }
+    tgt.grid = tgt_grid.grid;
+    for (int& cell : tgt.grid) {
+      if (cell >= 0) cell = renumber[cell];
+    }
+    tgt.grid_w = tgt_grid.grid_w;
+    tgt.grid_h = tgt_grid.grid_h;
+    tgt.step = options.pixel_step;
+    tgt.intrinsics = target.intrinsics;
+  }
+  if (options.voxel_m > 0) {
+    src = VoxelDownsample(src, options.voxel_m);
+    // The target keeps its organized normals; a voxel grid on it only thins it.
+    std::vector<Eigen::Vector3f> kept = VoxelDownsample(tgt.points, options.voxel_m);
+    if (kept.size() < tgt.points.size()) {
+      // Keep the nearest original point (with its normal) of each voxel centroid.
+      pcl::PointCloud<pcl::PointXYZ>::Ptr all(new pcl::PointCloud<pcl::PointXYZ>);
+      for (const auto& p : tgt.points) all->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+      pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+      tree.setInputCloud(all);
+      std::vector<int> idx(1);
+      std::vector<float> d2(1);
+      std::vector<char> take(tgt.points.size(), 0);
+      for (const auto& c : kept) {
+        if (tree.nearestKSearch(pcl::PointXYZ(c.x(), c.y(), c.z()), 1, idx, d2) == 1)
+          take[idx[0]] = 1;
+      }
+      Target thinned;
+      for (std::size_t i = 0; i < take.size(); ++i) {
+        if (!take[i]) continue;
+        thinned.points.push_back(tgt.points[i]);
+        thinned.normals.push_back(tgt.normals[i]);
+      }
+      tgt.points = std::move(thinned.points);
+      tgt.normals = std::move(thinned.normals);
+      tgt.grid.clear();
+    }
+  }
+  result.source_points = src.size();
+  result.target_points = tgt.points.size();
+  if (src.size() < kMinPoints)
+    return finish("source has only " + std::to_string(src.size()) + " usable points");
+  if (tgt.points.size() < kMinPoints)
+    return finish("target has only " + std::to_string(tgt.points.size()) +
+                  " points with a normal");
+
+  pcl::PointCloud<pcl::PointXYZ>::Ptr tgt_cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  tgt_cloud->reserve(tgt.points.size());
+  for (const auto& p : tgt.points) tgt_cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+  tgt.tree.setInputCloud(tgt_cloud);
+
+  Eigen::Matrix4d T = initial;
+  if (options.coarse_correspondence_m > 0) {
+    const StageResult coarse =
+        RunStage(src, kCoarseStride, /*projective=*/false, tgt, options.coarse_correspondence_m, options.max_iterations,
+                 kCoarseTolRad, kCoarseTolM, T);
+    result.iterations += coarse.iterations;
+    if (!coarse.ok) return finish("coarse stage: " + coarse.reason);
+  }
+  const StageResult fine = RunStage(src, 1, /*projective=*/true, tgt, options.max_correspondence_m,
+                                    options.max_iterations, kFineTolRad, kFineTolM, T);
+  result.iterations += fine.iterations;
+  if (!fine.ok) return finish("fine stage: " + fine.reason);
+  result.T_target_from_source = T;
+
+  // Fitness and RMSE at the final transform, point to point as is usual for ICP reports.
+  {
+    const float max_d2 =
+        static_cast<float>(options.max_correspondence_m * options.max_correspondence_m);
+    const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+    const Eigen::Vector3d t = T.topRightCorner<3, 1>();
+    std::size_t partners = 0;
+    double sum2 = 0;
+    for (const auto& s : src) {
+      const Eigen::Vector3d p = R * s.cast<double>() + t;
+      float d2 = 0;
+      if (tgt.Nearest(p, /*projective=*/true, max_d2, &d2) < 0) continue;
+      ++partners;
+      sum2 += d2;
+    }
+    result.fitness = static_cast<double>(partners) / static_cast<double>(src.size());
+    result.rmse_m = partners ? std::sqrt(sum2 / partners) : 0.0;
+  }
+  return finish(fine.converged ? std::string() : fine.reason);
+}
+
+}  // namespace mdreg

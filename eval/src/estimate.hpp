@@ -1,0 +1,52 @@
+// What every estimator of the evaluator returns: what it was given, what it kept, and its result.
+// Internal to eval (not installed); OpenCV and PCL types stay out of it.
+#pragma once
+#include <Eigen/Core>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "mdreg/metadata.hpp"
+
+namespace mdreg::eval {
+
+enum class Modality { k2D, k3D, kFused };
+
+// Measure ids as in the 2014 report's tables, plus ours.
+enum MeasureId : int {
+  kSift = 0, kSurf = 1, kOrb = 2, kBrisk = 3, kFpfh = 4, kShot352 = 5, kShot1344 = 6,
+  kMd2dR = 7, kMd3dR = 8, kMd3dUR = 9, kMdv = 10, kMdvPlus = 11,
+};
+inline constexpr int kMeasureCount = 12;
+const char* MeasureName(int id);  // "SIFT" ... "MDv+"
+int MeasureFromName(const std::string& name);  // -1 if unknown
+Modality MeasureModality(int id);
+
+// One putative correspondence: feature index in the model (scene A) and in the sample.
+struct Correspondence {
+  int a = -1;
+  int b = -1;
+  float distance = 0;
+};
+
+struct Estimate {
+  int measure_id = -1;
+  bool ok = false;
+  std::string reason;  // why it failed, empty when ok
+  double rotation_deg = std::numeric_limits<double>::quiet_NaN();  // about the optical axis
+  Eigen::Matrix3d H_sample_from_a = Eigen::Matrix3d::Identity();  // 2D measures
+  Eigen::Matrix4d T_sample_from_a = Eigen::Matrix4d::Identity();  // 3D and fused measures
+  std::size_t keypoints_a = 0, keypoints_b = 0;
+  std::size_t correspondences = 0;  // given to the estimator
+  std::size_t inliers = 0;          // kept by it
+  double inlier_rate = 0;           // inliers / correspondences
+  int iterations = 0;
+  // Over the inliers: RMS residual (px in 2D, m in 3D) and RMS distance from their centroid
+  // (same unit), from which a vote's angular uncertainty can be estimated.
+  double residual_rms = std::numeric_limits<double>::quiet_NaN();
+  double inlier_spread = std::numeric_limits<double>::quiet_NaN();
+  double seconds = 0;
+  Json details = Json::object();  // measure-specific: derived parameters, clusters, weights, ...
+};
+
+}  // namespace mdreg::eval

@@ -1,0 +1,117 @@
+// The catalogue returns exactly what was written, and an uncommitted edit changes nothing.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+
+#include "mdreg/catalogue.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/files.hpp"
+#include "mdreg/geometry.hpp"
+#include "mdreg/noise.hpp"
+#include "mdreg/pcd_io.hpp"
+#include "test_data.hpp"
+
+namespace fs = std::filesystem;
+
+namespace mdreg {
+namespace {
+
+bool BitEqual(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+SceneRecord MilkScene() {
+  SceneRecord s;
+  s.name = "milk";
+  s.a = LoadPcd(test::MilkPcd());
+  s.b = SynthesizeKinectB(s.a, KinectNoiseOptions{});
+  s.b_origin = "synthesized";
+  s.meta = Json{{"note", "test"}};
+  return s;
+}
+
+TEST(Catalogue, ReadsBackExactlyWhatWasWritten) {
+  const std::string dir = test::TempDir("cat");
+  const std::string path = dir + "/c.h5";
+  const SceneRecord scene = MilkScene();
+  SampleRecord sample;
+  sample.scene = "milk";
+  sample.rotation_deg = 15;
+  sample.name = SampleName(15);
+  sample.reference_angle_deg = 15;
+  sample.T_sample_from_a = RotationAboutOpticalAxis(15);
+  sample.H_sample_from_a = HomographyFromRotation(scene.a.intrinsics, 15);
+  sample.frame = RotateFrame(scene.b, 15, &sample.image_mask);
+  {
+    CatalogueEditor editor(path);
+    editor.AddScene(scene);
+    editor.AddSample(sample);
+    editor.Commit();
+  }
+  const Catalogue cat = Catalogue::Open(path);
+  EXPECT_EQ(cat.Scenes(), std::vector<std::string>{"milk"});
+  const SceneRecord back = cat.LoadScene("milk");
+  EXPECT_EQ(back.a.rgb, scene.a.rgb);
+  EXPECT_TRUE(BitEqual(back.a.xyz, scene.a.xyz));
+  EXPECT_TRUE(BitEqual(back.b.xyz, scene.b.xyz));
+  EXPECT_EQ(back.b_origin, "synthesized");
+  EXPECT_EQ(back.meta["note"], "test");
+  const auto samples = cat.Samples();
+  ASSERT_EQ(samples.size(), 1u);
+  EXPECT_EQ(samples[0].Id(), "milk/rot_+015.00");
+  const SampleRecord s = cat.LoadSample("milk/rot_+015.00");
+  EXPECT_TRUE(BitEqual(s.frame.xyz, sample.frame.xyz));
+  EXPECT_EQ(s.frame.rgb, sample.frame.rgb);
+  EXPECT_EQ(s.image_mask, sample.image_mask);
+  EXPECT_TRUE(s.T_sample_from_a.isApprox(sample.T_sample_from_a, 0));
+  EXPECT_TRUE(s.H_sample_from_a.isApprox(sample.H_sample_from_a, 0));
+  EXPECT_FALSE(cat.attributes().value("catalogue_id", "").empty());
+  fs::remove_all(dir);
+}
+
+TEST(Catalogue, UncommittedEditsLeaveTheCatalogueAsItWas) {
+  const std::string dir = test::TempDir("cat2");
+  const std::string path = dir + "/c.h5";
+  {
+    CatalogueEditor editor(path);
+    editor.AddScene(MilkScene());
+    editor.Commit();
+  }
+  const std::string before = Sha256File(path);
+  {
+    CatalogueEditor editor(path);
+    SceneRecord other = MilkScene();
+    other.name = "other";
+    editor.AddScene(other);
+    EXPECT_THROW(editor.AddScene(other), Error);  // exists
+  }  // no Commit
+  EXPECT_EQ(Sha256File(path), before);
+  std::size_t files = 0;
+  for (auto& e : fs::directory_iterator(dir)) files += e.is_regular_file();
+  EXPECT_EQ(files, 1u) << "the editor's temporary copy was not removed";
+  fs::remove_all(dir);
+}
+
+TEST(Catalogue, RefusesWhatIsNotACatalogue) {
+  const std::string dir = test::TempDir("cat3");
+  EXPECT_THROW(Catalogue::Open(dir + "/missing.h5"), Error);
+  AtomicWriteText(dir + "/text.h5", "not hdf5");
+  try {
+    Catalogue::Open(dir + "/text.h5");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("not an HDF5 file"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(CatalogueEditor editor(dir + "/text.h5"), Error);
+  EXPECT_EQ(ReadText(dir + "/text.h5"), "not hdf5");
+  SceneRecord bad = MilkScene();
+  bad.name = "../escape";
+  CatalogueEditor editor(dir + "/c.h5");
+  EXPECT_THROW(editor.AddScene(bad), Error);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace mdreg

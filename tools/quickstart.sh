@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Quick start: install what is missing, build, and run the main job on the embedded default (a
+# synthetic Kinect-like scene): make a pair, build a catalogue of rotated samples, evaluate it.
+set -euo pipefail
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+BUILD=${MDREG_BUILD_DIR:-$ROOT/build}
+OUT=${MDREG_QUICKSTART_OUT:-$ROOT/out/quickstart}
+"$ROOT/tools/setup.sh"
+BIN=$BUILD/bin
+mkdir -p "$OUT"
+CAT=$OUT/catalogue.h5
+if [ ! -f "$CAT" ]; then
+  "$BIN/mdreg-dataset" synth --out "$OUT/synth" --seed 1 --depth-range 0.8:3
+  "$BIN/mdreg-dataset" ingest --catalogue "$CAT.new" --scene synth --a "$OUT/synth/A.pcd" --b "$OUT/synth/B.pcd" \
+    --meta "$OUT/synth/meta.json"
+  "$BIN/mdreg-dataset" rotate --catalogue "$CAT.new" --max-rotation 60 --rotation-res 5
+  mv "$CAT.new" "$CAT"
+fi
+"$BIN/mdreg-dataset" verify --catalogue "$CAT"
+if [ -x "$BIN/mdreg-eval" ]; then
+  "$BIN/mdreg-eval" --catalogue "$CAT" --out "$OUT/results" --threads "$(nproc)" --quiet
+  echo
+  echo "results: $OUT/results (results.csv, summary.csv, results.h5)"
+fi
+echo "catalogue: $CAT"
