@@ -176,6 +176,10 @@ int RunIngest(const IngestArgs& args) {
       const std::string name = entry.path().filename().string();
       if (name.empty() || name[0] == '.') continue;  // capture's temporary scene directories
       const fs::path dir = entry.path();
+      // mdreg-capture's daemon writes recordings (frame streams) beside pairs: not scenes.
+      if (!fs::exists(dir / "A.pcd") && fs::exists(dir / "meta.json") &&
+          LoadMeta((dir / "meta.json").string()).value("kind", "") == "record")
+        continue;
       for (const char* f : {"A.pcd", "B.pcd", "meta.json"})
         if (!fs::exists(dir / f)) throw Error((dir / f).string() + ": missing (a capture scene needs A.pcd, B.pcd, meta.json)");
       sources.push_back({name, (dir / "A.pcd").string(), (dir / "B.pcd").string(), (dir / "meta.json").string()});

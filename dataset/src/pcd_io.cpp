@@ -167,10 +167,14 @@ void SavePcd(const Frame& frame, const std::string& path, PcdFormat format) {
   AtomicWrite(path, [&](const std::string& tmp) {
     pcl::PCDWriter writer;
     int rc = 0;
-    switch (format) {
-      case PcdFormat::kBinaryCompressed: rc = writer.writeBinaryCompressed(tmp, cloud); break;
-      case PcdFormat::kBinary: rc = writer.writeBinary(tmp, cloud); break;
-      case PcdFormat::kAscii: rc = writer.writeASCII(tmp, cloud, 9); break;
+    try {
+      switch (format) {
+        case PcdFormat::kBinaryCompressed: rc = writer.writeBinaryCompressed(tmp, cloud); break;
+        case PcdFormat::kBinary: rc = writer.writeBinary(tmp, cloud); break;
+        case PcdFormat::kAscii: rc = writer.writeASCII(tmp, cloud, 9); break;
+      }
+    } catch (const std::exception& e) {  // PCL throws on allocation and write failures
+      throw Error(path + ": writing the PCD failed (disk full or not writable?): " + e.what());
     }
     if (rc != 0) throw Error(path + ": writing the PCD failed (disk full or not writable?)");
   });

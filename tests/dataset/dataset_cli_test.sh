@@ -100,10 +100,17 @@ $DS ingest --catalogue "$CAT" --scene milk --a "$MILK" --synthesize-b kinect --s
 $DS verify --catalogue "$CAT" --quiet || fail "verify after replace"
 
 # --- a writer killed mid-write leaves the previous catalogue intact
+wait_for_progress() {  # until the writer has written at least one sample (its progress line shows it)
+  for _ in $(seq 1 600); do
+    grep -q "samples/s" "$1" 2>/dev/null && return 0
+    sleep 0.1
+  done
+  return 1
+}
 before=$(hash "$CAT")
-$DS rotate --catalogue "$CAT" --max-rotation 60 --rotation-res 1 --quiet 2>/dev/null &
+$DS rotate --catalogue "$CAT" --max-rotation 60 --rotation-res 1 2>"$TMP/kill.log" &
 pid=$!
-sleep 1.5
+wait_for_progress "$TMP/kill.log"
 if kill -9 $pid 2>/dev/null; then
   wait $pid 2>/dev/null
   [ "$(hash "$CAT")" = "$before" ] && pass "kill -9 during rotate: catalogue unchanged" || fail "kill -9 changed the catalogue"
@@ -111,15 +118,19 @@ if kill -9 $pid 2>/dev/null; then
 else
   fail "the writer finished before it could be killed"
 fi
-# SIGINT: finishes the current sample, keeps the completed ones, valid catalogue
-$DS rotate --catalogue "$CAT" --scene milk --max-rotation 60 --rotation-res 1 --threads 1 --quiet 2>/dev/null &
+# SIGINT: finishes the current sample, keeps the completed ones, valid catalogue. (A background
+# job of a script starts with SIGINT ignored; mdreg-dataset installs its own handler.)
+$DS rotate --catalogue "$CAT" --scene milk --max-rotation 60 --rotation-res 1 --threads 1 2>"$TMP/int.log" &
 pid=$!
-sleep 1.5
+wait_for_progress "$TMP/int.log"
 kill -INT $pid 2>/dev/null
 wait $pid
 rc=$?
 [ $rc = 130 ] && pass "SIGINT exits 130" || fail "SIGINT exit code $rc"
+grep -q "interrupted: the" "$TMP/int.log" && pass "SIGINT reports what was kept" || fail "no interruption message"
 $DS verify --catalogue "$CAT" --quiet && pass "verify after SIGINT" || fail "verify after SIGINT"
+kept=$($DS info --catalogue "$CAT" --json | python3 -c 'import json,sys; d=json.load(sys.stdin); print([len(s["samples"]) for s in d["scenes"] if s["name"]=="milk"][0])')
+[ "$kept" -ge 1 ] && [ "$kept" -lt 61 ] && pass "SIGINT kept $kept samples" || fail "SIGINT kept $kept samples"
 ls -a "$TMP" | grep -q '^\.kinect\.h5\.tmp-' && echo "note: a killed writer left its temporary copy (expected after kill -9)"
 
 echo

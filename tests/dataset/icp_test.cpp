@@ -18,8 +18,9 @@ namespace {
 constexpr double kDeg = 180.0 / M_PI;
 
 double ZAngleDeg(const Eigen::Matrix4d& T) { return std::atan2(T(1, 0), T(0, 0)) * kDeg; }
+double TranslationM(const Eigen::Matrix4d& T) { return T.block<3, 1>(0, 3).norm(); }
 double TotalAngleDeg(const Eigen::Matrix4d& T) {
-  return Eigen::AngleAxisd(Eigen::Matrix3d(T.topLeftCorner<3, 3>())).angle() * kDeg;
+  return Eigen::AngleAxisd(Eigen::Matrix3d(T.block<3, 3>(0, 0))).angle() * kDeg;
 }
 
 // The grabber frames 1 and 2 were measured before the project (point-to-plane ICP, Open3D):
@@ -32,7 +33,7 @@ TEST(Icp, GrabberPairResidualMatchesTheMeasurement) {
   ASSERT_TRUE(r.converged) << r.reason;
   EXPECT_NEAR(TotalAngleDeg(r.T_target_from_source), 0.86, 0.1);
   EXPECT_NEAR(ZAngleDeg(r.T_target_from_source), -0.62, 0.1);
-  EXPECT_NEAR(r.T_target_from_source.topRightCorner<3, 1>().norm() * 1000, 7.3, 2.0);
+  EXPECT_NEAR(TranslationM(r.T_target_from_source) * 1000, 7.3, 2.0);
   EXPECT_GT(r.fitness, 0.95);  // same scene, 0.25 s apart
   EXPECT_GT(r.rmse_m, 0.0);
   EXPECT_LT(r.rmse_m, 0.01);
@@ -44,7 +45,7 @@ TEST(Icp, GrabberPairResidualMatchesTheMeasurement) {
   std::printf("grabber 1->2: total %.3f deg, z %.3f deg, t %.2f mm, fitness %.3f, rmse %.2f mm, "
               "%d iterations, %.3f s\n",
               TotalAngleDeg(r.T_target_from_source), ZAngleDeg(r.T_target_from_source),
-              r.T_target_from_source.topRightCorner<3, 1>().norm() * 1000, r.fitness,
+              TranslationM(r.T_target_from_source) * 1000, r.fitness,
               r.rmse_m * 1000, r.iterations, r.seconds);
 }
 
@@ -60,7 +61,7 @@ TEST(Icp, RecoversAKnownRotationAndTranslation) {
   const IcpResult r = PointToPlaneIcp(a, b, IcpOptions{});
   ASSERT_TRUE(r.converged) << r.reason;
   EXPECT_NEAR(ZAngleDeg(r.T_target_from_source), 3.0, 0.02);
-  EXPECT_LT(r.T_target_from_source.topRightCorner<3, 1>().norm(), 0.002);
+  EXPECT_LT(TranslationM(r.T_target_from_source), 0.002);
   // From a wrong initial guess (1 deg and 2 cm off) to the same answer.
   Eigen::Matrix4d initial = RotationAboutOpticalAxis(2.0);
   initial(0, 3) = 0.02;
@@ -109,6 +110,22 @@ TEST(Icp, NoValidDepthFailsWithAReason) {
   const IcpResult r3 = PointToPlaneIcp(a, a, IcpOptions{}, far);
   EXPECT_FALSE(r3.converged);
   EXPECT_NE(r3.reason.find("correspondences"), std::string::npos) << r3.reason;
+}
+
+// A single plane fixes only three of the six degrees of freedom.
+TEST(Icp, APlaneIsDegenerate) {
+  Frame plane = Frame::Allocate(160, 120, Intrinsics{525, 525, 80, 60});
+  for (int v = 0; v < plane.height; ++v) {
+    for (int u = 0; u < plane.width; ++u) {
+      float* p = plane.Point(u, v);
+      p[2] = 1.0f;
+      p[0] = static_cast<float>((u - 80) / 525.0);
+      p[1] = static_cast<float>((v - 60) / 525.0);
+    }
+  }
+  const IcpResult r = PointToPlaneIcp(plane, plane, IcpOptions{});
+  EXPECT_FALSE(r.converged);
+  EXPECT_NE(r.reason.find("degenerate"), std::string::npos) << r.reason;
 }
 
 TEST(Icp, CheckNamesTheBadField) {

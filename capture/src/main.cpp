@@ -1,0 +1,213 @@
+// mdreg-capture: records Kinect RGB-D scenes (pair, record, daemon, ctl). See capture/META.md and
+// capture/PROTOCOL.md.
+#include <CLI/CLI.hpp>
+#include <signal.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <thread>
+
+#include "daemon.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/version.hpp"
+#include "recorder.hpp"
+#include "scene.hpp"
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+void OnStopSignal(int) { g_stop = true; }
+
+void AddSourceOptions(CLI::App* app, mdreg::SourceOptions* s, std::string* format) {
+  app->add_option("--backend", s->backend, "replay | freenect | openni2")->capture_default_str();
+  app->add_option("--source,--device", s->uri,
+                  "replay: directory of organized PCD frames or a pclzf/tiff sequence; openni2: device URI "
+                  "or .oni file (default: first device); freenect: device index (default 0)");
+  app->add_option("--fps", s->replay_fps, "replay rate in Hz (0 = as fast as possible; replay and .oni)")
+      ->capture_default_str();
+  app->add_flag("--loop", s->loop, "replay: start over at the end of the input");
+  app->add_option("--format", *format, "PCD encoding: binary_compressed | binary | ascii")->capture_default_str();
+}
+
+int Run(int argc, char** argv) {
+  CLI::App app{"mdreg-capture: record co-registered Kinect RGB-D scenes as organized PCD pairs"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", mdreg::kVersion);
+
+  mdreg::SourceOptions source;
+  std::string format = "binary_compressed";
+  std::string out_dir;
+
+  auto* pair = app.add_subcommand("pair", "snapshot A, wait, snapshot B, write DIR/NAME/{A,B}.pcd + meta.json");
+  mdreg::PairOptions pair_options;
+  AddSourceOptions(pair, &source, &format);
+  pair->add_option("--out", out_dir, "output directory (created if missing)")->required();
+  pair->add_option("--scene", pair_options.scene, "scene name: 1..128 of letters, digits, - _ .")->required();
+  pair->add_option("--gap-ms", pair_options.gap_ms, "ms between snapshot A and snapshot B")->capture_default_str();
+  pair->add_option("--average", pair_options.average, "frames per snapshot (per-pixel median)")->capture_default_str();
+
+  auto* record = app.add_subcommand("record", "stream frames at sensor rate into DIR/NAME/frame-*.pcd");
+  mdreg::RecordOptions record_options;
+  AddSourceOptions(record, &source, &format);
+  record->add_option("--out", out_dir, "output directory (created if missing)")->required();
+  record->add_option("--scene", record_options.scene, "recording name (default record-<UTC time>)");
+  auto* secs = record->add_option("--seconds", record_options.seconds, "s to record");
+  auto* frames = record->add_option("--frames", record_options.frames, "frames to grab");
+  secs->excludes(frames);
+  record->add_option("--queue", record_options.queue_capacity, "frames of queue between grabbing and writing")
+      ->capture_default_str();
+  record->add_option("--writers", record_options.writer_threads, "writer threads")->capture_default_str();
+
+  auto* daemon = app.add_subcommand("daemon", "take commands on a Unix socket (capture/PROTOCOL.md)");
+  mdreg::DaemonOptions daemon_options;
+  AddSourceOptions(daemon, &source, &format);
+  daemon->add_option("--out", daemon_options.out_dir, "output directory (created if missing)")->required();
+  daemon->add_option("--socket", daemon_options.socket_path, "socket path (its directory must be 0700)")
+      ->default_str(mdreg::DefaultSocketPath());
+  daemon->add_option("--gap-ms", daemon_options.gap_ms, "default ms between snapshots")->capture_default_str();
+  daemon->add_option("--average", daemon_options.average, "frames per snapshot")->capture_default_str();
+  daemon->add_option("--queue", daemon_options.queue_capacity, "record queue, frames")->capture_default_str();
+  daemon->add_option("--writers", daemon_options.writer_threads, "record writer threads")->capture_default_str();
+
+  auto* oni = app.add_subcommand("oni-record", "openni2: record a device's depth and colour into an .oni file");
+  std::string oni_path;
+  int oni_frames = 30;
+  AddSourceOptions(oni, &source, &format);
+  oni->add_option("--out", oni_path, "the .oni file to write")->required();
+  oni->add_option("--frames", oni_frames, "depth frames to record")->capture_default_str();
+
+  auto* ctl = app.add_subcommand("ctl", "send one command to a running daemon and print its JSON reply");
+  std::string socket_path = mdreg::DefaultSocketPath();
+  std::vector<std::string> words;
+  int timeout_s = 120;
+  ctl->add_option("--socket", socket_path, "daemon socket")->capture_default_str();
+  ctl->add_option("--timeout", timeout_s, "s to wait for the reply")->capture_default_str();
+  ctl->add_option("command", words, "snap NAME [GAP_MS] | record start [NAME] | record stop | status | stop")
+      ->required();
+
+  CLI11_PARSE(app, argc, argv);
+
+  const mdreg::PcdFormat pcd_format = mdreg::ParsePcdFormat(format);
+  mdreg::Json config{{"source", source.ToJson()}, {"format", format}, {"command_line", mdreg::Json::array()}};
+  for (int i = 0; i < argc; ++i) config["command_line"].push_back(argv[i]);
+
+  if (*ctl) {
+    std::string request;
+    for (const auto& w : words) request += (request.empty() ? "" : " ") + w;
+    const std::string reply = mdreg::SendCommand(socket_path, request, timeout_s * 1000);
+    std::cout << reply << "\n";
+    const auto j = mdreg::Json::parse(reply, nullptr, false);
+    return (!j.is_discarded() && j.value("ok", false)) ? 0 : 1;
+  }
+
+  if (*oni) {
+    if (source.backend != "openni2") throw mdreg::Error("oni-record: needs --backend openni2");
+    std::cout << mdreg::RecordOni(source, oni_path, oni_frames).dump() << "\n";
+    return 0;
+  }
+
+  if (*pair) {
+    pair_options.format = pcd_format;
+    pair_options.Check();
+    config["pair"] = pair_options.ToJson();
+    auto src = mdreg::OpenSource(source);
+    const std::string path = mdreg::CapturePair(*src, out_dir, pair_options, config);
+    std::cout << mdreg::Json{{"ok", true}, {"path", path}}.dump() << "\n";
+    return 0;
+  }
+
+  if (*record) {
+    if (record_options.scene.empty()) record_options.scene = "record-" + mdreg::UtcStamp();
+    record_options.format = pcd_format;
+    record_options.Check();
+    if (record_options.seconds == 0 && record_options.frames == 0 && !source.loop)
+      std::fprintf(stderr, "mdreg-capture: no --seconds or --frames: recording until end of input or SIGINT\n");
+    config["record"] = record_options.ToJson();
+    auto src = mdreg::OpenSource(source);
+    struct sigaction sa {};
+    sa.sa_handler = OnStopSignal;
+    sigemptyset(&sa.sa_mask);
+    ::sigaction(SIGTERM, &sa, nullptr);
+    ::sigaction(SIGINT, &sa, nullptr);
+    mdreg::Recorder recorder(out_dir, record_options, src->Describe(), config);
+    const auto t0 = std::chrono::steady_clock::now();
+    std::int64_t grabbed = 0;
+    std::string end = "limit reached";
+    while (!g_stop) {
+      if (record_options.frames > 0 && grabbed >= record_options.frames) break;
+      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (record_options.seconds > 0 && elapsed >= record_options.seconds) break;
+      if (recorder.Failed()) {
+        end = "write error";
+        break;
+      }
+      mdreg::SourceFrame f;
+      bool got = false;
+      try {
+        got = src->Next(&f);
+      } catch (const std::exception& e) {
+        // Device lost: note it, reopen with backoff (0.5 s doubling), give up after 5 attempts.
+        std::fprintf(stderr, "mdreg-capture: %s\n", e.what());
+        recorder.NoteError(std::string("device lost: ") + e.what());
+        src.reset();
+        for (double backoff_s = 0.5; !src && backoff_s <= 8.0 && !g_stop; backoff_s *= 2) {
+          std::this_thread::sleep_for(std::chrono::duration<double>(backoff_s));
+          try {
+            src = mdreg::OpenSource(source);
+            std::fprintf(stderr, "mdreg-capture: reconnected\n");
+          } catch (const std::exception& e2) {
+            std::fprintf(stderr, "mdreg-capture: reconnect failed: %s\n", e2.what());
+          }
+        }
+        if (!src) {
+          end = "device lost";
+          recorder.NoteError(std::string("device lost, reconnect failed: ") + e.what(), true);
+          break;
+        }
+        continue;
+      }
+      if (!got) {
+        end = "end of input";
+        break;
+      }
+      ++grabbed;
+      recorder.Offer(std::move(f));
+    }
+    if (g_stop) end = "signal";
+    const double grab_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const mdreg::RecordStats stats = recorder.Finish();
+    if (recorder.Failed()) end = "write error";
+    const double total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    mdreg::Json summary{{"ok", end != "device lost" && end != "write error"}, {"path", recorder.Path()}, {"end", end},
+                        {"grab_seconds", grab_s}, {"total_seconds", total_s},
+                        {"fps_grabbed", grabbed / grab_s}, {"fps_written", stats.written / total_s},
+                        {"stats", stats.ToJson()}};
+    std::cout << summary.dump() << "\n";
+    if (end == "device lost" || end == "write error") {
+      std::fprintf(stderr, "mdreg-capture: recording stopped: %s\n", stats.last_error.c_str());
+      return 1;
+    }
+    return 0;
+  }
+
+  if (*daemon) {
+    daemon_options.format = pcd_format;
+    daemon_options.Check();
+    config["daemon"] = daemon_options.ToJson();
+    return mdreg::RunDaemon(source, daemon_options, config);
+  }
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "mdreg-capture: error: %s\n", e.what());
+    return 1;
+  }
+}

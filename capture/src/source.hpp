@@ -1,0 +1,55 @@
+// Frame sources of mdreg-capture: one small pull interface over the replay, freenect and openni2
+// backends. Every source yields co-registered 640x480 frames (depth registered to colour) with
+// the timestamps of both images.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "mdreg/frame.hpp"
+#include "mdreg/metadata.hpp"
+
+namespace mdreg {
+
+struct SourceFrame {
+  Frame frame;                          // xyz in metres (NaN invalid), rgb; colour intrinsics
+  std::uint64_t index = 0;              // frame index within the source (0-based)
+  std::int64_t depth_timestamp_us = 0;  // device clock of the depth image
+  std::int64_t color_timestamp_us = 0;  // device clock of the colour image
+  std::int64_t host_time_us = 0;        // host wall clock when the frame was complete
+};
+
+struct SourceOptions {
+  std::string backend = "replay";  // replay | freenect | openni2
+  std::string uri;                 // replay: directory; openni2: device URI or .oni file; freenect: index
+  double replay_fps = 30.0;        // Hz; 0 = as fast as possible (replay backend only)
+  bool loop = false;               // replay backend: start over at the end of the input
+
+  void Check() const;  // throws mdreg::Error naming the bad field
+  Json ToJson() const;
+};
+
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  // Blocks until the next frame. Returns false at the end of the input (replay, fakenect, .oni).
+  // Throws mdreg::Error when the device fails.
+  virtual bool Next(SourceFrame* out) = 0;
+  // Backend, uri, device identity, intrinsics, depth unit, registration mode (for meta.json).
+  virtual Json Describe() const = 0;
+};
+
+// Throws mdreg::Error("<backend>: no device found ...") when there is nothing to open.
+std::unique_ptr<FrameSource> OpenSource(const SourceOptions& options);
+
+std::unique_ptr<FrameSource> OpenReplaySource(const SourceOptions& options);
+std::unique_ptr<FrameSource> OpenFreenectSource(const SourceOptions& options);
+std::unique_ptr<FrameSource> OpenOpenni2Source(const SourceOptions& options);
+
+std::int64_t HostTimeUs();
+
+// openni2 only: records `frames` frames of both streams of the device with openni::Recorder into
+// an .oni file (atomically). Returns the device description plus frames and path.
+Json RecordOni(const SourceOptions& options, const std::string& path, int frames);  // wall clock, microseconds since the epoch
+
+}  // namespace mdreg

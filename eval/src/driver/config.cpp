@@ -1,0 +1,349 @@
+#include <toml++/toml.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "config_internal.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/files.hpp"
+
+namespace mdreg {
+
+void RunOptions::Check() const {
+  if (profile != "default" && profile != "report") throw Error("run.profile must be default or report, got '" + profile + "'");
+  SelectedMeasures(*this);
+}
+
+std::vector<int> SelectedMeasures(const RunOptions& run) {
+  std::vector<int> ids;
+  if (run.measures == "all" || run.measures.empty()) {
+    for (int i = 0; i < eval::kMeasureCount; ++i) ids.push_back(i);
+    return ids;
+  }
+  std::stringstream s(run.measures);
+  std::string item;
+  while (std::getline(s, item, ',')) {
+    item.erase(0, item.find_first_not_of(' '));
+    item.erase(item.find_last_not_of(' ') + 1);
+    if (item.empty()) continue;
+    int id = eval::MeasureFromName(item);
+    if (id < 0 && std::all_of(item.begin(), item.end(), ::isdigit)) id = std::stoi(item);
+    if (id < 0 || id >= eval::kMeasureCount)
+      throw Error("run.measures: unknown measure '" + item +
+                  "' (SIFT SURF ORB BRISK FPFH SHOT352 SHOT1344 MD2dR MD3dR MD3dUR MDv MDv+ or ids 0..11)");
+    ids.push_back(id);
+  }
+  std::sort(ids.begin(), ids.end());
+  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  if (ids.empty()) throw Error("run.measures selects no measure");
+  return ids;
+}
+
+std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int measure_id) {
+  // FNV-1a over the id, mixed with the base and the measure (splitmix64 finaliser).
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : sample_id) h = (h ^ c) * 1099511628211ull;
+  std::uint64_t z = h ^ (base * 0x9E3779B97F4A7C15ull) ^ (static_cast<std::uint64_t>(measure_id + 1) << 48);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+namespace {
+
+void AddIcp(std::vector<Field>& f, const std::string& p, IcpOptions& o) {
+  f.push_back({p + "pixel_step", &o.pixel_step});
+  f.push_back({p + "voxel_m", &o.voxel_m});
+  f.push_back({p + "max_correspondence_m", &o.max_correspondence_m});
+  f.push_back({p + "coarse_correspondence_m", &o.coarse_correspondence_m});
+  f.push_back({p + "max_iterations", &o.max_iterations});
+  f.push_back({p + "max_depth_m", &o.max_depth_m});
+  f.push_back({p + "normal_radius_m", &o.normal_radius_m});
+}
+
+}  // namespace
+
+std::vector<Field> Fields(EvalConfig::Impl& c) {
+  std::vector<Field> f;
+  auto& r = c.run;
+  f.push_back({"run.profile", &r.profile});
+  f.push_back({"run.measures", &r.measures});
+  f.push_back({"run.random_seed", &r.random_seed});
+  f.push_back({"run.md3dur_with_shot1344", &r.md3dur_with_shot1344});
+  auto& a = c.features2d;
+  f.push_back({"features2d.sift_features", &a.sift_features});
+  f.push_back({"features2d.sift_octave_layers", &a.sift_octave_layers});
+  f.push_back({"features2d.sift_contrast_threshold", &a.sift_contrast_threshold});
+  f.push_back({"features2d.sift_edge_threshold", &a.sift_edge_threshold});
+  f.push_back({"features2d.sift_sigma", &a.sift_sigma});
+  f.push_back({"features2d.orb_features", &a.orb_features});
+  f.push_back({"features2d.orb_scale_factor", &a.orb_scale_factor});
+  f.push_back({"features2d.orb_levels", &a.orb_levels});
+  f.push_back({"features2d.orb_fast_threshold", &a.orb_fast_threshold});
+  f.push_back({"features2d.brisk_threshold", &a.brisk_threshold});
+  f.push_back({"features2d.brisk_octaves", &a.brisk_octaves});
+  f.push_back({"features2d.mask_erode_px", &a.mask_erode_px});
+  f.push_back({"features2d.surf.hessian_threshold", &a.surf.hessian_threshold});
+  f.push_back({"features2d.surf.octaves", &a.surf.octaves});
+  f.push_back({"features2d.surf.intervals", &a.surf.intervals});
+  f.push_back({"features2d.surf.init_sample", &a.surf.init_sample});
+  f.push_back({"features2d.surf.extended", &a.surf.extended});
+  f.push_back({"features2d.surf.upright", &a.surf.upright});
+  f.push_back({"features2d.surf.max_features", &a.surf.max_features});
+  f.push_back({"match2d.cross_check", &c.match2d.cross_check});
+  f.push_back({"match2d.lowe_ratio", &c.match2d.lowe_ratio});
+  f.push_back({"match2d.best_k", &c.match2d.best_k});
+  auto& r2 = c.ransac2d;
+  f.push_back({"ransac2d.model", &r2.model});
+  f.push_back({"ransac2d.method", &r2.method});
+  f.push_back({"ransac2d.threshold_px", &r2.threshold_px});
+  f.push_back({"ransac2d.max_iterations", &r2.max_iterations});
+  f.push_back({"ransac2d.confidence", &r2.confidence});
+  f.push_back({"ransac2d.refine_iterations", &r2.refine_iterations});
+  f.push_back({"ransac2d.angle_reading", &r2.angle_reading});
+  auto& b = c.features3d;
+  f.push_back({"features3d.profile", &b.profile});
+  f.push_back({"features3d.leaf_size_m", &b.leaf_size_m});
+  f.push_back({"features3d.normal_radius_m", &b.normal_radius_m});
+  f.push_back({"features3d.descriptor_radius_m", &b.descriptor_radius_m});
+  f.push_back({"features3d.fpfh_radius_factor", &b.fpfh_radius_factor});
+  f.push_back({"features3d.reference_depth_m", &b.reference_depth_m});
+  f.push_back({"features3d.noise_leaf_sigmas", &b.noise_leaf_sigmas});
+  f.push_back({"features3d.max_points", &b.max_points});
+  f.push_back({"features3d.max_depth_m", &b.max_depth_m});
+  f.push_back({"features3d.keypoints", &b.keypoints});
+  f.push_back({"features3d.sift_min_scale_m", &b.sift_min_scale_m});
+  f.push_back({"features3d.sift_octaves", &b.sift_octaves});
+  f.push_back({"features3d.sift_scales_per_octave", &b.sift_scales_per_octave});
+  f.push_back({"features3d.sift_min_contrast", &b.sift_min_contrast});
+  f.push_back({"features3d.uniform_radius_m", &b.uniform_radius_m});
+  f.push_back({"features3d.max_keypoints", &b.max_keypoints});
+  f.push_back({"features3d.min_keypoints", &b.min_keypoints});
+  f.push_back({"match3d.reciprocal", &c.match3d.reciprocal});
+  f.push_back({"match3d.lowe_ratio", &c.match3d.lowe_ratio});
+  f.push_back({"match3d.best_k", &c.match3d.best_k});
+  auto& r3 = c.ransac3d;
+  f.push_back({"ransac3d.threshold_m", &r3.threshold_m});
+  f.push_back({"ransac3d.max_iterations", &r3.max_iterations});
+  f.push_back({"ransac3d.confidence", &r3.confidence});
+  f.push_back({"ransac3d.refit_rounds", &r3.refit_rounds});
+  f.push_back({"ransac3d.refine_icp", &r3.refine_icp});
+  AddIcp(f, "ransac3d.icp.", r3.icp);
+  f.push_back({"vote.vote_threshold_deg", &c.vote.vote_threshold_deg});
+  f.push_back({"vote.min_inliers", &c.vote.min_inliers});
+  auto& m = c.mdv_plus;
+  f.push_back({"mdv_plus.min_inliers", &m.min_inliers});
+  f.push_back({"mdv_plus.bandwidth_deg", &m.bandwidth_deg});
+  f.push_back({"mdv_plus.gate_sigma", &m.gate_sigma});
+  f.push_back({"mdv_plus.sigma_floor_deg", &m.sigma_floor_deg});
+  f.push_back({"mdv_plus.sigma_scale_2d", &m.sigma_scale_2d});
+  f.push_back({"mdv_plus.sigma_scale_3d", &m.sigma_scale_3d});
+  f.push_back({"mdv_plus.default_sigma_2d_deg", &m.default_sigma_2d_deg});
+  f.push_back({"mdv_plus.default_sigma_3d_deg", &m.default_sigma_3d_deg});
+  f.push_back({"mdv_plus.require_both_modalities", &m.require_both_modalities});
+  f.push_back({"mdv_plus.refine", &m.refine});
+  f.push_back({"mdv_plus.max_refinement_shift_deg", &m.max_refinement_shift_deg});
+  f.push_back({"mdv_plus.min_refinement_fitness", &m.min_refinement_fitness});
+  AddIcp(f, "mdv_plus.icp.", m.icp);
+  return f;
+}
+
+namespace {
+
+Json ValueJson(const FieldPtr& p) {
+  return std::visit([](auto* v) { return Json(*v); }, p);
+}
+
+void Assign(const Field& field, const Json& value) {
+  const std::string& key = field.key;
+  auto bad = [&](const char* want) { return Error("config " + key + ": expected " + want + ", got " + value.dump()); };
+  std::visit(
+      [&](auto* v) {
+        using T = std::remove_pointer_t<decltype(v)>;
+        if constexpr (std::is_same_v<T, bool>) {
+          if (!value.is_boolean()) throw bad("true or false");
+          *v = value.get<bool>();
+        } else if constexpr (std::is_same_v<T, std::string>) {
+          if (!value.is_string()) throw bad("a string");
+          *v = value.get<std::string>();
+        } else if constexpr (std::is_floating_point_v<T>) {
+          if (!value.is_number()) throw bad("a number");
+          *v = value.get<T>();
+        } else {
+          if (!value.is_number_integer() && !(value.is_number() && std::floor(value.get<double>()) == value.get<double>()))
+            throw bad("an integer");
+          if (std::is_unsigned_v<T> && value.get<double>() < 0) throw bad("a non-negative integer");
+          *v = static_cast<T>(value.get<long long>());
+        }
+      },
+      field.ptr);
+}
+
+Json ParseText(const FieldPtr& p, const std::string& key, const std::string& text) {
+  if (std::holds_alternative<std::string*>(p)) return Json(text);
+  if (std::holds_alternative<bool*>(p)) {
+    if (text == "true" || text == "1" || text == "on") return true;
+    if (text == "false" || text == "0" || text == "off") return false;
+    throw Error("config " + key + ": expected true or false, got '" + text + "'");
+  }
+  try {
+    std::size_t used = 0;
+    const double d = std::stod(text, &used);
+    if (used != text.size()) throw std::invalid_argument(text);
+    if (std::holds_alternative<double*>(p) || std::holds_alternative<float*>(p)) return Json(d);
+    if (std::floor(d) != d) throw std::invalid_argument(text);
+    return Json(static_cast<long long>(d));
+  } catch (const std::exception&) {
+    throw Error("config " + key + ": '" + text + "' is not a number");
+  }
+}
+
+void ApplyProfile(EvalConfig::Impl& c) {
+  if (c.run.profile != "report") return;
+  // The 2014 report's Figure 4 run: fixed 3D parameters, 0.1 px 2D threshold, K 100/140, 0.2 deg votes.
+  c.features3d.profile = "report";
+  c.ransac2d.threshold_px = 0.1;
+  c.ransac2d.model = "homography";
+  c.match2d.best_k = 100;
+  c.match3d.best_k = 140;
+  c.ransac3d.threshold_m = 0.01;
+  c.ransac3d.max_iterations = 10000;
+  c.vote.vote_threshold_deg = 0.2;
+}
+
+Json TomlToJson(const toml::node& node) {
+  if (auto* t = node.as_table()) {
+    Json j = Json::object();
+    for (auto&& [k, v] : *t) j[std::string(k.str())] = TomlToJson(v);
+    return j;
+  }
+  if (auto* a = node.as_array()) {
+    Json j = Json::array();
+    for (auto&& v : *a) j.push_back(TomlToJson(v));
+    return j;
+  }
+  if (auto v = node.value<bool>(); node.is_boolean()) return *v;
+  if (node.is_integer()) return *node.value<long long>();
+  if (node.is_floating_point()) return *node.value<double>();
+  if (node.is_string()) return *node.value<std::string>();
+  throw Error("unsupported TOML value");
+}
+
+void Flatten(const Json& j, const std::string& prefix, std::vector<std::pair<std::string, Json>>* out) {
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string key = prefix.empty() ? it.key() : prefix + "." + it.key();
+    if (it->is_object()) Flatten(*it, key, out);
+    else out->push_back({key, *it});
+  }
+}
+
+}  // namespace
+
+EvalConfig::EvalConfig() : impl_(std::make_unique<Impl>()) {}
+EvalConfig::~EvalConfig() = default;
+EvalConfig::EvalConfig(const EvalConfig& o) : impl_(std::make_unique<Impl>(*o.impl_)) {}
+EvalConfig& EvalConfig::operator=(const EvalConfig& o) {
+  *impl_ = *o.impl_;
+  return *this;
+}
+
+EvalConfig EvalConfig::Defaults() { return EvalConfig(); }
+
+void EvalConfig::SetJson(const std::string& key, const Json& value) {
+  for (const Field& f : Fields(*impl_)) {
+    if (f.key != key) continue;
+    Assign(f, value);
+    if (key == "run.profile") ApplyProfile(*impl_);
+    return;
+  }
+  throw Error("unknown configuration key '" + key + "' (mdreg-eval --dump-config lists them)");
+}
+
+void EvalConfig::Set(const std::string& key, const std::string& value) {
+  for (const Field& f : Fields(*impl_))
+    if (f.key == key) return SetJson(key, ParseText(f.ptr, key, value));
+  throw Error("unknown configuration key '" + key + "' (mdreg-eval --dump-config lists them)");
+}
+
+EvalConfig EvalConfig::FromFile(const std::string& path) {
+  const std::string text = ReadText(path);
+  Json tree;
+  const std::string ext = std::filesystem::path(path).extension().string();
+  try {
+    if (ext == ".json") {
+      tree = Json::parse(text);
+    } else {
+      tree = TomlToJson(toml::parse(text, path));
+    }
+  } catch (const toml::parse_error& e) {
+    std::ostringstream s;
+    s << path << ": TOML error at line " << e.source().begin.line << ": " << e.description();
+    throw Error(s.str());
+  } catch (const Json::exception& e) {
+    throw Error(path + ": JSON error: " + e.what());
+  }
+  EvalConfig config;
+  std::vector<std::pair<std::string, Json>> items;
+  Flatten(tree, "", &items);
+  // The profile first, so that explicit values in the file override it.
+  std::stable_partition(items.begin(), items.end(), [](const auto& kv) { return kv.first == "run.profile"; });
+  for (const auto& [key, value] : items) {
+    try {
+      config.SetJson(key, value);
+    } catch (const Error& e) {
+      throw Error(path + ": " + e.what());
+    }
+  }
+  try {
+    config.Check();
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+  return config;
+}
+
+Json EvalConfig::ToJson() const {
+  Json j = Json::object();
+  for (const Field& f : Fields(*impl_)) {
+    Json* node = &j;
+    std::stringstream s(f.key);
+    std::string part, last;
+    std::vector<std::string> parts;
+    while (std::getline(s, part, '.')) parts.push_back(part);
+    for (std::size_t i = 0; i + 1 < parts.size(); ++i) node = &(*node)[parts[i]];
+    (*node)[parts.back()] = ValueJson(f.ptr);
+  }
+  return j;
+}
+
+std::string EvalConfig::ToToml() const {
+  std::ostringstream out;
+  std::string section;
+  for (const Field& f : Fields(*impl_)) {
+    const auto dot = f.key.rfind('.');
+    const std::string sec = f.key.substr(0, dot), name = f.key.substr(dot + 1);
+    if (sec != section) {
+      out << (section.empty() ? "" : "\n") << "[" << sec << "]\n";
+      section = sec;
+    }
+    const Json v = ValueJson(f.ptr);
+    out << name << " = " << (v.is_number_float() ? [&] { std::ostringstream d; d.precision(12); d << v.get<double>(); std::string t = d.str(); if (t.find_first_of(".e") == std::string::npos) t += ".0"; return t; }() : v.dump()) << "\n";
+  }
+  return out.str();
+}
+
+void EvalConfig::Check() const {
+  impl_->run.Check();
+  impl_->features2d.Check();
+  impl_->match2d.Check();
+  impl_->ransac2d.Check();
+  impl_->features3d.Check();
+  impl_->match3d.Check();
+  impl_->ransac3d.Check();
+  impl_->vote.Check();
+  impl_->mdv_plus.Check();
+}
+
+}  // namespace mdreg

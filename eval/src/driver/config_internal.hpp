@@ -1,0 +1,51 @@
+// The evaluator's configuration: every component's options struct, plus run-level settings.
+// Field names are listed once (config.cpp, Fields()); values and defaults live in the structs.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <type_traits>
+#include <variant>
+#include <vector>
+
+#include "features2d/features2d.hpp"
+#include "features3d/features3d.hpp"
+#include "fusion/fusion.hpp"
+#include "mdreg/eval.hpp"
+
+namespace mdreg {
+
+struct RunOptions {
+  std::string profile = "default";   // default | report (the 2014 run's fixed parameters)
+  std::string measures = "all";      // comma list of names or ids, or "all"
+  std::uint64_t random_seed = 1;     // base seed; each sample and measure derives its own
+  bool md3dur_with_shot1344 = false; // MD3dUR: intersect SHOT1344 too
+  void Check() const;
+};
+
+struct EvalConfig::Impl {
+  RunOptions run;
+  eval::Features2DOptions features2d;
+  eval::Match2DOptions match2d;
+  eval::Ransac2DOptions ransac2d;
+  eval::Features3DOptions features3d;
+  eval::Match3DOptions match3d;
+  eval::Ransac3DOptions ransac3d;
+  eval::VoteOptions vote;
+  eval::MdvPlusOptions mdv_plus;
+};
+
+// std::uint64_t is std::size_t here (LP64), so one alternative serves both.
+static_assert(std::is_same_v<std::uint64_t, std::size_t>);
+using FieldPtr = std::variant<int*, double*, float*, bool*, std::string*, std::size_t*>;
+struct Field {
+  std::string key;  // section.field or section.sub.field
+  FieldPtr ptr;
+};
+std::vector<Field> Fields(EvalConfig::Impl& impl);
+
+// Measure ids selected by run.measures (sorted).
+std::vector<int> SelectedMeasures(const RunOptions& run);
+// Per-sample, per-measure seed, independent of thread count and evaluation order.
+std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int measure_id);
+
+}  // namespace mdreg

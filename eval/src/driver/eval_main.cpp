@@ -1,0 +1,161 @@
+// mdreg-eval: runs every descriptor and derived measure over a catalogue's samples and reports how
+// well each recovers the known motion.
+#include <CLI/CLI.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+
+#include "config_internal.hpp"
+#include "mdreg/catalogue.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/eval.hpp"
+#include "mdreg/files.hpp"
+#include "mdreg/version.hpp"
+#include "results_io.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+std::atomic<bool> g_interrupted{false};
+void OnSignal(int) { g_interrupted = true; }
+using Clock = std::chrono::steady_clock;
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace mdreg;
+  CLI::App app{"mdreg-eval: evaluate 2D/3D descriptors, their combinations and multi-descriptor voting on a catalogue"};
+  app.set_version_flag("--version", std::string("mdreg-eval ") + kVersion);
+  std::string catalogue_path, out_dir, config_path, scene, measures, profile;
+  std::vector<double> rotations;
+  std::vector<std::string> sets;
+  int threads = 2;
+  std::uint64_t seed = 0;
+  bool dump = false, quiet = false;
+  app.add_option("--catalogue", catalogue_path, "catalogue (HDF5) written by mdreg-dataset");
+  app.add_option("--out", out_dir, "output directory: results.csv, summary.csv, results.h5, config.toml");
+  app.add_option("--config", config_path, "configuration file (TOML or JSON) mirroring --dump-config");
+  app.add_option("--threads", threads, "worker threads; results do not depend on it")->capture_default_str();
+  app.add_option("--scene", scene, "only this scene");
+  app.add_option("--rotations", rotations, "only samples with these rotations (deg), comma-separated")->delimiter(',');
+  app.add_option("--measures", measures, "comma list of measures to report (names or ids 0..11); default all");
+  app.add_option("--seed", seed, "base random seed (run.random_seed); each sample and measure derives its own");
+  app.add_option("--profile", profile, "default | report (the 2014 run's fixed parameters)");
+  app.add_option("--set", sets, "KEY=VALUE for any configuration key (repeatable), e.g. ransac2d.model=similarity");
+  app.add_flag("--dump-config", dump, "print the effective configuration (TOML) and exit");
+  app.add_flag("--quiet", quiet, "only a progress line and the final summary");
+  // Every configuration field is also a flag of its own (--ransac2d.threshold_px 0.1).
+  std::map<std::string, std::string> field_flags;
+  {
+    EvalConfig defaults = EvalConfig::Defaults();
+    const Json tree = defaults.ToJson();
+    for (const Field& f : Fields(const_cast<EvalConfig::Impl&>(defaults.impl()))) {
+      std::string* target = &field_flags[f.key];
+      app.add_option("--" + f.key, *target, "config " + f.key)->group("Configuration fields (see --dump-config)");
+    }
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  std::string command_line;
+  for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
+  try {
+    EvalConfig config = config_path.empty() ? EvalConfig::Defaults() : EvalConfig::FromFile(config_path);
+    if (!profile.empty()) config.Set("run.profile", profile);
+    for (const auto& [key, value] : field_flags)
+      if (!value.empty()) config.Set(key, value);
+    for (const std::string& kv : sets) {
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos) throw Error("--set '" + kv + "' is not KEY=VALUE");
+      config.Set(kv.substr(0, eq), kv.substr(eq + 1));
+    }
+    if (app.count("--seed")) config.Set("run.random_seed", std::to_string(seed));
+    if (!measures.empty()) config.Set("run.measures", measures);
+    config.Check();
+    if (dump) {
+      std::cout << config.ToToml();
+      return 0;
+    }
+    if (catalogue_path.empty()) throw Error("--catalogue is required");
+    if (out_dir.empty()) throw Error("--out is required");
+    if (threads < 1) throw Error("--threads must be >= 1");
+    Catalogue cat = Catalogue::Open(catalogue_path);
+    std::vector<SampleInfo> samples = cat.Samples(scene);
+    if (!rotations.empty()) {
+      std::vector<SampleInfo> kept;
+      for (const auto& s : samples)
+        for (double r : rotations)
+          if (std::abs(s.rotation_deg - r) < 1e-6) kept.push_back(s);
+      samples = kept;
+    }
+    if (samples.empty()) throw Error(catalogue_path + ": no samples to evaluate (run mdreg-dataset rotate, or check --scene/--rotations)");
+    fs::create_directories(out_dir);
+    if (::access(out_dir.c_str(), W_OK) != 0) throw Error(out_dir + ": output directory is not writable");
+    const std::string toml = config.ToToml();
+    AtomicWriteText(out_dir + "/config.toml", toml);
+    if (!quiet) {
+      std::cout << "mdreg-eval " << kVersion << ": " << samples.size() << " sample(s) of " << catalogue_path << ", "
+                << threads << " thread(s)\n--- effective configuration ---\n"
+                << toml << "-------------------------------\n";
+    } else {
+      std::cerr << "mdreg-eval: " << samples.size() << " sample(s), " << threads << " thread(s); configuration in "
+                << out_dir << "/config.toml\n";
+    }
+    std::signal(SIGINT, OnSignal);
+    std::signal(SIGTERM, OnSignal);
+    Evaluator evaluator(config, threads);
+    std::vector<SampleResult> results;
+    std::map<std::string, SceneRecord> scenes;
+    const auto t0 = Clock::now();
+    bool interrupted = false;
+    for (std::size_t i = 0; i < samples.size(); ++i) {
+      if (g_interrupted) {
+        interrupted = true;
+        break;
+      }
+      const SampleInfo& info = samples[i];
+      if (!scenes.count(info.scene)) {
+        scenes.clear();  // samples come scene by scene; keep one scene's frames in memory
+        evaluator.ClearCache();
+        scenes[info.scene] = cat.LoadScene(info.scene);
+      }
+      const SampleRecord sample = cat.LoadSample(info.scene, info.name);
+      results.push_back(evaluator.Evaluate(scenes[info.scene], sample));
+      const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+      if (quiet) {
+        std::fprintf(stderr, "\r[%4zu/%zu] %-28s %.2f samples/s, ETA %.0f s   ", i + 1, samples.size(), info.Id().c_str(),
+                     (i + 1) / elapsed, (samples.size() - i - 1) * elapsed / (i + 1));
+        std::fflush(stderr);
+      } else {
+        std::cout << "\n[" << i + 1 << "/" << samples.size() << "] " << Figure10Table(results.back()) << "sample time "
+                  << results.back().seconds << " s\n";
+      }
+    }
+    if (quiet) std::fprintf(stderr, "\n");
+    RunInfo run;
+    run.catalogue = fs::absolute(catalogue_path).string();
+    run.catalogue_id = cat.attributes().value("catalogue_id", "");
+    run.config = config.ToJson();
+    run.config["threads"] = threads;
+    run.threads = threads;
+    run.command_line = command_line;
+    WriteResults(out_dir, run, results);
+    std::cout << "\n" << SummaryTable(Summarize(results));
+    std::cout << "\nresults: " << out_dir << "/results.csv, " << out_dir << "/summary.csv, " << out_dir << "/results.h5\n";
+    if (interrupted) {
+      std::cerr << "interrupted: " << results.size() << " of " << samples.size() << " sample(s) evaluated and written\n";
+      return 130;
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::cerr << "mdreg-eval: error: " << e.what() << "\n";
+    return 1;
+  }
+}

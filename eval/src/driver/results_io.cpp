@@ -1,0 +1,315 @@
+#include "results_io.hpp"
+
+#include <H5Cpp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "mdreg/error.hpp"
+#include "mdreg/files.hpp"
+#include "mdreg/version.hpp"
+
+namespace mdreg {
+
+namespace {
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const std::size_t lo = static_cast<std::size_t>(std::floor(pos)), hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - lo) * (v[hi] - v[lo]);
+}
+
+std::string Num(double v, int precision = 6) {
+  if (!std::isfinite(v)) return "";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", precision, v);
+  return buf;
+}
+
+std::string Csv(const std::string& s) {
+  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) out += c == '"' ? std::string("\"\"") : std::string(1, c == '\n' ? ' ' : c);
+  return out + "\"";
+}
+
+struct Row {
+  const SampleResult* s;
+  const MeasureResult* m;
+};
+
+H5::StrType VarString() {
+  H5::StrType t(H5::PredType::C_S1, H5T_VARIABLE);
+  t.setCset(H5T_CSET_UTF8);
+  return t;
+}
+
+void WriteStrings(H5::Group& g, const std::string& name, const std::vector<std::string>& v) {
+  hsize_t n = v.size();
+  std::vector<const char*> ptrs;
+  for (const auto& s : v) ptrs.push_back(s.c_str());
+  H5::DataSet d = g.createDataSet(name, VarString(), H5::DataSpace(1, &n));
+  if (n) d.write(ptrs.data(), VarString());
+}
+template <class T>
+void WriteNumbers(H5::Group& g, const std::string& name, const std::vector<T>& v) {
+  hsize_t n = v.size();
+  const H5::PredType& file_type = std::is_floating_point_v<T> ? H5::PredType::IEEE_F64LE : H5::PredType::STD_I64LE;
+  const H5::PredType& mem_type = std::is_floating_point_v<T> ? H5::PredType::NATIVE_DOUBLE : H5::PredType::NATIVE_INT64;
+  H5::DataSet d = g.createDataSet(name, file_type, H5::DataSpace(1, &n));
+  if (n) d.write(v.data(), mem_type);
+}
+void SetAttr(H5::H5Object& o, const std::string& name, const std::string& value) {
+  H5::Attribute a = o.createAttribute(name, VarString(), H5::DataSpace(H5S_SCALAR));
+  a.write(VarString(), value);
+}
+
+}  // namespace
+
+std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results) {
+  std::map<std::pair<std::string, int>, std::vector<const MeasureResult*>> groups;
+  for (const auto& s : results)
+    for (const auto& m : s.measures) groups[{ToString(s.gt), m.measure_id}].push_back(&m);
+  std::vector<SummaryRow> rows;
+  for (const auto& [key, list] : groups) {
+    SummaryRow r;
+    r.gt = key.first;
+    r.measure_id = key.second;
+    r.measure = list.front()->measure;
+    r.samples = list.size();
+    std::vector<double> abs, rates, secs;
+    for (const MeasureResult* m : list) {
+      secs.push_back(m->seconds);
+      if (!m->ok) {
+        ++r.failures;
+        continue;
+      }
+      abs.push_back(m->abs_error_deg);
+      rates.push_back(m->inlier_rate);
+    }
+    double sum = 0, rate_sum = 0;
+    for (double a : abs) sum += a;
+    for (double x : rates) rate_sum += x;
+    r.mean_abs = abs.empty() ? std::nan("") : sum / abs.size();
+    r.median_abs = Quantile(abs, 0.5);
+    r.p90_abs = Quantile(abs, 0.9);
+    r.max_abs = abs.empty() ? std::nan("") : *std::max_element(abs.begin(), abs.end());
+    r.mean_inlier_rate = rates.empty() ? std::nan("") : rate_sum / rates.size();
+    r.median_seconds = Quantile(secs, 0.5);
+    rows.push_back(r);
+  }
+  std::sort(rows.begin(), rows.end(), [](const SummaryRow& a, const SummaryRow& b) {
+    return a.gt != b.gt ? a.gt < b.gt : a.measure_id < b.measure_id;
+  });
+  return rows;
+}
+
+void WriteResults(const std::string& dir, const RunInfo& info, const std::vector<SampleResult>& results) {
+  std::vector<Row> rows;
+  for (const auto& s : results)
+    for (const auto& m : s.measures) rows.push_back({&s, &m});
+  // results.csv
+  std::ostringstream csv;
+  csv << "scene,sample,gt,rotation_deg,reference_angle_deg,measure_id,measure,computed_rotation_deg,error_deg,"
+         "abs_error_deg,correspondences,inliers,inlier_rate,iterations,seconds,status,reason,sample_seconds\n";
+  for (const Row& r : rows) {
+    const MeasureResult& m = *r.m;
+    csv << Csv(r.s->scene) << "," << Csv(r.s->sample) << "," << ToString(r.s->gt) << "," << Num(r.s->rotation_deg, 4) << ","
+        << Num(r.s->reference_angle_deg, 6) << "," << m.measure_id << "," << m.measure << "," << Num(m.computed_rotation_deg)
+        << "," << Num(m.error_deg) << "," << Num(m.abs_error_deg) << "," << m.correspondences << "," << m.inliers << ","
+        << Num(m.inlier_rate, 4) << "," << m.iterations << "," << Num(m.seconds, 4) << "," << (m.ok ? "ok" : "failed")
+        << "," << Csv(m.reason) << "," << Num(r.s->seconds, 4) << "\n";
+  }
+  AtomicWriteText(dir + "/results.csv", csv.str());
+  // summary.csv
+  const std::vector<SummaryRow> summary = Summarize(results);
+  std::ostringstream sum;
+  sum << "gt,measure_id,measure,samples,failures,mean_abs_error_deg,median_abs_error_deg,p90_abs_error_deg,"
+         "max_abs_error_deg,mean_inlier_rate,median_seconds\n";
+  for (const SummaryRow& r : summary)
+    sum << r.gt << "," << r.measure_id << "," << r.measure << "," << r.samples << "," << r.failures << "," << Num(r.mean_abs)
+        << "," << Num(r.median_abs) << "," << Num(r.p90_abs) << "," << Num(r.max_abs) << "," << Num(r.mean_inlier_rate, 4)
+        << "," << Num(r.median_seconds, 4) << "\n";
+  AtomicWriteText(dir + "/summary.csv", sum.str());
+  // results.h5
+  AtomicWrite(dir + "/results.h5", [&](const std::string& tmp) {
+    try {
+      H5::Exception::dontPrint();
+      H5::FileAccPropList fapl;
+      fapl.setLibverBounds(H5F_LIBVER_EARLIEST, H5F_LIBVER_V18);
+      H5::H5File f(tmp, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT, fapl);
+      H5::Group root = f.openGroup("/");
+      SetAttr(root, "schema", "mdreg.results");
+      {
+        long long v = 1;
+        H5::Attribute a = root.createAttribute("schema_version", H5::PredType::STD_I64LE, H5::DataSpace(H5S_SCALAR));
+        a.write(H5::PredType::NATIVE_LLONG, &v);
+      }
+      SetAttr(root, "catalogue", info.catalogue);
+      SetAttr(root, "catalogue_id", info.catalogue_id);
+      SetAttr(root, "tool_version", kVersion);
+      std::time_t t = std::time(nullptr);
+      char when[32];
+      std::strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+      SetAttr(root, "created_utc", when);
+      SetAttr(root, "command_line", info.command_line);
+      {
+        H5::DataSet d = f.createDataSet("config_json", VarString(), H5::DataSpace(H5S_SCALAR));
+        d.write(info.config.dump(), VarString());
+      }
+      H5::Group g = f.createGroup("rows");
+      std::vector<std::string> scene, sample, gt, measure, status, reason, details;
+      std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H;
+      std::vector<long long> mid, corr, inl, iters;
+      for (const Row& r : rows) {
+        const MeasureResult& m = *r.m;
+        scene.push_back(r.s->scene);
+        sample.push_back(r.s->sample);
+        gt.push_back(ToString(r.s->gt));
+        measure.push_back(m.measure);
+        status.push_back(m.ok ? "ok" : "failed");
+        reason.push_back(m.reason);
+        details.push_back(m.details.dump(-1, ' ', false, Json::error_handler_t::replace));
+        rot.push_back(r.s->rotation_deg);
+        ref.push_back(r.s->reference_angle_deg);
+        comp.push_back(m.computed_rotation_deg);
+        err.push_back(m.error_deg);
+        abs.push_back(m.abs_error_deg);
+        rate.push_back(m.inlier_rate);
+        secs.push_back(m.seconds);
+        sample_secs.push_back(r.s->seconds);
+        mid.push_back(m.measure_id);
+        corr.push_back(static_cast<long long>(m.correspondences));
+        inl.push_back(static_cast<long long>(m.inliers));
+        iters.push_back(m.iterations);
+        for (int i = 0; i < 4; ++i)
+          for (int j = 0; j < 4; ++j) T.push_back(m.T_sample_from_a(i, j));
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) H.push_back(m.H_sample_from_a(i, j));
+      }
+      WriteStrings(g, "scene", scene);
+      WriteStrings(g, "sample", sample);
+      WriteStrings(g, "gt", gt);
+      WriteNumbers(g, "rotation_deg", rot);
+      WriteNumbers(g, "reference_angle_deg", ref);
+      WriteNumbers(g, "measure_id", mid);
+      WriteStrings(g, "measure", measure);
+      WriteNumbers(g, "computed_rotation_deg", comp);
+      WriteNumbers(g, "error_deg", err);
+      WriteNumbers(g, "abs_error_deg", abs);
+      WriteNumbers(g, "correspondences", corr);
+      WriteNumbers(g, "inliers", inl);
+      WriteNumbers(g, "inlier_rate", rate);
+      WriteNumbers(g, "iterations", iters);
+      WriteNumbers(g, "seconds", secs);
+      WriteStrings(g, "status", status);
+      WriteStrings(g, "reason", reason);
+      WriteStrings(g, "details_json", details);
+      WriteNumbers(g, "sample_seconds", sample_secs);
+      hsize_t n = rows.size();
+      hsize_t dt[3] = {n, 4, 4}, dh[3] = {n, 3, 3};
+      H5::DataSet dT = g.createDataSet("T_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dt));
+      if (n) dT.write(T.data(), H5::PredType::NATIVE_DOUBLE);
+      H5::DataSet dH = g.createDataSet("H_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dh));
+      if (n) dH.write(H.data(), H5::PredType::NATIVE_DOUBLE);
+      H5::Group sg = f.createGroup("summary");
+      std::vector<std::string> sgt, smeasure;
+      std::vector<long long> sid, ssamples, sfail;
+      std::vector<double> smean, smed, sp90, smax, srate, ssec;
+      for (const SummaryRow& r : summary) {
+        sgt.push_back(r.gt);
+        smeasure.push_back(r.measure);
+        sid.push_back(r.measure_id);
+        ssamples.push_back(static_cast<long long>(r.samples));
+        sfail.push_back(static_cast<long long>(r.failures));
+        smean.push_back(r.mean_abs);
+        smed.push_back(r.median_abs);
+        sp90.push_back(r.p90_abs);
+        smax.push_back(r.max_abs);
+        srate.push_back(r.mean_inlier_rate);
+        ssec.push_back(r.median_seconds);
+      }
+      WriteStrings(sg, "gt", sgt);
+      WriteNumbers(sg, "measure_id", sid);
+      WriteStrings(sg, "measure", smeasure);
+      WriteNumbers(sg, "samples", ssamples);
+      WriteNumbers(sg, "failures", sfail);
+      WriteNumbers(sg, "mean_abs_error_deg", smean);
+      WriteNumbers(sg, "median_abs_error_deg", smed);
+      WriteNumbers(sg, "p90_abs_error_deg", sp90);
+      WriteNumbers(sg, "max_abs_error_deg", smax);
+      WriteNumbers(sg, "mean_inlier_rate", srate);
+      WriteNumbers(sg, "median_seconds", ssec);
+      f.close();
+    } catch (const H5::Exception& e) {
+      throw Error(dir + "/results.h5: HDF5 error: " + e.getDetailMsg());
+    }
+  });
+}
+
+std::string Figure10Table(const SampleResult& r) {
+  const MeasureResult* mdv = nullptr;
+  for (const auto& m : r.measures)
+    if (m.measure_id == 10) mdv = &m;
+  std::vector<const MeasureResult*> order;
+  for (const auto& m : r.measures) order.push_back(&m);
+  std::stable_sort(order.begin(), order.end(), [](const MeasureResult* a, const MeasureResult* b) {
+    if (a->ok != b->ok) return a->ok;
+    return a->ok && a->abs_error_deg < b->abs_error_deg;
+  });
+  std::ostringstream s;
+  char line[256];
+  std::snprintf(line, sizeof line, "%s/%s  rotation %.2f deg (reference %.4f, gt %s)\n", r.scene.c_str(), r.sample.c_str(),
+                r.rotation_deg, r.reference_angle_deg, ToString(r.gt));
+  s << line;
+  s << "DescID         ComputedRot  EstError  InlierRate  ObjFuncEstErr  ObjFuncRot  numVotes   seconds\n";
+  for (const MeasureResult* m : order) {
+    std::string id = m->measure + " (" + std::to_string(m->measure_id) + ")";
+    if (m->ok) {
+      std::snprintf(line, sizeof line, "%-14s %11.3f  %8.3f  %10s  %13s  %10s  %8s  %8.3f\n", id.c_str(), m->computed_rotation_deg,
+                    m->error_deg, m->measure_id >= 10 ? "n/a" : Num(m->inlier_rate, 3).c_str(),
+                    mdv && mdv->ok ? Num(mdv->abs_error_deg, 3).c_str() : "n/a",
+                    mdv && mdv->ok ? Num(mdv->computed_rotation_deg, 3).c_str() : "n/a",
+                    mdv && mdv->ok ? std::to_string(mdv->inliers).c_str() : "n/a", m->seconds);
+    } else {
+      std::snprintf(line, sizeof line, "%-14s %11s  %8s  failed: %s\n", id.c_str(), "-", "-", m->reason.substr(0, 80).c_str());
+    }
+    s << line;
+  }
+  if (mdv && mdv->details.contains("clusters")) {
+    s << "MDv vote clusters:";
+    int i = 0;
+    for (const auto& c : mdv->details["clusters"]) {
+      s << (i == mdv->details.value("winner", -1) ? "\n  * " : "\n    ");
+      s << "mean " << Num(c.value("mean_deg", 0.0), 3) << " deg, members";
+      for (const auto& member : c["members"]) s << " " << member.get<int>();
+      ++i;
+    }
+    s << "\n";
+  }
+  return s.str();
+}
+
+std::string SummaryTable(const std::vector<SummaryRow>& rows) {
+  std::ostringstream s;
+  char line[256];
+  std::snprintf(line, sizeof line, "%-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s\n", "gt", "measure", "samples", "fail",
+                "mean|err|", "median", "p90", "max", "inliers", "median_s");
+  s << line;
+  for (const SummaryRow& r : rows) {
+    std::snprintf(line, sizeof line, "%-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f\n", r.gt.c_str(), r.measure.c_str(), r.samples,
+                  r.failures, Num(r.mean_abs, 4).c_str(), Num(r.median_abs, 4).c_str(), Num(r.p90_abs, 4).c_str(),
+                  Num(r.max_abs, 4).c_str(), Num(r.mean_inlier_rate, 3).c_str(), r.median_seconds);
+    s << line;
+  }
+  return s.str();
+}
+
+}  // namespace mdreg

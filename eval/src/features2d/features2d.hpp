@@ -1,0 +1,133 @@
+// The 2D half of the evaluator: SIFT, SURF, ORB and BRISK features on the RGB image, brute-force
+// matching with best-K, and a robust 2D motion fit (homography, similarity or affine) whose
+// rotation about the optical axis is read as atan2(H10, H00).
+//
+// Internal to eval (OpenCV types allowed). Every function is deterministic (same inputs, same
+// bits) and may be called concurrently from several threads.
+#pragma once
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "estimate.hpp"
+#include "mdreg/frame.hpp"
+#include "mdreg/metadata.hpp"
+#include "surf/surf.hpp"
+
+namespace mdreg::eval {
+
+// Detector/descriptor parameters per type (OpenCV's defaults, which the 2014 code used).
+struct Features2DOptions {
+  int sift_features = 0;  // 0: all
+  int sift_octave_layers = 3;
+  double sift_contrast_threshold = 0.04;
+  double sift_edge_threshold = 10;
+  double sift_sigma = 1.6;
+  int orb_features = 500;
+  float orb_scale_factor = 1.2f;
+  int orb_levels = 8;
+  int orb_fast_threshold = 20;
+  int brisk_threshold = 30;  // FAST/AGAST score
+  int brisk_octaves = 3;
+  SurfOptions surf;
+  int mask_erode_px = 4;  // keypoints this close to the invalid area are dropped
+  void Check() const;     // throws mdreg::Error naming the bad field
+  Json ToJson() const;
+};
+
+struct Features2D {
+  std::vector<cv::KeyPoint> keypoints;  // in a canonical order (y, x, size, angle, response)
+  cv::Mat descriptors;                  // row i describes keypoints[i]
+  int norm_type = cv::NORM_L2;          // cv::NORM_L2 or cv::NORM_HAMMING
+  double seconds = 0;                   // wall time of ComputeFeatures2D
+};
+
+// measure_id in {kSift, kSurf, kOrb, kBrisk}, each with its own detector. rgb: CV_8UC3, R G B.
+// mask: CV_8UC1 of the same size (non-zero = image data) or empty (all valid). Throws
+// mdreg::Error on a bad id, bad input or bad options; a textureless image gives no keypoints.
+Features2D ComputeFeatures2D(int measure_id, const cv::Mat& rgb, const cv::Mat& mask,
+                             const Features2DOptions& options);
+
+struct Match2DOptions {
+  bool cross_check = true;     // keep (i, j) only if each is the other's nearest neighbour
+  double lowe_ratio = 0.0;     // keep if d1 < ratio * d2 (0: off)
+  std::size_t best_k = 100;    // keep the K smallest distances (0: all)
+  void Check() const;
+  Json ToJson() const;
+};
+
+// Brute force, L2 or Hamming by norm_type; sorted by ascending distance (ties by a, then b),
+// the best K kept. Correspondence.a indexes a.keypoints, .b indexes b.keypoints. Throws
+// mdreg::Error if the two sides' descriptors are incompatible.
+std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b,
+                                            const Match2DOptions& options);
+
+struct Ransac2DOptions {
+  std::string model = "homography";  // homography | similarity | affine
+  // ransac | lmeds | rho | magsac | prosac (cv::RANSAC, cv::LMEDS, cv::RHO, USAC MAGSAC++ and
+  // PROSAC). similarity: ransac | lmeds; affine: ransac | lmeds | magsac | prosac.
+  std::string method = "ransac";
+  double threshold_px = 3.0;  // inlier reprojection threshold (the 2014 run's 0.1 is unstable)
+  int max_iterations = 2000;
+  double confidence = 0.995;
+  // Seeds the USAC methods (magsac, prosac). OpenCV's ransac, lmeds and rho draw from a fixed
+  // internal seed: deterministic, but not settable.
+  std::uint64_t random_seed = 1;
+  // similarity: rounds of closed-form least-squares refit on the inliers and re-classification
+  // at threshold_px, until the inlier set is stable (0: OpenCV's result as it is).
+  int refine_iterations = 5;
+  // origin: rotation_deg = atan2(H10, H00), the report's reading (the local rotation at pixel
+  // (0, 0)); centroid: the rotation of H's local Jacobian at the inliers' centroid. Same for
+  // similarity and affine; for a noisy homography the centroid reading is about 2x closer.
+  std::string angle_reading = "origin";
+  void Check() const;
+  Json ToJson() const;
+};
+
+// Fits the model to pairs pts_a[i] -> pts_b[i]. H_sample_from_a is normalised (H22 = 1); for
+// similarity and affine the 2x3 is lifted to 3x3. rotation_deg = atan2(H10, H00) (or at the
+// centroid, see angle_reading). residual_rms: px over the inliers; inlier_spread: RMS distance
+// (px) of the inlier a-points from their centroid. iterations stays 0 (OpenCV does not report
+// it). details: model, method, scale, rotation_at_origin_deg, rotation_at_centroid_deg,
+// refine_rounds (similarity).
+// Too few pairs, a degenerate configuration or no model: ok = false with a reason (never throws
+// for bad data; throws mdreg::Error for bad options or pts_a/pts_b of different sizes).
+Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
+                          const std::vector<cv::Point2f>& pts_b, const Ransac2DOptions& options);
+
+// Match + fit for one descriptor. seconds: matching and fitting only (features carry their own
+// seconds); details adds matches, match_seconds, fit_seconds, features_seconds_b.
+Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
+                         const Match2DOptions& match_options,
+                         const Ransac2DOptions& ransac_options);
+
+// One point pair of the MD2dR input; `source` is the position of its descriptor in the lists.
+struct PointPair2D {
+  cv::Point2f a, b;
+  float distance = 0;
+  int source = -1;
+};
+
+// MD2dR's input: each descriptor's best-K correspondences, sorted per descriptor, concatenated
+// in list order; a point pair (same a and b coordinates) already present is kept once.
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
+                                    const std::vector<const Features2D*>& b,
+                                    const Match2DOptions& match_options);
+
+// One fit over Md2dRInput. a[i] and b[i] must be the same descriptor type. details adds
+// pairs_per_descriptor (after duplicate removal) and fit_seconds.
+Estimate RunMd2dR(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
+                  const Match2DOptions& match_options, const Ransac2DOptions& ransac_options);
+
+// Image helpers from the core Frame: rgb as CV_8UC3 (R G B, a copy) and the gray image.
+cv::Mat RgbMat(const Frame& frame);
+cv::Mat GrayMat(const Frame& frame);
+// CV_8UC1 mask of the pixels of an image rotated by rotation_deg about the principal point
+// (mdreg::RotateFrame's motion, H = K Rz K^-1) that come from inside the source image: 255 there,
+// 0 in the empty corners. rotation_deg = 0 gives all 255.
+cv::Mat RotatedImageMask(const Intrinsics& intrinsics, int width, int height, double rotation_deg);
+
+}  // namespace mdreg::eval

@@ -1,0 +1,162 @@
+// The 3D half of the evaluator: FPFH, SHOT352 and SHOT1344 (PCL) on one shared keypoint set,
+// reciprocal L2 matching with best-K, the MD3dR / MD3dUR input sets, and a seeded RANSAC rigid fit
+// whose rotation about the optical axis is read as atan2(R10, R00).
+//
+// Parameters are depth-adaptive by default: voxel leaf, radii and the RANSAC threshold follow the
+// model scene's depth and the Kinect noise model, and the cost is capped (points, keypoints,
+// correspondences, iterations), so a far scene costs no more than a near one. The 2014 report's
+// fixed values are the "report" profile. PCL types stay in the .cpp files.
+//
+// Every function is deterministic (same inputs, same bits) and may be called concurrently.
+#pragma once
+#include <Eigen/Core>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "estimate.hpp"
+#include "mdreg/frame.hpp"
+#include "mdreg/icp.hpp"
+#include "mdreg/metadata.hpp"
+
+namespace mdreg::eval {
+
+struct Features3DOptions {
+  // adaptive: the values below scaled to the model scene (DeriveParameters3D);
+  // report: the values below as they are (the 2014 run).
+  std::string profile = "adaptive";
+  double leaf_size_m = 0.01;          // voxel grid
+  double normal_radius_m = 0.05;      // normals (FPFH is very sensitive to it)
+  double descriptor_radius_m = 0.1;   // FPFH and SHOT support
+  // adaptive: FPFH radius = factor * descriptor radius. FPFH combines the histograms of the
+  // neighbours' neighbourhoods, so its support is twice its radius: 0.5 gives it SHOT's support,
+  // at a quarter of the cost and with no loss of accuracy (measured, see the report).
+  double fpfh_radius_factor = 0.5;
+  double reference_depth_m = 1.0;     // adaptive: the report's values hold at this median depth
+  // adaptive: the leaf is at least noise_leaf_sigmas * sigma_z(median depth) ...
+  double noise_leaf_sigmas = 3.0;
+  // ... and grown until the model cloud has at most this many points (cost cap: ~0.5-0.7 s CPU
+  // per sample for the whole 3D side at 10000; 20000 doubles it for ~0.02 deg of accuracy)
+  std::size_t max_points = 10000;
+  double max_depth_m = 8.0;           // points beyond are dropped
+  std::string keypoints = "sift";     // sift (on intensity) | uniform | iss; one set for all three
+  double sift_min_scale_m = 0.005;    // report profile; adaptive: leaf / 2
+  int sift_octaves = 10;
+  int sift_scales_per_octave = 8;
+  double sift_min_contrast = 1.5;     // on intensity 0..255
+  double uniform_radius_m = 0.02;     // uniform / iss spacing (adaptive: scaled like the leaf)
+  std::size_t max_keypoints = 1500;   // cost cap: an evenly spread deterministic subset is kept
+  // sift finds nothing on a textureless surface although its geometry is there: below this many
+  // intensity keypoints the frame falls back to uniform keypoints (recorded in Prepared3DInfo).
+  std::size_t min_keypoints = 30;
+  void Check() const;                 // throws mdreg::Error naming the bad field
+  Json ToJson() const;
+};
+
+struct Ransac3DOptions {
+  double threshold_m = 0.01;  // inlier distance; adaptive profile: derived (Derived3D)
+  int max_iterations = 10000;
+  double confidence = 0.999;  // adaptive stop: enough samples to hit an all-inlier triple
+  std::uint64_t random_seed = 1;
+  int refit_rounds = 3;       // least-squares refit on the inliers / re-classify rounds
+  // Optional point-to-plane ICP of the model frame onto the sample frame from the RANSAC result
+  // (mdreg::PointToPlaneIcp, organized frames). Its association radii are raised to at least
+  // 2 leaf (fine) and 2x that (coarse) on far, noisy scenes. Accepted when it converges with
+  // fitness >= 0.3; details["icp"] records it either way.
+  bool refine_icp = false;
+  IcpOptions icp = DefaultIcp();
+  void Check() const;
+  Json ToJson() const;
+  static IcpOptions DefaultIcp();  // pixel_step 4: 0.07 s per pair, accuracy as step 2
+};
+
+// The parameters in effect for one scene, recorded with every result.
+struct Derived3D {
+  std::string profile;
+  double median_depth_m = 0;
+  double sigma_z_m = 0;            // Kinect axial noise at the median depth
+  double pixel_spacing_m = 0;      // lateral size of one pixel at the median depth
+  double leaf_size_m = 0;
+  double normal_radius_m = 0;
+  double descriptor_radius_m = 0;  // SHOT352, SHOT1344
+  double fpfh_radius_m = 0;
+  double sift_min_scale_m = 0;
+  double uniform_radius_m = 0;
+  double ransac_threshold_m = 0;
+  std::size_t model_points = 0;    // model cloud size after the voxel grid
+  Json ToJson() const;
+};
+
+// From the model side (scene A): median valid depth, noise sigma_z(z) = 0.0012 +
+// 0.0019 (z - 0.4)^2. adaptive: s = median / reference_depth; leaf = max(s * leaf_size_m,
+// noise_leaf_sigmas * sigma_z), grown until the model cloud has <= max_points points; radii and
+// minimum scales keep the report's ratios to the leaf, fpfh radius = fpfh_radius_factor *
+// descriptor radius; ransac threshold = leaf (the report's 0.01 m at 0.01 m leaf). report: the
+// option values (fpfh radius = descriptor radius). Throws mdreg::Error on a frame with no
+// valid depth.
+Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& options,
+                             const Ransac3DOptions& ransac);
+
+class Prepared3D;  // opaque: downsampled cloud + normals, keypoints, descriptors, a frame copy
+
+struct Prepared3DInfo {
+  std::size_t points = 0;     // after the voxel grid
+  std::size_t keypoints = 0;
+  std::vector<int> measures;  // descriptor types computed
+  std::vector<std::size_t> valid_descriptors;  // per measure: keypoints with a finite descriptor
+  Json seconds = Json::object();  // downsample, normals, keypoints, per descriptor, total
+  std::string reason;             // non-empty when the frame gave nothing usable
+  std::string keypoint_detector;  // the detector actually used (sift, uniform, iss)
+};
+
+// measure_ids: any of kFpfh, kShot352, kShot1344 (computed in parallel with TBB; results do not
+// depend on the thread count). A frame with no valid depth gives an empty Prepared3D (no
+// keypoints, reason set), never an exception; bad options or ids throw mdreg::Error.
+std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3DOptions& options,
+                                            const Derived3D& derived,
+                                            const std::vector<int>& measure_ids);
+Prepared3DInfo Info(const Prepared3D& prepared);
+// Keypoint positions (m, camera frame), for tests and diagnostics.
+std::vector<Eigen::Vector3f> KeypointPositions(const Prepared3D& prepared);
+
+struct Match3DOptions {
+  bool reciprocal = true;    // keep (i, j) only if each is the other's nearest neighbour
+  double lowe_ratio = 0.0;   // keep if d1 < ratio * d2 (0: off; the sprint found 0.1 for 3D)
+  std::size_t best_k = 140;  // keep the K smallest distances (0: all)
+  void Check() const;
+  Json ToJson() const;
+};
+
+// Brute-force L2 between the keypoints of a and b that have a finite descriptor of measure_id;
+// sorted by ascending distance (ties by a, then b), the best K kept. a indexes a's keypoints, b
+// b's. Throws mdreg::Error if measure_id was not prepared on both sides.
+std::vector<Correspondence> MatchFeatures3D(const Prepared3D& a, const Prepared3D& b,
+                                            int measure_id, const Match3DOptions& options);
+
+// MD3dR input: the 1st of every set, then the 2nd of every set, ...; a pair (a, b) already taken
+// is skipped. Each set should already be sorted (MatchFeatures3D output).
+std::vector<Correspondence> Interleave3D(const std::vector<std::vector<Correspondence>>& sets);
+// MD3dUR input: the correspondences of x whose (a, b) also occurs in y, in x's order and with
+// x's distance (distances of different descriptors do not compare); duplicates in x kept once.
+std::vector<Correspondence> Intersect3D(const std::vector<Correspondence>& x,
+                                        const std::vector<Correspondence>& y);
+
+// Seeded RANSAC rigid fit over keypoint correspondences (own sampler, std::mt19937_64 seeded per
+// call; PCL's SVD estimation for every model), least-squares refit on the inliers, optional ICP.
+// Fills: ok/reason, T_sample_from_a, rotation_deg = atan2(R10, R00), keypoints_a/b,
+// correspondences, inliers, inlier_rate, iterations, residual_rms (m), inlier_spread (m, RMS
+// distance of the inlier model keypoints from their centroid), seconds, details (threshold,
+// derived parameters, inlier indices, icp fitness/rmse). measure_id is left for the caller.
+// Fewer than 3 usable correspondences, or no model with 3 inliers: ok = false with a reason.
+Estimate EstimateRigid3D(const Prepared3D& a, const Prepared3D& b,
+                         const std::vector<Correspondence>& correspondences,
+                         const Ransac3DOptions& options, const Derived3D& derived);
+
+// The same fit on raw point pairs (model a[i] <-> sample b[i]): the core of EstimateRigid3D,
+// exposed for tests and for a comparison with PCL's sample-consensus rejector.
+Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a,
+                                const std::vector<Eigen::Vector3f>& b, double threshold_m,
+                                const Ransac3DOptions& options);
+
+}  // namespace mdreg::eval

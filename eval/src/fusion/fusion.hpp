@@ -1,0 +1,86 @@
+// Fusion of the per-measure estimates into one rotation: the 2014 report's multi-descriptor voting
+// (MDv, id 10, kept faithful, weaknesses included) and our MDv+ (id 11): order-independent mode
+// seeking over uncertainty-weighted votes, both modalities required, refined by point-to-plane ICP.
+// Angles in degrees about the optical axis, differences always wrapped to (-180, 180].
+#pragma once
+#include <cstddef>
+#include <vector>
+
+#include "estimate.hpp"
+#include "mdreg/frame.hpp"
+#include "mdreg/icp.hpp"
+#include "mdreg/metadata.hpp"
+
+namespace mdreg::eval {
+
+struct VoteOptions {
+  double vote_threshold_deg = 0.2;  // a vote joins a cluster whose first vote is this close
+  std::size_t min_inliers = 4;      // an estimate votes only with at least this many inliers
+  void Check() const;
+  Json ToJson() const;
+};
+
+struct VoteCluster {
+  std::vector<int> members;     // measure ids, in vote order (MDv) or in id order (MDv+)
+  double first_deg = 0;         // the anchor members were compared with: MDv's first vote,
+                                // MDv+'s density mode
+  double mean_deg = 0;          // MDv: plain mean; MDv+: inverse-variance weighted mean
+  double spread_deg = 0;        // RMS (MDv+: weighted RMS) deviation of the members from mean_deg
+  bool has_2d = false;
+  bool has_3d = false;
+  std::vector<double> weights;  // per member, summing to 1 (MDv: all equal)
+  double density = 0;           // MDv+ only: kernel density at the mode (votes per degree)
+  Json ToJson() const;
+};
+
+struct FusionResult {
+  Estimate estimate;
+  std::vector<VoteCluster> clusters;
+  int winner = -1;  // index into clusters, -1 when no cluster qualifies
+  Json ToJson() const;
+};
+
+// MDv exactly as the report: every ok, non-fused estimate with >= min_inliers inliers and a finite
+// rotation votes, in measure-id order; a vote joins the FIRST cluster whose FIRST vote is within
+// vote_threshold_deg, else starts a new one; the winner is the largest cluster holding both 2D and
+// 3D votes (ties: lower spread, then the earlier cluster); MDv is the plain mean of the winner.
+// estimate: measure_id kMdv, correspondences = votes, inliers = winner size, T = Rz(mean),
+// details = options, votes, clusters, winner. No qualifying cluster: ok = false with a reason.
+FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates,
+                                 const VoteOptions& options);
+
+struct MdvPlusOptions {
+  std::size_t min_inliers = 4;  // as MDv: fewer inliers carry no usable rotation
+  // Each vote is a Gaussian of width s = sqrt(sigma^2 + bandwidth^2) (deg); the modes of the sum
+  // are found by mean shift from every vote. bandwidth: about the error of a correct unrefined
+  // vote, well below the distance of an outlier (see mdv_plus.cpp).
+  double bandwidth_deg = 0.1;
+  double gate_sigma = 3.0;        // a vote belongs to a mode when |vote - mode| <= gate_sigma * s
+  // sigma = scale * residual_rms / (inlier_spread * sqrt(inliers)) rad -> deg, at least the floor.
+  double sigma_floor_deg = 0.01;  // no unrefined vote is trusted below this
+  double sigma_scale_2d = 1.0;    // calibration factors (predicted vs measured error)
+  double sigma_scale_3d = 1.0;
+  double default_sigma_2d_deg = 0.1;  // for a vote without residual/spread/inliers
+  double default_sigma_3d_deg = 0.3;
+  bool require_both_modalities = true;  // when both modalities voted at all
+  // Refinement of the fused motion on the clouds (model -> sample). The core's ICP defaults:
+  // pixel_step 2 measured 0.0065/0.021 deg mean/max vs 0.013/0.054 for pixel_step 4 (mdv_plus.cpp).
+  bool refine = true;
+  IcpOptions icp;
+  double max_refinement_shift_deg = 0.5;  // ICP may move the angle this far from the fused one
+  double min_refinement_fitness = 0.3;    // fraction of model points with a partner
+  void Check() const;
+  Json ToJson() const;
+};
+
+// MDv+ (id kMdvPlus). estimate: rotation_deg and T_sample_from_a from the accepted ICP
+// refinement, else the fused angle (Rz); correspondences = votes, inliers = mode size,
+// residual_rms = ICP RMSE (m) when accepted, iterations = ICP iterations. details: options, votes
+// (sigma, weight, membership), clusters (all modes), winner, fused angle and sigma, refinement
+// (status, initial guess, fitness, rmse_m, angle, shift, reason), source ("icp" or "fused").
+// No vote, or no mode holding both modalities when both voted: ok = false with a reason.
+// model is the scene A frame, sample the sample frame (T maps model to sample coordinates).
+FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
+                     const Frame& sample, const MdvPlusOptions& options);
+
+}  // namespace mdreg::eval

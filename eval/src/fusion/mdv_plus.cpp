@@ -1,0 +1,436 @@
+// MDv+: our fusion, built against what we measured wrong with MDv on the shared frames
+// (../shared/docs/measurements/mdv-proxy-2026-12-12.md, 130 noisy exact-ground-truth samples).
+// "sim" below: tests/eval/fusion_test.cpp BeatsMdvAndEveryMeasureOnSimulatedVotes, votes drawn
+// from per-measure error models read off the proxy, self-reported sigmas off by x/÷1.5.
+//
+// 1. Order independence. MDv anchors a cluster at its first vote, so which estimate votes first
+//    decides the clusters (a 0.204 deg miss of the best vote gave MDv's worst case, 0.173 deg;
+//    the test FixesTheAnchoringWorstCase rebuilds it: MDv -0.173, MDv+ -0.012). Here every vote
+//    is a Gaussian kernel and the modes of their sum are found by mean shift started from every
+//    vote: a mode is a property of the set of votes, not of their order. The votes are also put
+//    in a canonical order (angle, id, sigma) before any arithmetic, so the result is
+//    bit-identical for any input order, not just equal up to rounding.
+//    Why a kernel density rather than a fixed-width consensus window: a window has a hard edge
+//    (a vote 0.001 deg outside counts nothing) and still needs an anchor or a scan; the density
+//    is smooth in every vote, and a per-vote width lets a noisy vote spread its mass thinly
+//    instead of claiming a full window. Gaussian mean shift climbs to a local maximum from any
+//    start; starting from every vote finds every mode a vote can belong to (ten votes: ~0.3 ms).
+// 2. Uncertainty weights. The plain mean lets 0.1-0.5 deg votes dilute a 0.005 deg one. Each vote
+//    gets sigma = residual_rms / (inlier_spread * sqrt(inliers)) (rad -> deg): the standard error
+//    of a rotation angle fitted to n points at RMS distance `spread` from their centroid with
+//    residual `residual` (unit-free: px/px in 2D, m/m in 3D). A floor (0.01 deg) is added in
+//    quadrature because RANSAC's inlier threshold truncates residuals and the 8-parameter
+//    homography determines the angle less well than the formula assumes (proxy: homography angle
+//    mean error 0.042 deg vs 0.012 for a similarity on the same SIFT inliers); 0.01 is about the
+//    best unrefined mean error measured (SIFT-MAGSAC on milk, 0.011). In sim a floor of 0, 0.005
+//    or 0.02 changes the mean error by < 2%; 0.05 costs 13%. Within the winning mode the fused
+//    angle is the inverse-variance mean (maximum likelihood for independent Gaussian errors).
+//    Sim (2000 trials), mean abs error: MDv 0.0243, MDv+ 0.0185, MDv+ with all sigmas equal
+//    0.0273 (so the weights, not the mode seeking alone, bring the gain); best single 0.057.
+//    The weights are only as good as the sigmas: with sigmas off by x/÷2.7 MDv+ falls to 0.026
+//    (MDv level); 3D sigmas 3x overconfident cost 0.026 and sigma_scale_3d = 3 restores 0.0184.
+//    Calibrate sigma_scale_2d/3d from results.csv (|error| against predicted sigma).
+//    Mode seeking uses s = sqrt(sigma^2 + bandwidth^2), so an overconfident vote cannot make a
+//    mode by itself. Sim (3000 trials), bandwidth 0.02/0.05/0.1/0.2/0.3 deg: mean error
+//    0.0183/0.0180/0.0190/0.0269/0.0427; 0.1 is about the widest before coarse votes blur into
+//    outliers (proxy: correct unrefined votes miss by 0.04-0.2 deg on average, outliers by
+//    0.3-1.2) and is the most robust one: with 3D sigmas 3x overconfident 0.026 and 4 failures
+//    in 3000, against 0.027 and 13 failures for 0.05. Gate 3 s rather than 2.5: nominal 0.0190
+//    vs 0.0182, but 0.026 (4 failures) vs 0.031 (19 failures) with the overconfident 3D sigmas.
+// 3. Both modalities. As MDv, when both 2D and 3D votes exist the winning mode must hold both;
+//    the per-vote gate admits a coarse 3D vote at 0.3-0.6 deg that MDv's fixed 0.2 deg rejected
+//    (40/130 proxy samples had no cluster with both modalities without a refined 3D vote),
+//    while its weight stays small. Measured cost: in sim, when every 3D vote is an outlier the
+//    rule picks a wrong mixed mode or fails (max error 0.97 deg, 1 failure in 3000) where
+//    require_both_modalities = false gives max 0.13; it is kept on because it is the report's
+//    rule against coherent-but-wrong single-modality votes, which sim does not model.
+// 4. Refinement. The best single estimate in the proxy was 3D RANSAC + point-to-plane ICP (mean
+//    0.005, max 0.019 deg), an order of magnitude better than any vote, so the fused motion is
+//    refined by ICP on the clouds, started from the most precise 3D vote in the mode (a full
+//    rigid motion, so real translation and tilt are kept), or from Rz(fused) when the mode has
+//    none. Measured with fake votes from the sim models (3D votes with 0.25 deg tilt, 5 mm
+//    translation) on milk and grabber frame 1, noise seeds 1-2, 0..60 deg: fused angle mean
+//    0.015 / max 0.059, after ICP 0.0065 / 0.021 deg, 0.3 s CPU per sample (pixel_step 2).
+//    The vote still guards the refinement: if ICP fails, ends with low fitness, or moves more
+//    than max_refinement_shift_deg (0.5, far above the 0.06 moves measured) from the fused angle
+//    (a wrong basin, or a drift about a plane's normal), the fused angle is the answer and
+//    details.refinement says why.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "fusion/fusion.hpp"
+#include "fusion/fusion_internal.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/geometry.hpp"
+
+namespace mdreg::eval {
+
+using fusion_internal::Vote;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kMeanShiftTolDeg = 1e-10;
+constexpr int kMeanShiftMaxIterations = 1000;
+constexpr double kModeMergeDeg = 1e-6;  // starts that reach the same mode agree far closer
+
+struct WeightedVote {
+  Vote vote;
+  double sigma_deg = 0;    // estimated angular uncertainty
+  double kernel_deg = 0;   // width of its kernel in the mode search
+  bool sigma_from_fit = false;
+};
+
+double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit) {
+  const Estimate& e = *v.estimate;
+  const bool is_2d = v.modality == Modality::k2D;
+  double sigma = is_2d ? o.default_sigma_2d_deg : o.default_sigma_3d_deg;
+  *from_fit = std::isfinite(e.residual_rms) && e.residual_rms >= 0 &&
+              std::isfinite(e.inlier_spread) && e.inlier_spread > 0 && e.inliers > 0;
+  if (*from_fit) {
+    const double rad =
+        e.residual_rms / (e.inlier_spread * std::sqrt(static_cast<double>(e.inliers)));
+    sigma = (is_2d ? o.sigma_scale_2d : o.sigma_scale_3d) * rad * 180.0 / kPi;
+  }
+  return std::sqrt(sigma * sigma + o.sigma_floor_deg * o.sigma_floor_deg);
+}
+
+// Sum of the vote kernels at angle_deg, in votes per degree.
+double Density(const std::vector<WeightedVote>& votes, double angle_deg) {
+  double f = 0;
+  for (const WeightedVote& w : votes) {
+    const double z = WrapDeg(angle_deg - w.vote.angle_deg) / w.kernel_deg;
+    f += std::exp(-0.5 * z * z) / (w.kernel_deg * std::sqrt(2 * kPi));
+  }
+  return f;
+}
+
+// Variable-bandwidth mean shift: x <- sum(g d) / sum(g) with g = exp(-z^2/2) / s^3 is a step up
+// the density above; its fixed points are exactly the density's stationary points.
+double MeanShift(const std::vector<WeightedVote>& votes, double start_deg) {
+  double x = start_deg;
+  for (int it = 0; it < kMeanShiftMaxIterations; ++it) {
+    double num = 0, den = 0;
+    for (const WeightedVote& w : votes) {
+      const double d = WrapDeg(w.vote.angle_deg - x);
+      const double z = d / w.kernel_deg;
+      const double g = std::exp(-0.5 * z * z) / (w.kernel_deg * w.kernel_deg * w.kernel_deg);
+      num += g * d;
+      den += g;
+    }
+    if (!(den > 0)) break;
+    const double step = num / den;
+    x = WrapDeg(x + step);
+    if (std::abs(step) < kMeanShiftTolDeg) break;
+  }
+  return x;
+}
+
+Json IcpOptionsToJson(const IcpOptions& o) {
+  return {{"pixel_step", o.pixel_step},
+          {"voxel_m", o.voxel_m},
+          {"max_correspondence_m", o.max_correspondence_m},
+          {"coarse_correspondence_m", o.coarse_correspondence_m},
+          {"max_iterations", o.max_iterations},
+          {"max_depth_m", o.max_depth_m},
+          {"normal_radius_m", o.normal_radius_m}};
+}
+
+[[noreturn]] void Fail(const std::string& field, double value, const std::string& why) {
+  std::ostringstream s;
+  s << "MdvPlusOptions." << field << " = " << value << ": " << why;
+  throw Error(s.str());
+}
+
+}  // namespace
+
+void MdvPlusOptions::Check() const {
+  auto positive = [](double v) { return std::isfinite(v) && v > 0; };
+  if (!positive(bandwidth_deg) || bandwidth_deg >= 180)
+    Fail("bandwidth_deg", bandwidth_deg, "must be in (0, 180)");
+  if (!positive(gate_sigma)) Fail("gate_sigma", gate_sigma, "must be > 0");
+  if (!positive(sigma_floor_deg))
+    Fail("sigma_floor_deg", sigma_floor_deg, "must be > 0 (else a zero residual takes all weight)");
+  if (!positive(sigma_scale_2d)) Fail("sigma_scale_2d", sigma_scale_2d, "must be > 0");
+  if (!positive(sigma_scale_3d)) Fail("sigma_scale_3d", sigma_scale_3d, "must be > 0");
+  if (!positive(default_sigma_2d_deg))
+    Fail("default_sigma_2d_deg", default_sigma_2d_deg, "must be > 0");
+  if (!positive(default_sigma_3d_deg))
+    Fail("default_sigma_3d_deg", default_sigma_3d_deg, "must be > 0");
+  if (!positive(max_refinement_shift_deg))
+    Fail("max_refinement_shift_deg", max_refinement_shift_deg, "must be > 0");
+  if (!(min_refinement_fitness >= 0 && min_refinement_fitness <= 1))
+    Fail("min_refinement_fitness", min_refinement_fitness, "must be in [0, 1]");
+  try {
+    icp.Check();
+  } catch (const Error& e) {
+    throw Error(std::string("MdvPlusOptions.icp: ") + e.what());
+  }
+}
+
+Json MdvPlusOptions::ToJson() const {
+  return {{"min_inliers", min_inliers},
+          {"bandwidth_deg", bandwidth_deg},
+          {"gate_sigma", gate_sigma},
+          {"sigma_floor_deg", sigma_floor_deg},
+          {"sigma_scale_2d", sigma_scale_2d},
+          {"sigma_scale_3d", sigma_scale_3d},
+          {"default_sigma_2d_deg", default_sigma_2d_deg},
+          {"default_sigma_3d_deg", default_sigma_3d_deg},
+          {"require_both_modalities", require_both_modalities},
+          {"refine", refine},
+          {"icp", IcpOptionsToJson(icp)},
+          {"max_refinement_shift_deg", max_refinement_shift_deg},
+          {"min_refinement_fitness", min_refinement_fitness}};
+}
+
+FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
+                     const Frame& sample, const MdvPlusOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  options.Check();
+  FusionResult result;
+  Estimate& out = result.estimate;
+  out.measure_id = kMdvPlus;
+  auto finish = [&]() {
+    out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  };
+
+  Json record;
+  std::vector<WeightedVote> votes;
+  for (const Vote& v : fusion_internal::CollectVotes(estimates, options.min_inliers, &record)) {
+    WeightedVote w;
+    w.vote = v;
+    w.sigma_deg = SigmaDeg(v, options, &w.sigma_from_fit);
+    w.kernel_deg = std::hypot(w.sigma_deg, options.bandwidth_deg);
+    votes.push_back(w);
+  }
+  // Canonical order: everything below depends only on the set of votes.
+  std::sort(votes.begin(), votes.end(), [](const WeightedVote& x, const WeightedVote& y) {
+    if (x.vote.angle_deg != y.vote.angle_deg) return x.vote.angle_deg < y.vote.angle_deg;
+    if (x.vote.id != y.vote.id) return x.vote.id < y.vote.id;
+    return x.sigma_deg < y.sigma_deg;
+  });
+  const bool any_2d = std::any_of(votes.begin(), votes.end(), [](const WeightedVote& w) {
+    return w.vote.modality == Modality::k2D;
+  });
+  const bool any_3d = std::any_of(votes.begin(), votes.end(), [](const WeightedVote& w) {
+    return w.vote.modality == Modality::k3D;
+  });
+  const bool need_both = options.require_both_modalities && any_2d && any_3d;
+  out.correspondences = votes.size();
+
+  // Modes, each with its members (indices into votes) and their fused angle.
+  std::vector<double> modes;
+  for (const WeightedVote& w : votes) {
+    const double m = MeanShift(votes, w.vote.angle_deg);
+    const bool known = std::any_of(modes.begin(), modes.end(), [&](double x) {
+      return std::abs(WrapDeg(x - m)) < kModeMergeDeg;
+    });
+    if (!known) modes.push_back(m);
+  }
+  std::sort(modes.begin(), modes.end());
+  std::vector<std::vector<std::size_t>> members_of;
+  for (double mode : modes) {
+    VoteCluster c;
+    c.first_deg = mode;
+    c.density = Density(votes, mode);
+    std::vector<std::size_t> members;
+    double sum_w = 0, sum_wd = 0;
+    for (std::size_t i = 0; i < votes.size(); ++i) {
+      const double d = WrapDeg(votes[i].vote.angle_deg - mode);
+      if (std::abs(d) > options.gate_sigma * votes[i].kernel_deg) continue;
+      members.push_back(i);
+      const double w = 1.0 / (votes[i].sigma_deg * votes[i].sigma_deg);
+      sum_w += w;
+      sum_wd += w * d;
+    }
+    if (members.empty()) continue;  // a mode no vote is close enough to support
+    // Members listed in id order (their order carries no meaning here).
+    std::stable_sort(members.begin(), members.end(), [&](std::size_t a, std::size_t b) {
+      return votes[a].vote.id < votes[b].vote.id;
+    });
+    // Two modes gating the same votes are one cluster (same fused angle): keep the denser.
+    const auto same = std::find(members_of.begin(), members_of.end(), members);
+    if (same != members_of.end()) {
+      VoteCluster& kept = result.clusters[same - members_of.begin()];
+      if (c.density > kept.density) {
+        kept.first_deg = mode;
+        kept.density = c.density;
+      }
+      continue;
+    }
+    const double offset = sum_wd / sum_w;
+    double sum_wdd = 0;
+    for (std::size_t i : members) {
+      const double w = 1.0 / (votes[i].sigma_deg * votes[i].sigma_deg);
+      const double d = WrapDeg(votes[i].vote.angle_deg - mode) - offset;
+      sum_wdd += w * d * d;
+      c.members.push_back(votes[i].vote.id);
+      c.weights.push_back(w / sum_w);
+      c.has_2d = c.has_2d || votes[i].vote.modality == Modality::k2D;
+      c.has_3d = c.has_3d || votes[i].vote.modality == Modality::k3D;
+    }
+    c.mean_deg = WrapDeg(mode + offset);
+    c.spread_deg = std::sqrt(sum_wdd / sum_w);
+    result.clusters.push_back(c);
+    members_of.push_back(members);
+  }
+
+  // Winner: the densest eligible mode; ties (exact) by more members, then lower spread, then the
+  // lower angle (clusters are in angle order).
+  for (std::size_t k = 0; k < result.clusters.size(); ++k) {
+    const VoteCluster& c = result.clusters[k];
+    if (need_both && !(c.has_2d && c.has_3d)) continue;
+    if (result.winner < 0) {
+      result.winner = static_cast<int>(k);
+      continue;
+    }
+    const VoteCluster& b = result.clusters[result.winner];
+    if (c.density > b.density ||
+        (c.density == b.density &&
+         (c.members.size() > b.members.size() ||
+          (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg))))
+      result.winner = static_cast<int>(k);
+  }
+
+  Json votes_json = Json::array();
+  for (std::size_t i = 0; i < votes.size(); ++i) {
+    const WeightedVote& w = votes[i];
+    bool in_winner = false;
+    double weight = 0;
+    if (result.winner >= 0) {
+      const std::vector<std::size_t>& m = members_of[result.winner];
+      for (std::size_t j = 0; j < m.size(); ++j) {
+        if (m[j] != i) continue;
+        in_winner = true;
+        weight = result.clusters[result.winner].weights[j];
+      }
+    }
+    votes_json.push_back({{"measure_id", w.vote.id},
+                          {"measure", MeasureName(w.vote.id)},
+                          {"modality", fusion_internal::ModalityName(w.vote.modality)},
+                          {"rotation_deg", w.vote.angle_deg},
+                          {"sigma_deg", w.sigma_deg},
+                          {"sigma_from_fit", w.sigma_from_fit},
+                          {"kernel_deg", w.kernel_deg},
+                          {"in_winner", in_winner},
+                          {"weight", weight}});
+  }
+  Json clusters_json = Json::array();
+  for (const VoteCluster& c : result.clusters) clusters_json.push_back(c.ToJson());
+  out.details = {{"options", options.ToJson()},
+                 {"estimates", record},
+                 {"votes", votes_json},
+                 {"clusters", clusters_json},
+                 {"winner", result.winner},
+                 {"modalities_voting", {{"2d", any_2d}, {"3d", any_3d}}},
+                 {"both_required", need_both}};
+
+  if (votes.empty()) {
+    out.reason = "no estimate voted (none ok with >= " + std::to_string(options.min_inliers) +
+                 " inliers)";
+    return finish();
+  }
+  if (result.winner < 0) {
+    out.reason = "no vote mode holds both 2D and 3D votes (" +
+                 std::to_string(result.clusters.size()) + " modes from " +
+                 std::to_string(votes.size()) + " votes): the modalities disagree";
+    return finish();
+  }
+
+  const VoteCluster& win = result.clusters[result.winner];
+  const std::vector<std::size_t>& win_members = members_of[result.winner];
+  double sum_w = 0;
+  for (std::size_t i : win_members) sum_w += 1.0 / (votes[i].sigma_deg * votes[i].sigma_deg);
+  const double fused_deg = win.mean_deg;
+  out.ok = true;
+  out.inliers = win.members.size();
+  out.inlier_rate = static_cast<double>(out.inliers) / static_cast<double>(votes.size());
+  out.rotation_deg = fused_deg;
+  out.T_sample_from_a = RotationAboutOpticalAxis(fused_deg);
+  out.details["fused_deg"] = fused_deg;
+  out.details["fused_sigma_deg"] = 1.0 / std::sqrt(sum_w);
+  out.details["source"] = "fused";
+
+  Json refinement = {{"status", "off"}};
+  if (options.refine) {
+    // Start from the most precise 3D vote of the mode (ties: lower id), else from Rz(fused).
+    const WeightedVote* best_3d = nullptr;
+    for (std::size_t i : win_members) {
+      const WeightedVote& w = votes[i];
+      if (w.vote.modality != Modality::k3D) continue;
+      if (!best_3d || w.sigma_deg < best_3d->sigma_deg ||
+          (w.sigma_deg == best_3d->sigma_deg && w.vote.id < best_3d->vote.id))
+        best_3d = &w;
+    }
+    // The 3D vote brings the out-of-plane part and the translation; its angle about the optical
+    // axis is replaced by the fused one, which the weighted votes know better.
+    const Eigen::Matrix4d initial =
+        best_3d ? Eigen::Matrix4d(RotationAboutOpticalAxis(WrapDeg(
+                                      fused_deg - AngleFromRigidDeg(best_3d->vote.estimate->T_sample_from_a))) *
+                                  best_3d->vote.estimate->T_sample_from_a)
+                : RotationAboutOpticalAxis(fused_deg);
+    refinement["initial"] = best_3d ? std::string("3D vote ") + MeasureName(best_3d->vote.id)
+                                    : std::string("Rz(fused)");
+    refinement["initial_deg"] = AngleFromRigidDeg(initial);
+    IcpResult icp;
+    std::string failure;
+    try {
+      icp = PointToPlaneIcp(model, sample, options.icp, initial);
+      // Not converged within the iterations still yields a motion (fitness > 0); the checks
+      // below judge it. Failed earlier than that, ICP leaves the initial guess and no fitness.
+      if (!icp.converged && !(icp.fitness > 0)) failure = "ICP failed: " + icp.reason;
+    } catch (const std::exception& e) {
+      // Options were checked above, so this is about the frames (empty, inconsistent).
+      failure = std::string("ICP failed: ") + e.what();
+    }
+    refinement["converged"] = icp.converged;
+    refinement["icp_reason"] = icp.reason;
+    refinement["fitness"] = icp.fitness;
+    refinement["rmse_m"] = icp.rmse_m;
+    refinement["iterations"] = icp.iterations;
+    refinement["seconds"] = icp.seconds;
+    refinement["source_points"] = icp.source_points;
+    refinement["target_points"] = icp.target_points;
+    if (failure.empty()) {
+      const double angle = AngleFromRigidDeg(icp.T_target_from_source);
+      const double shift = WrapDeg(angle - fused_deg);
+      refinement["angle_deg"] = angle;
+      refinement["shift_deg"] = shift;
+      refinement["tilt_deg"] =
+          RotationMagnitudeDeg(RotationAboutOpticalAxis(-angle) * icp.T_target_from_source);
+      std::ostringstream why;
+      // An ICP that ran out of iterations may still be oscillating (measured: a 0.22 deg move
+      // away from a 0.04 deg fused estimate on mosd-learn25 at 50 deg): keep the fused angle.
+      if (!icp.converged) {
+        why << "ICP did not converge (" << icp.reason << ")";
+      } else if (std::abs(shift) > options.max_refinement_shift_deg) {
+        why << "ICP moved " << shift << " deg from the fused angle (bound "
+            << options.max_refinement_shift_deg << ")";
+      } else if (icp.fitness < options.min_refinement_fitness) {
+        why << "ICP fitness " << icp.fitness << " < " << options.min_refinement_fitness;
+      }
+      failure = why.str();
+      if (failure.empty()) {
+        out.rotation_deg = angle;
+        out.T_sample_from_a = icp.T_target_from_source;
+        out.residual_rms = icp.rmse_m;
+        out.iterations = icp.iterations;
+        out.details["source"] = "icp";
+        refinement["status"] = "accepted";
+      } else {
+        refinement["status"] = "rejected";
+      }
+    } else {
+      refinement["status"] = "failed";
+    }
+    if (!failure.empty()) refinement["reason"] = failure + "; using the fused angle";
+  }
+  out.details["refinement"] = refinement;
+  return finish();
+}
+
+}  // namespace mdreg::eval

@@ -1,0 +1,154 @@
+// The evaluator end to end on a real frame: every measure recovers the rotation, results do not
+// depend on the thread count, and a sample with no depth or no texture gives failed rows, not a crash.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "mdreg/error.hpp"
+#include "mdreg/eval.hpp"
+#include "mdreg/files.hpp"
+#include "mdreg/geometry.hpp"
+#include "mdreg/noise.hpp"
+#include "mdreg/pcd_io.hpp"
+#include "test_data.hpp"
+
+namespace mdreg {
+namespace {
+
+struct Fixture {
+  SceneRecord scene;
+  SampleRecord sample;
+};
+
+Fixture Make(double rotation_deg) {
+  Fixture f;
+  f.scene.name = "milk";
+  f.scene.a = LoadPcd(test::MilkPcd());
+  KinectNoiseOptions noise;
+  noise.random_seed = 1;
+  f.scene.b = SynthesizeKinectB(f.scene.a, noise);
+  f.scene.b_origin = "synthesized";
+  f.sample.scene = "milk";
+  f.sample.name = SampleName(rotation_deg);
+  f.sample.rotation_deg = f.sample.reference_angle_deg = rotation_deg;
+  f.sample.T_sample_from_a = RotationAboutOpticalAxis(rotation_deg);
+  f.sample.H_sample_from_a = HomographyFromRotation(f.scene.a.intrinsics, rotation_deg);
+  f.sample.frame = RotateFrame(f.scene.b, rotation_deg, &f.sample.image_mask);
+  return f;
+}
+
+const MeasureResult& Find(const SampleResult& r, const std::string& name) {
+  for (const auto& m : r.measures)
+    if (m.measure == name) return m;
+  throw Error("no measure " + name);
+}
+
+TEST(Evaluator, EveryMeasureRecoversARealRotation) {
+  const Fixture f = Make(20.0);
+  Evaluator ev(EvalConfig::Defaults(), 2);
+  const SampleResult r = ev.Evaluate(f.scene, f.sample);
+  ASSERT_EQ(r.measures.size(), 12u);
+  // Tolerances from the proxy measurements on these frames (measurements/mdv-proxy): unrefined 2D
+  // estimates stay within ~0.3 deg, unrefined 3D within ~0.6 deg; MDv+ (refined) within 0.03.
+  for (const auto& m : r.measures) {
+    ASSERT_TRUE(m.ok) << m.measure << ": " << m.reason;
+    EXPECT_NEAR(m.error_deg, WrapDeg(m.computed_rotation_deg - 20.0), 1e-9);
+    EXPECT_EQ(m.abs_error_deg, std::abs(m.error_deg));
+    const double tolerance = m.measure == "MDv+" ? 0.03 : (m.measure_id >= 4 && m.measure_id != 7 ? 0.6 : 0.3);
+    EXPECT_LT(m.abs_error_deg, tolerance) << m.measure;
+    if (m.measure_id < 10) {
+      EXPECT_GT(m.correspondences, 0u) << m.measure;
+      EXPECT_LE(m.inliers, m.correspondences) << m.measure;
+      EXPECT_NEAR(m.inlier_rate, double(m.inliers) / m.correspondences, 1e-9) << m.measure;
+    }
+  }
+  EXPECT_TRUE(Find(r, "MDv").details.contains("clusters"));
+  EXPECT_TRUE(Find(r, "MDv+").details.contains("refinement"));
+}
+
+TEST(Evaluator, ResultsDoNotDependOnTheThreadCount) {
+  const Fixture f = Make(35.0);
+  Evaluator one(EvalConfig::Defaults(), 1), two(EvalConfig::Defaults(), 2);
+  const SampleResult a = one.Evaluate(f.scene, f.sample), b = two.Evaluate(f.scene, f.sample);
+  ASSERT_EQ(a.measures.size(), b.measures.size());
+  for (std::size_t i = 0; i < a.measures.size(); ++i) {
+    const MeasureResult &x = a.measures[i], &y = b.measures[i];
+    EXPECT_EQ(x.ok, y.ok) << x.measure;
+    EXPECT_EQ(std::memcmp(&x.computed_rotation_deg, &y.computed_rotation_deg, sizeof(double)), 0)
+        << x.measure << ": " << x.computed_rotation_deg << " vs " << y.computed_rotation_deg;
+    EXPECT_EQ(x.inliers, y.inliers) << x.measure;
+    EXPECT_EQ(x.correspondences, y.correspondences) << x.measure;
+  }
+}
+
+TEST(Evaluator, NoDepthGivesFailed3DRowsAndAValidMdv) {
+  Fixture f = Make(10.0);
+  std::fill(f.sample.frame.xyz.begin(), f.sample.frame.xyz.end(), kInvalidDepth);
+  Evaluator ev(EvalConfig::Defaults(), 2);
+  const SampleResult r = ev.Evaluate(f.scene, f.sample);
+  for (const char* name : {"FPFH", "SHOT352", "SHOT1344", "MD3dR", "MD3dUR"}) {
+    EXPECT_FALSE(Find(r, name).ok) << name;
+    EXPECT_FALSE(Find(r, name).reason.empty()) << name;
+  }
+  for (const char* name : {"SIFT", "MD2dR"}) EXPECT_TRUE(Find(r, name).ok) << name << ": " << Find(r, name).reason;
+  const MeasureResult& mdv = Find(r, "MDv");
+  ASSERT_TRUE(mdv.ok) << mdv.reason;
+  EXPECT_LT(mdv.abs_error_deg, 0.3);
+}
+
+TEST(Evaluator, NoTextureGivesFailed2DRowsAndAValidMdv) {
+  Fixture f = Make(10.0);
+  std::fill(f.sample.frame.rgb.begin(), f.sample.frame.rgb.end(), 128);
+  Evaluator ev(EvalConfig::Defaults(), 2);
+  const SampleResult r = ev.Evaluate(f.scene, f.sample);
+  for (const char* name : {"SIFT", "SURF", "ORB", "BRISK", "MD2dR"}) {
+    EXPECT_FALSE(Find(r, name).ok) << name;
+    EXPECT_FALSE(Find(r, name).reason.empty()) << name;
+  }
+  const MeasureResult& mdv = Find(r, "MDv");
+  ASSERT_TRUE(mdv.ok) << mdv.reason << " " << mdv.details.dump();
+  EXPECT_LT(mdv.abs_error_deg, 0.6);
+}
+
+TEST(EvalConfig, FileRoundTripAndClearErrors) {
+  const std::string dir = test::TempDir("cfg");
+  EvalConfig c = EvalConfig::Defaults();
+  c.Set("ransac2d.threshold_px", "1.5");
+  c.Set("ransac2d.model", "similarity");
+  c.Set("match3d.best_k", "99");
+  AtomicWriteText(dir + "/c.toml", c.ToToml());
+  EXPECT_EQ(EvalConfig::FromFile(dir + "/c.toml").ToJson(), c.ToJson());
+  AtomicWriteText(dir + "/c.json", c.ToJson().dump());
+  EXPECT_EQ(EvalConfig::FromFile(dir + "/c.json").ToJson(), c.ToJson());
+  // The defaults come from the components' structs.
+  EXPECT_EQ(EvalConfig::Defaults().ToJson()["match2d"]["best_k"], 100);
+  EXPECT_EQ(EvalConfig::Defaults().ToJson()["vote"]["vote_threshold_deg"], 0.2);
+  auto expect_error = [&](const std::string& text, const std::string& fragment) {
+    AtomicWriteText(dir + "/bad.toml", text);
+    try {
+      EvalConfig::FromFile(dir + "/bad.toml");
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(dir + "/bad.toml"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  };
+  expect_error("[ransac2d]\nthreshold_pix = 1\n", "ransac2d.threshold_pix");
+  expect_error("[ransac2d]\nthreshold_px = \"big\"\n", "ransac2d.threshold_px");
+  expect_error("[ransac2d]\nmodel = \"projective\"\n", "model");
+  expect_error("[match2d\nbest_k = 1\n", "TOML error");
+  expect_error("[run]\nmeasures = \"SIFT,NOPE\"\n", "NOPE");
+  EXPECT_THROW(c.Set("nope.field", "1"), Error);
+  // The report profile sets the 2014 run's values; an explicit value after it wins.
+  EvalConfig r = EvalConfig::Defaults();
+  r.Set("run.profile", "report");
+  EXPECT_EQ(r.ToJson()["ransac2d"]["threshold_px"], 0.1);
+  EXPECT_EQ(r.ToJson()["features3d"]["profile"], "report");
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace mdreg

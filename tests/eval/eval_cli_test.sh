@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# mdreg-eval end to end on a small real catalogue: files, columns, selection, and clear errors.
+set -u
+BIN=${MDREG_BIN:?}
+SRC=${MDREG_SOURCE_DIR:?}
+DATA=${MDREG_DATA:-$SRC/../shared/data}
+TMP=$(mktemp -d /tmp/mdreg-eval-cli.XXXXXX)
+trap 'rm -rf "$TMP"' EXIT
+fails=0
+pass() { echo "ok: $*"; }
+fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
+[ -d "$DATA/kinect" ] || { echo "FAIL: test data not found at $DATA (set MDREG_DATA)"; exit 1; }
+CAT=$TMP/c.h5
+$BIN/mdreg-dataset ingest --catalogue "$CAT" --scene milk --a "$DATA/kinect/milk_cartoon_all_small_clorox.pcd" \
+  --synthesize-b kinect --seed 1 2>/dev/null || fail "ingest"
+$BIN/mdreg-dataset rotate --catalogue "$CAT" --rotations 0,15,45 --quiet 2>/dev/null || fail "rotate"
+
+$BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/r" --rotations 15,45 --threads 2 >"$TMP/log" 2>&1 \
+  && pass "mdreg-eval runs" || { fail "mdreg-eval: $(tail -5 "$TMP/log")"; }
+grep -q "effective configuration" "$TMP/log" && pass "prints the configuration" || fail "no configuration printed"
+grep -q "DescID         ComputedRot  EstError  InlierRate  ObjFuncEstErr  ObjFuncRot  numVotes" "$TMP/log" \
+  && pass "prints the Figure 10 table" || fail "no Figure 10 table"
+python3 - "$TMP/r" <<'PY' || fail "results files"
+import csv, sys
+d = sys.argv[1]
+rows = list(csv.DictReader(open(d + "/results.csv")))
+names = ["SIFT", "SURF", "ORB", "BRISK", "FPFH", "SHOT352", "SHOT1344", "MD2dR", "MD3dR", "MD3dUR", "MDv", "MDv+"]
+assert len(rows) == 2 * 12, len(rows)
+assert [r["measure"] for r in rows[:12]] == names
+assert [int(r["measure_id"]) for r in rows[:12]] == list(range(12))
+for col in ["scene", "sample", "gt", "rotation_deg", "measure_id", "measure", "computed_rotation_deg", "error_deg",
+            "abs_error_deg", "correspondences", "inliers", "inlier_rate", "seconds", "status", "reason"]:
+    assert col in rows[0], col
+for r in rows:
+    assert r["gt"] == "exact"
+    if r["status"] == "ok":
+        err = float(r["computed_rotation_deg"]) - float(r["rotation_deg"])
+        assert abs(err - float(r["error_deg"])) < 1e-5, r
+        assert abs(abs(float(r["error_deg"])) - float(r["abs_error_deg"])) < 1e-9
+summary = list(csv.DictReader(open(d + "/summary.csv")))
+assert [s["measure"] for s in summary] == names, [s["measure"] for s in summary]
+assert all(int(s["samples"]) == 2 for s in summary)
+mdvp = [s for s in summary if s["measure"] == "MDv+"][0]
+assert float(mdvp["max_abs_error_deg"]) < 0.05, mdvp
+PY
+[ -s "$TMP/r/results.h5" ] && [ -s "$TMP/r/config.toml" ] && pass "results.h5 and config.toml" || fail "results.h5/config.toml"
+# Measures and seeds: a subset, and the seed recorded.
+$BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/s" --rotations 15 --measures SIFT,MDv --seed 7 --quiet >/dev/null 2>&1 \
+  && [ "$(tail -n +2 "$TMP/s/results.csv" | cut -d, -f7 | tr '\n' ' ')" = "SIFT MDv " ] \
+  && grep -q "random_seed = 7" "$TMP/s/config.toml" && pass "--measures and --seed" || fail "--measures/--seed"
+# --dump-config is valid TOML that --config reads back.
+$BIN/mdreg-eval --dump-config >"$TMP/d.toml" && $BIN/mdreg-eval --config "$TMP/d.toml" --dump-config >"$TMP/d2.toml" \
+  && cmp -s "$TMP/d.toml" "$TMP/d2.toml" && pass "--dump-config round trip" || fail "--dump-config"
+# Errors: clear, non-zero.
+expect_error() {
+  local what=$1 frag=$2; shift 2
+  if "$@" >"$TMP/out" 2>&1; then fail "$what: exit 0"; return; fi
+  grep -q -- "$frag" "$TMP/out" && pass "$what" || fail "$what: message lacks '$frag': $(cat "$TMP/out")"
+}
+expect_error "missing catalogue" "$TMP/none.h5: no such catalogue" $BIN/mdreg-eval --catalogue "$TMP/none.h5" --out "$TMP/x"
+echo "garbage" >"$TMP/bad.h5"
+expect_error "unreadable catalogue" "$TMP/bad.h5: not an HDF5 file" $BIN/mdreg-eval --catalogue "$TMP/bad.h5" --out "$TMP/x"
+printf '[ransac2d]\nthreshold_px = -1\n' >"$TMP/bad.toml"
+expect_error "bad configuration" "$TMP/bad.toml" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --config "$TMP/bad.toml"
+expect_error "unknown key" "unknown configuration key" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --set ransac2d.nope=1
+expect_error "no such rotation" "no samples" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --rotations 99
+echo
+[ $fails = 0 ] && { echo "eval CLI: all passed"; exit 0; }
+echo "eval CLI: $fails failed"
+exit 1
