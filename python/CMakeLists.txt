@@ -1,1 +1,37 @@
-# Python bindings (issue 5)
+# mdreg._core: the pybind11 module over mdreg_core (and the evaluator when it is built).
+# The module is written into python/mdreg/ so that an editable install (pip install -e python)
+# imports it; that copy is gitignored (python/.gitignore).
+#
+# The interpreter must be the one that will import the module (the project's .venv): pass
+# -DPython_EXECUTABLE=/path/to/.venv/bin/python, or configure with the venv activated. Without
+# either, <repo>/.venv/bin/python is used when it exists.
+if(NOT DEFINED Python_EXECUTABLE AND NOT DEFINED ENV{VIRTUAL_ENV}
+   AND EXISTS ${CMAKE_SOURCE_DIR}/.venv/bin/python)
+  set(Python_EXECUTABLE ${CMAKE_SOURCE_DIR}/.venv/bin/python CACHE FILEPATH "Python for mdreg._core")
+endif()
+set(Python_FIND_VIRTUALENV FIRST)
+# Development.Module only: an extension module must not link libpython.
+find_package(Python 3.8 REQUIRED COMPONENTS Interpreter Development.Module)
+# Python found first puts pybind11 into its FindPython mode (same interpreter, no FindPythonLibsNew).
+find_package(pybind11 2.6 CONFIG REQUIRED)
+message(STATUS "mdreg._core for ${Python_EXECUTABLE} (Python ${Python_VERSION})")
+
+option(MDREG_PYTHON_INPLACE "Write mdreg._core into python/mdreg/ for the editable install" ON)
+set(MDREG_PYTHON_EVAL_TARGET mdreg_eval CACHE STRING "The evaluator library bind_eval.cpp links")
+
+set(_core_sources src/module.cpp src/convert.cpp src/bind_dataset.cpp)
+if(TARGET ${MDREG_PYTHON_EVAL_TARGET})
+  list(APPEND _core_sources src/bind_eval.cpp)
+endif()
+pybind11_add_module(_core MODULE ${_core_sources})
+target_link_libraries(_core PRIVATE mdreg_core)
+if(TARGET ${MDREG_PYTHON_EVAL_TARGET})
+  target_link_libraries(_core PRIVATE ${MDREG_PYTHON_EVAL_TARGET})
+  target_compile_definitions(_core PRIVATE MDREG_WITH_EVAL=1)
+  message(STATUS "mdreg._core binds the evaluator (${MDREG_PYTHON_EVAL_TARGET})")
+else()
+  message(STATUS "mdreg._core without the evaluator (no target ${MDREG_PYTHON_EVAL_TARGET})")
+endif()
+if(MDREG_PYTHON_INPLACE)
+  set_target_properties(_core PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/mdreg)
+endif()

@@ -11,6 +11,7 @@ APT_PACKAGES=(
   libpcl-dev libopencv-dev libopencv-contrib-dev libopenni2-dev libfreenect-dev libfreenect-bin
   libhdf5-dev libeigen3-dev pybind11-dev libgtest-dev nlohmann-json3-dev libcli11-dev
   libtomlplusplus-dev libtbb-dev libssl-dev python3-dev python3-venv
+  chromium  # the report render test (headless)
 )
 
 log() { printf '[setup] %s\n' "$*" >&2; }

@@ -10,11 +10,14 @@ export MDREG_BIN=$BUILD/bin
 status=0
 echo "== C++ tests (ctest)"
 (cd "$BUILD" && ctest --output-on-failure -j "${MDREG_TEST_JOBS:-2}" --timeout 900) || status=1
-if [ -d "$ROOT/tests/python" ] && ls "$ROOT"/tests/python/test_*.py >/dev/null 2>&1; then
-  echo "== Python tests (pytest)"
-  "$ROOT/.venv/bin/python" -m pytest -q "$ROOT/tests" -p no:cacheprovider
+# Two pytest runs: tests/python and tests/bench each have their own conftest and share module names.
+for suite in python bench; do
+  dir=$ROOT/tests/$suite
+  ls "$dir"/test_*.py >/dev/null 2>&1 || continue
+  echo "== Python tests: tests/$suite (pytest)"
+  (cd "$dir" && "$ROOT/.venv/bin/python" -m pytest -q -p no:cacheprovider .)
   rc=$?
-  # pytest exits 5 when it collected nothing: that is a failure of this script's promise.
+  # pytest exits 5 when it collected nothing: a failure of this script's promise too.
   [ $rc = 0 ] || status=1
-fi
+done
 exit $status

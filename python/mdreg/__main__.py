@@ -1,0 +1,91 @@
+"""``python -m mdreg`` (also the ``mdreg`` console script): batch, plot and report."""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from typing import List, Optional
+
+from .errors import Error
+
+
+def _batch(args: argparse.Namespace) -> int:
+    from .batch import run_batch
+    settings = list(args.set)
+    if args.measures:
+        settings.append(f"run.measures={args.measures}")
+    if args.seed is not None:
+        settings.append(f"run.random_seed={args.seed}")
+    report = run_batch(args.catalogues, args.out, scheduler=args.scheduler, workers=args.workers,
+                       threads=args.threads, config_file=args.config, settings=settings,
+                       progress=not args.no_progress,
+                       command_line=" ".join(["mdreg"] + sys.argv[1:]))
+    rate = report.evaluated / report.seconds if report.seconds > 0 else 0.0
+    print(f"mdreg batch: {report.evaluated} evaluated, {report.skipped} already done, "
+          f"{len(report.failed)} failed in {report.seconds:.1f} s ({rate:.2f} samples/s)")
+    if report.task_seconds:
+        print(f"  median seconds per sample in a worker: {statistics.median(report.task_seconds):.3f}")
+    for sid, why in report.failed.items():
+        print(f"  failed {sid}: {why}", file=sys.stderr)
+    for out in report.outputs:
+        print(f"  results: {out}/results.csv, summary.csv, results.h5")
+    if report.failed:
+        print("  rerun the same command to retry the failed samples (finished ones are kept)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from .plot import plot_results
+    from .results import Results
+    charts = plot_results(Results(args.results, catalogue=args.catalogue), args.out)
+    for name, paths in charts.items():
+        print(f"{name}: {', '.join(paths)}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .report import write_report
+    from .results import Results
+    out = write_report(Results(args.results, catalogue=args.catalogue), args.out)
+    print(f"report: {out['html']} (self-contained) and {out['markdown']}")
+    return 0
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    parser = argparse.ArgumentParser(prog="mdreg", description="mdreg from Python: batch evaluation on a "
+                                     "Dask cluster, the 2014 report's charts, HTML/Markdown reports.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    b = sub.add_parser("batch", help="evaluate every sample of catalogues on a Dask cluster (resumable)")
+    b.add_argument("catalogues", nargs="+", metavar="CATALOGUE", help="catalogue files (HDF5)")
+    b.add_argument("--out", required=True, metavar="RESULTS", help="results directory (parts/ keeps finished samples)")
+    b.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)")
+    b.add_argument("--workers", type=int, metavar="N", help="local cluster worker processes (default: one per core)")
+    b.add_argument("--threads", type=int, metavar="N", help="evaluator threads per sample (default: cores / workers)")
+    b.add_argument("--config", metavar="FILE", help="evaluator configuration, TOML or JSON (as mdreg-eval --config)")
+    b.add_argument("--measures", metavar="LIST", help="comma list of measures (names or ids 0..11), as mdreg-eval")
+    b.add_argument("--seed", type=int, metavar="N", help="base random seed (run.random_seed), as mdreg-eval")
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one option, e.g. ransac2d.threshold_px=3.0 (repeatable)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.set_defaults(func=_batch)
+
+    for name, func, what in (("plot", _plot, "charts as PNG and SVG"),
+                             ("report", _report, "self-contained HTML report and its Markdown twin")):
+        p = sub.add_parser(name, help=what)
+        p.add_argument("results", metavar="RESULTS", help="results directory or results.h5 / results.csv")
+        p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+        p.add_argument("--catalogue", metavar="CAT.h5", help="refuse results computed from another catalogue")
+        p.set_defaults(func=func)
+
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except Error as e:
+        print(f"mdreg {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,245 @@
+"""Batch evaluation of catalogues on a Dask distributed cluster (``python -m mdreg batch``).
+
+One task evaluates one sample in the worker process through ``mdreg._core`` (an ``Evaluator`` per
+worker, catalogue and configuration, so the model side of a scene, scene A, is computed once per
+worker and reused for that scene's other samples; running ``mdreg-eval`` per sample would recompute
+it and reopen the catalogue every time). A native crash kills only the worker process: Dask's nanny
+restarts it and the scheduler retries the sample elsewhere (up to
+``distributed.scheduler.allowed-failures`` times).
+
+Layout of RESULTS:
+    batch.json                     the configuration and catalogues of this run (a rerun must match)
+    parts/<catalogue_id>/<scene>/<sample>.json   one finished sample (written atomically)
+    results.csv, summary.csv, results.h5          the merged results (one catalogue), or
+    <catalogue stem>/results.*                    one directory per catalogue when several are given
+A rerun skips samples that have a part; the merged files are rewritten (atomically) when every sample
+of a catalogue has one.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Sequence
+
+from .catalogue import Catalogue
+from .errors import Error
+
+# Per worker process: evaluators and C++ catalogues, keyed by what they depend on.
+_WORKER_STATE: Dict[Any, Any] = {}
+
+
+def _core():
+    try:
+        from . import _core
+    except ImportError as e:
+        raise Error(f"mdreg batch needs the native module mdreg._core ({e}); build it with CMake "
+                    "(-DMDREG_BUILD_PYTHON=ON) and pip install -e python") from None
+    if not getattr(_core, "has_eval", False):
+        raise Error("mdreg._core was built without the evaluator (configure with -DMDREG_BUILD_EVAL=ON)")
+    return _core
+
+
+def evaluate_task(catalogue_path: str, catalogue_id: str, sample_id: str, config_json: str, threads: int) -> Dict:
+    """Runs in a worker: evaluates one sample; returns its part (the SampleResult as JSON, timings)."""
+    core = _core()
+    t0 = time.perf_counter()
+    key = ("evaluator", catalogue_path, catalogue_id, config_json, threads)
+    evaluator = _WORKER_STATE.get(key)
+    if evaluator is None:
+        # One evaluator per catalogue: its model-side cache is keyed by scene name only.
+        for k in [k for k in _WORKER_STATE if k[0] == "evaluator"]:
+            del _WORKER_STATE[k]
+        evaluator = _WORKER_STATE[key] = core.Evaluator(core.EvalOptions.from_json(config_json), threads)
+    cat_key = ("catalogue", catalogue_path)
+    catalogue = _WORKER_STATE.get(cat_key)
+    if catalogue is None:
+        catalogue = _WORKER_STATE[cat_key] = core.Catalogue(catalogue_path)
+    result = evaluator.evaluate_sample(catalogue, sample_id)
+    return dict(sample_id=sample_id, catalogue_id=catalogue_id,
+                config_sha=hashlib.sha256(config_json.encode()).hexdigest(), result=json.loads(result.to_json()),
+                seconds=result.seconds, task_seconds=time.perf_counter() - t0, worker_pid=os.getpid())
+
+
+def _atomic_json(path: str, data: Any) -> None:
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.tmp-", dir=os.path.dirname(path))
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(data, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass
+class CatalogueJob:
+    path: str
+    catalogue_id: str
+    sample_ids: List[str]
+    out_dir: str
+    parts_dir: str
+
+    def part_path(self, sample_id: str) -> str:
+        scene, sample = sample_id.split("/", 1)
+        return os.path.join(self.parts_dir, scene, f"{sample}.json")
+
+
+@dataclass
+class BatchReport:
+    evaluated: int = 0
+    skipped: int = 0
+    failed: Dict[str, str] = field(default_factory=dict)  # sample id -> error
+    seconds: float = 0.0
+    task_seconds: List[float] = field(default_factory=list)   # in-worker time per evaluated sample
+    sample_seconds: List[float] = field(default_factory=list)  # evaluator's own time per sample
+    outputs: List[str] = field(default_factory=list)
+
+
+def _plan(catalogues: Sequence[str], out: str) -> List[CatalogueJob]:
+    jobs, stems = [], {}
+    for path in catalogues:
+        path = os.path.abspath(path)
+        with Catalogue(path) as cat:  # validates the file before any work is sent out
+            cid, ids = cat.catalogue_id, cat.sample_ids()
+        stem = os.path.splitext(os.path.basename(path))[0]
+        stems[stem] = stems.get(stem, 0) + 1
+        if stems[stem] > 1:
+            stem = f"{stem}-{stems[stem]}"
+        jobs.append(CatalogueJob(path, cid, ids, out, os.path.join(out, "parts", cid)))
+    if len({j.catalogue_id for j in jobs}) != len(jobs):
+        raise Error("the same catalogue (catalogue_id) is given twice: " + ", ".join(j.path for j in jobs))
+    if len(jobs) > 1:
+        for job, path in zip(jobs, catalogues):
+            job.out_dir = os.path.join(out, os.path.splitext(os.path.basename(job.path))[0] if
+                                       sum(os.path.basename(j.path) == os.path.basename(job.path) for j in jobs) == 1
+                                       else job.catalogue_id[:12])
+    return jobs
+
+
+def _check_manifest(out: str, config: Dict[str, Any], jobs: List[CatalogueJob]) -> None:
+    path = os.path.join(out, "batch.json")
+    manifest = {"config": config, "catalogues": {j.catalogue_id: j.path for j in jobs}}
+    if os.path.exists(path):
+        with open(path, encoding="utf-8") as f:
+            old = json.load(f)
+        if old.get("config") != config:
+            raise Error(f"{out} holds results computed with another configuration (see {path}): "
+                        "use another --out, or remove that directory to start over")
+        manifest["catalogues"] = {**old.get("catalogues", {}), **manifest["catalogues"]}
+    os.makedirs(out, exist_ok=True)
+    _atomic_json(path, manifest)
+
+
+def _merge(job: CatalogueJob, options: Any, threads: int, command_line: str) -> str:
+    core = _core()
+    results = []
+    for sid in job.sample_ids:  # catalogue order, as mdreg-eval
+        with open(job.part_path(sid), encoding="utf-8") as f:
+            results.append(core.SampleResult.from_json(json.dumps(json.load(f)["result"])))
+    os.makedirs(job.out_dir, exist_ok=True)
+    core.write_results(job.out_dir, results, job.path, job.catalogue_id, options, threads, command_line)
+    return job.out_dir
+
+
+def _options(config_file: Optional[str], settings: Sequence[str]):
+    core = _core()
+    options = core.EvalOptions.from_file(config_file) if config_file else core.EvalOptions.defaults()
+    for item in settings:
+        if "=" not in item:
+            raise Error(f"--set expects KEY=VALUE, got '{item}'")
+        key, value = item.split("=", 1)
+        options.set(key.strip(), value.strip())
+    options.check()
+    return options
+
+
+def run_batch(catalogues: Sequence[str], out: str, *, scheduler: Optional[str] = None, workers: Optional[int] = None,
+              threads: Optional[int] = None, config_file: Optional[str] = None, settings: Sequence[str] = (),
+              progress: bool = True, command_line: str = "", on_part: Optional[Callable[[Dict[str, Any]], None]] = None) -> BatchReport:
+    """Evaluates every sample of ``catalogues`` into ``out`` (see the module doc). Returns a BatchReport.
+
+    scheduler: address of an existing Dask scheduler (``tcp://host:port``); otherwise a LocalCluster of
+    ``workers`` processes (default: one per core) with one task at a time each. threads: evaluator
+    threads per task (default: cores / workers, at least 1). on_part: called in this process with
+    every part as it is saved (tests use it).
+    """
+    _core()  # fail early, before a cluster starts, when the native module is missing
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    t_start = time.perf_counter()
+    out = os.path.abspath(out)
+    options = _options(config_file, settings)
+    config = options.to_dict()
+    config_json = options.to_json()
+    jobs = _plan(catalogues, out)
+    _check_manifest(out, config, jobs)
+    report = BatchReport()
+    todo = []
+    for job in jobs:
+        for sid in job.sample_ids:
+            if os.path.exists(job.part_path(sid)):
+                report.skipped += 1
+            else:
+                todo.append((job, sid))
+
+    cores = os.cpu_count() or 1
+    cluster = None
+    per_task_threads = threads or 1
+    if todo:
+        if scheduler:
+            client = Client(scheduler)
+            n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        else:
+            n_workers = workers or cores
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        per_task_threads = threads or max(1, cores // n_workers)
+        try:
+            futures = {}
+            for job, sid in todo:
+                fut = client.submit(evaluate_task, job.path, job.catalogue_id, sid, config_json, per_task_threads,
+                                    key=f"mdreg-{job.catalogue_id[:12]}-{sid}", pure=False)
+                futures[fut] = (job, sid)
+            bar = None
+            if progress:
+                from tqdm import tqdm
+                bar = tqdm(total=len(todo) + report.skipped, initial=report.skipped, unit="sample",
+                           desc="mdreg batch", file=sys.stderr, smoothing=0.1)
+            for fut in as_completed(futures):
+                job, sid = futures[fut]
+                try:
+                    part = fut.result()
+                except Exception as e:  # the sample's error, or KilledWorker after repeated crashes
+                    report.failed[f"{job.path}:{sid}"] = f"{type(e).__name__}: {e}"
+                else:
+                    _atomic_json(job.part_path(sid), part)
+                    report.evaluated += 1
+                    report.task_seconds.append(part.get("task_seconds", math.nan))
+                    report.sample_seconds.append(part.get("seconds", math.nan))
+                    if on_part:
+                        on_part(part)
+                if bar:
+                    bar.update(1)
+            if bar:
+                bar.close()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    for job in jobs:
+        if all(os.path.exists(job.part_path(sid)) for sid in job.sample_ids):
+            report.outputs.append(_merge(job, options, per_task_threads, command_line))
+    report.seconds = time.perf_counter() - t_start
+    return report

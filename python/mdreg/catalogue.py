@@ -1,0 +1,318 @@
+"""Pure h5py/numpy reader of an mdreg catalogue (schema: dataset/SCHEMA.md, version 1).
+
+    >>> cat = mdreg.Catalogue("catalogue.h5")
+    >>> for info in cat.samples():
+    ...     s = cat.load_sample(info.id)
+    ...     print(s.id, s.rotation_deg, s.xyz.shape, s.T_sample_from_a[:2, :2])
+
+Every problem with the file (missing, not HDF5, another schema, a schema version this reader does
+not know, a missing dataset or attribute, a wrong shape) raises ``mdreg.Error`` naming the file and
+the object.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from typing import Any, Dict, Iterator, List, Optional
+
+import h5py
+import numpy as np
+
+from .errors import Error
+
+SCHEMA = "mdreg.catalogue"
+SCHEMA_VERSION = 1
+GT_KINDS = ("exact", "estimated")
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of the colour camera (px)."""
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class Frame:
+    """An organized RGB-D frame: xyz (H, W, 3) float32 metres, NaN invalid; rgb (H, W, 3) uint8."""
+    xyz: np.ndarray
+    rgb: np.ndarray
+    intrinsics: Intrinsics
+
+    @property
+    def height(self) -> int:
+        return int(self.xyz.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.xyz.shape[1])
+
+    def valid(self) -> np.ndarray:
+        """(H, W) bool: finite point with z > 0 (the C++ Frame::IsValid rule)."""
+        finite = np.isfinite(self.xyz).all(axis=2)
+        with np.errstate(invalid="ignore"):
+            return finite & (self.xyz[..., 2] > 0)
+
+
+@dataclass(frozen=True)
+class SampleInfo:
+    """A sample's identity and ground truth, without pixels."""
+    scene: str
+    name: str
+    rotation_deg: float
+    reference_angle_deg: float
+    gt: str
+
+    @property
+    def id(self) -> str:
+        return f"{self.scene}/{self.name}"
+
+
+@dataclass
+class Scene:
+    """A scene: A/B snapshot pair (frames loaded on request), provenance, residual motion."""
+    name: str
+    b_origin: str          # "captured" | "synthesized"
+    gt: str                # "exact" | "estimated"
+    is_static: bool
+    width: int
+    height: int
+    intrinsics: Intrinsics
+    T_b_from_a: np.ndarray  # (4, 4)
+    meta: Dict[str, Any]
+    a: Optional[Frame] = None
+    b: Optional[Frame] = None
+
+
+@dataclass
+class Sample:
+    """A sample: scene B moved by a known motion, with its ground truth."""
+    scene: str
+    name: str
+    rotation_deg: float
+    reference_angle_deg: float
+    gt: str
+    frame: Frame
+    image_mask: np.ndarray       # (H, W) uint8, 1 where the rotated image has data
+    H_sample_from_a: np.ndarray  # (3, 3) px
+    T_sample_from_a: np.ndarray  # (4, 4) m
+
+    @property
+    def id(self) -> str:
+        return f"{self.scene}/{self.name}"
+
+    @property
+    def xyz(self) -> np.ndarray:
+        return self.frame.xyz
+
+    @property
+    def rgb(self) -> np.ndarray:
+        return self.frame.rgb
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, bytes):
+        return value.decode("utf-8")
+    if isinstance(value, np.ndarray) and value.shape == ():
+        return _text(value[()])
+    return str(value)
+
+
+class Catalogue:
+    """Read-only typed access to a catalogue file, with h5py alone.
+
+    The structure (attributes, datasets, shapes and dtypes of every scene and sample) is checked
+    when the file is opened, so a damaged or foreign file fails at once with a clear message;
+    pixel data is read only when a frame or sample is loaded.
+    """
+
+    def __init__(self, path: "os.PathLike[str] | str"):
+        self.path = os.fspath(path)
+        if not os.path.exists(self.path):
+            raise Error(f"catalogue {self.path}: no such file")
+        try:
+            self._file = h5py.File(self.path, "r")
+        except OSError as e:
+            raise Error(f"catalogue {self.path}: not a readable HDF5 file ({e})") from None
+        try:
+            self._check()
+        except Exception:
+            self._file.close()
+            raise
+
+    # -- validation ---------------------------------------------------------------------------
+    def _fail(self, what: str) -> None:
+        raise Error(f"catalogue {self.path}: {what}")
+
+    def _check(self) -> None:
+        attrs = self._file.attrs
+        if "schema" not in attrs:
+            self._fail("no root attribute 'schema': not an mdreg catalogue")
+        schema = _text(attrs["schema"])
+        if schema != SCHEMA:
+            self._fail(f"schema is '{schema}', expected '{SCHEMA}'")
+        if "schema_version" not in attrs:
+            self._fail("no root attribute 'schema_version'")
+        version = attrs["schema_version"]
+        if not np.issubdtype(np.asarray(version).dtype, np.integer) or int(version) != SCHEMA_VERSION:
+            self._fail(f"schema_version {np.asarray(version).tolist()!r} is not supported by this reader "
+                       f"(it reads version {SCHEMA_VERSION})")
+        for key in ("catalogue_id",):
+            if key not in attrs:
+                self._fail(f"no root attribute '{key}'")
+        if "scenes" not in self._file:
+            self._fail("missing group /scenes")
+        for name, scene in self._file["scenes"].items():
+            self._check_scene(name, scene)
+
+    def _need(self, group: h5py.Group, name: str, dtype: Any, shape: tuple) -> None:
+        where = f"{group.name}/{name}"
+        if name not in group:
+            self._fail(f"missing dataset {where}")
+        ds = group[name]
+        if not isinstance(ds, h5py.Dataset):
+            self._fail(f"{where} is not a dataset")
+        if dtype is not None and ds.dtype != np.dtype(dtype):
+            self._fail(f"{where} has dtype {ds.dtype}, expected {np.dtype(dtype)}")
+        if len(ds.shape) != len(shape) or any(s is not None and d != s for d, s in zip(ds.shape, shape)):
+            self._fail(f"{where} has shape {ds.shape}, expected {tuple('any' if s is None else s for s in shape)}")
+
+    def _need_attrs(self, group: h5py.Group, names: tuple) -> None:
+        for a in names:
+            if a not in group.attrs:
+                self._fail(f"{group.name} has no attribute '{a}'")
+
+    def _check_scene(self, name: str, scene: h5py.Group) -> None:
+        self._need_attrs(scene, ("b_origin", "gt", "static", "width", "height"))
+        w, h = int(scene.attrs["width"]), int(scene.attrs["height"])
+        gt = _text(scene.attrs["gt"])
+        if gt not in GT_KINDS:
+            self._fail(f"{scene.name} attribute gt is '{gt}', expected exact or estimated")
+        self._need(scene, "intrinsics", np.float64, (4,))
+        self._need(scene, "K", np.float64, (3, 3))
+        self._need(scene, "T_b_from_a", np.float64, (4, 4))
+        self._need(scene, "meta_json", None, ())
+        for side in ("A", "B"):
+            self._need(scene, f"{side}/rgb", np.uint8, (h, w, 3))
+            self._need(scene, f"{side}/xyz", np.float32, (h, w, 3))
+        if "samples" not in scene:
+            self._fail(f"missing group {scene.name}/samples")
+        for sname, s in scene["samples"].items():
+            self._need_attrs(s, ("rotation_deg", "reference_angle_deg", "gt"))
+            self._need(s, "rgb", np.uint8, (h, w, 3))
+            self._need(s, "xyz", np.float32, (h, w, 3))
+            self._need(s, "image_mask", np.uint8, (h, w))
+            self._need(s, "H_sample_from_a", np.float64, (3, 3))
+            self._need(s, "T_sample_from_a", np.float64, (4, 4))
+
+    # -- access -------------------------------------------------------------------------------
+    @property
+    def attributes(self) -> Dict[str, Any]:
+        """Root attributes (schema, schema_version, catalogue_id, created_utc, tool_version, ...)."""
+        out = {}
+        for k, v in self._file.attrs.items():
+            out[k] = int(v) if np.issubdtype(np.asarray(v).dtype, np.integer) else (
+                _text(v) if isinstance(v, (bytes, str)) else v)
+        return out
+
+    @property
+    def catalogue_id(self) -> str:
+        return _text(self._file.attrs["catalogue_id"])
+
+    @property
+    def schema_version(self) -> int:
+        return int(self._file.attrs["schema_version"])
+
+    def scenes(self) -> List[str]:
+        """Scene names, sorted (HDF5 group order)."""
+        return list(self._file["scenes"].keys())
+
+    def has_scene(self, name: str) -> bool:
+        return name in self._file["scenes"]
+
+    def _scene_group(self, name: str) -> h5py.Group:
+        if name not in self._file["scenes"]:
+            self._fail(f"no scene '{name}' (scenes: {', '.join(self.scenes()) or 'none'})")
+        return self._file["scenes"][name]
+
+    def _frame(self, group: h5py.Group, intrinsics: Intrinsics) -> Frame:
+        return Frame(xyz=group["xyz"][()], rgb=group["rgb"][()], intrinsics=intrinsics)
+
+    def scene(self, name: str, with_frames: bool = False) -> Scene:
+        """A scene's record; ``with_frames`` also reads the A and B frames."""
+        g = self._scene_group(name)
+        fx, fy, cx, cy = (float(v) for v in g["intrinsics"][()])
+        k = Intrinsics(fx, fy, cx, cy)
+        meta_text = _text(g["meta_json"][()])
+        try:
+            meta = json.loads(meta_text) if meta_text else {}
+        except json.JSONDecodeError as e:
+            self._fail(f"{g.name}/meta_json is not JSON ({e})")
+        scene = Scene(name=name, b_origin=_text(g.attrs["b_origin"]), gt=_text(g.attrs["gt"]),
+                      is_static=bool(int(g.attrs["static"])), width=int(g.attrs["width"]),
+                      height=int(g.attrs["height"]), intrinsics=k, T_b_from_a=g["T_b_from_a"][()],
+                      meta=meta)
+        if with_frames:
+            scene.a = self._frame(g["A"], k)
+            scene.b = self._frame(g["B"], k)
+        return scene
+
+    def load_scene(self, name: str) -> Scene:
+        """The scene with its A and B frames (as the C++ Catalogue::LoadScene)."""
+        return self.scene(name, with_frames=True)
+
+    def samples(self, scene: Optional[str] = None) -> List[SampleInfo]:
+        """Samples of one scene, or of every scene, in catalogue order."""
+        names = [scene] if scene else self.scenes()
+        out = []
+        for n in names:
+            for sname, s in self._scene_group(n)["samples"].items():
+                out.append(SampleInfo(scene=n, name=sname, rotation_deg=float(s.attrs["rotation_deg"]),
+                                      reference_angle_deg=float(s.attrs["reference_angle_deg"]),
+                                      gt=_text(s.attrs["gt"])))
+        return out
+
+    def sample_ids(self) -> List[str]:
+        return [s.id for s in self.samples()]
+
+    def load_sample(self, scene_or_id: str, name: Optional[str] = None) -> Sample:
+        """Loads ``"scene/sample"`` (or ``scene, name``) with its pixels and ground truth."""
+        if name is None:
+            if "/" not in scene_or_id:
+                self._fail(f"sample id '{scene_or_id}' is not of the form scene/sample")
+            scene_or_id, name = scene_or_id.split("/", 1)
+        g = self._scene_group(scene_or_id)
+        if name not in g["samples"]:
+            self._fail(f"scene '{scene_or_id}' has no sample '{name}'")
+        s = g["samples"][name]
+        fx, fy, cx, cy = (float(v) for v in g["intrinsics"][()])
+        return Sample(scene=scene_or_id, name=name, rotation_deg=float(s.attrs["rotation_deg"]),
+                      reference_angle_deg=float(s.attrs["reference_angle_deg"]), gt=_text(s.attrs["gt"]),
+                      frame=self._frame(s, Intrinsics(fx, fy, cx, cy)), image_mask=s["image_mask"][()],
+                      H_sample_from_a=s["H_sample_from_a"][()], T_sample_from_a=s["T_sample_from_a"][()])
+
+    def __iter__(self) -> Iterator[SampleInfo]:
+        return iter(self.samples())
+
+    def __len__(self) -> int:
+        return sum(len(self._file["scenes"][n]["samples"]) for n in self.scenes())
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "Catalogue":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Catalogue('{self.path}', {len(self.scenes())} scenes, {len(self)} samples)"

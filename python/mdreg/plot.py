@@ -1,0 +1,179 @@
+"""The 2014 report's charts from a results directory, as PNG and SVG.
+
+- ``error_2d_<gt>``: absolute rotation error per simulated rotation, 2D measures with MDv and MDv+
+  (the report's Figure 12);
+- ``error_3d_<gt>``: the same for the 3D measures with MDv and MDv+ (Figure 11);
+- ``inlier_rate_<gt>``: inlier rate per rotation for every estimator (MDv/MDv+ excluded: their
+  "inliers" are votes);
+- ``timing``: seconds per sample for each measure (median bar, 10th-90th percentile whisker).
+
+Exact and estimated ground truth are never pooled: one chart each. Bars show the mean absolute error
+over the samples at that rotation, whiskers their minimum and maximum; failed estimates are marked
+with an x at the bottom of the axis.
+"""
+from __future__ import annotations
+
+import os
+from typing import Dict, List, Sequence
+
+import numpy as np
+
+from .results import MEASURES, MEASURES_2D, MEASURES_3D, MEASURES_FUSED, Results
+
+# One colour per measure, the same in every chart (tab20 has enough distinct hues).
+_COLOURS = {m: c for m, c in zip(MEASURES, (
+    "#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#17becf", "#9467bd",
+    "#8c564b", "#c49c94", "#d62728", "#000000"))}
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    plt.rcParams["svg.fonttype"] = "none"  # text stays text in the SVG: searchable, smaller
+    return plt
+
+
+def _save(fig, out_dir: str, name: str) -> List[str]:
+    paths = []
+    for ext in ("png", "svg"):
+        path = os.path.join(out_dir, f"{name}.{ext}")
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        paths.append(path)
+    return paths
+
+
+def _rotations(results: Results, gt: str) -> np.ndarray:
+    rows = results.rows
+    return np.unique(rows["rotation_deg"][rows["gt"] == gt])
+
+
+def _error_chart(results: Results, gt: str, measures: Sequence[str], title: str, out_dir: str, name: str):
+    plt = _pyplot()
+    rows = results.rows
+    present = [m for m in measures if np.any((rows["measure"] == m) & (rows["gt"] == gt))]
+    if not present:
+        return []
+    rotations = _rotations(results, gt)
+    width = 0.8 / len(present)
+    fig, ax = plt.subplots(figsize=(min(15.0, max(8.0, 0.12 * len(rotations) * len(present) + 3)), 5.0))
+    floor = 1e-4  # deg: where a zero error (or a failure marker) is drawn on the log axis
+    for k, m in enumerate(present):
+        means, lo, hi, failed_x = [], [], [], []
+        for i, rot in enumerate(rotations):
+            sel = (rows["measure"] == m) & (rows["gt"] == gt) & (rows["rotation_deg"] == rot)
+            ok = sel & (rows["status"] == "ok")
+            err = rows["abs_error_deg"][ok]
+            err = err[np.isfinite(err)]
+            if np.any(sel & ~ok):
+                failed_x.append(i + (k - (len(present) - 1) / 2) * width)
+            if len(err):
+                mean = max(float(err.mean()), floor)
+                means.append(mean)
+                lo.append(max(0.0, mean - max(float(err.min()), floor)))
+                hi.append(max(0.0, float(err.max()) - mean))
+            else:
+                means.append(np.nan), lo.append(0.0), hi.append(0.0)
+        x = np.arange(len(rotations)) + (k - (len(present) - 1) / 2) * width
+        bold = m in MEASURES_FUSED
+        ax.bar(x, means, width, color=_COLOURS.get(m, "grey"), label=m, edgecolor="black" if bold else "none",
+               linewidth=0.6, yerr=[lo, hi], error_kw=dict(elinewidth=0.6, capsize=1.5, ecolor="#444444"))
+        if failed_x:
+            ax.plot(failed_x, [floor * 1.3] * len(failed_x), "x", color=_COLOURS.get(m, "grey"), markersize=6,
+                    markeredgewidth=1.5)
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(len(rotations)))
+    ax.set_xticklabels([f"{r:g}" for r in rotations])
+    ax.set_xlabel("simulated rotation about the optical axis (deg)")
+    ax.set_ylabel("absolute rotation error (deg, log scale)")
+    samples_per_rot = len({(s, n) for s, n, g in zip(rows["scene"], rows["sample"], rows["gt"]) if g == gt})
+    ax.set_title(f"{title}: {gt} ground truth, {samples_per_rot} samples "
+                 f"(bar: mean, whisker: min-max, x: failed)")
+    ax.grid(True, axis="y", which="major", alpha=0.3)
+    ax.legend(ncol=min(len(present), 7), loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False)
+    paths = _save(fig, out_dir, name)
+    plt.close(fig)
+    return paths
+
+
+def _inlier_chart(results: Results, gt: str, out_dir: str) -> List[str]:
+    plt = _pyplot()
+    rows = results.rows
+    measures = [m for m in MEASURES if m not in MEASURES_FUSED and np.any((rows["measure"] == m) & (rows["gt"] == gt))]
+    if not measures:
+        return []
+    rotations = _rotations(results, gt)
+    fig, ax = plt.subplots(figsize=(9.0, 5.0))
+    for m in measures:
+        ys = []
+        for rot in rotations:
+            ok = (rows["measure"] == m) & (rows["gt"] == gt) & (rows["rotation_deg"] == rot) & (rows["status"] == "ok")
+            r = rows["inlier_rate"][ok]
+            ys.append(float(np.mean(r)) if len(r) else np.nan)
+        style = "-" if m in MEASURES_2D else "--"
+        ax.plot(rotations, ys, style, marker="o", markersize=3.5, color=_COLOURS.get(m, "grey"), label=m)
+    ax.set_xlabel("simulated rotation about the optical axis (deg)")
+    ax.set_ylabel("inlier rate (inliers / correspondences)")
+    ax.set_ylim(0, 1)
+    ax.set_title(f"RANSAC inlier rate: {gt} ground truth (solid: 2D, dashed: 3D; mean over samples)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.12), frameon=False)
+    paths = _save(fig, out_dir, f"inlier_rate_{gt}")
+    plt.close(fig)
+    return paths
+
+
+def _timing_chart(results: Results, out_dir: str) -> List[str]:
+    plt = _pyplot()
+    rows = results.rows
+    measures = [m for m in MEASURES if np.any(rows["measure"] == m)]
+    if not measures:
+        return []
+    med, lo, hi = [], [], []
+    for m in measures:
+        s = rows["seconds"][rows["measure"] == m] * 1000.0
+        s = s[np.isfinite(s)]
+        q10, q50, q90 = np.percentile(s, [10, 50, 90]) if len(s) else (np.nan,) * 3
+        med.append(q50), lo.append(q50 - q10), hi.append(q90 - q50)
+    fig, ax = plt.subplots(figsize=(8.0, 0.42 * len(measures) + 1.6))
+    y = np.arange(len(measures))
+    ax.barh(y, med, xerr=[lo, hi], color=[_COLOURS.get(m, "grey") for m in measures],
+            error_kw=dict(elinewidth=0.7, capsize=2))
+    ax.set_yticks(y)
+    ax.set_yticklabels(measures)
+    ax.invert_yaxis()
+    for yi, v, up in zip(y, med, hi):
+        if np.isfinite(v):
+            ax.annotate(f"{v:.0f} ms" if v >= 10 else f"{v:.2g} ms", (v + (up if np.isfinite(up) else 0), yi),
+                        xytext=(4, -4), textcoords="offset points", fontsize=8)
+    ax.set_xlabel("wall time per sample (ms; bar: median, whisker: 10th-90th percentile)")
+    ax.set_title(f"Time per measure over {len(results.sample_ids)} samples "
+                 "(work shared by several measures is not counted twice)")
+    ax.grid(True, axis="x", alpha=0.3)
+    paths = _save(fig, out_dir, "timing")
+    plt.close(fig)
+    return paths
+
+
+def plot_results(results: "Results | str", out_dir: str) -> Dict[str, List[str]]:
+    """Writes every chart into ``out_dir``; returns {chart name: [png, svg]}."""
+    if not isinstance(results, Results):
+        results = Results(results)
+    os.makedirs(out_dir, exist_ok=True)
+    charts: Dict[str, List[str]] = {}
+    for gt in ("exact", "estimated"):
+        if not np.any(results.rows["gt"] == gt):
+            continue
+        for name, measures, title in (
+                (f"error_2d_{gt}", MEASURES_2D + MEASURES_FUSED, "2D measures with MDv and MDv+"),
+                (f"error_3d_{gt}", MEASURES_3D + MEASURES_FUSED, "3D measures with MDv and MDv+")):
+            paths = _error_chart(results, gt, measures, title, out_dir, name)
+            if paths:
+                charts[name] = paths
+        paths = _inlier_chart(results, gt, out_dir)
+        if paths:
+            charts[f"inlier_rate_{gt}"] = paths
+    paths = _timing_chart(results, out_dir)
+    if paths:
+        charts["timing"] = paths
+    return charts

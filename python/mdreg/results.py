@@ -1,0 +1,250 @@
+"""Results of mdreg-eval and ``mdreg batch`` (schema: eval/RESULTS.md, version 1).
+
+``Results(path)`` reads a results directory (``results.h5``, else ``results.csv``) or one of its files.
+Writing is left to the C++ writer (``mdreg-eval``, and ``mdreg._core.write_results`` for batch), so
+there is one writer of the format.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+from typing import Any, Dict, List, Mapping, Optional, Sequence
+
+import h5py
+import numpy as np
+
+from .errors import Error
+
+SCHEMA = "mdreg.results"
+SCHEMA_VERSION = 1
+# Measure ids and names of the 2014 report (0..10) plus MDv+ (11).
+MEASURES = ("SIFT", "SURF", "ORB", "BRISK", "FPFH", "SHOT352", "SHOT1344", "MD2dR", "MD3dR", "MD3dUR",
+            "MDv", "MDv+")
+MEASURES_2D = ("SIFT", "SURF", "ORB", "BRISK", "MD2dR")
+MEASURES_3D = ("FPFH", "SHOT352", "SHOT1344", "MD3dR", "MD3dUR")
+MEASURES_FUSED = ("MDv", "MDv+")
+
+# results.csv columns and their types (str, int, float), in file order.
+ROW_COLUMNS = (
+    ("scene", str), ("sample", str), ("gt", str), ("rotation_deg", float), ("reference_angle_deg", float),
+    ("measure_id", int), ("measure", str), ("computed_rotation_deg", float), ("error_deg", float),
+    ("abs_error_deg", float), ("correspondences", int), ("inliers", int), ("inlier_rate", float),
+    ("iterations", int), ("seconds", float), ("status", str), ("reason", str),
+)
+SUMMARY_COLUMNS = (
+    ("gt", str), ("measure_id", int), ("measure", str), ("samples", int), ("failures", int),
+    ("mean_abs_error_deg", float), ("median_abs_error_deg", float), ("p90_abs_error_deg", float),
+    ("max_abs_error_deg", float), ("mean_inlier_rate", float), ("median_seconds", float),
+)
+# Extra per-row datasets of results.h5 (not in the CSV).
+MATRIX_COLUMNS = (("T_sample_from_a", (4, 4)), ("H_sample_from_a", (3, 3)))
+
+
+def _text(value: Any) -> str:
+    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
+
+
+def _column_array(values: Sequence[Any], kind: type) -> np.ndarray:
+    if kind is str:
+        return np.array([_text(v) for v in values], dtype=object)
+    if kind is int:
+        return np.array([int(v) for v in values], dtype=np.int64)
+    return np.array([float("nan") if v is None or v == "" else float(v) for v in values], dtype=np.float64)
+
+
+class Results:
+    """Typed access to a results directory or file.
+
+    Attributes: ``path`` (the file read), ``rows`` and ``summary`` (dicts of 1-D numpy columns),
+    ``config`` (dict), ``catalogue_id``, ``catalogue_path``, ``tool_version``, ``created_utc``;
+    from results.h5 also ``T_sample_from_a`` (N, 4, 4), ``H_sample_from_a`` (N, 3, 3) and
+    ``details`` (list of dicts). ``catalogue`` (a path or a ``mdreg.Catalogue``) makes the reader
+    refuse results computed from another catalogue.
+    """
+
+    def __init__(self, path: "os.PathLike[str] | str", catalogue: Any = None):
+        path = os.fspath(path)
+        if os.path.isdir(path):
+            h5 = os.path.join(path, "results.h5")
+            path = h5 if os.path.exists(h5) else os.path.join(path, "results.csv")
+        self.path = path
+        if not os.path.exists(path):
+            raise Error(f"results {path}: no such file")
+        self.config: Dict[str, Any] = {}
+        self.catalogue_id: Optional[str] = None
+        self.catalogue_path: Optional[str] = None
+        self.tool_version: Optional[str] = None
+        self.created_utc: Optional[str] = None
+        self.details: List[Dict[str, Any]] = []
+        self.T_sample_from_a: Optional[np.ndarray] = None
+        self.H_sample_from_a: Optional[np.ndarray] = None
+        if path.endswith(".csv"):
+            self.rows = read_csv(path, ROW_COLUMNS)
+            summary = os.path.join(os.path.dirname(path), "summary.csv")
+            self.summary = read_csv(summary, SUMMARY_COLUMNS) if os.path.exists(summary) else summarize(self.rows)
+        else:
+            self._read_h5(path)
+        if catalogue is not None:
+            self.check_catalogue(catalogue)
+
+    def _fail(self, what: str) -> None:
+        raise Error(f"results {self.path}: {what}")
+
+    def _read_h5(self, path: str) -> None:
+        try:
+            f = h5py.File(path, "r")
+        except OSError as e:
+            raise Error(f"results {path}: not a readable HDF5 file ({e})") from None
+        with f:
+            schema = _text(f.attrs.get("schema", ""))
+            if schema != SCHEMA:
+                self._fail(f"schema is '{schema}', expected '{SCHEMA}'")
+            version = f.attrs.get("schema_version")
+            if version is None or int(version) != SCHEMA_VERSION:
+                self._fail(f"schema_version {np.asarray(version).tolist()!r} is not supported (this reader reads {SCHEMA_VERSION})")
+            for key in ("catalogue_id",):
+                if key not in f.attrs:
+                    self._fail(f"no root attribute '{key}'")
+            self.catalogue_id = _text(f.attrs["catalogue_id"])
+            self.catalogue_path = _text(f.attrs.get("catalogue", ""))
+            self.tool_version = _text(f.attrs.get("tool_version", ""))
+            self.created_utc = _text(f.attrs.get("created_utc", ""))
+            if "config_json" in f:
+                self.config = json.loads(_text(f["config_json"][()]) or "{}")
+            self.rows = self._read_group(f, "rows", ROW_COLUMNS)
+            n = len(self.rows["measure"])
+            for name, shape in MATRIX_COLUMNS:
+                if f"rows/{name}" in f:
+                    setattr(self, name, f[f"rows/{name}"][()])
+                else:
+                    setattr(self, name, np.full((n,) + shape, np.nan))
+            if "rows/details_json" in f:
+                self.details = [json.loads(_text(t) or "{}") for t in f["rows/details_json"][()]]
+            else:
+                self.details = [{} for _ in range(n)]
+            self.summary = self._read_group(f, "summary", SUMMARY_COLUMNS) if "summary" in f else summarize(self.rows)
+
+    def _read_group(self, f: h5py.File, group: str, columns: Sequence) -> Dict[str, np.ndarray]:
+        if group not in f:
+            self._fail(f"missing group /{group}")
+        out, n = {}, None
+        for name, kind in columns:
+            if name not in f[group]:
+                self._fail(f"missing dataset /{group}/{name}")
+            data = f[group][name][()]
+            if kind is str:
+                data = np.array([_text(v) for v in data], dtype=object)
+            if n is not None and len(data) != n:
+                self._fail(f"/{group}/{name} has {len(data)} rows, /{group}/{columns[0][0]} has {n}")
+            n = len(data)
+            out[name] = data
+        # Columns added after schema version 1 was written down (e.g. sample_seconds) come along as they are.
+        for name, ds in f[group].items():
+            if name in out or name in ("details_json",) or not isinstance(ds, h5py.Dataset) or ds.ndim != 1:
+                continue
+            data = ds[()]
+            if len(data) == n:
+                out[name] = np.array([_text(v) for v in data], dtype=object) if data.dtype.kind in "OSU" else data
+        return out
+
+    def check_catalogue(self, catalogue: Any) -> None:
+        """Raises mdreg.Error when these results were not computed from ``catalogue``."""
+        from .catalogue import Catalogue
+        opened = catalogue if isinstance(catalogue, Catalogue) else Catalogue(catalogue)
+        try:
+            if self.catalogue_id is None:
+                self._fail(f"has no catalogue_id (a CSV file): cannot check it against {opened.path}")
+            if self.catalogue_id != opened.catalogue_id:
+                self._fail(f"computed from catalogue {self.catalogue_id} ({self.catalogue_path or 'unknown path'}), "
+                           f"not from {opened.path} (catalogue_id {opened.catalogue_id})")
+        finally:
+            if opened is not catalogue:
+                opened.close()
+
+    def __len__(self) -> int:
+        return len(self.rows["measure"])
+
+    @property
+    def measures(self) -> List[str]:
+        """Measure names present, in id order."""
+        ids = sorted(set(int(i) for i in self.rows["measure_id"]))
+        return [MEASURES[i] if 0 <= i < len(MEASURES) else str(i) for i in ids]
+
+    @property
+    def sample_ids(self) -> List[str]:
+        seen: Dict[str, None] = {}
+        for scene, sample in zip(self.rows["scene"], self.rows["sample"]):
+            seen.setdefault(f"{scene}/{sample}", None)
+        return list(seen)
+
+    def select(self, **equal: Any) -> np.ndarray:
+        """Row indices whose columns equal the given values, e.g. ``select(measure="MDv", gt="exact")``."""
+        mask = np.ones(len(self), dtype=bool)
+        for column, value in equal.items():
+            mask &= self.rows[column] == value
+        return np.flatnonzero(mask)
+
+    def to_pandas(self):
+        """The rows as a pandas DataFrame (requires pandas)."""
+        return _data_frame(self.rows)
+
+    def summary_to_pandas(self):
+        return _data_frame(self.summary)
+
+    def __repr__(self) -> str:
+        return f"Results('{self.path}', {len(self.sample_ids)} samples, {len(self)} rows)"
+
+
+def _data_frame(columns: Mapping[str, np.ndarray]):
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ImportError("mdreg.Results.to_pandas needs pandas: pip install pandas") from None
+    return pd.DataFrame({k: v for k, v in columns.items()})
+
+
+def read_csv(path: str, columns: Sequence) -> Dict[str, np.ndarray]:
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        missing = [name for name, _ in columns if name not in (reader.fieldnames or [])]
+        if missing:
+            raise Error(f"results {path}: missing columns {', '.join(missing)}")
+        records = list(reader)
+        extra = [c for c in reader.fieldnames if c not in {name for name, _ in columns}]
+    out = {name: _column_array([r[name] for r in records], kind) for name, kind in columns}
+    for name in extra:  # later additions: numbers when they all parse, else text
+        try:
+            out[name] = _column_array([r[name] for r in records], float)
+        except ValueError:
+            out[name] = _column_array([r[name] for r in records], str)
+    return out
+
+
+def summarize(rows: Mapping[str, np.ndarray]) -> Dict[str, np.ndarray]:
+    """summary.csv's rows (for a results.csv without its summary.csv): as the C++ Summarize does."""
+    out: Dict[str, List[Any]] = {name: [] for name, _ in SUMMARY_COLUMNS}
+    for gt in sorted(set(rows["gt"])):  # the C++ Summarize order: gt, then measure id
+        in_gt = rows["gt"] == gt
+        for mid in sorted(set(int(i) for i in rows["measure_id"][in_gt])):
+            sel = in_gt & (rows["measure_id"] == mid)
+            ok = sel & (rows["status"] == "ok")
+            err = rows["abs_error_deg"][ok]
+            err = err[np.isfinite(err)]
+            rates = rows["inlier_rate"][ok]
+            secs = rows["seconds"][sel]
+
+            def stat(fn, v):
+                return float(fn(v)) if len(v) else float("nan")
+            out["gt"].append(gt)
+            out["measure_id"].append(mid)
+            out["measure"].append(str(rows["measure"][sel][0]))
+            out["samples"].append(int(sel.sum()))
+            out["failures"].append(int(sel.sum() - ok.sum()))
+            out["mean_abs_error_deg"].append(stat(np.mean, err))
+            out["median_abs_error_deg"].append(stat(np.median, err))
+            out["p90_abs_error_deg"].append(stat(lambda v: np.percentile(v, 90), err))
+            out["max_abs_error_deg"].append(stat(np.max, err))
+            out["mean_inlier_rate"].append(stat(np.mean, rates[np.isfinite(rates)]))
+            out["median_seconds"].append(stat(np.median, secs))
+    return {name: _column_array(out[name], kind) for name, kind in SUMMARY_COLUMNS}

@@ -1,0 +1,204 @@
+// Bindings of the data model (dataset/include/mdreg): intrinsics, frames, PCD I/O, the catalogue.
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "convert.hpp"
+#include "mdreg/catalogue.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/frame.hpp"
+#include "mdreg/pcd_io.hpp"
+
+namespace mdreg::py {
+
+namespace {
+
+std::string IntrinsicsRepr(const Intrinsics& k) {
+  char text[160];
+  std::snprintf(text, sizeof(text), "Intrinsics(fx=%.6g, fy=%.6g, cx=%.6g, cy=%.6g)", k.fx, k.fy,
+                k.cx, k.cy);
+  return text;
+}
+
+GroundTruth ParseGroundTruth(const std::string& text) {
+  if (text == "exact") return GroundTruth::kExact;
+  if (text == "estimated") return GroundTruth::kEstimated;
+  throw Error("gt must be 'exact' or 'estimated', got '" + text + "'");
+}
+
+}  // namespace
+
+void DefineDataset(pyb::module_& m) {
+  using pyb::arg;
+
+  pyb::class_<Intrinsics>(m, "Intrinsics", "Pinhole intrinsics of the colour camera, in pixels.")
+      .def(pyb::init([](double fx, double fy, double cx, double cy) {
+             Intrinsics k;
+             k.fx = fx, k.fy = fy, k.cx = cx, k.cy = cy;
+             k.Check();
+             return k;
+           }),
+           arg("fx") = Intrinsics{}.fx, arg("fy") = Intrinsics{}.fy, arg("cx") = Intrinsics{}.cx,
+           arg("cy") = Intrinsics{}.cy,
+           "Defaults are mdreg::Intrinsics' (Kinect v1). Raises mdreg.Error on a bad value.")
+      .def_readwrite("fx", &Intrinsics::fx, "focal length along u (px)")
+      .def_readwrite("fy", &Intrinsics::fy, "focal length along v (px)")
+      .def_readwrite("cx", &Intrinsics::cx, "principal point u (px)")
+      .def_readwrite("cy", &Intrinsics::cy, "principal point v (px)")
+      .def_property_readonly("K", [](const Intrinsics& k) { return MatrixToNumpy(k.K()); },
+                             "3x3 camera matrix (float64)")
+      .def("check", &Intrinsics::Check, "Raises mdreg.Error naming the bad field.")
+      .def("__repr__", &IntrinsicsRepr)
+      .def(pyb::pickle(
+          [](const Intrinsics& k) { return pyb::make_tuple(k.fx, k.fy, k.cx, k.cy); },
+          [](const pyb::tuple& t) {
+            Intrinsics k;
+            k.fx = t[0].cast<double>(), k.fy = t[1].cast<double>();
+            k.cx = t[2].cast<double>(), k.cy = t[3].cast<double>();
+            return k;
+          }));
+
+  pyb::class_<Frame>(m, "Frame",
+                     "An organized RGB-D frame. `xyz` and `rgb` return numpy copies: (H, W, 3) "
+                     "float32 metres with NaN where invalid, and (H, W, 3) uint8 R, G, B.")
+      .def(pyb::init([](pyb::object xyz, pyb::object rgb, const Intrinsics& intrinsics) {
+             Frame frame = FrameFromNumpy(xyz, rgb, intrinsics);
+             frame.Check("frame");
+             return frame;
+           }),
+           arg("xyz"), arg("rgb") = pyb::none(), arg("intrinsics") = Intrinsics{})
+      .def_readonly("width", &Frame::width)
+      .def_readonly("height", &Frame::height)
+      .def_readwrite("intrinsics", &Frame::intrinsics)
+      .def_property("xyz", &XyzToNumpy,
+                    [](Frame& f, pyb::object xyz) {
+                      Frame g = FrameFromNumpy(xyz, pyb::none(), f.intrinsics);
+                      if (g.width != f.width || g.height != f.height)
+                        throw Error("xyz: the frame is " + std::to_string(f.height) + "x" +
+                                    std::to_string(f.width) + ", the array is not");
+                      f.xyz = std::move(g.xyz);
+                    })
+      .def_property("rgb", &RgbToNumpy,
+                    [](Frame& f, pyb::object rgb) {
+                      pyb::buffer_info info;
+                      pyb::object keep = ContiguousArray(rgb, "uint8", {f.height, f.width, 3}, "rgb", &info);
+                      std::memcpy(f.rgb.data(), info.ptr, f.rgb.size());
+                    })
+      .def("count_valid", &Frame::CountValid, "Pixels with a finite point and z > 0.")
+      .def("__repr__", [](const Frame& f) {
+        return "Frame(" + std::to_string(f.width) + "x" + std::to_string(f.height) + ", " +
+               std::to_string(f.CountValid()) + " valid, " + IntrinsicsRepr(f.intrinsics) + ")";
+      });
+
+  m.def(
+      "load_pcd",
+      [](const std::string& path, const Intrinsics& intrinsics) { return LoadPcd(path, intrinsics); },
+      arg("path"), arg("intrinsics") = Intrinsics{},
+      "Reads an organized PCD (ascii, binary or binary_compressed; x y z and rgb/rgba). A PCD holds "
+      "no intrinsics: the frame gets `intrinsics`. Raises mdreg.Error naming the file.");
+  m.def(
+      "save_pcd",
+      [](const std::string& path, const Frame& frame, const std::string& format) {
+        SavePcd(frame, path, ParsePcdFormat(format));
+      },
+      arg("path"), arg("frame"), arg("format") = "binary_compressed",
+      "Writes XYZRGBA atomically; format: binary_compressed | binary | ascii.");
+  m.def(
+      "save_pcd",
+      [](const std::string& path, pyb::object xyz, pyb::object rgb, const std::string& format) {
+        Frame frame = FrameFromNumpy(xyz, rgb, Intrinsics{});
+        SavePcd(frame, path, ParsePcdFormat(format));
+      },
+      arg("path"), arg("xyz"), arg("rgb") = pyb::none(), arg("format") = "binary_compressed",
+      "Writes (H, W, 3) float32 xyz (NaN invalid) and uint8 rgb as an organized PCD.");
+
+  pyb::class_<SampleInfo>(m, "SampleInfo", "A sample's identity and ground truth, without pixels.")
+      .def_readonly("scene", &SampleInfo::scene)
+      .def_readonly("name", &SampleInfo::name)
+      .def_readonly("rotation_deg", &SampleInfo::rotation_deg)
+      .def_readonly("reference_angle_deg", &SampleInfo::reference_angle_deg)
+      .def_property_readonly("gt", [](const SampleInfo& s) { return std::string(ToString(s.gt)); })
+      .def_property_readonly("id", &SampleInfo::Id)
+      .def("__repr__", [](const SampleInfo& s) {
+        return "SampleInfo('" + s.Id() + "', rotation_deg=" + pyb::str(pyb::float_(s.rotation_deg)).cast<std::string>() +
+               ", gt='" + ToString(s.gt) + "')";
+      });
+
+  pyb::class_<SceneRecord>(m, "SceneRecord", "A scene: A/B frames, provenance and residual motion.")
+      .def(pyb::init<>())
+      .def_readwrite("name", &SceneRecord::name)
+      .def_readwrite("a", &SceneRecord::a)
+      .def_readwrite("b", &SceneRecord::b)
+      .def_readwrite("b_origin", &SceneRecord::b_origin)
+      .def_property(
+          "gt", [](const SceneRecord& s) { return std::string(ToString(s.gt)); },
+          [](SceneRecord& s, const std::string& gt) { s.gt = ParseGroundTruth(gt); })
+      .def_readwrite("is_static", &SceneRecord::is_static)
+      .def_property(
+          "T_b_from_a", [](const SceneRecord& s) { return MatrixToNumpy(s.T_b_from_a); },
+          [](SceneRecord& s, pyb::object T) { s.T_b_from_a = MatrixFromNumpy(T, 4, 4, "T_b_from_a"); })
+      .def_property(
+          "meta", [](const SceneRecord& s) { return JsonToPython(s.meta); },
+          [](SceneRecord& s, pyb::object meta) { s.meta = JsonFromPython(meta); })
+      .def("__repr__", [](const SceneRecord& s) {
+        return "SceneRecord('" + s.name + "', " + std::to_string(s.a.width) + "x" +
+               std::to_string(s.a.height) + ", b_origin='" + s.b_origin + "', gt='" + ToString(s.gt) + "')";
+      });
+
+  pyb::class_<SampleRecord>(m, "SampleRecord", "A sample: the moved B frame and its ground truth.")
+      .def(pyb::init<>())
+      .def_readwrite("scene", &SampleRecord::scene)
+      .def_readwrite("name", &SampleRecord::name)
+      .def_readwrite("rotation_deg", &SampleRecord::rotation_deg)
+      .def_readwrite("reference_angle_deg", &SampleRecord::reference_angle_deg)
+      .def_property(
+          "gt", [](const SampleRecord& s) { return std::string(ToString(s.gt)); },
+          [](SampleRecord& s, const std::string& gt) { s.gt = ParseGroundTruth(gt); })
+      .def_readwrite("frame", &SampleRecord::frame)
+      .def_property(
+          "image_mask",
+          [](const SampleRecord& s) { return MaskToNumpy(s.image_mask, s.frame.width, s.frame.height); },
+          [](SampleRecord& s, pyb::object mask) {
+            pyb::buffer_info info;
+            pyb::object keep = ContiguousArray(mask, "uint8", {s.frame.height, s.frame.width},
+                                               "image_mask", &info);
+            const auto* p = static_cast<const std::uint8_t*>(info.ptr);
+            s.image_mask.assign(p, p + s.frame.Pixels());
+          })
+      .def_property(
+          "H_sample_from_a", [](const SampleRecord& s) { return MatrixToNumpy(s.H_sample_from_a); },
+          [](SampleRecord& s, pyb::object H) { s.H_sample_from_a = MatrixFromNumpy(H, 3, 3, "H_sample_from_a"); })
+      .def_property(
+          "T_sample_from_a", [](const SampleRecord& s) { return MatrixToNumpy(s.T_sample_from_a); },
+          [](SampleRecord& s, pyb::object T) { s.T_sample_from_a = MatrixFromNumpy(T, 4, 4, "T_sample_from_a"); })
+      .def_property_readonly("id", &SampleRecord::Id)
+      .def("__repr__", [](const SampleRecord& s) {
+        return "SampleRecord('" + s.Id() + "', rotation_deg=" +
+               pyb::str(pyb::float_(s.rotation_deg)).cast<std::string>() + ", gt='" + ToString(s.gt) + "')";
+      });
+
+  // The C++ reader (the one mdreg-eval uses); mdreg.Catalogue is the pure-h5py twin.
+  pyb::class_<Catalogue>(m, "Catalogue", "Read-only C++ catalogue reader (dataset/SCHEMA.md).")
+      .def(pyb::init([](const std::string& path) { return Catalogue::Open(path); }), arg("path"),
+           "Raises mdreg.Error naming the file: missing, not HDF5, wrong schema or version.")
+      .def_property_readonly("path", &Catalogue::path)
+      .def("attributes", [](const Catalogue& c) { return JsonToPython(c.attributes()); },
+           "Root attributes as a dict (schema, schema_version, catalogue_id, ...).")
+      .def("scenes", &Catalogue::Scenes)
+      .def("has_scene", &Catalogue::HasScene, arg("name"))
+      .def("load_scene", &Catalogue::LoadScene, arg("name"), arg("with_frames") = true)
+      .def("samples", &Catalogue::Samples, arg("scene") = "",
+           "Samples of one scene, or of all scenes when scene is empty.")
+      .def("load_sample", pyb::overload_cast<const std::string&>(&Catalogue::LoadSample, pyb::const_),
+           arg("id"), "Loads 'scene/sample'.")
+      .def("load_sample",
+           pyb::overload_cast<const std::string&, const std::string&>(&Catalogue::LoadSample, pyb::const_),
+           arg("scene"), arg("name"))
+      .def("__repr__", [](const Catalogue& c) { return "Catalogue('" + c.path() + "')"; });
+}
+
+}  // namespace mdreg::py

@@ -1,0 +1,350 @@
+// Bindings of the evaluator (eval/include/mdreg/eval.hpp): options, per-sample evaluation, results.
+// Option names and defaults come from mdreg::EvalConfig::Defaults().ToJson(): nothing is restated.
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "convert.hpp"
+#include "driver/results_io.hpp"  // mdreg-eval's own writer: batch output has the same format
+#include "mdreg/catalogue.hpp"
+#include "mdreg/error.hpp"
+#include "mdreg/eval.hpp"
+
+namespace mdreg::py {
+
+namespace {
+
+// Leaf paths of a nested JSON object: {"a": {"b": 1}} -> {"a.b": 1}.
+void Flatten(const Json& j, const std::string& prefix, std::map<std::string, Json>* out) {
+  if (j.is_object() && !j.empty()) {
+    for (auto it = j.begin(); it != j.end(); ++it) {
+      Flatten(it.value(), prefix.empty() ? it.key() : prefix + "." + it.key(), out);
+    }
+  } else {
+    (*out)[prefix] = j;
+  }
+}
+
+std::map<std::string, Json> FlatDefaults() {
+  static const std::map<std::string, Json> flat = [] {
+    std::map<std::string, Json> f;
+    Flatten(EvalConfig::Defaults().ToJson(), "", &f);
+    return f;
+  }();
+  return flat;
+}
+
+// Python keyword names cannot hold dots: "ransac2d_threshold_px" names "ransac2d.threshold_px".
+std::string KeywordName(const std::string& key) {
+  std::string k = key;
+  for (char& c : k) {
+    if (c == '.') c = '_';
+  }
+  return k;
+}
+
+std::string ResolveKey(const std::string& name) {
+  const auto& flat = FlatDefaults();
+  if (flat.count(name)) return name;
+  std::vector<std::string> hits;
+  for (const auto& kv : flat) {
+    if (KeywordName(kv.first) == name) hits.push_back(kv.first);
+  }
+  if (hits.size() == 1) return hits[0];
+  if (hits.size() > 1) throw Error("option '" + name + "' is ambiguous: write it with a dot, e.g. '" + hits[0] + "'");
+  std::string known;
+  for (const auto& kv : flat) known += (known.empty() ? "" : ", ") + kv.first;
+  throw Error("unknown evaluator option '" + name + "' (known: " + known + ")");
+}
+
+void SetOne(EvalConfig& config, const std::string& name, pyb::handle value) {
+  const auto& flat = FlatDefaults();
+  // A section given as a dict: EvalOptions(ransac2d={"threshold_px": 3.0}).
+  if (!flat.count(name) && pyb::isinstance<pyb::dict>(value)) {
+    bool is_section = false;
+    for (const auto& kv : flat) is_section |= kv.first.rfind(name + ".", 0) == 0;
+    if (is_section) {
+      for (auto item : pyb::reinterpret_borrow<pyb::dict>(value)) {
+        SetOne(config, name + "." + pyb::str(item.first).cast<std::string>(), item.second);
+      }
+      return;
+    }
+  }
+  const std::string key = ResolveKey(name);
+  if (pyb::isinstance<pyb::str>(value) && !flat.at(key).is_string()) {
+    config.Set(key, value.cast<std::string>());  // "0.1", "true": parsed as the C++ field's type
+  } else {
+    config.SetJson(key, JsonFromPython(value));
+  }
+}
+
+EvalConfig FromKwargs(const pyb::kwargs& kwargs) {
+  EvalConfig config = EvalConfig::Defaults();
+  for (auto item : kwargs) SetOne(config, pyb::str(item.first).cast<std::string>(), item.second);
+  config.Check();
+  return config;
+}
+
+EvalConfig FromJson(const Json& j) {
+  EvalConfig config = EvalConfig::Defaults();
+  std::map<std::string, Json> flat;
+  Flatten(j, "", &flat);
+  for (const auto& kv : flat) config.SetJson(kv.first, kv.second);
+  config.Check();
+  return config;
+}
+
+std::string Repr(const EvalConfig& config) {
+  std::map<std::string, Json> now;
+  Flatten(config.ToJson(), "", &now);
+  const auto& defaults = FlatDefaults();
+  std::string changed;
+  for (const auto& kv : now) {
+    auto d = defaults.find(kv.first);
+    if (d != defaults.end() && d->second == kv.second) continue;
+    changed += (changed.empty() ? "" : ", ") + KeywordName(kv.first) + "=" +
+               pyb::repr(JsonToPython(kv.second)).cast<std::string>();
+  }
+  return "EvalOptions(" + changed + ")" + (changed.empty() ? "  # the C++ defaults" : "") + "";
+}
+
+pyb::object MeasureByName(const SampleResult& r, const std::string& name) {
+  for (const auto& m : r.measures) {
+    if (m.measure == name) return pyb::cast(m);
+  }
+  throw pyb::key_error("no measure '" + name + "' in this result");
+}
+
+SampleResult EvaluateWithoutGil(Evaluator& evaluator, const SceneRecord& scene, const SampleRecord& sample) {
+  pyb::gil_scoped_release release;  // lets Dask's heartbeats and other Python threads run
+  return evaluator.Evaluate(scene, sample);
+}
+
+SampleResult EvaluateFromCatalogue(Evaluator& evaluator, const Catalogue& catalogue, const std::string& id) {
+  const auto slash = id.find('/');
+  if (slash == std::string::npos) throw Error("sample id '" + id + "' is not of the form scene/sample");
+  SampleRecord sample = catalogue.LoadSample(id);
+  SceneRecord scene = catalogue.LoadScene(sample.scene);
+  return EvaluateWithoutGil(evaluator, scene, sample);
+}
+
+// Lossless JSON of a SampleResult (batch part files, pickling): doubles keep round-trip precision,
+// NaN is written as null and read back as NaN.
+Json Number(double v) { return std::isnan(v) ? Json(nullptr) : Json(v); }
+double Number(const Json& j) { return j.is_null() ? std::nan("") : j.get<double>(); }
+
+template <int R, int C>
+Json MatrixJson(const Eigen::Matrix<double, R, C>& m) {
+  Json a = Json::array();
+  for (int r = 0; r < R; ++r)
+    for (int c = 0; c < C; ++c) a.push_back(Number(m(r, c)));
+  return a;
+}
+template <int R, int C>
+Eigen::Matrix<double, R, C> MatrixFromJson(const Json& a) {
+  Eigen::Matrix<double, R, C> m;
+  for (int r = 0; r < R; ++r)
+    for (int c = 0; c < C; ++c) m(r, c) = Number(a.at(r * C + c));
+  return m;
+}
+
+Json ResultToJson(const SampleResult& r) {
+  Json j = {{"scene", r.scene}, {"sample", r.sample}, {"gt", ToString(r.gt)}, {"rotation_deg", Number(r.rotation_deg)},
+            {"reference_angle_deg", Number(r.reference_angle_deg)}, {"seconds", Number(r.seconds)}};
+  Json measures = Json::array();
+  for (const auto& m : r.measures) {
+    measures.push_back({{"measure_id", m.measure_id}, {"measure", m.measure}, {"ok", m.ok}, {"reason", m.reason},
+                        {"computed_rotation_deg", Number(m.computed_rotation_deg)}, {"error_deg", Number(m.error_deg)},
+                        {"abs_error_deg", Number(m.abs_error_deg)}, {"correspondences", m.correspondences},
+                        {"inliers", m.inliers}, {"inlier_rate", Number(m.inlier_rate)}, {"iterations", m.iterations},
+                        {"seconds", Number(m.seconds)}, {"T_sample_from_a", MatrixJson(m.T_sample_from_a)},
+                        {"H_sample_from_a", MatrixJson(m.H_sample_from_a)}, {"details", m.details}});
+  }
+  j["measures"] = measures;
+  return j;
+}
+
+SampleResult ResultFromJson(const Json& j) {
+  try {
+    SampleResult r;
+    r.scene = j.at("scene").get<std::string>();
+    r.sample = j.at("sample").get<std::string>();
+    const std::string gt = j.at("gt").get<std::string>();
+    if (gt != "exact" && gt != "estimated") throw Error("gt must be exact or estimated, got '" + gt + "'");
+    r.gt = gt == "exact" ? GroundTruth::kExact : GroundTruth::kEstimated;
+    r.rotation_deg = Number(j.at("rotation_deg"));
+    r.reference_angle_deg = Number(j.at("reference_angle_deg"));
+    r.seconds = Number(j.at("seconds"));
+    for (const auto& mj : j.at("measures")) {
+      MeasureResult m;
+      m.measure_id = mj.at("measure_id").get<int>();
+      m.measure = mj.at("measure").get<std::string>();
+      m.ok = mj.at("ok").get<bool>();
+      m.reason = mj.at("reason").get<std::string>();
+      m.computed_rotation_deg = Number(mj.at("computed_rotation_deg"));
+      m.error_deg = Number(mj.at("error_deg"));
+      m.abs_error_deg = Number(mj.at("abs_error_deg"));
+      m.correspondences = mj.at("correspondences").get<std::size_t>();
+      m.inliers = mj.at("inliers").get<std::size_t>();
+      m.inlier_rate = Number(mj.at("inlier_rate"));
+      m.iterations = mj.at("iterations").get<int>();
+      m.seconds = Number(mj.at("seconds"));
+      m.T_sample_from_a = MatrixFromJson<4, 4>(mj.at("T_sample_from_a"));
+      m.H_sample_from_a = MatrixFromJson<3, 3>(mj.at("H_sample_from_a"));
+      m.details = mj.at("details");
+      r.measures.push_back(std::move(m));
+    }
+    return r;
+  } catch (const Json::exception& e) {
+    throw Error(std::string("not a SampleResult JSON: ") + e.what());
+  }
+}
+
+}  // namespace
+
+void DefineEval(pyb::module_& m) {
+  using pyb::arg;
+
+  pyb::class_<EvalConfig>(m, "EvalOptions",
+                          "The evaluator's configuration. Keyword arguments name fields as "
+                          "'section_field' (or pass a dict per section, or use set('section.field', v)); "
+                          "defaults are the C++ option structs'. Raises mdreg.Error on an unknown key "
+                          "or a bad value.")
+      .def(pyb::init(&FromKwargs))
+      .def_static("defaults", &EvalConfig::Defaults)
+      .def_static("from_file", &EvalConfig::FromFile, arg("path"), "A TOML (.toml) or JSON (.json) file.")
+      .def_static("from_dict", [](pyb::dict d) { return FromJson(JsonFromPython(d)); }, arg("config"),
+                  "Nested {'section': {'field': value}} as to_dict() returns.")
+      .def_static("from_json", [](const std::string& text) { return FromJson(Json::parse(text)); }, arg("text"))
+      .def("set",
+           [](EvalConfig& c, const std::string& key, pyb::object value) { SetOne(c, key, value); },
+           arg("key"), arg("value"))
+      .def("__getitem__", [](const EvalConfig& c, const std::string& key) {
+        std::map<std::string, Json> now;
+        Flatten(c.ToJson(), "", &now);
+        return JsonToPython(now.at(ResolveKey(key)));
+      })
+      .def("__setitem__", [](EvalConfig& c, const std::string& key, pyb::object value) { SetOne(c, key, value); })
+      .def_static("keys", [] {
+        std::vector<std::string> keys;
+        for (const auto& kv : FlatDefaults()) keys.push_back(kv.first);
+        return keys;
+      }, "Every option as 'section.field'.")
+      .def("to_dict", [](const EvalConfig& c) { return JsonToPython(c.ToJson()); })
+      .def("to_json", [](const EvalConfig& c) { return c.ToJson().dump(); })
+      .def("to_toml", &EvalConfig::ToToml)
+      .def("check", &EvalConfig::Check)
+      .def("__eq__", [](const EvalConfig& a, const EvalConfig& b) { return a.ToJson() == b.ToJson(); })
+      .def("__repr__", &Repr)
+      .def("__str__", &EvalConfig::ToToml)
+      .def(pyb::pickle([](const EvalConfig& c) { return c.ToJson().dump(); },
+                       [](const std::string& text) { return FromJson(Json::parse(text)); }));
+
+  pyb::class_<MeasureResult>(m, "MeasureResult", "One measure's estimate on one sample.")
+      .def_readonly("measure_id", &MeasureResult::measure_id)
+      .def_readonly("measure", &MeasureResult::measure)
+      .def_readonly("ok", &MeasureResult::ok)
+      .def_property_readonly("status", [](const MeasureResult& r) { return r.ok ? "ok" : "failed"; })
+      .def_readonly("reason", &MeasureResult::reason)
+      .def_readonly("computed_rotation_deg", &MeasureResult::computed_rotation_deg)
+      .def_readonly("error_deg", &MeasureResult::error_deg, "signed, wrapped to (-180, 180]")
+      .def_readonly("abs_error_deg", &MeasureResult::abs_error_deg)
+      .def_readonly("correspondences", &MeasureResult::correspondences)
+      .def_readonly("inliers", &MeasureResult::inliers)
+      .def_readonly("inlier_rate", &MeasureResult::inlier_rate)
+      .def_readonly("iterations", &MeasureResult::iterations)
+      .def_readonly("seconds", &MeasureResult::seconds)
+      .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })
+      .def_property_readonly("H_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.H_sample_from_a); })
+      .def_property_readonly("details", [](const MeasureResult& r) { return JsonToPython(r.details); },
+                             "Derived parameters, MDv clusters, MDv+ weights and refinement (a dict).")
+      .def_property_readonly("details_json", [](const MeasureResult& r) { return r.details.dump(); })
+      .def("__repr__", [](const MeasureResult& r) {
+        char text[256];
+        if (r.ok) {
+          std::snprintf(text, sizeof(text), "MeasureResult(%s, rotation %.4f deg, error %+.4f deg, %zu/%zu inliers)",
+                        r.measure.c_str(), r.computed_rotation_deg, r.error_deg, r.inliers, r.correspondences);
+        } else {
+          std::snprintf(text, sizeof(text), "MeasureResult(%s, failed: %s)", r.measure.c_str(), r.reason.c_str());
+        }
+        return std::string(text);
+      });
+
+  pyb::class_<SampleResult>(m, "SampleResult", "Every selected measure on one sample, in id order.")
+      .def_readonly("scene", &SampleResult::scene)
+      .def_readonly("sample", &SampleResult::sample)
+      .def_property_readonly("id", [](const SampleResult& r) { return r.scene + "/" + r.sample; })
+      .def_property_readonly("gt", [](const SampleResult& r) { return std::string(ToString(r.gt)); })
+      .def_readonly("rotation_deg", &SampleResult::rotation_deg)
+      .def_readonly("reference_angle_deg", &SampleResult::reference_angle_deg)
+      .def_readonly("measures", &SampleResult::measures)
+      .def_readonly("seconds", &SampleResult::seconds, "wall time of the whole sample")
+      .def("measure", &MeasureByName, arg("name"), "The result of one measure by name ('SIFT' ... 'MDv+').")
+      .def_property_readonly("mdv_clusters", [](const SampleResult& r) -> pyb::object {
+        for (const auto& mr : r.measures) {
+          if (mr.measure == "MDv" && mr.details.contains("clusters")) return JsonToPython(mr.details["clusters"]);
+        }
+        return pyb::none();
+      }, "MDv's vote clusters (from its details), or None when MDv was not evaluated.")
+      .def("to_json", [](const SampleResult& r) { return ResultToJson(r).dump(); },
+           "Lossless JSON (NaN as null); SampleResult.from_json reads it back.")
+      .def_static("from_json", [](const std::string& text) { return ResultFromJson(Json::parse(text)); }, arg("text"))
+      .def(pyb::pickle([](const SampleResult& r) { return ResultToJson(r).dump(); },
+                       [](const std::string& text) { return ResultFromJson(Json::parse(text)); }))
+      .def("__repr__", [](const SampleResult& r) {
+        return "SampleResult('" + r.scene + "/" + r.sample + "', " + std::to_string(r.measures.size()) +
+               " measures, " + std::to_string(r.seconds) + " s)";
+      });
+
+  pyb::class_<Evaluator>(m, "Evaluator",
+                         "Evaluates samples; the model side (scene A) is cached per scene name, so use "
+                         "one Evaluator per catalogue.")
+      .def(pyb::init([](pyb::object options, int threads) {
+             return std::make_unique<Evaluator>(
+                 options.is_none() ? EvalConfig::Defaults() : options.cast<EvalConfig>(), threads);
+           }),
+           arg("options") = pyb::none(), arg("threads") = 1)
+      .def("evaluate", &EvaluateWithoutGil, arg("scene"), arg("sample"))
+      .def("evaluate_sample", &EvaluateFromCatalogue, arg("catalogue"), arg("sample_id"))
+      .def("clear_cache", &Evaluator::ClearCache);
+
+  m.def(
+      "write_results",
+      [](const std::string& dir, const std::vector<SampleResult>& results, const std::string& catalogue,
+         const std::string& catalogue_id, const EvalConfig& options, int threads, const std::string& command_line) {
+        RunInfo info;
+        info.catalogue = catalogue;
+        info.catalogue_id = catalogue_id;
+        info.config = options.ToJson();
+        info.config["threads"] = threads;  // as mdreg-eval records it
+        info.threads = threads;
+        info.command_line = command_line;
+        pyb::gil_scoped_release release;
+        WriteResults(dir, info, results);
+      },
+      arg("dir"), arg("results"), arg("catalogue"), arg("catalogue_id"), arg("options"), arg("threads") = 1,
+      arg("command_line") = "",
+      "Writes results.csv, summary.csv and results.h5 into dir exactly as mdreg-eval does (atomically).");
+  m.def(
+      "evaluate_sample",
+      [](pyb::object catalogue, const std::string& sample_id, pyb::object options, int threads) {
+        EvalConfig config = options.is_none() ? EvalConfig::Defaults() : options.cast<EvalConfig>();
+        Evaluator evaluator(config, threads);
+        if (pyb::isinstance<Catalogue>(catalogue)) {
+          return EvaluateFromCatalogue(evaluator, catalogue.cast<const Catalogue&>(), sample_id);
+        }
+        Catalogue opened = Catalogue::Open(pyb::str(catalogue).cast<std::string>());
+        return EvaluateFromCatalogue(evaluator, opened, sample_id);
+      },
+      arg("catalogue"), arg("sample_id"), arg("options") = pyb::none(), arg("threads") = 1,
+      "Evaluates one sample ('scene/sample') of a catalogue (a path or a Catalogue) with every selected "
+      "measure. Raises mdreg.Error naming the file or option.");
+}
+
+}  // namespace mdreg::py

@@ -1,0 +1,45 @@
+"""A tiny catalogue written with h5py from dataset/SCHEMA.md (version 1), for the harness tests."""
+import json
+import math
+
+import h5py
+import numpy as np
+
+
+def rz(angle_deg):
+    c, s = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def write_catalogue(path, scenes, h=6, w=8, schema_version=1):
+    """scenes: {name: (gt, residual_deg, [rotation_deg, ...])}."""
+    K = np.array([[525.0, 0, 3.5], [0, 525.0, 2.5], [0, 0, 1]])
+    rng = np.random.default_rng(0)
+    with h5py.File(path, "w") as f:
+        f.attrs["schema"] = "mdreg.catalogue"
+        f.attrs["schema_version"] = schema_version
+        f.attrs["catalogue_id"] = "abc123"
+        for name, (gt, residual_deg, rotations) in scenes.items():
+            g = f.create_group(f"scenes/{name}")
+            g.attrs["gt"] = gt
+            g.create_dataset("intrinsics", data=np.array([525.0, 525.0, 3.5, 2.5]))
+            g.create_dataset("K", data=K)
+            g.create_dataset("meta_json", data=json.dumps({"source_a": {"path": "x.pcd"}}))
+            for side in ("A", "B"):
+                g.create_dataset(f"{side}/rgb", data=rng.integers(0, 255, (h, w, 3), dtype=np.uint8))
+                xyz = rng.normal(size=(h, w, 3)).astype(np.float32)
+                xyz[0, 0] = np.nan
+                g.create_dataset(f"{side}/xyz", data=xyz)
+            for r in rotations:
+                s = g.create_group(f"samples/rot_{r:+07.2f}")
+                s.attrs["rotation_deg"] = float(r)
+                s.attrs["reference_angle_deg"] = float(r + residual_deg)
+                s.attrs["gt"] = gt
+                s.create_dataset("rgb", data=np.zeros((h, w, 3), np.uint8))
+                s.create_dataset("xyz", data=np.full((h, w, 3), np.nan, np.float32))
+                s.create_dataset("image_mask", data=np.ones((h, w), np.uint8))
+                T = np.eye(4)
+                T[:3, :3] = rz(r + residual_deg)
+                s.create_dataset("T_sample_from_a", data=T)
+                s.create_dataset("H_sample_from_a", data=K @ T[:3, :3] @ np.linalg.inv(K))
+    return path

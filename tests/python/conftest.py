@@ -1,0 +1,84 @@
+"""Session fixtures for the Python tests: tools, data, a catalogue built by mdreg-dataset from the
+shared Kinect frames, and mdreg-eval's results on it.
+
+Binaries: $MDREG_BIN (default <repo>/build/bin). Data: $MDREG_DATA (default <repo>/../shared/data).
+Missing binaries, data or the native module fail the tests that need them (never skip).
+"""
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "python"))  # the working tree's package, even when not installed
+
+GRABBER = ("frame_20121214T142255.814212", "frame_20121214T142256.068683")
+ROTATIONS = ("0", "30")  # degrees: small, yet one unrotated and one strongly rotated sample
+
+
+def bin_dir() -> Path:
+    return Path(os.environ.get("MDREG_BIN") or REPO / "build" / "bin")
+
+
+def data_dir() -> Path:
+    return Path(os.environ.get("MDREG_DATA") or REPO.parent / "shared" / "data")
+
+
+def tool(name: str) -> Path:
+    path = bin_dir() / name
+    if not path.exists():
+        pytest.fail(f"{path} not found: build it (cmake --build build --target {name}) or set MDREG_BIN")
+    return path
+
+
+def run(cmd, **kw) -> subprocess.CompletedProcess:
+    r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
+    if r.returncode != 0:
+        pytest.fail(f"{' '.join(map(str, cmd))} exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+@pytest.fixture(scope="session")
+def data() -> Path:
+    d = data_dir()
+    if not (d / "kinect").is_dir():
+        pytest.fail(f"test data not found at {d} (set MDREG_DATA)")
+    return d
+
+
+@pytest.fixture(scope="session")
+def core():
+    try:
+        from mdreg import _core
+    except ImportError as e:
+        pytest.fail(f"mdreg._core is not importable ({e}): configure with -DMDREG_BUILD_PYTHON=ON, "
+                    "build target _core, pip install -e python")
+    return _core
+
+
+@pytest.fixture(scope="session")
+def catalogue(tmp_path_factory, data) -> Path:
+    """milk (B synthesized, exact ground truth) and grabber (captured pair, estimated), rotations 0 and 30."""
+    path = tmp_path_factory.mktemp("catalogue") / "cat.h5"
+    ds = tool("mdreg-dataset")
+    kinect = data / "kinect"
+    run([ds, "ingest", "--catalogue", path, "--scene", "milk", "--a", kinect / "milk_cartoon_all_small_clorox.pcd",
+         "--synthesize-b", "kinect", "--seed", "1"])
+    pcd = kinect / "grabber_sequences" / "pcd"
+    run([ds, "ingest", "--catalogue", path, "--scene", "grabber", "--a", pcd / f"{GRABBER[0]}.pcd",
+         "--b", pcd / f"{GRABBER[1]}.pcd", "--intrinsics", "fit"])
+    run([ds, "rotate", "--catalogue", path, "--rotations", *ROTATIONS, "--quiet"])
+    return path
+
+
+@pytest.fixture(scope="session")
+def eval_results(tmp_path_factory, catalogue) -> Path:
+    """mdreg-eval's results directory for the catalogue (2 threads, default configuration)."""
+    out = tmp_path_factory.mktemp("eval")
+    t0 = time.perf_counter()
+    run([tool("mdreg-eval"), "--catalogue", catalogue, "--out", out, "--threads", "2", "--quiet"])
+    print(f"mdreg-eval on {catalogue}: {time.perf_counter() - t0:.1f} s")
+    return out

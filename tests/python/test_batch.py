@@ -1,0 +1,115 @@
+"""mdreg batch on a local Dask cluster: same per-sample results as mdreg-eval, resumable, survives a
+killed worker."""
+import json
+import os
+import signal
+import threading
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+import mdreg
+
+
+def without_timings(d):
+    # Wall times differ between runs by nature; "prepare3d" is the 3D preparation's time breakdown.
+    if isinstance(d, dict):
+        return {k: without_timings(v) for k, v in d.items() if "second" not in k and k != "prepare3d"}
+    if isinstance(d, list):
+        return [without_timings(v) for v in d]
+    return d
+
+
+def comparable(results):
+    """Everything but wall times: rows, estimated transforms, details (derived parameters, seeds, clusters)."""
+    rows = {k: v for k, v in results.rows.items() if "second" not in k}
+    return rows, results.T_sample_from_a, results.H_sample_from_a, [without_timings(d) for d in results.details]
+
+
+def assert_same_results(a, b):
+    ra, Ta, Ha, da = comparable(a)
+    rb, Tb, Hb, db = comparable(b)
+    assert ra.keys() == rb.keys()
+    for k in ra:
+        if ra[k].dtype.kind == "f":
+            assert np.array_equal(ra[k], rb[k], equal_nan=True), k
+        else:
+            assert list(ra[k]) == list(rb[k]), k
+    assert np.array_equal(Ta, Tb, equal_nan=True) and np.array_equal(Ha, Hb, equal_nan=True)
+    assert da == db
+    assert a.catalogue_id == b.catalogue_id
+    # The same configuration; "threads" (recorded beside it) does not change results.
+    assert {k: v for k, v in a.config.items() if k != "threads"} == {k: v for k, v in b.config.items() if k != "threads"}
+
+
+@pytest.fixture(scope="module")
+def batch_out(tmp_path_factory, catalogue, core):
+    """A batch on an existing 2-worker cluster (the --scheduler path); one worker is killed mid-sample."""
+    from dask.distributed import Client, LocalCluster
+    from mdreg.batch import run_batch
+
+    out = tmp_path_factory.mktemp("batch")
+    killed, done = {}, {}
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        def batch():
+            done["report"] = run_batch([str(catalogue)], str(out), scheduler=cluster.scheduler_address, threads=1,
+                                       progress=False)
+        thread = threading.Thread(target=batch)
+        thread.start()
+        deadline = time.monotonic() + 60
+        while not killed and thread.is_alive() and time.monotonic() < deadline:
+            busy = [w for w, keys in client.processing().items() if keys]
+            if busy:
+                pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                killed.update(pid=pid, keys=list(client.processing()[busy[0]]))
+                os.kill(pid, signal.SIGKILL)  # a worker dies mid-sample; its nanny starts a new one
+            time.sleep(0.01)
+        thread.join(120)
+    return out, done["report"], killed
+
+
+def test_two_workers_equal_mdreg_eval(batch_out, eval_results, catalogue):
+    out, report, _ = batch_out
+    assert report.failed == {} and report.skipped == 0 and report.evaluated == 4
+    assert report.outputs == [str(out)]
+    for name in ("results.csv", "summary.csv", "results.h5"):
+        assert (out / name).exists()
+    batch, ev = mdreg.Results(out, catalogue=catalogue), mdreg.Results(eval_results)
+    assert_same_results(batch, ev)
+    # Same file format as mdreg-eval's: identical CSV headers and HDF5 layout.
+    for name in ("results.csv", "summary.csv"):
+        assert (out / name).read_text().splitlines()[0] == (eval_results / name).read_text().splitlines()[0]
+    with h5py.File(out / "results.h5") as a, h5py.File(eval_results / "results.h5") as b:
+        assert sorted(a["rows"]) == sorted(b["rows"]) and sorted(a["summary"]) == sorted(b["summary"])
+        assert sorted(a.attrs) == sorted(b.attrs)
+
+
+def test_killed_worker_loses_only_its_sample(batch_out, catalogue):
+    out, report, killed = batch_out
+    assert killed, "no worker was busy when the first sample finished"
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed["pid"], 0)  # it really died
+    assert report.failed == {} and report.evaluated == 4  # its sample was retried, nothing else was lost
+    cid = mdreg.Catalogue(catalogue).catalogue_id
+    for key in killed["keys"]:
+        sid = str(key).split("-", 2)[2]
+        assert json.loads((out / "parts" / cid / f"{sid}.json").read_text())["sample_id"] == sid
+
+
+def test_rerun_skips_finished_samples(batch_out, catalogue, eval_results):
+    """The default local cluster; a rerun evaluates only what has no part, and merges everything again."""
+    from mdreg.batch import run_batch
+    out, _, _ = batch_out
+    before = (out / "results.h5").stat().st_mtime_ns
+    part = next((out / "parts").rglob("*.json"))
+    part.unlink()  # as if the run had died before this sample finished
+    report = run_batch([str(catalogue)], str(out), workers=1, threads=1, progress=False)
+    assert report.evaluated == 1 and report.skipped == 3 and report.failed == {}
+    assert (out / "results.h5").stat().st_mtime_ns != before and part.exists()
+    assert_same_results(mdreg.Results(out), mdreg.Results(eval_results))
+    # Another configuration into the same directory is refused, naming it.
+    with pytest.raises(mdreg.Error, match="another configuration"):
+        run_batch([str(catalogue)], str(out), settings=["run.random_seed=99"], progress=False)

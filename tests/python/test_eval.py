@@ -1,0 +1,82 @@
+"""The evaluator from Python: options take their keys and defaults from C++, results match mdreg-eval."""
+import math
+import pickle
+import tomllib
+
+import numpy as np
+import pytest
+
+import mdreg
+from conftest import run, tool
+
+
+def flatten(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else k
+        out.update(flatten(v, key) if isinstance(v, dict) else {key: v})
+    return out
+
+
+def test_options_come_from_cpp(core):
+    dumped = flatten(tomllib.loads(run([tool("mdreg-eval"), "--dump-config"]).stdout))
+    options = core.EvalOptions()
+    assert sorted(core.EvalOptions.keys()) == sorted(dumped)
+    for key, value in dumped.items():
+        mine = options[key]
+        if isinstance(value, float):
+            assert math.isclose(mine, value, rel_tol=1e-9), key  # the TOML prints 12 digits
+        else:
+            assert mine == value, key
+    assert repr(options) == "EvalOptions()  # the C++ defaults"
+
+
+def test_options_kwargs_repr_errors(core):
+    o = core.EvalOptions(ransac2d_threshold_px=0.5, vote={"vote_threshold_deg": 0.3}, run_measures="SIFT,MDv")
+    assert o["ransac2d.threshold_px"] == 0.5 and o["vote.vote_threshold_deg"] == 0.3
+    assert o == eval(repr(o), {"EvalOptions": core.EvalOptions})  # the repr is readable and complete
+    assert "ransac2d_threshold_px=0.5" in repr(o)
+    assert pickle.loads(pickle.dumps(o)) == o and core.EvalOptions.from_json(o.to_json()) == o
+    o["ransac2d.threshold_px"] = "2.5"  # text is parsed as the field's type, as on the command line
+    assert o["ransac2d.threshold_px"] == 2.5
+    with pytest.raises(mdreg.Error, match="unknown evaluator option 'ransac2d_treshold_px'"):
+        core.EvalOptions(ransac2d_treshold_px=1.0)
+    with pytest.raises(mdreg.Error, match="threshold_px = -1"):
+        core.EvalOptions(ransac2d_threshold_px=-1.0)  # the C++ Check() names the field
+    with pytest.raises(mdreg.Error, match="run.measures"):
+        core.EvalOptions(run_measures="SIFT,NOPE")
+
+
+def test_evaluate_sample_matches_mdreg_eval(core, catalogue, eval_results):
+    sid = "milk/rot_+030.00"
+    result = core.evaluate_sample(str(catalogue), sid, core.EvalOptions(), threads=2)
+    assert result.id == sid and result.gt == "exact" and result.rotation_deg == 30.0
+    assert [m.measure for m in result.measures] == list(mdreg.MEASURES)
+    ev = mdreg.Results(eval_results)
+    rows = ev.select(scene="milk", sample="rot_+030.00")
+    for m, i in zip(result.measures, rows):
+        assert m.measure_id == ev.rows["measure_id"][i] and m.status == ev.rows["status"][i]
+        assert (m.correspondences, m.inliers, m.iterations) == (
+            ev.rows["correspondences"][i], ev.rows["inliers"][i], ev.rows["iterations"][i])
+        if m.ok:  # bit-identical: seeds derive from (base seed, sample id, measure), not from the run
+            assert m.computed_rotation_deg == ev.rows["computed_rotation_deg"][i]
+            assert m.error_deg == ev.rows["error_deg"][i]
+        assert np.array_equal(m.T_sample_from_a, ev.T_sample_from_a[i], equal_nan=True)
+        assert np.array_equal(m.H_sample_from_a, ev.H_sample_from_a[i], equal_nan=True)
+    clusters = result.mdv_clusters
+    assert isinstance(clusters, list) and clusters and "mean_deg" in clusters[0]
+    assert result.measure("MDv").details["clusters"] == clusters
+    back = core.SampleResult.from_json(result.to_json())
+    assert back.to_json() == result.to_json() and pickle.loads(pickle.dumps(result)).to_json() == result.to_json()
+    # The same through a C++ Catalogue and a reusable Evaluator (the model side cached per scene).
+    ev2 = core.Evaluator(core.EvalOptions(run_measures="SIFT,FPFH"), threads=1)
+    r2 = ev2.evaluate_sample(core.Catalogue(str(catalogue)), sid)
+    assert [m.measure for m in r2.measures] == ["SIFT", "FPFH"]
+    assert r2.measure("SIFT").computed_rotation_deg == result.measure("SIFT").computed_rotation_deg
+
+
+def test_evaluate_errors(core, catalogue):
+    with pytest.raises(mdreg.Error, match="rot_\\+099.00"):
+        core.evaluate_sample(str(catalogue), "milk/rot_+099.00")
+    with pytest.raises(mdreg.Error, match="nowhere.h5"):
+        core.evaluate_sample("/nowhere.h5", "milk/rot_+000.00")

@@ -1,0 +1,140 @@
+"""mdreg's side: runs build/bin/mdreg-eval and reads its results.csv (eval/RESULTS.md, version 1)
+into the benchmark's rows, with the error recomputed by the one definition used for every method."""
+import csv
+import math
+import os
+import subprocess
+import time
+
+from .angles import signed_error_deg
+
+REQUIRED_COLUMNS = ("scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "measure_id",
+                    "measure", "computed_rotation_deg", "error_deg", "abs_error_deg", "seconds",
+                    "status", "reason")
+PREFIX = "mdreg-"
+
+
+class ResultsError(Exception):
+    pass
+
+
+def _float(text):
+    text = (text or "").strip()
+    if text == "" or text.lower() == "nan":
+        return float("nan")
+    return float(text)
+
+
+def run_eval(binary, catalogue_path, out_dir, threads, extra_args=()):
+    """Runs mdreg-eval; returns {"ok", "reason", "wall_seconds", "loadavg_start", "loadavg_end"}."""
+    if not os.access(binary, os.X_OK):
+        return {"ok": False, "reason": f"{binary} not found"}
+    os.makedirs(out_dir, exist_ok=True)
+    cmd = [binary, "--catalogue", catalogue_path, "--out", out_dir, "--threads", str(threads),
+           "--quiet", *extra_args]
+    load0 = os.getloadavg()
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    info = {"ok": proc.returncode == 0, "command": cmd, "wall_seconds": wall,
+            "loadavg_start": load0, "loadavg_end": os.getloadavg()}
+    if proc.returncode == 0:
+        write_run_info(out_dir, wall, threads, cmd, load0, info["loadavg_end"])
+    if proc.returncode != 0:
+        tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-3:]
+        how = (f"was killed by signal {-proc.returncode}" if proc.returncode < 0
+               else f"exited {proc.returncode}")
+        info["reason"] = f"mdreg-eval {how}" + (": " + " | ".join(tail) if tail else "")
+    return info
+
+
+def read_results(csv_path, samples, threads):
+    """Rows (benchmark format) from a results.csv, for the catalogue samples given (SampleRef list).
+
+    The error is recomputed as computed - reference (wrapped), with the reference taken from the
+    catalogue; the file's own error_deg must agree with it (to 1e-6 deg), and its gt and
+    reference_angle_deg must be the catalogue's. Raises ResultsError naming the file and row.
+    Returns (rows, missing_sample_ids, per_sample_seconds) where per_sample_seconds maps a sample
+    id to its wall time (column sample_seconds when the file has it, else the sum of the measures'
+    seconds, which with several threads is an upper bound).
+    """
+    by_id = {r.sample_id: r for r in samples}
+    rows, seen, per_sample = [], set(), {}
+    with open(csv_path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing_cols = [c for c in REQUIRED_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing_cols:
+            raise ResultsError(f"{csv_path}: missing column(s) {missing_cols}")
+        has_sample_seconds = "sample_seconds" in reader.fieldnames
+        for line_no, rec in enumerate(reader, start=2):
+            sid = f"{rec['scene']}/{rec['sample']}"
+            ref = by_id.get(sid)
+            if ref is None:
+                continue  # a results file may cover more samples than this benchmark selected
+            where = f"{csv_path}:{line_no} ({sid}, {rec['measure']})"
+            if rec["gt"] != ref.gt:
+                raise ResultsError(f"{where}: gt {rec['gt']!r}, catalogue says {ref.gt!r}")
+            if abs(_float(rec["reference_angle_deg"]) - ref.reference_angle_deg) > 1e-6:
+                raise ResultsError(f"{where}: reference_angle_deg {rec['reference_angle_deg']}, "
+                                   f"catalogue says {ref.reference_angle_deg}")
+            seen.add(sid)
+            angle = _float(rec["computed_rotation_deg"])
+            ok = rec["status"] == "ok" and math.isfinite(angle)
+            err = signed_error_deg(angle, ref.reference_angle_deg) if ok else float("nan")
+            if ok:
+                theirs = _float(rec["error_deg"])
+                if not (abs(signed_error_deg(theirs, err)) <= 1e-6):
+                    raise ResultsError(f"{where}: error_deg {theirs} disagrees with computed - "
+                                       f"reference = {err}")
+            seconds = _float(rec["seconds"])
+            if has_sample_seconds:
+                per_sample[sid] = _float(rec["sample_seconds"])
+            elif math.isfinite(seconds):
+                per_sample[sid] = per_sample.get(sid, 0.0) + seconds
+            rows.append({
+                "kind": "row", "scene": ref.scene, "sample": ref.sample, "gt": ref.gt,
+                "rotation_deg": ref.rotation_deg, "reference_angle_deg": ref.reference_angle_deg,
+                "method": PREFIX + rec["measure"], "family": "mdreg", "threads": threads,
+                "status": "ok" if ok else "failed",
+                "reason": "" if ok else (rec["reason"] or "failed"),
+                "computed_rotation_deg": angle if ok else float("nan"),
+                "error_deg": err, "abs_error_deg": abs(err), "seconds": seconds,
+                "cpu_seconds": float("nan"), "details": {"measure_id": int(rec["measure_id"])},
+            })
+    missing = sorted(set(by_id) - seen)
+    return rows, missing, per_sample
+
+
+def results_catalogue_id(results_h5):
+    """The catalogue_id attribute of a results.h5, or None (no file, no h5py, or no attribute)."""
+    if not os.path.exists(results_h5):
+        return None
+    import h5py
+    with h5py.File(results_h5, "r") as f:
+        v = f.attrs.get("catalogue_id")
+        return None if v is None else (v.decode() if isinstance(v, bytes) else str(v))
+
+
+RUN_INFO = "peers-run.json"  # written by the benchmark beside mdreg-eval's results
+
+
+def write_run_info(out_dir, wall_seconds, threads, command, loadavg_start=None, loadavg_end=None):
+    import json
+    with open(os.path.join(out_dir, RUN_INFO), "w") as f:
+        json.dump({"wall_seconds": wall_seconds, "threads": threads, "command": command,
+                   "loadavg_start": loadavg_start, "loadavg_end": loadavg_end}, f, indent=1)
+
+
+def read_run_info(out_dir):
+    import json
+    path = os.path.join(out_dir, RUN_INFO)
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
+
+
+def count_samples(csv_path):
+    """Distinct samples (scene/sample) in a results.csv."""
+    with open(csv_path, newline="") as f:
+        return len({(r["scene"], r["sample"]) for r in csv.DictReader(f)})

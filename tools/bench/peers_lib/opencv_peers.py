@@ -1,0 +1,129 @@
+"""OpenCV's Python pipeline as a user would set it up: detector + descriptor, cross-checked
+brute-force matching, best-K by distance, cv2.findHomography (RANSAC or USAC MAGSAC++).
+
+The model side is scene A's image (computed once per scene); the sample side is the sample's
+image, with detection restricted to its image_mask (eroded, so that the black border the rotation
+leaves does not produce keypoints). The rotation is read from H as atan2(H10, H00) of H / H22.
+"""
+import dataclasses
+
+import cv2
+import numpy as np
+
+from .timing import Lap, Stopwatch
+from .angles import angle_from_h_deg
+
+DETECTORS = ("SIFT", "ORB", "BRISK", "AKAZE")
+ESTIMATORS = {"RANSAC": cv2.RANSAC, "MAGSAC": cv2.USAC_MAGSAC}
+
+
+@dataclasses.dataclass
+class OpenCvOptions:
+    best_k: int = 100               # correspondences kept, sorted by descriptor distance
+    threshold_px: float = 3.0       # reprojection threshold of findHomography (OpenCV's default)
+    max_iters: int = 2000           # findHomography's default
+    confidence: float = 0.995       # findHomography's default
+    mask_erode_px: int = 5          # erosion of the sample's image_mask before detection
+    random_seed: int = 1            # cv2.setRNGSeed before each estimate
+
+    def check(self):
+        if self.best_k < 4:
+            raise ValueError(f"best_k must be >= 4, got {self.best_k}")
+        if not self.threshold_px > 0:
+            raise ValueError(f"threshold_px must be > 0, got {self.threshold_px}")
+        if self.mask_erode_px < 0:
+            raise ValueError(f"mask_erode_px must be >= 0, got {self.mask_erode_px}")
+
+
+def method_names():
+    return [f"cv-{d}-{e}" for d in DETECTORS for e in ESTIMATORS]
+
+
+def _create(name):
+    # OpenCV 5 moved BRISK and AKAZE to xfeatures2d (contrib); 4.x has them in cv2.
+    factory = getattr(cv2, f"{name}_create", None)
+    if factory is None and hasattr(cv2, "xfeatures2d"):
+        factory = getattr(cv2.xfeatures2d, f"{name}_create", None)
+    if factory is None:
+        raise RuntimeError(f"this OpenCV ({cv2.__version__}) has no {name}")
+    return factory()
+
+
+def _norm(name):
+    return cv2.NORM_L2 if name == "SIFT" else cv2.NORM_HAMMING
+
+
+@dataclasses.dataclass
+class _Features:
+    points: np.ndarray  # N x 2 float32 (px)
+    descriptors: object
+    time: object  # Lap
+
+
+def _detect(detector, gray, mask):
+    watch = Stopwatch()
+    kps, desc = detector.detectAndCompute(gray, mask)
+    pts = np.array([kp.pt for kp in kps], dtype=np.float32).reshape(-1, 2)
+    return _Features(pts, desc, watch.lap())
+
+
+class OpenCvPeer:
+    """All OpenCV methods on one scene: model features once, then one call per sample."""
+
+    def __init__(self, rgb_a, options=None):
+        self.options = options or OpenCvOptions()
+        self.options.check()
+        self.detectors = {d: _create(d) for d in DETECTORS}
+        self.matchers = {d: cv2.BFMatcher(_norm(d), crossCheck=True) for d in DETECTORS}
+        gray_a = cv2.cvtColor(np.ascontiguousarray(rgb_a), cv2.COLOR_RGB2GRAY)
+        self.model = {d: _detect(self.detectors[d], gray_a, None) for d in DETECTORS}
+
+    def run(self, rgb, image_mask):
+        """Returns {method: dict(status, reason, computed_rotation_deg, time, model_time, details)}
+        with time the sample's own work (Lap) and model_time scene A's (computed once per scene)."""
+        o = self.options
+        watch = Stopwatch()
+        gray = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+        mask = (np.asarray(image_mask) > 0).astype(np.uint8) * 255
+        if o.mask_erode_px > 0:
+            k = 2 * o.mask_erode_px + 1
+            mask = cv2.erode(mask, np.ones((k, k), np.uint8))
+        prep = watch.lap()  # shared by all detectors: split evenly
+        out = {}
+        for d in DETECTORS:
+            sample = _detect(self.detectors[d], gray, mask)
+            model = self.model[d]
+            watch = Stopwatch()
+            matches = []
+            if (model.descriptors is not None and sample.descriptors is not None
+                    and len(model.points) and len(sample.points)):
+                matches = sorted(self.matchers[d].match(model.descriptors, sample.descriptors),
+                                 key=lambda m: m.distance)[:o.best_k]
+            match_t = watch.lap()
+            src = np.array([model.points[m.queryIdx] for m in matches], np.float32).reshape(-1, 1, 2)
+            dst = np.array([sample.points[m.trainIdx] for m in matches], np.float32).reshape(-1, 1, 2)
+            for e, flag in ESTIMATORS.items():
+                details = {"keypoints_a": int(len(model.points)), "keypoints_b": int(len(sample.points)),
+                           "correspondences": len(matches), "estimator": e}
+                watch = Stopwatch()
+                status, reason, angle = "failed", "", float("nan")
+                if len(matches) < 4:
+                    reason = f"{len(matches)} correspondences (< 4)"
+                else:
+                    cv2.setRNGSeed(o.random_seed)
+                    H, inl = cv2.findHomography(src, dst, flag, o.threshold_px,
+                                                maxIters=o.max_iters, confidence=o.confidence)
+                    if H is None or H.shape != (3, 3) or not np.all(np.isfinite(H)) or H[2, 2] == 0:
+                        reason = "findHomography found no model"
+                    else:
+                        status = "ok"
+                        angle = angle_from_h_deg(H)
+                        details["inliers"] = int(inl.sum()) if inl is not None else -1
+                        details["H_sample_from_a"] = (H / H[2, 2]).tolist()
+                est_t = watch.lap()
+                share = Lap(prep.wall_s / len(DETECTORS), prep.cpu_s / len(DETECTORS))
+                out[f"cv-{d}-{e}"] = {
+                    "status": status, "reason": reason, "computed_rotation_deg": angle,
+                    "time": share + sample.time + match_t + est_t, "model_time": model.time,
+                    "details": details}
+        return out

@@ -1,0 +1,250 @@
+"""Summaries, tables, CSV files and the plot of a benchmark run. Needs numpy (and matplotlib for
+the plot only)."""
+import csv
+import json
+import math
+
+import numpy as np
+
+GROSS_DEG = 5.0                    # an estimate off by more than this found the wrong motion
+HEADLINE = "mdreg-MDv+"            # the ratios are mdreg's headline measure against each peer
+HIGHLIGHT = ("mdreg-MDv", "mdreg-MDv+")
+PIPELINE = "mdreg (all measures)"  # time-only row: mdreg's whole per-sample work
+ROW_COLUMNS = ("scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "method", "family",
+               "threads", "status", "reason", "computed_rotation_deg", "error_deg", "abs_error_deg",
+               "seconds", "cpu_seconds", "details")
+
+
+def _finite(values):
+    return [v for v in values if v is not None and math.isfinite(v)]
+
+
+def _median(values):
+    v = _finite(values)
+    return float(np.median(v)) if v else float("nan")
+
+
+def error_stats(abs_errors):
+    """mean, median, p90 (linear interpolation) and max of the finite values; NaN when none."""
+    v = np.asarray(_finite(abs_errors), dtype=np.float64)
+    if v.size == 0:
+        return {"mean": math.nan, "median": math.nan, "p90": math.nan, "max": math.nan}
+    return {"mean": float(v.mean()), "median": float(np.median(v)),
+            "p90": float(np.percentile(v, 90)), "max": float(v.max())}
+
+
+def _ratio(a, b):
+    if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+        return math.nan
+    return a / b
+
+
+CANONICAL = ([f"cv-{d}-{e}" for d in ("SIFT", "ORB", "BRISK", "AKAZE") for e in ("RANSAC", "MAGSAC")]
+             + ["o3d-FPFH-RANSAC", "o3d-FPFH-RANSAC+ICP"]
+             + ["mdreg-" + m for m in ("SIFT", "SURF", "ORB", "BRISK", "FPFH", "SHOT352", "SHOT1344",
+                                       "MD2dR", "MD3dR", "MD3dUR", "MDv", "MDv+")] + [PIPELINE])
+
+
+def method_order(methods):
+    """OpenCV, Open3D, then mdreg's measures in measure-id order; unknown names last, sorted."""
+    rank = {m: i for i, m in enumerate(CANONICAL)}
+    return sorted(set(methods), key=lambda m: (rank.get(m, len(rank)), m))
+
+
+def summarise(rows, error_threads, time_threads, pipeline_seconds=None):
+    """One summary per (gt, method).
+
+    rows: benchmark rows of every run; errors come from the run with error_threads (1: the
+    reproducible one), median seconds from each run in time_threads. pipeline_seconds:
+    {threads: {sample_id: seconds}} of mdreg's whole per-sample work, for the time ratios.
+    """
+    pipeline_seconds = pipeline_seconds or {}
+    out = []
+    for gt in ("exact", "estimated"):
+        gt_rows = [r for r in rows if r["gt"] == gt]
+        if not gt_rows:
+            continue
+        sample_ids = {f"{r['scene']}/{r['sample']}" for r in gt_rows}
+        summaries = {}
+        for m in method_order(r["method"] for r in gt_rows):
+            m_rows = [r for r in gt_rows if r["method"] == m]
+            err_rows = [r for r in m_rows if r["threads"] == error_threads]
+            s = {"gt": gt, "method": m, "family": m_rows[0]["family"], "samples": len(err_rows),
+                 "failures": sum(r["status"] != "ok" for r in err_rows)}
+            ok_errors = [r["abs_error_deg"] for r in err_rows if r["status"] == "ok"]
+            s["gross"] = sum(e > GROSS_DEG for e in ok_errors)
+            s.update(error_stats(ok_errors))
+            for t in time_threads:
+                t_rows = [r for r in m_rows if r["threads"] == t]
+                s[f"median_seconds_{t}"] = _median([r["seconds"] for r in t_rows])
+                s[f"median_cpu_seconds_{t}"] = _median([r.get("cpu_seconds") for r in t_rows])
+            s["thread_max_diff_deg"] = _thread_diff(m_rows)
+            summaries[m] = s
+        if pipeline_seconds:
+            s = {"gt": gt, "method": PIPELINE, "family": "mdreg",
+                 "samples": len(sample_ids & set(next(iter(pipeline_seconds.values())))),
+                 "failures": math.nan, "gross": math.nan, **error_stats([]),
+                 "thread_max_diff_deg": math.nan}
+            for t in time_threads:
+                per = pipeline_seconds.get(t, {})
+                s[f"median_seconds_{t}"] = _median([per[i] for i in sample_ids if i in per])
+                s[f"median_cpu_seconds_{t}"] = math.nan
+            summaries[PIPELINE] = s
+        head = summaries.get(HEADLINE)
+        pipe = summaries.get(PIPELINE)
+        for m, s in summaries.items():
+            peer = s["family"] != "mdreg"
+            s["ratio_mean_error"] = _ratio(head["mean"], s["mean"]) if head and peer else math.nan
+            s["ratio_median_error"] = (_ratio(head["median"], s["median"])
+                                       if head and peer else math.nan)
+            for t in time_threads:
+                s[f"ratio_seconds_{t}"] = (_ratio(pipe[f"median_seconds_{t}"], s[f"median_seconds_{t}"])
+                                           if pipe and peer else math.nan)
+            out.append(s)
+    return out
+
+
+def _thread_diff(m_rows):
+    """Max |angle difference| between runs with different thread counts, over common samples."""
+    by = {}
+    for r in m_rows:
+        if r["status"] == "ok":
+            by.setdefault((r["scene"], r["sample"]), {})[r["threads"]] = r["computed_rotation_deg"]
+    diffs = []
+    for angles in by.values():
+        vals = list(angles.values())
+        if len(vals) > 1:
+            diffs.append(max(vals) - min(vals))
+    return max(diffs) if diffs else math.nan
+
+
+def _fmt(v, digits=3):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return ""
+    if isinstance(v, (int, np.integer)):
+        return str(v)
+    return f"{v:.{digits}f}"
+
+
+def _fmt_ratio(v):
+    if v is None or not math.isfinite(v):
+        return ""
+    return f"{v:.0f}" if v >= 10 else f"{v:.2f}" if v >= 0.1 else f"{v:.2g}"
+
+
+def markdown_tables(summaries, time_threads, mdreg_note=None):
+    """One markdown table per gt kind."""
+    cols = ["method", "n", "fail", f">{GROSS_DEG:g} deg", "mean", "median", "p90", "max"]
+    cols += [f"med s ({t} thr)" for t in time_threads]
+    cols += [f"med cpu s ({time_threads[0]} thr)"]
+    cols += ["1 vs 2 thr max dangle"] if len(time_threads) > 1 else []
+    cols += ["MDv+/peer mean err", "MDv+/peer median err"]
+    cols += [f"mdreg/peer s ({t} thr)" for t in time_threads]
+    parts = []
+    for gt in ("exact", "estimated"):
+        ss = [s for s in summaries if s["gt"] == gt]
+        if not ss:
+            continue
+        title = ("exact ground truth (synthesised B)" if gt == "exact"
+                 else "estimated ground truth (real A/B pairs; reference includes the ICP-measured motion)")
+        lines = [f"#### {title}: abs error (deg), seconds per sample", "",
+                 "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for s in ss:
+            bold = s["method"] in HIGHLIGHT
+            name = f"**{s['method']}**" if bold else s["method"]
+            vals = [name, _fmt(s["samples"]), _fmt(s["failures"]), _fmt(s["gross"]), _fmt(s["mean"]),
+                    _fmt(s["median"]), _fmt(s["p90"]), _fmt(s["max"])]
+            vals += [_fmt(s[f"median_seconds_{t}"]) for t in time_threads]
+            vals.append(_fmt(s[f"median_cpu_seconds_{time_threads[0]}"]))
+            if len(time_threads) > 1:
+                vals.append(_fmt(s["thread_max_diff_deg"], 4))
+            vals += [_fmt_ratio(s["ratio_mean_error"]), _fmt_ratio(s["ratio_median_error"])]
+            vals += [_fmt_ratio(s[f"ratio_seconds_{t}"]) for t in time_threads]
+            lines.append("| " + " | ".join(vals) + " |")
+        if mdreg_note:
+            lines += ["", mdreg_note]
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts) + "\n"
+
+
+def write_rows_csv(path, rows):
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(ROW_COLUMNS)
+        for r in rows:
+            w.writerow([json.dumps(r.get(c, {})) if c == "details" else _csv_value(r.get(c))
+                        for c in ROW_COLUMNS])
+
+
+def _csv_value(v):
+    if isinstance(v, float):
+        return "" if not math.isfinite(v) else repr(v)
+    return "" if v is None else v
+
+
+def write_summary_csv(path, summaries):
+    if not summaries:
+        return
+    keys = list(summaries[0].keys())
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(keys)
+        for s in summaries:
+            w.writerow([_csv_value(s.get(k)) for k in keys])
+
+
+def curves(rows, threads, gt):
+    """{method: (rotations, median abs error over scenes, failures)} of one run and gt kind (the
+    median: a single gross failure would otherwise hide every other difference)."""
+    out = {}
+    sel = [r for r in rows if r["threads"] == threads and r["gt"] == gt]
+    for m in method_order(r["method"] for r in sel):
+        by_rot = {}
+        for r in sel:
+            if r["method"] == m:
+                by_rot.setdefault(r["rotation_deg"], []).append(r)
+        rots = sorted(by_rot)
+        means = [error_stats([r["abs_error_deg"] for r in by_rot[x] if r["status"] == "ok"])["median"]
+                 for x in rots]
+        fails = [sum(r["status"] != "ok" for r in by_rot[x]) for x in rots]
+        out[m] = (rots, means, fails)
+    return out
+
+
+def plot(path, rows, threads, title, dpi=90):
+    """Median abs error (over scenes) against rotation, one line per method, MDv and MDv+ thick."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = [g for g in ("exact", "estimated") if any(r["gt"] == g for r in rows)]
+    fig, axes = plt.subplots(1, len(kinds), figsize=(7.5 * len(kinds), 5.2), squeeze=False)
+    floor = 1e-4  # a log axis cannot show 0
+    peer_cmap = plt.get_cmap("tab20")
+    for ax, gt in zip(axes[0], kinds):
+        cs = curves(rows, threads, gt)
+        peers = [m for m in cs if not m.startswith("mdreg-")]
+        for m, (rots, means, fails) in cs.items():
+            y = [max(v, floor) if math.isfinite(v) else np.nan for v in means]
+            if m in HIGHLIGHT:
+                style = dict(color="black" if m == "mdreg-MDv" else "crimson", lw=3.0, zorder=5,
+                             marker="o", ms=5)
+            elif m.startswith("mdreg-"):
+                style = dict(color="0.6", lw=0.9, ls=":", zorder=2)
+            else:
+                i = peers.index(m)
+                style = dict(color=peer_cmap(i % 20), lw=1.3, zorder=3,
+                             ls="--" if m.startswith("o3d-") else "-")
+            ax.plot(rots, y, label=m, **style)
+        ax.set_yscale("log")
+        ax.set_xlabel("rotation (deg)")
+        ax.set_ylabel("median abs error over scenes (deg)")
+        n_scenes = len({r["scene"] for r in rows if r["gt"] == gt})
+        ax.set_title(f"{gt} ground truth ({n_scenes} scene(s), {threads} thread)")
+        ax.grid(True, which="both", alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 0.87, 0.95))
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
