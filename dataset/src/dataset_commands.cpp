@@ -121,14 +121,19 @@ void IngestOne(CatalogueEditor& editor, const IngestArgs& args, const Source& sr
     b.intrinsics = k;
     record["source_b"] = Provenance(src.b);
     // A real pair is only clean ground truth if nothing moved between the snapshots: measure it.
-    IcpOptions icp;
+    const IcpOptions icp = IcpOptionsForDepth(a);
     const IcpResult res = PointToPlaneIcp(a, b, icp);
     if (!res.converged)
       throw Error("scene " + src.scene + ": cannot measure the residual A->B motion (" + res.reason +
                   "); are " + src.a + " and " + src.b + " the same scene?");
     const Eigen::Matrix4d& t = res.T_target_from_source;
     const double rot = RotationMagnitudeDeg(t), trans = t.topRightCorner<3, 1>().norm();
-    scene.is_static = rot <= args.tolerance.rotation_deg && trans <= args.tolerance.translation_m;
+    // A synthetic pair is static by construction: two noisy renders of one scene. At 4-5 m the
+    // noise alone biases ICP by ~0.05 deg, which would wrongly turn its exact ground truth into an
+    // estimated one; the measurement is still recorded.
+    const bool static_by_construction = meta.contains("synth") && meta.value("static", false);
+    scene.is_static = static_by_construction ||
+                      (rot <= args.tolerance.rotation_deg && trans <= args.tolerance.translation_m);
     scene.T_b_from_a = scene.is_static ? Eigen::Matrix4d::Identity() : t;
     scene.gt = scene.is_static ? GroundTruth::kExact : GroundTruth::kEstimated;
     scene.b = std::move(b);
@@ -141,9 +146,11 @@ void IngestOne(CatalogueEditor& editor, const IngestArgs& args, const Source& sr
                           {"rmse_m", res.rmse_m},
                           {"iterations", res.iterations},
                           {"seconds", res.seconds},
+                          {"max_correspondence_m", icp.max_correspondence_m},
                           {"tolerance", {{"rotation_deg", args.tolerance.rotation_deg},
                                          {"translation_m", args.tolerance.translation_m}}},
-                          {"static", scene.is_static}};
+                          {"static", scene.is_static},
+                          {"static_by", static_by_construction ? "construction (synthetic pair)" : "measurement"}};
     std::cerr << "scene " << src.scene << ": residual A->B motion " << rot << " deg ("
               << AngleFromRigidDeg(t) << " about the optical axis), " << trans * 1000 << " mm, fitness "
               << res.fitness << ", rmse " << res.rmse_m * 1000 << " mm\n";

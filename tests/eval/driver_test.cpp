@@ -13,6 +13,7 @@
 #include "mdreg/geometry.hpp"
 #include "mdreg/noise.hpp"
 #include "mdreg/pcd_io.hpp"
+#include "mdreg/synth.hpp"
 #include "test_data.hpp"
 
 namespace mdreg {
@@ -148,6 +149,43 @@ TEST(EvalConfig, FileRoundTripAndClearErrors) {
   EXPECT_EQ(r.ToJson()["ransac2d"]["threshold_px"], 0.1);
   EXPECT_EQ(r.ToJson()["features3d"]["profile"], "report");
   std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace mdreg
+
+namespace mdreg {
+namespace {
+
+// A 3-5 m room (Kinect sigma 2-4 cm): the depth-adaptive 3D parameters keep the cost bounded and
+// MDv+ still recovers the rotation; the derived parameters are recorded with the results.
+TEST(Evaluator, FarRoomSceneStaysBoundedAndAccurate) {
+  SynthOptions o;
+  o.min_depth_m = 3.0;
+  o.max_depth_m = 5.0;
+  o.random_seed = 2;
+  const SynthPair pair = SynthesizeScene(o);
+  Fixture f;
+  f.scene.name = "room";
+  f.scene.a = pair.a;
+  f.scene.b = pair.b;
+  f.sample.scene = "room";
+  f.sample.name = SampleName(20);
+  f.sample.rotation_deg = f.sample.reference_angle_deg = 20;
+  f.sample.frame = RotateFrame(f.scene.b, 20, &f.sample.image_mask);
+  Evaluator ev(EvalConfig::Defaults(), 2);
+  const SampleResult r = ev.Evaluate(f.scene, f.sample);
+  const MeasureResult& fpfh = Find(r, "FPFH");
+  ASSERT_TRUE(fpfh.details.contains("derived3d"));
+  const Json& d = fpfh.details["derived3d"];
+  EXPECT_GT(d["median_depth_m"].get<double>(), 3.0);
+  EXPECT_GT(d["leaf_size_m"].get<double>(), 0.05) << "the leaf follows the noise at depth";
+  EXPECT_LE(d["model_points"].get<std::size_t>(), EvalConfig::Defaults().ToJson()["features3d"]["max_points"].get<std::size_t>());
+  EXPECT_LE(fpfh.details["keypoints_b"].get<std::size_t>(), EvalConfig::Defaults().ToJson()["features3d"]["max_keypoints"].get<std::size_t>());
+  const MeasureResult& plus = Find(r, "MDv+");
+  ASSERT_TRUE(plus.ok) << plus.reason;
+  // Measured 0.002-0.010 deg on this room at 0/20/45 deg; 2D votes carry it where 3D is coarse.
+  EXPECT_LT(plus.abs_error_deg, 0.05);
 }
 
 }  // namespace

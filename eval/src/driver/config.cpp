@@ -13,6 +13,7 @@ namespace mdreg {
 
 void RunOptions::Check() const {
   if (profile != "default" && profile != "report") throw Error("run.profile must be default or report, got '" + profile + "'");
+  if (!(refine_max_depth_m > 0)) throw Error("run.refine_max_depth_m must be > 0");
   SelectedMeasures(*this);
 }
 
@@ -72,6 +73,7 @@ std::vector<Field> Fields(EvalConfig::Impl& c) {
   f.push_back({"run.measures", &r.measures});
   f.push_back({"run.random_seed", &r.random_seed});
   f.push_back({"run.md3dur_with_shot1344", &r.md3dur_with_shot1344});
+  f.push_back({"run.refine_max_depth_m", &r.refine_max_depth_m});
   auto& a = c.features2d;
   f.push_back({"features2d.sift_features", &a.sift_features});
   f.push_back({"features2d.sift_octave_layers", &a.sift_octave_layers});

@@ -19,6 +19,10 @@ struct RunOptions {
   std::string measures = "all";      // comma list of names or ids, or "all"
   std::uint64_t random_seed = 1;     // base seed; each sample and measure derives its own
   bool md3dur_with_shot1344 = false; // MD3dUR: intersect SHOT1344 too
+  // MDv+ refines by ICP only on scenes whose median depth is below this (m): beyond it the Kinect
+  // noise (sigma > 1 cm) makes ICP less precise than the fused votes (measured on a 3-5 m room:
+  // fused 0.007 deg, ICP at pixel step 4 0.069 deg, at step 2 no convergence in 1.8 s).
+  double refine_max_depth_m = 2.5;
   void Check() const;
 };
 

@@ -29,6 +29,7 @@ struct Model {
   eval::Features2D f2d[4];
   std::string f2d_error[4];
   eval::Derived3D derived;
+  eval::MdvPlusOptions mdv_plus;  // with the refinement's ICP scaled to the scene's depth
   std::shared_ptr<const eval::Prepared3D> p3;
   std::string p3_error;
   // When a sample falls back to uniform keypoints (no texture), the model side is prepared the
@@ -80,6 +81,8 @@ std::shared_ptr<Model> Evaluator::Impl::ModelFor(const SceneRecord& scene) {
   }
   auto m = std::make_shared<Model>();
   const auto t0 = Clock::now();
+  m->mdv_plus = c.mdv_plus;
+  m->mdv_plus.icp = IcpOptionsForDepth(scene.a, c.mdv_plus.icp);
   const cv::Mat rgb = eval::RgbMat(scene.a);
   tbb::task_group g;
   for (int i = 0; i < 4; ++i)
@@ -93,6 +96,7 @@ std::shared_ptr<Model> Evaluator::Impl::ModelFor(const SceneRecord& scene) {
   g.run([&] {
     try {
       m->derived = eval::DeriveParameters3D(scene.a, c.features3d, c.ransac3d);
+      if (m->derived.median_depth_m > c.run.refine_max_depth_m) m->mdv_plus.refine = false;
       m->p3 = eval::Prepare3D(scene.a, c.features3d, m->derived, {eval::kFpfh, eval::kShot352, eval::kShot1344});
     } catch (const std::exception& e) {
       m->p3_error = e.what();
@@ -260,7 +264,10 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     if (want[eval::kMdvPlus]) g.run([&] {
       const auto tm = Clock::now();
       try {
-        est[eval::kMdvPlus] = eval::MdvPlus(votes, scene.a, sample.frame, c.mdv_plus).estimate;
+        est[eval::kMdvPlus] = eval::MdvPlus(votes, scene.a, sample.frame, model->mdv_plus).estimate;
+        if (!model->mdv_plus.refine && c.mdv_plus.refine)
+          est[eval::kMdvPlus].details["refinement"]["reason"] =
+              "skipped: median depth " + std::to_string(model->derived.median_depth_m) + " m > run.refine_max_depth_m";
       } catch (const std::exception& e) {
         est[eval::kMdvPlus] = Failed(eval::kMdvPlus, e.what());
       }
