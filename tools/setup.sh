@@ -49,12 +49,13 @@ if [ -f "$REQ" ]; then
 fi
 
 # C++: configure once (Release, Ninja), then incremental builds.
+mkdir -p "$BUILD"
 if [ ! -f "$BUILD/build.ninja" ]; then
   log "configuring $BUILD"
   cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release \
-    -DPython_EXECUTABLE="$VENV/bin/python" -DPYTHON_EXECUTABLE="$VENV/bin/python" >"$BUILD.configure.log" 2>&1 \
-    || { cat "$BUILD.configure.log" >&2; exit 1; }
+    -DPython_EXECUTABLE="$VENV/bin/python" -DPYTHON_EXECUTABLE="$VENV/bin/python" >"$BUILD/setup-configure.log" 2>&1 \
+    || { cat "$BUILD/setup-configure.log" >&2; exit 1; }
 fi
 log "building ($JOBS jobs)"
-cmake --build "$BUILD" -j "$JOBS" >"$BUILD.build.log" 2>&1 || { tail -50 "$BUILD.build.log" >&2; exit 1; }
+cmake --build "$BUILD" -j "$JOBS" >"$BUILD/setup-build.log" 2>&1 || { tail -50 "$BUILD/setup-build.log" >&2; exit 1; }
 log "built: $BUILD/bin"

@@ -30,6 +30,11 @@ n=$($DS info --catalogue "$TMP/s.h5" --json | python3 -c 'import json,sys; d=jso
 [ "$n" = "rot_-020.00,rot_-010.00,rot_+000.00" ] \
   && pass "negative sweep 0..-20 by 10" || fail "negative sweep gave $n"
 $DS verify --catalogue "$TMP/s.h5" >/dev/null && pass "verify synthetic" || fail "verify synthetic"
+# A 3-5 m room: its noise (sigma 2-4 cm) once kept the residual ICP from converging.
+$DS synth --out "$TMP/far" --seed 2 --depth-range 3:5 2>/dev/null || fail "synth far"
+$DS ingest --catalogue "$TMP/far.h5" --scene far --a "$TMP/far/A.pcd" --b "$TMP/far/B.pcd" --meta "$TMP/far/meta.json" \
+  2>"$TMP/farlog" && grep -q "gt exact" "$TMP/farlog" && pass "ingest a far synthetic pair (exact: static by construction)" \
+  || fail "ingest far synthetic pair: $(cat "$TMP/farlog")"
 $DS export --catalogue "$TMP/s.h5" --sample synth/rot_-010.00 --out "$TMP/exp" >/dev/null \
   && [ -s "$TMP/exp/rot_-010.00.png" ] && [ -s "$TMP/exp/rot_-010.00.pcd" ] && [ -s "$TMP/exp/A.pcd" ] \
   && pass "export" || fail "export"

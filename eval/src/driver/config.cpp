@@ -14,6 +14,9 @@ namespace mdreg {
 void RunOptions::Check() const {
   if (profile != "default" && profile != "report") throw Error("run.profile must be default or report, got '" + profile + "'");
   if (!(refine_max_depth_m > 0)) throw Error("run.refine_max_depth_m must be > 0");
+  if (mdv_plus_model2d != "same" && mdv_plus_model2d != "homography" && mdv_plus_model2d != "similarity" &&
+      mdv_plus_model2d != "affine")
+    throw Error("run.mdv_plus_model2d must be same, homography, similarity or affine, got '" + mdv_plus_model2d + "'");
   SelectedMeasures(*this);
 }
 
@@ -74,6 +77,7 @@ std::vector<Field> Fields(EvalConfig::Impl& c) {
   f.push_back({"run.random_seed", &r.random_seed});
   f.push_back({"run.md3dur_with_shot1344", &r.md3dur_with_shot1344});
   f.push_back({"run.refine_max_depth_m", &r.refine_max_depth_m});
+  f.push_back({"run.mdv_plus_model2d", &r.mdv_plus_model2d});
   auto& a = c.features2d;
   f.push_back({"features2d.sift_features", &a.sift_features});
   f.push_back({"features2d.sift_octave_layers", &a.sift_octave_layers});

@@ -23,6 +23,11 @@ struct RunOptions {
   // noise (sigma > 1 cm) makes ICP less precise than the fused votes (measured on a 3-5 m room:
   // fused 0.007 deg, ICP at pixel step 4 0.069 deg, at step 2 no convergence in 1.8 s).
   double refine_max_depth_m = 2.5;
+  // The 2D model of MDv+'s 2D votes. Reading the angle of a full homography is what limits 2D
+  // accuracy (Kinect fixture, 156 exact samples: SIFT 0.033/0.208 deg mean/max with the
+  // homography, 0.010/0.040 with a similarity fit to the same matches), so MDv+ votes with a
+  // similarity fit whatever ransac2d.model the 2D measures use. "same": ransac2d.model.
+  std::string mdv_plus_model2d = "similarity";
   void Check() const;
 };
 

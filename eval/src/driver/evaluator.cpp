@@ -251,6 +251,30 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       est[eval::kMd3dUR] = Failed(eval::kMd3dUR, "sample 3D features: " + p3_error);
     }
     const std::vector<eval::Estimate> votes(est.begin(), est.begin() + eval::kMdv);
+    // MDv+'s 2D votes: the same matches fitted with its own 2D model (see run.mdv_plus_model2d).
+    std::vector<eval::Estimate> votes_plus = votes;
+    const std::string model2d_plus = c.run.mdv_plus_model2d == "same" ? c.ransac2d.model : c.run.mdv_plus_model2d;
+    if (want[eval::kMdvPlus] && model2d_plus != c.ransac2d.model) {
+      auto plus_options = [&](int measure) {
+        eval::Ransac2DOptions o = ransac2d(measure);
+        o.model = model2d_plus;
+        if (o.model == "similarity" && o.method != "lmeds") o.method = "ransac";  // no USAC variant for it
+        return o;
+      };
+      std::vector<const eval::Features2D*> a, b;
+      for (int i = 0; i < 4; ++i) {
+        const int mid = k2dIds[i];
+        if (!model->f2d_error[i].empty() || !f2d_error[i].empty()) continue;
+        a.push_back(&model->f2d[i]);
+        b.push_back(&f2d[i]);
+        g.run([&, i, mid] {
+          votes_plus[mid] = Guarded(mid, [&] { return eval::RunDescriptor2D(mid, model->f2d[i], f2d[i], c.match2d, plus_options(mid)); });
+        });
+      }
+      if (!a.empty())
+        votes_plus[eval::kMd2dR] = Guarded(eval::kMd2dR, [&] { return eval::RunMd2dR(a, b, c.match2d, plus_options(eval::kMd2dR)); });
+      g.wait();
+    }
     if (want[eval::kMdv]) g.run([&] {
       const auto tm = Clock::now();
       try {
@@ -264,7 +288,8 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     if (want[eval::kMdvPlus]) g.run([&] {
       const auto tm = Clock::now();
       try {
-        est[eval::kMdvPlus] = eval::MdvPlus(votes, scene.a, sample.frame, model->mdv_plus).estimate;
+        est[eval::kMdvPlus] = eval::MdvPlus(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate;
+        est[eval::kMdvPlus].details["model2d_votes"] = model2d_plus;
         if (!model->mdv_plus.refine && c.mdv_plus.refine)
           est[eval::kMdvPlus].details["refinement"]["reason"] =
               "skipped: median depth " + std::to_string(model->derived.median_depth_m) + " m > run.refine_max_depth_m";
