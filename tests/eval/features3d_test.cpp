@@ -482,3 +482,27 @@ TEST(Features3D, CheckNamesTheBadField) {
 
 }  // namespace
 }  // namespace mdreg::eval
+
+namespace mdreg::eval {
+namespace {
+
+TEST(Features3D, UniquenessDropsModelKeypointsTheTypesDisagreeOn) {
+  // Keypoint 1 is matched to 10 by FPFH and to 11 by SHOT352: ambiguous, dropped everywhere.
+  // Keypoint 2 agrees (20 in both) and keypoint 3 is seen by one type only: both kept.
+  std::vector<std::vector<Correspondence>> sets = {
+      {{1, 10, 0.1f}, {2, 20, 0.2f}, {3, 30, 0.3f}},
+      {{2, 20, 0.5f}, {1, 11, 0.6f}},
+      {{4, 40, 0.7f}},
+  };
+  UniquenessFilter3D(&sets);
+  ASSERT_EQ(sets[0].size(), 2u);
+  EXPECT_EQ(sets[0][0].a, 2);
+  EXPECT_EQ(sets[0][1].a, 3);
+  ASSERT_EQ(sets[1].size(), 1u);
+  EXPECT_EQ(sets[1][0].b, 20);
+  EXPECT_EQ(sets[1][0].distance, 0.5f);
+  ASSERT_EQ(sets[2].size(), 1u);
+}
+
+}  // namespace
+}  // namespace mdreg::eval

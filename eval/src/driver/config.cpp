@@ -130,6 +130,7 @@ std::vector<Field> Fields(EvalConfig::Impl& c) {
   f.push_back({"match3d.reciprocal", &c.match3d.reciprocal});
   f.push_back({"match3d.lowe_ratio", &c.match3d.lowe_ratio});
   f.push_back({"match3d.best_k", &c.match3d.best_k});
+  f.push_back({"match3d.uniqueness", &c.match3d.uniqueness});
   auto& r3 = c.ransac3d;
   f.push_back({"ransac3d.threshold_m", &r3.threshold_m});
   f.push_back({"ransac3d.max_iterations", &r3.max_iterations});

@@ -184,6 +184,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     g.wait();
 
     std::vector<eval::Correspondence> m3[3];
+    std::string match_error[3];  // declared here: the fit tasks outlive the block below
     const eval::Prepared3DInfo info = p3 ? eval::Info(*p3) : eval::Prepared3DInfo{};  // outlives the tasks
     std::shared_ptr<const eval::Prepared3D> model3 = model->p3;
     if (p3 && model3 && !info.keypoint_detector.empty() &&
@@ -197,14 +198,29 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       model3 = model->p3_uniform;
     }
     if (p3) {
+      // Matching first (the uniqueness filter looks across the three sets), then the fits.
+      for (int i = 0; i < 3; ++i)
+        g.run([&, i] {
+          try {
+            m3[i] = eval::MatchFeatures3D(*model3, *p3, k3dIds[i], c.match3d);
+          } catch (const std::exception& e) {
+            match_error[i] = e.what();
+          }
+        });
+      g.wait();
+      if (c.match3d.uniqueness) {
+        std::vector<std::vector<eval::Correspondence>> sets(m3, m3 + 3);
+        eval::UniquenessFilter3D(&sets);
+        for (int i = 0; i < 3; ++i) m3[i] = std::move(sets[i]);
+      }
       for (int i = 0; i < 3; ++i)
         g.run([&, i] {
           const int mid = k3dIds[i];
           est[mid] = Guarded(mid, [&] {
+            if (!match_error[i].empty()) throw Error(match_error[i]);
             const auto tm = Clock::now();
-            m3[i] = eval::MatchFeatures3D(*model3, *p3, mid, c.match3d);
             eval::Estimate e = eval::EstimateRigid3D(*model3, *p3, m3[i], ransac3d(mid), model->derived);
-            e.seconds = Since(tm);  // matching + fit
+            e.seconds = Since(tm);  // the fit (matching ran above, for all three at once)
             return e;
           });
           const std::string name = eval::MeasureName(mid);

@@ -124,9 +124,18 @@ struct Match3DOptions {
   bool reciprocal = true;    // keep (i, j) only if each is the other's nearest neighbour
   double lowe_ratio = 0.0;   // keep if d1 < ratio * d2 (0: off; the sprint found 0.1 for 3D)
   std::size_t best_k = 140;  // keep the K smallest distances (0: all)
+  // Uniqueness across descriptor types (the sprint's filter bank): the three 3D descriptors share
+  // one keypoint set, so a model keypoint that two types match to different sample keypoints is
+  // ambiguous; with this on, such correspondences are dropped from every set (UniquenessFilter3D).
+  bool uniqueness = false;
   void Check() const;
   Json ToJson() const;
 };
+
+// Drops, from every set, the correspondences whose model keypoint is matched to different sample
+// keypoints by different sets (sets: one per descriptor type, on the same keypoints). Order and
+// distances of what is kept are unchanged.
+void UniquenessFilter3D(std::vector<std::vector<Correspondence>>* sets);
 
 // Brute-force L2 between the keypoints of a and b that have a finite descriptor of measure_id;
 // sorted by ascending distance (ties by a, then b), the best K kept. a indexes a's keypoints, b

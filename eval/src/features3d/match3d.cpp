@@ -1,6 +1,7 @@
 // Brute-force L2 matching of 3D descriptors, and the MD3dR / MD3dUR input sets.
 #include <Eigen/Core>
 #include <algorithm>
+#include <map>
 #include <cmath>
 #include <limits>
 #include <set>
@@ -121,6 +122,18 @@ std::vector<Correspondence> Intersect3D(const std::vector<Correspondence>& x,
     if (in_y.count(key) && taken.insert(key).second) out.push_back(c);
   }
   return out;
+}
+
+void UniquenessFilter3D(std::vector<std::vector<Correspondence>>* sets) {
+  std::map<int, int> partner;  // model keypoint -> sample keypoint, -1 once two sets disagree
+  for (const auto& set : *sets)
+    for (const Correspondence& c : set) {
+      auto [it, inserted] = partner.emplace(c.a, c.b);
+      if (!inserted && it->second != c.b) it->second = -1;
+    }
+  for (auto& set : *sets)
+    set.erase(std::remove_if(set.begin(), set.end(), [&](const Correspondence& c) { return partner[c.a] < 0; }),
+              set.end());
 }
 
 }  // namespace mdreg::eval

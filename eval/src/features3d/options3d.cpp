@@ -118,7 +118,7 @@ void Match3DOptions::Check() const {
 }
 
 Json Match3DOptions::ToJson() const {
-  return Json{{"reciprocal", reciprocal}, {"lowe_ratio", lowe_ratio}, {"best_k", best_k}};
+  return Json{{"reciprocal", reciprocal}, {"lowe_ratio", lowe_ratio}, {"best_k", best_k}, {"uniqueness", uniqueness}};
 }
 
 Json Derived3D::ToJson() const {
