@@ -20,6 +20,19 @@ struct Vote {
 std::vector<Vote> CollectVotes(const std::vector<Estimate>& estimates, std::size_t min_inliers,
                                Json* record);
 
+// The winning cluster: the best by `better(candidate, current)` among the clusters that hold both
+// modalities when need_both (all of them otherwise); -1 if none qualifies. Earlier wins ties.
+template <class Better>
+int PickWinner(const std::vector<VoteCluster>& clusters, bool need_both, Better better) {
+  int winner = -1;
+  for (std::size_t k = 0; k < clusters.size(); ++k) {
+    const VoteCluster& c = clusters[k];
+    if (need_both && !(c.has_2d && c.has_3d)) continue;
+    if (winner < 0 || better(c, clusters[winner])) winner = static_cast<int>(k);
+  }
+  return winner;
+}
+
 Json MatrixToJson(const Eigen::MatrixXd& m);  // row-major nested arrays
 const char* ModalityName(Modality modality);
 

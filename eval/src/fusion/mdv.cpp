@@ -170,18 +170,11 @@ FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates,
     any_3d = any_3d || v.modality == Modality::k3D;
   }
   const bool need_both = any_2d && any_3d;
-  for (std::size_t k = 0; k < result.clusters.size(); ++k) {
-    const VoteCluster& c = result.clusters[k];
-    if (need_both && !(c.has_2d && c.has_3d)) continue;
-    if (result.winner < 0) {
-      result.winner = static_cast<int>(k);
-      continue;
-    }
-    const VoteCluster& best = result.clusters[result.winner];
-    if (c.members.size() > best.members.size() ||
-        (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg))
-      result.winner = static_cast<int>(k);
-  }
+  // Largest; ties: lower spread, then the earlier cluster.
+  result.winner = fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& best) {
+    return c.members.size() > best.members.size() ||
+           (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
+  });
 
   out.correspondences = votes.size();
   if (votes.empty()) {

@@ -281,20 +281,12 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
 
   // Winner: the densest eligible mode; ties (exact) by more members, then lower spread, then the
   // lower angle (clusters are in angle order).
-  for (std::size_t k = 0; k < result.clusters.size(); ++k) {
-    const VoteCluster& c = result.clusters[k];
-    if (need_both && !(c.has_2d && c.has_3d)) continue;
-    if (result.winner < 0) {
-      result.winner = static_cast<int>(k);
-      continue;
-    }
-    const VoteCluster& b = result.clusters[result.winner];
-    if (c.density > b.density ||
-        (c.density == b.density &&
-         (c.members.size() > b.members.size() ||
-          (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg))))
-      result.winner = static_cast<int>(k);
-  }
+  result.winner = fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& b) {
+    return c.density > b.density ||
+           (c.density == b.density &&
+            (c.members.size() > b.members.size() ||
+             (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg)));
+  });
 
   Json votes_json = Json::array();
   for (std::size_t i = 0; i < votes.size(); ++i) {
