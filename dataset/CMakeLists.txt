@@ -17,7 +17,7 @@ target_include_directories(mdreg_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${HDF5_
 target_compile_definitions(mdreg_core PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(mdreg_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE ${PCL_LIBRARIES} ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} OpenSSL::Crypto Threads::Threads)
+  PRIVATE ${PCL_LIBRARIES} ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} OpenSSL::Crypto TBB::tbb Threads::Threads)
 
 add_executable(mdreg-dataset src/dataset_main.cpp src/dataset_commands.cpp)
 target_include_directories(mdreg-dataset SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

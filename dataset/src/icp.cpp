@@ -16,6 +16,7 @@
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <tbb/parallel_for.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -198,14 +199,17 @@ struct Target {
   // projection of p (projective association: the kd-tree's partner for the small residual
   // motions of the fine stage, at a fraction of the cost). Returns -1 if none within
   // sqrt(max_d2).
-  int Nearest(const Eigen::Vector3d& p, bool projective, float max_d2, float* d2_out) {
+  // Thread-safe: called concurrently from the stages' parallel passes.
+  int Nearest(const Eigen::Vector3d& p, bool projective, float max_d2, float* d2_out) const {
     if (!projective || grid.empty()) {
-      idx_[0] = -1;
+      thread_local std::vector<int> idx(1);
+      thread_local std::vector<float> d2(1);
+      idx.assign(1, -1);
       const pcl::PointXYZ query(static_cast<float>(p.x()), static_cast<float>(p.y()),
                                 static_cast<float>(p.z()));
-      if (tree.nearestKSearch(query, 1, idx_, d2_) != 1 || d2_[0] > max_d2) return -1;
-      *d2_out = d2_[0];
-      return idx_[0];
+      if (tree.nearestKSearch(query, 1, idx, d2) != 1 || d2[0] > max_d2) return -1;
+      *d2_out = d2[0];
+      return idx[0];
     }
     if (!(p.z() > 0)) return -1;
     const double u = (intrinsics.fx * p.x() / p.z() + intrinsics.cx) / step;
@@ -230,10 +234,6 @@ struct Target {
     if (best >= 0) *d2_out = best_d2;
     return best;
   }
-
- private:
-  std::vector<int> idx_ = std::vector<int>(1);
-  std::vector<float> d2_ = std::vector<float>(1);
 };
 
 struct StageResult {
@@ -260,23 +260,45 @@ StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t str
     const Eigen::Vector3d t = T.topRightCorner<3, 1>();
     Eigen::Matrix<double, 6, 6> AtA = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> Atb = Eigen::Matrix<double, 6, 1>::Zero();
+    // One pass over the correspondences, split into a fixed number of chunks whose partial sums
+    // are added in chunk order: parallel, and the same bits for any thread count.
+    constexpr std::size_t kChunks = 16;
+    struct Partial {
+      Eigen::Matrix<double, 6, 6> AtA = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> Atb = Eigen::Matrix<double, 6, 1>::Zero();
+      std::size_t used = 0;
+      std::vector<double> residuals;
+    };
+    std::vector<Partial> parts(kChunks);
+    const std::size_t samples = (source.size() + stride - 1) / stride;
+    tbb::parallel_for(std::size_t(0), kChunks, [&](std::size_t chunk) {
+      Partial& part = parts[chunk];
+      const std::size_t begin = samples * chunk / kChunks, end = samples * (chunk + 1) / kChunks;
+      for (std::size_t s = begin; s < end; ++s) {
+        const std::size_t k = s * stride;
+        const Eigen::Vector3d p = R * source[k].cast<double>() + t;
+        float d2 = 0;
+        const int j = target.Nearest(p, projective, max_d2, &d2);
+        if (j < 0 || (projective && target.boundary[j])) continue;
+        const Eigen::Vector3d n = target.normals[j].cast<double>();
+        const Eigen::Vector3d q = target.points[j].cast<double>();
+        Eigen::Matrix<double, 6, 1> J;
+        J.head<3>() = p.cross(n);
+        J.tail<3>() = n;
+        const double residual = n.dot(q - p);
+        if (projective) part.residuals.push_back(std::abs(residual));
+        if (std::abs(residual) > gate_m) continue;
+        part.AtA.noalias() += J * J.transpose();
+        part.Atb.noalias() += J * residual;
+        ++part.used;
+      }
+    });
     std::size_t used = 0;
-    for (std::size_t k = 0; k < source.size(); k += stride) {
-      const Eigen::Vector3d p = R * source[k].cast<double>() + t;
-      float d2 = 0;
-      const int j = target.Nearest(p, projective, max_d2, &d2);
-      if (j < 0 || (projective && target.boundary[j])) continue;
-      const Eigen::Vector3d n = target.normals[j].cast<double>();
-      const Eigen::Vector3d q = target.points[j].cast<double>();
-      Eigen::Matrix<double, 6, 1> J;
-      J.head<3>() = p.cross(n);
-      J.tail<3>() = n;
-      const double residual = n.dot(q - p);
-      if (projective) residuals.push_back(std::abs(residual));
-      if (std::abs(residual) > gate_m) continue;
-      AtA.noalias() += J * J.transpose();
-      Atb.noalias() += J * residual;
-      ++used;
+    for (const Partial& part : parts) {
+      AtA += part.AtA;
+      Atb += part.Atb;
+      used += part.used;
+      residuals.insert(residuals.end(), part.residuals.begin(), part.residuals.end());
     }
     r.iterations = it + 1;
     if (projective && !residuals.empty()) {
