@@ -158,16 +158,7 @@ void Recorder::WriterLoop() {
 
 void Recorder::WriteMeta(bool complete) {
   std::lock_guard<std::mutex> meta_lock(meta_mutex_);
-  Json m;
-  m["schema"] = kMetaSchema;
-  m["version"] = kMetaVersion;
-  m["kind"] = "record";
-  m["scene"] = options_.scene;
-  m["intrinsics"] = source_.at("intrinsics");
-  for (const char* key : {"backend", "uri", "device", "color_intrinsics", "depth_intrinsics", "depth_unit_m",
-                          "registration", "depth_mode", "depth_conversion", "timestamps"})
-    if (source_.contains(key)) m[key] = source_[key];
-  m["source"] = source_;
+  Json m = CaptureMetaHeader(source_, "record", options_.scene);
   Json frames = Json::array();
   {
     std::lock_guard<std::mutex> lock(mutex_);

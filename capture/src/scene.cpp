@@ -168,18 +168,23 @@ Json SnapshotJson(const Snapshot& s, const std::string& file) {
 }
 }  // namespace
 
-Json PairMeta(const Json& src, const PairOptions& options, const Snapshot& a, const Snapshot& b,
-              const Json& config) {
+Json CaptureMetaHeader(const Json& source, const std::string& kind, const std::string& scene) {
   Json m;
   m["schema"] = kMetaSchema;
   m["version"] = kMetaVersion;
-  m["kind"] = "pair";
-  m["scene"] = options.scene;
-  m["intrinsics"] = src.at("intrinsics");
+  m["kind"] = kind;
+  m["scene"] = scene;
+  m["intrinsics"] = source.at("intrinsics");
   for (const char* key : {"backend", "uri", "device", "color_intrinsics", "depth_intrinsics", "depth_unit_m",
                           "registration", "depth_mode", "depth_conversion", "timestamps"})
-    if (src.contains(key)) m[key] = src[key];
-  m["source"] = src;
+    if (source.contains(key)) m[key] = source[key];
+  m["source"] = source;
+  return m;
+}
+
+Json PairMeta(const Json& src, const PairOptions& options, const Snapshot& a, const Snapshot& b,
+              const Json& config) {
+  Json m = CaptureMetaHeader(src, "pair", options.scene);
   m["gap_ms"] = options.gap_ms;
   m["snapshots"] = {{"A", SnapshotJson(a, "A.pcd")}, {"B", SnapshotJson(b, "B.pcd")}};
   m["temporal_noise"] = TemporalNoise(a.frame, b.frame, options.noise_band_m);

@@ -40,6 +40,9 @@ Snapshot MakeSnapshot(std::vector<SourceFrame> frames);
 Json TemporalNoise(const Frame& a, const Frame& b, double band_m);
 
 // The meta.json document of a pair (capture/META.md).
+// The fields every meta.json starts with (capture/META.md): schema, version, kind ("pair" or
+// "record"), scene, intrinsics and the source's identity, and the source description itself.
+Json CaptureMetaHeader(const Json& source, const std::string& kind, const std::string& scene);
 Json PairMeta(const Json& source_description, const PairOptions& options, const Snapshot& a,
               const Snapshot& b, const Json& config);
 

@@ -136,6 +136,8 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     std::shared_ptr<Model> model = ModelFor(scene);
     eval::Features2D f2d[4];
     std::string f2d_error[4];
+    // Each descriptor is matched once; the 2D measures, MD2dR and MDv+'s votes fit these matches.
+    std::vector<eval::Correspondence> m2[4];
     std::shared_ptr<const eval::Prepared3D> p3;
     std::string p3_error;
     cv::Mat mask;
@@ -155,21 +157,28 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       return o;
     };
     tbb::task_group g;
-    // 2D: features per descriptor, then match + fit per descriptor; MD2dR once all four exist.
+    // 2D: features, matches and fit per descriptor; MD2dR once all four exist.
     for (int i = 0; i < 4; ++i)
       g.run([&, i] {
         const int mid = k2dIds[i];
         if (!want[mid]) return;
         try {
           f2d[i] = eval::ComputeFeatures2D(mid, rgb, mask, c.features2d);
+          if (model->f2d_error[i].empty()) {
+            const auto tm = Clock::now();
+            m2[i] = eval::MatchFeatures2D(model->f2d[i], f2d[i], c.match2d);
+            est[mid].details["match_seconds"] = Since(tm);
+          }
         } catch (const std::exception& e) {
           f2d_error[i] = e.what();
         }
         if (!model->f2d_error[i].empty()) est[mid] = Failed(mid, "model features: " + model->f2d_error[i]);
-        else if (!f2d_error[i].empty()) est[mid] = Failed(mid, "sample features: " + f2d_error[i]);
+        else if (!f2d_error[i].empty()) est[mid] = Failed(mid, "sample features or matching: " + f2d_error[i]);
         else {
-          est[mid] = Guarded(mid, [&] { return eval::RunDescriptor2D(mid, model->f2d[i], f2d[i], c.match2d, ransac2d(mid)); });
-          est[mid].seconds += f2d[i].seconds;
+          const double match_seconds = est[mid].details["match_seconds"].get<double>();
+          est[mid] = Guarded(mid, [&] { return eval::FitDescriptor2D(mid, model->f2d[i], f2d[i], m2[i], ransac2d(mid)); });
+          est[mid].details["match_seconds"] = match_seconds;
+          est[mid].seconds += f2d[i].seconds + match_seconds;
         }
       });
     // 3D: one prepared cloud (shared keypoints, three descriptors), then the five rigid fits.
@@ -230,15 +239,21 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     } else {
       for (int mid : k3dIds) est[mid] = Failed(mid, "sample 3D features: " + p3_error);
     }
+    // The descriptors whose features and matches exist, for MD2dR (here and in MDv+'s votes).
+    std::vector<const eval::Features2D*> md2dr_a, md2dr_b;
+    std::vector<std::vector<eval::Correspondence>> md2dr_matches;
+    for (int i = 0; i < 4; ++i)
+      if (want[k2dIds[i]] && model->f2d_error[i].empty() && f2d_error[i].empty()) {
+        md2dr_a.push_back(&model->f2d[i]);
+        md2dr_b.push_back(&f2d[i]);
+        md2dr_matches.push_back(m2[i]);
+      }
     if (want[eval::kMd2dR]) g.run([&] {
-      std::vector<const eval::Features2D*> a, b;
-      for (int i = 0; i < 4; ++i)
-        if (model->f2d_error[i].empty() && f2d_error[i].empty()) {
-          a.push_back(&model->f2d[i]);
-          b.push_back(&f2d[i]);
-        }
-      est[eval::kMd2dR] = a.empty() ? Failed(eval::kMd2dR, "no 2D descriptor has features")
-                                    : Guarded(eval::kMd2dR, [&] { return eval::RunMd2dR(a, b, c.match2d, ransac2d(eval::kMd2dR)); });
+      est[eval::kMd2dR] =
+          md2dr_a.empty() ? Failed(eval::kMd2dR, "no 2D descriptor has features")
+                          : Guarded(eval::kMd2dR, [&] {
+                              return eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, ransac2d(eval::kMd2dR));
+                            });
     });
     g.wait();
     if (p3) {
@@ -277,18 +292,17 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
         if (o.model == "similarity" && o.method != "lmeds") o.method = "ransac";  // no USAC variant for it
         return o;
       };
-      std::vector<const eval::Features2D*> a, b;
       for (int i = 0; i < 4; ++i) {
         const int mid = k2dIds[i];
         if (!model->f2d_error[i].empty() || !f2d_error[i].empty()) continue;
-        a.push_back(&model->f2d[i]);
-        b.push_back(&f2d[i]);
         g.run([&, i, mid] {
-          votes_plus[mid] = Guarded(mid, [&] { return eval::RunDescriptor2D(mid, model->f2d[i], f2d[i], c.match2d, plus_options(mid)); });
+          votes_plus[mid] =
+              Guarded(mid, [&] { return eval::FitDescriptor2D(mid, model->f2d[i], f2d[i], m2[i], plus_options(mid)); });
         });
       }
-      if (!a.empty())
-        votes_plus[eval::kMd2dR] = Guarded(eval::kMd2dR, [&] { return eval::RunMd2dR(a, b, c.match2d, plus_options(eval::kMd2dR)); });
+      if (!md2dr_a.empty())
+        votes_plus[eval::kMd2dR] = Guarded(
+            eval::kMd2dR, [&] { return eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, plus_options(eval::kMd2dR)); });
       g.wait();
     }
     if (want[eval::kMdv]) g.run([&] {

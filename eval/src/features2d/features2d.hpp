@@ -103,6 +103,10 @@ Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
 Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
                          const Match2DOptions& match_options,
                          const Ransac2DOptions& ransac_options);
+// The fit alone, on matches from MatchFeatures2D: matches are computed once per descriptor and
+// fitted by several models (the 2D measures, MDv+'s votes, MD2dR).
+Estimate FitDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
+                         const std::vector<Correspondence>& matches, const Ransac2DOptions& ransac_options);
 
 // One point pair of the MD2dR input; `source` is the position of its descriptor in the lists.
 struct PointPair2D {
@@ -116,6 +120,13 @@ struct PointPair2D {
 std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
                                     const std::vector<const Features2D*>& b,
                                     const Match2DOptions& match_options);
+
+// The same from matches already computed (matches[i]: MatchFeatures2D(*a[i], *b[i])).
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
+                                    const std::vector<const Features2D*>& b,
+                                    const std::vector<std::vector<Correspondence>>& matches);
+Estimate FitMd2dR(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
+                  const std::vector<std::vector<Correspondence>>& matches, const Ransac2DOptions& ransac_options);
 
 // One fit over Md2dRInput. a[i] and b[i] must be the same descriptor type. details adds
 // pairs_per_descriptor (after duplicate removal) and fit_seconds.

@@ -284,11 +284,9 @@ Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
   return e;
 }
 
-Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
-                         const Match2DOptions& match_options, const Ransac2DOptions& ransac_options) {
+Estimate FitDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
+                         const std::vector<Correspondence>& matches, const Ransac2DOptions& ransac_options) {
   const auto start = std::chrono::steady_clock::now();
-  const std::vector<Correspondence> matches = MatchFeatures2D(a, b, match_options);
-  const double match_seconds = SecondsSince(start);
   std::vector<cv::Point2f> pa, pb;
   pa.reserve(matches.size());
   pb.reserve(matches.size());
@@ -300,7 +298,6 @@ Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& 
   e.measure_id = measure_id;
   e.keypoints_a = a.keypoints.size();
   e.keypoints_b = b.keypoints.size();
-  e.details["match_seconds"] = match_seconds;
   e.details["fit_seconds"] = e.seconds;
   e.details["features_seconds_b"] = b.seconds;
   e.details["matches"] = matches.size();
@@ -310,19 +307,48 @@ Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& 
   return e;
 }
 
-std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
-                                    const std::vector<const Features2D*>& b,
-                                    const Match2DOptions& match_options) {
+Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
+                         const Match2DOptions& match_options, const Ransac2DOptions& ransac_options) {
+  const auto start = std::chrono::steady_clock::now();
+  const std::vector<Correspondence> matches = MatchFeatures2D(a, b, match_options);
+  const double match_seconds = SecondsSince(start);
+  Estimate e = FitDescriptor2D(measure_id, a, b, matches, ransac_options);
+  e.details["match_seconds"] = match_seconds;
+  e.seconds = SecondsSince(start);
+  return e;
+}
+
+namespace {
+// Each descriptor's best-K matches, one set per position of a and b.
+std::vector<std::vector<Correspondence>> MatchEach(const std::vector<const Features2D*>& a,
+                                                   const std::vector<const Features2D*>& b,
+                                                   const Match2DOptions& match_options) {
   if (a.size() != b.size()) {
     throw Error("Md2dRInput: " + std::to_string(a.size()) + " model feature sets but " +
                 std::to_string(b.size()) + " sample feature sets");
+  }
+  std::vector<std::vector<Correspondence>> matches;
+  for (std::size_t d = 0; d < a.size(); ++d) {
+    if (!a[d] || !b[d]) throw Error("Md2dRInput: null feature set at position " + std::to_string(d));
+    matches.push_back(MatchFeatures2D(*a[d], *b[d], match_options));
+  }
+  return matches;
+}
+}  // namespace
+
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
+                                    const std::vector<const Features2D*>& b,
+                                    const std::vector<std::vector<Correspondence>>& matches) {
+  if (a.size() != b.size() || a.size() != matches.size()) {
+    throw Error("Md2dRInput: " + std::to_string(a.size()) + " model feature sets, " + std::to_string(b.size()) +
+                " sample feature sets and " + std::to_string(matches.size()) + " match sets");
   }
   std::vector<PointPair2D> out;
   std::set<std::tuple<float, float, float, float>> seen;
   for (std::size_t d = 0; d < a.size(); ++d) {
     if (!a[d] || !b[d]) throw Error("Md2dRInput: null feature set at position " + std::to_string(d));
     // Distances of different descriptors are not comparable: sort within each, then concatenate.
-    for (const Correspondence& c : MatchFeatures2D(*a[d], *b[d], match_options)) {
+    for (const Correspondence& c : matches[d]) {
       const cv::Point2f pa = a[d]->keypoints[c.a].pt, pb = b[d]->keypoints[c.b].pt;
       if (!seen.insert({pa.x, pa.y, pb.x, pb.y}).second) continue;
       out.push_back({pa, pb, c.distance, static_cast<int>(d)});
@@ -331,12 +357,17 @@ std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
   return out;
 }
 
-Estimate RunMd2dR(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
-                  const Match2DOptions& match_options, const Ransac2DOptions& ransac_options) {
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
+                                    const std::vector<const Features2D*>& b,
+                                    const Match2DOptions& match_options) {
+  return Md2dRInput(a, b, MatchEach(a, b, match_options));
+}
+
+Estimate FitMd2dR(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
+                  const std::vector<std::vector<Correspondence>>& matches, const Ransac2DOptions& ransac_options) {
   const auto start = std::chrono::steady_clock::now();
-  const std::vector<PointPair2D> pairs = Md2dRInput(a, b, match_options);
+  const std::vector<PointPair2D> pairs = Md2dRInput(a, b, matches);
   std::vector<cv::Point2f> pa, pb;
-  Json per_source = Json::array();
   std::vector<std::size_t> counts(a.size(), 0);
   for (const PointPair2D& p : pairs) {
     pa.push_back(p.a);
@@ -351,6 +382,14 @@ Estimate RunMd2dR(const std::vector<const Features2D*>& a, const std::vector<con
   }
   e.details["pairs_per_descriptor"] = counts;
   e.details["fit_seconds"] = e.seconds;
+  e.seconds = SecondsSince(start);
+  return e;
+}
+
+Estimate RunMd2dR(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
+                  const Match2DOptions& match_options, const Ransac2DOptions& ransac_options) {
+  const auto start = std::chrono::steady_clock::now();
+  Estimate e = FitMd2dR(a, b, MatchEach(a, b, match_options), ransac_options);
   e.seconds = SecondsSince(start);
   return e;
 }
