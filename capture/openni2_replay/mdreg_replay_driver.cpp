@@ -97,6 +97,7 @@ class ReplayStream : public oni::driver::StreamBase {
   OniBool isPropertySupported(int id) override {
     return id == ONI_STREAM_PROPERTY_VIDEO_MODE || id == ONI_STREAM_PROPERTY_HORIZONTAL_FOV ||
            id == ONI_STREAM_PROPERTY_VERTICAL_FOV || id == ONI_STREAM_PROPERTY_MIRRORING ||
+           id == ONI_STREAM_PROPERTY_CROPPING || id == ONI_STREAM_PROPERTY_STRIDE ||
            (type_ == ONI_SENSOR_DEPTH && (id == ONI_STREAM_PROPERTY_MAX_VALUE || id == ONI_STREAM_PROPERTY_MIN_VALUE));
   }
 
@@ -114,6 +115,19 @@ class ReplayStream : public oni::driver::StreamBase {
         if (*size != sizeof(OniBool)) return ONI_STATUS_BAD_PARAMETER;
         *static_cast<OniBool*>(data) = FALSE;
         return ONI_STATUS_OK;
+      // Cropping and stride as a real device reports them: openni::Recorder stores them in an
+      // .oni, and OpenNI2's file player silently drops every frame of a stream without them.
+      case ONI_STREAM_PROPERTY_CROPPING: {
+        if (*size != sizeof(OniCropping)) return ONI_STATUS_BAD_PARAMETER;
+        OniCropping c{};
+        c.enabled = FALSE;
+        c.width = kWidth;
+        c.height = kHeight;
+        *static_cast<OniCropping*>(data) = c;
+        return ONI_STATUS_OK;
+      }
+      case ONI_STREAM_PROPERTY_STRIDE:
+        return PutInt(data, size, kWidth * BytesPerPixel());
       case ONI_STREAM_PROPERTY_MAX_VALUE:
         return PutInt(data, size, 10000);
       case ONI_STREAM_PROPERTY_MIN_VALUE:

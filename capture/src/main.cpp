@@ -25,9 +25,9 @@ void AddSourceOptions(CLI::App* app, mdreg::SourceOptions* s, std::string* forma
   app->add_option("--source,--device", s->uri,
                   "replay: directory of organized PCD frames or a pclzf/tiff sequence; openni2: device URI "
                   "or .oni file (default: first device); freenect: device index (default 0)");
-  app->add_option("--fps", s->replay_fps, "replay rate in Hz (0 = as fast as possible; replay and .oni)")
+  app->add_option("--fps", s->replay_fps, "replay rate in Hz (0 = as fast as possible; an .oni plays at its recorded rate unless 0)")
       ->capture_default_str();
-  app->add_flag("--loop", s->loop, "replay: start over at the end of the input");
+  app->add_flag("--loop", s->loop, "replay and .oni: start over at the end of the input");
   app->add_option("--format", *format, "PCD encoding: binary_compressed | binary | ascii")->capture_default_str();
 }
 

@@ -6,8 +6,12 @@
 
 #include <cmath>
 #include <cstring>
+#include <deque>
+#include <utility>
 #include <filesystem>
 #include <mutex>
+#include <thread>
+#include <chrono>
 
 #include "kinect_model.hpp"
 #include "mdreg/error.hpp"
@@ -88,11 +92,14 @@ class Openni2Source : public FrameSource {
         registration_ = "IMAGE_REGISTRATION_DEPTH_TO_COLOR";
       sync_ = device_.setDepthColorSyncEnabled(true) == openni::STATUS_OK;
     } else {
-      // Real time, or as fast as possible (speed 0) with --fps 0. Repeat stays on: see Next().
+      // Real time, or with --fps 0 manual stepping (speed -1: the player hands over the next frame
+      // each time we wait, so none is lost; at speed 0 it overwrites frames we have not read yet).
+      // Repeat stays on: see Next().
       if (openni::PlaybackControl* pc = device_.getPlaybackControl()) {
         pc->setRepeatEnabled(true);
-        pc->setSpeed(options.replay_fps == 0 ? 0.0f : 1.0f);
+        pc->setSpeed(options.replay_fps == 0 ? -1.0f : 1.0f);
       }
+      if (openni::PlaybackControl* pc = device_.getPlaybackControl()) frames_in_file_ = pc->getNumberOfFrames(depth_);
       if (device_.getImageRegistrationMode() == openni::IMAGE_REGISTRATION_DEPTH_TO_COLOR)
         registration_ = "IMAGE_REGISTRATION_DEPTH_TO_COLOR";
     }
@@ -118,18 +125,42 @@ class Openni2Source : public FrameSource {
   // and renamed) until `frames` depth frames have gone by.
   Json RecordTo(const std::string& path, int frames) {
     const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
-    openni::Recorder recorder;
-    if (recorder.create(tmp.c_str()) != openni::STATUS_OK) throw Error(OniError("cannot create recording " + tmp));
-    if (recorder.attach(depth_, false) != openni::STATUS_OK || recorder.attach(color_, false) != openni::STATUS_OK)
-      throw Error(OniError("cannot attach streams to the recorder"));
-    if (recorder.start() != openni::STATUS_OK) throw Error(OniError("cannot start the recorder"));
-    SourceFrame f;
-    int got = 0;
-    for (; got < frames; ++got)
-      if (!Next(&f)) break;
-    recorder.stop();
-    recorder.destroy();
+    int got = 0, in_file = 0;
     try {
+      {
+        openni::Recorder recorder;
+        if (recorder.create(tmp.c_str()) != openni::STATUS_OK) throw Error(OniError("cannot create recording " + tmp));
+        if (recorder.attach(depth_, false) != openni::STATUS_OK || recorder.attach(color_, false) != openni::STATUS_OK)
+          throw Error(OniError("cannot attach streams to the recorder"));
+        // Streams stopped while the recorder starts, so that both are recorded from the same first
+        // frame (the file numbers each stream from 1; a reader pairs them by that number).
+        // openni::Recorder starts on its own thread and drops frames until it has; it gives no way
+        // to wait for that, hence the pause.
+        depth_.stop();
+        color_.stop();
+        if (recorder.start() != openni::STATUS_OK) throw Error(OniError("cannot start the recorder"));
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        if (depth_.start() != openni::STATUS_OK || color_.start() != openni::STATUS_OK)
+          throw Error(OniError("cannot restart streams for the recorder"));
+        SourceFrame f;
+        for (; got < frames; ++got)
+          if (!Next(&f)) break;
+        recorder.stop();
+        recorder.destroy();
+      }
+      // Open what was written through OpenNI2's file driver: it must play, and its own frame count
+      // is what we report (a frame arriving while the recorder stops may be in it too).
+      {
+        openni::Device file;
+        openni::VideoStream depth;
+        if (file.open(tmp.c_str()) != openni::STATUS_OK || depth.create(file, openni::SENSOR_DEPTH) != openni::STATUS_OK)
+          throw Error(OniError("the recording " + tmp + " does not open"));
+        in_file = file.getPlaybackControl()->getNumberOfFrames(depth);
+        depth.destroy();
+        file.close();
+      }
+      if (in_file < got) throw Error("openni2: the recording " + tmp + " holds " + std::to_string(in_file) +
+                                     " depth frames, " + std::to_string(got) + " were grabbed");
       FsyncPath(tmp);
       std::filesystem::rename(tmp, path);
       FsyncPath(std::filesystem::absolute(path).parent_path().string());
@@ -139,35 +170,32 @@ class Openni2Source : public FrameSource {
       throw;
     }
     Json j = Describe();
-    j["frames"] = got;
+    j["frames"] = in_file;
+    j["frames_grabbed"] = got;
     j["path"] = path;
     return j;
   }
 
   bool Next(SourceFrame* out) override {
-    openni::VideoStream* streams[] = {&depth_, &color_};
-    bool have_depth = false, have_color = false;
-    while (!(have_depth && have_color)) {
-      int ready = -1;
-      const auto rc = openni::OpenNI::waitForAnyStream(streams, 2, &ready, kTimeoutMs);
-      if (rc == openni::STATUS_TIME_OUT) {
-        if (is_file_) return false;  // a recording without repeat has ended
-        throw Error("openni2: device lost (no frame for " + std::to_string(kTimeoutMs) + " ms)");
-      }
-      if (rc != openni::STATUS_OK) throw Error(OniError("device lost"));
-      if (ready == 0) {
-        if (depth_.readFrame(&depth_frame_) != openni::STATUS_OK) throw Error(OniError("depth readFrame"));
-        have_depth = true;
-        // A recording plays with repeat on (frames before our streams started would otherwise be
-        // lost for good); the frame index going back is the end of one pass.
-        if (is_file_) {
-          const int fi = depth_frame_.getFrameIndex();
-          if (!options_.loop && fi < last_file_index_) return false;
-          last_file_index_ = fi;
+    if (is_file_) {
+      if (!NextFromFile()) return false;
+    } else {
+      // A device: the latest frame of each stream (sync on pairs them in the device).
+      openni::VideoStream* streams[] = {&depth_, &color_};
+      bool have_depth = false, have_color = false;
+      while (!(have_depth && have_color)) {
+        int ready = -1;
+        const auto rc = openni::OpenNI::waitForAnyStream(streams, 2, &ready, kTimeoutMs);
+        if (rc == openni::STATUS_TIME_OUT)
+          throw Error("openni2: device lost (no frame for " + std::to_string(kTimeoutMs) + " ms)");
+        if (rc != openni::STATUS_OK) throw Error(OniError("device lost"));
+        if (ready == 0) {
+          if (depth_.readFrame(&depth_frame_) != openni::STATUS_OK) throw Error(OniError("depth readFrame"));
+          have_depth = true;
+        } else if (ready == 1) {
+          if (color_.readFrame(&color_frame_) != openni::STATUS_OK) throw Error(OniError("colour readFrame"));
+          have_color = true;
         }
-      } else if (ready == 1) {
-        if (color_.readFrame(&color_frame_) != openni::STATUS_OK) throw Error(OniError("colour readFrame"));
-        have_color = true;
       }
     }
     const int w = color_frame_.getWidth(), h = color_frame_.getHeight();
@@ -195,12 +223,53 @@ class Openni2Source : public FrameSource {
     return true;
   }
 
+  // A recording: the file holds each stream's frames in the order they arrived (colour may run a
+  // frame or two ahead of depth) and numbers each stream from 1, so frames are queued per stream and
+  // paired by (pass, index). It plays with repeat on (frames before both streams started would
+  // otherwise be lost for good): an index going back starts the next pass, which ends the input
+  // unless --loop.
+  bool NextFromFile() {
+    constexpr std::size_t kMaxQueued = 8;
+    openni::VideoStream* streams[] = {&depth_, &color_};
+    for (;;) {
+      while (!file_queue_[0].empty() && !file_queue_[1].empty()) {
+        const Keyed& d = file_queue_[0].front();
+        const Keyed& c = file_queue_[1].front();
+        if (d.pass == c.pass && d.frame.getFrameIndex() == c.frame.getFrameIndex()) {
+          depth_frame_ = d.frame;
+          color_frame_ = c.frame;
+          file_queue_[0].pop_front();
+          file_queue_[1].pop_front();
+          return true;
+        }
+        const bool depth_older = std::make_pair(d.pass, d.frame.getFrameIndex()) < std::make_pair(c.pass, c.frame.getFrameIndex());
+        file_queue_[depth_older ? 0 : 1].pop_front();  // its partner is not in the file
+      }
+      int ready = -1;
+      const auto rc = openni::OpenNI::waitForAnyStream(streams, 2, &ready, kTimeoutMs);
+      if (rc == openni::STATUS_TIME_OUT) return false;  // nothing more to play
+      if (rc != openni::STATUS_OK) throw Error(OniError("reading the recording"));
+      if (ready != 0 && ready != 1) continue;
+      Keyed k;
+      if (streams[ready]->readFrame(&k.frame) != openni::STATUS_OK) throw Error(OniError("readFrame from the recording"));
+      int& last = file_last_index_[ready];
+      if (k.frame.getFrameIndex() < last) ++file_pass_[ready];
+      last = k.frame.getFrameIndex();
+      k.pass = file_pass_[ready];
+      if (ready == 0 && k.pass > 0 && !options_.loop) return false;
+      auto& q = file_queue_[ready];
+      q.push_back(std::move(k));
+      if (q.size() > kMaxQueued) q.pop_front();
+    }
+  }
+
   Json Describe() const override {
     Json j;
     j["backend"] = "openni2";
     j["uri"] = device_uri_;
     j["device"] = {{"name", name_}, {"vendor", vendor_}, {"serial", serial_}, {"firmware", firmware_},
                    {"is_file", is_file_}};
+    if (is_file_) j["device"]["frames_in_file"] = frames_in_file_;
     j["intrinsics"] = IntrinsicsToJson(color_intrinsics_);
     j["color_intrinsics"] = IntrinsicsToJson(color_intrinsics_);
     j["depth_intrinsics"] = IntrinsicsToJson(depth_intrinsics_);
@@ -239,7 +308,14 @@ class Openni2Source : public FrameSource {
   std::string name_, vendor_, device_uri_, serial_, firmware_;
   std::string registration_ = "none (device does not support depth-to-colour registration)";
   bool is_file_ = false, sync_ = false;
-  int last_file_index_ = -1;  // .oni: depth frame index of the previous frame
+  struct Keyed {
+    openni::VideoFrameRef frame;
+    int pass = 0;
+  };
+  std::deque<Keyed> file_queue_[2];      // .oni: depth, colour frames not yet paired
+  int file_last_index_[2] = {0, 0};      // .oni: previous frame index per stream
+  int file_pass_[2] = {0, 0};            // .oni: passes through the file per stream
+  int frames_in_file_ = 0;    // .oni: depth frames in the recording
   double depth_unit_m_ = 1e-3;
   Intrinsics color_intrinsics_, depth_intrinsics_;
   std::uint64_t index_ = 0;

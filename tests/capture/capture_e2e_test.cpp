@@ -9,12 +9,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <thread>
 
 #include "kinect_model.hpp"
@@ -388,6 +390,53 @@ std::string WithPrivateOpenni(const std::string& dir, const std::string& cmd) {
   return "unshare -m sh -c 'mount --bind " + dir + "/OpenNI.ini /etc/openni2/OpenNI.ini && " + cmd + "'";
 }
 
+// Pixels of `a` that differ from the closest of the three grabber frames (validity, or depth by more
+// than the millimetre rounding of DEPTH_1_MM); 0 means `a` is one of them to the millimetre.
+// The grabber frame (1..3) closest in depth to a captured frame, the depth pixels that differ from
+// it by more than the millimetre the formats keep, and the pixels whose colour differs from that
+// same frame: a depth frame paired with the wrong colour frame shows as colour mismatches.
+struct ClosestFrame {
+  int k = 0;
+  std::size_t depth_mismatched = 0;
+  std::size_t color_mismatched = 0;
+};
+
+ClosestFrame ClosestGrabberFrame(const Frame& a) {
+  ClosestFrame best;
+  best.depth_mismatched = a.Pixels() + 1;
+  for (int k = 1; k <= 3; ++k) {
+    Frame src = LoadPcd(test::GrabberPcd(k));
+    std::size_t mismatched = 0;
+    double worst_ray = 0;
+    for (std::size_t i = 0; i < src.Pixels(); ++i) {
+      if (a.IsValid(i) != src.IsValid(i)) {
+        ++mismatched;
+        continue;
+      }
+      if (!src.IsValid(i)) continue;
+      const double zs = src.xyz[3 * i + 2], za = a.xyz[3 * i + 2];
+      if (std::fabs(za - zs) > 0.0005 + 1e-6) ++mismatched;
+      worst_ray = std::max(worst_ray, std::fabs(a.xyz[3 * i] / za - src.xyz[3 * i] / zs));
+    }
+    if (mismatched < best.depth_mismatched) {
+      best.k = k;
+      best.depth_mismatched = mismatched;
+      best.color_mismatched = 0;
+      for (std::size_t i = 0; i < src.Pixels(); ++i)
+        if (!std::equal(&a.rgb[3 * i], &a.rgb[3 * i + 3], &src.rgb[3 * i])) ++best.color_mismatched;
+      // OpenNI2 gives no principal point: the backend assumes the image centre (319.5), the frames
+      // were made with cx = 320, so rays differ by half a pixel at most.
+      EXPECT_LE(worst_ray, 0.5 / 525.0 + 1e-5) << "frame " << k;
+    }
+  }
+  return best;
+}
+
+std::size_t MismatchWithClosestGrabberFrame(const Frame& a) {
+  const ClosestFrame c = ClosestGrabberFrame(a);
+  return c.depth_mismatched + c.color_mismatched;
+}
+
 TEST_F(CaptureE2E, Openni2PairAndRecordThroughTheReplayDriver) {
   const std::string env = "MDREG_OPENNI2_REPLAY_DIR=" + PcdDir() + " ";
   Result r = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " pair --backend openni2 --out " + dir_ +
@@ -402,42 +451,75 @@ TEST_F(CaptureE2E, Openni2PairAndRecordThroughTheReplayDriver) {
   EXPECT_NEAR(m["intrinsics"]["fx"].get<double>(), 525.0, 0.01);  // from the stream's field of view
   // Like a live sensor the driver runs from stream start, so A is whichever of the three frames came
   // first: compare with each, the match must be exact to the millimetre.
-  Frame a = LoadPcd(dir_ + "/out/on/A.pcd");
-  std::size_t best_mismatched = a.Pixels();
-  for (int k = 1; k <= 3; ++k) {
-    Frame src = LoadPcd(test::GrabberPcd(k));
-    std::size_t mismatched = 0;
-    double worst_ray = 0;
-    for (std::size_t i = 0; i < src.Pixels(); ++i) {
-      if (a.IsValid(i) != src.IsValid(i)) {
-        ++mismatched;
-        continue;
-      }
-      if (!src.IsValid(i)) continue;
-      const double zs = src.xyz[3 * i + 2], za = a.xyz[3 * i + 2];
-      // DEPTH_1_MM: rounding to the millimetre.
-      if (std::fabs(za - zs) > 0.0005 + 1e-6) ++mismatched;
-      worst_ray = std::max(worst_ray, std::fabs(a.xyz[3 * i] / za - src.xyz[3 * i] / zs));
-    }
-    if (mismatched < best_mismatched) {
-      best_mismatched = mismatched;
-      // OpenNI2 gives no principal point: the backend assumes the image centre (319.5), the frames
-      // were made with cx = 320, so rays differ by half a pixel at most.
-      EXPECT_LE(worst_ray, 0.5 / 525.0 + 1e-5) << "frame " << k;
-    }
-  }
-  EXPECT_EQ(best_mismatched, 0u);
+  EXPECT_EQ(MismatchWithClosestGrabberFrame(LoadPcd(dir_ + "/out/on/A.pcd")), 0u);
   Result rec = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " record --backend openni2 --out " + dir_ +
                                               " --scene onrec --frames 15"));
   ASSERT_EQ(rec.code, 0) << rec.output;
   Json rm = LoadMeta(dir_ + "/onrec/meta.json");
   EXPECT_TRUE(rm["complete"].get<bool>());
   EXPECT_GT(rm["frames"].size(), 10u);  // 30 Hz into two writers; drops are allowed, counted
-  // openni::Recorder writes an .oni of the device.
-  Result oni = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " oni-record --backend openni2 --out " + dir_ +
-                                              "/rec.oni --frames 5"));
-  ASSERT_EQ(oni.code, 0) << oni.output;
-  EXPECT_GT(fs::file_size(dir_ + "/rec.oni"), 5u * 640 * 480);  // five frames of at least 1 byte/pixel
+}
+
+TEST_F(CaptureE2E, Openni2RecordsAnOniAndCapturesBackFromIt) {
+  // openni::Recorder writes an .oni of the device; OpenNI2's own file driver plays it back.
+  const std::string env = "MDREG_OPENNI2_REPLAY_DIR=" + PcdDir() + " ";
+  const std::string oni = dir_ + "/rec.oni";
+  Result rec = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " oni-record --backend openni2 --out " + oni +
+                                              " --frames 6"));
+  ASSERT_EQ(rec.code, 0) << rec.output;
+  const Json written = Json::parse(rec.output.substr(rec.output.find('{')));
+  EXPECT_EQ(written["frames_grabbed"], 6);
+  EXPECT_GE(written["frames"].get<int>(), 6);  // counted in the file
+  ASSERT_TRUE(fs::exists(oni));
+  EXPECT_FALSE(fs::exists(oni + ".tmp-" + std::to_string(::getpid())));
+
+  // Every frame of the file, as fast as the reader takes them (manual stepping), none dropped, each
+  // one of the recorded frames to the millimetre.
+  Result back = Sh(WithPrivateOpenni(dir_, Bin("mdreg-capture") + " record --backend openni2 --fps 0 --device " + oni +
+                                               " --out " + dir_ + " --scene fromoni"));
+  ASSERT_EQ(back.code, 0) << back.output;
+  Json m = LoadMeta(dir_ + "/fromoni/meta.json");
+  EXPECT_TRUE(m["complete"].get<bool>());
+  EXPECT_TRUE(m["device"]["is_file"].get<bool>());
+  EXPECT_EQ(m["uri"], oni);
+  EXPECT_NEAR(m["intrinsics"]["fx"].get<double>(), 525.0, 0.01);  // the recorded field of view
+  ASSERT_EQ(m["device"]["frames_in_file"], written["frames"]);
+  ASSERT_EQ(m["frames"].size(), m["device"]["frames_in_file"].get<std::size_t>());
+  EXPECT_EQ(m["stats"]["dropped"], 0);
+  std::set<std::string> distinct;
+  for (const auto& f : m["frames"]) {
+    const Frame frame = LoadPcd(dir_ + "/fromoni/" + f["file"].get<std::string>());
+    EXPECT_EQ(MismatchWithClosestGrabberFrame(frame), 0u) << f.dump();
+    distinct.insert(Sha256File(dir_ + "/fromoni/" + f["file"].get<std::string>()));
+  }
+  EXPECT_GE(distinct.size(), 2u);  // the driver cycles through the three frames: not one frame six times
+  {
+    // The colour check above can tell frames apart: swap in another frame's colour and it fails.
+    Frame swapped = LoadPcd(test::GrabberPcd(2));
+    swapped.rgb = LoadPcd(test::GrabberPcd(1)).rgb;
+    const ClosestFrame c = ClosestGrabberFrame(swapped);
+    EXPECT_EQ(c.k, 2);
+    EXPECT_EQ(c.depth_mismatched, 0u);
+    EXPECT_GT(c.color_mismatched, 1000u);
+  }
+
+  // A pair at the recording's own rate.
+  Result pair = Sh(WithPrivateOpenni(dir_, Bin("mdreg-capture") + " pair --backend openni2 --device " + oni + " --out " +
+                                               dir_ + "/out --scene fromoni --gap-ms 0"));
+  ASSERT_EQ(pair.code, 0) << pair.output;
+  EXPECT_EQ(MismatchWithClosestGrabberFrame(LoadPcd(dir_ + "/out/fromoni/A.pcd")), 0u);
+  EXPECT_EQ(MismatchWithClosestGrabberFrame(LoadPcd(dir_ + "/out/fromoni/B.pcd")), 0u);
+
+  // Not an .oni: a clear error naming the file.
+  {
+    std::ofstream junk(dir_ + "/junk.oni");
+    junk << "not a recording";
+  }
+  Result bad = Sh(WithPrivateOpenni(dir_, Bin("mdreg-capture") + " pair --backend openni2 --device " + dir_ +
+                                              "/junk.oni --out " + dir_ + "/out --scene junk"));
+  EXPECT_EQ(bad.code, 1) << bad.output;
+  EXPECT_NE(bad.output.find("junk.oni"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(dir_ + "/out/junk"));
 }
 
 // --- daemon -----------------------------------------------------------------------------------
