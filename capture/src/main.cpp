@@ -20,7 +20,16 @@ namespace {
 std::atomic<bool> g_stop{false};
 void OnStopSignal(int) { g_stop = true; }
 
-void AddSourceOptions(CLI::App* app, mdreg::SourceOptions* s, std::string* format) {
+// Each command binds its own copy of the source options, so a configuration file with sections
+// for several commands cannot mix their values.
+struct SourceArgs {
+  mdreg::SourceOptions source;
+  std::string format = "binary_compressed";
+};
+
+void AddSourceOptions(CLI::App* app, SourceArgs* args) {
+  mdreg::SourceOptions* s = &args->source;
+  std::string* format = &args->format;
   app->add_option("--backend", s->backend, "replay | freenect | openni2")->capture_default_str();
   app->add_option("--source,--device", s->uri,
                   "replay: directory of organized PCD frames or a pclzf/tiff sequence; openni2: device URI "
@@ -35,34 +44,40 @@ int Run(int argc, char** argv) {
   CLI::App app{"mdreg-capture: record co-registered Kinect RGB-D scenes as organized PCD pairs"};
   app.require_subcommand(1);
   app.set_version_flag("--version", mdreg::kVersion);
+  // CLI11's own config files (TOML): --dump-config prints the effective options of the chosen
+  // command as "command.option=value" lines, and --config FILE reads such a file back (options
+  // given on the command line win). Both may also follow the command (fallthrough below).
+  app.set_config("--config", "", "read options from a TOML file as --dump-config prints it");
+  bool dump_config = false;
+  app.add_flag("--dump-config", dump_config, "print the effective configuration (TOML) and exit")
+      ->configurable(false);
 
-  mdreg::SourceOptions source;
-  std::string format = "binary_compressed";
-  std::string out_dir;
+  SourceArgs pair_args, record_args, daemon_args, oni_args;
+  std::string pair_out, record_out;
 
   auto* pair = app.add_subcommand("pair", "snapshot A, wait, snapshot B, write DIR/NAME/{A,B}.pcd + meta.json");
   mdreg::PairOptions pair_options;
-  AddSourceOptions(pair, &source, &format);
-  pair->add_option("--out", out_dir, "output directory (created if missing)")->required();
+  AddSourceOptions(pair, &pair_args);
+  pair->add_option("--out", pair_out, "output directory (created if missing)")->required();
   pair->add_option("--scene", pair_options.scene, "scene name: 1..128 of letters, digits, - _ .")->required();
   pair->add_option("--gap-ms", pair_options.gap_ms, "ms between snapshot A and snapshot B")->capture_default_str();
   pair->add_option("--average", pair_options.average, "frames per snapshot (per-pixel median)")->capture_default_str();
 
   auto* record = app.add_subcommand("record", "stream frames at sensor rate into DIR/NAME/frame-*.pcd");
   mdreg::RecordOptions record_options;
-  AddSourceOptions(record, &source, &format);
-  record->add_option("--out", out_dir, "output directory (created if missing)")->required();
+  AddSourceOptions(record, &record_args);
+  record->add_option("--out", record_out, "output directory (created if missing)")->required();
   record->add_option("--scene", record_options.scene, "recording name (default record-<UTC time>)");
-  auto* secs = record->add_option("--seconds", record_options.seconds, "s to record");
-  auto* frames = record->add_option("--frames", record_options.frames, "frames to grab");
-  secs->excludes(frames);
+  // Not CLI11 "excludes": a configuration file lists both (0 = no limit); Check() rejects both set.
+  record->add_option("--seconds", record_options.seconds, "s to record (0 = no limit)")->capture_default_str();
+  record->add_option("--frames", record_options.frames, "frames to grab (0 = no limit)")->capture_default_str();
   record->add_option("--queue", record_options.queue_capacity, "frames of queue between grabbing and writing")
       ->capture_default_str();
   record->add_option("--writers", record_options.writer_threads, "writer threads")->capture_default_str();
 
   auto* daemon = app.add_subcommand("daemon", "take commands on a Unix socket (capture/PROTOCOL.md)");
   mdreg::DaemonOptions daemon_options;
-  AddSourceOptions(daemon, &source, &format);
+  AddSourceOptions(daemon, &daemon_args);
   daemon->add_option("--out", daemon_options.out_dir, "output directory (created if missing)")->required();
   daemon->add_option("--socket", daemon_options.socket_path, "socket path (its directory must be 0700)")
       ->default_str(mdreg::DefaultSocketPath());
@@ -74,7 +89,7 @@ int Run(int argc, char** argv) {
   auto* oni = app.add_subcommand("oni-record", "openni2: record a device's depth and colour into an .oni file");
   std::string oni_path;
   int oni_frames = 30;
-  AddSourceOptions(oni, &source, &format);
+  AddSourceOptions(oni, &oni_args);
   oni->add_option("--out", oni_path, "the .oni file to write")->required();
   oni->add_option("--frames", oni_frames, "depth frames to record")->capture_default_str();
 
@@ -87,10 +102,36 @@ int Run(int argc, char** argv) {
   ctl->add_option("command", words, "snap NAME [GAP_MS] | record start [NAME] | record stop | status | stop")
       ->required();
 
-  CLI11_PARSE(app, argc, argv);
+  app.allow_config_extras(CLI::config_extras_mode::error);
+  for (CLI::App* sub : {pair, record, daemon, oni, ctl}) {
+    sub->fallthrough();
+    sub->allow_config_extras(CLI::config_extras_mode::error);
+  }
 
-  const mdreg::PcdFormat pcd_format = mdreg::ParsePcdFormat(format);
-  mdreg::Json config{{"source", source.ToJson()}, {"format", format}, {"command_line", mdreg::Json::array()}};
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    if (code != 0 && app.get_config_ptr()->count() > 0)
+      std::fprintf(stderr, "mdreg-capture: options were read from the configuration file %s\n",
+                   app.get_config_ptr()->as<std::string>().c_str());
+    return code;
+  }
+  CLI::App* command = app.get_subcommands().front();
+  // The chosen command's options only, as a [command] section that --config reads back.
+  auto effective = [&](bool comments) {
+    return "[" + command->get_name() + "]\n" + command->config_to_str(true, comments);
+  };
+  if (dump_config) {
+    std::cout << effective(true);
+    return 0;
+  }
+
+  SourceArgs none;
+  SourceArgs& args = *pair ? pair_args : *record ? record_args : *daemon ? daemon_args : *oni ? oni_args : none;
+  const mdreg::SourceOptions& source = args.source;
+  const mdreg::PcdFormat pcd_format = mdreg::ParsePcdFormat(args.format);
+  mdreg::Json config{{"source", source.ToJson()}, {"format", args.format}, {"command_line", mdreg::Json::array()}};
   for (int i = 0; i < argc; ++i) config["command_line"].push_back(argv[i]);
 
   if (*ctl) {
@@ -101,6 +142,12 @@ int Run(int argc, char** argv) {
     const auto j = mdreg::Json::parse(reply, nullptr, false);
     return (!j.is_discarded() && j.value("ok", false)) ? 0 : 1;
   }
+
+  if (*record && record_options.scene.empty()) record_options.scene = "record-" + mdreg::UtcStamp();
+  // The effective configuration at start, on stderr (stdout carries the JSON result); meta.json
+  // stores it with the scene.
+  std::fprintf(stderr, "mdreg-capture %s: effective configuration (--config reads it back)\n%s",
+               command->get_name().c_str(), effective(false).c_str());
 
   if (*oni) {
     if (source.backend != "openni2") throw mdreg::Error("oni-record: needs --backend openni2");
@@ -113,13 +160,12 @@ int Run(int argc, char** argv) {
     pair_options.Check();
     config["pair"] = pair_options.ToJson();
     auto src = mdreg::OpenSource(source);
-    const std::string path = mdreg::CapturePair(*src, out_dir, pair_options, config);
+    const std::string path = mdreg::CapturePair(*src, pair_out, pair_options, config);
     std::cout << mdreg::Json{{"ok", true}, {"path", path}}.dump() << "\n";
     return 0;
   }
 
   if (*record) {
-    if (record_options.scene.empty()) record_options.scene = "record-" + mdreg::UtcStamp();
     record_options.format = pcd_format;
     record_options.Check();
     if (record_options.seconds == 0 && record_options.frames == 0 && !source.loop)
@@ -131,7 +177,7 @@ int Run(int argc, char** argv) {
     sigemptyset(&sa.sa_mask);
     ::sigaction(SIGTERM, &sa, nullptr);
     ::sigaction(SIGINT, &sa, nullptr);
-    mdreg::Recorder recorder(out_dir, record_options, src->Describe(), config);
+    mdreg::Recorder recorder(record_out, record_options, src->Describe(), config);
     const auto t0 = std::chrono::steady_clock::now();
     std::int64_t grabbed = 0;
     std::string end = "limit reached";

@@ -21,6 +21,7 @@ void RecordOptions::Check() const {
   CheckSceneName(scene);
   if (!(seconds >= 0)) throw Error("record option seconds: must be >= 0");
   if (frames < 0) throw Error("record option frames: must be >= 0");
+  if (seconds > 0 && frames > 0) throw Error("record options seconds and frames: give one limit, not both");
   if (queue_capacity < 1 || queue_capacity > 1024)
     throw Error("record option queue_capacity: " + std::to_string(queue_capacity) + " is outside [1, 1024]");
   if (writer_threads < 1 || writer_threads > 16)

@@ -52,6 +52,12 @@ Result Sh(const std::string& cmd) {
   return r;
 }
 
+// The JSON result a command prints last on stdout (stderr, merged in, carries the configuration).
+Json LastJson(const std::string& output) {
+  const std::size_t line = output.rfind("\n{");
+  return Json::parse(output.substr(line == std::string::npos ? output.find('{') : line + 1));
+}
+
 // Starts a command in its own process (argv via /bin/sh -c exec) and returns its pid.
 pid_t Spawn(const std::string& cmd, const std::string& log) {
   const pid_t pid = ::fork();
@@ -260,12 +266,61 @@ TEST_F(CaptureE2E, BadSceneNamesAreRefusedOnTheCommandLine) {
   EXPECT_TRUE(!fs::exists(dir_ + "/out") || fs::is_empty(dir_ + "/out"));
 }
 
+TEST_F(CaptureE2E, DumpConfigPrintsWhatConfigReadsBack) {
+  const std::string file = dir_ + "/pair.toml";
+  Result dump = Sh(Bin("mdreg-capture") + " pair --fps 0 --loop --source " + PcdDir() + " --out " + dir_ +
+                   "/out --scene fromfile --gap-ms 7 --average 2 --format binary --dump-config >" + file);
+  ASSERT_EQ(dump.code, 0) << dump.output;
+  EXPECT_FALSE(fs::exists(dir_ + "/out"));  // printed, nothing captured
+  std::ifstream in(file);
+  const std::string toml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(toml.find("[pair]"), std::string::npos) << toml;
+  EXPECT_NE(toml.find("gap-ms=7"), std::string::npos) << toml;
+  EXPECT_EQ(toml.find("[record]"), std::string::npos) << toml;  // the chosen command only
+
+  // Read back: the same capture, and the effective configuration printed at start.
+  Result r = Sh(Bin("mdreg-capture") + " --config " + file + " pair");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("effective configuration"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("average=2"), std::string::npos) << r.output;
+  Json m = LoadMeta(dir_ + "/out/fromfile/meta.json");
+  EXPECT_EQ(m["config"]["pair"]["gap_ms"], 7);
+  EXPECT_EQ(m["config"]["pair"]["average"], 2);
+  EXPECT_EQ(m["config"]["format"], "binary");
+  EXPECT_EQ(m["config"]["source"]["uri"], PcdDir());
+  EXPECT_EQ(m["snapshots"]["A"]["frames_averaged"], 2);
+
+  // The command line wins over the file; the file may also follow the command.
+  Result over = Sh(Bin("mdreg-capture") + " pair --config " + file + " --scene other --gap-ms 3");
+  ASSERT_EQ(over.code, 0) << over.output;
+  Json o = LoadMeta(dir_ + "/out/other/meta.json");
+  EXPECT_EQ(o["config"]["pair"]["gap_ms"], 3);
+  EXPECT_EQ(o["config"]["pair"]["average"], 2);
+
+  // An unknown key or a bad value: an error naming the file, nothing captured.
+  {
+    std::ofstream bad(dir_ + "/bad.toml");
+    bad << "[pair]\nscene=\"never\"\ngap-msec=3\n";
+  }
+  Result bad = Sh(Bin("mdreg-capture") + " --config " + dir_ + "/bad.toml pair --source " + PcdDir() + " --out " +
+                  dir_ + "/out");
+  EXPECT_NE(bad.code, 0) << bad.output;
+  EXPECT_NE(bad.output.find("gap-msec"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find(dir_ + "/bad.toml"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(dir_ + "/out/never"));
+
+  // record: both limits in one run is an error (a file lists both, 0 meaning no limit).
+  Result both = Sh(Bin("mdreg-capture") + " record --source " + PcdDir() + " --out " + dir_ + " --seconds 1 --frames 2");
+  EXPECT_EQ(both.code, 1) << both.output;
+  EXPECT_NE(both.output.find("not both"), std::string::npos) << both.output;
+}
+
 TEST_F(CaptureE2E, RecordWritesEveryFrameItCountsAndCountsDrops) {
   // Paced at 30 Hz from the looping replay: two writers keep up.
   Result r = Sh(Bin("mdreg-capture") + " record --fps 30 --loop --source " + PcdDir() + " --out " + dir_ +
                 " --scene rec --frames 24");
   ASSERT_EQ(r.code, 0) << r.output;
-  Json s = Json::parse(r.output.substr(r.output.find('{')));
+  Json s = LastJson(r.output);
   Json m = LoadMeta(dir_ + "/rec/meta.json");
   EXPECT_TRUE(m["complete"].get<bool>());
   const auto written = s["stats"]["written"].get<std::int64_t>();
@@ -279,7 +334,7 @@ TEST_F(CaptureE2E, RecordWritesEveryFrameItCountsAndCountsDrops) {
   Result d = Sh(Bin("mdreg-capture") + " record --fps 0 --loop --source " + PcdDir() + " --out " + dir_ +
                 " --scene drops --frames 60 --queue 1 --writers 1");
   ASSERT_EQ(d.code, 0) << d.output;
-  Json ds = Json::parse(d.output.substr(d.output.find('{')));
+  Json ds = LastJson(d.output);
   EXPECT_GT(ds["stats"]["dropped"].get<std::int64_t>(), 0);
   EXPECT_EQ(ds["stats"]["written"].get<std::int64_t>() + ds["stats"]["dropped"].get<std::int64_t>(), 60);
 }
@@ -467,7 +522,7 @@ TEST_F(CaptureE2E, Openni2RecordsAnOniAndCapturesBackFromIt) {
   Result rec = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " oni-record --backend openni2 --out " + oni +
                                               " --frames 6"));
   ASSERT_EQ(rec.code, 0) << rec.output;
-  const Json written = Json::parse(rec.output.substr(rec.output.find('{')));
+  const Json written = LastJson(rec.output);
   EXPECT_EQ(written["frames_grabbed"], 6);
   EXPECT_GE(written["frames"].get<int>(), 6);  // counted in the file
   ASSERT_TRUE(fs::exists(oni));
