@@ -326,7 +326,8 @@ class Daemon {
     config["record"] = r.ToJson();
     recorder_ = std::make_unique<Recorder>(options_.out_dir, r, grabber_.Describe(), config);
     Recorder* rec = recorder_.get();
-    sink_ = grabber_.AddSink([rec](const SourceFrame& f) { rec->Offer(f); });
+    sink_ = grabber_.AddSink([rec](const SourceFrame& f) { rec->Offer(f); },
+                             [rec](const std::string& error) { rec->NoteError(error); });
     Json reply = Reply(true, "");
     reply["scene"] = r.scene;
     reply["path"] = recorder_->Path();

@@ -240,9 +240,9 @@ void Grabber::Stop() {
   if (thread_.joinable()) thread_.join();
 }
 
-int Grabber::AddSink(Sink sink) {
+int Grabber::AddSink(Sink sink, ErrorSink on_error) {
   std::lock_guard<std::mutex> lock(mutex_);
-  sinks_[next_sink_] = std::move(sink);
+  sinks_[next_sink_] = {std::move(sink), std::move(on_error)};
   return next_sink_++;
 }
 
@@ -281,6 +281,8 @@ void Grabber::Loop() {
         last_error_ = e.what();
         state_ = "reconnecting";
         ++reconnects_;
+        for (auto& [id, sink] : sinks_)
+          if (sink.error) sink.error(std::string("device lost: ") + e.what());
       }
       std::fprintf(stderr, "mdreg-capture: %s; reconnecting in %.1f s\n", e.what(), backoff_s);
       source_.reset();
@@ -298,7 +300,7 @@ void Grabber::Loop() {
       window_frames = 0;
       window_start = std::chrono::steady_clock::now();
     }
-    for (auto& [id, sink] : sinks_) sink(f);
+    for (auto& [id, sink] : sinks_) sink.frame(f);
     cv_.notify_all();
   }
 }

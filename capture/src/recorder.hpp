@@ -86,11 +86,12 @@ class Recorder {
 class Grabber {
  public:
   using Sink = std::function<void(const SourceFrame&)>;
+  using ErrorSink = std::function<void(const std::string&)>;  // told when the device is lost
   explicit Grabber(const SourceOptions& options);  // opens the source now (throws if it cannot)
   ~Grabber();
   void Start();
   void Stop();
-  int AddSink(Sink sink);
+  int AddSink(Sink sink, ErrorSink on_error = nullptr);
   void RemoveSink(int id);
   // The next `count` frames after this call; throws mdreg::Error on timeout or end of input.
   std::vector<SourceFrame> TakeNext(int count, int timeout_ms);
@@ -104,7 +105,11 @@ class Grabber {
   Json description_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
-  std::map<int, Sink> sinks_;
+  struct Sinks {
+    Sink frame;
+    ErrorSink error;
+  };
+  std::map<int, Sinks> sinks_;
   int next_sink_ = 0;
   std::thread thread_;
   std::atomic<bool> stop_{false};

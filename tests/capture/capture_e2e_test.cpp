@@ -377,25 +377,34 @@ TEST_F(CaptureE2E, KillDuringPairLeavesNoPartialScene) {
   std::printf("kill -9 during pair: %d of 5 runs had finished their scene\n", complete);
 }
 
-TEST_F(CaptureE2E, RecordSurvivesALostDeviceByReconnecting) {
-  // 40 frames (too many to cache, so each is read when due); removing the last ten while recording
-  // makes the source fail mid-run like an unplugged sensor; it is reopened and the recording goes on.
-  const std::string src = dir_ + "/frames";
+std::string FrameLink(int i) {
+  char name[32];
+  std::snprintf(name, sizeof(name), "s-%03d.pcd", i);
+  return name;
+}
+
+// A replay directory of 40 frames (links to the three grabber frames), too many for the replay
+// source to cache, so each is read when due: removing some while it runs makes the source fail
+// mid-run like an unplugged sensor.
+std::string LinkFrames(const std::string& src) {
   fs::create_directories(src);
-  for (int i = 0; i < 40; ++i) {
-    char name[32];
-    std::snprintf(name, sizeof(name), "/s-%03d.pcd", i);
-    fs::create_symlink(test::GrabberPcd(1 + i % 3), src + name);
-  }
+  for (int i = 0; i < 40; ++i) fs::create_symlink(test::GrabberPcd(1 + i % 3), src + "/" + FrameLink(i));
+  return src;
+}
+
+void UnplugLastTen(const std::string& src) {
+  for (int i = 30; i < 40; ++i) fs::remove(src + "/" + FrameLink(i));
+}
+
+TEST_F(CaptureE2E, RecordSurvivesALostDeviceByReconnecting) {
+  // Removing the last ten frames while recording loses the "device"; it is reopened and the
+  // recording goes on.
+  const std::string src = LinkFrames(dir_ + "/frames");
   const pid_t pid = Spawn(Bin("mdreg-capture") + " record --fps 30 --loop --source " + src + " --out " + dir_ +
                               " --scene lost --frames 60",
                           dir_ + "/lost.log");
   std::this_thread::sleep_for(std::chrono::milliseconds(400));
-  for (int i = 30; i < 40; ++i) {
-    char name[32];
-    std::snprintf(name, sizeof(name), "/s-%03d.pcd", i);
-    fs::remove(src + name);
-  }
+  UnplugLastTen(src);
   EXPECT_EQ(WaitExit(pid), 0);
   const std::string log = ReadText(dir_ + "/lost.log");
   EXPECT_NE(log.find("reconnected"), std::string::npos) << log;
@@ -599,9 +608,9 @@ std::string Raw(const std::string& socket, const std::string& bytes) {
 
 class DaemonE2E : public CaptureE2E {
  protected:
-  void Start(const std::string& extra = "") {
+  void Start(const std::string& extra = "", const std::string& source = PcdDir()) {
     socket_ = dir_ + "/sock/capture.sock";
-    pid_ = Spawn(Bin("mdreg-capture") + " daemon --fps 30 --loop --source " + PcdDir() + " --out " + dir_ +
+    pid_ = Spawn(Bin("mdreg-capture") + " daemon --fps 30 --loop --source " + source + " --out " + dir_ +
                      "/out --socket " + socket_ + " --gap-ms 50 " + extra,
                  dir_ + "/daemon.log");
     for (int i = 0; i < 100 && !fs::exists(socket_); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -689,6 +698,51 @@ TEST_F(DaemonE2E, SigtermFinishesTheRecordingAndExitsZero) {
   std::size_t files = 0;
   for (const auto& e : fs::directory_iterator(dir_ + "/out/rec")) files += e.path().extension() == ".pcd";
   EXPECT_EQ(files, m["frames"].size());
+  CheckVisibleFilesLoad(dir_ + "/out");
+}
+
+TEST_F(DaemonE2E, ReportsALostDeviceReconnectsAndGoesOn) {
+  const std::string src = LinkFrames(dir_ + "/frames");
+  Start("", src);
+  ASSERT_TRUE(Ctl("record start across")["ok"].get<bool>());
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  UnplugLastTen(src);
+  // Lost at frame 30 (about 1 s at 30 Hz), reopened after 0.5 s of backoff.
+  Json lost;
+  for (int i = 0; i < 100; ++i) {
+    lost = Ctl("status");
+    if (lost.value("reconnects", 0) >= 1) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_GE(lost.value("reconnects", 0), 1) << lost.dump();
+  EXPECT_NE(lost["last_error"].get<std::string>().find("s-030.pcd"), std::string::npos) << lost.dump();
+  Json back;
+  for (int i = 0; i < 100; ++i) {
+    back = Ctl("status");
+    if (back["state"] == "running" && back["frames"].get<std::int64_t>() > lost["frames"].get<std::int64_t>()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(back["state"], "running") << back.dump();
+  EXPECT_GT(back["frames"].get<std::int64_t>(), lost["frames"].get<std::int64_t>()) << back.dump();
+  EXPECT_TRUE(back["recording"].get<bool>());
+
+  // Snapshots work after the reconnect; the recording spans it and says what happened.
+  Json snap = Ctl("snap after");
+  EXPECT_TRUE(snap["ok"].get<bool>()) << snap.dump();
+  EXPECT_TRUE(fs::exists(dir_ + "/out/after/B.pcd"));
+  Json stop = Ctl("record stop");
+  ASSERT_TRUE(stop["ok"].get<bool>()) << stop.dump();
+  Json m = LoadMeta(dir_ + "/out/across/meta.json");
+  EXPECT_TRUE(m["complete"].get<bool>());
+  EXPECT_NE(m["stats"]["last_error"].get<std::string>().find("device lost"), std::string::npos) << m["stats"].dump();
+  EXPECT_GT(m["frames"].size(), 30u);  // frames from before and after the loss
+  EXPECT_EQ(static_cast<std::int64_t>(m["frames"].size()), stop["stats"]["written"].get<std::int64_t>());
+
+  EXPECT_TRUE(Ctl("stop")["ok"].get<bool>());
+  EXPECT_EQ(WaitExit(pid_), 0);
+  const std::string log = ReadText(dir_ + "/daemon.log");
+  EXPECT_NE(log.find("reconnecting in 0.5 s"), std::string::npos) << log;
+  fs::remove(dir_ + "/daemon.log");
   CheckVisibleFilesLoad(dir_ + "/out");
 }
 
