@@ -74,6 +74,8 @@ int Run(int argc, char** argv) {
   record->add_option("--queue", record_options.queue_capacity, "frames of queue between grabbing and writing")
       ->capture_default_str();
   record->add_option("--writers", record_options.writer_threads, "writer threads")->capture_default_str();
+  record->add_flag("--no-drop", record_options.wait_when_full,
+                   "replay and .oni: wait for room in the queue instead of dropping frames (a live sensor cannot wait)");
 
   auto* daemon = app.add_subcommand("daemon", "take commands on a Unix socket (capture/PROTOCOL.md)");
   mdreg::DaemonOptions daemon_options;
@@ -172,6 +174,14 @@ int Run(int argc, char** argv) {
       std::fprintf(stderr, "mdreg-capture: no --seconds or --frames: recording until end of input or SIGINT\n");
     config["record"] = record_options.ToJson();
     auto src = mdreg::OpenSource(source);
+    if (record_options.wait_when_full) {
+      const mdreg::Json d = src->Describe();
+      const bool can_wait = source.backend == "replay" || d.value("device", mdreg::Json::object()).value("is_file", false);
+      if (!can_wait)
+        throw mdreg::Error("record --no-drop: the " + source.backend +
+                           " source is a live sensor and cannot wait for the writers (its frames would be lost in "
+                           "the driver); --no-drop is for replay directories and .oni files");
+    }
     struct sigaction sa {};
     sa.sa_handler = OnStopSignal;
     sigemptyset(&sa.sa_mask);

@@ -33,7 +33,7 @@ Json RecordOptions::ToJson() const {
   const char* formats[] = {"binary_compressed", "binary", "ascii"};
   return {{"scene", scene}, {"seconds", seconds}, {"frames", frames}, {"queue_capacity", queue_capacity},
           {"writer_threads", writer_threads}, {"format", formats[static_cast<int>(format)]},
-          {"meta_interval_s", meta_interval_s}};
+          {"meta_interval_s", meta_interval_s}, {"wait_when_full", wait_when_full}};
 }
 
 Json RecordStats::ToJson() const {
@@ -73,26 +73,13 @@ Recorder::~Recorder() {
   }
 }
 
-bool Recorder::Offer(const SourceFrame& frame) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!(closing_ || failed_ || queue_.size() >= options_.queue_capacity)) {
-      // Copy outside the lock is not worth it: one memcpy of ~4.6 MB while writers wait briefly.
-      queue_.emplace_back(next_seq_++, frame);
-      ++stats_.offered;
-      stats_.queue_peak = std::max(stats_.queue_peak, queue_.size());
-      cv_.notify_one();
-      return true;
-    }
-    ++stats_.offered;
-    ++stats_.dropped;
-  }
-  return false;
-}
+bool Recorder::Offer(const SourceFrame& frame) { return Offer(SourceFrame(frame)); }
 
 bool Recorder::Offer(SourceFrame&& frame) {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::unique_lock<std::mutex> lock(mutex_);
   ++stats_.offered;
+  if (options_.wait_when_full)
+    room_.wait(lock, [&] { return closing_ || failed_ || queue_.size() < options_.queue_capacity; });
   if (closing_ || failed_ || queue_.size() >= options_.queue_capacity) {
     ++stats_.dropped;
     return false;
@@ -114,6 +101,7 @@ void Recorder::WriterLoop() {
       seq = queue_.front().first;
       f = std::move(queue_.front().second);
       queue_.pop_front();
+      room_.notify_one();
     }
     char name[48];
     std::snprintf(name, sizeof(name), "frame-%06" PRIu64 ".pcd", seq);
@@ -126,6 +114,7 @@ void Recorder::WriterLoop() {
       failed_ = true;  // stop; what is on disk stays valid
       queue_.clear();
       cv_.notify_all();
+      room_.notify_all();
       return;
     }
     bool meta_due = false;
@@ -151,6 +140,7 @@ void Recorder::WriterLoop() {
         if (!failed_) stats_.last_error = e.what();
         failed_ = true;
         cv_.notify_all();
+        room_.notify_all();
         return;
       }
     }
@@ -185,6 +175,7 @@ RecordStats Recorder::Finish() {
     if (finished_) return stats_;
     closing_ = true;
     cv_.notify_all();
+    room_.notify_all();
   }
   for (auto& t : writers_) t.join();
   writers_.clear();

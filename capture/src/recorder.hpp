@@ -25,6 +25,9 @@ struct RecordOptions {
   int writer_threads = 2;             // parallel PCD writers
   PcdFormat format = PcdFormat::kBinaryCompressed;
   double meta_interval_s = 1.0;       // s between rewrites of meta.json while recording
+  // Wait for room in the queue instead of dropping a frame: for sources that can wait (a replay
+  // directory, an .oni); a live sensor cannot, its frames would be lost in the driver instead.
+  bool wait_when_full = false;
 
   void Check() const;
   Json ToJson() const;
@@ -45,7 +48,8 @@ class Recorder {
   // Creates DIR/NAME (must not exist) and its first meta.json. Throws mdreg::Error.
   Recorder(const std::string& out_dir, const RecordOptions& options, Json source_description, Json config);
   ~Recorder();
-  // Never blocks: false (and a drop counted) when the queue is full or the recording has failed.
+  // False (and a drop counted) when the queue is full or the recording has failed. Never blocks,
+  // unless options.wait_when_full: then it waits for room (and drops only once the recording fails).
   bool Offer(const SourceFrame& frame);
   bool Offer(SourceFrame&& frame);  // the same, without copying the frame buffers
   // Writes what is queued, joins the writers and writes the final meta.json (complete: true).
@@ -65,7 +69,8 @@ class Recorder {
   std::string path_;
   Json source_, config_;
   mutable std::mutex mutex_;
-  std::condition_variable cv_;
+  std::condition_variable cv_;    // writers wait for frames
+  std::condition_variable room_;  // Offer waits for room (wait_when_full)
   std::deque<std::pair<std::uint64_t, SourceFrame>> queue_;  // (sequence number, frame)
   std::map<std::uint64_t, Json> written_;  // by sequence number
   std::uint64_t next_seq_ = 0;  // names frame-NNNNNN.pcd: a source reopened after a loss restarts

@@ -337,6 +337,17 @@ TEST_F(CaptureE2E, RecordWritesEveryFrameItCountsAndCountsDrops) {
   Json ds = LastJson(d.output);
   EXPECT_GT(ds["stats"]["dropped"].get<std::int64_t>(), 0);
   EXPECT_EQ(ds["stats"]["written"].get<std::int64_t>() + ds["stats"]["dropped"].get<std::int64_t>(), 60);
+  // The same with --no-drop: a replay can wait for the writer, so every frame lands.
+  Result w = Sh(Bin("mdreg-capture") + " record --fps 0 --loop --source " + PcdDir() + " --out " + dir_ +
+                " --scene nodrop --frames 60 --queue 1 --writers 1 --no-drop");
+  ASSERT_EQ(w.code, 0) << w.output;
+  Json ws = LastJson(w.output);
+  EXPECT_EQ(ws["stats"]["dropped"], 0);
+  EXPECT_EQ(ws["stats"]["written"], 60);
+  Json wm = LoadMeta(dir_ + "/nodrop/meta.json");
+  EXPECT_EQ(wm["frames"].size(), 60u);
+  EXPECT_TRUE(wm["config"]["record"]["wait_when_full"].get<bool>());
+  CheckVisibleFilesLoad(dir_ + "/nodrop");
 }
 
 TEST_F(CaptureE2E, KillDuringRecordLeavesOnlyValidFiles) {
@@ -522,6 +533,12 @@ TEST_F(CaptureE2E, Openni2PairAndRecordThroughTheReplayDriver) {
   Json rm = LoadMeta(dir_ + "/onrec/meta.json");
   EXPECT_TRUE(rm["complete"].get<bool>());
   EXPECT_GT(rm["frames"].size(), 10u);  // 30 Hz into two writers; drops are allowed, counted
+  // A live device cannot wait for the writers.
+  Result live = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " record --backend openni2 --out " + dir_ +
+                                               " --scene live --frames 3 --no-drop"));
+  EXPECT_EQ(live.code, 1) << live.output;
+  EXPECT_NE(live.output.find("live sensor"), std::string::npos) << live.output;
+  EXPECT_FALSE(fs::exists(dir_ + "/live"));
 }
 
 TEST_F(CaptureE2E, Openni2RecordsAnOniAndCapturesBackFromIt) {
@@ -537,10 +554,11 @@ TEST_F(CaptureE2E, Openni2RecordsAnOniAndCapturesBackFromIt) {
   ASSERT_TRUE(fs::exists(oni));
   EXPECT_FALSE(fs::exists(oni + ".tmp-" + std::to_string(::getpid())));
 
-  // Every frame of the file, as fast as the reader takes them (manual stepping), none dropped, each
+  // Every frame of the file, as fast as the writer takes them (manual stepping), none dropped, each
   // one of the recorded frames to the millimetre.
+  // One writer and a one-frame queue: without --no-drop most frames would be dropped.
   Result back = Sh(WithPrivateOpenni(dir_, Bin("mdreg-capture") + " record --backend openni2 --fps 0 --device " + oni +
-                                               " --out " + dir_ + " --scene fromoni"));
+                                               " --out " + dir_ + " --scene fromoni --no-drop --queue 1 --writers 1"));
   ASSERT_EQ(back.code, 0) << back.output;
   Json m = LoadMeta(dir_ + "/fromoni/meta.json");
   EXPECT_TRUE(m["complete"].get<bool>());
