@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <utility>
@@ -180,23 +181,7 @@ class Openni2Source : public FrameSource {
     if (is_file_) {
       if (!NextFromFile()) return false;
     } else {
-      // A device: the latest frame of each stream (sync on pairs them in the device).
-      openni::VideoStream* streams[] = {&depth_, &color_};
-      bool have_depth = false, have_color = false;
-      while (!(have_depth && have_color)) {
-        int ready = -1;
-        const auto rc = openni::OpenNI::waitForAnyStream(streams, 2, &ready, kTimeoutMs);
-        if (rc == openni::STATUS_TIME_OUT)
-          throw Error("openni2: device lost (no frame for " + std::to_string(kTimeoutMs) + " ms)");
-        if (rc != openni::STATUS_OK) throw Error(OniError("device lost"));
-        if (ready == 0) {
-          if (depth_.readFrame(&depth_frame_) != openni::STATUS_OK) throw Error(OniError("depth readFrame"));
-          have_depth = true;
-        } else if (ready == 1) {
-          if (color_.readFrame(&color_frame_) != openni::STATUS_OK) throw Error(OniError("colour readFrame"));
-          have_color = true;
-        }
-      }
+      NextFromDevice();
     }
     const int w = color_frame_.getWidth(), h = color_frame_.getHeight();
     if (depth_frame_.getWidth() != w || depth_frame_.getHeight() != h)
@@ -221,6 +206,33 @@ class Openni2Source : public FrameSource {
     out->color_timestamp_us = static_cast<std::int64_t>(color_frame_.getTimestamp());
     out->host_time_us = HostTimeUs();
     return true;
+  }
+
+  // A device: a new frame of each stream; then, while their timestamps are more than half a frame
+  // apart (one stream ran ahead, as at start-up), the next frame of the older one, a few times at
+  // most. Sync on pairs the streams in the device; the skew left is reported with each frame.
+  void NextFromDevice() {
+    ReadFromDevice(depth_, &depth_frame_, "depth");
+    ReadFromDevice(color_, &color_frame_, "colour");
+    const int fps = depth_.getVideoMode().getFps();
+    const long long half_period_us = 500000 / (fps > 0 ? fps : 30);
+    for (int tries = 0; tries < 4; ++tries) {
+      const long long dt = static_cast<long long>(depth_frame_.getTimestamp()) -
+                           static_cast<long long>(color_frame_.getTimestamp());
+      if (std::llabs(dt) <= half_period_us) break;
+      if (dt < 0) ReadFromDevice(depth_, &depth_frame_, "depth");
+      else ReadFromDevice(color_, &color_frame_, "colour");
+    }
+  }
+
+  static void ReadFromDevice(openni::VideoStream& stream, openni::VideoFrameRef* frame, const char* what) {
+    openni::VideoStream* one[] = {&stream};
+    int ready = -1;
+    const auto rc = openni::OpenNI::waitForAnyStream(one, 1, &ready, kTimeoutMs);
+    if (rc == openni::STATUS_TIME_OUT)
+      throw Error("openni2: device lost (no " + std::string(what) + " frame for " + std::to_string(kTimeoutMs) + " ms)");
+    if (rc != openni::STATUS_OK) throw Error(OniError("device lost"));
+    if (stream.readFrame(frame) != openni::STATUS_OK) throw Error(OniError(std::string(what) + " readFrame"));
   }
 
   // A recording: the file holds each stream's frames in the order they arrived (colour may run a
