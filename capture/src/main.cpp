@@ -129,13 +129,6 @@ int Run(int argc, char** argv) {
     return 0;
   }
 
-  SourceArgs none;
-  SourceArgs& args = *pair ? pair_args : *record ? record_args : *daemon ? daemon_args : *oni ? oni_args : none;
-  const mdreg::SourceOptions& source = args.source;
-  const mdreg::PcdFormat pcd_format = mdreg::ParsePcdFormat(args.format);
-  mdreg::Json config{{"source", source.ToJson()}, {"format", args.format}, {"command_line", mdreg::Json::array()}};
-  for (int i = 0; i < argc; ++i) config["command_line"].push_back(argv[i]);
-
   if (*ctl) {
     std::string request;
     for (const auto& w : words) request += (request.empty() ? "" : " ") + w;
@@ -144,6 +137,12 @@ int Run(int argc, char** argv) {
     const auto j = mdreg::Json::parse(reply, nullptr, false);
     return (!j.is_discarded() && j.value("ok", false)) ? 0 : 1;
   }
+
+  SourceArgs& args = *pair ? pair_args : *record ? record_args : *daemon ? daemon_args : oni_args;
+  const mdreg::SourceOptions& source = args.source;
+  const mdreg::PcdFormat pcd_format = mdreg::ParsePcdFormat(args.format);
+  mdreg::Json config{{"source", source.ToJson()}, {"format", args.format}, {"command_line", mdreg::Json::array()}};
+  for (int i = 0; i < argc; ++i) config["command_line"].push_back(argv[i]);
 
   if (*record && record_options.scene.empty()) record_options.scene = "record-" + mdreg::UtcStamp();
   // The effective configuration at start, on stderr (stdout carries the JSON result); meta.json
@@ -174,14 +173,10 @@ int Run(int argc, char** argv) {
       std::fprintf(stderr, "mdreg-capture: no --seconds or --frames: recording until end of input or SIGINT\n");
     config["record"] = record_options.ToJson();
     auto src = mdreg::OpenSource(source);
-    if (record_options.wait_when_full) {
-      const mdreg::Json d = src->Describe();
-      const bool can_wait = source.backend == "replay" || d.value("device", mdreg::Json::object()).value("is_file", false);
-      if (!can_wait)
-        throw mdreg::Error("record --no-drop: the " + source.backend +
-                           " source is a live sensor and cannot wait for the writers (its frames would be lost in "
-                           "the driver); --no-drop is for replay directories and .oni files");
-    }
+    if (record_options.wait_when_full && !src->CanWait())
+      throw mdreg::Error("record --no-drop: the " + source.backend +
+                         " source is a live sensor and cannot wait for the writers (its frames would be lost in "
+                         "the driver); --no-drop is for replay directories and .oni files");
     struct sigaction sa {};
     sa.sa_handler = OnStopSignal;
     sigemptyset(&sa.sa_mask);

@@ -4,15 +4,15 @@
 
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <deque>
-#include <utility>
 #include <filesystem>
 #include <mutex>
 #include <thread>
-#include <chrono>
+#include <utility>
 
 #include "kinect_model.hpp"
 #include "mdreg/error.hpp"
@@ -99,8 +99,8 @@ class Openni2Source : public FrameSource {
       if (openni::PlaybackControl* pc = device_.getPlaybackControl()) {
         pc->setRepeatEnabled(true);
         pc->setSpeed(options.replay_fps == 0 ? -1.0f : 1.0f);
+        frames_in_file_ = pc->getNumberOfFrames(depth_);
       }
-      if (openni::PlaybackControl* pc = device_.getPlaybackControl()) frames_in_file_ = pc->getNumberOfFrames(depth_);
       if (device_.getImageRegistrationMode() == openni::IMAGE_REGISTRATION_DEPTH_TO_COLOR)
         registration_ = "IMAGE_REGISTRATION_DEPTH_TO_COLOR";
     }
@@ -247,15 +247,14 @@ class Openni2Source : public FrameSource {
       while (!file_queue_[0].empty() && !file_queue_[1].empty()) {
         const Keyed& d = file_queue_[0].front();
         const Keyed& c = file_queue_[1].front();
-        if (d.pass == c.pass && d.frame.getFrameIndex() == c.frame.getFrameIndex()) {
+        if (d.Key() == c.Key()) {
           depth_frame_ = d.frame;
           color_frame_ = c.frame;
           file_queue_[0].pop_front();
           file_queue_[1].pop_front();
           return true;
         }
-        const bool depth_older = std::make_pair(d.pass, d.frame.getFrameIndex()) < std::make_pair(c.pass, c.frame.getFrameIndex());
-        file_queue_[depth_older ? 0 : 1].pop_front();  // its partner is not in the file
+        file_queue_[d.Key() < c.Key() ? 0 : 1].pop_front();  // the older one: its partner is not in the file
       }
       int ready = -1;
       const auto rc = openni::OpenNI::waitForAnyStream(streams, 2, &ready, kTimeoutMs);
@@ -274,6 +273,8 @@ class Openni2Source : public FrameSource {
       if (q.size() > kMaxQueued) q.pop_front();
     }
   }
+
+  bool CanWait() const override { return is_file_; }
 
   Json Describe() const override {
     Json j;
@@ -323,6 +324,7 @@ class Openni2Source : public FrameSource {
   struct Keyed {
     openni::VideoFrameRef frame;
     int pass = 0;
+    std::pair<int, int> Key() const { return {pass, frame.getFrameIndex()}; }
   };
   std::deque<Keyed> file_queue_[2];      // .oni: depth, colour frames not yet paired
   int file_last_index_[2] = {0, 0};      // .oni: previous frame index per stream

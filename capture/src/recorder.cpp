@@ -73,10 +73,23 @@ Recorder::~Recorder() {
   }
 }
 
-bool Recorder::Offer(const SourceFrame& frame) { return Offer(SourceFrame(frame)); }
+// Copies a frame only once it is admitted: the daemon's grabber offers every frame, and a frame
+// dropped from a full queue must not cost a 4.6 MB copy.
+bool Recorder::Offer(const SourceFrame& frame) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (!Admit(lock)) return false;
+  Enqueue(SourceFrame(frame));
+  return true;
+}
 
 bool Recorder::Offer(SourceFrame&& frame) {
   std::unique_lock<std::mutex> lock(mutex_);
+  if (!Admit(lock)) return false;
+  Enqueue(std::move(frame));
+  return true;
+}
+
+bool Recorder::Admit(std::unique_lock<std::mutex>& lock) {
   ++stats_.offered;
   if (options_.wait_when_full)
     room_.wait(lock, [&] { return closing_ || failed_ || queue_.size() < options_.queue_capacity; });
@@ -84,10 +97,13 @@ bool Recorder::Offer(SourceFrame&& frame) {
     ++stats_.dropped;
     return false;
   }
+  return true;
+}
+
+void Recorder::Enqueue(SourceFrame&& frame) {
   queue_.emplace_back(next_seq_++, std::move(frame));
   stats_.queue_peak = std::max(stats_.queue_peak, queue_.size());
   cv_.notify_one();
-  return true;
 }
 
 void Recorder::WriterLoop() {

@@ -63,6 +63,9 @@ class Recorder {
 
  private:
   void WriterLoop();
+  // Both with mutex_ held: counts the offer, waits for room (wait_when_full), counts a drop.
+  bool Admit(std::unique_lock<std::mutex>& lock);
+  void Enqueue(SourceFrame&& frame);
   void WriteMeta(bool complete);  // caller holds no lock
 
   RecordOptions options_;

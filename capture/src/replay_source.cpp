@@ -145,6 +145,8 @@ class ReplaySource : public FrameSource {
     return true;
   }
 
+  bool CanWait() const override { return true; }
+
   Json Describe() const override {
     Json j;
     j["backend"] = "replay";

@@ -22,8 +22,8 @@ struct SourceFrame {
 struct SourceOptions {
   std::string backend = "replay";  // replay | freenect | openni2
   std::string uri;                 // replay: directory; openni2: device URI or .oni file; freenect: index
-  double replay_fps = 30.0;        // Hz; 0 = as fast as possible (replay backend only)
-  bool loop = false;               // replay backend: start over at the end of the input
+  double replay_fps = 30.0;        // replay: Hz, 0 = as fast as possible; .oni: 0 = frame by frame
+  bool loop = false;               // replay and .oni: start over at the end of the input
 
   void Check() const;  // throws mdreg::Error naming the bad field
   Json ToJson() const;
@@ -37,6 +37,9 @@ class FrameSource {
   virtual bool Next(SourceFrame* out) = 0;
   // Backend, uri, device identity, intrinsics, depth unit, registration mode (for meta.json).
   virtual Json Describe() const = 0;
+  // Whether the source may be kept waiting between frames without losing any (a replay directory,
+  // an .oni); a live sensor cannot.
+  virtual bool CanWait() const { return false; }
 };
 
 // Throws mdreg::Error("<backend>: no device found ...") when there is nothing to open.
@@ -46,10 +49,11 @@ std::unique_ptr<FrameSource> OpenReplaySource(const SourceOptions& options);
 std::unique_ptr<FrameSource> OpenFreenectSource(const SourceOptions& options);
 std::unique_ptr<FrameSource> OpenOpenni2Source(const SourceOptions& options);
 
-std::int64_t HostTimeUs();
+std::int64_t HostTimeUs();  // wall clock, microseconds since the epoch
 
 // openni2 only: records `frames` frames of both streams of the device with openni::Recorder into
-// an .oni file (atomically). Returns the device description plus frames and path.
-Json RecordOni(const SourceOptions& options, const std::string& path, int frames);  // wall clock, microseconds since the epoch
+// an .oni file (atomically). Returns the device description plus frames (in the file),
+// frames_grabbed and path.
+Json RecordOni(const SourceOptions& options, const std::string& path, int frames);
 
 }  // namespace mdreg

@@ -476,11 +476,18 @@ struct ClosestFrame {
   std::size_t color_mismatched = 0;
 };
 
+// The three grabber frames, loaded once (each capture-back check compares with all three).
+const Frame& GrabberFrame(int k) {
+  static const std::array<Frame, 3> frames = {LoadPcd(test::GrabberPcd(1)), LoadPcd(test::GrabberPcd(2)),
+                                              LoadPcd(test::GrabberPcd(3))};
+  return frames.at(k - 1);
+}
+
 ClosestFrame ClosestGrabberFrame(const Frame& a) {
   ClosestFrame best;
   best.depth_mismatched = a.Pixels() + 1;
   for (int k = 1; k <= 3; ++k) {
-    Frame src = LoadPcd(test::GrabberPcd(k));
+    const Frame& src = GrabberFrame(k);
     std::size_t mismatched = 0;
     double worst_ray = 0;
     for (std::size_t i = 0; i < src.Pixels(); ++i) {
@@ -577,8 +584,8 @@ TEST_F(CaptureE2E, Openni2RecordsAnOniAndCapturesBackFromIt) {
   EXPECT_GE(distinct.size(), 2u);  // the driver cycles through the three frames: not one frame six times
   {
     // The colour check above can tell frames apart: swap in another frame's colour and it fails.
-    Frame swapped = LoadPcd(test::GrabberPcd(2));
-    swapped.rgb = LoadPcd(test::GrabberPcd(1)).rgb;
+    Frame swapped = GrabberFrame(2);
+    swapped.rgb = GrabberFrame(1).rgb;
     const ClosestFrame c = ClosestGrabberFrame(swapped);
     EXPECT_EQ(c.k, 2);
     EXPECT_EQ(c.depth_mismatched, 0u);
