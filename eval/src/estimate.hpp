@@ -38,6 +38,12 @@ struct Estimate {
   double rotation_deg = std::numeric_limits<double>::quiet_NaN();  // about the optical axis
   Eigen::Matrix3d H_sample_from_a = Eigen::Matrix3d::Identity();  // 2D measures
   Eigen::Matrix4d T_sample_from_a = Eigen::Matrix4d::Identity();  // 3D and fused measures
+  // T_sample_from_a is a 6-DoF estimate (3D and fused measures when ok; 2D measures when their
+  // pose fit succeeded, see features2d/pose2d.hpp). For a 2D measure, ok refers to the headline
+  // (the homography on rotation samples, the pose on view samples).
+  bool has_pose = false;
+  // Uncertainty of the translation (m), from the fit's residuals; NaN when unknown.
+  double translation_sigma_m = std::numeric_limits<double>::quiet_NaN();
   std::size_t keypoints_a = 0, keypoints_b = 0;
   std::size_t correspondences = 0;  // given to the estimator
   std::size_t inliers = 0;          // kept by it

@@ -89,7 +89,65 @@ def _save(fig, out_dir: str, name: str) -> List[str]:
 
 def _rotations(results: Results, gt: str) -> np.ndarray:
     rows = results.rows
-    return np.unique(rows["rotation_deg"][rows["gt"] == gt])
+    r = np.unique(rows["rotation_deg"][rows["gt"] == gt])
+    return r[np.isfinite(r)]  # view samples have no in-plane rotation
+
+
+# Bins of the view charts: the ground truth's geodesic angle (deg) and the overlap (fraction).
+VIEW_ANGLE_BINS = (0, 5, 10, 15, 20, 25, 30, 35, 45, 60, 90, 180)
+OVERLAP_BINS = (0.0, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+def _view_chart(results: Results, column: str, bins: Sequence[float], xlabel: str, out_dir: str,
+                name: str) -> List[str]:
+    """Registration recall (1 deg, 2 cm) and median RRE of every measure against a view sample
+    property (eval/METRICS.md; a failure counts as not registered and is left out of the median)."""
+    rows = results.rows
+    if "kind" not in rows or column not in rows or "rre_deg" not in rows:
+        return []
+    view = rows["kind"] == "view"
+    if not np.any(view):
+        return []
+    plt = _pyplot()
+    colours, groups = measure_colours(results), measure_groups(results)
+    edges = np.asarray(bins, dtype=float)
+    value = rows[column]
+    which = np.digitize(value, edges[1:-1])  # bin index of every row
+    used = sorted(set(int(b) for b in which[view & np.isfinite(value)]))
+    if not used:
+        return []
+    centres = [(edges[b] + edges[b + 1]) / 2 for b in used]
+    labels = [f"{edges[b]:g}-{edges[b + 1]:g}" for b in used]
+    fig, (ax_rr, ax_err) = plt.subplots(1, 2, figsize=(13.0, 5.0))
+    for m in results.measures:
+        sel = view & (rows["measure"] == m)
+        if not np.any(sel):
+            continue
+        rr, med = [], []
+        for b in used:
+            inb = sel & (which == b) & np.isfinite(value)
+            rre, rte = rows["rre_deg"][inb], rows["rte_m"][inb]
+            rr.append(float(np.mean((rre <= 1.0) & (rte <= 0.02))) if np.any(inb) else np.nan)
+            ok = rre[np.isfinite(rre)]
+            med.append(float(np.median(ok)) if len(ok) else np.nan)
+        style = "-" if m in groups["2D"] else ("-." if m in groups["fused"] else "--")
+        ax_rr.plot(centres, rr, style, marker="o", markersize=3.5, color=colours[m], label=m)
+        ax_err.plot(centres, med, style, marker="o", markersize=3.5, color=colours[m], label=m)
+    for ax in (ax_rr, ax_err):
+        ax.set_xticks(centres)
+        ax.set_xticklabels(labels, rotation=30)
+        ax.set_xlabel(xlabel)
+        ax.grid(True, alpha=0.3)
+    ax_rr.set_ylim(-0.02, 1.02)
+    ax_rr.set_ylabel("registration recall (RRE <= 1 deg and RTE <= 2 cm)")
+    ax_err.set_yscale("log")
+    ax_err.set_ylabel("median RRE over the ok rows (deg, log)")
+    fig.suptitle(f"View samples ({int(np.sum(view & (rows['measure'] == results.measures[0])))} per measure): "
+                 "solid 2D, dashed 3D, dash-dot fused")
+    ax_err.legend(ncol=1, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    paths = _save(fig, out_dir, name)
+    plt.close(fig)
+    return paths
 
 
 def _error_chart(results: Results, gt: str, measures: Sequence[str], title: str, out_dir: str, name: str):
@@ -213,8 +271,8 @@ def plot_results(results: "Results | str", out_dir: str) -> Dict[str, List[str]]
     charts: Dict[str, List[str]] = {}
     groups = measure_groups(results)
     for gt in ("exact", "estimated"):
-        if not np.any(results.rows["gt"] == gt):
-            continue
+        if not np.any(results.rows["gt"] == gt) or not len(_rotations(results, gt)):
+            continue  # no in-plane samples of this gt kind (view samples have their own charts)
         for name, measures, title in (
                 (f"error_2d_{gt}", groups["2D"] + groups["fused"], "2D measures with MDv and MDv+"),
                 (f"error_3d_{gt}", groups["3D"] + groups["fused"], "3D measures with MDv and MDv+"),
@@ -229,6 +287,12 @@ def plot_results(results: "Results | str", out_dir: str) -> Dict[str, List[str]]
         paths = _inlier_chart(results, gt, out_dir)
         if paths:
             charts[f"inlier_rate_{gt}"] = paths
+    for name, column, bins, label in (
+            ("view_vs_angle", "view_angle_deg", VIEW_ANGLE_BINS, "viewpoint change: geodesic angle of the ground truth (deg)"),
+            ("view_vs_overlap", "overlap", OVERLAP_BINS, "overlap: fraction of A's valid pixels visible")):
+        paths = _view_chart(results, column, bins, label, out_dir, name)
+        if paths:
+            charts[name] = paths
     paths = _timing_chart(results, out_dir)
     if paths:
         charts["timing"] = paths

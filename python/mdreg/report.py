@@ -48,17 +48,26 @@ def outside_sources(results: Results) -> List[tuple]:
     return [seen[k] for k in sorted(seen)]
 
 
+_METRIC_COLUMNS = (("mean_rre_deg", "mean RRE (deg)", 4), ("mean_rte_m", "mean RTE (m)", 4),
+                   ("rr_1deg_2cm", "RR 1deg/2cm", 3), ("rr_rmse_20cm", "RR RMSE<0.2m", 3),
+                   ("maa_rot_10deg", "mAA rot 10deg", 3), ("fmr", "FMR", 3), ("mma_3px", "MMA 3px", 3))
+
+
 def summary_table(results: Results) -> tuple:
-    header = ["gt", "id", "measure", "samples", "failures", "mean |err| (deg)", "median (deg)",
-              "p90 (deg)", "max (deg)", "mean inlier rate", "median time (s)"]
     s = results.summary
+    metrics = [c for c in _METRIC_COLUMNS if c[0] in s]  # results written before the 6-DoF metrics lack them
+    header = (["kind"] if "kind" in s else []) + [
+        "gt", "id", "measure", "samples", "failures", "mean |err| (deg)", "median (deg)", "p90 (deg)", "max (deg)",
+        "mean inlier rate", "median time (s)"] + [c[1] for c in metrics]
     body = []
     for i in range(len(s["measure"])):
-        body.append([s["gt"][i], str(int(s["measure_id"][i])), s["measure"][i], str(int(s["samples"][i])),
+        body.append(([s["kind"][i]] if "kind" in s else []) +
+                    [s["gt"][i], str(int(s["measure_id"][i])), s["measure"][i], str(int(s["samples"][i])),
                      str(int(s["failures"][i]))] +
                     [_num(s[c][i], 4) for c in ("mean_abs_error_deg", "median_abs_error_deg", "p90_abs_error_deg",
                                                 "max_abs_error_deg")] +
-                    [_num(s["mean_inlier_rate"][i], 3), _num(s["median_seconds"][i], 3)])
+                    [_num(s["mean_inlier_rate"][i], 3), _num(s["median_seconds"][i], 3)] +
+                    [_num(s[c][i], d) for c, _, d in metrics])
     return header, body
 
 
@@ -156,7 +165,7 @@ def write_report(results: "Results | str", out_dir: str) -> Dict[str, str]:
     samples = sample_tables(results)
 
     md = [f"# {title}", "", _md_table(["", "value"], prov), "", "## Summary",
-          "Absolute rotation errors over the ok rows, per ground-truth kind (never pooled).", "",
+          "Absolute in-plane rotation errors over the ok rows and the standard metrics of eval/METRICS.md, per sample kind and ground-truth kind (never pooled).", "",
           _md_table(s_header, s_body), "", "## Charts", ""]
     for name, paths in charts.items():
         md.append(f"![{name}](plots/{os.path.basename(paths[0])})")
@@ -172,7 +181,8 @@ def write_report(results: "Results | str", out_dir: str) -> Dict[str, str]:
 
     parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{title}</title>"
              f"<style>{_CSS}</style></head><body><h1>{title}</h1>", _html_table(["", "value"], prov),
-             "<h2>Summary</h2><p>Absolute rotation errors over the ok rows, per ground-truth kind (never pooled).</p>",
+             "<h2>Summary</h2><p>Absolute in-plane rotation errors over the ok rows and the standard metrics of "
+             "eval/METRICS.md, per sample kind and ground-truth kind (never pooled).</p>",
              _html_table(s_header, s_body), "<h2>Charts</h2>"]
     for name, paths in charts.items():
         with open(paths[0], "rb") as f:

@@ -294,6 +294,10 @@ def _sample_json(info: SampleInfo) -> Dict[str, Any]:
             "reference_angle_deg": info.reference_angle_deg, "seconds": None, "measures": []}
 
 
+_SAMPLE_METRICS = ("overlap", "view_angle_deg", "gt_translation_m")
+_ROW_METRICS = ("rre_deg", "rte_m", "rmse_m", "ir_gt")
+
+
 def results_to_json(results: Results) -> List[Dict[str, Any]]:
     """SampleResult JSON (python/src/bind_eval.cpp ResultToJson) of every row of a results.h5, one
     entry per sample in the order of the rows."""
@@ -308,6 +312,8 @@ def results_to_json(results: Results) -> List[Dict[str, Any]]:
                 "rotation_deg": _json_number(float(rows["rotation_deg"][i])),
                 "reference_angle_deg": _json_number(float(rows["reference_angle_deg"][i])),
                 "seconds": None if sample_seconds is None else _json_number(float(sample_seconds[i]))}
+        if "kind" in rows:  # results with the 6-DoF metrics (eval/METRICS.md) carry them over
+            head.update({"kind": rows["kind"][i], **{k: _json_number(float(rows[k][i])) for k in _SAMPLE_METRICS}})
         s = out.setdefault(key, dict(head, measures=[]))
         if any(s[k] != head[k] for k in head):
             raise Error(f"results {results.path}: row {i} of sample {key[0]}/{key[1]} disagrees with the "
@@ -323,7 +329,8 @@ def results_to_json(results: Results) -> List[Dict[str, Any]]:
             "seconds": _json_number(float(rows["seconds"][i])),
             "T_sample_from_a": _matrix_json(results.T_sample_from_a[i]),
             "H_sample_from_a": _matrix_json(results.H_sample_from_a[i]),
-            "details": results.details[i]})
+            "details": results.details[i],
+            **({k: _json_number(float(rows[k][i])) for k in _ROW_METRICS} if "rre_deg" in rows else {})})
     return list(out.values())
 
 

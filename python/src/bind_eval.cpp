@@ -157,7 +157,9 @@ Eigen::Matrix<double, R, C> MatrixFromJson(const Json& a) {
 
 Json ResultToJson(const SampleResult& r) {
   Json j = {{"scene", r.scene}, {"sample", r.sample}, {"gt", ToString(r.gt)}, {"rotation_deg", Number(r.rotation_deg)},
-            {"reference_angle_deg", Number(r.reference_angle_deg)}, {"seconds", Number(r.seconds)}};
+            {"reference_angle_deg", Number(r.reference_angle_deg)}, {"seconds", Number(r.seconds)},
+            {"kind", ToString(r.kind)}, {"overlap", Number(r.overlap)}, {"view_angle_deg", Number(r.view_angle_deg)},
+            {"gt_translation_m", Number(r.gt_translation_m)}};
   Json measures = Json::array();
   for (const auto& m : r.measures) {
     measures.push_back({{"measure_id", m.measure_id}, {"measure", m.measure}, {"ok", m.ok}, {"reason", m.reason},
@@ -165,7 +167,9 @@ Json ResultToJson(const SampleResult& r) {
                         {"abs_error_deg", Number(m.abs_error_deg)}, {"correspondences", m.correspondences},
                         {"inliers", m.inliers}, {"inlier_rate", Number(m.inlier_rate)}, {"iterations", m.iterations},
                         {"seconds", Number(m.seconds)}, {"T_sample_from_a", MatrixJson(m.T_sample_from_a)},
-                        {"H_sample_from_a", MatrixJson(m.H_sample_from_a)}, {"details", m.details}});
+                        {"H_sample_from_a", MatrixJson(m.H_sample_from_a)}, {"details", m.details},
+                        {"rre_deg", Number(m.rre_deg)}, {"rte_m", Number(m.rte_m)}, {"rmse_m", Number(m.rmse_m)},
+                        {"ir_gt", Number(m.ir_gt)}});
   }
   j["measures"] = measures;
   return j;
@@ -180,6 +184,16 @@ SampleResult ResultFromJson(const Json& j) {
     r.rotation_deg = Number(j.at("rotation_deg"));
     r.reference_angle_deg = Number(j.at("reference_angle_deg"));
     r.seconds = Number(j.at("seconds"));
+    // Written before the 6-DoF metrics (an older batch's part files): a rotation sample without them.
+    if (j.contains("kind")) {
+      const std::string kind = j.at("kind").get<std::string>();
+      if (kind != ToString(SampleKind::kRotation) && kind != ToString(SampleKind::kView))
+        throw Error("not a SampleResult JSON: kind '" + kind + "' (expected rotation or view)");
+      r.kind = kind == ToString(SampleKind::kView) ? SampleKind::kView : SampleKind::kRotation;
+      r.overlap = Number(j.at("overlap"));
+      r.view_angle_deg = Number(j.at("view_angle_deg"));
+      r.gt_translation_m = Number(j.at("gt_translation_m"));
+    }
     for (const auto& mj : j.at("measures")) {
       MeasureResult m;
       m.measure_id = mj.at("measure_id").get<int>();
@@ -197,6 +211,12 @@ SampleResult ResultFromJson(const Json& j) {
       m.T_sample_from_a = MatrixFromJson<4, 4>(mj.at("T_sample_from_a"));
       m.H_sample_from_a = MatrixFromJson<3, 3>(mj.at("H_sample_from_a"));
       m.details = mj.at("details");
+      if (mj.contains("rre_deg")) {
+        m.rre_deg = Number(mj.at("rre_deg"));
+        m.rte_m = Number(mj.at("rte_m"));
+        m.rmse_m = Number(mj.at("rmse_m"));
+        m.ir_gt = Number(mj.at("ir_gt"));
+      }
       r.measures.push_back(std::move(m));
     }
     return r;
@@ -259,6 +279,10 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("inlier_rate", &MeasureResult::inlier_rate)
       .def_readonly("iterations", &MeasureResult::iterations)
       .def_readonly("seconds", &MeasureResult::seconds)
+      .def_readonly("rre_deg", &MeasureResult::rre_deg, "geodesic rotation error (eval/METRICS.md), NaN without a pose")
+      .def_readonly("rte_m", &MeasureResult::rte_m, "translation error (m)")
+      .def_readonly("rmse_m", &MeasureResult::rmse_m, "true RMSE of A's valid points under the estimate (m)")
+      .def_readonly("ir_gt", &MeasureResult::ir_gt, "fraction of the measure's correspondences right under the ground truth")
       .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })
       .def_property_readonly("H_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.H_sample_from_a); })
       .def_property_readonly("details", [](const MeasureResult& r) { return JsonToPython(r.details); },
@@ -282,6 +306,10 @@ void DefineEval(pyb::module_& m) {
       .def_property_readonly("gt", [](const SampleResult& r) { return std::string(ToString(r.gt)); })
       .def_readonly("rotation_deg", &SampleResult::rotation_deg)
       .def_readonly("reference_angle_deg", &SampleResult::reference_angle_deg)
+      .def_property_readonly("kind", [](const SampleResult& r) { return std::string(ToString(r.kind)); })
+      .def_readonly("overlap", &SampleResult::overlap)
+      .def_readonly("view_angle_deg", &SampleResult::view_angle_deg, "geodesic angle of the ground-truth rotation")
+      .def_readonly("gt_translation_m", &SampleResult::gt_translation_m)
       .def_readonly("measures", &SampleResult::measures)
       .def_readonly("seconds", &SampleResult::seconds, "wall time of the whole sample")
       .def("measure", &MeasureByName, arg("name"), "The result of one measure by name ('SIFT' ... 'MDv+').")

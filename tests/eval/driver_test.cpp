@@ -2,6 +2,7 @@
 // depend on the thread count, and a sample with no depth or no texture gives failed rows, not a crash.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -14,6 +15,7 @@
 #include "mdreg/noise.hpp"
 #include "mdreg/pcd_io.hpp"
 #include "mdreg/synth.hpp"
+#include "mdreg/view.hpp"
 #include "test_data.hpp"
 
 namespace mdreg {
@@ -39,6 +41,23 @@ Fixture Make(double rotation_deg) {
   f.sample.H_sample_from_a = HomographyFromRotation(f.scene.a.intrinsics, rotation_deg);
   f.sample.frame = RotateFrame(f.scene.b, rotation_deg, &f.sample.image_mask);
   return f;
+}
+
+// A view sample of the milk frame (6-DoF, occlusion, Kinect noise synthesised in the view).
+Fixture MakeView(double yaw_deg, double pitch_deg, double tz_m) {
+  Fixture f = Make(0.0);
+  PlannedPose pose;
+  pose.pose.yaw_deg = yaw_deg;
+  pose.pose.pitch_deg = pitch_deg;
+  pose.pose.tz_m = tz_m;
+  pose.source = "pose";
+  f.sample = MakeViewSample(f.scene, pose, MedianDepth(f.scene.a), ViewSampleOptions{});
+  return f;
+}
+
+double Geodesic(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b) {
+  const Eigen::Matrix3d d = a.topLeftCorner<3, 3>().transpose() * b.topLeftCorner<3, 3>();
+  return std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
 }
 
 const MeasureResult& Find(const SampleResult& r, const std::string& name) {
@@ -68,6 +87,66 @@ TEST(Evaluator, EveryMeasureRecoversARealRotation) {
   }
   EXPECT_TRUE(Find(r, "MDv").details.contains("clusters"));
   EXPECT_TRUE(Find(r, "MDv+").details.contains("refinement"));
+}
+
+TEST(Evaluator, EveryMeasureGivesAPoseOnAViewSample) {
+  const Fixture f = MakeView(15, -10, 0.1);
+  ASSERT_EQ(f.sample.kind, SampleKind::kView);
+  Evaluator ev(EvalConfig::Defaults(), 2);
+  const SampleResult r = ev.Evaluate(f.scene, f.sample);
+  ASSERT_EQ(r.measures.size(), 12u);
+  EXPECT_EQ(r.kind, SampleKind::kView);
+  EXPECT_NEAR(r.view_angle_deg, Geodesic(Eigen::Matrix4d::Identity(), f.sample.T_sample_from_a), 1e-9);
+  EXPECT_GT(r.overlap, 0.5);
+  for (const auto& m : r.measures) {
+    ASSERT_TRUE(m.ok) << m.measure << ": " << m.reason;
+    EXPECT_TRUE(m.T_sample_from_a.allFinite()) << m.measure;
+    EXPECT_FALSE(m.H_sample_from_a.allFinite()) << m.measure << ": no homography for a 6-DoF motion";
+    EXPECT_TRUE(std::isnan(m.error_deg)) << m.measure << ": no in-plane reference";
+    // The metrics are those of METRICS.md, computed from the row's own pose.
+    EXPECT_NEAR(m.rre_deg, Geodesic(m.T_sample_from_a, f.sample.T_sample_from_a), 1e-6) << m.measure;
+    EXPECT_NEAR(m.rte_m, (m.T_sample_from_a.topRightCorner<3, 1>() - f.sample.T_sample_from_a.topRightCorner<3, 1>()).norm(),
+                1e-12) << m.measure;
+    EXPECT_GE(m.rmse_m, 0) << m.measure;
+    // Unrefined single measures within ~1.5 deg and 3 cm at this pose; MDv+ refined.
+    const bool plus = m.measure == "MDv+";
+    EXPECT_LT(m.rre_deg, plus ? 0.1 : 1.5) << m.measure;
+    EXPECT_LT(m.rte_m, plus ? 0.005 : 0.03) << m.measure;
+    if (m.measure_id < 10) {
+      EXPECT_GT(m.ir_gt, 0.05) << m.measure;
+      EXPECT_LE(m.ir_gt, 1.0) << m.measure;
+    } else {
+      EXPECT_TRUE(std::isnan(m.ir_gt)) << m.measure << ": a vote has no correspondences";
+    }
+  }
+  EXPECT_EQ(Find(r, "MDv+").details["space"], "SE(3)");
+  EXPECT_EQ(Find(r, "MDv+").details["refinement"]["status"], "accepted");
+}
+
+TEST(Evaluator, InPlaneRowsCarryTheHomographyAndAPose) {
+  const Fixture f = Make(25.0);
+  Evaluator ev(EvalConfig::Defaults(), 2);
+  const SampleResult r = ev.Evaluate(f.scene, f.sample);
+  for (const auto& m : r.measures) {
+    ASSERT_TRUE(m.ok) << m.measure << ": " << m.reason;
+    EXPECT_TRUE(std::isfinite(m.error_deg)) << m.measure;
+    EXPECT_EQ(m.H_sample_from_a.allFinite(), m.measure_id < 10 && (m.measure_id < 4 || m.measure_id == 7)) << m.measure;
+    EXPECT_TRUE(m.T_sample_from_a.allFinite()) << m.measure;
+    EXPECT_LT(m.rre_deg, 1.0) << m.measure;
+  }
+}
+
+TEST(Evaluator, ResultsDoNotDependOnTheThreadCountOnAViewSample) {
+  const Fixture f = MakeView(-20, 10, -0.1);
+  Evaluator one(EvalConfig::Defaults(), 1), two(EvalConfig::Defaults(), 2);
+  const SampleResult a = one.Evaluate(f.scene, f.sample), b = two.Evaluate(f.scene, f.sample);
+  ASSERT_EQ(a.measures.size(), b.measures.size());
+  for (std::size_t i = 0; i < a.measures.size(); ++i) {
+    const MeasureResult &x = a.measures[i], &y = b.measures[i];
+    EXPECT_EQ(x.ok, y.ok) << x.measure;
+    EXPECT_EQ(std::memcmp(x.T_sample_from_a.data(), y.T_sample_from_a.data(), 16 * sizeof(double)), 0) << x.measure;
+    EXPECT_EQ(std::memcmp(&x.ir_gt, &y.ir_gt, sizeof(double)), 0) << x.measure;
+  }
 }
 
 TEST(Evaluator, ResultsDoNotDependOnTheThreadCount) {

@@ -56,5 +56,12 @@ TEST(Metrics, RecallAndMaaCountFailuresAsWrongAndThresholdsInclusive) {
   EXPECT_DOUBLE_EQ(RotationMaa10Deg({kNaN}), 0.0);
 }
 
+TEST(Metrics, RmseRecallIsStrictAs3DMatch) {
+  // rr_rmse_20cm counts RMSE < 0.2 m: exactly 0.2 is not registered, a failure (NaN) never is.
+  EXPECT_DOUBLE_EQ(FractionBelow({0.1, 0.2, 0.19999, kNaN}, 0.2), 0.5);
+  EXPECT_DOUBLE_EQ(FractionWithin({0.1, 0.2, 0.19999, kNaN}, 0.2), 0.75);
+  EXPECT_TRUE(std::isnan(FractionBelow({}, 0.2)));
+}
+
 }  // namespace
 }  // namespace mdreg::eval

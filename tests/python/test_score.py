@@ -122,7 +122,7 @@ def test_perfect_estimates_give_zero_error(perfect, truth, catalogue):
             assert mx < 1e-9 or (m == "PerfectH" and gt == "estimated")
     with open(out / "summary.csv") as f:
         lines = f.read().splitlines()
-    assert "exact,1000,PerfectT,2,0,0.000000,0.000000,0.000000,0.000000,," in lines
+    assert any(line.startswith("exact,1000,PerfectT,2,0,0.000000,0.000000,0.000000,0.000000,,") for line in lines)
 
 
 def test_known_offsets_give_that_signed_error(tmp_path, catalogue, truth, core):

@@ -236,3 +236,57 @@ def test_verify_catches_tampered_view_samples(viewed, tmp_path, attr, value, mes
     r = subprocess.run([str(tool("mdreg-dataset")), "verify", "--catalogue", str(path)], capture_output=True, text=True)
     assert r.returncode != 0
     assert f"sample milk/{name}: {message}" in r.stderr, r.stderr
+
+
+@pytest.fixture(scope="module")
+def view_results(tmp_path_factory, data):
+    """mdreg-eval on milk (B synthesized) with rotations 0 and 30 and two view samples."""
+    small = tmp_path_factory.mktemp("view-small") / "small.h5"
+    ds = tool("mdreg-dataset")
+    run([ds, "ingest", "--catalogue", small, "--scene", "milk", "--a",
+         data / "kinect" / "milk_cartoon_all_small_clorox.pcd", "--synthesize-b", "kinect", "--seed", "1"])
+    run([ds, "rotate", "--catalogue", small, "--rotations", "0,30", "--quiet"])
+    run([ds, "view", "--catalogue", small, "--pose", "15,-10,0,0,0,0.1", "--pose", "-20,5,3,0.05,0,-0.1", "--quiet"])
+    out = tmp_path_factory.mktemp("view-eval")
+    run([tool("mdreg-eval"), "--catalogue", small, "--out", out, "--threads", "2", "--quiet"])
+    return out, small
+
+
+def test_view_rows_carry_the_metrics_and_rotation_rows_keep_the_angle(view_results):
+    out, small = view_results
+    res = mdreg.Results(out)
+    rows = res.rows
+    view = rows["kind"] == "view"
+    assert view.sum() == 2 * 12 and (~view).sum() == 2 * 12  # 2 views, 2 rotations, 12 measures
+    cat = mdreg.Catalogue(small)
+    for i in np.flatnonzero(view & (rows["status"] == "ok")):
+        gt = cat.load_sample(f"{rows['scene'][i]}/{rows['sample'][i]}").T_sample_from_a
+        T = res.T_sample_from_a[i]
+        # METRICS.md restated: the geodesic angle of R_est^T R_gt and |t_est - t_gt|.
+        c = np.clip((np.trace(T[:3, :3].T @ gt[:3, :3]) - 1) / 2, -1, 1)
+        assert abs(np.degrees(np.arccos(c)) - rows["rre_deg"][i]) < 1e-5
+        assert abs(np.linalg.norm(T[:3, 3] - gt[:3, 3]) - rows["rte_m"][i]) < 1e-7
+        assert np.isnan(rows["error_deg"][i]) and np.isnan(res.H_sample_from_a[i]).all()
+    assert np.isfinite(rows["error_deg"][~view]).all()
+    mdv_plus = view & (rows["measure"] == "MDv+")
+    assert (rows["rre_deg"][mdv_plus] < 0.1).all() and (rows["rte_m"][mdv_plus] < 0.005).all()
+    s = res.summary
+    k = np.flatnonzero((s["kind"] == "view") & (s["measure"] == "MDv+"))
+    assert len(k) == 1 and s["rr_1deg_2cm"][k[0]] == 1.0 and s["metrics_version"][k[0]] == 1
+    fpfh = np.flatnonzero((s["kind"] == "view") & (s["measure"] == "FPFH"))[0]
+    sift = np.flatnonzero((s["kind"] == "view") & (s["measure"] == "SIFT"))[0]
+    assert 0 < s["fmr"][fpfh] <= 1 and np.isnan(s["mma_3px"][fpfh])
+    assert 0 < s["mma_3px"][sift] <= 1 and np.isnan(s["fmr"][sift])
+    with h5py.File(out / "results.h5") as f:
+        assert f.attrs["metrics_version"] == 1
+
+
+def test_view_charts_and_report(view_results, tmp_path):
+    from mdreg.plot import plot_results
+    from mdreg.report import write_report
+    out, _ = view_results
+    charts = plot_results(out, tmp_path / "plots")
+    assert {"view_vs_angle", "view_vs_overlap"} <= set(charts)
+    paths = write_report(out, tmp_path / "report")
+    text = open(paths["markdown"]).read()
+    assert "view_vs_angle" in text and "RR 1deg/2cm" in text

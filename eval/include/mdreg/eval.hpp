@@ -2,6 +2,7 @@
 // Descriptor, matching, RANSAC and fusion internals (OpenCV, PCL) stay in eval/src.
 #pragma once
 #include <Eigen/Core>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -52,8 +53,15 @@ struct MeasureResult {
   double inlier_rate = 0;
   int iterations = 0;
   double seconds = 0;
-  Eigen::Matrix4d T_sample_from_a;  // NaN when not a 3D/fused estimate
-  Eigen::Matrix3d H_sample_from_a;  // NaN when not a 2D estimate
+  // The 6-DoF estimate (every measure: 2D ones from their pose fit), NaN when there is none.
+  Eigen::Matrix4d T_sample_from_a = Eigen::Matrix4d::Constant(std::numeric_limits<double>::quiet_NaN());
+  // The homography: 2D measures on rotation samples, NaN otherwise.
+  Eigen::Matrix3d H_sample_from_a = Eigen::Matrix3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  // The standard metrics against the ground truth (eval/METRICS.md), NaN where undefined.
+  double rre_deg = std::numeric_limits<double>::quiet_NaN();  // geodesic rotation error
+  double rte_m = std::numeric_limits<double>::quiet_NaN();    // translation error
+  double rmse_m = std::numeric_limits<double>::quiet_NaN();   // true RMSE of A's valid points
+  double ir_gt = std::numeric_limits<double>::quiet_NaN();    // ground-truth inlier ratio
   Json details = Json::object();
 };
 
@@ -61,6 +69,10 @@ struct SampleResult {
   std::string scene, sample;
   GroundTruth gt = GroundTruth::kExact;
   double rotation_deg = 0, reference_angle_deg = 0;
+  SampleKind kind = SampleKind::kRotation;
+  double overlap = std::numeric_limits<double>::quiet_NaN();         // view samples
+  double view_angle_deg = std::numeric_limits<double>::quiet_NaN();  // geodesic angle of T_gt
+  double gt_translation_m = std::numeric_limits<double>::quiet_NaN(); // |t| of T_gt
   std::vector<MeasureResult> measures;  // in measure id order, only the selected measures
   double seconds = 0;                   // wall time of the whole sample
 };

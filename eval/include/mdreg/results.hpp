@@ -10,11 +10,18 @@
 namespace mdreg {
 
 struct SummaryRow {
-  std::string gt, measure;
+  std::string kind, gt, measure;  // one row per sample kind, ground-truth kind and measure
   int measure_id = -1;
   std::size_t samples = 0, failures = 0;
+  // In-plane angle errors (rotation samples; NaN for view samples).
   double mean_abs = 0, median_abs = 0, p90_abs = 0, max_abs = 0, mean_inlier_rate = 0, median_seconds = 0;
+  // The standard metrics (eval/METRICS.md, metrics_version kResultsMetricsVersion); NaN where undefined.
+  double mean_rre_deg = 0, median_rre_deg = 0, max_rre_deg = 0, mean_rte_m = 0;
+  double rr_1deg_2cm = 0, rr_15deg_30cm = 0, rr_rmse_20cm = 0, maa_rot_10deg = 0;
+  double fmr = 0;                                   // 3D measures
+  double mma_1px = 0, mma_3px = 0, mma_5px = 0, mma_10px = 0;  // 2D measures
 };
+inline constexpr int kResultsMetricsVersion = 1;  // eval/METRICS.md
 
 std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results);
 

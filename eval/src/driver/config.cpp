@@ -96,6 +96,7 @@ std::vector<Field> Fields(EvalConfig::Impl& c) {
   AddFields(f, "features2d.", c.features2d);
   AddFields(f, "match2d.", c.match2d);
   AddFields(f, "ransac2d.", c.ransac2d);
+  AddFields(f, "pose2d.", c.pose2d);
   AddFields(f, "features3d.", c.features3d);
   AddFields(f, "match3d.", c.match3d);
   AddFields(f, "ransac3d.", c.ransac3d);
@@ -342,6 +343,7 @@ void EvalConfig::Check() const {
   impl_->features2d.Check();
   impl_->match2d.Check();
   impl_->ransac2d.Check();
+  impl_->pose2d.Check();
   impl_->features3d.Check();
   impl_->match3d.Check();
   impl_->ransac3d.Check();

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "features2d/features2d.hpp"
+#include "features2d/pose2d.hpp"
 #include "features3d/features3d.hpp"
 #include "fusion/fusion.hpp"
 #include "mdreg/eval.hpp"
@@ -70,6 +71,7 @@ struct EvalConfig::Impl {
   eval::Features2DOptions features2d;
   eval::Match2DOptions match2d;
   eval::Ransac2DOptions ransac2d;
+  eval::Pose2DOptions pose2d;
   eval::Features3DOptions features3d;
   eval::Match3DOptions match3d;
   eval::Ransac3DOptions ransac3d;
@@ -81,7 +83,7 @@ struct EvalConfig::Impl {
 static_assert(std::is_same_v<std::uint64_t, std::size_t>);
 // Every field type of the options structs; enums are named at this boundary only.
 using FieldPtr = std::variant<int*, double*, float*, bool*, std::string*, std::size_t*, eval::Model2D*,
-                              eval::Method2D*, eval::AngleReading*, eval::Profile3D*, eval::Keypoints3D*, RunProfile*,
+                              eval::Method2D*, eval::AngleReading*, eval::Pose2D*, eval::Profile3D*, eval::Keypoints3D*, RunProfile*,
                               PlusModel2D*>;
 struct Field {
   std::string key;  // section.field or section.sub.field

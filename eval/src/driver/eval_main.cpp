@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("mdreg-eval ") + kVersion);
   std::string catalogue_path, out_dir, config_path, scene, measures, profile;
   std::vector<double> rotations;
+  std::string kind = "all";
   std::vector<std::string> sets, plugins;
   int threads = 2;
   std::uint64_t seed = 0;
@@ -46,6 +47,9 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "worker threads; results do not depend on it")->capture_default_str();
   app.add_option("--scene", scene, "only this scene");
   app.add_option("--rotations", rotations, "only samples with these rotations (deg), comma-separated")->delimiter(',');
+  app.add_option("--kind", kind, "only samples of this kind: rotation | view | all")
+      ->check(CLI::IsMember({"rotation", "view", "all"}))
+      ->capture_default_str();
   app.add_option("--measures", measures, "comma list of measures to report (names or ids; plugins too); default all");
   app.add_option("--seed", seed, "base random seed (run.random_seed); each sample and measure derives its own");
   app.add_option("--profile", profile, "default | report (the 2014 run's fixed parameters)");
@@ -96,15 +100,10 @@ int main(int argc, char** argv) {
       throw Error("--threads must be in 1.." + std::to_string(kMaxThreads) + ", got " + std::to_string(threads));
     Catalogue cat = Catalogue::Open(catalogue_path);
     std::vector<SampleInfo> samples = cat.Samples(scene);
-    // This evaluator scores motions about the optical axis; 6-DoF view samples are left out (and
-    // said so) rather than given an angle error that means nothing for them.
-    const std::size_t listed = samples.size();
-    samples.erase(std::remove_if(samples.begin(), samples.end(),
-                                 [](const SampleInfo& s) { return s.kind == SampleKind::kView; }),
-                  samples.end());
-    if (samples.size() != listed)
-      std::cerr << "mdreg-eval: " << listed - samples.size() << " view sample(s) of " << catalogue_path
-                << " skipped: scoring 6-DoF view samples is not implemented yet (rotation samples only)\n";
+    if (kind != "all")
+      samples.erase(std::remove_if(samples.begin(), samples.end(),
+                                   [&](const SampleInfo& s) { return ToString(s.kind) != kind; }),
+                    samples.end());
     if (!rotations.empty()) {
       // Each asked rotation must select samples, and be asked once.
       std::vector<SampleInfo> kept;

@@ -17,6 +17,7 @@
 #include "measures/builtin.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/geometry.hpp"
+#include "metrics/metrics.hpp"
 
 namespace mdreg {
 
@@ -42,6 +43,7 @@ struct Side2D {
 
 struct Model {
   std::map<int, Side2D> f2d;  // by measure id, every wanted 2D descriptor
+  std::vector<Eigen::Vector3d> points;  // A's valid points, for the true RMSE (metrics)
   eval::Derived3D derived;
   eval::MdvPlusOptions mdv_plus;  // with the refinement's ICP scaled to the scene's depth
   std::shared_ptr<const eval::Prepared3D> p3;
@@ -74,6 +76,57 @@ eval::Estimate Guarded(int id, F&& f) {
 }
 
 bool Contains(const std::set<int>& s, int id) { return s.count(id) > 0; }
+
+// Ground-truth inlier ratios of a measure's correspondences (eval/METRICS.md "ir_gt"):
+// 2D: A's keypoint lifted with A's depth, moved by T_gt and projected into the sample; its
+// distance (px) to the matched sample keypoint. A keypoint without depth has no checkable error
+// and counts as wrong (infinite error). 3D: |T_gt a - b| (m) of the matched keypoints.
+constexpr double kIrThreshold2DPx = 3.0;
+constexpr double kIrThreshold3DM = 0.1;
+constexpr double kMmaThresholdsPx[] = {1, 3, 5, 10};
+std::vector<double> GtErrors2D(const std::vector<cv::Point2f>& pa, const std::vector<cv::Point2f>& pb, const Frame& a,
+                               const Intrinsics& kb, const Eigen::Matrix4d& T_gt) {
+  std::vector<double> err;
+  err.reserve(pa.size());
+  for (std::size_t i = 0; i < pa.size(); ++i) {
+    const Eigen::Vector3d x = eval::LiftPixel(a, pa[i]);
+    const Eigen::Vector3d q = T_gt.topLeftCorner<3, 3>() * x + T_gt.topRightCorner<3, 1>();
+    if (!q.allFinite() || !(q.z() > 0)) {
+      err.push_back(std::numeric_limits<double>::infinity());
+      continue;
+    }
+    err.push_back(std::hypot(kb.fx * q.x() / q.z() + kb.cx - pb[i].x, kb.fy * q.y() / q.z() + kb.cy - pb[i].y));
+  }
+  return err;
+}
+// ir_gt at 3 px and the MMA fractions at 1, 3, 5, 10 px, into the estimate's details.
+void ScoreMatches2D(eval::Estimate* e, const std::vector<cv::Point2f>& pa, const std::vector<cv::Point2f>& pb,
+                    const Frame& a, const Frame& b, const Eigen::Matrix4d& T_gt) {
+  if (!T_gt.allFinite() || pa.empty()) return;
+  const std::vector<double> err = GtErrors2D(pa, pb, a, b.intrinsics, T_gt);
+  Json mma = Json::object();
+  for (double t : kMmaThresholdsPx) mma[std::to_string(static_cast<int>(t))] = eval::FractionWithin(err, t);
+  e->details["gt_match_fraction_px"] = mma;
+  e->details["ir_gt"] = eval::FractionWithin(err, kIrThreshold2DPx);
+}
+void ScoreMatches3D(eval::Estimate* e, const std::vector<Eigen::Vector3f>& ka, const std::vector<Eigen::Vector3f>& kb,
+                    const std::vector<eval::Correspondence>& input, const Eigen::Matrix4d& T_gt) {
+  if (!T_gt.allFinite() || input.empty()) return;
+  std::vector<double> err;
+  for (const eval::Correspondence& c : input) {
+    if (c.a < 0 || c.b < 0 || c.a >= static_cast<int>(ka.size()) || c.b >= static_cast<int>(kb.size())) continue;
+    const Eigen::Vector3d p = T_gt.topLeftCorner<3, 3>() * ka[c.a].cast<double>() + T_gt.topRightCorner<3, 1>();
+    err.push_back((p - kb[c.b].cast<double>()).norm());
+  }
+  e->details["ir_gt"] = eval::FractionWithin(err, kIrThreshold3DM);
+}
+void MatchedPixels(const eval::Features2D& a, const eval::Features2D& b, const std::vector<eval::Correspondence>& m,
+                   std::vector<cv::Point2f>* pa, std::vector<cv::Point2f>* pb) {
+  for (const eval::Correspondence& c : m) {
+    pa->push_back(a.keypoints[c.a].pt);
+    pb->push_back(b.keypoints[c.b].pt);
+  }
+}
 
 }  // namespace
 
@@ -140,6 +193,9 @@ std::shared_ptr<Model> Evaluator::Impl::ModelFor(const SceneRecord& scene) {
   const auto t0 = Clock::now();
   m->mdv_plus = c.mdv_plus;
   m->mdv_plus.icp = IcpOptionsForDepth(scene.a, c.mdv_plus.icp);
+  for (std::size_t i = 0; i < scene.a.Pixels(); ++i)
+    if (scene.a.IsValid(i))
+      m->points.emplace_back(scene.a.xyz[3 * i], scene.a.xyz[3 * i + 1], scene.a.xyz[3 * i + 2]);
   const cv::Mat rgb = eval::RgbMat(scene.a);
   for (const Slot2D& s : d2) m->f2d[s.id];  // every entry exists before the tasks write them
   tbb::task_group g;
@@ -176,6 +232,14 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
   out.gt = sample.gt;
   out.rotation_deg = sample.rotation_deg;
   out.reference_angle_deg = sample.reference_angle_deg;
+  out.kind = sample.kind;
+  out.overlap = sample.overlap;
+  const Eigen::Matrix4d& T_gt = sample.T_sample_from_a;
+  out.view_angle_deg = T_gt.allFinite() ? RotationMagnitudeDeg(T_gt) : kNaN;
+  out.gt_translation_m = T_gt.allFinite() ? T_gt.topRightCorner<3, 1>().norm() : kNaN;
+  // A 6-DoF change of viewpoint: every measure's estimate is its pose, and the votes run on SE(3).
+  // In-plane samples keep the report's homography headline and its 1-D votes.
+  const bool six_dof = sample.kind != SampleKind::kRotation;
   const std::string id = sample.Id();
   // One estimate per registered measure, "not run" until its task writes it.
   std::map<int, eval::Estimate> est;
@@ -202,6 +266,36 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       eval::Ransac2DOptions o = c.ransac2d;
       o.random_seed = DeriveSeed(c.run.random_seed, id, measure);
       return o;
+    };
+    auto pose2d = [&](int measure) {
+      eval::Pose2DOptions o = c.pose2d;
+      o.random_seed = DeriveSeed(c.run.random_seed, id, measure) ^ 0x9e3779b97f4a7c15ULL;  // not the 2D fit's draws
+      return o;
+    };
+    // The pose of a 2D measure's matches; on view samples it is the estimate, on rotation samples
+    // it rides along the homography (T_sample_from_a, has_pose, details.pose).
+    auto with_pose = [&](int mid, eval::Estimate e, const std::vector<cv::Point2f>& pa, const std::vector<cv::Point2f>& pb) {
+      eval::Estimate p = eval::EstimatePose2D(pa, pb, scene.a, sample.frame, pose2d(mid), model->derived.ransac_threshold_m);
+      Json pose = {{"ok", p.ok},           {"reason", p.reason},           {"correspondences", p.correspondences},
+                   {"inliers", p.inliers}, {"residual_rms", p.residual_rms}, {"seconds", p.seconds},
+                   {"details", p.details}};
+      if (six_dof) {
+        p.measure_id = mid;
+        p.keypoints_a = e.keypoints_a;
+        p.keypoints_b = e.keypoints_b;
+        for (const char* k : {"matches", "features_seconds_b", "pairs_per_descriptor"})
+          if (e.details.contains(k)) p.details[k] = e.details[k];
+        p.seconds += e.seconds;
+        if (!p.ok && e.keypoints_a == 0) p.reason = "no keypoints in the model image; " + p.reason;
+        if (!p.ok && e.keypoints_b == 0) p.reason = "no keypoints in the sample image; " + p.reason;
+        return p;
+      }
+      e.has_pose = p.has_pose;
+      e.T_sample_from_a = p.T_sample_from_a;
+      e.translation_sigma_m = p.translation_sigma_m;
+      e.details["pose"] = pose;
+      e.seconds += p.seconds;
+      return e;
     };
     auto ransac3d = [&](int measure) {
       eval::Ransac3DOptions o = c.ransac3d;
@@ -232,7 +326,18 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
         if (!a.error.empty()) e = Failed(mid, "model features: " + a.error);
         else if (!b.error.empty()) e = Failed(mid, "sample features or matching: " + b.error);
         else {
-          e = Guarded(mid, [&] { return eval::FitDescriptor2D(mid, a.features, b.features, m2.at(mid), ransac2d(mid)); });
+          std::vector<cv::Point2f> pa, pb;
+          MatchedPixels(a.features, b.features, m2.at(mid), &pa, &pb);
+          e = Guarded(mid, [&] {
+            eval::Estimate fit = six_dof ? eval::Estimate{} : eval::FitDescriptor2D(mid, a.features, b.features, m2.at(mid), ransac2d(mid));
+            if (six_dof) {
+              fit.keypoints_a = a.features.keypoints.size();
+              fit.keypoints_b = b.features.keypoints.size();
+              fit.details["matches"] = m2.at(mid).size();
+            }
+            return with_pose(mid, fit, pa, pb);
+          });
+          ScoreMatches2D(&e, pa, pb, scene.a, sample.frame, T_gt);
           e.details["match_seconds"] = match_seconds;
           e.seconds += b.features.seconds + match_seconds;
         }
@@ -255,6 +360,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       match_error[s.measure_id];
     }
     const eval::Prepared3DInfo info = p3 ? eval::Info(*p3) : eval::Prepared3DInfo{};  // outlives the tasks
+    std::vector<Eigen::Vector3f> keypoints_a, keypoints_b;  // for ir_gt
     std::shared_ptr<const eval::Prepared3D> model3 = model->p3;
     if (p3 && model3 && !info.keypoint_detector.empty() &&
         info.keypoint_detector != eval::Info(*model3).keypoint_detector) {
@@ -267,6 +373,8 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       model3 = model->p3_uniform;
     }
     if (p3) {
+      keypoints_a = eval::KeypointPositions(*model3);
+      keypoints_b = eval::KeypointPositions(*p3);
       // Matching first (the uniqueness filter looks across the built-in sets), then the fits.
       for (const auto& s : d3)
         g.run([&, mid = s.measure_id] {
@@ -291,6 +399,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
             const auto tm = Clock::now();
             eval::Estimate r = eval::EstimateRigid3D(*model3, *p3, m3.at(mid), ransac3d(mid), model->derived);
             r.seconds = Since(tm);  // the fit (matching ran above, for all of them at once)
+            ScoreMatches3D(&r, keypoints_a, keypoints_b, m3.at(mid), T_gt);
             return r;
           });
           if (info.seconds.contains(name) && info.seconds[name].is_number()) e.seconds += info.seconds[name].get<double>();
@@ -308,11 +417,26 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
         md2dr_matches.push_back(m2.at(mid));
       }
     if (Contains(wanted, eval::kMd2dR)) g.run([&] {
-      est.at(eval::kMd2dR) =
-          md2dr_a.empty() ? Failed(eval::kMd2dR, "no 2D descriptor has features")
-                          : Guarded(eval::kMd2dR, [&] {
-                              return eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, ransac2d(eval::kMd2dR));
-                            });
+      if (md2dr_a.empty()) {
+        est.at(eval::kMd2dR) = Failed(eval::kMd2dR, "no 2D descriptor has features");
+        return;
+      }
+      std::vector<cv::Point2f> pa, pb;
+      for (const eval::PointPair2D& p : eval::Md2dRInput(md2dr_a, md2dr_b, md2dr_matches)) {
+        pa.push_back(p.a);
+        pb.push_back(p.b);
+      }
+      eval::Estimate& e = est.at(eval::kMd2dR);
+      e = Guarded(eval::kMd2dR, [&] {
+        eval::Estimate fit = six_dof ? eval::Estimate{} : eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, ransac2d(eval::kMd2dR));
+        if (six_dof)
+          for (std::size_t d = 0; d < md2dr_a.size(); ++d) {
+            fit.keypoints_a += md2dr_a[d]->keypoints.size();
+            fit.keypoints_b += md2dr_b[d]->keypoints.size();
+          }
+        return with_pose(eval::kMd2dR, fit, pa, pb);
+      });
+      ScoreMatches2D(&e, pa, pb, scene.a, sample.frame, T_gt);
     });
     g.wait();
     if (p3) {
@@ -321,6 +445,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
           const auto tm = Clock::now();
           eval::Estimate e = eval::EstimateRigid3D(*model3, *p3, input, ransac3d(mid), model->derived);
           e.seconds = Since(tm);
+          ScoreMatches3D(&e, keypoints_a, keypoints_b, input, T_gt);
           return e;
         });
       };
@@ -346,7 +471,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     // MDv+'s 2D votes: the same matches fitted with its own 2D model (see run.mdv_plus_model2d).
     std::vector<eval::Estimate> votes_plus = votes;
     const eval::Model2D model2d_plus = PlusModel(c.run, c.ransac2d.model);
-    if (Contains(wanted, eval::kMdvPlus) && model2d_plus != c.ransac2d.model) {
+    if (Contains(wanted, eval::kMdvPlus) && model2d_plus != c.ransac2d.model && !six_dof) {
       auto plus_options = [&](int measure) {
         eval::Ransac2DOptions o = ransac2d(measure);
         o.model = model2d_plus;
@@ -373,7 +498,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       const auto tm = Clock::now();
       eval::Estimate& e = est.at(eval::kMdv);
       try {
-        e = eval::MultiDescriptorVote(votes, c.vote).estimate;
+        e = six_dof ? eval::MultiDescriptorVote6D(votes, c.vote).estimate : eval::MultiDescriptorVote(votes, c.vote).estimate;
       } catch (const std::exception& ex) {
         e = Failed(eval::kMdv, ex.what());
       }
@@ -384,8 +509,9 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       const auto tm = Clock::now();
       eval::Estimate& e = est.at(eval::kMdvPlus);
       try {
-        e = eval::MdvPlus(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate;
-        e.details["model2d_votes"] = eval::ToString(model2d_plus);
+        e = six_dof ? eval::MdvPlus6D(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate
+                    : eval::MdvPlus(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate;
+        e.details["model2d_votes"] = six_dof ? std::string("pose2d ") + eval::ToString(c.pose2d.method) : eval::ToString(model2d_plus);
         if (!model->mdv_plus.refine && c.mdv_plus.refine)
           e.details["refinement"]["reason"] =
               "skipped: median depth " + std::to_string(model->derived.median_depth_m) + " m > run.refine_max_depth_m";
@@ -410,14 +536,18 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     fpfh.details["derived3d"] = model->derived.ToJson();
   });
 
+  const std::shared_ptr<Model> model_hold = ModelFor(scene);  // cached by now
+  const std::vector<Eigen::Vector3d>& model_points = model_hold->points;
   for (int mid : selected) {
     const eval::Estimate& e = est.at(mid);
     const MeasureInfo& m = Info(mid);
     MeasureResult r;
     r.measure_id = mid;
     r.measure = m.name;
-    r.ok = e.ok && std::isfinite(e.rotation_deg);
-    r.reason = r.ok ? "" : (e.reason.empty() ? "no rotation" : e.reason);
+    // A 3D or fused estimate is its pose; a 2D one has a pose when its pose fit succeeded.
+    const bool has_pose = e.ok && e.T_sample_from_a.allFinite() && (m.modality != Modality::k2D || e.has_pose);
+    r.ok = six_dof ? has_pose : e.ok && std::isfinite(e.rotation_deg);
+    r.reason = r.ok ? "" : (e.reason.empty() ? (six_dof ? "no pose" : "no rotation") : e.reason);
     r.computed_rotation_deg = r.ok ? e.rotation_deg : kNaN;
     r.error_deg = r.ok ? WrapDeg(e.rotation_deg - sample.reference_angle_deg) : kNaN;
     r.abs_error_deg = std::abs(r.error_deg);
@@ -426,12 +556,14 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     r.inlier_rate = e.inlier_rate;
     r.iterations = e.iterations;
     r.seconds = e.seconds;
-    r.T_sample_from_a = m.modality == Modality::k2D ? Eigen::Matrix4d::Constant(kNaN) : e.T_sample_from_a;
-    r.H_sample_from_a = m.modality == Modality::k2D ? e.H_sample_from_a : Eigen::Matrix3d::Constant(kNaN);
-    if (!r.ok) {
-      r.T_sample_from_a.setConstant(kNaN);
-      r.H_sample_from_a.setConstant(kNaN);
+    r.T_sample_from_a = has_pose ? e.T_sample_from_a : Eigen::Matrix4d::Constant(kNaN);
+    r.H_sample_from_a = m.modality == Modality::k2D && !six_dof && r.ok ? e.H_sample_from_a : Eigen::Matrix3d::Constant(kNaN);
+    if (has_pose && T_gt.allFinite()) {
+      r.rre_deg = eval::RotationErrorDeg(r.T_sample_from_a.topLeftCorner<3, 3>(), T_gt.topLeftCorner<3, 3>());
+      r.rte_m = eval::TranslationErrorM(r.T_sample_from_a.topRightCorner<3, 1>(), T_gt.topRightCorner<3, 1>());
+      r.rmse_m = eval::PointRmseM(model_points, r.T_sample_from_a, T_gt);
     }
+    if (e.details.contains("ir_gt") && e.details["ir_gt"].is_number()) r.ir_gt = e.details["ir_gt"].get<double>();
     r.details = e.details;
     r.details["keypoints_a"] = e.keypoints_a;
     r.details["keypoints_b"] = e.keypoints_b;

@@ -13,6 +13,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <tuple>
 
 #include "estimate.hpp"
 #include "mdreg/error.hpp"
@@ -20,6 +21,7 @@
 #include "mdreg/h5_checked.hpp"
 #include "mdreg/measures.hpp"
 #include "mdreg/version.hpp"
+#include "metrics/metrics.hpp"
 
 namespace fs = std::filesystem;
 
@@ -94,39 +96,85 @@ void SetAttr(H5::H5Object& o, const std::string& name, const std::string& value)
 }  // namespace
 
 std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results) {
-  std::map<std::pair<std::string, int>, std::vector<const MeasureResult*>> groups;
+  struct Key {
+    std::string kind, gt;
+    int id;
+    bool operator<(const Key& o) const { return std::tie(kind, gt, id) < std::tie(o.kind, o.gt, o.id); }
+  };
+  std::map<Key, std::vector<const MeasureResult*>> groups;
   for (const auto& s : results)
-    for (const auto& m : s.measures) groups[{ToString(s.gt), m.measure_id}].push_back(&m);
+    for (const auto& m : s.measures) groups[{ToString(s.kind), ToString(s.gt), m.measure_id}].push_back(&m);
+  auto mean = [](const std::vector<double>& v) {
+    if (v.empty()) return std::nan("");
+    double sum = 0;
+    for (double x : v) sum += x;
+    return sum / v.size();
+  };
   std::vector<SummaryRow> rows;
   for (const auto& [key, list] : groups) {
     SummaryRow r;
-    r.gt = key.first;
-    r.measure_id = key.second;
+    r.kind = key.kind;
+    r.gt = key.gt;
+    r.measure_id = key.id;
     r.measure = list.front()->measure;
     r.samples = list.size();
-    std::vector<double> abs, rates, secs;
+    std::vector<double> abs, rates, secs, rre_ok, rte_ok, rre_all, rte_all, rmse_all, ir_all;
+    std::map<std::string, std::vector<double>> mma;
     for (const MeasureResult* m : list) {
       secs.push_back(m->seconds);
+      // Every pair counts in the recalls (a failure as NaN: wrong at every threshold).
+      rre_all.push_back(m->rre_deg);
+      rte_all.push_back(m->rte_m);
+      rmse_all.push_back(m->rmse_m);
+      ir_all.push_back(m->ir_gt);
+      const Json* f = m->details.contains("gt_match_fraction_px") ? &m->details["gt_match_fraction_px"] : nullptr;
+      for (const char* t : {"1", "3", "5", "10"}) {
+        const bool have = f && f->contains(t) && (*f)[t].is_number();
+        mma[t].push_back(have ? (*f)[t].get<double>() : 0.0);  // no correspondence: no accurate one
+      }
       if (!m->ok) {
         ++r.failures;
         continue;
       }
-      abs.push_back(m->abs_error_deg);
+      if (std::isfinite(m->abs_error_deg)) abs.push_back(m->abs_error_deg);
       rates.push_back(m->inlier_rate);
+      if (std::isfinite(m->rre_deg)) rre_ok.push_back(m->rre_deg);
+      if (std::isfinite(m->rte_m)) rte_ok.push_back(m->rte_m);
     }
-    double sum = 0, rate_sum = 0;
-    for (double a : abs) sum += a;
-    for (double x : rates) rate_sum += x;
-    r.mean_abs = abs.empty() ? std::nan("") : sum / abs.size();
+    r.mean_abs = mean(abs);
     r.median_abs = Quantile(abs, 0.5);
     r.p90_abs = Quantile(abs, 0.9);
     r.max_abs = abs.empty() ? std::nan("") : *std::max_element(abs.begin(), abs.end());
-    r.mean_inlier_rate = rates.empty() ? std::nan("") : rate_sum / rates.size();
+    r.mean_inlier_rate = mean(rates);
     r.median_seconds = Quantile(secs, 0.5);
+    r.mean_rre_deg = mean(rre_ok);
+    r.median_rre_deg = Quantile(rre_ok, 0.5);
+    r.max_rre_deg = rre_ok.empty() ? std::nan("") : *std::max_element(rre_ok.begin(), rre_ok.end());
+    r.mean_rte_m = mean(rte_ok);
+    // A measure whose ok rows carry no pose at all (an outside angle or homography) has no recall,
+    // rather than a recall of 0; a failure still counts as not registered.
+    const bool poses = !rre_ok.empty() || r.failures == r.samples;
+    r.rr_1deg_2cm = poses ? eval::RegistrationRecall(rre_all, rte_all, 1.0, 0.02) : std::nan("");
+    r.rr_15deg_30cm = poses ? eval::RegistrationRecall(rre_all, rte_all, 15.0, 0.30) : std::nan("");
+    r.rr_rmse_20cm = poses ? eval::FractionBelow(rmse_all, 0.2) : std::nan("");
+    r.maa_rot_10deg = poses ? eval::RotationMaa10Deg(rre_all) : std::nan("");
+    const MeasureInfo* info = FindMeasure(key.id);
+    const bool is3d = info && info->modality == Modality::k3D;
+    const bool is2d = info && info->modality == Modality::k2D;
+    r.fmr = std::nan("");
+    if (is3d) {
+      std::vector<double> recalled;
+      for (double ir : ir_all) recalled.push_back(ir > 0.05 ? 1.0 : 0.0);  // NaN (no correspondence): not recalled
+      r.fmr = mean(recalled);
+    }
+    r.mma_1px = is2d ? mean(mma["1"]) : std::nan("");
+    r.mma_3px = is2d ? mean(mma["3"]) : std::nan("");
+    r.mma_5px = is2d ? mean(mma["5"]) : std::nan("");
+    r.mma_10px = is2d ? mean(mma["10"]) : std::nan("");
     rows.push_back(r);
   }
   std::sort(rows.begin(), rows.end(), [](const SummaryRow& a, const SummaryRow& b) {
-    return a.gt != b.gt ? a.gt < b.gt : a.measure_id < b.measure_id;
+    return std::tie(a.kind, a.gt, a.measure_id) < std::tie(b.kind, b.gt, b.measure_id);
   });
   return rows;
 }
@@ -144,25 +192,33 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
   // results.csv
   std::ostringstream csv;
   csv << "scene,sample,gt,rotation_deg,reference_angle_deg,measure_id,measure,computed_rotation_deg,error_deg,"
-         "abs_error_deg,correspondences,inliers,inlier_rate,iterations,seconds,status,reason,sample_seconds\n";
+         "abs_error_deg,correspondences,inliers,inlier_rate,iterations,seconds,status,reason,sample_seconds,"
+         "kind,overlap,view_angle_deg,gt_translation_m,rre_deg,rte_m,rmse_m,ir_gt\n";
   for (const Row& r : rows) {
     const MeasureResult& m = *r.m;
     csv << Csv(r.s->scene) << "," << Csv(r.s->sample) << "," << ToString(r.s->gt) << "," << Num(r.s->rotation_deg, 4) << ","
         << Num(r.s->reference_angle_deg, 6) << "," << m.measure_id << "," << m.measure << "," << Num(m.computed_rotation_deg)
         << "," << Num(m.error_deg) << "," << Num(m.abs_error_deg) << "," << m.correspondences << "," << m.inliers << ","
         << Num(m.inlier_rate, 4) << "," << m.iterations << "," << Num(m.seconds, 4) << "," << (m.ok ? "ok" : "failed")
-        << "," << Csv(m.reason) << "," << Num(r.s->seconds, 4) << "\n";
+        << "," << Csv(m.reason) << "," << Num(r.s->seconds, 4) << "," << ToString(r.s->kind) << "," << Num(r.s->overlap, 6)
+        << "," << Num(r.s->view_angle_deg, 6) << "," << Num(r.s->gt_translation_m, 6) << "," << Num(m.rre_deg, 8) << ","
+        << Num(m.rte_m, 8) << "," << Num(m.rmse_m, 8) << "," << Num(m.ir_gt, 6) << "\n";
   }
   WriteFileChecked(dir + "/results.csv", csv.str(), shown + "/results.csv");
   // summary.csv
   const std::vector<SummaryRow> summary = Summarize(results);
   std::ostringstream sum;
   sum << "gt,measure_id,measure,samples,failures,mean_abs_error_deg,median_abs_error_deg,p90_abs_error_deg,"
-         "max_abs_error_deg,mean_inlier_rate,median_seconds\n";
+         "max_abs_error_deg,mean_inlier_rate,median_seconds,kind,mean_rre_deg,median_rre_deg,max_rre_deg,mean_rte_m,"
+         "rr_1deg_2cm,rr_15deg_30cm,rr_rmse_20cm,maa_rot_10deg,fmr,mma_1px,mma_3px,mma_5px,mma_10px,metrics_version\n";
   for (const SummaryRow& r : summary)
     sum << r.gt << "," << r.measure_id << "," << r.measure << "," << r.samples << "," << r.failures << "," << Num(r.mean_abs)
         << "," << Num(r.median_abs) << "," << Num(r.p90_abs) << "," << Num(r.max_abs) << "," << Num(r.mean_inlier_rate, 4)
-        << "," << Num(r.median_seconds, 4) << "\n";
+        << "," << Num(r.median_seconds, 4) << "," << r.kind << "," << Num(r.mean_rre_deg, 8) << ","
+        << Num(r.median_rre_deg, 8) << "," << Num(r.max_rre_deg, 8) << "," << Num(r.mean_rte_m, 8) << ","
+        << Num(r.rr_1deg_2cm, 4) << "," << Num(r.rr_15deg_30cm, 4) << "," << Num(r.rr_rmse_20cm, 4) << ","
+        << Num(r.maa_rot_10deg, 4) << "," << Num(r.fmr, 4) << "," << Num(r.mma_1px, 4) << "," << Num(r.mma_3px, 4) << ","
+        << Num(r.mma_5px, 4) << "," << Num(r.mma_10px, 4) << "," << kResultsMetricsVersion << "\n";
   WriteFileChecked(dir + "/summary.csv", sum.str(), shown + "/summary.csv");
   // results.h5
   {
@@ -185,6 +241,11 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       SetAttr(root, "catalogue", info.catalogue);
       SetAttr(root, "catalogue_id", info.catalogue_id);
       SetAttr(root, "tool_version", kVersion);
+      {
+        long long v = kResultsMetricsVersion;
+        H5::Attribute a = root.createAttribute("metrics_version", H5::PredType::STD_I64LE, H5::DataSpace(H5S_SCALAR));
+        a.write(H5::PredType::NATIVE_LLONG, &v);
+      }
       std::time_t t = std::time(nullptr);
       char when[32];
       std::strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
@@ -196,7 +257,9 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       }
       H5::Group g = f.createGroup("rows");
       std::vector<std::string> scene, sample, gt, measure, status, reason, details;
-      std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H;
+      std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H, overlap, view_angle, gt_t, rre, rte,
+          rmse, ir;
+      std::vector<std::string> kind;
       std::vector<long long> mid, corr, inl, iters;
       for (const Row& r : rows) {
         const MeasureResult& m = *r.m;
@@ -215,6 +278,14 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         rate.push_back(m.inlier_rate);
         secs.push_back(m.seconds);
         sample_secs.push_back(r.s->seconds);
+        kind.push_back(ToString(r.s->kind));
+        overlap.push_back(r.s->overlap);
+        view_angle.push_back(r.s->view_angle_deg);
+        gt_t.push_back(r.s->gt_translation_m);
+        rre.push_back(m.rre_deg);
+        rte.push_back(m.rte_m);
+        rmse.push_back(m.rmse_m);
+        ir.push_back(m.ir_gt);
         mid.push_back(m.measure_id);
         corr.push_back(static_cast<long long>(m.correspondences));
         inl.push_back(static_cast<long long>(m.inliers));
@@ -243,6 +314,14 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       WriteStrings(g, "reason", reason);
       WriteStrings(g, "details_json", details);
       WriteNumbers(g, "sample_seconds", sample_secs);
+      WriteStrings(g, "kind", kind);
+      WriteNumbers(g, "overlap", overlap);
+      WriteNumbers(g, "view_angle_deg", view_angle);
+      WriteNumbers(g, "gt_translation_m", gt_t);
+      WriteNumbers(g, "rre_deg", rre);
+      WriteNumbers(g, "rte_m", rte);
+      WriteNumbers(g, "rmse_m", rmse);
+      WriteNumbers(g, "ir_gt", ir);
       hsize_t n = rows.size();
       hsize_t dt[3] = {n, 4, 4}, dh[3] = {n, 3, 3};
       H5::DataSet dT = g.createDataSet("T_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dt));
@@ -250,7 +329,12 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       H5::DataSet dH = g.createDataSet("H_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dh));
       if (n) dH.write(H.data(), H5::PredType::NATIVE_DOUBLE);
       H5::Group sg = f.createGroup("summary");
-      std::vector<std::string> sgt, smeasure;
+      std::vector<std::string> sgt, smeasure, skind;
+      std::map<std::string, std::vector<double>> smetric;  // every name present even with no row
+      for (const char* name : {"mean_rre_deg", "median_rre_deg", "max_rre_deg", "mean_rte_m", "rr_1deg_2cm",
+                               "rr_15deg_30cm", "rr_rmse_20cm", "maa_rot_10deg", "fmr", "mma_1px", "mma_3px",
+                               "mma_5px", "mma_10px"})
+        smetric[name];
       std::vector<long long> sid, ssamples, sfail;
       std::vector<double> smean, smed, sp90, smax, srate, ssec;
       for (const SummaryRow& r : summary) {
@@ -265,6 +349,14 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         smax.push_back(r.max_abs);
         srate.push_back(r.mean_inlier_rate);
         ssec.push_back(r.median_seconds);
+        skind.push_back(r.kind);
+        for (const auto& [name, value] :
+             {std::pair<const char*, double>{"mean_rre_deg", r.mean_rre_deg}, {"median_rre_deg", r.median_rre_deg},
+              {"max_rre_deg", r.max_rre_deg}, {"mean_rte_m", r.mean_rte_m}, {"rr_1deg_2cm", r.rr_1deg_2cm},
+              {"rr_15deg_30cm", r.rr_15deg_30cm}, {"rr_rmse_20cm", r.rr_rmse_20cm}, {"maa_rot_10deg", r.maa_rot_10deg},
+              {"fmr", r.fmr}, {"mma_1px", r.mma_1px}, {"mma_3px", r.mma_3px}, {"mma_5px", r.mma_5px},
+              {"mma_10px", r.mma_10px}})
+          smetric[name].push_back(value);
       }
       WriteStrings(sg, "gt", sgt);
       WriteNumbers(sg, "measure_id", sid);
@@ -277,6 +369,9 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       WriteNumbers(sg, "max_abs_error_deg", smax);
       WriteNumbers(sg, "mean_inlier_rate", srate);
       WriteNumbers(sg, "median_seconds", ssec);
+      WriteStrings(sg, "kind", skind);
+      for (const auto& [name, values] : smetric) WriteNumbers(sg, name, values);
+      WriteNumbers(sg, "metrics_version", std::vector<long long>(summary.size(), kResultsMetricsVersion));
     } catch (const H5::Exception& e) {
       AbandonFile(&file, shown);
       throw Error(shown + "/results.h5: HDF5 error in " + e.getFuncName() + ": " + e.getDetailMsg() +
@@ -401,7 +496,35 @@ bool IsFusion(int measure_id) {
 }
 }  // namespace
 
+namespace {
+// A view sample's table: the 6-DoF errors of every measure, best first.
+std::string ViewTable(const SampleResult& r) {
+  std::vector<const MeasureResult*> order;
+  for (const auto& m : r.measures) order.push_back(&m);
+  std::stable_sort(order.begin(), order.end(), [](const MeasureResult* a, const MeasureResult* b) {
+    if (a->ok != b->ok) return a->ok;
+    return a->ok && a->rre_deg < b->rre_deg;
+  });
+  std::ostringstream s;
+  char line[256];
+  std::snprintf(line, sizeof line, "%s/%s  view %.2f deg, %.3f m (overlap %.3f, gt %s)\n", r.scene.c_str(), r.sample.c_str(),
+                r.view_angle_deg, r.gt_translation_m, r.overlap, ToString(r.gt));
+  s << line << "measure             rre_deg     rte_m    rmse_m   ir_gt  inliers   seconds\n";
+  for (const MeasureResult* m : order) {
+    const std::string id = m->measure + " (" + std::to_string(m->measure_id) + ")";
+    if (m->ok)
+      std::snprintf(line, sizeof line, "%-16s %10s %9s %9s %7s %8zu %9.3f\n", id.c_str(), Num(m->rre_deg, 4).c_str(),
+                    Num(m->rte_m, 4).c_str(), Num(m->rmse_m, 4).c_str(), Num(m->ir_gt, 3).c_str(), m->inliers, m->seconds);
+    else
+      std::snprintf(line, sizeof line, "%-16s %10s %9s  failed: %s\n", id.c_str(), "-", "-", m->reason.substr(0, 80).c_str());
+    s << line;
+  }
+  return s.str();
+}
+}  // namespace
+
 std::string Figure10Table(const SampleResult& r) {
+  if (r.kind == SampleKind::kView) return ViewTable(r);
   const MeasureResult* mdv = nullptr;
   for (const auto& m : r.measures)
     if (m.measure_id == eval::kMdv) mdv = &m;
@@ -447,13 +570,16 @@ std::string Figure10Table(const SampleResult& r) {
 std::string SummaryTable(const std::vector<SummaryRow>& rows) {
   std::ostringstream s;
   char line[256];
-  std::snprintf(line, sizeof line, "%-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s\n", "gt", "measure", "samples", "fail",
-                "mean|err|", "median", "p90", "max", "inliers", "median_s");
+  std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s %9s %9s %7s\n", "kind", "gt", "measure",
+                "samples", "fail", "mean|err|", "median", "p90", "max", "inliers", "median_s", "mean_rre", "mean_rte",
+                "rr_1/2");
   s << line;
   for (const SummaryRow& r : rows) {
-    std::snprintf(line, sizeof line, "%-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f\n", r.gt.c_str(), r.measure.c_str(), r.samples,
-                  r.failures, Num(r.mean_abs, 4).c_str(), Num(r.median_abs, 4).c_str(), Num(r.p90_abs, 4).c_str(),
-                  Num(r.max_abs, 4).c_str(), Num(r.mean_inlier_rate, 3).c_str(), r.median_seconds);
+    std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f %9s %9s %7s\n", r.kind.c_str(),
+                  r.gt.c_str(), r.measure.c_str(), r.samples, r.failures, Num(r.mean_abs, 4).c_str(),
+                  Num(r.median_abs, 4).c_str(), Num(r.p90_abs, 4).c_str(), Num(r.max_abs, 4).c_str(),
+                  Num(r.mean_inlier_rate, 3).c_str(), r.median_seconds, Num(r.mean_rre_deg, 4).c_str(),
+                  Num(r.mean_rte_m, 4).c_str(), Num(r.rr_1deg_2cm, 3).c_str());
     s << line;
   }
   return s.str();

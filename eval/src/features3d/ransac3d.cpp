@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "features3d/features3d_internal.hpp"
@@ -76,6 +77,8 @@ Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a,
   auto finish = [&](const std::string& reason) {
     e.reason = reason;
     e.ok = reason.empty();
+    e.has_pose = e.ok;  // a rigid fit is a 6-DoF pose
+    if (!e.ok) e.T_sample_from_a.setConstant(std::numeric_limits<double>::quiet_NaN());
     e.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
     return e;
   };
@@ -157,6 +160,7 @@ Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a,
     for (int i : inliers) s2 += (a[i].cast<double>() - centroid).squaredNorm();
     e.residual_rms = std::sqrt(r2 / inliers.size());
     e.inlier_spread = std::sqrt(s2 / inliers.size());
+    e.translation_sigma_m = e.residual_rms / std::sqrt(static_cast<double>(inliers.size()));
   }
   e.details["threshold_m"] = threshold_m;
   e.details["inlier_indices"] = inliers;

@@ -17,12 +17,15 @@ namespace mdreg::eval {
 struct VoteOptions {
   double vote_threshold_deg = 0.2;  // a vote joins a cluster whose first vote is this close
   std::size_t min_inliers = 4;      // an estimate votes only with at least this many inliers
+  // 6-DoF (view samples) only: the first vote's translation must be this close too (m).
+  double translation_threshold_m = 0.05;
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>  // each field once (options.hpp)
   static void VisitFields(Self& s, Visitor&& v) {
     v("vote_threshold_deg", s.vote_threshold_deg);
     v("min_inliers", s.min_inliers);
+    v("translation_threshold_m", s.translation_threshold_m);
   }
 };
 
@@ -36,6 +39,12 @@ struct VoteCluster {
   bool has_3d = false;
   std::vector<double> weights;  // per member, summing to 1 (MDv: all equal)
   double density = 0;           // MDv+ only: kernel density at the mode (votes per degree)
+  // 6-DoF votes only (has_pose): the cluster's mean motion and the RMS translation deviation of
+  // its members; first_deg / mean_deg are then the rotation angles (geodesic magnitudes) of the
+  // anchor and the mean, spread_deg the RMS geodesic deviation of the members from the mean.
+  bool six_dof = false;
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  double spread_m = 0;
   Json ToJson() const;
 };
 
@@ -75,6 +84,16 @@ struct MdvPlusOptions {
   IcpOptions icp;
   double max_refinement_shift_deg = 0.5;  // ICP may move the angle this far from the fused one
   double min_refinement_fitness = 0.3;    // fraction of model points with a partner
+  // 6-DoF (view samples, MdvPlus6D): the translation part of each vote's kernel, its floor and
+  // default, and how far ICP may move the fused translation.
+  double bandwidth_m = 0.01;
+  double sigma_floor_m = 0.001;
+  double default_sigma_t_m = 0.02;
+  double max_refinement_shift_m = 0.05;
+  // ICP iterations at least this on 6-DoF samples: a pose fused from 6-DoF votes starts farther
+  // from the optimum than an in-plane one (32 view samples of milk and grabber1: 40 iterations
+  // left 5 of 32 unconverged, mean RRE 0.040 deg; 100 left 2, 0.033 deg).
+  int view_icp_iterations = 100;
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>
@@ -91,6 +110,11 @@ struct MdvPlusOptions {
     v("refine", s.refine);
     v("max_refinement_shift_deg", s.max_refinement_shift_deg);
     v("min_refinement_fitness", s.min_refinement_fitness);
+    v("bandwidth_m", s.bandwidth_m);
+    v("sigma_floor_m", s.sigma_floor_m);
+    v("default_sigma_t_m", s.default_sigma_t_m);
+    v("max_refinement_shift_m", s.max_refinement_shift_m);
+    v("view_icp_iterations", s.view_icp_iterations);
     v("icp", s.icp);
   }
 };
@@ -104,5 +128,22 @@ struct MdvPlusOptions {
 // model is the scene A frame, sample the sample frame (T maps model to sample coordinates).
 FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
                      const Frame& sample, const MdvPlusOptions& options);
+
+// The same two fusions on SE(3), for samples whose motion is not an in-plane rotation (view
+// samples): every vote is an estimate with has_pose and a finite T_sample_from_a.
+// MDv (6-DoF), the report's rule generalised: votes in id order; a vote joins the FIRST cluster
+// whose FIRST vote is within vote_threshold_deg in geodesic rotation distance and within
+// translation_threshold_m in translation, else starts a new one; winner as MultiDescriptorVote;
+// the result is the winner's mean motion (chordal mean of the rotations, mean translation).
+FusionResult MultiDescriptorVote6D(const std::vector<Estimate>& estimates, const VoteOptions& options);
+// MDv+ (6-DoF): each vote a Gaussian kernel on rotation (geodesic, width hypot(sigma, bandwidth_deg))
+// times translation (width hypot(sigma_t, bandwidth_m)); modes by mean shift from every vote;
+// members gated at gate_sigma kernel widths in both; the densest mode holding both modalities
+// wins; the fused motion is the inverse-variance weighted mean of its members (rotation in the
+// tangent space at the mode); then point-to-plane ICP from it, accepted when it converges with
+// fitness >= min_refinement_fitness and moves the fused motion by at most
+// max_refinement_shift_deg and max_refinement_shift_m. Order-free (votes sorted canonically).
+FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& model, const Frame& sample,
+                       const MdvPlusOptions& options);
 
 }  // namespace mdreg::eval

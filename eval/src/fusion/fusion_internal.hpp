@@ -33,6 +33,8 @@ int PickWinner(const std::vector<VoteCluster>& clusters, bool need_both, Better 
   return winner;
 }
 
+double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit);  // mdv_plus.cpp
+
 Json MatrixToJson(const Eigen::MatrixXd& m);  // row-major nested arrays
 const char* ModalityName(Modality modality);
 

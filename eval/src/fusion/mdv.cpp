@@ -79,14 +79,24 @@ void VoteOptions::Check() const {
     s << "VoteOptions.vote_threshold_deg = " << vote_threshold_deg << ": must be in (0, 180)";
     throw Error(s.str());
   }
+  if (!(translation_threshold_m > 0 && std::isfinite(translation_threshold_m))) {
+    std::ostringstream s;
+    s << "VoteOptions.translation_threshold_m = " << translation_threshold_m << ": must be > 0";
+    throw Error(s.str());
+  }
 }
 
 Json VoteCluster::ToJson() const {
   Json names = Json::array();
   for (int id : members) names.push_back(MeasureName(id));
-  return {{"members", members}, {"member_names", names}, {"first_deg", first_deg},
-          {"mean_deg", mean_deg}, {"spread_deg", spread_deg}, {"has_2d", has_2d},
-          {"has_3d", has_3d},     {"weights", weights},     {"density", density}};
+  Json j = {{"members", members}, {"member_names", names}, {"first_deg", first_deg},
+            {"mean_deg", mean_deg}, {"spread_deg", spread_deg}, {"has_2d", has_2d},
+            {"has_3d", has_3d},     {"weights", weights},     {"density", density}};
+  if (six_dof) {
+    j["T"] = fusion_internal::MatrixToJson(T);
+    j["spread_m"] = spread_m;
+  }
+  return j;
 }
 
 Json FusionResult::ToJson() const {

@@ -67,6 +67,27 @@
 
 namespace mdreg::eval {
 
+namespace fusion_internal {
+
+// The angular uncertainty of a vote from its fit: the standard error of a rotation fitted to n
+// points (see 2. above), scaled, with the floor in quadrature.
+double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit) {
+  const Estimate& e = *v.estimate;
+  const bool is_2d = v.modality == Modality::k2D;
+  double sigma = is_2d ? o.default_sigma_2d_deg : o.default_sigma_3d_deg;
+  *from_fit = std::isfinite(e.residual_rms) && e.residual_rms >= 0 &&
+              std::isfinite(e.inlier_spread) && e.inlier_spread > 0 && e.inliers > 0;
+  if (*from_fit) {
+    const double rad =
+        e.residual_rms / (e.inlier_spread * std::sqrt(static_cast<double>(e.inliers)));
+    sigma = (is_2d ? o.sigma_scale_2d : o.sigma_scale_3d) * rad * 180.0 / 3.14159265358979323846;
+  }
+  return std::sqrt(sigma * sigma + o.sigma_floor_deg * o.sigma_floor_deg);
+}
+
+}  // namespace fusion_internal
+
+using fusion_internal::SigmaDeg;
 using fusion_internal::Vote;
 
 namespace {
@@ -82,20 +103,6 @@ struct WeightedVote {
   double kernel_deg = 0;   // width of its kernel in the mode search
   bool sigma_from_fit = false;
 };
-
-double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit) {
-  const Estimate& e = *v.estimate;
-  const bool is_2d = v.modality == Modality::k2D;
-  double sigma = is_2d ? o.default_sigma_2d_deg : o.default_sigma_3d_deg;
-  *from_fit = std::isfinite(e.residual_rms) && e.residual_rms >= 0 &&
-              std::isfinite(e.inlier_spread) && e.inlier_spread > 0 && e.inliers > 0;
-  if (*from_fit) {
-    const double rad =
-        e.residual_rms / (e.inlier_spread * std::sqrt(static_cast<double>(e.inliers)));
-    sigma = (is_2d ? o.sigma_scale_2d : o.sigma_scale_3d) * rad * 180.0 / kPi;
-  }
-  return std::sqrt(sigma * sigma + o.sigma_floor_deg * o.sigma_floor_deg);
-}
 
 // Sum of the vote kernels at angle_deg, in votes per degree.
 double Density(const std::vector<WeightedVote>& votes, double angle_deg) {
@@ -151,6 +158,12 @@ void MdvPlusOptions::Check() const {
     Fail("default_sigma_3d_deg", default_sigma_3d_deg, "must be > 0");
   if (!positive(max_refinement_shift_deg))
     Fail("max_refinement_shift_deg", max_refinement_shift_deg, "must be > 0");
+  if (!positive(bandwidth_m)) Fail("bandwidth_m", bandwidth_m, "must be > 0");
+  if (!positive(sigma_floor_m)) Fail("sigma_floor_m", sigma_floor_m, "must be > 0");
+  if (!positive(default_sigma_t_m)) Fail("default_sigma_t_m", default_sigma_t_m, "must be > 0");
+  if (view_icp_iterations < 1 || view_icp_iterations > 10000)
+    Fail("view_icp_iterations", view_icp_iterations, "must be in 1..10000");
+  if (!positive(max_refinement_shift_m)) Fail("max_refinement_shift_m", max_refinement_shift_m, "must be > 0");
   if (!(min_refinement_fitness >= 0 && min_refinement_fitness <= 1))
     Fail("min_refinement_fitness", min_refinement_fitness, "must be in [0, 1]");
   try {

@@ -49,6 +49,13 @@ double FractionWithin(const std::vector<double>& values, double threshold) {
   return static_cast<double>(ok) / static_cast<double>(values.size());
 }
 
+double FractionBelow(const std::vector<double>& values, double threshold) {
+  if (values.empty()) return kNaN;
+  std::size_t ok = 0;
+  for (double v : values) ok += v < threshold;  // NaN: false
+  return static_cast<double>(ok) / static_cast<double>(values.size());
+}
+
 double RotationMaa10Deg(const std::vector<double>& rre_deg) {
   if (rre_deg.empty()) return kNaN;
   double sum = 0;

@@ -6,7 +6,7 @@
 
 namespace mdreg::eval {
 
-inline constexpr int kMetricsVersion = 1;
+// metrics_version: mdreg::kResultsMetricsVersion (mdreg/results.hpp), stored with every result.
 
 // Geodesic rotation error: the angle of R_est^T R_gt, in degrees, in [0, 180]. The trace is
 // clamped to [-1, 3] so that rounding never gives NaN.
@@ -24,6 +24,8 @@ double RegistrationRecall(const std::vector<double>& rre_deg, const std::vector<
                           double max_rre_deg, double max_rte_m);
 // The fraction of values <= threshold (inclusive; NaN counts as above). NaN for no value.
 double FractionWithin(const std::vector<double>& values, double threshold);
+// The fraction of values < threshold (strict; NaN counts as above). NaN for no value.
+double FractionBelow(const std::vector<double>& values, double threshold);
 // Rotation-only mean average accuracy: the mean over thresholds 1, 2, ..., 10 deg of
 // FractionWithin(rre_deg, threshold); a failure (NaN) is wrong at every threshold.
 double RotationMaa10Deg(const std::vector<double>& rre_deg);

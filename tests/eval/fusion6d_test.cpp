@@ -1,0 +1,220 @@
+// MDv and MDv+ on SE(3) (eval/src/fusion/mdv6d.cpp): known answers on synthetic pose votes, and
+// MDv+'s ICP refinement on a real view sample of the milk frame.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "fusion/fusion.hpp"
+#include "mdreg/catalogue.hpp"
+#include "mdreg/geometry.hpp"
+#include "mdreg/noise.hpp"
+#include "mdreg/pcd_io.hpp"
+#include "mdreg/view.hpp"
+#include "metrics/metrics.hpp"
+#include "test_data.hpp"
+
+namespace mdreg::eval {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// The truth of the synthetic cases: yaw 12, pitch -7, roll 3 about a pivot at 1 m, plus a shift.
+Eigen::Matrix4d Truth() {
+  ViewPose p;
+  p.yaw_deg = 12;
+  p.pitch_deg = -7;
+  p.roll_deg = 3;
+  p.tx_m = 0.05;
+  p.tz_m = -0.1;
+  return ViewTransform(p, 1.0);
+}
+
+// T moved by a rotation of angle_deg about `axis` (applied after T) and a translation shift.
+Eigen::Matrix4d Perturb(const Eigen::Matrix4d& T, double angle_deg, Eigen::Vector3d axis, Eigen::Vector3d shift_m) {
+  Eigen::Matrix4d D = Eigen::Matrix4d::Identity();
+  D.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle_deg * kPi / 180, axis.normalized()).toRotationMatrix();
+  Eigen::Matrix4d out = D * T;
+  out.topRightCorner<3, 1>() += shift_m;
+  return out;
+}
+
+// An ok pose estimate whose residual, spread and inliers predict sigma_deg, with sigma_m.
+Estimate PoseVote(int id, const Eigen::Matrix4d& T, double sigma_deg = 0.05, double sigma_m = 0.003,
+                  std::size_t inliers = 50) {
+  Estimate e;
+  e.measure_id = id;
+  e.ok = true;
+  e.has_pose = true;
+  e.T_sample_from_a = T;
+  e.rotation_deg = AngleFromRigidDeg(T);
+  e.correspondences = 2 * inliers;
+  e.inliers = inliers;
+  e.inlier_rate = 0.5;
+  e.inlier_spread = 0.3;
+  e.residual_rms = sigma_deg * kPi / 180.0 * e.inlier_spread * std::sqrt(double(inliers));
+  e.translation_sigma_m = sigma_m;
+  return e;
+}
+
+double Rre(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b) {
+  return RotationErrorDeg(a.topLeftCorner<3, 3>(), b.topLeftCorner<3, 3>());
+}
+double Rte(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b) {
+  return (a.topRightCorner<3, 1>() - b.topRightCorner<3, 1>()).norm();
+}
+
+Eigen::Matrix4d MatrixFromFusedJson(const Json& rows) {
+  Eigen::Matrix4d T;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) T(r, c) = rows.at(r).at(c).get<double>();
+  return T;
+}
+
+MdvPlusOptions NoRefine() {
+  MdvPlusOptions o;
+  o.refine = false;
+  return o;
+}
+
+const Eigen::Vector3d kX(1, 0, 0), kY(0, 1, 0), kZ(0, 0, 1);
+
+TEST(Mdv6D, ClustersByRotationThenTranslationAndAveragesTheWinner) {
+  const Eigen::Matrix4d T = Truth();
+  // Four votes within 0.1 deg and 5 mm of the truth, one 2D outlier (3 deg off) and a 3D vote
+  // with the right rotation but 0.2 m off in translation: it must not join.
+  const std::vector<Estimate> in = {
+      PoseVote(kSift, Perturb(T, 0.05, kX, {0.002, 0, 0})), PoseVote(kSurf, Perturb(T, 3.0, kY, {0, 0, 0})),
+      PoseVote(kOrb, Perturb(T, 0.08, kY, {0, -0.003, 0})), PoseVote(kFpfh, Perturb(T, 0.04, kZ, {0, 0, 0.004})),
+      PoseVote(kShot352, Perturb(T, 0.0, kZ, {0.2, 0, 0})),  PoseVote(kMd3dR, Perturb(T, 0.06, -kX, {-0.001, 0.001, 0}))};
+  const FusionResult r = MultiDescriptorVote6D(in, VoteOptions{});
+  ASSERT_TRUE(r.estimate.ok) << r.estimate.reason;
+  ASSERT_GE(r.winner, 0);
+  const VoteCluster& w = r.clusters[r.winner];
+  EXPECT_EQ(w.members, (std::vector<int>{kSift, kOrb, kFpfh, kMd3dR}));
+  EXPECT_EQ(r.clusters.size(), 3u);  // the winner, SURF's, SHOT352's
+  EXPECT_TRUE(r.estimate.has_pose);
+  // The mean of four votes each within 0.08 deg / 5 mm lies within those bounds.
+  EXPECT_LT(Rre(r.estimate.T_sample_from_a, T), 0.08);
+  EXPECT_LT(Rte(r.estimate.T_sample_from_a, T), 0.005);
+  // The translation is the plain mean of the members'.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (int i : {0, 2, 3, 5}) mean += in[i].T_sample_from_a.topRightCorner<3, 1>();
+  EXPECT_NEAR((r.estimate.T_sample_from_a.topRightCorner<3, 1>() - mean / 4).norm(), 0, 1e-12);
+}
+
+TEST(Mdv6D, AnchorsAtTheFirstVoteAsTheReport) {
+  // The report's order dependence, kept: SIFT at +0.15 deg anchors; FPFH at -0.1 deg is 0.25 deg
+  // from it and starts its own cluster although it is nearer the truth.
+  const Eigen::Matrix4d T = Truth();
+  const std::vector<Estimate> in = {PoseVote(kSift, Perturb(T, 0.15, kX, {0, 0, 0})),
+                                    PoseVote(kFpfh, Perturb(T, -0.1, kX, {0, 0, 0}))};
+  const FusionResult r = MultiDescriptorVote6D(in, VoteOptions{});
+  EXPECT_EQ(r.clusters.size(), 2u);
+  EXPECT_FALSE(r.estimate.ok);  // no cluster holds both modalities
+  EXPECT_NE(r.estimate.reason.find("both 2D and 3D"), std::string::npos) << r.estimate.reason;
+}
+
+TEST(Mdv6D, NoPoseNoVote) {
+  Estimate failed;
+  failed.measure_id = kSift;
+  failed.reason = "too few matches";
+  Estimate no_pose = PoseVote(kFpfh, Truth());
+  no_pose.has_pose = false;
+  const FusionResult r = MultiDescriptorVote6D({failed, no_pose}, VoteOptions{});
+  EXPECT_FALSE(r.estimate.ok);
+  EXPECT_NE(r.estimate.reason.find("no estimate voted"), std::string::npos);
+  EXPECT_FALSE(r.estimate.T_sample_from_a.allFinite());  // no made-up motion
+}
+
+TEST(MdvPlus6D, WeightsPreciseVotesAndIgnoresOutliers) {
+  const Eigen::Matrix4d T = Truth();
+  // A precise 3D vote 0.01 deg / 0.5 mm off, coarse 2D votes 0.15-0.2 deg off to one side, and
+  // a far outlier. The weighted mean must sit much nearer the precise vote than a plain mean.
+  const std::vector<Estimate> in = {
+      PoseVote(kSift, Perturb(T, 0.15, kX, {0.004, 0, 0}), 0.1, 0.006),
+      PoseVote(kSurf, Perturb(T, 0.2, kX, {0.005, 0, 0}), 0.1, 0.006),
+      PoseVote(kOrb, Perturb(T, 4.0, kY, {0.05, 0, 0}), 0.1, 0.006),
+      PoseVote(kFpfh, Perturb(T, 0.01, kX, {0.0005, 0, 0}), 0.01, 0.0005)};
+  const FusionResult r = MdvPlus6D(in, Frame{}, Frame{}, NoRefine());
+  ASSERT_TRUE(r.estimate.ok) << r.estimate.reason;
+  const VoteCluster& w = r.clusters[r.winner];
+  EXPECT_EQ(w.members, (std::vector<int>{kSift, kSurf, kFpfh}));
+  EXPECT_TRUE(w.has_2d && w.has_3d);
+  EXPECT_LT(Rre(r.estimate.T_sample_from_a, T), 0.02);
+  EXPECT_LT(Rte(r.estimate.T_sample_from_a, T), 0.001);
+  // A plain mean of the three members would be ~0.12 deg off.
+  EXPECT_EQ(r.estimate.details["source"], "fused");
+}
+
+TEST(MdvPlus6D, IsOrderFreeToTheBit) {
+  const Eigen::Matrix4d T = Truth();
+  std::vector<Estimate> in = {PoseVote(kSift, Perturb(T, 0.12, kX, {0.003, 0, 0}), 0.08),
+                              PoseVote(kOrb, Perturb(T, -0.05, kY, {0, 0.002, 0}), 0.1),
+                              PoseVote(kFpfh, Perturb(T, 0.03, kZ, {0, 0, 0.001}), 0.03),
+                              PoseVote(kMd3dR, Perturb(T, 0.07, kX, {0.001, 0, 0}), 0.05)};
+  const Eigen::Matrix4d first = MdvPlus6D(in, Frame{}, Frame{}, NoRefine()).estimate.T_sample_from_a;
+  std::reverse(in.begin(), in.end());
+  std::swap(in[1], in[2]);
+  const Eigen::Matrix4d second = MdvPlus6D(in, Frame{}, Frame{}, NoRefine()).estimate.T_sample_from_a;
+  EXPECT_TRUE(first == second) << first << "\n" << second;
+}
+
+TEST(MdvPlus6D, NeedsBothModalitiesWhenBothVote) {
+  const Eigen::Matrix4d T = Truth();
+  // Coherent 2D votes far from coherent 3D votes: no mode holds both.
+  const std::vector<Estimate> in = {PoseVote(kSift, T), PoseVote(kSurf, Perturb(T, 0.01, kX, {0, 0, 0})),
+                                    PoseVote(kFpfh, Perturb(T, 5.0, kY, {0.1, 0, 0})),
+                                    PoseVote(kShot352, Perturb(T, 5.01, kY, {0.1, 0, 0}))};
+  const FusionResult r = MdvPlus6D(in, Frame{}, Frame{}, NoRefine());
+  EXPECT_FALSE(r.estimate.ok);
+  EXPECT_NE(r.estimate.reason.find("modalities disagree"), std::string::npos) << r.estimate.reason;
+  MdvPlusOptions any = NoRefine();
+  any.require_both_modalities = false;
+  EXPECT_TRUE(MdvPlus6D(in, Frame{}, Frame{}, any).estimate.ok);
+}
+
+// A real view sample: the milk frame seen from yaw 10, pitch -6, roll 2, moved 5 cm sideways and
+// 10 cm nearer, with Kinect noise synthesised in the view. Votes 0.2-0.35 deg and 4-9 mm off.
+TEST(MdvPlus6D, IcpRefinesTheFusedPoseOnARealViewSample) {
+  SceneRecord scene;
+  scene.name = "milk";
+  scene.a = LoadPcd(test::MilkPcd());
+  KinectNoiseOptions noise;
+  noise.random_seed = 3;
+  scene.b = SynthesizeKinectB(scene.a, noise);
+  scene.b_origin = "synthesized";
+  PlannedPose pose;
+  pose.pose.yaw_deg = 10;
+  pose.pose.pitch_deg = -6;
+  pose.pose.roll_deg = 2;
+  pose.pose.tx_m = 0.05;
+  pose.pose.tz_m = -0.1;
+  pose.source = "pose";
+  const SampleRecord sample = MakeViewSample(scene, pose, MedianDepth(scene.a), ViewSampleOptions{});
+  const Eigen::Matrix4d T = sample.T_sample_from_a;
+  const std::vector<Estimate> in = {PoseVote(kSift, Perturb(T, 0.3, kX, {0.006, 0, 0}), 0.15, 0.008),
+                                    PoseVote(kSurf, Perturb(T, 0.35, kY, {0, 0.009, 0}), 0.2, 0.01),
+                                    PoseVote(kFpfh, Perturb(T, 0.2, kZ, {0, 0, 0.004}), 0.1, 0.004),
+                                    PoseVote(kMd3dR, Perturb(T, 0.25, -kX, {0.005, 0, 0}), 0.12, 0.005)};
+  MdvPlusOptions options;
+  options.icp = IcpOptionsForDepth(scene.a, options.icp);
+  const FusionResult r = MdvPlus6D(in, scene.a, sample.frame, options);
+  ASSERT_TRUE(r.estimate.ok) << r.estimate.reason;
+  const Json& ref = r.estimate.details["refinement"];
+  ASSERT_EQ(ref["status"], "accepted") << ref.dump(1);
+  const Eigen::Matrix4d fused = MatrixFromFusedJson(r.estimate.details["fused_T"]);
+  const double rre = Rre(r.estimate.T_sample_from_a, T), rte = Rte(r.estimate.T_sample_from_a, T);
+  std::printf("milk view: fused %.4f deg %.4f m, ICP %.4f deg %.4f m, fitness %.3f, %.2f s\n", Rre(fused, T),
+              Rte(fused, T), rre, rte, ref["fitness"].get<double>(), ref["seconds"].get<double>());
+  EXPECT_LT(rre, 0.05);
+  EXPECT_LT(rte, 0.002);
+  EXPECT_LT(rre, Rre(fused, T));
+}
+
+}  // namespace
+}  // namespace mdreg::eval
