@@ -2,6 +2,7 @@
 # geometry conventions, noise model, ICP, catalogue).
 add_library(mdreg_core STATIC
   src/frame.cpp
+  src/fields.cpp
   src/files.cpp
   src/pcd_io.cpp
   src/metadata.cpp
@@ -20,7 +21,8 @@ target_include_directories(mdreg_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${HDF5_
 target_compile_definitions(mdreg_core PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(mdreg_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE ${PCL_LIBRARIES} ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} OpenSSL::Crypto TBB::tbb Threads::Threads)
+  PRIVATE ${PCL_LIBRARIES} ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} OpenSSL::Crypto TBB::tbb Threads::Threads
+          PkgConfig::TOMLPP)
 
 # The TUM RGB-D / ETH3D import: its own small library because it decodes PNGs with OpenCV, which
 # mdreg_core (linked by every tool and the Python module) does not otherwise need.
