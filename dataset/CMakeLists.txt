@@ -3,6 +3,7 @@
 add_library(mdreg_core STATIC
   src/frame.cpp
   src/fields.cpp
+  src/commands.cpp
   src/files.cpp
   src/pcd_io.cpp
   src/metadata.cpp

@@ -1,5 +1,5 @@
-// The subcommands of mdreg-dataset. Each throws mdreg::Error on bad input; main() turns that into
-// a message and a non-zero exit.
+// The subcommands of mdreg-dataset: parse, call the library (mdreg/commands.hpp), print. Each
+// throws mdreg::Error on bad input; main() turns that into a message and a non-zero exit.
 #pragma once
 #include <atomic>
 #include <optional>
@@ -7,49 +7,29 @@
 #include <vector>
 
 #include "mdreg/catalogue.hpp"
+#include "mdreg/commands.hpp"
 #include "mdreg/frame.hpp"
 #include "mdreg/noise.hpp"
 #include "mdreg/synth.hpp"
+#include "mdreg/tum.hpp"
 #include "mdreg/view.hpp"
 
 namespace mdreg {
 
 extern std::atomic<bool> g_interrupted;  // set by SIGINT/SIGTERM; long loops stop after the current item
 
-struct StaticTolerance {
-  double rotation_deg = 0.02;
-  double translation_m = 0.001;
-};
-
 struct IngestArgs {
   std::string catalogue, scene, a, b, meta, capture_dir;
-  std::string synthesize_b;           // "" or "kinect"
-  std::string intrinsics;             // "" (meta, else default) | "fit" | "fx,fy,cx,cy"
-  KinectNoiseOptions noise;           // seed in noise.random_seed
-  StaticTolerance tolerance;
-  bool require_static = false;
-  bool replace = false;
-  double lock_timeout_s = kDefaultLockTimeoutS;  // wait for another writer of the catalogue (s)
-  std::string command_line;
+  IngestOptions options;
 };
 int RunIngest(const IngestArgs& args);
 
 struct RotateArgs {
   std::string catalogue, scene;
-  double max_rotation_deg = 60, rotation_res_deg = 5;
-  std::vector<double> rotations;      // explicit list overrides the sweep
-  int threads = 2;                    // 1..kMaxThreads
+  RotateOptions options;
   bool quiet = false;
-  bool replace = false;               // replace samples that already exist (else: an error)
-  double lock_timeout_s = kDefaultLockTimeoutS;  // wait for another writer of the catalogue (s)
 };
-inline constexpr int kMaxThreads = 256;
-// Sample names hold the rotation to 0.01 deg, so a sweep step must be at least that, and a sweep
-// at most this many samples per scene (0.05 deg over 0..180; each sample is a full frame).
-inline constexpr double kMinRotationResDeg = 0.01;
-inline constexpr std::size_t kMaxSweepSamples = 3601;
 int RunRotate(const RotateArgs& args);
-std::vector<double> RotationSweep(double max_deg, double res_deg);
 
 struct ViewArgs {
   std::string catalogue, scene;
@@ -60,6 +40,82 @@ struct ViewArgs {
   bool quiet = false;
 };
 int RunView(const ViewArgs& args);
+
+// The configuration of `view`: the pose lists as given (a,b,c and/or MIN:MAX:STEP), explicit
+// poses, random poses, noise and renderer; Apply parses it into ViewArgs.
+enum class ViewNoise { kKinect, kNone };
+template <>
+struct EnumNames<ViewNoise> {
+  static constexpr const char* kNames[] = {"kinect", "none"};
+};
+template <>
+struct FieldList<RenderViewOptions> {
+  template <class Self, class Visitor>
+  static void Visit(Self& s, Visitor&& v) {
+    v("max_edge_jump", s.max_edge_jump);
+    v("max_triangle_px", s.max_triangle_px);
+    v("near_m", s.near_m);
+  }
+};
+struct ViewConfig {
+  std::string yaw, pitch, roll;                      // deg
+  std::string tx, ty, tz;                            // m
+  std::vector<std::string> poses;                    // "yaw,pitch,roll,tx,ty,tz" (deg, deg, deg, m, m, m)
+  int random = ViewPosesOptions{}.random_count;      // seeded random poses
+  double max_angle_deg = ViewPosesOptions{}.max_angle_deg;
+  double max_translation_m = ViewPosesOptions{}.max_translation_m;
+  std::uint64_t random_seed = ViewPosesOptions{}.random_seed;
+  ViewNoise noise = ViewSampleOptions{}.add_noise ? ViewNoise::kKinect : ViewNoise::kNone;
+  std::uint64_t noise_seed = ViewSampleOptions{}.noise.random_seed;
+  RenderViewOptions render;
+  void Apply(ViewArgs* args) const;  // throws mdreg::Error naming the flag
+  void Check() const;
+  template <class Self, class Visitor>
+  static void VisitFields(Self& s, Visitor&& v) {
+    v("yaw", s.yaw);
+    v("pitch", s.pitch);
+    v("roll", s.roll);
+    v("tx", s.tx);
+    v("ty", s.ty);
+    v("tz", s.tz);
+    v("poses", s.poses);
+    v("random", s.random);
+    v("max_angle_deg", s.max_angle_deg);
+    v("max_translation_m", s.max_translation_m);
+    v("random_seed", s.random_seed);
+    v("noise", s.noise);
+    v("noise_seed", s.noise_seed);
+    v("render", s.render);
+  }
+};
+
+template <>
+struct FieldList<SynthOptions> {
+  template <class Self, class Visitor>
+  static void Visit(Self& s, Visitor&& v) {
+    v("width", s.width);
+    v("height", s.height);
+    v("min_depth_m", s.min_depth_m);
+    v("max_depth_m", s.max_depth_m);
+    v("boxes", s.boxes);
+    v("invalid_fraction", s.invalid_fraction);
+    v("random_seed", s.random_seed);
+  }
+};
+
+// import-tum's parameters (not its paths, names or run switches).
+template <>
+struct FieldList<TumImportOptions> {
+  template <class Self, class Visitor>
+  static void Visit(Self& s, Visitor&& v) {
+    v("pairs_gap", s.pairs_gap);
+    v("max_pairs", s.max_pairs);
+    v("intrinsics", s.intrinsics);
+    v("depth_factor", s.depth_factor);
+    v("max_association_dt_s", s.max_association_dt_s);
+    v("max_gt_gap_s", s.max_gt_gap_s);
+  }
+};
 
 struct SynthArgs {
   std::string out;

@@ -7,6 +7,7 @@
 #include <iostream>
 
 #include "dataset_commands.hpp"
+#include "dataset_config.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/h5_checked.hpp"
 #include "mdreg/tum.hpp"
@@ -59,88 +60,91 @@ int main(int argc, char** argv) {
   for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
 
   mdreg::IngestArgs ingest;
-  ingest.command_line = command_line;
+  ingest.options.command_line = command_line;
   auto* in = app.add_subcommand("ingest", "add scenes (A/B snapshot pairs) to a catalogue");
-  in->add_option("--catalogue", ingest.catalogue, "catalogue file (HDF5), created if missing")->required();
+  mdreg::SubcommandConfig<mdreg::IngestOptions> in_config(in, "ingest", &ingest.options);
+  in->add_option("--catalogue", ingest.catalogue, "catalogue file (HDF5), created if missing");
   in->add_option("--scene", ingest.scene, "scene name (letters, digits, - _ .)");
   in->add_option("--a", ingest.a, "snapshot A, organized PCD");
   in->add_option("--b", ingest.b, "snapshot B of the same static scene, organized PCD");
   in->add_option("--meta", ingest.meta, "metadata sidecar (meta.json, see capture/META.md)");
-  in->add_option("--synthesize-b", ingest.synthesize_b, "make B from A with a noise model: kinect");
-  in->add_option("--seed", ingest.noise.random_seed, "seed of the synthesized noise")->capture_default_str();
+  in_config.Flag("--synthesize-b", "ingest.synthesize_b", "make B from A with a noise model: kinect (none: load --b)");
+  in_config.Flag("--seed", "ingest.noise.random_seed", "seed of the synthesized noise");
   in->add_option("--capture-dir", ingest.capture_dir, "ingest every scene directory written by mdreg-capture");
-  in->add_option("--intrinsics", ingest.intrinsics,
+  in_config.Flag("--intrinsics", "ingest.intrinsics",
                  "fx,fy,cx,cy in px, or 'fit' (from the cloud); a sidecar's intrinsics take precedence; "
                  "default: Kinect 525,525,319.5,239.5");
-  in->add_flag("--require-static", ingest.require_static, "fail if A and B are not a static pair");
-  in->add_option("--static-tolerance-deg", ingest.tolerance.rotation_deg, "static if the residual rotation is below (deg)")
-      ->capture_default_str();
-  in->add_option("--static-tolerance-m", ingest.tolerance.translation_m, "static if the residual translation is below (m)")
-      ->capture_default_str();
-  in->add_flag("--replace", ingest.replace, "replace a scene of the same name");
-  in->add_option("--lock-timeout", ingest.lock_timeout_s, "wait this long for another writer of the catalogue (s)")
+  in_config.Switch("--require-static", "ingest.require_static", "fail if A and B are not a static pair");
+  in_config.Flag("--static-tolerance-deg", "ingest.static_tolerance.rotation_deg",
+                 "static if the residual rotation is below (deg)");
+  in_config.Flag("--static-tolerance-m", "ingest.static_tolerance.translation_m",
+                 "static if the residual translation is below (m)");
+  in_config.AddFieldFlags();
+  in->add_flag("--replace", ingest.options.replace, "replace a scene of the same name");
+  in->add_option("--lock-timeout", ingest.options.lock_timeout_s, "wait this long for another writer of the catalogue (s)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));
 
   mdreg::RotateArgs rotate;
   auto* ro = app.add_subcommand("rotate", "add samples: B rotated about the optical axis, with exact ground truth");
-  ro->add_option("--catalogue", rotate.catalogue, "catalogue file")->required();
+  mdreg::SubcommandConfig<mdreg::RotateOptions> ro_config(ro, "rotate", &rotate.options);
+  ro->add_option("--catalogue", rotate.catalogue, "catalogue file");
   ro->add_option("--scene", rotate.scene, "only this scene (default: all)");
-  ro->add_option("--max-rotation", rotate.max_rotation_deg, "sweep 0..max inclusive (deg; negative allowed)")->capture_default_str();
-  ro->add_option("--rotation-res", rotate.rotation_res_deg, "sweep step (deg)")->capture_default_str();
-  ro->add_option("--rotations", rotate.rotations, "explicit list of rotations (deg), instead of the sweep")->delimiter(',');
-  ro->add_option("--threads", rotate.threads, "worker threads")->capture_default_str();
+  ro_config.Flag("--max-rotation", "rotate.max_rotation_deg", "sweep 0..max inclusive (deg; negative allowed)");
+  ro_config.Flag("--rotation-res", "rotate.rotation_res_deg", "sweep step (deg)");
+  ro_config.Flag("--rotations", "rotate.rotations", "explicit list of rotations (deg, comma-separated), instead of the sweep");
+  ro->add_option("--threads", rotate.options.threads, "worker threads")->capture_default_str();
   ro->add_flag("--quiet", rotate.quiet, "no progress line");
-  ro->add_flag("--replace", rotate.replace, "replace samples that already exist (else an existing one is an error)");
-  ro->add_option("--lock-timeout", rotate.lock_timeout_s, "wait this long for another writer of the catalogue (s)")
+  ro->add_flag("--replace", rotate.options.replace, "replace samples that already exist (else an existing one is an error)");
+  ro->add_option("--lock-timeout", rotate.options.lock_timeout_s, "wait this long for another writer of the catalogue (s)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));
 
   mdreg::ViewArgs view;
-  std::string yaw, pitch, roll, tx, ty, tz, noise = "kinect";
-  std::vector<std::string> pose_texts;
+  mdreg::ViewConfig view_config;
+  std::string noise;
   auto* vw = app.add_subcommand("view",
                                 "add samples seen from new virtual camera poses (6-DoF, occlusion, exact ground truth); "
                                 "conventions in dataset/SCHEMA.md");
-  vw->add_option("--catalogue", view.catalogue, "catalogue file")->required();
+  mdreg::SubcommandConfig<mdreg::ViewConfig> vw_config(vw, "view", &view_config);
+  vw->add_option("--catalogue", view.catalogue, "catalogue file");
   vw->add_option("--scene", view.scene, "only this scene (default: all)");
   const char* list_help = " list: a,b,c and/or MIN:MAX:STEP ranges; the grid is the product of the lists";
-  vw->add_option("--yaw", yaw, std::string("rotation about camera y, +z towards +x (deg);") + list_help);
-  vw->add_option("--pitch", pitch, std::string("rotation about camera x, +y towards +z (deg);") + list_help);
-  vw->add_option("--roll", roll, std::string("rotation about camera z, +x towards +y as rotate (deg);") + list_help);
-  vw->add_option("--tx", tx, std::string("scene translation along camera x (m);") + list_help);
-  vw->add_option("--ty", ty, std::string("scene translation along camera y (m);") + list_help);
-  vw->add_option("--tz", tz, std::string("scene translation along camera z, + is farther (m);") + list_help);
-  vw->add_option("--pose", pose_texts, "an explicit pose yaw,pitch,roll,tx,ty,tz (deg, deg, deg, m, m, m); repeatable")
-      ->take_all();
-  vw->add_option("--random", view.poses.random_count, "also N seeded random poses")->capture_default_str();
-  vw->add_option("--max-angle", view.poses.max_angle_deg, "random: rotation magnitude at most (deg)")->capture_default_str();
-  vw->add_option("--max-translation", view.poses.max_translation_m, "random: |t| at most (m)")->capture_default_str();
-  vw->add_option("--seed", view.poses.random_seed, "random: seed of the pose draws")
-      ->check(CLI::NonNegativeNumber)  // an unsigned option would wrap "-1"
-      ->capture_default_str();
+  vw_config.Flag("--yaw", "view.yaw", std::string("rotation about camera y, +z towards +x (deg);") + list_help);
+  vw_config.Flag("--pitch", "view.pitch", std::string("rotation about camera x, +y towards +z (deg);") + list_help);
+  vw_config.Flag("--roll", "view.roll", std::string("rotation about camera z, +x towards +y as rotate (deg);") + list_help);
+  vw_config.Flag("--tx", "view.tx", std::string("scene translation along camera x (m);") + list_help);
+  vw_config.Flag("--ty", "view.ty", std::string("scene translation along camera y (m);") + list_help);
+  vw_config.Flag("--tz", "view.tz", std::string("scene translation along camera z, + is farther (m);") + list_help);
+  vw_config.Flag("--pose", "view.poses", "an explicit pose yaw,pitch,roll,tx,ty,tz (deg, deg, deg, m, m, m); repeatable",
+                 /*delimiter=*/0);
+  vw_config.Flag("--random", "view.random", "also N seeded random poses");
+  vw_config.Flag("--max-angle", "view.max_angle_deg", "random: rotation magnitude at most (deg)");
+  vw_config.Flag("--max-translation", "view.max_translation_m", "random: |t| at most (m)");
+  vw_config.Flag("--seed", "view.random_seed", "random: seed of the pose draws");
+  // Not a config Flag: its message is the one users know ("neither kinect nor none").
   vw->add_option("--noise", noise, "synthesized scenes: kinect (one Kinect observation in the virtual view) or none; "
-                                   "captured scenes keep B's own noise")->capture_default_str();
-  vw->add_option("--noise-seed", view.sample.noise.random_seed, "base seed of the synthesised noise (per sample: "
-                                                                "derived from it and the sample id)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  vw->add_option("--max-edge-jump", view.sample.render.max_edge_jump,
-                 "neighbours are one surface when their depths differ by at most this x z")->capture_default_str();
-  vw->add_option("--max-triangle-px", view.sample.render.max_triangle_px,
-                 "longer mesh triangles in the view are not drawn (px); a pixel's point projects within this / sqrt(3)")
-      ->capture_default_str();
+                                   "captured scenes keep B's own noise")->default_str("kinect");
+  vw_config.Flag("--noise-seed", "view.noise_seed", "base seed of the synthesised noise (per sample: "
+                                                    "derived from it and the sample id)");
+  vw_config.Flag("--max-edge-jump", "view.render.max_edge_jump",
+                 "neighbours are one surface when their depths differ by at most this x z");
+  vw_config.Flag("--max-triangle-px", "view.render.max_triangle_px",
+                 "longer mesh triangles in the view are not drawn (px); a pixel's point projects within this / sqrt(3)");
+  vw_config.AddFieldFlags();
   vw->add_flag("--replace", view.replace, "overwrite samples of the same name (refused otherwise)");
   vw->add_option("--threads", view.threads, "worker threads")->capture_default_str();
   vw->add_flag("--quiet", view.quiet, "no progress line");
 
   mdreg::SynthArgs synth;
-  std::string depth_range = "0.8:3";
+  std::string depth_range;
   auto* sy = app.add_subcommand("synth", "write a synthetic pair (A.pcd, B.pcd, meta.json) of a textured scene");
-  sy->add_option("--out", synth.out, "output directory")->required();
-  sy->add_option("--seed", synth.synth.random_seed, "scene and noise seed")->capture_default_str();
-  sy->add_option("--depth-range", depth_range, "MIN:MAX scene depth (m)")->capture_default_str();
-  sy->add_option("--width", synth.synth.width, "image width (px)")->capture_default_str();
-  sy->add_option("--height", synth.synth.height, "image height (px)")->capture_default_str();
-  sy->add_option("--boxes", synth.synth.boxes, "boxes on the floor")->capture_default_str();
+  mdreg::SubcommandConfig<mdreg::SynthOptions> sy_config(sy, "synth", &synth.synth);
+  sy->add_option("--out", synth.out, "output directory");
+  sy_config.Flag("--seed", "synth.random_seed", "scene and noise seed");
+  sy->add_option("--depth-range", depth_range, "MIN:MAX scene depth (m)")->default_str("0.8:3");
+  sy_config.Flag("--width", "synth.width", "image width (px)");
+  sy_config.Flag("--height", "synth.height", "image height (px)");
+  sy_config.Flag("--boxes", "synth.boxes", "boxes on the floor");
+  sy_config.AddFieldFlags();
 
   mdreg::TumImportOptions tum;
   tum.command_line = command_line;
@@ -148,15 +152,23 @@ int main(int argc, char** argv) {
   bool tum_quiet = false;
   auto* it = app.add_subcommand("import-tum", "add a TUM RGB-D or ETH3D SLAM sequence: frame pairs (i, i+N) "
                                               "as scenes with motion-capture ground truth (gt mocap)");
-  it->add_option("--catalogue", tum.catalogue, "catalogue file (HDF5), created if missing")->required();
-  it->add_option("--root", tum.root, "sequence directory (rgb.txt, depth.txt, groundtruth.txt)")->required();
+  // Checked as a configuration: the paths are the command line's and are checked when it runs.
+  mdreg::SubcommandConfig<mdreg::TumImportOptions> it_config(it, "import-tum", &tum, [](const mdreg::TumImportOptions& o) {
+    mdreg::TumImportOptions c = o;
+    c.catalogue = c.catalogue.empty() ? "-" : c.catalogue;
+    c.root = c.root.empty() ? "-" : c.root;
+    c.Check();
+  });
+  it->add_option("--catalogue", tum.catalogue, "catalogue file (HDF5), created if missing");
+  it->add_option("--root", tum.root, "sequence directory (rgb.txt, depth.txt, groundtruth.txt)");
   it->add_option("--scene-prefix", tum.scene_prefix, "scene names PREFIX_<depth i>_<depth j> (default: the directory's name)");
-  it->add_option("--pairs-gap", tum.pairs_gap, "pair usable frames i and i+N")->capture_default_str();
-  it->add_option("--max-pairs", tum.max_pairs, "at most this many pairs, from the start (0: all)")->capture_default_str();
-  it->add_option("--intrinsics", tum.intrinsics,
+  it_config.Flag("--pairs-gap", "import-tum.pairs_gap", "pair usable frames i and i+N");
+  it_config.Flag("--max-pairs", "import-tum.max_pairs", "at most this many pairs, from the start (0: all)");
+  it_config.Flag("--intrinsics", "import-tum.intrinsics",
                  "fr1 | fr2 | fr3 (TUM's calibrations) | ros (525,525,319.5,239.5) | fx,fy,cx,cy in px; "
                  "default: calibration.txt (ETH3D) if present, else ros");
-  it->add_option("--depth-factor", tum.depth_factor, "depth PNG units per metre")->capture_default_str();
+  it_config.Flag("--depth-factor", "import-tum.depth_factor", "depth PNG units per metre");
+  it_config.AddFieldFlags();
   it->add_flag("--replace", tum.replace, "replace scenes of the same names");
   it->add_flag("--quiet", tum_quiet, "no progress line");
 
@@ -181,26 +193,30 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   try {
-    if (*in) return mdreg::ExitCode(mdreg::RunIngest(ingest));
-    if (*ro) return mdreg::ExitCode(mdreg::RunRotate(rotate));
+    if (*in) return in_config.Resolve() ? 0 : mdreg::ExitCode(mdreg::RunIngest(ingest));
+    if (*ro) return ro_config.Resolve() ? 0 : mdreg::ExitCode(mdreg::RunRotate(rotate));
     if (*vw) {
-      const std::pair<const std::string*, std::vector<double>*> lists[] = {
-          {&yaw, &view.poses.yaw_deg}, {&pitch, &view.poses.pitch_deg}, {&roll, &view.poses.roll_deg},
-          {&tx, &view.poses.tx_m},     {&ty, &view.poses.ty_m},         {&tz, &view.poses.tz_m}};
-      const char* flags[] = {"--yaw", "--pitch", "--roll", "--tx", "--ty", "--tz"};
-      for (int i = 0; i < 6; ++i)
-        if (vw->count(flags[i])) *lists[i].second = mdreg::ParseValueList(*lists[i].first, flags[i]);
-      for (const std::string& p : pose_texts) view.poses.poses.push_back(mdreg::ParseViewPose(p));
-      if (noise != "kinect" && noise != "none") throw mdreg::Error("--noise '" + noise + "' is neither kinect nor none");
-      view.sample.add_noise = noise == "kinect";
+      if (vw_config.Resolve([&](mdreg::ViewConfig& c) {
+            if (noise.empty()) return;
+            if (noise != "kinect" && noise != "none") throw mdreg::Error("--noise '" + noise + "' is neither kinect nor none");
+            c.noise = noise == "kinect" ? mdreg::ViewNoise::kKinect : mdreg::ViewNoise::kNone;
+          }))
+        return 0;
+      if (view.catalogue.empty()) throw mdreg::Error("view: --catalogue is required");
+      view_config.Apply(&view);
       return mdreg::ExitCode(mdreg::RunView(view));
     }
     if (*sy) {
-      ParseDepthRange(depth_range, &synth.synth);
+      if (sy_config.Resolve([&](mdreg::SynthOptions& o) {
+            if (!depth_range.empty()) ParseDepthRange(depth_range, &o);
+          }))
+        return 0;
+      if (synth.out.empty()) throw mdreg::Error("synth: --out is required");
       synth.noise.random_seed = synth.synth.random_seed;
       return mdreg::RunSynth(synth);
     }
     if (*it) {
+      if (it_config.Resolve()) return 0;
       if (!tum_quiet) tum.progress = PrintTumProgress;
       const mdreg::TumImportResult r = mdreg::ImportTum(tum);
       PrintTumReport(tum, r);
