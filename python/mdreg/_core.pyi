@@ -3,9 +3,13 @@
 Arrays: ``xyz`` (H, W, 3) float32 metres, NaN where invalid; ``rgb`` (H, W, 3) uint8 R, G, B;
 matrices float64. Errors raise ``mdreg.Error`` (a RuntimeError) with the C++ message.
 The evaluator part (EvalOptions ... evaluate_sample) exists when ``has_eval`` is True.
+
+Internal: ``Intrinsics``, ``Frame`` and ``Catalogue`` here are the native twins the evaluator
+works on; the public names are ``mdreg.Intrinsics``, ``mdreg.Frame`` and ``mdreg.Catalogue``
+(``mdreg.load_pcd`` / ``save_pcd`` / ``ingest`` / ``rotate`` / ``verify`` wrap this module).
 """
 from os import PathLike
-from typing import Any, Callable, Dict, List, Optional, Union, overload
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -106,6 +110,20 @@ class Catalogue:
     def load_sample(self, id: str) -> SampleRecord: ...
     @overload
     def load_sample(self, scene: str, name: str) -> SampleRecord: ...
+
+# The library functions behind mdreg-dataset (dataset/include/mdreg/commands.hpp). `config` holds
+# the keys of `mdreg-dataset ingest|rotate --dump-config` without the section; progress(done,
+# total) returns False to stop; the GIL is released while they work.
+ProgressFn = Optional[Callable[[int, int], Optional[bool]]]
+DEFAULT_LOCK_TIMEOUT_S: float
+DEFAULT_THREADS: int
+def capture_sources(dir: str) -> List[Tuple[str, str, str, str]]: ...
+def default_config(command: str) -> str: ...
+def ingest(catalogue: str, sources: List[Tuple[str, str, str, str]], config: Dict[str, Any], replace: bool,
+           lock_timeout_s: float, command_line: str, progress: ProgressFn) -> Dict[str, Any]: ...
+def rotate(catalogue: str, scenes: List[str], config: Dict[str, Any], threads: int, replace: bool,
+           lock_timeout_s: float, progress: ProgressFn) -> Dict[str, Any]: ...
+def verify(catalogue: str, progress: ProgressFn) -> Dict[str, Any]: ...
 
 class EvalOptions:
     """Evaluator configuration; keys and defaults are mdreg::EvalConfig::Defaults()' (see keys())."""

@@ -6,9 +6,12 @@
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include "convert.hpp"
 #include "mdreg/catalogue.hpp"
+#include "mdreg/commands.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/frame.hpp"
 #include "mdreg/pcd_io.hpp"
@@ -22,6 +25,76 @@ std::string IntrinsicsRepr(const Intrinsics& k) {
   std::snprintf(text, sizeof(text), "Intrinsics(fx=%.6g, fy=%.6g, cx=%.6g, cy=%.6g)", k.fx, k.fy,
                 k.cx, k.cy);
   return text;
+}
+
+// Options from a Python dict ({"intrinsics": "fit", "noise": {"random_seed": 3}}): every key
+// one of the struct's fields (mdreg/fields.hpp), strictly typed; the rest keeps the struct's
+// defaults.
+template <class T>
+T OptionsFromDict(pyb::handle config, const std::string& section, T options) {
+  for (const auto& [key, value] : FlattenConfig(JsonFromPython(config)))
+    if (!SetField(options, "", key, value))
+      throw Error(section + ": unknown option '" + key + "' (mdreg-dataset " + section + " --dump-config lists them)");
+  options.Check();
+  return options;
+}
+
+// A Python error (KeyboardInterrupt, or one raised by the callback) met while the work runs
+// without the GIL: the work stops after the current item, then the error is raised again.
+class PyProgress {
+ public:
+  explicit PyProgress(pyb::handle fn) : fn_(fn) {}
+  ~PyProgress() {
+    if (type_) {
+      pyb::gil_scoped_acquire gil;
+      Py_XDECREF(type_), Py_XDECREF(value_), Py_XDECREF(tb_);
+    }
+  }
+  // Called without the GIL, from the thread that called the work.
+  Progress Callback() {
+    return [this](std::size_t done, std::size_t total) {
+      pyb::gil_scoped_acquire gil;
+      if (PyErr_CheckSignals() != 0) return Stash();
+      if (fn_.is_none()) return true;
+      try {
+        pyb::object keep_going = fn_(done, total);
+        return keep_going.is_none() || keep_going.cast<bool>();
+      } catch (pyb::error_already_set& e) {
+        e.restore();
+        return Stash();
+      }
+    };
+  }
+  // With the GIL: raises the stashed error, if any.
+  void RaiseIfStopped() {
+    if (!type_) return;
+    PyErr_Restore(type_, value_, tb_);
+    type_ = value_ = tb_ = nullptr;
+    throw pyb::error_already_set();
+  }
+
+ private:
+  bool Stash() {
+    PyErr_Fetch(&type_, &value_, &tb_);
+    return false;
+  }
+  pyb::handle fn_;
+  PyObject *type_ = nullptr, *value_ = nullptr, *tb_ = nullptr;
+};
+
+pyb::dict IngestedSceneDict(const IngestedScene& s) {
+  pyb::dict d;
+  d["name"] = s.name, d["width"] = s.width, d["height"] = s.height, d["valid_points"] = s.valid_points;
+  d["b_origin"] = s.b_origin, d["gt"] = std::string(ToString(s.gt)), d["is_static"] = s.is_static;
+  d["intrinsics"] = s.intrinsics, d["intrinsics_source"] = s.intrinsics_source;
+  d["measured"] = s.measured;
+  if (s.measured) {
+    d["residual_rotation_deg"] = s.residual_rotation_deg, d["residual_about_axis_deg"] = s.residual_about_axis_deg;
+    d["residual_translation_m"] = s.residual_translation_m, d["fitness"] = s.fitness, d["rmse_m"] = s.rmse_m;
+    d["static_by"] = s.static_by;
+  }
+  d["warnings"] = s.warnings, d["seconds"] = s.seconds;
+  return d;
 }
 
 }  // namespace
@@ -57,7 +130,7 @@ void DefineDataset(pyb::module_& m) {
           }));
 
   pyb::class_<Frame>(m, "Frame",
-                     "An organized RGB-D frame. `xyz` and `rgb` return numpy copies: (H, W, 3) "
+                     "Native twin of mdreg.Frame (the public name), for the evaluator. An organized RGB-D frame. `xyz` and `rgb` return numpy copies: (H, W, 3) "
                      "float32 metres with NaN where invalid, and (H, W, 3) uint8 R, G, B.")
       .def(pyb::init([](pyb::object xyz, pyb::object rgb, const Intrinsics& intrinsics) {
              Frame frame = FrameFromNumpy(xyz, rgb, intrinsics);
@@ -180,7 +253,7 @@ void DefineDataset(pyb::module_& m) {
       });
 
   // The C++ reader (the one mdreg-eval uses); mdreg.Catalogue is the pure-h5py twin.
-  pyb::class_<Catalogue>(m, "Catalogue", "Read-only C++ catalogue reader (dataset/SCHEMA.md).")
+  pyb::class_<Catalogue>(m, "Catalogue", "Native twin of mdreg.Catalogue (the public name): the read-only C++ reader mdreg-eval uses.")
       .def(pyb::init([](const std::string& path) { return Catalogue::Open(path); }), arg("path"),
            "Raises mdreg.Error naming the file: missing, not HDF5, wrong schema or version.")
       .def_property_readonly("path", &Catalogue::path)
@@ -197,6 +270,75 @@ void DefineDataset(pyb::module_& m) {
            pyb::overload_cast<const std::string&, const std::string&>(&Catalogue::LoadSample, pyb::const_),
            arg("scene"), arg("name"))
       .def("__repr__", [](const Catalogue& c) { return "Catalogue('" + c.path() + "')"; });
+
+  // The library functions behind mdreg-dataset (mdreg/commands.hpp); mdreg.ingest, mdreg.rotate
+  // and mdreg.verify (python/mdreg/__init__.py) are the public face.
+  m.def("capture_sources", [](const std::string& dir) {
+    pyb::list out;
+    for (const IngestSource& s : CaptureSources(dir)) out.append(pyb::make_tuple(s.scene, s.a, s.b, s.meta));
+    return out;
+  }, arg("dir"), "The scene directories mdreg-capture wrote under dir: (scene, A, B, meta) tuples.");
+  m.def("default_config", [](const std::string& command) {
+    if (command == "ingest") return ToToml(IngestOptions{}, "ingest");
+    if (command == "rotate") return ToToml(RotateOptions{}, "rotate");
+    throw Error("default_config: no configuration for '" + command + "' (ingest, rotate)");
+  }, arg("command"), "The defaults as mdreg-dataset COMMAND --dump-config prints them.");
+  m.def("ingest", [](const std::string& catalogue, const std::vector<std::tuple<std::string, std::string, std::string, std::string>>& rows,
+                     pyb::dict config, bool replace, double lock_timeout_s, const std::string& command_line,
+                     pyb::object progress) {
+    IngestOptions options = OptionsFromDict(config, "ingest", IngestOptions{});
+    options.replace = replace, options.lock_timeout_s = lock_timeout_s, options.command_line = command_line;
+    options.Check();
+    std::vector<IngestSource> sources;
+    for (const auto& [scene, a, b, meta] : rows) sources.push_back({scene, a, b, meta});
+    PyProgress stop(progress);
+    IngestResult r;
+    {
+      pyb::gil_scoped_release release;
+      r = Ingest(catalogue, sources, options, stop.Callback());
+    }
+    stop.RaiseIfStopped();
+    pyb::dict d;
+    pyb::list scenes;
+    for (const IngestedScene& s : r.scenes) scenes.append(IngestedSceneDict(s));
+    d["scenes"] = scenes, d["completed"] = r.completed, d["seconds"] = r.seconds;
+    d["config"] = JsonToPython(FieldsToJson(options));
+    return d;
+  }, arg("catalogue"), arg("sources"), arg("config"), arg("replace"), arg("lock_timeout_s"), arg("command_line"),
+     arg("progress"));
+  m.def("rotate", [](const std::string& catalogue, const std::vector<std::string>& scenes, pyb::dict config,
+                     int threads, bool replace, double lock_timeout_s, pyb::object progress) {
+    RotateOptions options = OptionsFromDict(config, "rotate", RotateOptions{});
+    options.threads = threads, options.replace = replace, options.lock_timeout_s = lock_timeout_s;
+    options.Check();
+    PyProgress stop(progress);
+    RotateResult r;
+    {
+      pyb::gil_scoped_release release;
+      r = Rotate(catalogue, scenes, options, stop.Callback());
+    }
+    stop.RaiseIfStopped();
+    pyb::dict d;
+    d["samples"] = r.samples, d["planned"] = r.planned, d["completed"] = r.completed, d["seconds"] = r.seconds;
+    d["config"] = JsonToPython(FieldsToJson(options));
+    return d;
+  }, arg("catalogue"), arg("scenes"), arg("config"), arg("threads"), arg("replace"), arg("lock_timeout_s"),
+     arg("progress"));
+  m.def("verify", [](const std::string& catalogue, pyb::object progress) {
+    PyProgress stop(progress);
+    VerifyResult r;
+    {
+      pyb::gil_scoped_release release;
+      r = Verify(catalogue, stop.Callback());
+    }
+    stop.RaiseIfStopped();
+    pyb::dict d;
+    d["scenes"] = r.scenes, d["samples"] = r.samples, d["problems"] = r.problems, d["completed"] = r.completed;
+    d["ok"] = r.ok();
+    return d;
+  }, arg("catalogue"), arg("progress"));
+  m.attr("DEFAULT_LOCK_TIMEOUT_S") = kDefaultLockTimeoutS;
+  m.attr("DEFAULT_THREADS") = RotateOptions{}.threads;
 }
 
 }  // namespace mdreg::py
