@@ -18,6 +18,9 @@
 namespace {
 
 std::atomic<bool> g_stop{false};
+// The --config file of this run, if any: an error found after parsing (a value out of range) says
+// where the options came from, as a parse error does.
+std::string g_config_file;
 void OnStopSignal(int) { g_stop = true; }
 
 // Each command binds its own copy of the source options, so a configuration file with sections
@@ -119,6 +122,7 @@ int Run(int argc, char** argv) {
                    app.get_config_ptr()->as<std::string>().c_str());
     return code;
   }
+  if (app.get_config_ptr()->count() > 0) g_config_file = app.get_config_ptr()->as<std::string>();
   CLI::App* command = app.get_subcommands().front();
   // The chosen command's options only, as a [command] section that --config reads back.
   auto effective = [&](bool comments) {
@@ -259,6 +263,8 @@ int main(int argc, char** argv) {
     return Run(argc, argv);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "mdreg-capture: error: %s\n", e.what());
+    if (!g_config_file.empty())
+      std::fprintf(stderr, "mdreg-capture: options were read from the configuration file %s\n", g_config_file.c_str());
     return 1;
   }
 }
