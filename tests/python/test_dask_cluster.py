@@ -46,10 +46,10 @@ def wait_for(what, cond, timeout, procs=()):
 class Cluster:
     """Processes started here, each in its own session, logs in DIR/<name>.log; close() ends them all."""
 
-    def __init__(self, tmp: Path):
+    def __init__(self, tmp: Path, pythonpath=()):
         self.tmp, self.procs, self.client = tmp, {}, None
         self.env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            [str(REPO / "python")] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
+            [str(REPO / "python"), *map(str, pythonpath)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
 
     def spawn(self, name, cmd, **kw):
         with open(self.tmp / f"{name}.log", "w") as log:
@@ -61,7 +61,7 @@ class Cluster:
     def log(self, name):
         return (self.tmp / f"{name}.log").read_text(errors="replace")
 
-    def start(self, workers):
+    def start(self, workers, nthreads=1):
         if not DASK.exists():
             pytest.fail(f"{DASK} not found: install distributed into this Python's environment")
         file = self.tmp / "scheduler.json"
@@ -79,7 +79,7 @@ class Cluster:
         assert self.address.startswith("tcp://127.0.0.1:")
         for name in workers:
             self.spawn(name, [DASK, "worker", "--scheduler-file", file, "--host", "127.0.0.1", "--no-nanny",
-                              "--nthreads", "1", "--no-dashboard", "--name", name, "--death-timeout", "60",
+                              "--nthreads", nthreads, "--no-dashboard", "--name", name, "--death-timeout", "60",
                               "--local-directory", self.tmp / name])
         from dask.distributed import Client
         self.client = Client(self.address, timeout=START_S)
@@ -113,10 +113,10 @@ def cluster(tmp_path_factory, request):
     return c
 
 
-def batch(cluster, name, catalogue, out):
+def batch(cluster, name, catalogue, out, *options):
     """Starts `python -m mdreg batch --scheduler` as a process (output in DIR/<name>.log)."""
     return cluster.spawn(name, [sys.executable, "-m", "mdreg", "batch", catalogue, "--out", out,
-                                "--scheduler", cluster.address, "--threads", "1", "--no-progress"])
+                                "--scheduler", cluster.address, "--threads", "1", "--no-progress", *options])
 
 
 def finish(cluster, name, proc):
@@ -198,3 +198,34 @@ def test_interrupted_batch_resumes(cluster, catalogue, eval_results, tmp_path):
     now = parts(out)
     assert len(now) == 4 and {k: now[k] for k in kept} == kept  # the earlier parts untouched
     assert_same_results(mdreg.Results(out, catalogue=catalogue), mdreg.Results(eval_results))
+
+
+# A 2D descriptor whose first two calls in a process must overlap: they can only when the worker
+# evaluates two samples at once. Otherwise the first waits out the barrier's bound and both raise.
+BARRIER_PLUGIN = """
+import threading
+from plugin_examples import harris_rings
+first_two, lock, calls = threading.Barrier(2, timeout=30), threading.Lock(), []
+def describe(rgb, mask):
+    with lock:
+        calls.append(1)
+        first = len(calls) <= 2
+    if first:
+        first_two.wait()
+    return harris_rings(rgb, mask)
+"""
+
+
+def test_worker_threads_evaluate_at_once(tmp_path_factory, request, catalogue):
+    """One worker with --nthreads 2 runs two samples at the same time (its threads are not serialized
+    behind one evaluator's thread pool of --threads 1)."""
+    tmp = tmp_path_factory.mktemp("dask-threads")
+    (tmp / "barrier_plugin.py").write_text(BARRIER_PLUGIN)
+    c = Cluster(tmp, pythonpath=[tmp, Path(__file__).parent])
+    request.addfinalizer(c.close)
+    c.start(["worker-t2"], nthreads=2)
+    out = tmp / "out"
+    proc = batch(c, "batch", catalogue, out, "--plugin2d", "barrier=barrier_plugin:describe", "--measures", "barrier")
+    assert finish(c, "batch", proc) == (4, 0, 0)
+    rows = mdreg.Results(out).rows
+    assert len(rows["sample"]) == 4 and not [r for r in rows["reason"] if "Barrier" in r], list(rows["reason"])
