@@ -21,6 +21,7 @@ import hashlib
 import json
 import math
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -62,10 +63,18 @@ def evaluate_task(catalogue_path: str, catalogue_id: str, sample_id: str, config
         for k in [k for k in _WORKER_STATE if k[0] == "evaluator"]:
             del _WORKER_STATE[k]
         evaluator = _WORKER_STATE[key] = core.Evaluator(core.EvalOptions.from_json(config_json), threads)
-    cat_key = ("catalogue", catalogue_path)
+    # Keyed by the id too: a file rebuilt or replaced at the same path is opened anew.
+    cat_key = ("catalogue", catalogue_path, catalogue_id)
     catalogue = _WORKER_STATE.get(cat_key)
     if catalogue is None:
-        catalogue = _WORKER_STATE[cat_key] = core.Catalogue(catalogue_path)
+        catalogue = core.Catalogue(catalogue_path)
+        found = catalogue.attributes().get("catalogue_id")
+        if found != catalogue_id:  # another copy at that path on this worker: its rows would be of other data
+            raise Error(f"{catalogue_path} on worker {socket.gethostname()} is catalogue {found}, not the client's "
+                        f"{catalogue_id}: every worker must see the client's catalogue file at the same path")
+        for k in [k for k in _WORKER_STATE if k[:2] == ("catalogue", catalogue_path)]:
+            del _WORKER_STATE[k]
+        _WORKER_STATE[cat_key] = catalogue
     result = evaluator.evaluate_sample(catalogue, sample_id)
     return dict(sample_id=sample_id, catalogue_id=catalogue_id,
                 config_sha=hashlib.sha256(config_json.encode()).hexdigest(), result=json.loads(result.to_json()),

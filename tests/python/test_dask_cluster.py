@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 import mdreg
-from conftest import REPO
+from conftest import REPO, run, tool
 from test_batch import assert_same_results
 
 DASK = Path(sys.executable).with_name("dask")  # distributed's command-line tool, beside this Python
@@ -229,3 +229,54 @@ def test_worker_threads_evaluate_at_once(tmp_path_factory, request, catalogue):
     assert finish(c, "batch", proc) == (4, 0, 0)
     rows = mdreg.Results(out).rows
     assert len(rows["sample"]) == 4 and not [r for r in rows["reason"] if "Barrier" in r], list(rows["reason"])
+
+
+@pytest.fixture
+def two_catalogues(tmp_path, data):
+    """Two catalogues with the same sample ids and other data (milk, B synthesized with seeds 1 and 2)."""
+    paths = []
+    for seed in (1, 2):
+        path = tmp_path / f"milk-seed{seed}.h5"
+        ds = tool("mdreg-dataset")
+        run([ds, "ingest", "--catalogue", path, "--scene", "milk", "--a",
+             data / "kinect" / "milk_cartoon_all_small_clorox.pcd", "--synthesize-b", "kinect", "--seed", seed])
+        run([ds, "rotate", "--catalogue", path, "--rotations", "0", "30", "--quiet"])
+        paths.append(path)
+    return paths
+
+
+def test_worker_opens_the_catalogue_the_client_planned(tmp_path_factory, request, two_catalogues):
+    """The path the client sends names another file on the worker (another copy, a rebuilt catalogue):
+    the worker refuses it, naming both catalogue ids, rather than compute rows of other data; and a
+    worker that opened a catalogue before does not keep using it once another file is at that path."""
+    a, b = two_catalogues
+    tmp = tmp_path_factory.mktemp("dask-catalogue")
+    c = Cluster(tmp)
+    request.addfinalizer(c.close)
+    c.start([])  # no worker yet: the batch plans and submits, then waits
+    link = tmp / "cat.h5"
+    link.symlink_to(a)
+    proc = batch(c, "batch-a", link, tmp / "out-a")
+    wait_for("the batch's tasks", lambda: c.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) >= 2,
+             RUN_S, [proc])
+    link.unlink()
+    link.symlink_to(b)  # what the worker will find at the path the client planned with
+    c.spawn("worker", [DASK, "worker", "--scheduler-file", tmp / "scheduler.json", "--host", "127.0.0.1", "--no-nanny",
+                       "--nthreads", "1", "--no-dashboard", "--name", "worker", "--local-directory", tmp / "worker"])
+    try:
+        proc.wait(RUN_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"batch-a still running after {RUN_S} s:\n{c.log('batch-a')}")
+    ids = [mdreg.Catalogue(p).catalogue_id for p in (a, b)]
+    assert proc.returncode == 1 and f"is catalogue {ids[1]}, not the client's {ids[0]}" in c.log("batch-a"), c.log("batch-a")
+    assert not (tmp / "out-a" / "parts").exists() or not any((tmp / "out-a" / "parts").rglob("*.json"))
+
+    # The worker evaluates b (and keeps it open); then a is put at the path again.
+    assert finish(c, "batch-b", batch(c, "batch-b", link, tmp / "out-b")) == (2, 0, 0)
+    link.unlink()
+    link.symlink_to(a)
+    assert finish(c, "batch-a2", batch(c, "batch-a2", link, tmp / "out-a2")) == (2, 0, 0)
+    for out, cat in (("out-b", b), ("out-a2", a)):
+        ref = tmp / f"eval-{out}"
+        run([tool("mdreg-eval"), "--catalogue", cat, "--out", ref, "--threads", "1", "--quiet"])
+        assert_same_results(mdreg.Results(tmp / out), mdreg.Results(ref))
