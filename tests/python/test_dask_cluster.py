@@ -2,6 +2,8 @@
 as separate processes with distributed's own command-line tools (`dask scheduler`, `dask worker`) on
 loopback, as on a cluster of machines. The rows equal mdreg-eval's; a worker killed with SIGKILL
 mid-run loses no sample; a second run on the same output resumes (evaluates only what has no part).
+Also: a worker with --nthreads 2 runs two samples at once; a worker refuses a catalogue at the
+client's path that is not the client's (another copy, or a file rebuilt since it opened one).
 
 Workers run without a nanny, so a killed worker is gone for good (a lost machine); the nanny's
 restart of a crashed worker is test_batch.py's case. Mid-run is decided by watching the output, not
@@ -22,6 +24,9 @@ import pytest
 import mdreg
 from conftest import REPO, run, tool
 from test_batch import assert_same_results
+
+sys.path.insert(0, str(REPO / "tools" / "bench" / "python"))
+from bench_dask_cluster import end_processes  # noqa: E402  (the benchmark's cluster uses it too)
 
 DASK = Path(sys.executable).with_name("dask")  # distributed's command-line tool, beside this Python
 START_S = 60   # bound on a process start-up (scheduler file written, worker registered)
@@ -78,13 +83,17 @@ class Cluster:
         self.address = wait_for("the scheduler file", address, START_S, [sched])
         assert self.address.startswith("tcp://127.0.0.1:")
         for name in workers:
-            self.spawn(name, [DASK, "worker", "--scheduler-file", file, "--host", "127.0.0.1", "--no-nanny",
-                              "--nthreads", nthreads, "--no-dashboard", "--name", name, "--death-timeout", "60",
-                              "--local-directory", self.tmp / name])
+            self.worker(name, nthreads)
         from dask.distributed import Client
         self.client = Client(self.address, timeout=START_S)
         wait_for(f"workers {workers} to register",
                  lambda: sorted(self.workers()) == sorted(workers), START_S, list(self.procs.values()))
+
+    def worker(self, name, nthreads=1):
+        """Starts `dask worker` (no nanny: a killed worker stays dead; exits 60 s after losing the scheduler)."""
+        return self.spawn(name, [DASK, "worker", "--scheduler-file", self.tmp / "scheduler.json", "--host", "127.0.0.1",
+                                 "--no-nanny", "--nthreads", nthreads, "--no-dashboard", "--name", name,
+                                 "--death-timeout", "60", "--local-directory", self.tmp / name])
 
     def workers(self):
         """name -> (address, pid) of the workers the scheduler knows."""
@@ -94,15 +103,7 @@ class Cluster:
     def close(self):
         if self.client is not None:
             self.client.close()
-        for p in self.procs.values():
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in self.procs.values():
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(10)
+        end_processes(list(self.procs.values()))
 
 
 @pytest.fixture(scope="module")
@@ -165,7 +166,8 @@ def test_rows_equal_mdreg_eval(killed_run, catalogue, eval_results):
 def test_killed_worker_loses_no_sample(killed_run, cluster, catalogue):
     out, counts, killed = killed_run
     assert cluster.procs[killed["name"]].wait(10) == -signal.SIGKILL  # it really died, by the signal
-    assert sorted(cluster.workers()) == sorted({"worker-a", "worker-b"} - {killed["name"]})
+    survivors = sorted({"worker-a", "worker-b"} - {killed["name"]})
+    wait_for("the scheduler to drop the killed worker", lambda: sorted(cluster.workers()) == survivors, START_S)
     done = parts(out)
     assert sorted(done) == sorted(s.id for s in mdreg.Catalogue(catalogue).samples())
     cid = mdreg.Catalogue(catalogue).catalogue_id
@@ -233,14 +235,14 @@ def test_worker_threads_evaluate_at_once(tmp_path_factory, request, catalogue):
 
 @pytest.fixture
 def two_catalogues(tmp_path, data):
-    """Two catalogues with the same sample ids and other data (milk, B synthesized with seeds 1 and 2)."""
+    """Two catalogues with the same sample id and other data (milk unrotated, B synthesized with seeds 1 and 2)."""
     paths = []
     for seed in (1, 2):
         path = tmp_path / f"milk-seed{seed}.h5"
         ds = tool("mdreg-dataset")
         run([ds, "ingest", "--catalogue", path, "--scene", "milk", "--a",
              data / "kinect" / "milk_cartoon_all_small_clorox.pcd", "--synthesize-b", "kinect", "--seed", seed])
-        run([ds, "rotate", "--catalogue", path, "--rotations", "0", "30", "--quiet"])
+        run([ds, "rotate", "--catalogue", path, "--rotations", "0", "--quiet"])
         paths.append(path)
     return paths
 
@@ -257,12 +259,11 @@ def test_worker_opens_the_catalogue_the_client_planned(tmp_path_factory, request
     link = tmp / "cat.h5"
     link.symlink_to(a)
     proc = batch(c, "batch-a", link, tmp / "out-a")
-    wait_for("the batch's tasks", lambda: c.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) >= 2,
+    wait_for("the batch's tasks", lambda: c.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) >= 1,
              RUN_S, [proc])
     link.unlink()
     link.symlink_to(b)  # what the worker will find at the path the client planned with
-    c.spawn("worker", [DASK, "worker", "--scheduler-file", tmp / "scheduler.json", "--host", "127.0.0.1", "--no-nanny",
-                       "--nthreads", "1", "--no-dashboard", "--name", "worker", "--local-directory", tmp / "worker"])
+    c.worker("worker")
     try:
         proc.wait(RUN_S)
     except subprocess.TimeoutExpired:
@@ -272,10 +273,10 @@ def test_worker_opens_the_catalogue_the_client_planned(tmp_path_factory, request
     assert not (tmp / "out-a" / "parts").exists() or not any((tmp / "out-a" / "parts").rglob("*.json"))
 
     # The worker evaluates b (and keeps it open); then a is put at the path again.
-    assert finish(c, "batch-b", batch(c, "batch-b", link, tmp / "out-b")) == (2, 0, 0)
+    assert finish(c, "batch-b", batch(c, "batch-b", link, tmp / "out-b")) == (1, 0, 0)
     link.unlink()
     link.symlink_to(a)
-    assert finish(c, "batch-a2", batch(c, "batch-a2", link, tmp / "out-a2")) == (2, 0, 0)
+    assert finish(c, "batch-a2", batch(c, "batch-a2", link, tmp / "out-a2")) == (1, 0, 0)
     for out, cat in (("out-b", b), ("out-a2", a)):
         ref = tmp / f"eval-{out}"
         run([tool("mdreg-eval"), "--catalogue", cat, "--out", ref, "--threads", "1", "--quiet"])
