@@ -43,3 +43,41 @@ def write_catalogue(path, scenes, h=6, w=8, schema_version=1):
                 s.create_dataset("T_sample_from_a", data=T)
                 s.create_dataset("H_sample_from_a", data=K @ T[:3, :3] @ np.linalg.inv(K))
     return path
+
+
+def ry(angle_deg):
+    c, s = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+    return np.array([[c, 0, s], [0, 1.0, 0], [-s, 0, c]])
+
+
+def view_name(yaw, pitch, roll, tx, ty, tz):
+    return f"view_y{yaw:+05.1f}_p{pitch:+05.1f}_r{roll:+05.1f}_tx{tx:+.3f}_ty{ty:+.3f}_tz{tz:+.3f}"
+
+
+def add_view_samples(path, scene, poses, overlap=0.9):
+    """Adds view samples (schema 2, dataset/SCHEMA.md) to a scene of a write_catalogue file.
+    poses: [(yaw, tz)] with pitch, roll, tx, ty 0; T_sample_from_a = [Ry(yaw) | (0, 0, tz)]."""
+    with h5py.File(path, "a") as f:
+        f.attrs["schema_version"] = 2
+        g = f[f"scenes/{scene}"]
+        h, w = g["A/xyz"].shape[:2]
+        for s in g["samples"].values():
+            s.attrs["kind"] = "rotation"
+        for yaw, tz in poses:
+            s = g.create_group(f"samples/{view_name(yaw, 0, 0, 0, 0, tz)}")
+            s.attrs["kind"] = "view"
+            s.attrs["gt"] = g.attrs["gt"]
+            s.attrs["rotation_deg"] = s.attrs["reference_angle_deg"] = float("nan")
+            s.attrs["overlap"] = float(overlap)
+            for k, v in zip(("yaw_deg", "pitch_deg", "roll_deg", "tx_m", "ty_m", "tz_m"),
+                            (yaw, 0.0, 0.0, 0.0, 0.0, tz)):
+                s.attrs[k] = float(v)
+            s.create_dataset("rgb", data=np.zeros((h, w, 3), np.uint8))
+            s.create_dataset("xyz", data=np.full((h, w, 3), np.nan, np.float32))
+            s.create_dataset("image_mask", data=np.ones((h, w), np.uint8))
+            T = np.eye(4)
+            T[:3, :3] = ry(yaw)
+            T[2, 3] = tz
+            s.create_dataset("T_sample_from_a", data=T)
+            s.create_dataset("H_sample_from_a", data=np.full((3, 3), np.nan))
+    return path

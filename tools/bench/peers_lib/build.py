@@ -59,9 +59,23 @@ def _run(cmd, log):
         raise BuildError(f"{' '.join(cmd)} exited {proc.returncode}: {proc.stderr.strip()[-500:]}")
 
 
+def view_args(yaw, pitch, tz, random_n, max_angle, max_translation, seed):
+    """mdreg-dataset view's arguments for a yaw x pitch x tz grid (comma lists, degrees and metres)
+    plus random_n seeded random poses (none when 0)."""
+    out = []
+    for flag, values in (("--yaw", yaw), ("--pitch", pitch), ("--tz", tz)):
+        if values:
+            out.append(f"{flag}=" + ",".join(f"{v:g}" for v in values))
+    if random_n:
+        out += ["--random", str(random_n), "--max-angle", f"{max_angle:g}",
+                "--max-translation", f"{max_translation:g}", "--seed", str(seed)]
+    return out
+
+
 def build(binary, catalogue_path, plan, rotations=None, max_rotation=60.0, rotation_res=5.0,
-          log_path=None, scenes=None):
-    """Creates catalogue_path (replacing it) with the planned scenes and their rotated samples."""
+          log_path=None, scenes=None, rotate=True, views=None):
+    """Creates catalogue_path (replacing it) with the planned scenes and their samples: rotated
+    ones (unless rotate is False) and, when views is a list of view_args, view samples."""
     if not os.access(binary, os.X_OK):
         raise BuildError(f"{binary} not found or not executable (build mdreg-dataset, or --bin)")
     if scenes:
@@ -78,7 +92,10 @@ def build(binary, catalogue_path, plan, rotations=None, max_rotation=60.0, rotat
         rot = ([binary, "rotate", "--catalogue", catalogue_path, "--quiet"] +
                (["--rotations=" + ",".join(f"{r:g}" for r in rotations)] if rotations else
                 ["--max-rotation", f"{max_rotation:g}", "--rotation-res", f"{rotation_res:g}"]))
-        _run(rot, log)
+        if rotate:
+            _run(rot, log)
+        if views:
+            _run([binary, "view", "--catalogue", catalogue_path, "--quiet", *views], log)
     finally:
         if log_path:
             log.close()

@@ -1,6 +1,7 @@
 """Reads an mdreg catalogue (dataset/SCHEMA.md, versions 1 and 2) with h5py alone.
 
-The peers score in-plane rotation samples only: view samples (schema 2, kind = "view") are skipped.
+Rotation samples (kind = "rotation", and every sample of version 1) and view samples (schema 2,
+kind = "view": a 6-DoF motion) are listed apart: list_samples selects by kind, rotation by default.
 """
 import dataclasses
 import json
@@ -8,8 +9,12 @@ import json
 import h5py
 import numpy as np
 
+from .metrics import view_angle_deg
+
 SCHEMA = "mdreg.catalogue"
 READ_VERSIONS = (1, 2)
+KINDS = ("rotation", "view")
+POSE_ATTRS = ("yaw_deg", "pitch_deg", "roll_deg", "tx_m", "ty_m", "tz_m")
 
 
 class CatalogueError(Exception):
@@ -23,6 +28,10 @@ class SampleRef:
     gt: str  # "exact" | "estimated"
     rotation_deg: float
     reference_angle_deg: float
+    kind: str = "rotation"
+    overlap: float = float("nan")         # view samples: fraction of A's valid pixels visible
+    view_angle_deg: float = float("nan")  # view samples: geodesic angle of T_sample_from_a
+    pose: tuple = ()                      # view samples: POSE_ATTRS values
 
     @property
     def sample_id(self):
@@ -53,12 +62,17 @@ def catalogue_id(path):
         return None if value is None else _text(value)
 
 
-def list_samples(path, scenes=None, rotations=None):
-    """Every sample of the catalogue (sorted by scene, then rotation), optionally filtered.
+def list_samples(path, scenes=None, rotations=None, kinds=("rotation",)):
+    """Samples of the catalogue of the given kinds (sorted by scene, kind, rotation, name).
 
     scenes: iterable of scene names to keep (None: all); rotations: iterable of rotation_deg values
-    to keep (matched within 1e-6 deg; None: all).
+    of the rotation samples to keep (matched within 1e-6 deg; None: all; view samples are not
+    filtered by it); kinds: sample kinds to keep ("rotation", "view").
     """
+    kinds = tuple(kinds)
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown:
+        raise CatalogueError(f"unknown sample kind(s) {unknown}; known: {list(KINDS)}")
     keep_scenes = None if scenes is None else set(scenes)
     keep_rot = None if rotations is None else [float(r) for r in rotations]
     out = []
@@ -70,23 +84,40 @@ def list_samples(path, scenes=None, rotations=None):
             if "samples" not in scene:
                 continue
             for sample_name, s in scene["samples"].items():
-                if _text(s.attrs.get("kind", "rotation")) != "rotation":
-                    continue  # a view sample: 6-DoF, not scored by the in-plane peers
-                for attr in ("rotation_deg", "reference_angle_deg", "gt"):
+                where = f"{path}: /scenes/{scene_name}/samples/{sample_name}"
+                kind = _text(s.attrs.get("kind", "rotation"))
+                if kind not in KINDS:
+                    raise CatalogueError(f"{where}: kind {kind!r} is not 'rotation' or 'view'")
+                if kind not in kinds:
+                    continue
+                need = ("rotation_deg", "reference_angle_deg", "gt") + (
+                    ("overlap",) + POSE_ATTRS if kind == "view" else ())
+                for attr in need:
                     if attr not in s.attrs:
-                        raise CatalogueError(
-                            f"{path}: /scenes/{scene_name}/samples/{sample_name} lacks attribute {attr}")
+                        raise CatalogueError(f"{where} lacks attribute {attr}")
                 gt = _text(s.attrs["gt"])
                 if gt not in ("exact", "estimated", "mocap"):
                     raise CatalogueError(
-                        f"{path}: /scenes/{scene_name}/samples/{sample_name}: gt {gt!r} is not "
-                        "'exact', 'estimated' or 'mocap'")
+                        f"{where}: gt {gt!r} is not 'exact', 'estimated' or 'mocap'")
                 rot = float(s.attrs["rotation_deg"])
-                if keep_rot is not None and not any(abs(rot - r) < 1e-6 for r in keep_rot):
+                if kind == "rotation":
+                    if keep_rot is not None and not any(abs(rot - r) < 1e-6 for r in keep_rot):
+                        continue
+                    out.append(SampleRef(scene_name, sample_name, gt, rot,
+                                         float(s.attrs["reference_angle_deg"])))
                     continue
+                if "T_sample_from_a" not in s:
+                    raise CatalogueError(f"{where}/T_sample_from_a is missing")
+                try:
+                    angle = view_angle_deg(s["T_sample_from_a"][()])
+                except ValueError as e:
+                    raise CatalogueError(f"{where}/T_sample_from_a: {e}") from None
                 out.append(SampleRef(scene_name, sample_name, gt, rot,
-                                     float(s.attrs["reference_angle_deg"])))
-    out.sort(key=lambda r: (r.scene, r.rotation_deg))
+                                     float(s.attrs["reference_angle_deg"]), kind,
+                                     float(s.attrs["overlap"]), angle,
+                                     tuple(float(s.attrs[a]) for a in POSE_ATTRS)))
+    out.sort(key=lambda r: (r.scene, KINDS.index(r.kind),
+                            r.rotation_deg if r.kind == "rotation" else 0.0, r.sample))
     return out
 
 
@@ -98,13 +129,18 @@ class SceneData:
     xyz_a: np.ndarray       # H x W x 3 float32, NaN invalid
     meta: dict
 
+    @property
+    def K(self):
+        fx, fy, cx, cy = self.intrinsics
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
 
 @dataclasses.dataclass
 class SampleData:
     ref: SampleRef
     rgb: np.ndarray         # H x W x 3 uint8
     xyz: np.ndarray         # H x W x 3 float32, NaN invalid
-    image_mask: np.ndarray  # H x W uint8, 1 where the rotated image has data
+    image_mask: np.ndarray  # H x W uint8, 1 where the sample's image has data
     T_sample_from_a: np.ndarray
     H_sample_from_a: np.ndarray
 
@@ -151,3 +187,16 @@ def valid_points(xyz):
     """N x 3 float64 array of the valid (non-NaN) points of an H x W x 3 cloud."""
     pts = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
     return pts[np.all(np.isfinite(pts), axis=1)]
+
+
+def lift(points_px, xyz, K):
+    """N x 3 camera points of keypoints: the depth z of each keypoint's nearest pixel of xyz,
+    back-projected through K at the keypoint's own (sub-pixel) position; NaN where no depth."""
+    pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
+    h, w = xyz.shape[:2]
+    u = np.clip(np.rint(pts[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.rint(pts[:, 1]).astype(int), 0, h - 1)
+    z = xyz[v, u, 2].astype(np.float64)
+    z[~(z > 0)] = np.nan
+    return np.stack([(pts[:, 0] - K[0, 2]) * z / K[0, 0], (pts[:, 1] - K[1, 2]) * z / K[1, 1], z],
+                    axis=1)

@@ -3,6 +3,7 @@
   tools/bench/peers --setup            create the peers venv (.peers-venv: OpenCV, Open3D, ...)
   tools/bench/peers --check            harness check on noise-free pairs (A against rotated A)
   tools/bench/peers [--quick]          build the catalogue, run peers and mdreg-eval, report
+  tools/bench/peers --kinds view [--quick]   the same on view samples (6-DoF, eval/METRICS.md)
 """
 import argparse
 import datetime
@@ -14,12 +15,19 @@ import subprocess
 import sys
 import time
 
-from . import build, catalogue as cat, mdreg_results, report
+from . import build, catalogue as cat, mdreg_results, metrics, report
 from .angles import angle_from_h_deg, angle_from_t_deg, signed_error_deg
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 QUICK_SCENES = ("milk", "grabber-1", "mosd-learn0", "grabber-pair-1-2")
 QUICK_ROTATIONS = (0.0, 15.0, 30.0, 45.0, 60.0)
+# View samples: issue 11's targets (yaw and pitch -30..30 by 10, tz -0.2, 0, 0.2, 20 random poses
+# up to 30 deg and 0.2 m, seed 1), and a --quick subset of them (the grid's corners, edges and
+# centre, 5 random poses).
+VIEW_GRID = {"yaw": tuple(range(-30, 31, 10)), "pitch": tuple(range(-30, 31, 10)),
+             "tz": (-0.2, 0.0, 0.2), "random": 20}
+QUICK_VIEW_GRID = {"yaw": (-30, 0, 30), "pitch": (-30, 0, 30), "tz": (-0.2, 0.0, 0.2), "random": 5}
+VIEW_MAX_ANGLE_DEG, VIEW_MAX_TRANSLATION_M, VIEW_SEED = 30.0, 0.2, 1
 # Harness check limits (deg) on a noise-free pair at 30 deg. What these peers achieved before on
 # the same kind of pair (docs/measurements): SIFT 0.014, Open3D FPFH+RANSAC 0.26, +ICP < 0.01.
 # A harness bug (sign, axis, frame, wrong side) shows as errors of degrees, far above these.
@@ -61,6 +69,17 @@ def parse_args(argv):
                                        "-90,-60,-30,0,30,60,90; also selects samples of --catalogue")
     p.add_argument("--max-rotation", type=float, default=60.0, help="sweep 0..max (deg) when building")
     p.add_argument("--rotation-res", type=float, default=5.0, help="sweep step (deg) when building")
+    p.add_argument("--kinds", default="rotation",
+                   help="sample kinds, comma list: rotation (in-plane, default), view (6-DoF) or "
+                        "both; a built catalogue gets samples of these kinds")
+    p.add_argument("--view-yaw", help="view grid yaw list (deg) when building (default "
+                                      "-30..30 by 10; --quick -30,0,30)")
+    p.add_argument("--view-pitch", help="view grid pitch list (deg), defaults as --view-yaw")
+    p.add_argument("--view-tz", help="view grid tz list (m) when building (default -0.2,0,0.2)")
+    p.add_argument("--view-random", type=int, help="random view poses per scene when building "
+                                                   "(default 20; --quick 5), up to "
+                                                   f"{VIEW_MAX_ANGLE_DEG:g} deg and "
+                                                   f"{VIEW_MAX_TRANSLATION_M:g} m, seed {VIEW_SEED}")
     p.add_argument("--scenes", help="comma list of scenes (default: all)")
     p.add_argument("--threads", default="1,2", help="thread counts to time (default 1,2); errors "
                                                     "come from the first")
@@ -98,7 +117,8 @@ def _machine():
             "python": platform.python_version()}
 
 
-def run_worker(catalogue_path, threads, out_path, scenes, rotations, methods, seed):
+def run_worker(catalogue_path, threads, out_path, scenes, rotations, methods, seed,
+               kinds=("rotation",)):
     """Runs one peers pass in a child process with the thread count pinned; returns its lines."""
     env = dict(os.environ)
     from .worker import pin_thread_env
@@ -106,7 +126,8 @@ def run_worker(catalogue_path, threads, out_path, scenes, rotations, methods, se
     env["PYTHONPATH"] = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + (
         os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     cmd = [sys.executable, "-m", "peers_lib.worker", "--catalogue", catalogue_path,
-           "--threads", str(threads), "--out", out_path, "--seed", str(seed)]
+           "--threads", str(threads), "--out", out_path, "--seed", str(seed),
+           "--kinds", ",".join(kinds)]
     if scenes:
         cmd += ["--scenes", ",".join(scenes)]
     if rotations:
@@ -133,7 +154,16 @@ def read_jsonl(path):
     return info, rows, end
 
 
-def _prepare_catalogue(a, out_dir, bin_dir, plan, scenes, rotations):
+def _view_build_args(a):
+    grid = QUICK_VIEW_GRID if a.quick else VIEW_GRID
+    pick = lambda text, key: _csv_list(text, float) or list(grid[key])  # noqa: E731
+    n = grid["random"] if a.view_random is None else a.view_random
+    return build.view_args(pick(a.view_yaw, "yaw"), pick(a.view_pitch, "pitch"),
+                           pick(a.view_tz, "tz"), n, VIEW_MAX_ANGLE_DEG, VIEW_MAX_TRANSLATION_M,
+                           VIEW_SEED)
+
+
+def _prepare_catalogue(a, out_dir, bin_dir, plan, scenes, rotations, kinds=("rotation",)):
     path = os.path.abspath(a.catalogue) if a.catalogue else os.path.join(out_dir, "catalogue.h5")
     if (a.catalogue or a.reuse) and os.path.exists(path):
         _log(f"catalogue: {path} ({'given' if a.catalogue else 'reused'})")
@@ -142,7 +172,9 @@ def _prepare_catalogue(a, out_dir, bin_dir, plan, scenes, rotations):
     t0 = time.perf_counter()
     build.build(os.path.join(bin_dir, "mdreg-dataset"), path, plan, rotations=rotations,
                 max_rotation=a.max_rotation, rotation_res=a.rotation_res,
-                log_path=os.path.join(out_dir, "build.log"), scenes=scenes)
+                log_path=os.path.join(out_dir, "build.log"), scenes=scenes,
+                rotate="rotation" in kinds,
+                views=_view_build_args(a) if "view" in kinds else None)
     _log(f"catalogue built in {time.perf_counter() - t0:.1f} s")
     return path, True
 
@@ -179,7 +211,8 @@ def _mdreg(a, bin_dir, catalogue_path, out_dir, samples, thread_list, eval_args=
         rid = mdreg_results.results_catalogue_id(os.path.join(os.path.dirname(csv_path), "results.h5"))
         if cid and rid and cid != rid:
             raise SystemExit(f"{csv_path}: computed from catalogue {rid}, not {catalogue_path} ({cid})")
-        r, missing, ps = mdreg_results.read_results(csv_path, samples, t)
+        notes = []
+        r, missing, ps = mdreg_results.read_results(csv_path, samples, t, notes)
         rows += r
         run = mdreg_results.read_run_info(os.path.dirname(csv_path))
         if run and run.get("wall_seconds"):
@@ -189,7 +222,8 @@ def _mdreg(a, bin_dir, catalogue_path, out_dir, samples, thread_list, eval_args=
             ps = {sid: run["wall_seconds"] / n for sid in ps}
             runs.setdefault(t, {}).update(run, samples_evaluated=n)
         per_sample[t] = ps
-        status.append(f"{t} thr: {csv_path}" + (f" ({len(missing)} sample(s) missing)" if missing else ""))
+        status.append(f"{t} thr: {csv_path}" + (f" ({len(missing)} sample(s) missing)" if missing else "")
+                      + "".join(f" ({n})" for n in notes))
     line = "mdreg: " + "; ".join(status)
     if not per_sample:
         line = "mdreg: not available: " + "; ".join(status)
@@ -305,27 +339,32 @@ def main(argv=None):
     out_dir = os.path.abspath(a.out or os.path.join(REPO, "out", f"peers{tag}"))
     os.makedirs(out_dir, exist_ok=True)
     bin_dir = _bin_dir(a)
+    kinds = _csv_list(a.kinds) or ["rotation"]
+    bad = [k for k in kinds if k not in cat.KINDS]
+    if bad:
+        raise SystemExit(f"--kinds: unknown kind(s) {bad}; known: {','.join(cat.KINDS)}")
     scenes = _csv_list(a.scenes) or (list(QUICK_SCENES) if a.quick else None)
     rotations = _csv_list(a.rotations, float) or (list(QUICK_ROTATIONS) if a.quick else None)
     existing = a.catalogue or (os.path.join(out_dir, "catalogue.h5") if a.reuse else None)
     plan = [] if existing and os.path.exists(existing) else build.scene_plan(build.data_dir(a.data, REPO))
     t_start = time.perf_counter()
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    path, built = _prepare_catalogue(a, out_dir, bin_dir, plan, scenes, rotations)
-    samples = cat.list_samples(path, scenes, rotations if not built else None)
+    path, built = _prepare_catalogue(a, out_dir, bin_dir, plan, scenes, rotations, kinds)
+    samples = cat.list_samples(path, scenes, rotations if not built else None, kinds)
     if not samples:
         raise SystemExit(f"{path}: no samples selected")
     _log(f"{len(samples)} sample(s) in {len({s.scene for s in samples})} scene(s)")
     run_info = {"command": "tools/bench/peers " + " ".join(shlex.quote(x) for x in (argv or sys.argv[1:])),
                 "started_utc": started, "machine": _machine(), "catalogue": path,
-                "samples": len(samples), "threads": thread_list, "peers": {}, "mdreg": {}}
+                "samples": len(samples), "kinds": kinds, "threads": thread_list, "peers": {},
+                "mdreg": {}}
     rows = []
     # The peers get exactly the selected samples; mdreg-eval evaluates the whole catalogue and its
     # rows are filtered to the same samples when read.
     timing_samples = samples
     if a.timing_subset == "quick":
-        timing_samples = [s for s in samples if s.scene in QUICK_SCENES and
-                          any(abs(s.rotation_deg - r) < 1e-6 for r in QUICK_ROTATIONS)]
+        timing_samples = [s for s in samples if s.scene in QUICK_SCENES and (
+            s.kind == "view" or any(abs(s.rotation_deg - r) < 1e-6 for r in QUICK_ROTATIONS))]
         if not timing_samples:
             raise SystemExit("--timing-subset quick: no sample of the quick subset is selected")
     run_info["timing_subset"] = {"name": a.timing_subset, "samples": len(timing_samples)}
@@ -345,9 +384,9 @@ def main(argv=None):
             info, r, end = reused
         else:
             _log(f"peers, {t} thread(s) ...")
+            rots = sorted({s.rotation_deg for s in sel if s.kind == "rotation"})
             info, r, end = run_worker(path, t, jsonl, sorted({s.scene for s in sel}),
-                                      sorted({s.rotation_deg for s in sel}), _csv_list(a.methods),
-                                      a.seed)
+                                      rots or None, _csv_list(a.methods), a.seed, kinds)
             r = [x for x in r if f"{x['scene']}/{x['sample']}" in wanted]
         rows += r
         run_info["peers"][t] = {"info": info, "end": end}
@@ -368,25 +407,49 @@ def main(argv=None):
     run_info["mdreg"] = {"status": mline, "runs": mruns}
     run_info["wall_seconds"] = time.perf_counter() - t_start
     error_threads = thread_list[0]
-    summaries = report.summarise(rows, error_threads, thread_list, per_sample)
-    note = (f"Errors from the {error_threads}-thread run ({len(samples)} samples). {mline}. "
-            "'mdreg (all measures)': mdreg-eval's wall time over the samples it evaluated (its "
-            "whole per-sample work, model side and I/O included; without a timed run, the sum of "
-            "the measures' seconds); the mdreg/peer time ratios use it.")
-    if a.timing_subset != "all" and len(thread_list) > 1:
-        note += (f" Seconds with {','.join(map(str, thread_list[1:]))} thread(s): on the quick "
-                 f"subset ({len(timing_samples)} samples) only.")
-    tables = report.markdown_tables(summaries, thread_list, note)
+    rot_rows = [r for r in rows if not report.is_view(r)]
+    view_rows = [r for r in rows if report.is_view(r)]
+    n_rot = sum(s.kind == "rotation" for s in samples)
+    tables = ""
+    summaries = []
+    if rot_rows:
+        summaries = report.summarise(rot_rows, error_threads, thread_list, per_sample)
+        note = (f"Errors from the {error_threads}-thread run ({n_rot} samples). {mline}. "
+                "'mdreg (all measures)': mdreg-eval's wall time over the samples it evaluated (its "
+                "whole per-sample work, model side and I/O included; without a timed run, the sum of "
+                "the measures' seconds); the mdreg/peer time ratios use it.")
+        if a.timing_subset != "all" and len(thread_list) > 1:
+            note += (f" Seconds with {','.join(map(str, thread_list[1:]))} thread(s): on the quick "
+                     f"subset ({len(timing_samples)} samples) only.")
+        tables = report.markdown_tables(summaries, thread_list, note)
+        png = os.path.join(out_dir, "error_vs_rotation.png")
+        report.plot(png, rot_rows, error_threads,
+                    f"mdreg vs OpenCV / Open3D, {n_rot} samples, {started}")
+    view_summaries = []
+    if view_rows:
+        n_view = len(samples) - n_rot
+        view_summaries = report.view_summarise(view_rows, error_threads, thread_list, per_sample)
+        vnote = (f"{n_view} view samples, metrics from the {error_threads}-thread run "
+                 f"(eval/METRICS.md, metrics_version {metrics.METRICS_VERSION}; pairs averaged, "
+                 "failures count as wrong in every recall and in the mAA; RTE in mm). "
+                 f"{mline}.")
+        tables += ("\n" if tables else "") + report.view_markdown(view_summaries, thread_list, vnote)
+        tables += "\n" + report.binned_markdown(view_rows, error_threads, "view_angle_deg",
+                                                report.ANGLE_BINS_DEG, "viewpoint angle (deg)")
+        tables += "\n" + report.binned_markdown(view_rows, error_threads, "overlap",
+                                                report.OVERLAP_BINS, "overlap")
+        report.plot_view(os.path.join(out_dir, "error_vs_view.png"), view_rows, error_threads,
+                         f"view samples: mdreg vs OpenCV / Open3D, {n_view} samples, {started}")
+        report.write_summary_csv(os.path.join(out_dir, "view_summary.csv"), view_summaries)
     report.write_rows_csv(os.path.join(out_dir, "results.csv"), rows)
     report.write_summary_csv(os.path.join(out_dir, "summary.csv"), summaries)
-    png = os.path.join(out_dir, "error_vs_rotation.png")
-    report.plot(png, rows, error_threads,
-                f"mdreg vs OpenCV / Open3D, {len(samples)} samples, {started}")
     with open(os.path.join(out_dir, "summary.md"), "w") as f:
         f.write(tables)
     with open(os.path.join(out_dir, "run.json"), "w") as f:
         json.dump(run_info, f, indent=1, default=str)
     print(tables)
-    print(f"wrote {out_dir}/results.csv, summary.csv, summary.md, run.json, error_vs_rotation.png "
-          f"(total {run_info['wall_seconds']:.0f} s)")
+    written = ["results.csv", "summary.md", "run.json"]
+    written += ["summary.csv", "error_vs_rotation.png"] if rot_rows else []
+    written += ["view_summary.csv", "error_vs_view.png"] if view_rows else []
+    print(f"wrote {out_dir}/{', '.join(written)} (total {run_info['wall_seconds']:.0f} s)")
     return 0

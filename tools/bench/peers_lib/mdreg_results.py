@@ -1,5 +1,8 @@
 """mdreg's side: runs build/bin/mdreg-eval and reads its results.csv (eval/RESULTS.md, version 1)
-into the benchmark's rows, with the error recomputed by the one definition used for every method."""
+into the benchmark's rows, with the error recomputed by the one definition used for every method.
+
+View samples (6-DoF) are scored by the per-row metric columns of eval/METRICS.md (POSE_COLUMNS),
+which mdreg-eval computes itself; a results.csv without them yields no view rows, and says so."""
 import csv
 import math
 import os
@@ -11,6 +14,8 @@ from .angles import signed_error_deg
 REQUIRED_COLUMNS = ("scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "measure_id",
                     "measure", "computed_rotation_deg", "error_deg", "abs_error_deg", "seconds",
                     "status", "reason")
+POSE_COLUMNS = ("rre_deg", "rte_m", "rmse_m")  # needed for view rows (METRICS.md, per pair)
+OPTIONAL_COLUMNS = ("ir_gt", "kind", "overlap", "view_angle_deg")
 PREFIX = "mdreg-"
 OUTSIDE_PREFIX = "outside-"  # methods scored by `mdreg score` (measure ids from 1000): not mdreg's
 FIRST_OUTSIDE_ID = 1000
@@ -50,24 +55,32 @@ def run_eval(binary, catalogue_path, out_dir, threads, extra_args=()):
     return info
 
 
-def read_results(csv_path, samples, threads):
+def read_results(csv_path, samples, threads, notes=None):
     """Rows (benchmark format) from a results.csv, for the catalogue samples given (SampleRef list).
 
-    The error is recomputed as computed - reference (wrapped), with the reference taken from the
-    catalogue; the file's own error_deg must agree with it (to 1e-6 deg), and its gt and
-    reference_angle_deg must be the catalogue's. Raises ResultsError naming the file and row.
+    Rotation samples: the error is recomputed as computed - reference (wrapped), with the reference
+    taken from the catalogue; the file's own error_deg must agree with it (to 1e-6 deg), and its gt
+    and reference_angle_deg must be the catalogue's. View samples: rre_deg, rte_m, rmse_m (and
+    ir_gt when present) are taken from the file, which must have those columns; overlap and the
+    viewpoint angle come from the catalogue, and the file's kind (when present) must agree with it.
+    Without the columns the view rows are left out and a sentence saying so is appended to notes.
+    Raises ResultsError naming the file and row.
     Returns (rows, missing_sample_ids, per_sample_seconds) where per_sample_seconds maps a sample
     id to its wall time (column sample_seconds when the file has it, else the sum of the measures'
     seconds, which with several threads is an upper bound).
     """
+    notes = [] if notes is None else notes
     by_id = {r.sample_id: r for r in samples}
     rows, seen, per_sample = [], set(), {}
+    skipped_views = set()
     with open(csv_path, newline="") as f:
         reader = csv.DictReader(f)
-        missing_cols = [c for c in REQUIRED_COLUMNS if c not in (reader.fieldnames or [])]
+        fields = reader.fieldnames or []
+        missing_cols = [c for c in REQUIRED_COLUMNS if c not in fields]
         if missing_cols:
             raise ResultsError(f"{csv_path}: missing column(s) {missing_cols}")
-        has_sample_seconds = "sample_seconds" in reader.fieldnames
+        has_sample_seconds = "sample_seconds" in fields
+        pose_missing = [c for c in POSE_COLUMNS if c not in fields]
         for line_no, rec in enumerate(reader, start=2):
             sid = f"{rec['scene']}/{rec['sample']}"
             ref = by_id.get(sid)
@@ -76,18 +89,12 @@ def read_results(csv_path, samples, threads):
             where = f"{csv_path}:{line_no} ({sid}, {rec['measure']})"
             if rec["gt"] != ref.gt:
                 raise ResultsError(f"{where}: gt {rec['gt']!r}, catalogue says {ref.gt!r}")
-            if abs(_float(rec["reference_angle_deg"]) - ref.reference_angle_deg) > 1e-6:
-                raise ResultsError(f"{where}: reference_angle_deg {rec['reference_angle_deg']}, "
-                                   f"catalogue says {ref.reference_angle_deg}")
+            if "kind" in fields and rec["kind"] and rec["kind"] != ref.kind:
+                raise ResultsError(f"{where}: kind {rec['kind']!r}, catalogue says {ref.kind!r}")
+            if ref.kind == "view" and pose_missing:
+                skipped_views.add(sid)
+                continue
             seen.add(sid)
-            angle = _float(rec["computed_rotation_deg"])
-            ok = rec["status"] == "ok" and math.isfinite(angle)
-            err = signed_error_deg(angle, ref.reference_angle_deg) if ok else float("nan")
-            if ok:
-                theirs = _float(rec["error_deg"])
-                if not (abs(signed_error_deg(theirs, err)) <= 1e-6):
-                    raise ResultsError(f"{where}: error_deg {theirs} disagrees with computed - "
-                                       f"reference = {err}")
             seconds = _float(rec["seconds"])
             if has_sample_seconds:
                 per_sample[sid] = _float(rec["sample_seconds"])
@@ -95,19 +102,61 @@ def read_results(csv_path, samples, threads):
                 per_sample[sid] = per_sample.get(sid, 0.0) + seconds
             measure_id = int(rec["measure_id"])
             outside = measure_id >= FIRST_OUTSIDE_ID
-            rows.append({
-                "kind": "row", "scene": ref.scene, "sample": ref.sample, "gt": ref.gt,
-                "rotation_deg": ref.rotation_deg, "reference_angle_deg": ref.reference_angle_deg,
-                "method": (OUTSIDE_PREFIX if outside else PREFIX) + rec["measure"],
-                "family": "outside" if outside else "mdreg", "threads": threads,
-                "status": "ok" if ok else "failed",
-                "reason": "" if ok else (rec["reason"] or "failed"),
-                "computed_rotation_deg": angle if ok else float("nan"),
-                "error_deg": err, "abs_error_deg": abs(err), "seconds": seconds,
-                "cpu_seconds": float("nan"), "details": {"measure_id": measure_id},
-            })
-    missing = sorted(set(by_id) - seen)
+            row = {"kind": "row", "sample_kind": ref.kind, "scene": ref.scene, "sample": ref.sample,
+                   "gt": ref.gt, "rotation_deg": ref.rotation_deg,
+                   "reference_angle_deg": ref.reference_angle_deg,
+                   "method": (OUTSIDE_PREFIX if outside else PREFIX) + rec["measure"],
+                   "family": "outside" if outside else "mdreg", "threads": threads,
+                   "seconds": seconds, "cpu_seconds": float("nan"),
+                   "details": {"measure_id": measure_id}}
+            if ref.kind == "view":
+                row.update(_view_fields(rec, ref, where))
+            else:
+                row.update(_rotation_fields(rec, ref, where))
+            rows.append(row)
+    if skipped_views:
+        notes.append(f"{csv_path} has no column(s) {', '.join(pose_missing)}: mdreg's rows of "
+                     f"{len(skipped_views)} view sample(s) are left out (an mdreg-eval that writes "
+                     "the per-row metrics of eval/METRICS.md gives them)")
+    missing = sorted(set(by_id) - seen - skipped_views)
     return rows, missing, per_sample
+
+
+def _rotation_fields(rec, ref, where):
+    angle = _float(rec["computed_rotation_deg"])
+    ok = rec["status"] == "ok" and math.isfinite(angle)
+    err = signed_error_deg(angle, ref.reference_angle_deg) if ok else float("nan")
+    if abs(_float(rec["reference_angle_deg"]) - ref.reference_angle_deg) > 1e-6:
+        raise ResultsError(f"{where}: reference_angle_deg {rec['reference_angle_deg']}, "
+                           f"catalogue says {ref.reference_angle_deg}")
+    if ok:
+        theirs = _float(rec["error_deg"])
+        if not (abs(signed_error_deg(theirs, err)) <= 1e-6):
+            raise ResultsError(f"{where}: error_deg {theirs} disagrees with computed - "
+                               f"reference = {err}")
+    return {"status": "ok" if ok else "failed",
+            "reason": "" if ok else (rec["reason"] or "failed"),
+            "computed_rotation_deg": angle if ok else float("nan"),
+            "error_deg": err, "abs_error_deg": abs(err)}
+
+
+def _view_fields(rec, ref, where):
+    nan = float("nan")
+    rre, rte, rmse = (_float(rec[c]) for c in POSE_COLUMNS)
+    ok = rec["status"] == "ok" and math.isfinite(rre) and math.isfinite(rte)
+    if ok and not (0.0 <= rre <= 180.0 and rte >= 0.0):
+        raise ResultsError(f"{where}: rre_deg {rre} / rte_m {rte} out of range")
+    if "overlap" in rec and rec["overlap"] and abs(_float(rec["overlap"]) - ref.overlap) > 1e-6:
+        raise ResultsError(f"{where}: overlap {rec['overlap']}, catalogue says {ref.overlap}")
+    reason = ""
+    if not ok:
+        reason = rec["reason"] or ("no rre_deg / rte_m" if rec["status"] == "ok" else "failed")
+    return {"status": "ok" if ok else "failed", "reason": reason,
+            "overlap": ref.overlap, "view_angle_deg": ref.view_angle_deg,
+            "computed_rotation_deg": nan, "error_deg": nan, "abs_error_deg": nan,
+            "rre_deg": rre if ok else nan, "rte_m": rte if ok else nan,
+            "rmse_m": rmse if ok else nan,
+            "ir_gt": _float(rec.get("ir_gt", ""))}
 
 
 def results_catalogue_id(results_h5):

@@ -5,7 +5,8 @@ and optionally the point-to-plane ICP refinement users add after it.
 Tutorial rules of thumb, all from one voxel size: normal radius 2 voxels (max 30 neighbours),
 FPFH radius 5 voxels (max 100), RANSAC distance 1.5 voxels, ICP distance 0.4 voxels. The voxel is
 mdreg's leaf size (0.01 m). ICP runs on the downsampled clouds, which carry the normals.
-Source = scene A, target = the sample, so the result is T_sample_from_a.
+Source = scene A, target = the sample, so the result is T_sample_from_a: the same call serves
+rotation samples (scored by its in-plane angle) and view samples (scored as a 6-DoF pose).
 """
 import dataclasses
 
@@ -116,4 +117,5 @@ class Open3dPeer:
             details["T_sample_from_a"] = T.tolist()
         return {"status": "ok" if ok else "failed", "reason": "" if ok else reason,
                 "computed_rotation_deg": angle_from_t_deg(T) if ok else float("nan"),
+                "T": T if ok else None,
                 "time": lap, "model_time": self.model.time, "details": details}

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from . import metrics
+
 GROSS_DEG = 5.0                    # an estimate off by more than this found the wrong motion
 HEADLINE = "mdreg-MDv+"            # the ratios are mdreg's headline measure against each peer
 HIGHLIGHT = ("mdreg-MDv", "mdreg-MDv+")
@@ -13,7 +15,9 @@ GT_KINDS = ("exact", "estimated", "mocap")  # never pooled: one summary, table a
 PIPELINE = "mdreg (all measures)"  # time-only row: mdreg's whole per-sample work
 ROW_COLUMNS = ("scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "method", "family",
                "threads", "status", "reason", "computed_rotation_deg", "error_deg", "abs_error_deg",
-               "seconds", "cpu_seconds", "details")
+               "seconds", "cpu_seconds", "details",
+               # view samples (6-DoF): eval/METRICS.md's per-pair metrics, empty for rotation rows
+               "sample_kind", "overlap", "view_angle_deg", "rre_deg", "rte_m", "rmse_m", "ir_gt")
 
 
 def _finite(values):
@@ -40,7 +44,8 @@ def _ratio(a, b):
     return a / b
 
 
-CANONICAL = ([f"cv-{d}-{e}" for d in ("SIFT", "ORB", "BRISK", "AKAZE") for e in ("RANSAC", "MAGSAC")]
+CANONICAL = ([f"cv-{d}-{e}" for d in ("SIFT", "ORB", "BRISK", "AKAZE")
+              for e in ("RANSAC", "MAGSAC", "PnP-MAGSAC")]
              + ["o3d-FPFH-RANSAC", "o3d-FPFH-RANSAC+ICP"]
              + ["mdreg-" + m for m in ("SIFT", "SURF", "ORB", "BRISK", "FPFH", "SHOT352", "SHOT1344",
                                        "MD2dR", "MD3dR", "MD3dUR", "MDv", "MDv+")] + [PIPELINE])
@@ -182,6 +187,184 @@ def markdown_tables(summaries, time_threads, mdreg_note=None):
     return "\n\n".join(parts) + "\n"
 
 
+def is_view(row):
+    """A row of a view sample (6-DoF); rows without sample_kind are rotation rows."""
+    return row.get("sample_kind", "rotation") == "view"
+
+
+VIEW_METRICS = ("mean_rre_deg", "median_rre_deg", "max_rre_deg", "mean_rte_m", "rr_1deg_2cm",
+                "rr_15deg_30cm", "rr_rmse_20cm", "maa_rot_10deg")
+ANGLE_BINS_DEG = (0.0, 10.0, 20.0, 30.0, 40.0, 180.0)  # viewpoint angle: geodesic angle of T_gt
+OVERLAP_BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 1.0)          # the last bin includes 1
+
+
+def failure_reasons(rows, limit=3):
+    """'reason (count); ...' of the failed rows, most frequent first."""
+    counts = {}
+    for r in rows:
+        if r["status"] != "ok":
+            counts[r["reason"] or "failed"] = counts.get(r["reason"] or "failed", 0) + 1
+    top = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+    text = "; ".join(f"{k} ({v})" for k, v in top[:limit])
+    return text + (f"; {len(top) - limit} other reason(s)" if len(top) > limit else "")
+
+
+def view_summarise(rows, error_threads, time_threads, pipeline_seconds=None):
+    """One summary per (gt, method) of the view rows: eval/METRICS.md's per-measure metrics over
+    the error_threads run (failures in the denominators), median seconds per sample of each run in
+    time_threads, mean ir_gt and the failure reasons. pipeline_seconds as in summarise."""
+    pipeline_seconds = pipeline_seconds or {}
+    rows = [r for r in rows if is_view(r)]
+    out = []
+    for gt in GT_KINDS:
+        gt_rows = [r for r in rows if r["gt"] == gt]
+        if not gt_rows:
+            continue
+        for m in method_order((r["method"] for r in gt_rows), measure_ids(gt_rows)):
+            m_rows = [r for r in gt_rows if r["method"] == m]
+            err_rows = [r for r in m_rows if r["threads"] == error_threads]
+            s = {"gt": gt, "method": m, "family": m_rows[0]["family"], "samples": len(err_rows)}
+            s.update(metrics.pose_summary(err_rows))
+            ir = _finite([r.get("ir_gt") for r in err_rows])
+            s["mean_ir_gt"] = float(np.mean(ir)) if ir else math.nan
+            for t in time_threads:
+                s[f"median_seconds_{t}"] = _median([r["seconds"] for r in m_rows if r["threads"] == t])
+            s["failure_reasons"] = failure_reasons(err_rows)
+            out.append(s)
+        if pipeline_seconds:
+            ids = {f"{r['scene']}/{r['sample']}" for r in gt_rows}
+            s = {"gt": gt, "method": PIPELINE, "family": "mdreg",
+                 "samples": len(ids & set(next(iter(pipeline_seconds.values()))))}
+            if s["samples"]:
+                for t in time_threads:
+                    per = pipeline_seconds.get(t, {})
+                    s[f"median_seconds_{t}"] = _median([per[i] for i in ids if i in per])
+                out.append(s)
+    return out
+
+
+def _fmt_mm(v):
+    return "" if v is None or not math.isfinite(v) else f"{v * 1000:.1f}"
+
+
+def view_markdown(summaries, time_threads, note=None):
+    """One table per gt kind of the view summaries (RRE deg, RTE mm, recalls, seconds, failures)."""
+    cols = (["method", "n", "fail", "mean RRE", "median RRE", "max RRE", "mean RTE (mm)",
+             "RR 1deg/2cm", "RR 15deg/30cm", "RR RMSE<20cm", "mAA rot 10deg", "mean IR gt"]
+            + [f"med s ({t} thr)" for t in time_threads] + ["failures"])
+    parts = []
+    for gt in GT_KINDS:
+        ss = [s for s in summaries if s["gt"] == gt]
+        if not ss:
+            continue
+        lines = [f"#### view samples (6-DoF), {gt} ground truth: RRE (deg), RTE, registration "
+                 "recall and rotation mAA (eval/METRICS.md), seconds per sample", "",
+                 "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for s in ss:
+            name = f"**{s['method']}**" if s["method"] in HIGHLIGHT else s["method"]
+            vals = [name, _fmt(s.get("samples"))]
+            if s["method"] == PIPELINE:
+                vals += [""] * 10
+            else:
+                vals += [_fmt(s["failures"]), _fmt(s["mean_rre_deg"]), _fmt(s["median_rre_deg"]),
+                         _fmt(s["max_rre_deg"]), _fmt_mm(s["mean_rte_m"]), _fmt(s["rr_1deg_2cm"]),
+                         _fmt(s["rr_15deg_30cm"]), _fmt(s["rr_rmse_20cm"]),
+                         _fmt(s["maa_rot_10deg"]), _fmt(s["mean_ir_gt"])]
+            vals += [_fmt(s.get(f"median_seconds_{t}")) for t in time_threads]
+            vals.append(s.get("failure_reasons", ""))
+            lines.append("| " + " | ".join(vals) + " |")
+        if note:
+            lines += ["", note]
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts) + "\n" if parts else ""
+
+
+def _bin_label(lo, hi, last, fmt):
+    return f"[{fmt(lo)}, {fmt(hi)}{']' if last else ')'}"
+
+
+def binned(rows, threads, key, edges):
+    """{(gt, method): [(bin label, pose_summary of the rows in the bin)]}: rows of one run binned by
+    row[key] (lo <= x < hi; the last bin includes its upper edge)."""
+    out = {}
+    sel = [r for r in rows if is_view(r) and r["threads"] == threads]
+    for gt in GT_KINDS:
+        g = [r for r in sel if r["gt"] == gt]
+        for m in method_order((r["method"] for r in g), measure_ids(g)):
+            m_rows = [r for r in g if r["method"] == m]
+            cells = []
+            for i in range(len(edges) - 1):
+                lo, hi, last = edges[i], edges[i + 1], i == len(edges) - 2
+                b = [r for r in m_rows if lo <= r[key] < hi or (last and r[key] == hi)]
+                cells.append((i, metrics.pose_summary(b)))
+            out[(gt, m)] = cells
+    return out
+
+
+def binned_markdown(rows, threads, key, edges, title, fmt=lambda v: f"{v:g}"):
+    """Median RRE (deg) / rr_1deg_2cm per bin of row[key], one row per method, per gt kind."""
+    table = binned(rows, threads, key, edges)
+    labels = [_bin_label(edges[i], edges[i + 1], i == len(edges) - 2, fmt)
+              for i in range(len(edges) - 1)]
+    parts = []
+    for gt in GT_KINDS:
+        keys = [k for k in table if k[0] == gt]
+        if not keys:
+            continue
+        counts = [table[keys[0]][i][1]["pairs"] for i in range(len(labels))]
+        keep = [i for i, c in enumerate(counts) if c]
+        lines = [f"#### view samples, {gt} ground truth: median RRE (deg) / RR 1deg/2cm by {title}",
+                 "", "| method | " + " | ".join(f"{labels[i]} (n={counts[i]})" for i in keep) + " |",
+                 "|---|" + "---|" * len(keep)]
+        for k in keys:
+            cells = table[k]
+            vals = []
+            for i in keep:
+                ps = cells[i][1]
+                vals.append(f"{_fmt(ps['median_rre_deg'])} / {_fmt(ps['rr_1deg_2cm'], 2)}"
+                            + (f" ({ps['failures']} fail)" if ps["failures"] else ""))
+            name = f"**{k[1]}**" if k[1] in HIGHLIGHT else k[1]
+            lines.append(f"| {name} | " + " | ".join(vals) + " |")
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts) + "\n" if parts else ""
+
+
+def plot_view(path, rows, threads, title, dpi=90):
+    """Median RRE against viewpoint angle bins and overlap bins, one line per method (log y)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = [g for g in GT_KINDS if any(r["gt"] == g for r in rows if is_view(r))]
+    if not kinds:
+        return False
+    fig, axes = plt.subplots(len(kinds), 2, figsize=(13, 4.8 * len(kinds)), squeeze=False)
+    floor = 1e-3
+    cmap = plt.get_cmap("tab20")
+    for row_axes, gt in zip(axes, kinds):
+        for ax, key, edges, xlabel in ((row_axes[0], "view_angle_deg", ANGLE_BINS_DEG,
+                                        "viewpoint angle (deg, bin centre)"),
+                                       (row_axes[1], "overlap", OVERLAP_BINS,
+                                        "overlap (bin centre)")):
+            table = {k: v for k, v in binned(rows, threads, key, edges).items() if k[0] == gt}
+            for i, ((_, m), cells) in enumerate(table.items()):
+                xs, ys = [], []
+                for j, ps in cells:
+                    if ps["pairs"] and math.isfinite(ps["median_rre_deg"]):
+                        hi = min(edges[j + 1], 50.0) if key == "view_angle_deg" else edges[j + 1]
+                        xs.append((edges[j] + hi) / 2)
+                        ys.append(max(ps["median_rre_deg"], floor))
+                style = (dict(color="black" if m == "mdreg-MDv" else "crimson", lw=3, marker="o")
+                         if m in HIGHLIGHT else
+                         dict(color="0.6", lw=0.9, ls=":") if m.startswith("mdreg-") else
+                         dict(color=cmap(i % 20), lw=1.3, marker=".",
+                              ls="--" if m.startswith("o3d-") else "-"))
+                ax.plot(xs, ys, label=m, **style)
+            _label_axes(ax, xlabel, "median RRE (deg)", f"{gt} ground truth, {threads} thread")
+    _finish(fig, axes, title, path, dpi, 0.84)
+    return True
+
+
 def write_rows_csv(path, rows):
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
@@ -200,7 +383,7 @@ def _csv_value(v):
 def write_summary_csv(path, summaries):
     if not summaries:
         return
-    keys = list(summaries[0].keys())
+    keys = list(dict.fromkeys(k for s in summaries for k in s))
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(keys)
@@ -251,15 +434,26 @@ def plot(path, rows, threads, title, dpi=90):
                 style = dict(color=peer_cmap(i % 20), lw=1.3, zorder=3,
                              ls="--" if m.startswith("o3d-") else "-." if m.startswith("outside-") else "-")
             ax.plot(rots, y, label=m, **style)
-        ax.set_yscale("log")
-        ax.set_xlabel("rotation (deg)")
-        ax.set_ylabel("median abs error over scenes (deg)")
         n_scenes = len({r["scene"] for r in rows if r["gt"] == gt})
-        ax.set_title(f"{gt} ground truth ({n_scenes} scene(s), {threads} thread)")
-        ax.grid(True, which="both", alpha=0.3)
+        _label_axes(ax, "rotation (deg)", "median abs error over scenes (deg)",
+                    f"{gt} ground truth ({n_scenes} scene(s), {threads} thread)")
+    _finish(fig, axes, title, path, dpi, 0.87)
+
+
+def _label_axes(ax, xlabel, ylabel, title):
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+
+
+def _finish(fig, axes, title, path, dpi, right):
+    """The legend of the first panel at the right, the title, and the PNG written."""
+    import matplotlib.pyplot as plt
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="center right", fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0, 0.87, 0.95))
+    fig.tight_layout(rect=(0, 0, right, 0.95))
     fig.savefig(path, dpi=dpi)
     plt.close(fig)

@@ -14,7 +14,10 @@ import platform
 import sys
 import time
 
+import numpy as np
+
 from . import catalogue as cat
+from . import metrics
 from .angles import signed_error_deg
 
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TBB_NUM_THREADS")
@@ -42,12 +45,13 @@ def select_methods(all_methods, patterns):
 
 
 def make_row(ref, method, threads, result, scene_samples):
+    """A rotation sample's row: the in-plane angle error."""
     lap, model = result["time"], result["model_time"]
     angle = result["computed_rotation_deg"]
     ok = result["status"] == "ok" and math.isfinite(angle)
     err = signed_error_deg(angle, ref.reference_angle_deg) if ok else float("nan")
     return {
-        "kind": "row", "scene": ref.scene, "sample": ref.sample, "gt": ref.gt,
+        "kind": "row", "sample_kind": "rotation", "scene": ref.scene, "sample": ref.sample, "gt": ref.gt,
         "rotation_deg": ref.rotation_deg, "reference_angle_deg": ref.reference_angle_deg,
         "method": method, "family": _family(method), "threads": threads,
         "status": "ok" if ok else "failed", "reason": result["reason"] if not ok else "",
@@ -61,8 +65,45 @@ def make_row(ref, method, threads, result, scene_samples):
     }
 
 
+def make_view_row(ref, method, threads, result, scene_samples, T_gt, points_a, K):
+    """A view sample's row: the metrics of eval/METRICS.md of the 6-DoF estimate result["T"]
+    against T_gt; a failure keeps its reason and has no metric (NaN), never a made-up motion."""
+    lap, model = result["time"], result["model_time"]
+    T = result.get("T")
+    ok = (result["status"] == "ok" and T is not None and np.shape(T) == (4, 4)
+          and bool(np.all(np.isfinite(T))))
+    nan = float("nan")
+    reason = "" if ok else (result["reason"] or "no finite 4x4 estimate")
+    corr = result.get("correspondences_3d2d")
+    ir = metrics.ir_gt_2d(corr[0], corr[1], T_gt, K) if corr is not None else nan
+    return {
+        "kind": "row", "sample_kind": "view", "scene": ref.scene, "sample": ref.sample,
+        "gt": ref.gt, "rotation_deg": nan, "reference_angle_deg": nan,
+        "overlap": ref.overlap, "view_angle_deg": ref.view_angle_deg,
+        "pose": dict(zip(cat.POSE_ATTRS, ref.pose)),
+        "method": method, "family": _family(method), "threads": threads,
+        "status": "ok" if ok else "failed", "reason": reason,
+        "computed_rotation_deg": nan, "error_deg": nan, "abs_error_deg": nan,
+        "rre_deg": metrics.rre_deg(T, T_gt) if ok else nan,
+        "rte_m": metrics.rte_m(T, T_gt) if ok else nan,
+        "rmse_m": metrics.rmse_m(points_a, T, T_gt) if ok else nan,
+        "ir_gt": ir,
+        "seconds": lap.wall_s + model.wall_s / scene_samples,
+        "cpu_seconds": lap.cpu_s + model.cpu_s / scene_samples,
+        "sample_seconds": lap.wall_s, "model_seconds": model.wall_s,
+        "details": result["details"],
+    }
+
+
+def all_methods():
+    """(rotation methods, view methods), in report order; Open3D's serve both kinds."""
+    from . import open3d_peers, opencv_peers
+    o3d = list(open3d_peers.METHODS)
+    return opencv_peers.method_names() + o3d, opencv_peers.view_method_names() + o3d
+
+
 def run(catalogue_path, threads, out_path, scenes=None, rotations=None, methods=None,
-        random_seed=1, progress=True):
+        random_seed=1, progress=True, kinds=("rotation",)):
     pin_thread_env(os.environ, threads)
     import cv2  # noqa: E402 (after the thread environment is pinned)
     import open3d as o3d
@@ -71,11 +112,14 @@ def run(catalogue_path, threads, out_path, scenes=None, rotations=None, methods=
     cv2.setNumThreads(threads)
     o3d.utility.set_max_threads(threads)
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    all_methods = opencv_peers.method_names() + list(open3d_peers.METHODS)
-    chosen = select_methods(all_methods, methods)
+    rot_methods, view_methods = all_methods()
+    known = list(dict.fromkeys(rot_methods + view_methods))
+    chosen = select_methods(known, methods)
+    per_kind = {"rotation": [m for m in chosen if m in rot_methods],
+                "view": [m for m in chosen if m in view_methods]}
     want_cv = any(m.startswith("cv-") for m in chosen)
     want_o3d = any(m.startswith("o3d-") for m in chosen)
-    refs = cat.list_samples(catalogue_path, scenes, rotations)
+    refs = cat.list_samples(catalogue_path, scenes, rotations, kinds)
     if not refs:
         raise ValueError(f"{catalogue_path}: no samples selected")
     by_scene = {}
@@ -95,19 +139,27 @@ def run(catalogue_path, threads, out_path, scenes=None, rotations=None, methods=
         done = 0
         for scene_name, scene_refs in by_scene.items():
             scene = cat.load_scene(catalogue_path, scene_name)
+            views = any(r.kind == "view" for r in scene_refs)
+            points_a = cat.valid_points(scene.xyz_a) if views else None
             cv_peer = opencv_peers.OpenCvPeer(
-                scene.rgb_a, opencv_peers.OpenCvOptions(random_seed=random_seed)) if want_cv else None
+                scene.rgb_a, opencv_peers.OpenCvOptions(random_seed=random_seed),
+                scene.xyz_a if views else None, scene.K if views else None) if want_cv else None
             o3d_peer = open3d_peers.Open3dPeer(
                 scene.xyz_a, open3d_peers.Open3dOptions(random_seed=random_seed)) if want_o3d else None
             for ref in scene_refs:
                 sample = cat.load_sample(catalogue_path, ref)
+                view = ref.kind == "view"
                 results = {}
                 if cv_peer is not None:
-                    results.update(cv_peer.run(sample.rgb, sample.image_mask))
+                    results.update(cv_peer.run_view(sample.rgb, sample.image_mask) if view
+                                   else cv_peer.run(sample.rgb, sample.image_mask))
                 if o3d_peer is not None:
                     results.update(o3d_peer.run(sample.xyz))
-                for m in chosen:
-                    out.write(json.dumps(make_row(ref, m, threads, results[m], len(scene_refs))) + "\n")
+                for m in per_kind[ref.kind]:
+                    row = (make_view_row(ref, m, threads, results[m], len(scene_refs),
+                                         sample.T_sample_from_a, points_a, scene.K) if view
+                           else make_row(ref, m, threads, results[m], len(scene_refs)))
+                    out.write(json.dumps(row) + "\n")
                 out.flush()
                 done += 1
                 if progress:
@@ -127,6 +179,7 @@ def main(argv=None):
     p.add_argument("--scenes", default="", help="comma list (default: all)")
     p.add_argument("--rotations", default="", help="comma list of rotation_deg (default: all)")
     p.add_argument("--methods", default="", help="comma list of names or prefixes (default: all)")
+    p.add_argument("--kinds", default="rotation", help="sample kinds: rotation, view or both")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
@@ -136,7 +189,7 @@ def main(argv=None):
     rotations = split(a.rotations)
     run(a.catalogue, a.threads, a.out, split(a.scenes),
         [float(r) for r in rotations] if rotations else None, split(a.methods), a.seed,
-        progress=not a.quiet)
+        progress=not a.quiet, kinds=split(a.kinds) or ("rotation",))
     return 0
 
 
