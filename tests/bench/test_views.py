@@ -122,6 +122,11 @@ def test_mdreg_view_rows_must_agree_with_the_catalogue(tmp_path, catalogue):
                                                       kind="rotation")], COLUMNS + POSE)
     with pytest.raises(ResultsError, match="kind 'rotation', catalogue says 'view'"):
         read_results(bad_kind, samples, threads=1)
+    wrong_angle = _mdreg_row(samples[0], "MDv+", 0.1, 0.0, 0.0)
+    wrong_angle["view_angle_deg"] = 29.9
+    bad_angle = _write(tmp_path / "d.csv", [wrong_angle], COLUMNS + POSE)
+    with pytest.raises(ResultsError, match="view_angle_deg 29.9, the catalogue's"):
+        read_results(bad_angle, samples, threads=1)
     bad_rre = _write(tmp_path / "c.csv", [_mdreg_row(samples[0], "MDv+", -1.0, 0.0, 0.0)],
                      COLUMNS + POSE)
     with pytest.raises(ResultsError, match="out of range"):
@@ -202,3 +207,11 @@ def test_view_summary_tables_and_bins():
     assert "| cv-SIFT-PnP-MAGSAC | 0.500 / 1.00 | 2.000 / 0.00 |  / 0.00 (1 fail) |" in by_angle
     by_overlap = report.binned_markdown(rows, 1, "overlap", report.OVERLAP_BINS, "overlap")
     assert "[0.9, 1] (n=1)" in by_overlap
+
+
+def test_view_build_arguments_are_the_targets_grid_and_random_poses():
+    from peers_lib import build
+    args = build.view_args([-30, 0, 30], [-30, 0, 30], [-0.2, 0.0, 0.2], 5, 30.0, 0.2, 1)
+    assert args == ["--yaw=-30,0,30", "--pitch=-30,0,30", "--tz=-0.2,0,0.2", "--random", "5",
+                    "--max-angle", "30", "--max-translation", "0.2", "--seed", "1"]
+    assert build.view_args(None, None, [0.1], 0, 30.0, 0.2, 1) == ["--tz=0.1"]

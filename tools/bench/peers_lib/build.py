@@ -73,7 +73,7 @@ def view_args(yaw, pitch, tz, random_n, max_angle, max_translation, seed):
 
 
 def build(binary, catalogue_path, plan, rotations=None, max_rotation=60.0, rotation_res=5.0,
-          log_path=None, scenes=None, rotate=True, views=None):
+          log_path=None, scenes=None, rotate=True, views=None, view_threads=1):
     """Creates catalogue_path (replacing it) with the planned scenes and their samples: rotated
     ones (unless rotate is False) and, when views is a list of view_args, view samples."""
     if not os.access(binary, os.X_OK):
@@ -95,7 +95,8 @@ def build(binary, catalogue_path, plan, rotations=None, max_rotation=60.0, rotat
         if rotate:
             _run(rot, log)
         if views:
-            _run([binary, "view", "--catalogue", catalogue_path, "--quiet", *views], log)
+            _run([binary, "view", "--catalogue", catalogue_path, "--quiet",
+                  "--threads", str(view_threads), *views], log)
     finally:
         if log_path:
             log.close()

@@ -62,7 +62,8 @@ def parse_args(argv):
                    help=f"subset: scenes {','.join(QUICK_SCENES)}, rotations "
                         f"{','.join(f'{r:g}' for r in QUICK_ROTATIONS)}")
     p.add_argument("--catalogue", help="use this catalogue (built here first if it does not exist)")
-    p.add_argument("--out", help="output directory (default: out/peers[-quick|-check] in the repo)")
+    p.add_argument("--out", help="output directory (default: out/peers[-view][-quick] or "
+                                 "out/peers-check in the repo)")
     p.add_argument("--data", help="Kinect data directory (default: $MDREG_DATA or ../shared/data)")
     p.add_argument("--bin", help="mdreg binaries (default: $MDREG_BIN or build/bin in the repo)")
     p.add_argument("--rotations", help="comma list of rotations (deg) for a built catalogue, e.g. "
@@ -335,14 +336,14 @@ def main(argv=None):
     thread_list = _csv_list(a.threads, int)
     if not thread_list or any(t < 1 for t in thread_list):
         raise SystemExit("--threads: a comma list of thread counts >= 1")
-    tag = "-quick" if a.quick else ""
-    out_dir = os.path.abspath(a.out or os.path.join(REPO, "out", f"peers{tag}"))
-    os.makedirs(out_dir, exist_ok=True)
-    bin_dir = _bin_dir(a)
     kinds = _csv_list(a.kinds) or ["rotation"]
     bad = [k for k in kinds if k not in cat.KINDS]
     if bad:
         raise SystemExit(f"--kinds: unknown kind(s) {bad}; known: {','.join(cat.KINDS)}")
+    tag = ("-view" if "view" in kinds else "") + ("-quick" if a.quick else "")
+    out_dir = os.path.abspath(a.out or os.path.join(REPO, "out", f"peers{tag}"))
+    os.makedirs(out_dir, exist_ok=True)
+    bin_dir = _bin_dir(a)
     scenes = _csv_list(a.scenes) or (list(QUICK_SCENES) if a.quick else None)
     rotations = _csv_list(a.rotations, float) or (list(QUICK_ROTATIONS) if a.quick else None)
     existing = a.catalogue or (os.path.join(out_dir, "catalogue.h5") if a.reuse else None)

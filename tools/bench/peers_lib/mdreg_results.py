@@ -148,6 +148,10 @@ def _view_fields(rec, ref, where):
         raise ResultsError(f"{where}: rre_deg {rre} / rte_m {rte} out of range")
     if "overlap" in rec and rec["overlap"] and abs(_float(rec["overlap"]) - ref.overlap) > 1e-6:
         raise ResultsError(f"{where}: overlap {rec['overlap']}, catalogue says {ref.overlap}")
+    if ("view_angle_deg" in rec and rec["view_angle_deg"]
+            and abs(_float(rec["view_angle_deg"]) - ref.view_angle_deg) > 1e-5):
+        raise ResultsError(f"{where}: view_angle_deg {rec['view_angle_deg']}, the catalogue's "
+                           f"T_sample_from_a gives {ref.view_angle_deg}")
     reason = ""
     if not ok:
         reason = rec["reason"] or ("no rre_deg / rte_m" if rec["status"] == "ok" else "failed")
