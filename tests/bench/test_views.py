@@ -182,15 +182,15 @@ def _vrow(method, rre, rte, angle, overlap, status="ok", threads=1, seconds=1.0)
 
 
 def test_view_summary_tables_and_bins():
-    rows = [_vrow("cv-SIFT-PnP-MAGSAC", 0.5, 0.01, 5.0, 0.95),
-            _vrow("cv-SIFT-PnP-MAGSAC", 2.0, 0.05, 25.0, 0.6),
-            _vrow("cv-SIFT-PnP-MAGSAC", math.nan, math.nan, 35.0, 0.4, status="failed"),
-            _vrow("cv-SIFT-PnP-MAGSAC", 9.0, 9.0, 35.0, 0.4, threads=2, seconds=0.5),  # timing only
-            _vrow("mdreg-MDv+", 0.01, 0.001, 5.0, 0.95), _vrow("mdreg-MDv+", 0.02, 0.002, 25.0, 0.6),
-            _vrow("mdreg-MDv+", 0.03, 0.003, 35.0, 0.4)]
+    rows = [_vrow("cv-SIFT-PnP-MAGSAC", 0.5, 0.01, 2.0, 0.95),
+            _vrow("cv-SIFT-PnP-MAGSAC", 2.0, 0.05, 20.0, 0.6),
+            _vrow("cv-SIFT-PnP-MAGSAC", math.nan, math.nan, 40.0, 0.4, status="failed"),
+            _vrow("cv-SIFT-PnP-MAGSAC", 9.0, 9.0, 40.0, 0.4, threads=2, seconds=0.5),  # timing only
+            _vrow("mdreg-MDv+", 0.01, 0.001, 2.0, 0.95), _vrow("mdreg-MDv+", 0.02, 0.002, 20.0, 0.6),
+            _vrow("mdreg-MDv+", 0.03, 0.003, 40.0, 0.4)]
     rows.append({"scene": "s", "sample": "rot_+000.00", "gt": "exact", "method": "cv-SIFT-RANSAC",
                  "threads": 1, "status": "ok"})  # a rotation row: not a view row
-    ss = report.view_summarise(rows, 1, [1, 2], {1: {"s/v5.0-0.95": 3.0}})
+    ss = report.view_summarise(rows, 1, [1, 2], {1: {"s/v2.0-0.95": 3.0}})
     by = {s["method"]: s for s in ss}
     sift = by["cv-SIFT-PnP-MAGSAC"]
     assert sift["pairs"] == 3 and sift["failures"] == 1
@@ -203,7 +203,7 @@ def test_view_summary_tables_and_bins():
     assert "| cv-SIFT-PnP-MAGSAC | 3 | 1 | 1.250 | 1.250 | 2.000 | 30.0 | 0.333 |" in md
     assert "| **mdreg-MDv+** | 3 | 0 |" in md and "note" in md
     by_angle = report.binned_markdown(rows, 1, "view_angle_deg", report.ANGLE_BINS_DEG, "angle")
-    assert "[0, 10) (n=1)" in by_angle and "[30, 40) (n=1)" in by_angle and "[10, 20)" not in by_angle
+    assert "[0, 5) (n=1)" in by_angle and "[35, 180] (n=1)" in by_angle and "[5, 15)" not in by_angle
     assert "| cv-SIFT-PnP-MAGSAC | 0.500 / 1.00 | 2.000 / 0.00 |  / 0.00 (1 fail) |" in by_angle
     by_overlap = report.binned_markdown(rows, 1, "overlap", report.OVERLAP_BINS, "overlap")
     assert "[0.9, 1] (n=1)" in by_overlap

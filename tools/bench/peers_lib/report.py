@@ -194,7 +194,8 @@ def is_view(row):
 
 VIEW_METRICS = ("mean_rre_deg", "median_rre_deg", "max_rre_deg", "mean_rte_m", "rr_1deg_2cm",
                 "rr_15deg_30cm", "rr_rmse_20cm", "maa_rot_10deg")
-ANGLE_BINS_DEG = (0.0, 10.0, 20.0, 30.0, 40.0, 180.0)  # viewpoint angle: geodesic angle of T_gt
+ANGLE_BINS_DEG = (0.0, 5.0, 15.0, 25.0, 35.0, 180.0)  # viewpoint angle (geodesic, of T_gt); edges
+# fall between the grid's angles (0, 10, 14.1, 20, 22.3, 28.2, 30, 31.6, 35.9, 42.2 deg)
 OVERLAP_BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 1.0)          # the last bin includes 1
 
 
