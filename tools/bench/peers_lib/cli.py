@@ -73,8 +73,9 @@ def parse_args(argv):
     p.add_argument("--kinds", default="rotation",
                    help="sample kinds, comma list: rotation (in-plane, default), view (6-DoF) or "
                         "both; a built catalogue gets samples of these kinds")
-    p.add_argument("--view-yaw", help="view grid yaw list (deg) when building (default "
-                                      "-30..30 by 10; --quick -30,0,30)")
+    p.add_argument("--view-yaw", help="view grid yaw list (deg) when building, written with = "
+                                      "(--view-yaw=-30,0,30); default -30..30 by 10, --quick "
+                                      "-30,0,30")
     p.add_argument("--view-pitch", help="view grid pitch list (deg), defaults as --view-yaw")
     p.add_argument("--view-tz", help="view grid tz list (m) when building (default -0.2,0,0.2)")
     p.add_argument("--view-random", type=int, help="random view poses per scene when building "
