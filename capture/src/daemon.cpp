@@ -108,9 +108,8 @@ void DaemonOptions::Check() const {
 }
 
 Json DaemonOptions::ToJson() const {
-  const char* formats[] = {"binary_compressed", "binary", "ascii"};
   return {{"out_dir", out_dir}, {"socket_path", socket_path}, {"gap_ms", gap_ms}, {"average", average},
-          {"format", formats[static_cast<int>(format)]}, {"queue_capacity", queue_capacity},
+          {"format", PcdFormatName(format)}, {"queue_capacity", queue_capacity},
           {"writer_threads", writer_threads}, {"client_timeout_ms", client_timeout_ms},
           {"max_clients", max_clients}, {"max_snaps", max_snaps}};
 }

@@ -23,11 +23,12 @@ inline constexpr std::size_t kMaxRequestBytes = 512;
 struct DaemonOptions {
   std::string out_dir;
   std::string socket_path;  // empty: DefaultSocketPath()
-  int gap_ms = 500;         // ms, snap default
-  int average = 1;          // frames per snapshot
-  PcdFormat format = PcdFormat::kBinaryCompressed;
-  std::size_t queue_capacity = 16;  // frames, record queue
-  int writer_threads = 2;
+  // The defaults of `snap` and `record start` are those of `pair` and `record`.
+  int gap_ms = PairOptions().gap_ms;    // ms, snap default
+  int average = PairOptions().average;  // frames per snapshot
+  PcdFormat format = kCaptureFormat;
+  std::size_t queue_capacity = RecordOptions().queue_capacity;  // frames, record queue
+  int writer_threads = RecordOptions().writer_threads;
   int client_timeout_ms = 2000;     // ms: a whole request line within this time of connecting, else closed
   int max_clients = 32;             // connections open at once; one more gets an error reply and is closed
   int max_snaps = 4;                // snaps in progress at once (each holds --average frames)

@@ -24,7 +24,7 @@ struct KinectDisparityModel {
 // intrinsics and the depth-to-colour rigid offset (rotation taken as identity).
 struct KinectDefaultRegistration {
   Intrinsics depth{580.0, 580.0, 314.5, 252.5};  // px, 640x480 depth image (offset by the 4 px shift)
-  Intrinsics color{525.0, 525.0, 319.5, 239.5};  // px
+  Intrinsics color;  // px: the Kinect v1 colour default of mdreg::Intrinsics (frame.hpp)
   double t_color_from_depth_m[3] = {-0.025, 0.0, 0.0};  // colour camera 2.5 cm from the IR camera
 };
 

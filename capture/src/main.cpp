@@ -24,7 +24,7 @@ void OnStopSignal(int) { g_stop = true; }
 // for several commands cannot mix their values.
 struct SourceArgs {
   mdreg::SourceOptions source;
-  std::string format = "binary_compressed";
+  std::string format = mdreg::PcdFormatName(mdreg::kCaptureFormat);
 };
 
 void AddSourceOptions(CLI::App* app, SourceArgs* args) {

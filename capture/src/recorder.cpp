@@ -30,9 +30,8 @@ void RecordOptions::Check() const {
 }
 
 Json RecordOptions::ToJson() const {
-  const char* formats[] = {"binary_compressed", "binary", "ascii"};
   return {{"scene", scene}, {"seconds", seconds}, {"frames", frames}, {"queue_capacity", queue_capacity},
-          {"writer_threads", writer_threads}, {"format", formats[static_cast<int>(format)]},
+          {"writer_threads", writer_threads}, {"format", PcdFormatName(format)},
           {"meta_interval_s", meta_interval_s}, {"wait_when_full", wait_when_full}};
 }
 

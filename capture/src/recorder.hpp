@@ -23,7 +23,7 @@ struct RecordOptions {
   std::int64_t frames = 0;            // frames to grab; 0 = no limit
   std::size_t queue_capacity = 16;    // frames (about 4.6 MB each) between grabbing and writing
   int writer_threads = 2;             // parallel PCD writers
-  PcdFormat format = PcdFormat::kBinaryCompressed;
+  PcdFormat format = kCaptureFormat;
   double meta_interval_s = 1.0;       // s between rewrites of meta.json while recording
   // Wait for room in the queue instead of dropping a frame: for sources that can wait (a replay
   // directory, an .oni); a live sensor cannot, its frames would be lost in the driver instead.

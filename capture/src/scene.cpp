@@ -33,9 +33,8 @@ void PairOptions::Check() const {
 }
 
 Json PairOptions::ToJson() const {
-  const char* formats[] = {"binary_compressed", "binary", "ascii"};
   return {{"scene", scene}, {"gap_ms", gap_ms}, {"average", average},
-          {"format", formats[static_cast<int>(format)]}, {"noise_band_m", noise_band_m}};
+          {"format", PcdFormatName(format)}, {"noise_band_m", noise_band_m}};
 }
 
 void CheckSceneName(const std::string& name) {

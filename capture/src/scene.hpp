@@ -19,7 +19,7 @@ struct PairOptions {
   std::string scene;           // plain name (CheckSceneName)
   int gap_ms = 500;            // ms between the last frame of A and the first of B
   int average = 1;             // frames per snapshot (per-pixel median when > 1)
-  PcdFormat format = PcdFormat::kBinaryCompressed;
+  PcdFormat format = kCaptureFormat;
   double noise_band_m = 0.5;   // depth band width of the temporal-noise table
 
   void Check() const;

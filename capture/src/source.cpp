@@ -6,6 +6,15 @@
 
 namespace mdreg {
 
+const char* PcdFormatName(PcdFormat format) {
+  switch (format) {
+    case PcdFormat::kBinaryCompressed: return "binary_compressed";
+    case PcdFormat::kBinary: return "binary";
+    case PcdFormat::kAscii: return "ascii";
+  }
+  throw Error("PCD format " + std::to_string(static_cast<int>(format)) + " has no name");
+}
+
 void SourceOptions::Check() const {
   if (backend != "replay" && backend != "freenect" && backend != "openni2")
     throw Error("capture option backend: '" + backend + "' is not one of replay, freenect, openni2");

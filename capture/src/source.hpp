@@ -8,8 +8,13 @@
 
 #include "mdreg/frame.hpp"
 #include "mdreg/metadata.hpp"
+#include "mdreg/pcd_io.hpp"
 
 namespace mdreg {
+
+// The PCD encoding of every capture command (pair, record, daemon) unless --format says otherwise.
+inline constexpr PcdFormat kCaptureFormat = PcdFormat::kBinaryCompressed;
+const char* PcdFormatName(PcdFormat format);  // the inverse of mdreg::ParsePcdFormat
 
 struct SourceFrame {
   Frame frame;                          // xyz in metres (NaN invalid), rgb; colour intrinsics

@@ -28,6 +28,7 @@
 #include <sstream>
 
 #include "mdreg/error.hpp"
+#include "mdreg/noise.hpp"
 
 namespace mdreg {
 
@@ -349,7 +350,7 @@ IcpOptions IcpOptionsForDepth(const Frame& frame, IcpOptions base, double factor
   if (z.empty()) return base;
   std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
   const double median = z[z.size() / 2];
-  const double sigma = 0.0012 + 0.0019 * (median - 0.4) * (median - 0.4);
+  const double sigma = KinectSigmaZ(median);
   base.max_correspondence_m = std::max(base.max_correspondence_m, factor * sigma);
   // Beyond ~2.5 m the noise (sigma > 1 cm) dwarfs the pixel spacing: every 4th pixel carries the
   // same information at a sixth of the cost (measured on a 3-5 m synthetic room: 0.2 s against

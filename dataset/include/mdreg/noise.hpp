@@ -25,6 +25,9 @@ struct KinectNoiseOptions {
   double SigmaZ(double z_m) const { return axial_a_m + axial_b_per_m * (z_m - axial_c_m) * (z_m - axial_c_m); }
 };
 
+// sigma_z of the default model, metres: what the depth-adaptive ICP and 3D features scale by.
+inline double KinectSigmaZ(double z_m) { return KinectNoiseOptions{}.SigmaZ(z_m); }
+
 struct NoiseReport {
   std::size_t valid_a = 0, valid_b = 0, dropped_random = 0, dropped_edge = 0;
   double depth_error_rms_m = 0, rgb_error_rms = 0;

@@ -7,6 +7,7 @@
 
 #include "features3d/features3d_internal.hpp"
 #include "mdreg/error.hpp"
+#include "mdreg/noise.hpp"
 
 namespace mdreg::eval {
 namespace {
@@ -33,7 +34,7 @@ std::size_t VoxelCount(const PointCloud3D::ConstPtr& cloud, double leaf_m) {
 
 }  // namespace
 
-double SigmaZ(double z_m) { return 0.0012 + 0.0019 * (z_m - 0.4) * (z_m - 0.4); }
+double SigmaZ(double z_m) { return KinectSigmaZ(z_m); }
 
 void Features3DOptions::Check() const {
   const std::string o = "Features3DOptions";
