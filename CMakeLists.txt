@@ -1,5 +1,14 @@
 cmake_minimum_required(VERSION 3.18)
-project(mdreg VERSION 0.1.0 LANGUAGES C CXX)
+# The version is written once, as __version__ in python/mdreg/__init__.py: the package has it without
+# a build, pip's metadata reads it (python/pyproject.toml), and the tools get it from project()
+# through mdreg/version.hpp.
+set(_mdreg_version_file ${CMAKE_CURRENT_SOURCE_DIR}/python/mdreg/__init__.py)
+file(STRINGS ${_mdreg_version_file} _mdreg_version_line REGEX "^__version__ *=")
+if(NOT _mdreg_version_line MATCHES "^__version__ = \"([0-9]+\\.[0-9]+\\.[0-9]+)\"$")
+  message(FATAL_ERROR "${_mdreg_version_file}: expected one line __version__ = \"X.Y.Z\", found '${_mdreg_version_line}'")
+endif()
+project(mdreg VERSION ${CMAKE_MATCH_1} LANGUAGES C CXX)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_mdreg_version_file})
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -1,6 +1,8 @@
 # mdreg._core: the pybind11 module over mdreg_core (and the evaluator when it is built).
-# The module is written into python/mdreg/ so that an editable install (pip install -e python)
-# imports it; that copy is gitignored (python/.gitignore).
+# `pip install ./python` builds it through scikit-build-core (python/pyproject.toml), which runs
+# this project and installs _core into the wheel's mdreg/. With MDREG_PYTHON_INPLACE it is also
+# written into python/mdreg/, so that the source tree imports it (the tests); that copy is
+# gitignored (python/.gitignore).
 #
 # The interpreter must be the one that will import the module (the project's .venv): pass
 # -DPython_EXECUTABLE=/path/to/.venv/bin/python, or configure with the venv activated. Without
@@ -16,7 +18,7 @@ find_package(Python 3.8 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 2.6 CONFIG REQUIRED)
 message(STATUS "mdreg._core for ${Python_EXECUTABLE} (Python ${Python_VERSION})")
 
-option(MDREG_PYTHON_INPLACE "Write mdreg._core into python/mdreg/ for the editable install" ON)
+option(MDREG_PYTHON_INPLACE "Write mdreg._core into python/mdreg/ for imports from the source tree" ON)
 set(MDREG_PYTHON_EVAL_TARGET mdreg_eval CACHE STRING "The evaluator library bind_eval.cpp links")
 
 set(_core_sources src/module.cpp src/convert.cpp src/bind_dataset.cpp)
@@ -34,4 +36,8 @@ else()
 endif()
 if(MDREG_PYTHON_INPLACE)
   set_target_properties(_core PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/mdreg)
+endif()
+if(SKBUILD)
+  # Built by scikit-build-core: the wheel's mdreg/_core (install.components in pyproject.toml).
+  install(TARGETS _core LIBRARY DESTINATION mdreg COMPONENT python)
 endif()

@@ -28,34 +28,47 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
-# Python: a venv in .venv with the package's requirements; reinstalled only when they change.
+# Python: a venv in .venv with the package's requirements and its build backend
+# (build-system.requires of python/pyproject.toml); reinstalled only when they change.
 VENV=$ROOT/.venv
 if [ ! -x "$VENV/bin/python" ]; then
   log "creating $VENV"
   python3 -m venv "$VENV"
 fi
 REQ=$ROOT/python/requirements.txt
-if [ -f "$REQ" ]; then
-  stamp=$(cat "$REQ" "$ROOT/python/pyproject.toml" 2>/dev/null | sha256sum | cut -d' ' -f1)
-  if [ "$(cat "$VENV/.mdreg-req" 2>/dev/null)" != "$stamp" ]; then
-    log "installing Python requirements into $VENV"
-    "$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null
-    "$VENV/bin/python" -m pip install -q -r "$REQ"
-    if [ -f "$ROOT/python/pyproject.toml" ]; then
-      "$VENV/bin/python" -m pip install -q --no-deps -e "$ROOT/python"
-    fi
-    echo "$stamp" >"$VENV/.mdreg-req"
-  fi
+PYPROJECT=$ROOT/python/pyproject.toml
+stamp=$(cat "$REQ" "$PYPROJECT" | sha256sum | cut -d' ' -f1)
+if [ "$(cat "$VENV/.mdreg-req" 2>/dev/null)" != "$stamp" ]; then
+  log "installing Python requirements into $VENV"
+  "$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null
+  "$VENV/bin/python" -m pip install -q -r "$REQ"
+  mapfile -t build_requires < <("$VENV/bin/python" -c \
+    'import sys, tomllib; print("\n".join(tomllib.load(open(sys.argv[1], "rb"))["build-system"]["requires"]))' "$PYPROJECT")
+  "$VENV/bin/python" -m pip install -q "${build_requires[@]}"
+  echo "$stamp" >"$VENV/.mdreg-req"
 fi
 
-# C++: configure once (Release, Ninja), then incremental builds.
+# Build and install with the user's path, `pip install ./python`: scikit-build-core configures and
+# builds the top-level CMake project in $BUILD and installs the package with its _core into .venv
+# (not editable, so .venv holds what a user's install gives; tests/python/test_install.py checks).
+# Beyond a user's install this also builds the tools and tests in $BUILD, and writes _core into
+# python/mdreg/ as well, for the tests, which import the source tree. Once $BUILD is configured,
+# ninja rebuilds what changed and pip runs again only when the package (python/ or _core) changed.
+package_stamp() {
+  (cd "$ROOT/python" && find pyproject.toml README.md mdreg -type f ! -name '*.pyc' -print0 | sort -z | xargs -0 sha256sum) |
+    sha256sum | cut -d' ' -f1
+}
 mkdir -p "$BUILD"
-if [ ! -f "$BUILD/build.ninja" ]; then
-  log "configuring $BUILD"
-  cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release \
-    -DPython_EXECUTABLE="$VENV/bin/python" -DPYTHON_EXECUTABLE="$VENV/bin/python" >"$BUILD/setup-configure.log" 2>&1 \
-    || { cat "$BUILD/setup-configure.log" >&2; exit 1; }
+if [ -f "$BUILD/build.ninja" ]; then
+  log "building ($JOBS jobs)"
+  cmake --build "$BUILD" -j "$JOBS" >"$BUILD/setup-build.log" 2>&1 || { tail -50 "$BUILD/setup-build.log" >&2; exit 1; }
 fi
-log "building ($JOBS jobs)"
-cmake --build "$BUILD" -j "$JOBS" >"$BUILD/setup-build.log" 2>&1 || { tail -50 "$BUILD/setup-build.log" >&2; exit 1; }
-log "built: $BUILD/bin"
+if [ ! -f "$BUILD/build.ninja" ] || [ "$(cat "$VENV/.mdreg-pkg" 2>/dev/null)" != "$(package_stamp)" ]; then
+  log "pip install ./python into $VENV (builds $BUILD, $JOBS jobs; log: $BUILD/setup-install.log)"
+  CMAKE_BUILD_PARALLEL_LEVEL=$JOBS "$VENV/bin/python" -m pip install -v --no-deps --no-build-isolation \
+    -C build-dir="$BUILD" -C build.targets=all -C cmake.define.MDREG_BUILD_TESTS=ON \
+    -C cmake.define.MDREG_BUILD_CAPTURE=ON -C cmake.define.MDREG_PYTHON_INPLACE=ON \
+    "$ROOT/python" >"$BUILD/setup-install.log" 2>&1 || { tail -50 "$BUILD/setup-install.log" >&2; exit 1; }
+  package_stamp >"$VENV/.mdreg-pkg"
+fi
+log "built: $BUILD/bin; installed: mdreg $("$VENV/bin/python" -I -c 'import mdreg; print(mdreg.__version__)') in $VENV"

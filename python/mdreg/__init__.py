@@ -17,6 +17,8 @@ from .plugins import load_plugin, measures, register_descriptor2d, register_desc
 __all__ = ["Catalogue", "Error", "Frame", "Intrinsics", "MEASURES", "Results", "Sample",
            "SampleInfo", "Scene", "has_core", "load_plugin", "measures", "register_descriptor2d",
            "register_descriptor3d"]
+# The one place of the version: the top-level CMakeLists.txt (the tools, _core) and
+# pyproject.toml (pip) read it from this line.
 __version__ = "0.1.0"
 
 
