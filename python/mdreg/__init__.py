@@ -24,6 +24,8 @@ from .plugins import load_plugin, measures, register_descriptor2d, register_desc
 __all__ = ["Catalogue", "Error", "Frame", "Intrinsics", "MEASURES", "Results", "Sample",
            "SampleInfo", "Scene", "has_core", "ingest", "load_pcd", "load_plugin", "measures",
            "register_descriptor2d", "register_descriptor3d", "rotate", "save_pcd", "verify"]
+# The one place of the version: the top-level CMakeLists.txt (the tools, _core) and
+# pyproject.toml (pip) read it from this line.
 __version__ = "0.1.0"
 
 PathLike = Union[str, "os.PathLike[str]"]
