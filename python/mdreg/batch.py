@@ -136,11 +136,7 @@ def _plan(catalogues: Sequence[str], out: str) -> List[CatalogueJob]:
         path = os.path.abspath(path)
         with Catalogue(path) as cat:  # validates the file before any work is sent out
             cid, infos = cat.catalogue_id, cat.samples()
-        # As mdreg-eval: in-plane rotation samples only; 6-DoF view samples are not scored yet.
-        ids = [s.id for s in infos if s.kind != "view"]
-        if len(ids) != len(infos):
-            print(f"mdreg batch: {len(infos) - len(ids)} view sample(s) of {path} skipped: scoring 6-DoF view "
-                  "samples is not implemented yet (rotation samples only)", file=sys.stderr)
+        ids = [s.id for s in infos]  # as mdreg-eval: rotation and 6-DoF view samples alike
         stem = os.path.splitext(os.path.basename(path))[0]
         stems[stem] = stems.get(stem, 0) + 1
         if stems[stem] > 1:

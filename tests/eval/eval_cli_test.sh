@@ -59,7 +59,7 @@ $BIN/mdreg-eval --catalogue "$TMP/v.h5" --out "$TMP/v" --measures SIFT,FPFH --qu
   && [ "$(tail -n +2 "$TMP/v/results.csv" | wc -l)" = 8 ] \
   && [ "$(awk -F, '$19 == "view" && $16 == "ok" && $23 != "" && $9 == ""' "$TMP/v/results.csv" | wc -l)" = 2 ] \
   && [ "$(awk -F, '$19 == "rotation" && $16 == "ok" && $23 != "" && $9 != ""' "$TMP/v/results.csv" | wc -l)" = 6 ] \
-  && grep -q "^view" "$TMP/vlog" \
+  && grep -q "^view" "$TMP/vlog" && ! grep -q "pcl::" "$TMP/vlog" \
   && pass "view samples scored with rre_deg, rotation samples keep the angle headline" \
   || fail "view samples: $(cat "$TMP/vlog"; head -3 "$TMP/v/results.csv")"
 $BIN/mdreg-eval --catalogue "$TMP/v.h5" --out "$TMP/vr" --measures SIFT --kind rotation --quiet >/dev/null 2>&1 \

@@ -279,6 +279,11 @@ def test_view_rows_carry_the_metrics_and_rotation_rows_keep_the_angle(view_resul
     assert 0 < s["mma_3px"][sift] <= 1 and np.isnan(s["fmr"][sift])
     with h5py.File(out / "results.h5") as f:
         assert f.attrs["metrics_version"] == 1
+    # Keypoints a 3D descriptor could not describe are counted per row (PCL's warnings are silenced
+    # under --quiet): never more than the keypoints.
+    for i in np.flatnonzero(np.isin(rows["measure"], ["FPFH", "SHOT352", "SHOT1344"])):
+        n = res.details[i]["keypoints_without_descriptor"]
+        assert isinstance(n, int) and 0 <= n <= res.details[i]["keypoints_b"]
 
 
 def test_view_charts_and_report(view_results, tmp_path):
@@ -290,3 +295,15 @@ def test_view_charts_and_report(view_results, tmp_path):
     paths = write_report(out, tmp_path / "report")
     text = open(paths["markdown"]).read()
     assert "view_vs_angle" in text and "RR 1deg/2cm" in text
+
+
+def test_batch_scores_view_samples_like_mdreg_eval(view_results, tmp_path, core):
+    from mdreg.batch import run_batch
+    from test_batch import assert_same_results
+    out, small = view_results
+    report = run_batch([str(small)], str(tmp_path / "batch"), workers=1, threads=2, progress=False)
+    assert report.failed == {} and report.evaluated == 4
+    batch = mdreg.Results(tmp_path / "batch")
+    assert_same_results(batch, mdreg.Results(out))
+    for k in ("rre_deg", "rte_m", "rmse_m", "ir_gt", "overlap"):
+        assert np.array_equal(batch.rows[k], mdreg.Results(out).rows[k], equal_nan=True), k

@@ -8,14 +8,16 @@
 #include <vector>
 
 #include "mdreg/catalogue.hpp"
+#include "mdreg/fields.hpp"
 #include "mdreg/metadata.hpp"
 
 namespace mdreg {
 
 // The effective configuration of every component, as one JSON tree whose defaults come from the
 // components' option structs (never restated). Keys are "section.field", e.g. "ransac2d.threshold_px".
-inline constexpr std::size_t kMaxConfigBytes = 1 << 20;  // a --config file
-inline constexpr int kMaxConfigDepth = 8;                  // nesting of a JSON --config
+// A --config file: mdreg/fields.hpp's limits, shared by the three tools.
+inline constexpr std::size_t kMaxConfigBytes = kMaxConfigFileBytes;
+inline constexpr int kMaxConfigDepth = kMaxConfigFileDepth;
 
 class EvalConfig {
  public:

@@ -1,4 +1,3 @@
-#include <toml++/toml.h>
 
 #include <algorithm>
 #include <cctype>
@@ -11,6 +10,7 @@
 
 #include "config_internal.hpp"
 #include "mdreg/error.hpp"
+#include "mdreg/fields.hpp"
 #include "mdreg/files.hpp"
 
 namespace mdreg {
@@ -117,86 +117,17 @@ Json ValueJson(const FieldPtr& p) {
       p);
 }
 
-// Integers are range-checked against the field's type (never wrapped), reals must be finite.
+// Strict assignment and command-line parsing: the one mechanism of the three tools (mdreg/fields.hpp).
 void Assign(const Field& field, const Json& value) {
-  const std::string& key = field.key;
-  auto bad = [&](const std::string& want) { return Error("config " + key + ": expected " + want + ", got " + value.dump()); };
-  std::visit(
+  std::visit([&](auto* v) { AssignField(*v, value, field.key); }, field.ptr);
+}
+Json ParseText(const FieldPtr& p, const std::string& key, const std::string& text) {
+  return std::visit(
       [&](auto* v) {
         using T = std::remove_pointer_t<decltype(v)>;
-        if constexpr (std::is_same_v<T, bool>) {
-          if (!value.is_boolean()) throw bad("true or false");
-          *v = value.get<bool>();
-        } else if constexpr (std::is_enum_v<T>) {
-          if (!value.is_string()) throw bad(eval::EnumChoices<T>());
-          *v = eval::ParseEnum<T>(value.get<std::string>(), "config " + key);
-        } else if constexpr (std::is_same_v<T, std::string>) {
-          if (!value.is_string()) throw bad("a string");
-          *v = value.get<std::string>();
-        } else if constexpr (std::is_floating_point_v<T>) {
-          if (!value.is_number()) throw bad("a number");
-          const double d = value.get<double>();
-          if (!std::isfinite(d) || std::abs(d) > std::numeric_limits<T>::max()) throw bad("a finite number");
-          *v = static_cast<T>(d);
-        } else {
-          const std::string range = "an integer in " + std::to_string(std::numeric_limits<T>::min()) + ".." +
-                                    std::to_string(std::numeric_limits<T>::max());
-          if (value.is_number_unsigned()) {
-            const auto u = value.get<std::uint64_t>();
-            if (u > static_cast<std::uint64_t>(std::numeric_limits<T>::max())) throw bad(range);
-            *v = static_cast<T>(u);
-          } else if (value.is_number_integer()) {
-            const auto i = value.get<std::int64_t>();
-            if ((std::is_unsigned_v<T> && i < 0) ||
-                (!std::is_unsigned_v<T> && (i < static_cast<std::int64_t>(std::numeric_limits<T>::min()) ||
-                                            i > static_cast<std::int64_t>(std::numeric_limits<T>::max()))))
-              throw bad(range);
-            *v = static_cast<T>(i);
-          } else if (value.is_number()) {
-            // An integral real (3.0) is accepted where it is exact in a double.
-            const double d = value.get<double>();
-            if (!(std::floor(d) == d) || std::abs(d) > 9007199254740992.0) throw bad(range);
-            if (d < static_cast<double>(std::numeric_limits<T>::min()) || d > static_cast<double>(std::numeric_limits<T>::max()))
-              throw bad(range);
-            *v = static_cast<T>(d);
-          } else {
-            throw bad(range);
-          }
-        }
+        return ParseFieldText(TextKindOf<T>(), false, text, key);
       },
-      field.ptr);
-}
-
-// Text from the command line, parsed whole and as the field's type: integers exactly (64-bit seeds
-// do not pass through a double), reals finite.
-Json ParseText(const FieldPtr& p, const std::string& key, const std::string& text) {
-  const bool is_enum = std::visit([](auto* v) { return std::is_enum_v<std::remove_pointer_t<decltype(v)>>; }, p);
-  if (std::holds_alternative<std::string*>(p) || is_enum) return Json(text);
-  if (std::holds_alternative<bool*>(p)) {
-    if (text == "true" || text == "1" || text == "on") return true;
-    if (text == "false" || text == "0" || text == "off") return false;
-    throw Error("config " + key + ": expected true or false, got '" + text + "'");
-  }
-  const char* first = text.data();
-  const char* last = text.data() + text.size();
-  if (std::holds_alternative<double*>(p) || std::holds_alternative<float*>(p)) {
-    char* end = nullptr;
-    errno = 0;
-    const double d = text.empty() ? 0 : std::strtod(first, &end);
-    if (text.empty() || end != last || errno == ERANGE || !std::isfinite(d) || std::isspace(static_cast<unsigned char>(text[0])))
-      throw Error("config " + key + ": '" + text + "' is not a finite number");
-    return Json(d);
-  }
-  if (!text.empty() && text[0] != '-') {
-    std::uint64_t u = 0;
-    const auto r = std::from_chars(first, last, u);
-    if (r.ec == std::errc() && r.ptr == last) return Json(u);
-  } else {
-    std::int64_t i = 0;
-    const auto r = std::from_chars(first, last, i);
-    if (r.ec == std::errc() && r.ptr == last) return Json(i);
-  }
-  throw Error("config " + key + ": '" + text + "' is not an integer (or out of range)");
+      p);
 }
 
 void ApplyProfile(EvalConfig::Impl& c) {
@@ -210,32 +141,6 @@ void ApplyProfile(EvalConfig::Impl& c) {
   c.ransac3d.threshold_m = 0.01;
   c.ransac3d.max_iterations = 10000;
   c.vote.vote_threshold_deg = 0.2;
-}
-
-Json TomlToJson(const toml::node& node) {
-  if (auto* t = node.as_table()) {
-    Json j = Json::object();
-    for (auto&& [k, v] : *t) j[std::string(k.str())] = TomlToJson(v);
-    return j;
-  }
-  if (auto* a = node.as_array()) {
-    Json j = Json::array();
-    for (auto&& v : *a) j.push_back(TomlToJson(v));
-    return j;
-  }
-  if (auto v = node.value<bool>(); node.is_boolean()) return *v;
-  if (node.is_integer()) return *node.value<long long>();
-  if (node.is_floating_point()) return *node.value<double>();
-  if (node.is_string()) return *node.value<std::string>();
-  throw Error("unsupported TOML value");
-}
-
-void Flatten(const Json& j, const std::string& prefix, std::vector<std::pair<std::string, Json>>* out) {
-  for (auto it = j.begin(); it != j.end(); ++it) {
-    const std::string key = prefix.empty() ? it.key() : prefix + "." + it.key();
-    if (it->is_object()) Flatten(*it, key, out);
-    else out->push_back({key, *it});
-  }
 }
 
 }  // namespace
@@ -259,38 +164,15 @@ void EvalConfig::Set(const std::string& key, const std::string& value) {
 }
 
 EvalConfig EvalConfig::FromFile(const std::string& path) {
-  // A configuration is a small regular file: not a directory, a device or a pipe (--config
-  // /dev/zero), and not nested deeper than its sections need.
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec))
-    throw Error(path + ": not a configuration file (expected a regular TOML or JSON file)");
-  const auto size = std::filesystem::file_size(path, ec);
-  if (ec || size > kMaxConfigBytes)
-    throw Error(path + ": configuration file of " + std::to_string(size) + " bytes is larger than the " +
-                std::to_string(kMaxConfigBytes) + " bytes allowed");
-  const std::string text = ReadText(path);
-  Json tree;
-  const std::string ext = std::filesystem::path(path).extension().string();
-  try {
-    if (ext == ".json") {
-      tree = Json::parse(text, [&](int depth, Json::parse_event_t, Json&) {
-        if (depth > kMaxConfigDepth)
-          throw Error(path + ": JSON nested deeper than " + std::to_string(kMaxConfigDepth) + " levels");
-        return true;
-      });
-    } else {
-      tree = TomlToJson(toml::parse(text, path));
-    }
-  } catch (const toml::parse_error& e) {
-    std::ostringstream s;
-    s << path << ": TOML error at line " << e.source().begin.line << ": " << e.description();
-    throw Error(s.str());
-  } catch (const Json::exception& e) {
-    throw Error(path + ": JSON error: " + e.what());
-  }
+  // A small regular TOML or JSON file (mdreg/fields.hpp: the same reader as mdreg-dataset's).
+  const Json tree = ReadConfigFile(path);
   EvalConfig config;
   std::vector<std::pair<std::string, Json>> items;
-  Flatten(tree, "", &items);
+  try {
+    items = FlattenConfig(tree);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
   // The profile first, so that explicit values in the file override it.
   std::stable_partition(items.begin(), items.end(), [](const auto& kv) { return kv.first == "run.profile"; });
   for (const auto& [key, value] : items) {
@@ -323,19 +205,9 @@ Json EvalConfig::ToJson() const {
 }
 
 std::string EvalConfig::ToToml() const {
-  std::ostringstream out;
-  std::string section;
-  for (const Field& f : Fields(*impl_)) {
-    const auto dot = f.key.rfind('.');
-    const std::string sec = f.key.substr(0, dot), name = f.key.substr(dot + 1);
-    if (sec != section) {
-      out << (section.empty() ? "" : "\n") << "[" << sec << "]\n";
-      section = sec;
-    }
-    const Json v = ValueJson(f.ptr);
-    out << name << " = " << (v.is_number_float() ? [&] { std::ostringstream d; d.precision(12); d << v.get<double>(); std::string t = d.str(); if (t.find_first_of(".e") == std::string::npos) t += ".0"; return t; }() : v.dump()) << "\n";
-  }
-  return out.str();
+  std::vector<std::pair<std::string, Json>> fields;
+  for (const Field& f : Fields(*impl_)) fields.push_back({f.key, ValueJson(f.ptr)});
+  return FieldsToToml(fields);
 }
 
 void EvalConfig::Check() const {

@@ -98,6 +98,9 @@ int main(int argc, char** argv) {
     if (out_dir.empty()) throw Error("--out is required");
     if (threads < 1 || threads > kMaxThreads)
       throw Error("--threads must be in 1.." + std::to_string(kMaxThreads) + ", got " + std::to_string(threads));
+    // Quiet means quiet: PCL's and OpenCV's per-keypoint warnings are counted in the details instead.
+    eval::SetPclConsoleQuiet(quiet);
+    eval::SetOpenCvLogQuiet(quiet);
     Catalogue cat = Catalogue::Open(catalogue_path);
     std::vector<SampleInfo> samples = cat.Samples(scene);
     if (kind != "all")

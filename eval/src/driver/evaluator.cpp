@@ -528,6 +528,10 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
         for (int x : excluded) names.push_back(Info(x).name);
         est.at(mid).details["excluded_from_votes"] = names;
       }
+    // Keypoints a descriptor could not describe (SHOT: no valid local reference frame), counted
+    // here rather than printed per keypoint by PCL (quiet runs silence it).
+    for (std::size_t k = 0; k < d3.size() && k < info.valid_descriptors.size(); ++k)
+      est.at(d3[k].measure_id).details["keypoints_without_descriptor"] = info.keypoints - info.valid_descriptors[k];
     eval::Estimate& fpfh = est.at(eval::kFpfh);
     if (p3) {
       fpfh.details["prepare3d"] = info.seconds;

@@ -1,4 +1,5 @@
 // Feature extraction for the 2D measures and the image helpers.
+#include <opencv2/core/utils/logger.hpp>
 #include "features2d/features2d.hpp"
 
 #include <opencv2/imgproc.hpp>
@@ -209,6 +210,10 @@ cv::Mat RotatedImageMask(const Intrinsics& intrinsics, int width, int height, do
     }
   }
   return mask;
+}
+
+void SetOpenCvLogQuiet(bool quiet) {
+  cv::utils::logging::setLogLevel(quiet ? cv::utils::logging::LOG_LEVEL_ERROR : cv::utils::logging::LOG_LEVEL_INFO);
 }
 
 }  // namespace mdreg::eval

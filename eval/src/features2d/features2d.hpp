@@ -202,6 +202,9 @@ Estimate FitMd2dR(const std::vector<const Features2D*>& a, const std::vector<con
 Estimate RunMd2dR(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
                   const Match2DOptions& match_options, const Ransac2DOptions& ransac_options);
 
+// OpenCV's log: errors only when quiet, its default otherwise.
+void SetOpenCvLogQuiet(bool quiet);
+
 // Image helpers from the core Frame: rgb as CV_8UC3 (R G B, a copy) and the gray image.
 cv::Mat RgbMat(const Frame& frame);
 cv::Mat GrayMat(const Frame& frame);

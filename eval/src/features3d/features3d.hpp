@@ -216,6 +216,10 @@ std::vector<Correspondence> Interleave3D(const std::vector<std::vector<Correspon
 std::vector<Correspondence> Intersect3D(const std::vector<Correspondence>& x,
                                         const std::vector<Correspondence>& y);
 
+// PCL's console: warnings and below off when quiet (e.g. SHOT's "local reference frame is not
+// valid" per keypoint; the evaluator counts those keypoints in details instead), restored otherwise.
+void SetPclConsoleQuiet(bool quiet);
+
 // Seeded RANSAC rigid fit over keypoint correspondences (own sampler, std::mt19937_64 seeded per
 // call; PCL's SVD estimation for every model), least-squares refit on the inliers, optional ICP.
 // Fills: ok/reason, T_sample_from_a, rotation_deg = atan2(R10, R00), keypoints_a/b,

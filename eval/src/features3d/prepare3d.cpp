@@ -1,4 +1,5 @@
 // One side of the 3D pipeline: voxel grid, normals, one shared keypoint set, descriptors.
+#include <pcl/console/print.h>
 #include <pcl/features/normal_3d.h>
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/kdtree/kdtree_flann.h>
@@ -281,6 +282,10 @@ std::vector<Eigen::Vector3f> KeypointPositions(const Prepared3D& prepared) {
   for (std::size_t i = 0; i < prepared.keypoint_indices.size(); ++i)
     out.push_back(prepared.Keypoint(static_cast<int>(i)));
   return out;
+}
+
+void SetPclConsoleQuiet(bool quiet) {
+  pcl::console::setVerbosityLevel(quiet ? pcl::console::L_ERROR : pcl::console::L_INFO);
 }
 
 }  // namespace mdreg::eval
