@@ -68,7 +68,7 @@ struct MdvPlusOptions {
   std::size_t min_inliers = 4;  // as MDv: fewer inliers carry no usable rotation
   // Each vote is a Gaussian of width s = sqrt(sigma^2 + bandwidth^2) (deg); the modes of the sum
   // are found by mean shift from every vote. bandwidth: about the error of a correct unrefined
-  // vote, well below the distance of an outlier (see mdv_plus.cpp).
+  // vote, well below the distance of an outlier (eval/FUSION.md).
   double bandwidth_deg = 0.1;
   double gate_sigma = 3.0;        // a vote belongs to a mode when |vote - mode| <= gate_sigma * s
   // sigma = scale * residual_rms / (inlier_spread * sqrt(inliers)) rad -> deg, at least the floor.
@@ -79,7 +79,7 @@ struct MdvPlusOptions {
   double default_sigma_3d_deg = 0.3;
   bool require_both_modalities = true;  // when both modalities voted at all
   // Refinement of the fused motion on the clouds (model -> sample). The core's ICP defaults:
-  // pixel_step 2 measured 0.0065/0.021 deg mean/max vs 0.013/0.054 for pixel_step 4 (mdv_plus.cpp).
+  // pixel_step 2 measured 0.0065/0.021 deg mean/max vs 0.013/0.054 for pixel_step 4 (eval/FUSION.md).
   bool refine = true;
   IcpOptions icp;
   double max_refinement_shift_deg = 0.5;  // ICP may move the angle this far from the fused one

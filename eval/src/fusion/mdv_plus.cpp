@@ -1,60 +1,7 @@
-// MDv+: our fusion, built against what we measured wrong with MDv on the shared frames
-// (../shared/docs/measurements/mdv-proxy-2026-12-12.md, 130 noisy exact-ground-truth samples).
-// "sim" below: tests/eval/fusion_test.cpp BeatsMdvAndEveryMeasureOnSimulatedVotes, votes drawn
-// from per-measure error models read off the proxy, self-reported sigmas off by x/÷1.5.
-//
-// 1. Order independence. MDv anchors a cluster at its first vote, so which estimate votes first
-//    decides the clusters (a 0.204 deg miss of the best vote gave MDv's worst case, 0.173 deg;
-//    the test FixesTheAnchoringWorstCase rebuilds it: MDv -0.173, MDv+ -0.012). Here every vote
-//    is a Gaussian kernel and the modes of their sum are found by mean shift started from every
-//    vote: a mode is a property of the set of votes, not of their order. The votes are also put
-//    in a canonical order (angle, id, sigma) before any arithmetic, so the result is
-//    bit-identical for any input order, not just equal up to rounding.
-//    Why a kernel density rather than a fixed-width consensus window: a window has a hard edge
-//    (a vote 0.001 deg outside counts nothing) and still needs an anchor or a scan; the density
-//    is smooth in every vote, and a per-vote width lets a noisy vote spread its mass thinly
-//    instead of claiming a full window. Gaussian mean shift climbs to a local maximum from any
-//    start; starting from every vote finds every mode a vote can belong to (ten votes: ~0.3 ms).
-// 2. Uncertainty weights. The plain mean lets 0.1-0.5 deg votes dilute a 0.005 deg one. Each vote
-//    gets sigma = residual_rms / (inlier_spread * sqrt(inliers)) (rad -> deg): the standard error
-//    of a rotation angle fitted to n points at RMS distance `spread` from their centroid with
-//    residual `residual` (unit-free: px/px in 2D, m/m in 3D). A floor (0.01 deg) is added in
-//    quadrature because RANSAC's inlier threshold truncates residuals and the 8-parameter
-//    homography determines the angle less well than the formula assumes (proxy: homography angle
-//    mean error 0.042 deg vs 0.012 for a similarity on the same SIFT inliers); 0.01 is about the
-//    best unrefined mean error measured (SIFT-MAGSAC on milk, 0.011). In sim a floor of 0, 0.005
-//    or 0.02 changes the mean error by < 2%; 0.05 costs 13%. Within the winning mode the fused
-//    angle is the inverse-variance mean (maximum likelihood for independent Gaussian errors).
-//    Sim (2000 trials), mean abs error: MDv 0.0243, MDv+ 0.0185, MDv+ with all sigmas equal
-//    0.0273 (so the weights, not the mode seeking alone, bring the gain); best single 0.057.
-//    The weights are only as good as the sigmas: with sigmas off by x/÷2.7 MDv+ falls to 0.026
-//    (MDv level); 3D sigmas 3x overconfident cost 0.026 and sigma_scale_3d = 3 restores 0.0184.
-//    Calibrate sigma_scale_2d/3d from results.csv (|error| against predicted sigma).
-//    Mode seeking uses s = sqrt(sigma^2 + bandwidth^2), so an overconfident vote cannot make a
-//    mode by itself. Sim (3000 trials), bandwidth 0.02/0.05/0.1/0.2/0.3 deg: mean error
-//    0.0183/0.0180/0.0190/0.0269/0.0427; 0.1 is about the widest before coarse votes blur into
-//    outliers (proxy: correct unrefined votes miss by 0.04-0.2 deg on average, outliers by
-//    0.3-1.2) and is the most robust one: with 3D sigmas 3x overconfident 0.026 and 4 failures
-//    in 3000, against 0.027 and 13 failures for 0.05. Gate 3 s rather than 2.5: nominal 0.0190
-//    vs 0.0182, but 0.026 (4 failures) vs 0.031 (19 failures) with the overconfident 3D sigmas.
-// 3. Both modalities. As MDv, when both 2D and 3D votes exist the winning mode must hold both;
-//    the per-vote gate admits a coarse 3D vote at 0.3-0.6 deg that MDv's fixed 0.2 deg rejected
-//    (40/130 proxy samples had no cluster with both modalities without a refined 3D vote),
-//    while its weight stays small. Measured cost: in sim, when every 3D vote is an outlier the
-//    rule picks a wrong mixed mode or fails (max error 0.97 deg, 1 failure in 3000) where
-//    require_both_modalities = false gives max 0.13; it is kept on because it is the report's
-//    rule against coherent-but-wrong single-modality votes, which sim does not model.
-// 4. Refinement. The best single estimate in the proxy was 3D RANSAC + point-to-plane ICP (mean
-//    0.005, max 0.019 deg), an order of magnitude better than any vote, so the fused motion is
-//    refined by ICP on the clouds, started from the most precise 3D vote in the mode (a full
-//    rigid motion, so real translation and tilt are kept), or from Rz(fused) when the mode has
-//    none. Measured with fake votes from the sim models (3D votes with 0.25 deg tilt, 5 mm
-//    translation) on milk and grabber frame 1, noise seeds 1-2, 0..60 deg: fused angle mean
-//    0.015 / max 0.059, after ICP 0.0065 / 0.021 deg, 0.3 s CPU per sample (pixel_step 2).
-//    The vote still guards the refinement: if ICP fails, ends with low fitness, or moves more
-//    than max_refinement_shift_deg (0.5, far above the 0.06 moves measured) from the fused angle
-//    (a wrong basin, or a drift about a plane's normal), the fused angle is the answer and
-//    details.refinement says why.
+// MDv+: our fusion (ids kMdvPlus), built against what we measured wrong with MDv: order-free mode
+// seeking over uncertainty-weighted votes (a Gaussian kernel per vote, mean shift from every vote),
+// both modalities required, refined by point-to-plane ICP guarded by the vote. Why each choice,
+// with the measurements and the commands that repeat them: eval/FUSION.md.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
