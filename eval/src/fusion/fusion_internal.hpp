@@ -35,6 +35,12 @@ int PickWinner(const std::vector<VoteCluster>& clusters, bool need_both, Better 
 
 double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit);  // mdv_plus.cpp
 
+// Point-to-plane ICP of model onto sample from `initial` (mdv_plus.cpp): sets *failure when ICP
+// gave no motion, and records converged, icp_reason, fitness, rmse_m, iterations, seconds and the
+// point counts into *refinement.
+IcpResult RefineByIcp(const Frame& model, const Frame& sample, const IcpOptions& options,
+                      const Eigen::Matrix4d& initial, std::string* failure, Json* refinement);
+
 Json MatrixToJson(const Eigen::MatrixXd& m);  // row-major nested arrays
 const char* ModalityName(Modality modality);
 

@@ -375,22 +375,10 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
   Json refinement = {{"status", "off"}};
   if (options.refine) {
     refinement["initial"] = "fused";
-    IcpResult icp;
+    IcpOptions icp_options = options.icp;
+    icp_options.max_iterations = std::max(icp_options.max_iterations, options.view_icp_iterations);
     std::string failure;
-    try {
-      IcpOptions icp_options = options.icp;
-      icp_options.max_iterations = std::max(icp_options.max_iterations, options.view_icp_iterations);
-      icp = PointToPlaneIcp(model, sample, icp_options, fused);
-      if (!icp.converged && !(icp.fitness > 0)) failure = "ICP failed: " + icp.reason;
-    } catch (const std::exception& e) {
-      failure = std::string("ICP failed: ") + e.what();
-    }
-    refinement["converged"] = icp.converged;
-    refinement["icp_reason"] = icp.reason;
-    refinement["fitness"] = icp.fitness;
-    refinement["rmse_m"] = icp.rmse_m;
-    refinement["iterations"] = icp.iterations;
-    refinement["seconds"] = icp.seconds;
+    const IcpResult icp = fusion_internal::RefineByIcp(model, sample, icp_options, fused, &failure, &refinement);
     if (failure.empty()) {
       const double shift_deg = RotDistDeg(Rot(icp.T_target_from_source), Rot(fused));
       const double shift_m = (Trans(icp.T_target_from_source) - Trans(fused)).norm();

@@ -32,6 +32,30 @@ double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit) {
   return std::sqrt(sigma * sigma + o.sigma_floor_deg * o.sigma_floor_deg);
 }
 
+IcpResult RefineByIcp(const Frame& model, const Frame& sample, const IcpOptions& options,
+                      const Eigen::Matrix4d& initial, std::string* failure, Json* refinement) {
+  IcpResult icp;
+  try {
+    icp = PointToPlaneIcp(model, sample, options, initial);
+    // Not converged within the iterations still yields a motion (fitness > 0); the caller's
+    // checks judge it. Failed earlier than that, ICP leaves the initial guess and no fitness.
+    if (!icp.converged && !(icp.fitness > 0)) *failure = "ICP failed: " + icp.reason;
+  } catch (const std::exception& e) {
+    // Options were checked by the caller, so this is about the frames (empty, inconsistent).
+    *failure = std::string("ICP failed: ") + e.what();
+  }
+  Json& r = *refinement;
+  r["converged"] = icp.converged;
+  r["icp_reason"] = icp.reason;
+  r["fitness"] = icp.fitness;
+  r["rmse_m"] = icp.rmse_m;
+  r["iterations"] = icp.iterations;
+  r["seconds"] = icp.seconds;
+  r["source_points"] = icp.source_points;
+  r["target_points"] = icp.target_points;
+  return icp;
+}
+
 }  // namespace fusion_internal
 
 using fusion_internal::SigmaDeg;
@@ -302,25 +326,8 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
     refinement["initial"] = best_3d ? std::string("3D vote ") + MeasureName(best_3d->vote.id)
                                     : std::string("Rz(fused)");
     refinement["initial_deg"] = AngleFromRigidDeg(initial);
-    IcpResult icp;
     std::string failure;
-    try {
-      icp = PointToPlaneIcp(model, sample, options.icp, initial);
-      // Not converged within the iterations still yields a motion (fitness > 0); the checks
-      // below judge it. Failed earlier than that, ICP leaves the initial guess and no fitness.
-      if (!icp.converged && !(icp.fitness > 0)) failure = "ICP failed: " + icp.reason;
-    } catch (const std::exception& e) {
-      // Options were checked above, so this is about the frames (empty, inconsistent).
-      failure = std::string("ICP failed: ") + e.what();
-    }
-    refinement["converged"] = icp.converged;
-    refinement["icp_reason"] = icp.reason;
-    refinement["fitness"] = icp.fitness;
-    refinement["rmse_m"] = icp.rmse_m;
-    refinement["iterations"] = icp.iterations;
-    refinement["seconds"] = icp.seconds;
-    refinement["source_points"] = icp.source_points;
-    refinement["target_points"] = icp.target_points;
+    const IcpResult icp = fusion_internal::RefineByIcp(model, sample, options.icp, initial, &failure, &refinement);
     if (failure.empty()) {
       const double angle = AngleFromRigidDeg(icp.T_target_from_source);
       const double shift = WrapDeg(angle - fused_deg);
