@@ -41,6 +41,11 @@ double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit);  // mdv
 IcpResult RefineByIcp(const Frame& model, const Frame& sample, const IcpOptions& options,
                       const Eigen::Matrix4d& initial, std::string* failure, Json* refinement);
 
+// The refinement's outcome into *refinement (status, reason): failed to run (`failure`), rejected
+// by the caller's checks (`rejection`), else accepted, when the ICP motion becomes *out's estimate.
+void SettleRefinement(const IcpResult& icp, const std::string& failure, const std::string& rejection,
+                      const char* fallback, Estimate* out, Json* refinement);
+
 Json MatrixToJson(const Eigen::MatrixXd& m);  // row-major nested arrays
 const char* ModalityName(Modality modality);
 

@@ -377,7 +377,7 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
     refinement["initial"] = "fused";
     IcpOptions icp_options = options.icp;
     icp_options.max_iterations = std::max(icp_options.max_iterations, options.view_icp_iterations);
-    std::string failure;
+    std::string failure, rejection;
     const IcpResult icp = fusion_internal::RefineByIcp(model, sample, icp_options, fused, &failure, &refinement);
     if (failure.empty()) {
       const double shift_deg = RotDistDeg(Rot(icp.T_target_from_source), Rot(fused));
@@ -394,21 +394,9 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
             << options.max_refinement_shift_m << ")";
       else if (icp.fitness < options.min_refinement_fitness)
         why << "ICP fitness " << icp.fitness << " < " << options.min_refinement_fitness;
-      failure = why.str();
-      if (failure.empty()) {
-        out.T_sample_from_a = icp.T_target_from_source;
-        out.rotation_deg = AngleFromRigidDeg(icp.T_target_from_source);
-        out.residual_rms = icp.rmse_m;
-        out.iterations = icp.iterations;
-        out.details["source"] = "icp";
-        refinement["status"] = "accepted";
-      } else {
-        refinement["status"] = "rejected";
-      }
-    } else {
-      refinement["status"] = "failed";
+      rejection = why.str();
     }
-    if (!failure.empty()) refinement["reason"] = failure + "; using the fused motion";
+    fusion_internal::SettleRefinement(icp, failure, rejection, "the fused motion", &out, &refinement);
   }
   out.details["refinement"] = refinement;
   return finish();

@@ -56,6 +56,25 @@ IcpResult RefineByIcp(const Frame& model, const Frame& sample, const IcpOptions&
   return icp;
 }
 
+void SettleRefinement(const IcpResult& icp, const std::string& failure, const std::string& rejection,
+                      const char* fallback, Estimate* out, Json* refinement) {
+  Json& r = *refinement;
+  if (!failure.empty()) {
+    r["status"] = "failed";
+    r["reason"] = failure + "; using " + fallback;
+  } else if (!rejection.empty()) {
+    r["status"] = "rejected";
+    r["reason"] = rejection + "; using " + fallback;
+  } else {
+    out->T_sample_from_a = icp.T_target_from_source;
+    out->rotation_deg = AngleFromRigidDeg(icp.T_target_from_source);
+    out->residual_rms = icp.rmse_m;
+    out->iterations = icp.iterations;
+    out->details["source"] = "icp";
+    r["status"] = "accepted";
+  }
+}
+
 }  // namespace fusion_internal
 
 using fusion_internal::SigmaDeg;
@@ -326,7 +345,7 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
     refinement["initial"] = best_3d ? std::string("3D vote ") + MeasureName(best_3d->vote.id)
                                     : std::string("Rz(fused)");
     refinement["initial_deg"] = AngleFromRigidDeg(initial);
-    std::string failure;
+    std::string failure, rejection;
     const IcpResult icp = fusion_internal::RefineByIcp(model, sample, options.icp, initial, &failure, &refinement);
     if (failure.empty()) {
       const double angle = AngleFromRigidDeg(icp.T_target_from_source);
@@ -346,21 +365,9 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
       } else if (icp.fitness < options.min_refinement_fitness) {
         why << "ICP fitness " << icp.fitness << " < " << options.min_refinement_fitness;
       }
-      failure = why.str();
-      if (failure.empty()) {
-        out.rotation_deg = angle;
-        out.T_sample_from_a = icp.T_target_from_source;
-        out.residual_rms = icp.rmse_m;
-        out.iterations = icp.iterations;
-        out.details["source"] = "icp";
-        refinement["status"] = "accepted";
-      } else {
-        refinement["status"] = "rejected";
-      }
-    } else {
-      refinement["status"] = "failed";
+      rejection = why.str();
     }
-    if (!failure.empty()) refinement["reason"] = failure + "; using the fused angle";
+    fusion_internal::SettleRefinement(icp, failure, rejection, "the fused angle", &out, &refinement);
   }
   out.details["refinement"] = refinement;
   return finish();
