@@ -65,6 +65,7 @@ constexpr double kCoarseTolRad = 1e-4, kCoarseTolM = 1e-4;
 constexpr double kFineTolRad = 2e-5, kFineTolM = 1e-5;
 constexpr std::size_t kCoarseStride = 4;  // coarse stage uses every 4th source point
 constexpr int kProjectiveHalfWindowPx = 8;  // fine-stage association window, image pixels
+constexpr int kMaxWindowCells = 2 * kProjectiveHalfWindowPx + 1;  // a window row at pixel_step 1
 constexpr double kResidualGate = 3.0;  // robust sigmas
 constexpr double kMinGateM = 0.0005;
 constexpr double kMinConditioning = 1e-9;  // smallest / largest eigenvalue of the 6x6 system
@@ -193,8 +194,24 @@ struct Target {
   // Organized lookup for the fine stage (empty when a voxel grid broke the organization):
   // sampled grid cell -> index into points, or -1.
   std::vector<int> grid;
+  // The same cells' coordinates in grid order (x, y, z planes; +inf where grid is -1), so that the
+  // projective search reads contiguous rows: an empty cell's distance is +inf and never wins.
+  std::vector<float> cell_x, cell_y, cell_z;
   int grid_w = 0, grid_h = 0, step = 1;
   Intrinsics intrinsics;
+
+  void IndexCells() {
+    const float inf = std::numeric_limits<float>::infinity();
+    cell_x.assign(grid.size(), inf);
+    cell_y.assign(grid.size(), inf);
+    cell_z.assign(grid.size(), inf);
+    for (std::size_t c = 0; c < grid.size(); ++c) {
+      if (grid[c] < 0) continue;
+      cell_x[c] = points[grid[c]].x();
+      cell_y[c] = points[grid[c]].y();
+      cell_z[c] = points[grid[c]].z();
+    }
+  }
 
   // Nearest target point: exact by kd-tree, or among the cells within +-8 pixels of the
   // projection of p (projective association: the kd-tree's partner for the small residual
@@ -219,21 +236,30 @@ struct Target {
     const int half = std::max(2, (kProjectiveHalfWindowPx + step - 1) / step);
     if (gu < -half || gv < -half || gu >= grid_w + half || gv >= grid_h + half) return -1;
     const Eigen::Vector3f pf = p.cast<float>();
-    int best = -1;
+    std::ptrdiff_t best = -1;  // cell
     float best_d2 = max_d2;
+    const int x0 = std::max(0, gu - half), x1 = std::min(grid_w - 1, gu + half);
     for (int y = std::max(0, gv - half); y <= std::min(grid_h - 1, gv + half); ++y) {
-      for (int x = std::max(0, gu - half); x <= std::min(grid_w - 1, gu + half); ++x) {
-        const int j = grid[static_cast<std::size_t>(y) * grid_w + x];
-        if (j < 0) continue;
-        const float d2 = (points[j] - pf).squaredNorm();
-        if (d2 <= best_d2) {
-          best_d2 = d2;
-          best = j;
+      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * grid_w;
+      const float *cx = cell_x.data() + row + x0, *cy = cell_y.data() + row + x0, *cz = cell_z.data() + row + x0;
+      const int n = x1 - x0 + 1;
+      // Distances first, in a branch-free loop the compiler vectorises; each is
+      // (points[j] - pf).squaredNorm() term for term (Eigen sums x^2 + (y^2 + z^2)): the same bits.
+      float d2[kMaxWindowCells];
+      for (int i = 0; i < n; ++i) {
+        const float dx = cx[i] - pf.x(), dy = cy[i] - pf.y(), dz = cz[i] - pf.z();
+        d2[i] = dx * dx + (dy * dy + dz * dz);
+      }
+      for (int i = 0; i < n; ++i) {
+        if (d2[i] <= best_d2) {
+          best_d2 = d2[i];
+          best = row + x0 + i;
         }
       }
     }
-    if (best >= 0) *d2_out = best_d2;
-    return best;
+    if (best < 0) return -1;
+    *d2_out = best_d2;
+    return grid[best];
   }
 };
 
@@ -406,6 +432,7 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
     tgt.grid_h = tgt_grid.grid_h;
     tgt.step = options.pixel_step;
     tgt.intrinsics = target.intrinsics;
+    tgt.IndexCells();
   }
   if (options.voxel_m > 0) {
     src = VoxelDownsample(src, options.voxel_m);

@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <pcl/features/normal_3d.h>
+#include <pcl/keypoints/sift_keypoint.h>
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
@@ -14,11 +16,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <memory>
 #include <random>
 #include <set>
 
 #include "features3d/features3d.hpp"
+#include "features3d/features3d_internal.hpp"
+#include "features3d/parallel3d.hpp"
 #include "measures/builtin.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/geometry.hpp"
@@ -104,6 +109,50 @@ void ExpectRecovers(const Scene& scene, double rotation_deg) {
 
 TEST(Features3D, EachDescriptorRecoversARotationOnMilk) { ExpectRecovers(Milk(), 25.0); }
 TEST(Features3D, EachDescriptorRecoversARotationOnGrabber) { ExpectRecovers(Grabber(), 50.0); }
+
+// The parallel normals and SIFT keypoints are PCL's, bit for bit, at 1 and 2 threads: on both
+// scenes' model clouds and on a noisy rotated sample.
+TEST(Features3D, ParallelStagesAreExactlyPcls) {
+  const Scene& milk = Milk();
+  const Scene& grabber = Grabber();
+  const Sample sample = MakeSample(milk, 35.0);
+  const Features3DOptions o;
+  for (const auto& [cloud, derived] : {std::make_pair(milk.model->cloud, milk.derived),
+                                       std::make_pair(grabber.model->cloud, grabber.derived),
+                                       std::make_pair(sample.prepared->cloud, milk.derived)}) {
+    ASSERT_GT(cloud->size(), 1000u);
+    pcl::NormalEstimation<Point3D, pcl::Normal> ne;
+    ne.setInputCloud(cloud);
+    ne.setSearchMethod(SortedTree(cloud));
+    ne.setRadiusSearch(derived.normal_radius_m);
+    ne.setViewPoint(0, 0, 0);
+    Normals3D want_normals;
+    ne.compute(want_normals);
+    pcl::SIFTKeypoint<Point3D, pcl::PointWithScale> sift;
+    sift.setInputCloud(cloud);
+    sift.setSearchMethod(SortedTree(cloud));
+    sift.setScales(static_cast<float>(derived.sift_min_scale_m), o.sift_octaves, o.sift_scales_per_octave);
+    sift.setMinimumContrast(static_cast<float>(o.sift_min_contrast));
+    pcl::PointCloud<pcl::PointWithScale> want_keypoints;
+    sift.compute(want_keypoints);
+    ASSERT_GT(want_keypoints.size(), 20u);
+    for (int threads : {1, 2}) {
+      tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+      const Normals3D normals = ParallelNormals(cloud, SortedTree(cloud), derived.normal_radius_m, Eigen::Vector3f::Zero());
+      ASSERT_EQ(normals.size(), want_normals.size());
+      for (std::size_t i = 0; i < normals.size(); ++i)  // bits, so that NaN equals NaN
+        ASSERT_EQ(std::memcmp(normals[i].data_n, want_normals[i].data_n, 3 * sizeof(float)), 0) << "point " << i;
+      const auto keypoints = ParallelSiftKeypoints(cloud, static_cast<float>(derived.sift_min_scale_m), o.sift_octaves,
+                                                   o.sift_scales_per_octave, static_cast<float>(o.sift_min_contrast));
+      ASSERT_EQ(keypoints.size(), want_keypoints.size()) << threads << " thread(s)";
+      for (std::size_t i = 0; i < keypoints.size(); ++i) {
+        EXPECT_EQ(keypoints[i].x, want_keypoints[i].x) << "keypoint " << i;
+        EXPECT_EQ(keypoints[i].y, want_keypoints[i].y) << "keypoint " << i;
+        EXPECT_EQ(keypoints[i].z, want_keypoints[i].z) << "keypoint " << i;
+      }
+    }
+  }
+}
 
 TEST(Features3D, CombinedSetsRecoverTheRotation) {
   const Scene& scene = Milk();

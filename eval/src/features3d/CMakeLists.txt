@@ -3,6 +3,7 @@
 add_library(mdreg_features3d STATIC
   options3d.cpp
   prepare3d.cpp
+  parallel3d.cpp
   match3d.cpp
   ransac3d.cpp
 )

@@ -1,10 +1,8 @@
 // One side of the 3D pipeline: voxel grid, normals, one shared keypoint set, descriptors.
 #include <pcl/console/print.h>
-#include <pcl/features/normal_3d.h>
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/keypoints/iss_3d.h>
-#include <pcl/keypoints/sift_keypoint.h>
 #include <pcl/search/kdtree.h>
 #include <tbb/parallel_for.h>
 
@@ -15,6 +13,7 @@
 #include <tuple>
 
 #include "features3d/features3d_internal.hpp"
+#include "features3d/parallel3d.hpp"
 #include "mdreg/error.hpp"
 
 namespace mdreg::eval {
@@ -23,12 +22,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
-pcl::search::KdTree<Point3D>::Ptr Tree(const PointCloud3D::ConstPtr& cloud) {
-  pcl::search::KdTree<Point3D>::Ptr tree(new pcl::search::KdTree<Point3D>(/*sorted=*/true));
-  tree->setInputCloud(cloud);
-  return tree;
 }
 
 // Maps detector output positions to the nearest cloud point (descriptors are computed at cloud
@@ -81,7 +74,7 @@ std::vector<int> DetectKeypoints(const PointCloud3D::Ptr& cloud, const Features3
   if (o.keypoints == Keypoints3D::kIss) {
     pcl::ISSKeypoint3D<Point3D, Point3D> iss;
     iss.setInputCloud(cloud);
-    iss.setSearchMethod(Tree(cloud));
+    iss.setSearchMethod(SortedTree(cloud));
     iss.setSalientRadius(6 * d.leaf_size_m);
     iss.setNonMaxRadius(4 * d.leaf_size_m);
     iss.setThreshold21(0.975);
@@ -92,13 +85,10 @@ std::vector<int> DetectKeypoints(const PointCloud3D::Ptr& cloud, const Features3
     iss.compute(found);
     return SnapToCloud(found, cloud);
   }
-  pcl::SIFTKeypoint<Point3D, pcl::PointWithScale> sift;
-  sift.setInputCloud(cloud);
-  sift.setSearchMethod(Tree(cloud));
-  sift.setScales(static_cast<float>(d.sift_min_scale_m), o.sift_octaves, o.sift_scales_per_octave);
-  sift.setMinimumContrast(static_cast<float>(o.sift_min_contrast));
-  pcl::PointCloud<pcl::PointWithScale> found;
-  sift.compute(found);
+  // PCL's SIFTKeypoint, in parallel (parallel3d.hpp).
+  const pcl::PointCloud<pcl::PointXYZ> found =
+      ParallelSiftKeypoints(cloud, static_cast<float>(d.sift_min_scale_m), o.sift_octaves, o.sift_scales_per_octave,
+                            static_cast<float>(o.sift_min_contrast));
   return SnapToCloud(found, cloud);
 }
 
@@ -179,13 +169,8 @@ std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3D
   // Normals, oriented towards the camera; points without one are dropped.
   t0 = Clock::now();
   if (down->size() >= 3) {
-    pcl::NormalEstimation<Point3D, pcl::Normal> ne;
-    ne.setInputCloud(down);
-    ne.setSearchMethod(Tree(down));
-    ne.setRadiusSearch(derived.normal_radius_m);
-    ne.setViewPoint(0, 0, 0);
-    Normals3D normals;
-    ne.compute(normals);
+    // PCL's NormalEstimation, in parallel (parallel3d.hpp).
+    const Normals3D normals = ParallelNormals(down, SortedTree(down), derived.normal_radius_m, Eigen::Vector3f::Zero());
     for (std::size_t i = 0; i < down->size(); ++i) {
       const auto& n = normals[i];
       if (!std::isfinite(n.normal_x) || !std::isfinite(n.normal_y) || !std::isfinite(n.normal_z))
