@@ -5,5 +5,7 @@ target_include_directories(mdreg_eval SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(mdreg_eval PUBLIC mdreg_core mdreg_features2d mdreg_features3d mdreg_fusion mdreg_measures
   PRIVATE TBB::tbb PkgConfig::TOMLPP ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
 
-add_executable(mdreg-eval eval_main.cpp)
-target_link_libraries(mdreg-eval PRIVATE mdreg_eval CLI11::CLI11)
+add_executable(mdreg-eval eval_main.cpp omp_inline.cpp)
+target_link_libraries(mdreg-eval PRIVATE mdreg_eval CLI11::CLI11 ${CMAKE_DL_LIBS})
+# omp_inline.cpp's GOMP_parallel must be in the dynamic symbol table to interpose libgomp's.
+target_link_options(mdreg-eval PRIVATE "LINKER:--export-dynamic-symbol=GOMP_parallel")
