@@ -84,7 +84,7 @@ SynthPair SynthesizeScene(const SynthOptions& o, const KinectNoiseOptions& noise
   Intrinsics k;
   k.cx = (o.width - 1) / 2.0;
   k.cy = (o.height - 1) / 2.0;
-  k.fx = k.fy = 525.0 * o.width / 640.0;
+  k.fx = k.fy = Intrinsics{}.fx * o.width / 640.0;  // the Kinect focal length, scaled to the width
   std::mt19937_64 rng(o.random_seed);
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   const double z_min = o.min_depth_m, z_max = o.max_depth_m, range = z_max - z_min;

@@ -41,7 +41,7 @@ struct Preset {
 const Preset kPresets[] = {{"fr1", {517.3, 516.5, 318.6, 255.3}},
                            {"fr2", {520.9, 521.0, 325.1, 249.7}},
                            {"fr3", {535.4, 539.2, 320.1, 247.6}},
-                           {"ros", {525.0, 525.0, 319.5, 239.5}}};
+                           {"ros", Intrinsics{}}};  // ROS's Kinect default is mdreg's (frame.hpp)
 
 std::string Num(double x) {
   std::ostringstream s;

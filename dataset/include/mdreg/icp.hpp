@@ -42,7 +42,7 @@ struct IcpResult {
 };
 
 // The association distances scaled to the frame's depth: at least `factor` Kinect axial sigmas
-// at its median valid depth (sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2), so that a room at 4-5 m
+// at its median valid depth (KinectSigmaZ, mdreg/noise.hpp), so that a room at 4-5 m
 // (sigma 2-4 cm) is not starved of partners by table-top settings; far frames also get a coarser
 // pixel step and more iterations.
 IcpOptions IcpOptionsForDepth(const Frame& frame, IcpOptions base = {}, double factor = 4.0);

@@ -133,8 +133,8 @@ struct Derived3D {
   Json ToJson() const;
 };
 
-// From the model side (scene A): median valid depth, noise sigma_z(z) = 0.0012 +
-// 0.0019 (z - 0.4)^2. adaptive: s = median / reference_depth; leaf = max(s * leaf_size_m,
+// From the model side (scene A): median valid depth, noise sigma_z(z) (KinectSigmaZ,
+// mdreg/noise.hpp). adaptive: s = median / reference_depth; leaf = max(s * leaf_size_m,
 // noise_leaf_sigmas * sigma_z), grown until the model cloud has <= max_points points; radii and
 // minimum scales keep the report's ratios to the leaf, fpfh radius = fpfh_radius_factor *
 // descriptor radius; ransac threshold = leaf (the report's 0.01 m at 0.01 m leaf). report: the
