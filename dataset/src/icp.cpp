@@ -103,8 +103,8 @@ std::vector<Eigen::Vector3f> OrganizedNormals(const Sampled& s, double fx, int s
                                               double radius_m) {
   std::vector<Eigen::Vector3f> normals(s.points.size(),
                                        Eigen::Vector3f::Constant(std::nanf("")));
-  std::vector<int> neighbours;
-  for (int gv = 0; gv < s.grid_h; ++gv) {
+  // Rows in parallel: each point's normal depends on its neighbourhood only.
+  tbb::parallel_for(0, s.grid_h, [&](int gv) {
     for (int gu = 0; gu < s.grid_w; ++gu) {
       const int i = s.grid[static_cast<std::size_t>(gv) * s.grid_w + gu];
       if (i < 0) continue;
@@ -144,7 +144,7 @@ std::vector<Eigen::Vector3f> OrganizedNormals(const Sampled& s, double fx, int s
       if (normal.dot(p.cast<double>()) > 0) normal = -normal;  // towards the camera
       normals[i] = normal.normalized().cast<float>();
     }
-  }
+  });
   return normals;
 }
 
@@ -497,12 +497,17 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
         static_cast<float>(options.max_correspondence_m * options.max_correspondence_m);
     const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
     const Eigen::Vector3d t = T.topRightCorner<3, 1>();
+    // The searches in parallel, the sum in source order (the same bits for any thread count).
+    std::vector<float> partner_d2(src.size(), -1.0f);  // -1: no partner
+    tbb::parallel_for(std::size_t(0), src.size(), [&](std::size_t k) {
+      const Eigen::Vector3d p = R * src[k].cast<double>() + t;
+      float d2 = 0;
+      if (tgt.Nearest(p, /*projective=*/true, max_d2, &d2) >= 0) partner_d2[k] = d2;
+    });
     std::size_t partners = 0;
     double sum2 = 0;
-    for (const auto& s : src) {
-      const Eigen::Vector3d p = R * s.cast<double>() + t;
-      float d2 = 0;
-      if (tgt.Nearest(p, /*projective=*/true, max_d2, &d2) < 0) continue;
+    for (const float d2 : partner_d2) {
+      if (d2 < 0) continue;
       ++partners;
       sum2 += d2;
     }
