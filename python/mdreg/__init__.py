@@ -9,8 +9,9 @@ Pure-Python parts (numpy and h5py only):
 With the native module ``mdreg._core`` (``mdreg.has_core()``):
     ingest, rotate, verify   what ``mdreg-dataset ingest|rotate|verify`` does, with progress
     load_pcd, save_pcd       organized PCD files as mdreg.Frame
-``mdreg._core`` also holds the native twins of Frame and Catalogue that the evaluator uses; the
-public names are ``mdreg.Frame`` and ``mdreg.Catalogue``.
+``mdreg._core`` (internal) also holds NativeFrame, NativeCatalogue, NativeIntrinsics and
+NativeSampleInfo, the C++ twins the evaluator uses; the public names are ``mdreg.Frame``,
+``mdreg.Catalogue``, ``mdreg.Intrinsics`` and ``mdreg.SampleInfo``.
 Command line: ``python -m mdreg {batch,score,plot,report} --help``.
 """
 import os
@@ -56,7 +57,7 @@ def load_pcd(path: PathLike, intrinsics: Optional[Intrinsics] = None) -> Frame:
     """Reads an organized PCD as a Frame; a PCD holds no intrinsics: the frame gets `intrinsics`
     (default: the Kinect v1 ones). Raises mdreg.Error naming the file."""
     core = _core_module()
-    k = core.Intrinsics() if intrinsics is None else core.Intrinsics(intrinsics.fx, intrinsics.fy,
+    k = core.NativeIntrinsics() if intrinsics is None else core.NativeIntrinsics(intrinsics.fx, intrinsics.fy,
                                                                      intrinsics.cx, intrinsics.cy)
     f = core.load_pcd(os.fspath(path), k)
     return Frame(xyz=f.xyz, rgb=f.rgb, intrinsics=Intrinsics(k.fx, k.fy, k.cx, k.cy))

@@ -4,7 +4,7 @@ Arrays: ``xyz`` (H, W, 3) float32 metres, NaN where invalid; ``rgb`` (H, W, 3) u
 matrices float64. Errors raise ``mdreg.Error`` (a RuntimeError) with the C++ message.
 The evaluator part (EvalOptions ... evaluate_sample) exists when ``has_eval`` is True.
 
-Internal: ``Intrinsics``, ``Frame`` and ``Catalogue`` here are the native twins the evaluator
+Internal: ``NativeIntrinsics``, ``NativeFrame`` and ``NativeCatalogue`` here are the native twins the evaluator
 works on; the public names are ``mdreg.Intrinsics``, ``mdreg.Frame`` and ``mdreg.Catalogue``
 (``mdreg.load_pcd`` / ``save_pcd`` / ``ingest`` / ``rotate`` / ``verify`` wrap this module).
 """
@@ -19,7 +19,7 @@ from .errors import Error as Error
 __version__: str
 has_eval: bool
 
-class Intrinsics:
+class NativeIntrinsics:
     fx: float  # px
     fy: float  # px
     cx: float  # px
@@ -29,27 +29,27 @@ class Intrinsics:
     def K(self) -> npt.NDArray[np.float64]: ...
     def check(self) -> None: ...
 
-class Frame:
+class NativeFrame:
     """An organized RGB-D frame. ``xyz`` and ``rgb`` return copies; assigning replaces the pixels."""
     def __init__(self, xyz: npt.ArrayLike, rgb: Optional[npt.ArrayLike] = None,
-                 intrinsics: Intrinsics = ...) -> None: ...
+                 intrinsics: NativeIntrinsics = ...) -> None: ...
     @property
     def width(self) -> int: ...
     @property
     def height(self) -> int: ...
-    intrinsics: Intrinsics
+    intrinsics: NativeIntrinsics
     xyz: npt.NDArray[np.float32]
     rgb: npt.NDArray[np.uint8]
     def count_valid(self) -> int: ...
 
-def load_pcd(path: str, intrinsics: Intrinsics = ...) -> Frame: ...
+def load_pcd(path: str, intrinsics: NativeIntrinsics = ...) -> NativeFrame: ...
 @overload
-def save_pcd(path: str, frame: Frame, format: str = "binary_compressed") -> None: ...
+def save_pcd(path: str, frame: NativeFrame, format: str = "binary_compressed") -> None: ...
 @overload
 def save_pcd(path: str, xyz: npt.ArrayLike, rgb: Optional[npt.ArrayLike] = None,
              format: str = "binary_compressed") -> None: ...
 
-class SampleInfo:
+class NativeSampleInfo:
     @property
     def scene(self) -> str: ...
     @property
@@ -69,8 +69,8 @@ class SampleInfo:
 
 class SceneRecord:
     name: str
-    a: Frame
-    b: Frame
+    a: NativeFrame
+    b: NativeFrame
     b_origin: str  # "captured" | "synthesized"
     gt: str
     is_static: bool
@@ -84,7 +84,7 @@ class SampleRecord:
     rotation_deg: float
     reference_angle_deg: float
     gt: str
-    frame: Frame
+    frame: NativeFrame
     image_mask: npt.NDArray[np.uint8]  # (H, W)
     H_sample_from_a: npt.NDArray[np.float64]  # (3, 3)
     T_sample_from_a: npt.NDArray[np.float64]  # (4, 4)
@@ -96,7 +96,7 @@ class SampleRecord:
     def id(self) -> str: ...
     def __init__(self) -> None: ...
 
-class Catalogue:
+class NativeCatalogue:
     """The C++ reader (read-only), the one mdreg-eval uses."""
     def __init__(self, path: str) -> None: ...
     @property
@@ -105,7 +105,7 @@ class Catalogue:
     def scenes(self) -> List[str]: ...
     def has_scene(self, name: str) -> bool: ...
     def load_scene(self, name: str, with_frames: bool = True) -> SceneRecord: ...
-    def samples(self, scene: str = "") -> List[SampleInfo]: ...
+    def samples(self, scene: str = "") -> List[NativeSampleInfo]: ...
     @overload
     def load_sample(self, id: str) -> SampleRecord: ...
     @overload
@@ -206,10 +206,10 @@ class SampleResult:
 class Evaluator:
     def __init__(self, options: Optional[EvalOptions] = None, threads: int = 1) -> None: ...
     def evaluate(self, scene: SceneRecord, sample: SampleRecord) -> SampleResult: ...
-    def evaluate_sample(self, catalogue: Catalogue, sample_id: str) -> SampleResult: ...
+    def evaluate_sample(self, catalogue: NativeCatalogue, sample_id: str) -> SampleResult: ...
     def clear_cache(self) -> None: ...
 
-def evaluate_sample(catalogue: Union[str, "PathLike[str]", Catalogue], sample_id: str,
+def evaluate_sample(catalogue: Union[str, "PathLike[str]", NativeCatalogue], sample_id: str,
                     options: Optional[EvalOptions] = None, threads: int = 1) -> SampleResult: ...
 
 def write_results(dir: str, results: List[SampleResult], catalogue: str, catalogue_id: str, options: EvalOptions,

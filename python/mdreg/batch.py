@@ -67,7 +67,7 @@ def evaluate_task(catalogue_path: str, catalogue_id: str, sample_id: str, config
     cat_key = ("catalogue", catalogue_path, catalogue_id)
     catalogue = _WORKER_STATE.get(cat_key)
     if catalogue is None:
-        catalogue = core.Catalogue(catalogue_path)
+        catalogue = core.NativeCatalogue(catalogue_path)
         found = catalogue.attributes().get("catalogue_id")
         if found != catalogue_id:  # another copy at that path on this worker: its rows would be of other data
             raise Error(f"{catalogue_path} on worker {socket.gethostname()} is catalogue {found}, not the client's "

@@ -102,7 +102,7 @@ pyb::dict IngestedSceneDict(const IngestedScene& s) {
 void DefineDataset(pyb::module_& m) {
   using pyb::arg;
 
-  pyb::class_<Intrinsics>(m, "Intrinsics", "Pinhole intrinsics of the colour camera, in pixels.")
+  pyb::class_<Intrinsics>(m, "NativeIntrinsics", "Pinhole intrinsics of the colour camera, in pixels.")
       .def(pyb::init([](double fx, double fy, double cx, double cy) {
              Intrinsics k;
              k.fx = fx, k.fy = fy, k.cx = cx, k.cy = cy;
@@ -129,7 +129,7 @@ void DefineDataset(pyb::module_& m) {
             return k;
           }));
 
-  pyb::class_<Frame>(m, "Frame",
+  pyb::class_<Frame>(m, "NativeFrame",
                      "Native twin of mdreg.Frame (the public name), for the evaluator. An organized RGB-D frame. `xyz` and `rgb` return numpy copies: (H, W, 3) "
                      "float32 metres with NaN where invalid, and (H, W, 3) uint8 R, G, B.")
       .def(pyb::init([](pyb::object xyz, pyb::object rgb, const Intrinsics& intrinsics) {
@@ -183,7 +183,7 @@ void DefineDataset(pyb::module_& m) {
       arg("path"), arg("xyz"), arg("rgb") = pyb::none(), arg("format") = "binary_compressed",
       "Writes (H, W, 3) float32 xyz (NaN invalid) and uint8 rgb as an organized PCD.");
 
-  pyb::class_<SampleInfo>(m, "SampleInfo", "A sample's identity and ground truth, without pixels.")
+  pyb::class_<SampleInfo>(m, "NativeSampleInfo", "A sample's identity and ground truth, without pixels.")
       .def_readonly("scene", &SampleInfo::scene)
       .def_readonly("name", &SampleInfo::name)
       .def_readonly("rotation_deg", &SampleInfo::rotation_deg)
@@ -253,7 +253,7 @@ void DefineDataset(pyb::module_& m) {
       });
 
   // The C++ reader (the one mdreg-eval uses); mdreg.Catalogue is the pure-h5py twin.
-  pyb::class_<Catalogue>(m, "Catalogue", "Native twin of mdreg.Catalogue (the public name): the read-only C++ reader mdreg-eval uses.")
+  pyb::class_<Catalogue>(m, "NativeCatalogue", "Native twin of mdreg.Catalogue (the public name): the read-only C++ reader mdreg-eval uses.")
       .def(pyb::init([](const std::string& path) { return Catalogue::Open(path); }), arg("path"),
            "Raises mdreg.Error naming the file: missing, not HDF5, wrong schema or version.")
       .def_property_readonly("path", &Catalogue::path)

@@ -15,7 +15,7 @@ def test_unknown_schema_version(tmp_path, core):
     with pytest.raises(mdreg.Error, match=r"future\.h5.*schema_version 3 is not supported"):
         mdreg.Catalogue(path)
     with pytest.raises(mdreg.Error, match=r"future\.h5"):  # the C++ reader refuses it too
-        core.Catalogue(str(path))
+        core.NativeCatalogue(str(path))
 
 
 def test_not_a_catalogue(tmp_path):

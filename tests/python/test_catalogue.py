@@ -16,7 +16,7 @@ def same_array(a, b):
 
 
 def test_reads_what_cpp_wrote(catalogue, core):
-    py, cpp = mdreg.Catalogue(catalogue), core.Catalogue(str(catalogue))
+    py, cpp = mdreg.Catalogue(catalogue), core.NativeCatalogue(str(catalogue))
     assert py.scenes() == cpp.scenes() == ["grabber", "milk"]
     attrs = cpp.attributes()
     assert py.catalogue_id == attrs["catalogue_id"] and py.schema_version == attrs["schema_version"] == 2
@@ -62,7 +62,7 @@ def test_cpp_reads_what_h5py_wrote(tmp_path, core):
     cid = write_catalogue(path)
     r = run([tool("mdreg-dataset"), "verify", "--catalogue", path])
     assert "OK" in r.stdout
-    cpp, py = core.Catalogue(str(path)), mdreg.Catalogue(path)
+    cpp, py = core.NativeCatalogue(str(path)), mdreg.Catalogue(path)
     assert cpp.attributes()["catalogue_id"] == cid
     assert [s.id for s in cpp.samples()] == ["plane/rot_+000.00", "plane/rot_+180.00"]
     for info in py.samples():

@@ -206,3 +206,14 @@ def test_the_readme_example_runs(tmp_path, data, core, monkeypatch):
     monkeypatch.chdir(tmp_path)
     exec(compile(code.group(1).replace("../shared/data", str(data)), "README.md", "exec"), {})
     assert len(mdreg.Catalogue(tmp_path / "py.h5")) == 13
+
+
+def test_one_public_name_per_concept(core):
+    """No class of the native module shadows a public name of mdreg: the C++ twins are Native*."""
+    public = {n for n in mdreg.__all__ if isinstance(getattr(mdreg, n), type)}
+    native = {n for n in dir(core) if isinstance(getattr(core, n), type)}
+    assert {"Frame", "Catalogue", "Intrinsics", "SampleInfo"} <= public
+    # The same name is the same object (mdreg.Error is what _core raises), never a second class.
+    shadowed = sorted(n for n in public & native if getattr(core, n) is not getattr(mdreg, n))
+    assert not shadowed, shadowed
+    assert {"NativeFrame", "NativeCatalogue", "NativeIntrinsics", "NativeSampleInfo"} <= native

@@ -72,7 +72,7 @@ def test_evaluate_sample_matches_mdreg_eval(core, catalogue, eval_results):
     assert back.to_json() == result.to_json() and pickle.loads(pickle.dumps(result)).to_json() == result.to_json()
     # The same through a C++ Catalogue and a reusable Evaluator (the model side cached per scene).
     ev2 = core.Evaluator(core.EvalOptions(run_measures="SIFT,FPFH"), threads=1)
-    r2 = ev2.evaluate_sample(core.Catalogue(str(catalogue)), sid)
+    r2 = ev2.evaluate_sample(core.NativeCatalogue(str(catalogue)), sid)
     assert [m.measure for m in r2.measures] == ["SIFT", "FPFH"]
     assert r2.measure("SIFT").computed_rotation_deg == result.measure("SIFT").computed_rotation_deg
 

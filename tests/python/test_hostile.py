@@ -1,5 +1,5 @@
 """Malformed catalogues of every kind dataset/SCHEMA.md names (issue 13): the pure-h5py reader
-(mdreg.Catalogue), the C++ reader (_core.Catalogue) and the CLI (mdreg-dataset verify) all refuse
+(mdreg.Catalogue), the C++ reader (_core.NativeCatalogue) and the CLI (mdreg-dataset verify) all refuse
 the same files, each with a message naming the file and the object; a catalogue declaring
 30000 x 30000 frames is refused before anything is allocated (peak RSS of a child asserted)."""
 import os
@@ -98,7 +98,7 @@ def test_malformed_catalogue_refused_by_every_reader(tmp_path, core, case):
                 cat.load_sample(info.id)
     messages["python"] = str(e.value)
     with pytest.raises(mdreg.Error) as e:
-        c = core.Catalogue(str(path))
+        c = core.NativeCatalogue(str(path))
         for info in c.samples():
             c.load_sample(info.scene, info.name)
     messages["c++"] = str(e.value)
@@ -119,7 +119,7 @@ def test_good_catalogues_are_read_by_every_reader(tmp_path, core, catalogue):
         with mdreg.Catalogue(path) as cat:
             ids = cat.sample_ids()
             assert ids and cat.load_sample(ids[-1]).xyz.dtype == np.float32
-        c = core.Catalogue(str(path))
+        c = core.NativeCatalogue(str(path))
         assert [s.scene + "/" + s.name for s in c.samples()] == ids
         run([tool("mdreg-dataset"), "verify", "--catalogue", path])
 
@@ -147,7 +147,7 @@ def test_declared_30000x30000_costs_no_memory(tmp_path, reader):
         _attr(f, S, "height", np.int64(30000))
     assert os.path.getsize(path) < 10_000_000
     opener = "mdreg.Catalogue(p).load_scene('plane')" if reader == "python" else \
-        "mdreg._core.Catalogue(p).load_scene('plane')"
+        "mdreg._core.NativeCatalogue(p).load_scene('plane')"
     code = ("import sys, mdreg, mdreg._core\np = sys.argv[1]\ntry:\n    " + opener +
             "\nexcept mdreg.Error as e:\n    print(e, file=sys.stderr); sys.exit(3)\n")
     rc, err, peak = _peak_rss_mb(code, path)
@@ -170,7 +170,7 @@ def test_damaged_pixel_chunk_is_an_mdreg_error(tmp_path, core):
     with mdreg.Catalogue(path) as cat, pytest.raises(mdreg.Error, match=expected):
         cat.load_sample(SAMPLE.split("/", 1)[1].replace("/samples/", "/"))
     with pytest.raises(mdreg.Error, match=r"damaged\.h5"):
-        core.Catalogue(str(path)).load_sample("plane", "rot_+180.00")
+        core.NativeCatalogue(str(path)).load_sample("plane", "rot_+180.00")
 
 
 @pytest.mark.parametrize("fmt", ["ascii", "binary", "binary_compressed"])
@@ -205,11 +205,11 @@ def test_deep_meta_json_is_refused_alike(tmp_path, core, depth):
     r = subprocess.run([str(tool("mdreg-dataset")), "info", "--catalogue", str(path)], capture_output=True, text=True)
     if depth <= mdreg.catalogue.schema_table()["max_json_depth"]:
         mdreg.Catalogue(path).scene("plane")
-        core.Catalogue(str(path)).load_scene("plane", False)
+        core.NativeCatalogue(str(path)).load_scene("plane", False)
         assert r.returncode == 0, r.stderr
         return
     with pytest.raises(mdreg.Error, match=r"deep\.h5: /scenes/plane/meta_json: JSON nested deeper than 64"):
         mdreg.Catalogue(path).scene("plane")
     with pytest.raises(mdreg.Error, match=r"deep\.h5: /scenes/plane/meta_json: JSON nested deeper than 64"):
-        core.Catalogue(str(path)).load_scene("plane", False)
+        core.NativeCatalogue(str(path)).load_scene("plane", False)
     assert r.returncode == 1 and "nested deeper than 64" in r.stderr, r

@@ -40,11 +40,11 @@ def test_numpy_round_trip(core, tmp_path):
     rgb = rng.integers(0, 256, size=(12, 16, 3), dtype=np.uint8)
     path = str(tmp_path / "arrays.pcd")
     core.save_pcd(path, xyz, rgb)
-    back = core.load_pcd(path, core.Intrinsics(fx=100, fy=100, cx=7.5, cy=5.5))
+    back = core.load_pcd(path, core.NativeIntrinsics(fx=100, fy=100, cx=7.5, cy=5.5))
     assert np.array_equal(back.xyz, xyz, equal_nan=True) and np.array_equal(back.rgb, rgb)
     assert back.intrinsics.fx == 100 and back.intrinsics.cx == 7.5
     # A Frame built from arrays keeps them; non-contiguous input is accepted.
-    f = core.Frame(xyz[:, ::-1], rgb[:, ::-1])
+    f = core.NativeFrame(xyz[:, ::-1], rgb[:, ::-1])
     assert np.array_equal(f.xyz, xyz[:, ::-1], equal_nan=True)
 
 
@@ -62,4 +62,4 @@ def test_errors_name_the_file(core, tmp_path):
     with pytest.raises(mdreg.Error):
         core.save_pcd(str(tmp_path / "y.pcd"), np.zeros((4, 4, 3), np.float32), None, "yaml")
     with pytest.raises(mdreg.Error, match="fx"):
-        core.Intrinsics(fx=-1)
+        core.NativeIntrinsics(fx=-1)

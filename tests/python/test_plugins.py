@@ -130,7 +130,7 @@ def test_registration_is_strict(core):
 def test_fusion_exclude_keeps_a_plugin_out_of_the_votes(core, catalogue):
     import plugin_examples
     mdreg.register_descriptor2d("harris_x", plugin_examples.harris_rings)
-    cat = core.Catalogue(str(catalogue))
+    cat = core.NativeCatalogue(str(catalogue))
     opts = core.EvalOptions(run_measures="harris_x,MDv,MDv+", run_fusion_exclude="harris_x")
     r = core.Evaluator(opts, 2).evaluate_sample(cat, "milk/rot_+030.00")
     assert r.measure("harris_x").ok

@@ -18,7 +18,7 @@ def test_the_readme_plugin_example_works(tmp_path, catalogue, core):
     try:
         import readme_mine
         mdreg.register_descriptor2d("readme_patch", readme_mine.describe)
-        cat = core.Catalogue(str(catalogue))
+        cat = core.NativeCatalogue(str(catalogue))
         ev = core.Evaluator(core.EvalOptions(run_measures="readme_patch"), 1)
         r = ev.evaluate_sample(cat, "milk/rot_+000.00").measure("readme_patch")
     finally:

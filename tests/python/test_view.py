@@ -58,7 +58,7 @@ def viewed(tmp_path_factory, catalogue):
 
 
 def test_cpp_reader_sees_kind_and_overlap(viewed, core):
-    py, cpp = mdreg.Catalogue(viewed), core.Catalogue(str(viewed))
+    py, cpp = mdreg.Catalogue(viewed), core.NativeCatalogue(str(viewed))
     assert [(s.id, s.kind) for s in py.samples()] == [(s.id, s.kind) for s in cpp.samples()]
     for info in cpp.samples():
         if info.kind == "view":

@@ -49,7 +49,7 @@ def main() -> int:
     args = ap.parse_args()
     mdreg.register_descriptor2d("null", null)
     mdreg.register_descriptor2d("fixed500", fixed500)
-    cat = _core.Catalogue(args.catalogue)
+    cat = _core.NativeCatalogue(args.catalogue)
     ids = [f"{s.scene}/{s.name}" for s in cat.samples()][: args.samples]
     medians, own = {}, {}
     for way, measures in (("sift", "SIFT"), ("null", "SIFT,null"), ("fixed500", "SIFT,fixed500")):
