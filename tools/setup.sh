@@ -12,6 +12,7 @@ APT_PACKAGES=(
   libhdf5-dev libeigen3-dev pybind11-dev libgtest-dev nlohmann-json3-dev libcli11-dev
   libtomlplusplus-dev libtbb-dev libssl-dev python3-dev python3-venv
   chromium  # the report render test (headless)
+  clang-format  # tools/format.sh (the house C++ format, checked by tools/test.sh)
 )
 
 log() { printf '[setup] %s\n' "$*" >&2; }
