@@ -63,7 +63,8 @@ std::shared_ptr<Recording> LoadRecording(const std::string& dir) {
     }
     std::vector<std::uint16_t> d(frame.Pixels(), 0);
     for (std::size_t i = 0; i < frame.Pixels(); ++i)
-      if (frame.IsValid(i)) d[i] = static_cast<std::uint16_t>(std::min(65535.0, std::round(frame.xyz[3 * i + 2] * 1000.0)));
+      if (frame.IsValid(i))
+        d[i] = static_cast<std::uint16_t>(std::min(65535.0, std::round(frame.xyz[3 * i + 2] * 1000.0)));
     rec->depth_mm.push_back(std::move(d));
     rec->rgb.push_back(frame.rgb);
   }
@@ -167,13 +168,17 @@ class ReplayStream : public oni::driver::StreamBase {
     const auto start = std::chrono::steady_clock::now();
     const double fps = rec_->fps;
     for (int k = 0; running_; ++k) {
-      if (fps > 0) std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<long long>(1e6 * k / fps)));
-      else std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      if (fps > 0)
+        std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<long long>(1e6 * k / fps)));
+      else
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
       OniFrame* f = getServices().acquireFrame();
       if (!f) continue;
       const std::size_t i = static_cast<std::size_t>(k) % rec_->depth_mm.size();
-      if (type_ == ONI_SENSOR_DEPTH) std::memcpy(f->data, rec_->depth_mm[i].data(), kWidth * kHeight * 2);
-      else std::memcpy(f->data, rec_->rgb[i].data(), kWidth * kHeight * 3);
+      if (type_ == ONI_SENSOR_DEPTH)
+        std::memcpy(f->data, rec_->depth_mm[i].data(), kWidth * kHeight * 2);
+      else
+        std::memcpy(f->data, rec_->rgb[i].data(), kWidth * kHeight * 3);
       f->dataSize = kWidth * kHeight * BytesPerPixel();
       f->sensorType = type_;
       f->frameIndex = k + 1;
@@ -227,9 +232,12 @@ class ReplayDevice : public oni::driver::DeviceBase {
         if (*size != sizeof(OniImageRegistrationMode)) return ONI_STATUS_BAD_PARAMETER;
         *static_cast<OniImageRegistrationMode*>(data) = registration_;
         return ONI_STATUS_OK;
-      case ONI_DEVICE_PROPERTY_SERIAL_NUMBER: return PutString(data, size, "MDREG-REPLAY-0001");
-      case ONI_DEVICE_PROPERTY_FIRMWARE_VERSION: return PutString(data, size, "mdreg-replay 1");
-      default: return ONI_STATUS_NOT_SUPPORTED;
+      case ONI_DEVICE_PROPERTY_SERIAL_NUMBER:
+        return PutString(data, size, "MDREG-REPLAY-0001");
+      case ONI_DEVICE_PROPERTY_FIRMWARE_VERSION:
+        return PutString(data, size, "mdreg-replay 1");
+      default:
+        return ONI_STATUS_NOT_SUPPORTED;
     }
   }
   OniStatus setProperty(int id, const void* data, int size) override {

@@ -108,10 +108,16 @@ void DaemonOptions::Check() const {
 }
 
 Json DaemonOptions::ToJson() const {
-  return {{"out_dir", out_dir}, {"socket_path", socket_path}, {"gap_ms", gap_ms}, {"average", average},
-          {"format", PcdFormatName(format)}, {"queue_capacity", queue_capacity},
-          {"writer_threads", writer_threads}, {"client_timeout_ms", client_timeout_ms},
-          {"max_clients", max_clients}, {"max_snaps", max_snaps}};
+  return {{"out_dir", out_dir},
+          {"socket_path", socket_path},
+          {"gap_ms", gap_ms},
+          {"average", average},
+          {"format", PcdFormatName(format)},
+          {"queue_capacity", queue_capacity},
+          {"writer_threads", writer_threads},
+          {"client_timeout_ms", client_timeout_ms},
+          {"max_clients", max_clients},
+          {"max_snaps", max_snaps}};
 }
 
 std::string DefaultSocketPath() {
@@ -289,7 +295,8 @@ class Daemon {
     std::vector<std::uint64_t> ids;  // clients_ key of fds[3 + i]
     while (!(stopping_ && jobs_.empty())) {
       const Clock::time_point now = Clock::now();
-      fds.assign({{g_signal_pipe[0], POLLIN, 0}, {wake_pipe_[0], POLLIN, 0},
+      fds.assign({{g_signal_pipe[0], POLLIN, 0},
+                  {wake_pipe_[0], POLLIN, 0},
                   {now >= accept_pause_until ? listener : -1, POLLIN, 0}});
       ids.clear();
       Clock::time_point wake = now + std::chrono::milliseconds(500);
@@ -397,7 +404,8 @@ class Daemon {
           BeginStop();
           return;
         case Command::kSnap:
-          if (snaps_.count(command.name)) throw Error("scene " + command.name + " is being captured by another request");
+          if (snaps_.count(command.name))
+            throw Error("scene " + command.name + " is being captured by another request");
           if (snaps_.size() >= static_cast<std::size_t>(options_.max_snaps))
             throw Error("busy: " + std::to_string(snaps_.size()) +
                         " snaps are in progress, the daemon's limit; try again when one has finished");
@@ -433,10 +441,14 @@ class Daemon {
   Json RunJob(const Command& command) {
     try {
       switch (command.kind) {
-        case Command::kSnap: return Snap(command);
-        case Command::kRecordStart: return RecordStart(command);
-        case Command::kRecordStop: return RecordStop();
-        default: throw Error("not a job");
+        case Command::kSnap:
+          return Snap(command);
+        case Command::kRecordStart:
+          return RecordStart(command);
+        case Command::kRecordStop:
+          return RecordStop();
+        default:
+          throw Error("not a job");
       }
     } catch (const std::exception& e) {
       NoteError(e.what());
@@ -566,8 +578,8 @@ class Daemon {
     Snapshot b = MakeSnapshot(grabber_.TakeNext(p.average, timeout_ms));
     Json config = config_;
     config["pair"] = p.ToJson();
-    const std::string path =
-        WriteScene(options_.out_dir, p.scene, a.frame, b.frame, PairMeta(grabber_.Describe(), p, a, b, config), p.format);
+    const std::string path = WriteScene(options_.out_dir, p.scene, a.frame, b.frame,
+                                        PairMeta(grabber_.Describe(), p, a, b, config), p.format);
     {
       std::lock_guard<std::mutex> lock(state_mutex_);
       ++scenes_written_;

@@ -29,9 +29,9 @@ struct DaemonOptions {
   PcdFormat format = kCaptureFormat;
   std::size_t queue_capacity = RecordOptions().queue_capacity;  // frames, record queue
   int writer_threads = RecordOptions().writer_threads;
-  int client_timeout_ms = 2000;     // ms: a whole request line within this time of connecting, else closed
-  int max_clients = 32;             // connections open at once; one more gets an error reply and is closed
-  int max_snaps = 4;                // snaps in progress at once (each holds --average frames)
+  int client_timeout_ms = 2000;  // ms: a whole request line within this time of connecting, else closed
+  int max_clients = 32;          // connections open at once; one more gets an error reply and is closed
+  int max_snaps = 4;             // snaps in progress at once (each holds --average frames)
   void Check() const;
   Json ToJson() const;
 };

@@ -53,8 +53,8 @@ class FreenectSource : public FrameSource {
     if (count <= 0 || index >= count) {
       freenect_shutdown(ctx_);
       ctx_ = nullptr;
-      throw Error("freenect: no device found (libfreenect sees " + std::to_string(count) +
-                  " Kinect devices" + (index > 0 ? ", wanted index " + std::to_string(index) : "") + ")");
+      throw Error("freenect: no device found (libfreenect sees " + std::to_string(count) + " Kinect devices" +
+                  (index > 0 ? ", wanted index " + std::to_string(index) : "") + ")");
     }
     if (freenect_open_device(ctx_, &dev_, index) < 0) {
       freenect_shutdown(ctx_);
@@ -66,8 +66,7 @@ class FreenectSource : public FrameSource {
     freenect_set_user(dev_, this);
     freenect_set_video_mode(dev_, freenect_find_video_mode(FREENECT_RESOLUTION_MEDIUM, FREENECT_VIDEO_RGB));
     freenect_set_depth_mode(dev_, freenect_find_depth_mode(FREENECT_RESOLUTION_MEDIUM,
-                                                           fake_ ? FREENECT_DEPTH_11BIT
-                                                                 : FREENECT_DEPTH_REGISTERED));
+                                                           fake_ ? FREENECT_DEPTH_11BIT : FREENECT_DEPTH_REGISTERED));
     freenect_set_depth_buffer(dev_, depth_buf_.data());
     freenect_set_video_buffer(dev_, rgb_buf_.data());
     freenect_set_depth_callback(dev_, &FreenectSource::OnDepth);
@@ -140,9 +139,10 @@ class FreenectSource : public FrameSource {
         j["registration"] = "dump already registered to colour (sidecar mdreg-fakenect.json)";
       } else {
         j["registration"] = "default Kinect v1 registration (software)";
-        j["default_registration"] = {{"t_color_from_depth_m", {default_registration_.t_color_from_depth_m[0],
-                                                               default_registration_.t_color_from_depth_m[1],
-                                                               default_registration_.t_color_from_depth_m[2]}}};
+        j["default_registration"] = {
+            {"t_color_from_depth_m",
+             {default_registration_.t_color_from_depth_m[0], default_registration_.t_color_from_depth_m[1],
+              default_registration_.t_color_from_depth_m[2]}}};
       }
       j["timestamps"] = timestamp_unit_us_ ? "fakenect file names, microseconds" : "fakenect file names, device ticks";
     } else {

@@ -24,8 +24,8 @@ std::uint16_t KinectDisparityModel::Raw(double z_m) const {
 
 double KinectDisparityModel::StepM(double z_m) const { return std::fabs(a_per_raw) * z_m * z_m; }
 
-Frame FrameFromRegisteredDepth(int width, int height, const std::vector<float>& z_m,
-                               const std::uint8_t* rgb, const Intrinsics& intrinsics) {
+Frame FrameFromRegisteredDepth(int width, int height, const std::vector<float>& z_m, const std::uint8_t* rgb,
+                               const Intrinsics& intrinsics) {
   Frame f = Frame::Allocate(width, height, intrinsics);
   if (rgb) std::memcpy(f.rgb.data(), rgb, f.rgb.size());
   for (int v = 0; v < height; ++v) {
@@ -45,8 +45,7 @@ Frame FrameFromRegisteredDepth(int width, int height, const std::vector<float>& 
 }
 
 Frame FrameFromDepthWithDefaultRegistration(int width, int height, const std::vector<float>& z_m,
-                                            const std::uint8_t* rgb,
-                                            const KinectDefaultRegistration& reg) {
+                                            const std::uint8_t* rgb, const KinectDefaultRegistration& reg) {
   Frame f = Frame::Allocate(width, height, reg.color);
   if (rgb) std::memcpy(f.rgb.data(), rgb, f.rgb.size());
   std::vector<float> zbuf(f.Pixels(), std::numeric_limits<float>::infinity());

@@ -37,7 +37,8 @@ void AddSourceOptions(CLI::App* app, SourceArgs* args) {
   app->add_option("--source,--device", s->uri,
                   "replay: directory of organized PCD frames or a pclzf/tiff sequence; openni2: device URI "
                   "or .oni file (default: first device); freenect: device index (default 0)");
-  app->add_option("--fps", s->replay_fps, "replay rate in Hz (0 = as fast as possible; an .oni plays at its recorded rate unless 0)")
+  app->add_option("--fps", s->replay_fps,
+                  "replay rate in Hz (0 = as fast as possible; an .oni plays at its recorded rate unless 0)")
       ->capture_default_str();
   app->add_flag("--loop", s->loop, "replay and .oni: start over at the end of the input");
   app->add_option("--format", *format, "PCD encoding: binary_compressed | binary | ascii")->capture_default_str();
@@ -52,8 +53,7 @@ int Run(int argc, char** argv) {
   // given on the command line win). Both may also follow the command (fallthrough below).
   app.set_config("--config", "", "read options from a TOML file as --dump-config prints it");
   bool dump_config = false;
-  app.add_flag("--dump-config", dump_config, "print the effective configuration (TOML) and exit")
-      ->configurable(false);
+  app.add_flag("--dump-config", dump_config, "print the effective configuration (TOML) and exit")->configurable(false);
 
   SourceArgs pair_args, record_args, daemon_args, oni_args;
   std::string pair_out, record_out;
@@ -77,8 +77,9 @@ int Run(int argc, char** argv) {
   record->add_option("--queue", record_options.queue_capacity, "frames of queue between grabbing and writing")
       ->capture_default_str();
   record->add_option("--writers", record_options.writer_threads, "writer threads")->capture_default_str();
-  record->add_flag("--no-drop", record_options.wait_when_full,
-                   "replay and .oni: wait for room in the queue instead of dropping frames (a live sensor cannot wait)");
+  record->add_flag(
+      "--no-drop", record_options.wait_when_full,
+      "replay and .oni: wait for room in the queue instead of dropping frames (a live sensor cannot wait)");
 
   auto* daemon = app.add_subcommand("daemon", "take commands on a Unix socket (capture/PROTOCOL.md)");
   mdreg::DaemonOptions daemon_options;
@@ -235,9 +236,13 @@ int Run(int argc, char** argv) {
     const mdreg::RecordStats stats = recorder.Finish();
     if (recorder.Failed()) end = "write error";
     const double total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    mdreg::Json summary{{"ok", end != "device lost" && end != "write error"}, {"path", recorder.Path()}, {"end", end},
-                        {"grab_seconds", grab_s}, {"total_seconds", total_s},
-                        {"fps_grabbed", grabbed / grab_s}, {"fps_written", stats.written / total_s},
+    mdreg::Json summary{{"ok", end != "device lost" && end != "write error"},
+                        {"path", recorder.Path()},
+                        {"end", end},
+                        {"grab_seconds", grab_s},
+                        {"total_seconds", total_s},
+                        {"fps_grabbed", grabbed / grab_s},
+                        {"fps_written", stats.written / total_s},
                         {"stats", stats.ToJson()}};
     std::cout << summary.dump() << "\n";
     if (end == "device lost" || end == "write error") {

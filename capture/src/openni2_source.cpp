@@ -22,9 +22,7 @@
 namespace mdreg {
 namespace {
 
-std::string OniError(const std::string& what) {
-  return "openni2: " + what + ": " + openni::OpenNI::getExtendedError();
-}
+std::string OniError(const std::string& what) { return "openni2: " + what + ": " + openni::OpenNI::getExtendedError(); }
 
 Intrinsics FromFov(const openni::VideoStream& s, int width, int height) {
   const double hfov = s.getHorizontalFieldOfView(), vfov = s.getVerticalFieldOfView();
@@ -60,7 +58,8 @@ class Openni2Source : public FrameSource {
     }
     const char* uri = options.uri.empty() ? openni::ANY_DEVICE : options.uri.c_str();
     if (device_.open(uri) != openni::STATUS_OK) {
-      std::string e = OniError("no device found (cannot open '" + (options.uri.empty() ? std::string("any") : options.uri) + "')");
+      std::string e =
+          OniError("no device found (cannot open '" + (options.uri.empty() ? std::string("any") : options.uri) + "')");
       Shutdown();
       throw Error(e);
     }
@@ -111,7 +110,8 @@ class Openni2Source : public FrameSource {
     }
     const auto dm = depth_.getVideoMode();
     const auto cm = color_.getVideoMode();
-    if (dm.getPixelFormat() != openni::PIXEL_FORMAT_DEPTH_1_MM && dm.getPixelFormat() != openni::PIXEL_FORMAT_DEPTH_100_UM) {
+    if (dm.getPixelFormat() != openni::PIXEL_FORMAT_DEPTH_1_MM &&
+        dm.getPixelFormat() != openni::PIXEL_FORMAT_DEPTH_100_UM) {
       Close();
       throw Error("openni2: depth pixel format " + std::to_string(dm.getPixelFormat()) + " is not millimetres");
     }
@@ -154,14 +154,16 @@ class Openni2Source : public FrameSource {
       {
         openni::Device file;
         openni::VideoStream depth;
-        if (file.open(tmp.c_str()) != openni::STATUS_OK || depth.create(file, openni::SENSOR_DEPTH) != openni::STATUS_OK)
+        if (file.open(tmp.c_str()) != openni::STATUS_OK ||
+            depth.create(file, openni::SENSOR_DEPTH) != openni::STATUS_OK)
           throw Error(OniError("the recording " + tmp + " does not open"));
         in_file = file.getPlaybackControl()->getNumberOfFrames(depth);
         depth.destroy();
         file.close();
       }
-      if (in_file < got) throw Error("openni2: the recording " + tmp + " holds " + std::to_string(in_file) +
-                                     " depth frames, " + std::to_string(got) + " were grabbed");
+      if (in_file < got)
+        throw Error("openni2: the recording " + tmp + " holds " + std::to_string(in_file) + " depth frames, " +
+                    std::to_string(got) + " were grabbed");
       FsyncPath(tmp);
       std::filesystem::rename(tmp, path);
       FsyncPath(std::filesystem::absolute(path).parent_path().string());
@@ -217,11 +219,13 @@ class Openni2Source : public FrameSource {
     const int fps = depth_.getVideoMode().getFps();
     const long long half_period_us = 500000 / (fps > 0 ? fps : 30);
     for (int tries = 0; tries < 4; ++tries) {
-      const long long dt = static_cast<long long>(depth_frame_.getTimestamp()) -
-                           static_cast<long long>(color_frame_.getTimestamp());
+      const long long dt =
+          static_cast<long long>(depth_frame_.getTimestamp()) - static_cast<long long>(color_frame_.getTimestamp());
       if (std::llabs(dt) <= half_period_us) break;
-      if (dt < 0) ReadFromDevice(depth_, &depth_frame_, "depth");
-      else ReadFromDevice(color_, &color_frame_, "colour");
+      if (dt < 0)
+        ReadFromDevice(depth_, &depth_frame_, "depth");
+      else
+        ReadFromDevice(color_, &color_frame_, "colour");
     }
   }
 
@@ -230,7 +234,8 @@ class Openni2Source : public FrameSource {
     int ready = -1;
     const auto rc = openni::OpenNI::waitForAnyStream(one, 1, &ready, kTimeoutMs);
     if (rc == openni::STATUS_TIME_OUT)
-      throw Error("openni2: device lost (no " + std::string(what) + " frame for " + std::to_string(kTimeoutMs) + " ms)");
+      throw Error("openni2: device lost (no " + std::string(what) + " frame for " + std::to_string(kTimeoutMs) +
+                  " ms)");
     if (rc != openni::STATUS_OK) throw Error(OniError("device lost"));
     if (stream.readFrame(frame) != openni::STATUS_OK) throw Error(OniError(std::string(what) + " readFrame"));
   }
@@ -262,7 +267,8 @@ class Openni2Source : public FrameSource {
       if (rc != openni::STATUS_OK) throw Error(OniError("reading the recording"));
       if (ready != 0 && ready != 1) continue;
       Keyed k;
-      if (streams[ready]->readFrame(&k.frame) != openni::STATUS_OK) throw Error(OniError("readFrame from the recording"));
+      if (streams[ready]->readFrame(&k.frame) != openni::STATUS_OK)
+        throw Error(OniError("readFrame from the recording"));
       int& last = file_last_index_[ready];
       if (k.frame.getFrameIndex() < last) ++file_pass_[ready];
       last = k.frame.getFrameIndex();
@@ -280,8 +286,8 @@ class Openni2Source : public FrameSource {
     Json j;
     j["backend"] = "openni2";
     j["uri"] = device_uri_;
-    j["device"] = {{"name", name_}, {"vendor", vendor_}, {"serial", serial_}, {"firmware", firmware_},
-                   {"is_file", is_file_}};
+    j["device"] = {
+        {"name", name_}, {"vendor", vendor_}, {"serial", serial_}, {"firmware", firmware_}, {"is_file", is_file_}};
     if (is_file_) j["device"]["frames_in_file"] = frames_in_file_;
     j["intrinsics"] = IntrinsicsToJson(color_intrinsics_);
     j["color_intrinsics"] = IntrinsicsToJson(color_intrinsics_);
@@ -326,10 +332,10 @@ class Openni2Source : public FrameSource {
     int pass = 0;
     std::pair<int, int> Key() const { return {pass, frame.getFrameIndex()}; }
   };
-  std::deque<Keyed> file_queue_[2];      // .oni: depth, colour frames not yet paired
-  int file_last_index_[2] = {0, 0};      // .oni: previous frame index per stream
-  int file_pass_[2] = {0, 0};            // .oni: passes through the file per stream
-  int frames_in_file_ = 0;    // .oni: depth frames in the recording
+  std::deque<Keyed> file_queue_[2];  // .oni: depth, colour frames not yet paired
+  int file_last_index_[2] = {0, 0};  // .oni: previous frame index per stream
+  int file_pass_[2] = {0, 0};        // .oni: passes through the file per stream
+  int frames_in_file_ = 0;           // .oni: depth frames in the recording
   double depth_unit_m_ = 1e-3;
   Intrinsics color_intrinsics_, depth_intrinsics_;
   std::uint64_t index_ = 0;

@@ -30,14 +30,19 @@ void RecordOptions::Check() const {
 }
 
 Json RecordOptions::ToJson() const {
-  return {{"scene", scene}, {"seconds", seconds}, {"frames", frames}, {"queue_capacity", queue_capacity},
-          {"writer_threads", writer_threads}, {"format", PcdFormatName(format)},
-          {"meta_interval_s", meta_interval_s}, {"wait_when_full", wait_when_full}};
+  return {{"scene", scene},
+          {"seconds", seconds},
+          {"frames", frames},
+          {"queue_capacity", queue_capacity},
+          {"writer_threads", writer_threads},
+          {"format", PcdFormatName(format)},
+          {"meta_interval_s", meta_interval_s},
+          {"wait_when_full", wait_when_full}};
 }
 
 Json RecordStats::ToJson() const {
-  return {{"offered", offered}, {"written", written}, {"dropped", dropped}, {"queue_depth", queue_depth},
-          {"queue_peak", queue_peak}, {"last_error", last_error}};
+  return {{"offered", offered},         {"written", written},       {"dropped", dropped},
+          {"queue_depth", queue_depth}, {"queue_peak", queue_peak}, {"last_error", last_error}};
 }
 
 std::string UtcStamp() {
@@ -49,8 +54,7 @@ std::string UtcStamp() {
   return buf;
 }
 
-Recorder::Recorder(const std::string& out_dir, const RecordOptions& options, Json source_description,
-                   Json config)
+Recorder::Recorder(const std::string& out_dir, const RecordOptions& options, Json source_description, Json config)
     : options_(options), source_(std::move(source_description)), config_(std::move(config)) {
   options_.Check();
   CheckOutputDir(out_dir);
@@ -125,7 +129,8 @@ void Recorder::WriterLoop() {
     } catch (const std::exception& e) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!failed_)
-        stats_.last_error = "writing " + (fs::path(path_) / name).string() + " failed (disk full or unwritable?): " + e.what();
+        stats_.last_error =
+            "writing " + (fs::path(path_) / name).string() + " failed (disk full or unwritable?): " + e.what();
       failed_ = true;  // stop; what is on disk stays valid
       queue_.clear();
       cv_.notify_all();
@@ -135,15 +140,15 @@ void Recorder::WriterLoop() {
     bool meta_due = false;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      written_[seq] = {{"file", name},
-                       {"sequence", seq},
-                       {"index", f.index},
-                           {"depth_timestamp_us", f.depth_timestamp_us},
-                           {"color_timestamp_us", f.color_timestamp_us},
-                           {"skew_us", std::llabs(f.depth_timestamp_us - f.color_timestamp_us)},
-                           {"host_time_us", f.host_time_us},
-                           {"valid_depth_fraction",
-                            f.frame.Pixels() ? double(f.frame.CountValid()) / f.frame.Pixels() : 0.0}};
+      written_[seq] = {
+          {"file", name},
+          {"sequence", seq},
+          {"index", f.index},
+          {"depth_timestamp_us", f.depth_timestamp_us},
+          {"color_timestamp_us", f.color_timestamp_us},
+          {"skew_us", std::llabs(f.depth_timestamp_us - f.color_timestamp_us)},
+          {"host_time_us", f.host_time_us},
+          {"valid_depth_fraction", f.frame.Pixels() ? double(f.frame.CountValid()) / f.frame.Pixels() : 0.0}};
       ++stats_.written;
       meta_due = HostTimeUs() - last_meta_us_ > options_.meta_interval_s * 1e6;
     }
@@ -321,8 +326,8 @@ std::vector<SourceFrame> Grabber::TakeNext(int count, int timeout_ms) {
                                  [&] { return static_cast<int>(taken->size()) >= count || ended_; });
   sinks_.erase(id);
   if (static_cast<int>(taken->size()) < count)
-    throw Error(std::string(ended_ ? "end of input" : "timeout") + " after " + std::to_string(taken->size()) +
-                " of " + std::to_string(count) + " frames" + (done ? "" : " (" + state_ + ")"));
+    throw Error(std::string(ended_ ? "end of input" : "timeout") + " after " + std::to_string(taken->size()) + " of " +
+                std::to_string(count) + " frames" + (done ? "" : " (" + state_ + ")"));
   return std::move(*taken);
 }
 
@@ -333,8 +338,8 @@ Json Grabber::Describe() const {
 
 Json Grabber::Status() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return {{"state", state_}, {"fps", fps_}, {"frames", frames_}, {"last_error", last_error_},
-          {"reconnects", reconnects_}};
+  return {
+      {"state", state_}, {"fps", fps_}, {"frames", frames_}, {"last_error", last_error_}, {"reconnects", reconnects_}};
 }
 
 }  // namespace mdreg

@@ -18,13 +18,13 @@
 namespace mdreg {
 
 struct RecordOptions {
-  std::string scene;                  // plain name; DIR/NAME holds frame-NNNNNN.pcd + meta.json
-  double seconds = 0;                 // s of grabbing; 0 = no limit (then frames or a signal ends it)
-  std::int64_t frames = 0;            // frames to grab; 0 = no limit
-  std::size_t queue_capacity = 16;    // frames (about 4.6 MB each) between grabbing and writing
-  int writer_threads = 2;             // parallel PCD writers
+  std::string scene;                // plain name; DIR/NAME holds frame-NNNNNN.pcd + meta.json
+  double seconds = 0;               // s of grabbing; 0 = no limit (then frames or a signal ends it)
+  std::int64_t frames = 0;          // frames to grab; 0 = no limit
+  std::size_t queue_capacity = 16;  // frames (about 4.6 MB each) between grabbing and writing
+  int writer_threads = 2;           // parallel PCD writers
   PcdFormat format = kCaptureFormat;
-  double meta_interval_s = 1.0;       // s between rewrites of meta.json while recording
+  double meta_interval_s = 1.0;  // s between rewrites of meta.json while recording
   // Wait for room in the queue instead of dropping a frame: for sources that can wait (a replay
   // directory, an .oni); a live sensor cannot, its frames would be lost in the driver instead.
   bool wait_when_full = false;
@@ -72,10 +72,10 @@ class Recorder {
   std::string path_;
   Json source_, config_;
   mutable std::mutex mutex_;
-  std::condition_variable cv_;    // writers wait for frames
-  std::condition_variable room_;  // Offer waits for room (wait_when_full)
+  std::condition_variable cv_;                               // writers wait for frames
+  std::condition_variable room_;                             // Offer waits for room (wait_when_full)
   std::deque<std::pair<std::uint64_t, SourceFrame>> queue_;  // (sequence number, frame)
-  std::map<std::uint64_t, Json> written_;  // by sequence number
+  std::map<std::uint64_t, Json> written_;                    // by sequence number
   std::uint64_t next_seq_ = 0;  // names frame-NNNNNN.pcd: a source reopened after a loss restarts
                                 // its own indices, the recording's numbering goes on
   RecordStats stats_;
@@ -95,7 +95,7 @@ class Grabber {
  public:
   using Sink = std::function<void(const SourceFrame&)>;
   using ErrorSink = std::function<void(const std::string&)>;  // told when the device is lost
-  explicit Grabber(const SourceOptions& options);  // opens the source now (throws if it cannot)
+  explicit Grabber(const SourceOptions& options);             // opens the source now (throws if it cannot)
   ~Grabber();
   void Start();
   void Stop();

@@ -88,8 +88,7 @@ class ReplaySource : public FrameSource {
       }
     } else if (!pclzf.empty() || !images.empty()) {
       kind_ = pclzf.empty() ? "image_grabber_tiff" : "image_grabber_pclzf";
-      grabber_ = std::make_unique<pcl::ImageGrabber<pcl::PointXYZRGBA>>(options.uri, 0.f, false,
-                                                                        !pclzf.empty());
+      grabber_ = std::make_unique<pcl::ImageGrabber<pcl::PointXYZRGBA>>(options.uri, 0.f, false, !pclzf.empty());
       double fx, fy, cx, cy;
       grabber_->getCameraIntrinsics(fx, fy, cx, cy);
       intrinsics_ = Intrinsics{fx, fy, cx, cy};
@@ -117,8 +116,7 @@ class ReplaySource : public FrameSource {
     const std::uint64_t loop = next_ / files_.size();
     if (loop > 0 && !options_.loop) return false;
     if (options_.replay_fps > 0) {  // pace like a sensor
-      const auto due = start_ + std::chrono::microseconds(
-                                    static_cast<std::int64_t>(1e6 * next_ / options_.replay_fps));
+      const auto due = start_ + std::chrono::microseconds(static_cast<std::int64_t>(1e6 * next_ / options_.replay_fps));
       std::this_thread::sleep_until(due);
     }
     if (files_.size() <= kMaxCachedFrames) {
@@ -134,8 +132,8 @@ class ReplaySource : public FrameSource {
     if (ts < 0) ts = static_cast<std::int64_t>(i) * period_us;
     if (loop > 0) {  // keep timestamps increasing across loops
       const std::int64_t t0 = timestamps_[0] >= 0 ? timestamps_[0] : 0;
-      const std::int64_t tn = timestamps_.back() >= 0 ? timestamps_.back()
-                                                      : static_cast<std::int64_t>(files_.size() - 1) * period_us;
+      const std::int64_t tn =
+          timestamps_.back() >= 0 ? timestamps_.back() : static_cast<std::int64_t>(files_.size() - 1) * period_us;
       ts += static_cast<std::int64_t>(loop) * (tn - t0 + period_us);
     }
     out->depth_timestamp_us = ts;
@@ -151,8 +149,8 @@ class ReplaySource : public FrameSource {
     Json j;
     j["backend"] = "replay";
     j["uri"] = fs::absolute(options_.uri).string();
-    j["device"] = {{"name", "replay"}, {"vendor", "mdreg"}, {"serial", ""}, {"firmware", ""},
-                   {"input_kind", kind_}, {"input_frames", files_.size()}};
+    j["device"] = {{"name", "replay"}, {"vendor", "mdreg"},   {"serial", ""},
+                   {"firmware", ""},   {"input_kind", kind_}, {"input_frames", files_.size()}};
     j["intrinsics"] = IntrinsicsToJson(intrinsics_);
     j["color_intrinsics"] = IntrinsicsToJson(intrinsics_);
     j["depth_intrinsics"] = IntrinsicsToJson(intrinsics_);

@@ -33,16 +33,19 @@ void PairOptions::Check() const {
 }
 
 Json PairOptions::ToJson() const {
-  return {{"scene", scene}, {"gap_ms", gap_ms}, {"average", average},
-          {"format", PcdFormatName(format)}, {"noise_band_m", noise_band_m}};
+  return {{"scene", scene},
+          {"gap_ms", gap_ms},
+          {"average", average},
+          {"format", PcdFormatName(format)},
+          {"noise_band_m", noise_band_m}};
 }
 
 void CheckSceneName(const std::string& name) {
   // Explicit messages for the dangerous cases; CheckPlainName then enforces the character set.
   if (name.find('\0') != std::string::npos) throw Error("scene name contains a NUL byte");
   for (unsigned char c : name)
-    if (c < 0x20 || c == 0x7f) throw Error("scene name contains a control character (0x" +
-                                           std::to_string(static_cast<int>(c)) + ")");
+    if (c < 0x20 || c == 0x7f)
+      throw Error("scene name contains a control character (0x" + std::to_string(static_cast<int>(c)) + ")");
   if (!name.empty() && name[0] == '/') throw Error("scene name '" + name + "' is an absolute path");
   if (name.find('/') != std::string::npos) throw Error("scene name '" + name + "' contains '/'");
   if (name == "." || name == "..") throw Error("scene name '" + name + "' is not a plain name");
@@ -140,8 +143,11 @@ Json TemporalNoise(const Frame& a, const Frame& b, double band_m) {
     const std::size_t count = v.size();
     const double med = Quantile(v, 0.5);
     const double p90 = Quantile(v, 0.9);
-    rows.push_back({{"z_min_m", k * band_m}, {"z_max_m", (k + 1) * band_m}, {"pixels", count},
-                    {"median_abs_dz_m", med}, {"p90_abs_dz_m", p90}});
+    rows.push_back({{"z_min_m", k * band_m},
+                    {"z_max_m", (k + 1) * band_m},
+                    {"pixels", count},
+                    {"median_abs_dz_m", med},
+                    {"p90_abs_dz_m", p90}});
   }
   out["bands"] = rows;
   return out;
@@ -162,8 +168,12 @@ Json SnapshotJson(const Snapshot& s, const std::string& file) {
                       {"color_timestamp_us", f.color_timestamp_us},
                       {"skew_us", std::llabs(f.depth_timestamp_us - f.color_timestamp_us)},
                       {"host_time_us", f.host_time_us}});
-  return {{"file", file}, {"frames", frames}, {"frames_averaged", s.sources.size()},
-          {"valid_depth_fraction", s.valid_fraction}, {"width", s.frame.width}, {"height", s.frame.height}};
+  return {{"file", file},
+          {"frames", frames},
+          {"frames_averaged", s.sources.size()},
+          {"valid_depth_fraction", s.valid_fraction},
+          {"width", s.frame.width},
+          {"height", s.frame.height}};
 }
 }  // namespace
 
@@ -181,19 +191,15 @@ Json CaptureMetaHeader(const Json& source, const std::string& kind, const std::s
   return m;
 }
 
-Json PairMeta(const Json& src, const PairOptions& options, const Snapshot& a, const Snapshot& b,
-              const Json& config) {
+Json PairMeta(const Json& src, const PairOptions& options, const Snapshot& a, const Snapshot& b, const Json& config) {
   Json m = CaptureMetaHeader(src, "pair", options.scene);
   m["gap_ms"] = options.gap_ms;
   m["snapshots"] = {{"A", SnapshotJson(a, "A.pcd")}, {"B", SnapshotJson(b, "B.pcd")}};
   m["temporal_noise"] = TemporalNoise(a.frame, b.frame, options.noise_band_m);
   KinectNoiseOptions model;
-  m["noise_model"] = {{"name", "kinect_v1_axial"},
-                      {"formula", "sigma(z) = a + b (z - c)^2"},
-                      {"a_m", model.axial_a_m},
-                      {"b_per_m", model.axial_b_per_m},
-                      {"c_m", model.axial_c_m},
-                      {"reference", "Nguyen, Izadi, Lovell 2012"}};
+  m["noise_model"] = {{"name", "kinect_v1_axial"}, {"formula", "sigma(z) = a + b (z - c)^2"},
+                      {"a_m", model.axial_a_m},    {"b_per_m", model.axial_b_per_m},
+                      {"c_m", model.axial_c_m},    {"reference", "Nguyen, Izadi, Lovell 2012"}};
   m["host"] = HostName();
   m["software"] = {{"name", "mdreg-capture"}, {"version", kVersion}};
   m["config"] = config;
@@ -208,15 +214,15 @@ void CheckOutputDir(const std::string& out_dir) {
     throw Error("output directory " + out_dir + " is not writable: " + std::strerror(errno));
 }
 
-std::string WriteScene(const std::string& out_dir, const std::string& scene, const Frame& a,
-                       const Frame& b, Json meta, PcdFormat format) {
+std::string WriteScene(const std::string& out_dir, const std::string& scene, const Frame& a, const Frame& b, Json meta,
+                       PcdFormat format) {
   CheckSceneName(scene);
   CheckOutputDir(out_dir);
   const fs::path target = fs::path(out_dir) / scene;
   if (fs::exists(target)) throw Error("scene " + target.string() + " already exists");
   static std::atomic<int> counter{0};
-  const fs::path tmp = fs::path(out_dir) / ("." + scene + ".tmp-" + std::to_string(::getpid()) + "-" +
-                                            std::to_string(counter++));
+  const fs::path tmp =
+      fs::path(out_dir) / ("." + scene + ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
   try {
     fs::create_directory(tmp);
     SavePcd(a, (tmp / "A.pcd").string(), format);

@@ -16,11 +16,11 @@ struct Snapshot {
 };
 
 struct PairOptions {
-  std::string scene;           // plain name (CheckSceneName)
-  int gap_ms = 500;            // ms between the last frame of A and the first of B
-  int average = 1;             // frames per snapshot (per-pixel median when > 1)
+  std::string scene;  // plain name (CheckSceneName)
+  int gap_ms = 500;   // ms between the last frame of A and the first of B
+  int average = 1;    // frames per snapshot (per-pixel median when > 1)
   PcdFormat format = kCaptureFormat;
-  double noise_band_m = 0.5;   // depth band width of the temporal-noise table
+  double noise_band_m = 0.5;  // depth band width of the temporal-noise table
 
   void Check() const;
   Json ToJson() const;
@@ -43,13 +43,13 @@ Json TemporalNoise(const Frame& a, const Frame& b, double band_m);
 // The fields every meta.json starts with (capture/META.md): schema, version, kind ("pair" or
 // "record"), scene, intrinsics and the source's identity, and the source description itself.
 Json CaptureMetaHeader(const Json& source, const std::string& kind, const std::string& scene);
-Json PairMeta(const Json& source_description, const PairOptions& options, const Snapshot& a,
-              const Snapshot& b, const Json& config);
+Json PairMeta(const Json& source_description, const PairOptions& options, const Snapshot& a, const Snapshot& b,
+              const Json& config);
 
 // Writes A.pcd, B.pcd and meta.json into a hidden temporary directory beside DIR/NAME, fsyncs
 // them and renames the directory into place (never over an existing scene). Returns DIR/NAME.
-std::string WriteScene(const std::string& out_dir, const std::string& scene, const Frame& a,
-                       const Frame& b, Json meta, PcdFormat format);
+std::string WriteScene(const std::string& out_dir, const std::string& scene, const Frame& a, const Frame& b, Json meta,
+                       PcdFormat format);
 
 // Reads frames from the source and writes one scene. Throws mdreg::Error.
 std::string CapturePair(FrameSource& source, const std::string& out_dir, const PairOptions& options,

@@ -8,9 +8,12 @@ namespace mdreg {
 
 const char* PcdFormatName(PcdFormat format) {
   switch (format) {
-    case PcdFormat::kBinaryCompressed: return "binary_compressed";
-    case PcdFormat::kBinary: return "binary";
-    case PcdFormat::kAscii: return "ascii";
+    case PcdFormat::kBinaryCompressed:
+      return "binary_compressed";
+    case PcdFormat::kBinary:
+      return "binary";
+    case PcdFormat::kAscii:
+      return "ascii";
   }
   throw Error("PCD format " + std::to_string(static_cast<int>(format)) + " has no name");
 }
@@ -34,8 +37,7 @@ std::unique_ptr<FrameSource> OpenSource(const SourceOptions& options) {
 }
 
 std::int64_t HostTimeUs() {
-  return std::chrono::duration_cast<std::chrono::microseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
+  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch())
       .count();
 }
 

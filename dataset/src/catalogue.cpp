@@ -25,9 +25,12 @@ namespace mdreg {
 
 const char* ToString(GroundTruth gt) {
   switch (gt) {
-    case GroundTruth::kExact: return "exact";
-    case GroundTruth::kEstimated: return "estimated";
-    case GroundTruth::kMocap: return "mocap";
+    case GroundTruth::kExact:
+      return "exact";
+    case GroundTruth::kEstimated:
+      return "estimated";
+    case GroundTruth::kMocap:
+      return "mocap";
   }
   return "?";
 }
@@ -272,7 +275,8 @@ Json ParseMetaJson(const std::string& text, const std::string& where) {
   // nlohmann passes the depth outside the value being started: the outermost [] or {} is 0.
   return Json::parse(text, [&](int depth, Json::parse_event_t, Json&) {
     if (depth >= max_depth)
-      throw Error(where + ": JSON nested deeper than " + std::to_string(max_depth) + " levels; expected provenance "
+      throw Error(where + ": JSON nested deeper than " + std::to_string(max_depth) +
+                  " levels; expected provenance "
                   "(dataset/SCHEMA.md meta_json)");
     return true;
   });
@@ -354,7 +358,8 @@ SampleRecord ReadSample(const H5::H5File& file, const std::string& scene, const 
   H5::DataSet mask = sg.openDataSet("image_mask");
   s.image_mask.resize(s.frame.Pixels());
   hsize_t dims[2] = {0, 0};
-  if (mask.getSpace().getSimpleExtentNdims() != 2) throw Error("sample " + scene + "/" + name + ": image_mask is not H x W");
+  if (mask.getSpace().getSimpleExtentNdims() != 2)
+    throw Error("sample " + scene + "/" + name + ": image_mask is not H x W");
   mask.getSpace().getSimpleExtentDims(dims);
   if (dims[0] != static_cast<hsize_t>(s.frame.height) || dims[1] != static_cast<hsize_t>(s.frame.width))
     throw Error("sample " + scene + "/" + name + ": image_mask shape disagrees with the frame");
@@ -419,7 +424,8 @@ Catalogue Catalogue::Open(const std::string& path) {
     try {
       impl->file.openFile(path, H5F_ACC_RDONLY);
     } catch (const H5::Exception&) {
-      throw Error(path + ": cannot be opened as HDF5 (truncated, corrupt, or locked by a writer); expected an "
+      throw Error(path +
+                  ": cannot be opened as HDF5 (truncated, corrupt, or locked by a writer); expected an "
                   "mdreg catalogue (dataset/SCHEMA.md)");
     }
     CheckSchema(impl->file, path);
@@ -536,19 +542,20 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s)
         std::error_code ec;
         fs::copy_file(target, impl_->tmp, fs::copy_options::overwrite_existing, ec);
         if (ec) throw Error(shown + ": cannot copy the catalogue to " + impl_->tmp + ": " + ec.message());
-        impl_->file = std::make_unique<H5::H5File>(impl_->tmp, H5F_ACC_RDWR, H5::FileCreatPropList::DEFAULT,
-                                                   EditorAccess());
+        impl_->file =
+            std::make_unique<H5::H5File>(impl_->tmp, H5F_ACC_RDWR, H5::FileCreatPropList::DEFAULT, EditorAccess());
         UpgradeToCurrentVersion(*impl_->file);
       } else {
-        impl_->file = std::make_unique<H5::H5File>(impl_->tmp, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT,
-                                                   EditorAccess());
+        impl_->file =
+            std::make_unique<H5::H5File>(impl_->tmp, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT, EditorAccess());
         H5::Group root = impl_->file->openGroup("/");
         SetAttr(root, "schema", std::string(kCatalogueSchema));
         SetAttrInt(root, "schema_version", kCatalogueVersion);
         SetAttr(root, "created_utc", NowUtc());
         SetAttr(root, "catalogue_id", RandomId());
-        SetAttr(root, "conventions", std::string("see dataset/SCHEMA.md: camera x right, y down, z forward; "
-                                                 "H maps A pixels to sample pixels; angles in degrees"));
+        SetAttr(root, "conventions",
+                std::string("see dataset/SCHEMA.md: camera x right, y down, z forward; "
+                            "H maps A pixels to sample pixels; angles in degrees"));
         impl_->file->createGroup("/scenes");
       }
       return 0;

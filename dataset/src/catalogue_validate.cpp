@@ -43,10 +43,14 @@ struct Checker {
     const H5T_class_t c = H5Tget_class(type);
     const std::size_t size = H5Tget_size(type);
     switch (c) {
-      case H5T_INTEGER: return (H5Tget_sign(type) == H5T_SGN_NONE ? "uint" : "int") + std::to_string(8 * size);
-      case H5T_FLOAT: return "float" + std::to_string(8 * size);
-      case H5T_STRING: return "string";
-      default: return "HDF5 type class " + std::to_string(static_cast<int>(c));
+      case H5T_INTEGER:
+        return (H5Tget_sign(type) == H5T_SGN_NONE ? "uint" : "int") + std::to_string(8 * size);
+      case H5T_FLOAT:
+        return "float" + std::to_string(8 * size);
+      case H5T_STRING:
+        return "string";
+      default:
+        return "HDF5 type class " + std::to_string(static_cast<int>(c));
     }
   }
   static bool TypeMatches(hid_t type, const std::string& want) {
@@ -122,11 +126,13 @@ struct Checker {
     if (!spec.contains("attrs")) return values;
     for (const auto& [name, want] : spec["attrs"].items()) {
       const std::string object = where + " attribute '" + name + "'";
-      if (H5Aexists(loc, name.c_str()) <= 0) Fail(where, "has no attribute " + name, "a scalar " + want.get<std::string>());
+      if (H5Aexists(loc, name.c_str()) <= 0)
+        Fail(where, "has no attribute " + name, "a scalar " + want.get<std::string>());
       Id attr(H5Aopen(loc, name.c_str(), H5P_DEFAULT));
       Id type(H5Aget_type(attr.id));
       Id space(H5Aget_space(attr.id));
-      if (!attr.ok() || !type.ok() || !space.ok()) Fail(object, "cannot be opened", "a scalar " + want.get<std::string>());
+      if (!attr.ok() || !type.ok() || !space.ok())
+        Fail(object, "cannot be opened", "a scalar " + want.get<std::string>());
       if (!TypeMatches(type.id, want.get<std::string>())) {
         std::string value;
         const H5T_class_t c = H5Tget_class(type.id);
@@ -164,7 +170,8 @@ struct Checker {
     for (const auto& [name, want] : spec["datasets"].items()) {
       const std::string object = where + "/" + name;
       std::vector<long long> shape;
-      for (const auto& d : want["shape"]) shape.push_back(d.is_string() ? (d == "H" ? height : width) : d.get<long long>());
+      for (const auto& d : want["shape"])
+        shape.push_back(d.is_string() ? (d == "H" ? height : width) : d.get<long long>());
       std::ostringstream form;
       form << want["dtype"].get<std::string>() << " " << Shape(shape);
       if (!Exists(loc, name)) Fail(object, "missing", "a dataset " + form.str());
@@ -173,7 +180,8 @@ struct Checker {
       Id type(H5Dget_type(d.id));
       Id space(H5Dget_space(d.id));
       if (!d.ok() || !type.ok() || !space.ok()) Fail(object, "cannot be opened", form.str());
-      if (!TypeMatches(type.id, want["dtype"].get<std::string>())) Fail(object, "has type " + TypeName(type.id), form.str());
+      if (!TypeMatches(type.id, want["dtype"].get<std::string>()))
+        Fail(object, "has type " + TypeName(type.id), form.str());
       const std::vector<hsize_t> dims = Dims(space.id);
       bool same = dims.size() == shape.size();
       for (std::size_t i = 0; same && i < dims.size(); ++i) same = dims[i] == static_cast<hsize_t>(shape[i]);
@@ -229,7 +237,8 @@ struct Checker {
     {
       Id attr(H5Aopen(root.id, "schema", H5P_DEFAULT));
       Id type(H5Aget_type(attr.id));
-      if (H5Tget_class(type.id) != H5T_STRING || ReadString(attr.id, type.id, "/ attribute 'schema'") != table["schema"])
+      if (H5Tget_class(type.id) != H5T_STRING ||
+          ReadString(attr.id, type.id, "/ attribute 'schema'") != table["schema"])
         Fail("/ attribute 'schema'", "is not " + table["schema"].get<std::string>() + " (not an mdreg catalogue)",
              "'" + table["schema"].get<std::string>() + "'");
     }
@@ -238,7 +247,8 @@ struct Checker {
     bool known = false;
     for (const auto& v : table["read_versions"]) known = known || v == version;
     if (!known)
-      Fail("/ attribute 'schema_version'", "is " + std::to_string(version) + ", a schema version this reader does not know",
+      Fail("/ attribute 'schema_version'",
+           "is " + std::to_string(version) + ", a schema version this reader does not know",
            "one of " + table["read_versions"].dump());
     for (const auto& g : rspec["groups"]) Group(root.id, "", g.get<std::string>());
     Id scenes(H5Gopen2(file, "/scenes", H5P_DEFAULT));

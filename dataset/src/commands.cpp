@@ -120,16 +120,16 @@ IngestedScene IngestOne(CatalogueEditor& editor, const std::string& catalogue, c
   } else {
     Frame b = LoadPcd(src.b);
     if (b.width != a.width || b.height != a.height)
-      throw Error(src.b + ": size " + std::to_string(b.width) + "x" + std::to_string(b.height) +
-                  " differs from A (" + src.a + ": " + std::to_string(a.width) + "x" + std::to_string(a.height) + ")");
+      throw Error(src.b + ": size " + std::to_string(b.width) + "x" + std::to_string(b.height) + " differs from A (" +
+                  src.a + ": " + std::to_string(a.width) + "x" + std::to_string(a.height) + ")");
     b.intrinsics = k;
     record["source_b"] = Provenance(src.b);
     // A real pair is only clean ground truth if nothing moved between the snapshots: measure it.
     const IcpOptions icp = IcpOptionsForDepth(a);
     const IcpResult res = PointToPlaneIcp(a, b, icp);
     if (!res.converged)
-      throw Error("scene " + src.scene + ": cannot measure the residual A->B motion (" + res.reason +
-                  "); are " + src.a + " and " + src.b + " the same scene?");
+      throw Error("scene " + src.scene + ": cannot measure the residual A->B motion (" + res.reason + "); are " +
+                  src.a + " and " + src.b + " the same scene?");
     const Eigen::Matrix4d& t = res.T_target_from_source;
     const double rot = RotationMagnitudeDeg(t), trans = t.topRightCorner<3, 1>().norm();
     const StaticTolerance& tol = options.static_tolerance;
@@ -166,7 +166,8 @@ IngestedScene IngestOne(CatalogueEditor& editor, const std::string& catalogue, c
         throw Error("scene " + src.scene + ": A and B are not a static pair (" + std::to_string(rot) + " deg, " +
                     std::to_string(trans * 1000) + " mm > tolerance " + std::to_string(tol.rotation_deg) + " deg, " +
                     std::to_string(tol.translation_m * 1000) + " mm)");
-      out.warnings.push_back("scene " + src.scene + " is not static; its samples get estimated ground truth (gt: estimated)");
+      out.warnings.push_back("scene " + src.scene +
+                             " is not static; its samples get estimated ground truth (gt: estimated)");
     }
   }
   out.width = a.width;
@@ -188,7 +189,8 @@ IngestedScene IngestOne(CatalogueEditor& editor, const std::string& catalogue, c
 void CheckRotationNames(const std::vector<double>& rotations) {
   std::map<std::string, double> seen;
   for (double r : rotations) {
-    if (!std::isfinite(r) || std::abs(r) > 180) throw Error("--rotations (rotate.rotations): " + std::to_string(r) + " is outside [-180, 180]");
+    if (!std::isfinite(r) || std::abs(r) > 180)
+      throw Error("--rotations (rotate.rotations): " + std::to_string(r) + " is outside [-180, 180]");
     const std::string name = SampleName(r);
     const auto [it, fresh] = seen.emplace(name, r);
     if (!fresh) {
@@ -219,8 +221,10 @@ Json MatrixJson(const Eigen::Matrix4d& t) {
 }
 
 void StaticTolerance::Check() const {
-  if (!(std::isfinite(rotation_deg) && rotation_deg >= 0)) throw Error("--static-tolerance-deg (ingest.static_tolerance.rotation_deg) must be >= 0");
-  if (!(std::isfinite(translation_m) && translation_m >= 0)) throw Error("--static-tolerance-m (ingest.static_tolerance.translation_m) must be >= 0");
+  if (!(std::isfinite(rotation_deg) && rotation_deg >= 0))
+    throw Error("--static-tolerance-deg (ingest.static_tolerance.rotation_deg) must be >= 0");
+  if (!(std::isfinite(translation_m) && translation_m >= 0))
+    throw Error("--static-tolerance-m (ingest.static_tolerance.translation_m) must be >= 0");
 }
 
 void IngestOptions::Check() const {
@@ -243,10 +247,12 @@ std::vector<IngestSource> CaptureSources(const std::string& capture_dir) {
         LoadMeta((dir / "meta.json").string()).value("kind", "") == "record")
       continue;
     for (const char* f : {"A.pcd", "B.pcd", "meta.json"})
-      if (!fs::exists(dir / f)) throw Error((dir / f).string() + ": missing (a capture scene needs A.pcd, B.pcd, meta.json)");
+      if (!fs::exists(dir / f))
+        throw Error((dir / f).string() + ": missing (a capture scene needs A.pcd, B.pcd, meta.json)");
     sources.push_back({name, (dir / "A.pcd").string(), (dir / "B.pcd").string(), (dir / "meta.json").string()});
   }
-  std::sort(sources.begin(), sources.end(), [](const IngestSource& x, const IngestSource& y) { return x.scene < y.scene; });
+  std::sort(sources.begin(), sources.end(),
+            [](const IngestSource& x, const IngestSource& y) { return x.scene < y.scene; });
   if (sources.empty()) throw Error(capture_dir + ": no scene directories found");
   return sources;
 }
@@ -287,8 +293,10 @@ void RotateOptions::Check() const {
 std::vector<double> RotationSweep(double max_deg, double res_deg) {
   if (!(res_deg >= kMinRotationResDeg) || !std::isfinite(res_deg))
     throw Error("--rotation-res must be >= " + std::to_string(kMinRotationResDeg) +
-                " deg (rotate.rotation_res_deg; sample names hold the rotation to 0.01 deg), got " + std::to_string(res_deg));
-  if (!std::isfinite(max_deg) || std::abs(max_deg) > 180) throw Error("--max-rotation must be within [-180, 180] (rotate.max_rotation_deg)");
+                " deg (rotate.rotation_res_deg; sample names hold the rotation to 0.01 deg), got " +
+                std::to_string(res_deg));
+  if (!std::isfinite(max_deg) || std::abs(max_deg) > 180)
+    throw Error("--max-rotation must be within [-180, 180] (rotate.max_rotation_deg)");
   std::vector<double> out;
   const double sign = max_deg < 0 ? -1 : 1;
   const double steps = std::floor(std::abs(max_deg) / res_deg + 1e-9);
@@ -302,9 +310,8 @@ std::vector<double> RotationSweep(double max_deg, double res_deg) {
 }
 
 std::vector<double> PlannedRotations(const RotateOptions& options) {
-  const std::vector<double> rotations = options.rotations.empty()
-                                            ? RotationSweep(options.max_rotation_deg, options.rotation_res_deg)
-                                            : options.rotations;
+  const std::vector<double> rotations =
+      options.rotations.empty() ? RotationSweep(options.max_rotation_deg, options.rotation_res_deg) : options.rotations;
   CheckRotationNames(rotations);
   return rotations;
 }
@@ -387,7 +394,8 @@ void CheckGrid(const SampleRecord& s, const Intrinsics& k, const Problem& proble
       ++valid;
       if (!(std::hypot(pu - u, pv - v) <= max_px)) ++off;
     }
-  if (valid == 0) problem("sample " + s.Id(), "no valid point");
+  if (valid == 0)
+    problem("sample " + s.Id(), "no valid point");
   else if (off > (strict ? 0 : valid / 100 + 1))
     problem("sample " + s.Id(), std::to_string(off) + " of " + std::to_string(valid) +
                                     " checked points do not project onto their pixel (wrong intrinsics or grid)");
@@ -429,7 +437,9 @@ void VerifyViewSample(const SceneRecord& scene, const SampleRecord& s, const Pro
 VerifyResult Verify(const std::string& path, const Progress& progress) {
   Catalogue cat = Catalogue::Open(path);
   VerifyResult result;
-  auto problem = [&](const std::string& where, const std::string& what) { result.problems.push_back(where + ": " + what); };
+  auto problem = [&](const std::string& where, const std::string& what) {
+    result.problems.push_back(where + ": " + what);
+  };
   const std::vector<std::string> names = cat.Scenes();
   for (const std::string& name : names) {
     ++result.scenes;
@@ -441,14 +451,17 @@ VerifyResult Verify(const std::string& path, const Progress& progress) {
       continue;
     }
     const Intrinsics& k = scene.a.intrinsics;
-    if (scene.a.width != scene.b.width || scene.a.height != scene.b.height) problem("scene " + name, "A and B sizes differ");
+    if (scene.a.width != scene.b.width || scene.a.height != scene.b.height)
+      problem("scene " + name, "A and B sizes differ");
     if (scene.a.CountValid() == 0) problem("scene " + name, "A has no valid point");
     if (scene.b.CountValid() == 0) problem("scene " + name, "B has no valid point");
     const Eigen::Matrix3d rb = scene.T_b_from_a.topLeftCorner<3, 3>();
-    if ((rb.transpose() * rb - Eigen::Matrix3d::Identity()).norm() > 1e-6) problem("scene " + name, "T_b_from_a is not a rigid motion");
+    if ((rb.transpose() * rb - Eigen::Matrix3d::Identity()).norm() > 1e-6)
+      problem("scene " + name, "T_b_from_a is not a rigid motion");
     if (scene.gt == GroundTruth::kExact && !scene.T_b_from_a.isIdentity(1e-12))
       problem("scene " + name, "gt exact but the residual T_b_from_a is not identity");
-    if (scene.b_origin != "captured" && scene.b_origin != "synthesized") problem("scene " + name, "b_origin '" + scene.b_origin + "' unknown");
+    if (scene.b_origin != "captured" && scene.b_origin != "synthesized")
+      problem("scene " + name, "b_origin '" + scene.b_origin + "' unknown");
     if (scene.meta.is_null() || !scene.meta.is_object()) problem("scene " + name, "metadata is not a JSON object");
     for (const SampleInfo& info : cat.Samples(name)) {
       const std::string where = "sample " + info.Id();
@@ -460,7 +473,8 @@ VerifyResult Verify(const std::string& path, const Progress& progress) {
         problem(where, e.what());
         continue;
       }
-      if (s.frame.width != scene.a.width || s.frame.height != scene.a.height) problem(where, "size differs from its scene");
+      if (s.frame.width != scene.a.width || s.frame.height != scene.a.height)
+        problem(where, "size differs from its scene");
       if (info.gt != scene.gt) problem(where, "gt flag differs from its scene");
       const Eigen::Matrix3d rs = s.T_sample_from_a.topLeftCorner<3, 3>();
       if (!s.T_sample_from_a.allFinite() || (rs.transpose() * rs - Eigen::Matrix3d::Identity()).norm() > 1e-9 ||

@@ -83,7 +83,8 @@ int RunIngest(const IngestArgs& args) {
 
 int RunRotate(const RotateArgs& args) {
   if (args.catalogue.empty()) throw Error("rotate: --catalogue is required");
-  const std::vector<std::string> scenes = args.scene.empty() ? std::vector<std::string>{} : std::vector<std::string>{args.scene};
+  const std::vector<std::string> scenes =
+      args.scene.empty() ? std::vector<std::string>{} : std::vector<std::string>{args.scene};
   const RotateResult r = Rotate(args.catalogue, scenes, args.options, ProgressLine(args.quiet, "samples"));
   if (!args.quiet && !r.completed) std::fprintf(stderr, "\n");
   std::cerr << "catalogue " << args.catalogue << ": " << r.samples.size() << " sample(s) written in " << r.seconds
@@ -148,9 +149,9 @@ int RunView(const ViewArgs& args) {
     if (scene.a.CountValid() == 0) throw Error("scene " + name + ": A has no valid point to view");
     const double pivot = MedianDepth(scene.a);
     std::cerr << "scene " << name << ": " << poses.size() << " view(s) about the pivot at z = " << pivot << " m, "
-              << (scene.b_origin == "synthesized" ? (args.sample.add_noise ? "A rendered, Kinect noise synthesised"
-                                                                           : "A rendered without noise")
-                                                  : "captured B rendered (its own sensor noise)")
+              << (scene.b_origin == "synthesized"
+                      ? (args.sample.add_noise ? "A rendered, Kinect noise synthesised" : "A rendered without noise")
+                      : "captured B rendered (its own sensor noise)")
               << "\n";
     // Render a batch in parallel (each sample is deterministic), write it serially.
     const std::size_t batch = static_cast<std::size_t>(args.threads) * 2;
@@ -220,20 +221,18 @@ int RunInfo(const std::string& path, bool json) {
   const auto samples = cat.Samples();
   for (const std::string& name : cat.Scenes()) {
     SceneRecord s = cat.LoadScene(name, false);
-    Json scene{{"name", name},
-               {"width", s.a.width},
-               {"height", s.a.height},
-               {"intrinsics", IntrinsicsToJson(s.a.intrinsics)},
-               {"b_origin", s.b_origin},
-               {"gt", ToString(s.gt)},
-               {"static", s.is_static},
-               {"meta", s.meta}};
+    Json scene{{"name", name},           {"width", s.a.width},
+               {"height", s.a.height},   {"intrinsics", IntrinsicsToJson(s.a.intrinsics)},
+               {"b_origin", s.b_origin}, {"gt", ToString(s.gt)},
+               {"static", s.is_static},  {"meta", s.meta}};
     Json list = Json::array();
     for (const auto& info : samples)
       if (info.scene == name) {
         Json item{{"name", info.name}, {"kind", ToString(info.kind)}, {"gt", ToString(info.gt)}};
-        if (info.kind == SampleKind::kRotation) item["rotation_deg"] = info.rotation_deg;
-        else item["overlap"] = info.overlap;
+        if (info.kind == SampleKind::kRotation)
+          item["rotation_deg"] = info.rotation_deg;
+        else
+          item["overlap"] = info.overlap;
         list.push_back(item);
       }
     scene["samples"] = list;
@@ -247,7 +246,9 @@ int RunInfo(const std::string& path, bool json) {
             << kCatalogueSchema << " v" << out["attributes"]["schema_version"] << ", written by mdreg "
             << out["attributes"].value("tool_version", "?") << ")\n";
   std::cout << out["scenes"].size() << " scene(s), " << samples.size() << " sample(s)";
-  if (!samples.empty()) std::cout << ", about " << out["bytes"].get<double>() / 1e6 / (samples.size() + 2.0 * out["scenes"].size()) << " MB per frame stored";
+  if (!samples.empty())
+    std::cout << ", about " << out["bytes"].get<double>() / 1e6 / (samples.size() + 2.0 * out["scenes"].size())
+              << " MB per frame stored";
   std::cout << "\n";
   for (const auto& s : out["scenes"]) {
     std::cout << "  " << s["name"].get<std::string>() << ": " << s["width"] << "x" << s["height"] << ", B "
@@ -316,13 +317,14 @@ int RunExport(const std::string& path, const std::string& id, const std::string&
           {"kind", ToString(s.kind)},
           {"intrinsics", IntrinsicsToJson(scene.a.intrinsics)},
           {"T_sample_from_a", MatrixJson(s.T_sample_from_a)},
-          {"H_sample_from_a", {{s.H_sample_from_a(0, 0), s.H_sample_from_a(0, 1), s.H_sample_from_a(0, 2)},
-                               {s.H_sample_from_a(1, 0), s.H_sample_from_a(1, 1), s.H_sample_from_a(1, 2)},
-                               {s.H_sample_from_a(2, 0), s.H_sample_from_a(2, 1), s.H_sample_from_a(2, 2)}}}};
+          {"H_sample_from_a",
+           {{s.H_sample_from_a(0, 0), s.H_sample_from_a(0, 1), s.H_sample_from_a(0, 2)},
+            {s.H_sample_from_a(1, 0), s.H_sample_from_a(1, 1), s.H_sample_from_a(1, 2)},
+            {s.H_sample_from_a(2, 0), s.H_sample_from_a(2, 1), s.H_sample_from_a(2, 2)}}}};
   if (s.kind == SampleKind::kView) {
     gt["overlap"] = s.overlap;
     gt["pose"] = {{"yaw_deg", s.pose.yaw_deg}, {"pitch_deg", s.pose.pitch_deg}, {"roll_deg", s.pose.roll_deg},
-                  {"tx_m", s.pose.tx_m},       {"ty_m", s.pose.ty_m},       {"tz_m", s.pose.tz_m},
+                  {"tx_m", s.pose.tx_m},       {"ty_m", s.pose.ty_m},           {"tz_m", s.pose.tz_m},
                   {"pivot_z_m", s.pivot_z_m}};
     gt["view"] = s.view_meta;
   }

@@ -58,10 +58,10 @@ struct FieldList<RenderViewOptions> {
   }
 };
 struct ViewConfig {
-  std::string yaw, pitch, roll;                      // deg
-  std::string tx, ty, tz;                            // m
-  std::vector<std::string> poses;                    // "yaw,pitch,roll,tx,ty,tz" (deg, deg, deg, m, m, m)
-  int random = ViewPosesOptions{}.random_count;      // seeded random poses
+  std::string yaw, pitch, roll;                  // deg
+  std::string tx, ty, tz;                        // m
+  std::vector<std::string> poses;                // "yaw,pitch,roll,tx,ty,tz" (deg, deg, deg, m, m, m)
+  int random = ViewPosesOptions{}.random_count;  // seeded random poses
   double max_angle_deg = ViewPosesOptions{}.max_angle_deg;
   double max_translation_m = ViewPosesOptions{}.max_translation_m;
   std::uint64_t random_seed = ViewPosesOptions{}.random_seed;

@@ -20,11 +20,13 @@ template <class T>
 class SubcommandConfig {
  public:
   // check: throws mdreg::Error for a bad configuration (default: T::Check).
-  SubcommandConfig(CLI::App* sub, std::string section, T* options,
-                   std::function<void(const T&)> check = [](const T& o) { o.Check(); })
+  SubcommandConfig(
+      CLI::App* sub, std::string section, T* options,
+      std::function<void(const T&)> check = [](const T& o) { o.Check(); })
       : sub_(sub), section_(std::move(section)), options_(options), check_(std::move(check)) {
-    sub_->add_option("--config", path_, "configuration file (TOML, or JSON by extension) mirroring --dump-config; "
-                                        "flags given on the command line win");
+    sub_->add_option("--config", path_,
+                     "configuration file (TOML, or JSON by extension) mirroring --dump-config; "
+                     "flags given on the command line win");
     sub_->add_flag("--dump-config", dump_, "print the effective configuration (TOML) and exit");
   }
 
@@ -91,7 +93,7 @@ class SubcommandConfig {
  private:
   struct Entry {
     std::string flag, key, text;
-    bool list = false;               // a vector field: values repeated or comma-separated
+    bool list = false;  // a vector field: values repeated or comma-separated
     TextKind kind = TextKind::kString;
     std::vector<std::string> items;  // its values
     bool on = false;
@@ -117,10 +119,12 @@ class SubcommandConfig {
     ForEachField(*options_, section_, [&](const std::string& k, const auto& v) {
       if (k != key) return;
       const Json j = FieldToJson(v);
-      if (j.is_string()) text = j.get<std::string>();
+      if (j.is_string())
+        text = j.get<std::string>();
       else if (j.is_array()) {
         for (std::size_t i = 0; i < j.size(); ++i) text += (i ? "," : "") + j[i].dump();
-      } else text = j.dump();
+      } else
+        text = j.dump();
     });
     return text;
   }

@@ -45,8 +45,7 @@ void PrintTumReport(const mdreg::TumImportOptions& o, const mdreg::TumImportResu
             << "  associated " << r.associated << " colour/depth pairs within " << o.max_association_dt_s << " s ("
             << r.unmatched_rgb << " colour and " << r.unmatched_depth << " depth frames unmatched)\n"
             << "  skipped " << r.skipped_outside_gt << " frames outside the ground truth's time range and "
-            << r.skipped_gt_gap << " with no pose within " << o.max_gt_gap_s << " s; " << r.usable_frames
-            << " usable\n"
+            << r.skipped_gt_gap << " with no pose within " << o.max_gt_gap_s << " s; " << r.usable_frames << " usable\n"
             << "catalogue " << o.catalogue << ": " << r.scenes.size() << " scene(s) added (gt mocap, frames "
             << o.pairs_gap << " apart) in " << r.seconds << " s\n";
 }
@@ -81,8 +80,10 @@ int main(int argc, char** argv) {
                  "static if the residual translation is below (m)");
   in_config.AddFieldFlags();
   in->add_flag("--replace", ingest.options.replace, "replace a scene of the same name");
-  in->add_option("--lock-timeout", ingest.options.lock_timeout_s, "wait this long for another writer of the catalogue (s)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1e6));
+  in->add_option("--lock-timeout", ingest.options.lock_timeout_s,
+                 "wait this long for another writer of the catalogue (s)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e6));
 
   mdreg::RotateArgs rotate;
   auto* ro = app.add_subcommand("rotate", "add samples: B rotated about the optical axis, with exact ground truth");
@@ -91,44 +92,55 @@ int main(int argc, char** argv) {
   ro->add_option("--scene", rotate.scene, "only this scene (default: all)");
   ro_config.Flag("--max-rotation", "rotate.max_rotation_deg", "sweep 0..max inclusive (deg; negative allowed)");
   ro_config.Flag("--rotation-res", "rotate.rotation_res_deg", "sweep step (deg)");
-  ro_config.Flag("--rotations", "rotate.rotations", "explicit list of rotations (deg, comma-separated), instead of the sweep");
+  ro_config.Flag("--rotations", "rotate.rotations",
+                 "explicit list of rotations (deg, comma-separated), instead of the sweep");
   ro->add_option("--threads", rotate.options.threads, "worker threads")->capture_default_str();
   ro->add_flag("--quiet", rotate.quiet, "no progress line");
-  ro->add_flag("--replace", rotate.options.replace, "replace samples that already exist (else an existing one is an error)");
-  ro->add_option("--lock-timeout", rotate.options.lock_timeout_s, "wait this long for another writer of the catalogue (s)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1e6));
+  ro->add_flag("--replace", rotate.options.replace,
+               "replace samples that already exist (else an existing one is an error)");
+  ro->add_option("--lock-timeout", rotate.options.lock_timeout_s,
+                 "wait this long for another writer of the catalogue (s)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e6));
 
   mdreg::ViewArgs view;
   mdreg::ViewConfig view_config;
   std::string noise;
-  auto* vw = app.add_subcommand("view",
-                                "add samples seen from new virtual camera poses (6-DoF, occlusion, exact ground truth); "
-                                "conventions in dataset/SCHEMA.md");
+  auto* vw =
+      app.add_subcommand("view",
+                         "add samples seen from new virtual camera poses (6-DoF, occlusion, exact ground truth); "
+                         "conventions in dataset/SCHEMA.md");
   mdreg::SubcommandConfig<mdreg::ViewConfig> vw_config(vw, "view", &view_config);
   vw->add_option("--catalogue", view.catalogue, "catalogue file");
   vw->add_option("--scene", view.scene, "only this scene (default: all)");
   const char* list_help = " list: a,b,c and/or MIN:MAX:STEP ranges; the grid is the product of the lists";
   vw_config.Flag("--yaw", "view.yaw", std::string("rotation about camera y, +z towards +x (deg);") + list_help);
   vw_config.Flag("--pitch", "view.pitch", std::string("rotation about camera x, +y towards +z (deg);") + list_help);
-  vw_config.Flag("--roll", "view.roll", std::string("rotation about camera z, +x towards +y as rotate (deg);") + list_help);
+  vw_config.Flag("--roll", "view.roll",
+                 std::string("rotation about camera z, +x towards +y as rotate (deg);") + list_help);
   vw_config.Flag("--tx", "view.tx", std::string("scene translation along camera x (m);") + list_help);
   vw_config.Flag("--ty", "view.ty", std::string("scene translation along camera y (m);") + list_help);
   vw_config.Flag("--tz", "view.tz", std::string("scene translation along camera z, + is farther (m);") + list_help);
-  vw_config.Flag("--pose", "view.poses", "an explicit pose yaw,pitch,roll,tx,ty,tz (deg, deg, deg, m, m, m); repeatable",
+  vw_config.Flag("--pose", "view.poses",
+                 "an explicit pose yaw,pitch,roll,tx,ty,tz (deg, deg, deg, m, m, m); repeatable",
                  /*delimiter=*/0);
   vw_config.Flag("--random", "view.random", "also N seeded random poses");
   vw_config.Flag("--max-angle", "view.max_angle_deg", "random: rotation magnitude at most (deg)");
   vw_config.Flag("--max-translation", "view.max_translation_m", "random: |t| at most (m)");
   vw_config.Flag("--seed", "view.random_seed", "random: seed of the pose draws");
   // Not a config Flag: its message is the one users know ("neither kinect nor none").
-  vw->add_option("--noise", noise, "synthesized scenes: kinect (one Kinect observation in the virtual view) or none; "
-                                   "captured scenes keep B's own noise")->default_str("kinect");
-  vw_config.Flag("--noise-seed", "view.noise_seed", "base seed of the synthesised noise (per sample: "
-                                                    "derived from it and the sample id)");
+  vw->add_option("--noise", noise,
+                 "synthesized scenes: kinect (one Kinect observation in the virtual view) or none; "
+                 "captured scenes keep B's own noise")
+      ->default_str("kinect");
+  vw_config.Flag("--noise-seed", "view.noise_seed",
+                 "base seed of the synthesised noise (per sample: "
+                 "derived from it and the sample id)");
   vw_config.Flag("--max-edge-jump", "view.render.max_edge_jump",
                  "neighbours are one surface when their depths differ by at most this x z");
-  vw_config.Flag("--max-triangle-px", "view.render.max_triangle_px",
-                 "longer mesh triangles in the view are not drawn (px); a pixel's point projects within this / sqrt(3)");
+  vw_config.Flag(
+      "--max-triangle-px", "view.render.max_triangle_px",
+      "longer mesh triangles in the view are not drawn (px); a pixel's point projects within this / sqrt(3)");
   vw_config.AddFieldFlags();
   vw->add_flag("--replace", view.replace, "overwrite samples of the same name (refused otherwise)");
   vw->add_option("--threads", view.threads, "worker threads")->capture_default_str();
@@ -150,18 +162,21 @@ int main(int argc, char** argv) {
   tum.command_line = command_line;
   tum.interrupted = &mdreg::g_interrupted;
   bool tum_quiet = false;
-  auto* it = app.add_subcommand("import-tum", "add a TUM RGB-D or ETH3D SLAM sequence: frame pairs (i, i+N) "
-                                              "as scenes with motion-capture ground truth (gt mocap)");
+  auto* it = app.add_subcommand("import-tum",
+                                "add a TUM RGB-D or ETH3D SLAM sequence: frame pairs (i, i+N) "
+                                "as scenes with motion-capture ground truth (gt mocap)");
   // Checked as a configuration: the paths are the command line's and are checked when it runs.
-  mdreg::SubcommandConfig<mdreg::TumImportOptions> it_config(it, "import-tum", &tum, [](const mdreg::TumImportOptions& o) {
-    mdreg::TumImportOptions c = o;
-    c.catalogue = c.catalogue.empty() ? "-" : c.catalogue;
-    c.root = c.root.empty() ? "-" : c.root;
-    c.Check();
-  });
+  mdreg::SubcommandConfig<mdreg::TumImportOptions> it_config(it, "import-tum", &tum,
+                                                             [](const mdreg::TumImportOptions& o) {
+                                                               mdreg::TumImportOptions c = o;
+                                                               c.catalogue = c.catalogue.empty() ? "-" : c.catalogue;
+                                                               c.root = c.root.empty() ? "-" : c.root;
+                                                               c.Check();
+                                                             });
   it->add_option("--catalogue", tum.catalogue, "catalogue file (HDF5), created if missing");
   it->add_option("--root", tum.root, "sequence directory (rgb.txt, depth.txt, groundtruth.txt)");
-  it->add_option("--scene-prefix", tum.scene_prefix, "scene names PREFIX_<depth i>_<depth j> (default: the directory's name)");
+  it->add_option("--scene-prefix", tum.scene_prefix,
+                 "scene names PREFIX_<depth i>_<depth j> (default: the directory's name)");
   it_config.Flag("--pairs-gap", "import-tum.pairs_gap", "pair usable frames i and i+N");
   it_config.Flag("--max-pairs", "import-tum.max_pairs", "at most this many pairs, from the start (0: all)");
   it_config.Flag("--intrinsics", "import-tum.intrinsics",
@@ -198,7 +213,8 @@ int main(int argc, char** argv) {
     if (*vw) {
       if (vw_config.Resolve([&](mdreg::ViewConfig& c) {
             if (noise.empty()) return;
-            if (noise != "kinect" && noise != "none") throw mdreg::Error("--noise '" + noise + "' is neither kinect nor none");
+            if (noise != "kinect" && noise != "none")
+              throw mdreg::Error("--noise '" + noise + "' is neither kinect nor none");
             c.noise = noise == "kinect" ? mdreg::ViewNoise::kKinect : mdreg::ViewNoise::kNone;
           }))
         return 0;

@@ -18,7 +18,8 @@ namespace {
 
 Json ParseOne(TextKind kind, const std::string& text, const std::string& key) {
   switch (kind) {
-    case TextKind::kString: return Json(text);
+    case TextKind::kString:
+      return Json(text);
     case TextKind::kBool:
       if (text == "true" || text == "1" || text == "on") return true;
       if (text == "false" || text == "0" || text == "off") return false;
@@ -32,7 +33,8 @@ Json ParseOne(TextKind kind, const std::string& text, const std::string& key) {
         throw Error("config " + key + ": '" + text + "' is not a finite number");
       return Json(d);
     }
-    case TextKind::kInteger: break;
+    case TextKind::kInteger:
+      break;
   }
   // 64-bit seeds do not pass through a double.
   const char* first = text.data();
@@ -72,8 +74,10 @@ Json TomlToJson(const toml::node& node, int depth, const std::string& path) {
 void Flatten(const Json& j, const std::string& prefix, std::vector<std::pair<std::string, Json>>* out) {
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string key = prefix.empty() ? it.key() : prefix + "." + it.key();
-    if (it->is_object()) Flatten(*it, key, out);
-    else out->push_back({key, *it});
+    if (it->is_object())
+      Flatten(*it, key, out);
+    else
+      out->push_back({key, *it});
   }
 }
 

@@ -43,8 +43,8 @@ std::string ResolveLinks(const std::string& path) {
 std::string TempNameBeside(const std::string& target) {
   static std::atomic<unsigned> counter{0};
   const fs::path t(target);
-  return (DirOf(t) / ("." + t.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
-                      std::to_string(counter++)))
+  return (DirOf(t) /
+          ("." + t.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++)))
       .string();
 }
 

@@ -45,8 +45,7 @@ void IcpOptions::Check() const {
   if (!(coarse_correspondence_m >= 0) || !std::isfinite(coarse_correspondence_m))
     fail("coarse_correspondence_m", coarse_correspondence_m, "must be >= 0 (0: one stage)");
   if (coarse_correspondence_m > 0 && coarse_correspondence_m < max_correspondence_m)
-    fail("coarse_correspondence_m", coarse_correspondence_m,
-         "must be 0 or >= max_correspondence_m");
+    fail("coarse_correspondence_m", coarse_correspondence_m, "must be 0 or >= max_correspondence_m");
   if (max_iterations < 1) fail("max_iterations", max_iterations, "must be >= 1");
   if (!(max_depth_m > 0)) fail("max_depth_m", max_depth_m, "must be > 0");
   if (!(normal_radius_m >= 0) || !std::isfinite(normal_radius_m))
@@ -55,29 +54,28 @@ void IcpOptions::Check() const {
 
 namespace {
 
-constexpr std::size_t kMinPoints = 50;          // below this nothing is measurable
+constexpr std::size_t kMinPoints = 50;           // below this nothing is measurable
 constexpr std::size_t kMinCorrespondences = 20;  // six unknowns, well over-determined
 constexpr int kNormalMinNeighbours = 5;
-constexpr int kNormalMaxHalfWindow = 6;          // cells of the sampled grid
-constexpr double kDerivedRadiusSpacings = 3.0;   // derived normal radius, in point spacings
+constexpr int kNormalMaxHalfWindow = 6;         // cells of the sampled grid
+constexpr double kDerivedRadiusSpacings = 3.0;  // derived normal radius, in point spacings
 constexpr double kCoarseTolRad = 1e-4, kCoarseTolM = 1e-4;
 // 2e-5 rad is 0.001 deg: below any accuracy we report, above the jitter of re-association.
 constexpr double kFineTolRad = 2e-5, kFineTolM = 1e-5;
-constexpr std::size_t kCoarseStride = 4;  // coarse stage uses every 4th source point
-constexpr int kProjectiveHalfWindowPx = 8;  // fine-stage association window, image pixels
+constexpr std::size_t kCoarseStride = 4;                          // coarse stage uses every 4th source point
+constexpr int kProjectiveHalfWindowPx = 8;                        // fine-stage association window, image pixels
 constexpr int kMaxWindowCells = 2 * kProjectiveHalfWindowPx + 1;  // a window row at pixel_step 1
-constexpr double kResidualGate = 3.0;  // robust sigmas
+constexpr double kResidualGate = 3.0;                             // robust sigmas
 constexpr double kMinGateM = 0.0005;
 constexpr double kMinConditioning = 1e-9;  // smallest / largest eigenvalue of the 6x6 system
 
 bool Usable(const float* p, double max_depth_m) {
-  return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0 &&
-         p[2] <= max_depth_m;
+  return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0 && p[2] <= max_depth_m;
 }
 
 struct Sampled {
   int grid_w = 0, grid_h = 0;
-  std::vector<int> grid;                  // grid_h x grid_w -> index into points, or -1
+  std::vector<int> grid;  // grid_h x grid_w -> index into points, or -1
   std::vector<Eigen::Vector3f> points;
 };
 
@@ -99,10 +97,8 @@ Sampled SampleOrganized(const Frame& f, int step, double max_depth_m) {
 
 // Normals from the organized neighbourhood: the points of a window of the sampled grid that lie
 // within the radius of the centre. Points without a stable normal get NaN.
-std::vector<Eigen::Vector3f> OrganizedNormals(const Sampled& s, double fx, int step,
-                                              double radius_m) {
-  std::vector<Eigen::Vector3f> normals(s.points.size(),
-                                       Eigen::Vector3f::Constant(std::nanf("")));
+std::vector<Eigen::Vector3f> OrganizedNormals(const Sampled& s, double fx, int step, double radius_m) {
+  std::vector<Eigen::Vector3f> normals(s.points.size(), Eigen::Vector3f::Constant(std::nanf("")));
   // Rows in parallel: each point's normal depends on its neighbourhood only.
   tbb::parallel_for(0, s.grid_h, [&](int gv) {
     for (int gu = 0; gu < s.grid_w; ++gu) {
@@ -111,8 +107,7 @@ std::vector<Eigen::Vector3f> OrganizedNormals(const Sampled& s, double fx, int s
       const Eigen::Vector3f& p = s.points[i];
       const double spacing = p.z() * step / fx;
       const double radius = radius_m > 0 ? radius_m : kDerivedRadiusSpacings * spacing;
-      const int half =
-          std::clamp(static_cast<int>(std::ceil(radius / spacing)), 1, kNormalMaxHalfWindow);
+      const int half = std::clamp(static_cast<int>(std::ceil(radius / spacing)), 1, kNormalMaxHalfWindow);
       const float r2 = static_cast<float>(radius * radius);
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
       Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero();
@@ -169,8 +164,7 @@ std::vector<char> BoundaryCells(const Sampled& s) {
   return boundary;
 }
 
-std::vector<Eigen::Vector3f> VoxelDownsample(const std::vector<Eigen::Vector3f>& points,
-                                             double voxel_m) {
+std::vector<Eigen::Vector3f> VoxelDownsample(const std::vector<Eigen::Vector3f>& points, double voxel_m) {
   pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
   cloud->reserve(points.size());
   for (const auto& p : points) cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
@@ -223,8 +217,7 @@ struct Target {
       thread_local std::vector<int> idx(1);
       thread_local std::vector<float> d2(1);
       idx.assign(1, -1);
-      const pcl::PointXYZ query(static_cast<float>(p.x()), static_cast<float>(p.y()),
-                                static_cast<float>(p.z()));
+      const pcl::PointXYZ query(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
       if (tree.nearestKSearch(query, 1, idx, d2) != 1 || d2[0] > max_d2) return -1;
       *d2_out = d2[0];
       return idx[0];
@@ -271,9 +264,8 @@ struct StageResult {
 };
 
 // Iterates point-to-plane steps on `source` against `target`, updating T in place.
-StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t stride,
-                     bool projective, Target& target, double max_distance_m, int max_iterations,
-                     double tol_rad, double tol_m, Eigen::Matrix4d& T) {
+StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t stride, bool projective, Target& target,
+                     double max_distance_m, int max_iterations, double tol_rad, double tol_m, Eigen::Matrix4d& T) {
   StageResult r;
   const float max_d2 = static_cast<float>(max_distance_m * max_distance_m);
   // Fine stage: after the first iteration, pairs whose point-to-plane residual exceeds
@@ -334,8 +326,7 @@ StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t str
       gate_m = std::max(kResidualGate * 1.4826 * *mid, kMinGateM);
     }
     if (used < kMinCorrespondences) {
-      r.reason = "only " + std::to_string(used) + " correspondences within " +
-                 std::to_string(max_distance_m) + " m";
+      r.reason = "only " + std::to_string(used) + " correspondences within " + std::to_string(max_distance_m) + " m";
       return r;
     }
     // A scene that does not fix all six degrees of freedom (one plane, a cylinder) gives a
@@ -351,8 +342,7 @@ StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t str
     const double angle = x.head<3>().norm();
     Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
     if (angle > 0) {
-      step.topLeftCorner<3, 3>() =
-          Eigen::AngleAxisd(angle, x.head<3>() / angle).toRotationMatrix();
+      step.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle, x.head<3>() / angle).toRotationMatrix();
     }
     step.topRightCorner<3, 1>() = x.tail<3>();
     T = step * T;
@@ -401,8 +391,7 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
   auto finish = [&](const std::string& reason) {
     result.reason = reason;
     result.converged = reason.empty();
-    result.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return result;
   };
   if (!initial.allFinite()) return finish("initial transform is not finite");
@@ -413,8 +402,7 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
   Target tgt;
   {
     std::vector<Eigen::Vector3f> normals =
-        OrganizedNormals(tgt_grid, target.intrinsics.fx, options.pixel_step,
-                         options.normal_radius_m);
+        OrganizedNormals(tgt_grid, target.intrinsics.fx, options.pixel_step, options.normal_radius_m);
     const std::vector<char> boundary = BoundaryCells(tgt_grid);
     std::vector<int> renumber(tgt_grid.points.size(), -1);
     for (std::size_t i = 0; i < tgt_grid.points.size(); ++i) {
@@ -448,8 +436,7 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
       std::vector<float> d2(1);
       std::vector<char> take(tgt.points.size(), 0);
       for (const auto& c : kept) {
-        if (tree.nearestKSearch(pcl::PointXYZ(c.x(), c.y(), c.z()), 1, idx, d2) == 1)
-          take[idx[0]] = 1;
+        if (tree.nearestKSearch(pcl::PointXYZ(c.x(), c.y(), c.z()), 1, idx, d2) == 1) take[idx[0]] = 1;
       }
       Target thinned;
       for (std::size_t i = 0; i < take.size(); ++i) {
@@ -466,11 +453,9 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
   }
   result.source_points = src.size();
   result.target_points = tgt.points.size();
-  if (src.size() < kMinPoints)
-    return finish("source has only " + std::to_string(src.size()) + " usable points");
+  if (src.size() < kMinPoints) return finish("source has only " + std::to_string(src.size()) + " usable points");
   if (tgt.points.size() < kMinPoints)
-    return finish("target has only " + std::to_string(tgt.points.size()) +
-                  " points with a normal");
+    return finish("target has only " + std::to_string(tgt.points.size()) + " points with a normal");
 
   pcl::PointCloud<pcl::PointXYZ>::Ptr tgt_cloud(new pcl::PointCloud<pcl::PointXYZ>);
   tgt_cloud->reserve(tgt.points.size());
@@ -479,9 +464,8 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
 
   Eigen::Matrix4d T = initial;
   if (options.coarse_correspondence_m > 0) {
-    const StageResult coarse =
-        RunStage(src, kCoarseStride, /*projective=*/false, tgt, options.coarse_correspondence_m, options.max_iterations,
-                 kCoarseTolRad, kCoarseTolM, T);
+    const StageResult coarse = RunStage(src, kCoarseStride, /*projective=*/false, tgt, options.coarse_correspondence_m,
+                                        options.max_iterations, kCoarseTolRad, kCoarseTolM, T);
     result.iterations += coarse.iterations;
     if (!coarse.ok) return finish("coarse stage: " + coarse.reason);
   }
@@ -493,8 +477,7 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
 
   // Fitness and RMSE at the final transform, point to point as is usual for ICP reports.
   {
-    const float max_d2 =
-        static_cast<float>(options.max_correspondence_m * options.max_correspondence_m);
+    const float max_d2 = static_cast<float>(options.max_correspondence_m * options.max_correspondence_m);
     const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
     const Eigen::Vector3d t = T.topRightCorner<3, 1>();
     // The searches in parallel, the sum in source order (the same bits for any thread count).

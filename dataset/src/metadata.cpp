@@ -45,7 +45,8 @@ Intrinsics IntrinsicsFromJson(const Json& j) {
   if (!j.is_object()) throw Error("intrinsics must be an object with fx, fy, cx, cy");
   Intrinsics k;
   for (const char* f : {"fx", "fy", "cx", "cy"})
-    if (!j.contains(f) || !j[f].is_number()) throw Error(std::string("intrinsics field '") + f + "' is missing or not a number");
+    if (!j.contains(f) || !j[f].is_number())
+      throw Error(std::string("intrinsics field '") + f + "' is missing or not a number");
   k.fx = j["fx"].get<double>();
   k.fy = j["fy"].get<double>();
   k.cx = j["cx"].get<double>();

@@ -38,9 +38,12 @@ Json KinectNoiseOptions::ToJson() const {
 }
 
 Json NoiseReport::ToJson() const {
-  return Json{{"valid_a", valid_a},           {"valid_b", valid_b},
-              {"dropped_random", dropped_random}, {"dropped_edge", dropped_edge},
-              {"depth_error_rms_m", depth_error_rms_m}, {"rgb_error_rms", rgb_error_rms}};
+  return Json{{"valid_a", valid_a},
+              {"valid_b", valid_b},
+              {"dropped_random", dropped_random},
+              {"dropped_edge", dropped_edge},
+              {"depth_error_rms_m", depth_error_rms_m},
+              {"rgb_error_rms", rgb_error_rms}};
 }
 
 Frame SynthesizeKinectB(const Frame& a, const KinectNoiseOptions& o, NoiseReport* report) {

@@ -75,7 +75,8 @@ PcdHeader CheckPcdHeader(const std::string& path) {
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty() || line[0] == '#') continue;
     for (unsigned char c : line)
-      if (c < 9 || (c > 13 && c < 32) || c > 126) throw Error(path + ": not a readable PCD file (binary bytes in the header)");
+      if (c < 9 || (c > 13 && c < 32) || c > 126)
+        throw Error(path + ": not a readable PCD file (binary bytes in the header)");
     std::istringstream words(line);
     std::string key, w;
     words >> key;
@@ -103,7 +104,8 @@ PcdHeader CheckPcdHeader(const std::string& path) {
     const std::size_t size = HeaderNumber(path, "SIZE", keys["SIZE"][i], 8);
     const std::size_t count = keys.count("COUNT") ? HeaderNumber(path, "COUNT", keys["COUNT"][i], 1024) : 1;
     const std::string& t = h.types[i];
-    if ((t != "F" && t != "U" && t != "I") || (t == "F" ? size != 4 && size != 8 : size != 1 && size != 2 && size != 4 && size != 8))
+    if ((t != "F" && t != "U" && t != "I") ||
+        (t == "F" ? size != 4 && size != 8 : size != 1 && size != 2 && size != 4 && size != 8))
       throw Error(path + ": not a readable PCD file (field " + Printable(h.fields[i]) + " has TYPE " + Printable(t) +
                   " SIZE " + std::to_string(size) + "; expected F 4|8 or U|I 1|2|4|8)");
     h.sizes.push_back(size);
@@ -134,8 +136,8 @@ PcdHeader CheckPcdHeader(const std::string& path) {
     if (!in.read(reinterpret_cast<char*>(sizes), sizeof sizes) || sizes[0] + 8ull > remaining)
       throw Error(path + ": PCD data is truncated (compressed block shorter than its header says)");
     if (sizes[1] != h.points * h.point_step)
-      throw Error(path + ": PCD data is corrupt (uncompressed size " + std::to_string(sizes[1]) + " != " +
-                  std::to_string(h.points * h.point_step) + ")");
+      throw Error(path + ": PCD data is corrupt (uncompressed size " + std::to_string(sizes[1]) +
+                  " != " + std::to_string(h.points * h.point_step) + ")");
     // LZF turns at most 3 bytes into 264 (a back reference): more than that is a lie.
     if (sizes[1] > 100ull * sizes[0] + 4096)
       throw Error(path + ": PCD data is corrupt (" + std::to_string(sizes[0]) + " compressed bytes cannot hold " +
@@ -175,7 +177,8 @@ Frame ReadAsciiPcd(const std::string& path, const PcdHeader& h, const Intrinsics
   std::vector<std::string_view> tokens;
   std::size_t lineno = h.header_lines, point = 0;
   auto where = [&](std::size_t field) {
-    return path + ":" + std::to_string(lineno) + ": point " + std::to_string(point) + " field " + Printable(h.fields[field]);
+    return path + ":" + std::to_string(lineno) + ": point " + std::to_string(point) + " field " +
+           Printable(h.fields[field]);
   };
   auto parse_float = [&](std::string_view t, std::size_t field) -> double {
     const std::string text(t);
@@ -197,7 +200,8 @@ Frame ReadAsciiPcd(const std::string& path, const PcdHeader& h, const Intrinsics
   };
   while (point < h.points) {
     if (!ReadLine(in, &line, kMaxPcdLineBytes, path))
-      throw Error(path + ": PCD data is truncated (" + std::to_string(point) + " of " + std::to_string(h.points) + " points)");
+      throw Error(path + ": PCD data is truncated (" + std::to_string(point) + " of " + std::to_string(h.points) +
+                  " points)");
     ++lineno;
     if (!line.empty() && line.back() == '\r') line.pop_back();
     tokens.clear();
@@ -211,11 +215,14 @@ Frame ReadAsciiPcd(const std::string& path, const PcdHeader& h, const Intrinsics
     if (tokens.empty()) continue;  // blank lines carry no point
     if (tokens.size() != per_point)
       throw Error(path + ":" + std::to_string(lineno) + ": point " + std::to_string(point) + " has " +
-                  std::to_string(tokens.size()) + " values; expected " + std::to_string(per_point) + " (FIELDS x COUNT)");
+                  std::to_string(tokens.size()) + " values; expected " + std::to_string(per_point) +
+                  " (FIELDS x COUNT)");
     for (std::size_t f = 0; f < h.fields.size(); ++f)  // every value is checked, used or not
       for (std::size_t c = 0; c < h.counts[f]; ++c) {
-        if (h.types[f] == "F") parse_float(tokens[first[f] + c], f);
-        else if (h.types[f] == "U") parse_uint(tokens[first[f] + c], f);
+        if (h.types[f] == "F")
+          parse_float(tokens[first[f] + c], f);
+        else if (h.types[f] == "U")
+          parse_uint(tokens[first[f] + c], f);
         else {
           std::int64_t v = 0;
           const std::string_view t = tokens[first[f] + c];
@@ -326,7 +333,7 @@ Frame LoadPcd(const std::string& path, const Intrinsics& intrinsics) {
 void SavePcd(const Frame& frame, const std::string& path, PcdFormat format) {
   frame.Check(path);
   pcl::PointCloud<pcl::PointXYZRGBA> cloud(static_cast<std::uint32_t>(frame.width),
-                                          static_cast<std::uint32_t>(frame.height));
+                                           static_cast<std::uint32_t>(frame.height));
   cloud.is_dense = false;
   for (std::size_t i = 0; i < frame.Pixels(); ++i) {
     auto& p = cloud[i];

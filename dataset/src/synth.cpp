@@ -22,8 +22,13 @@ void SynthOptions::Check() const {
 }
 
 Json SynthOptions::ToJson() const {
-  return Json{{"width", width},   {"height", height}, {"min_depth_m", min_depth_m}, {"max_depth_m", max_depth_m},
-              {"boxes", boxes},   {"invalid_fraction", invalid_fraction}, {"random_seed", random_seed}};
+  return Json{{"width", width},
+              {"height", height},
+              {"min_depth_m", min_depth_m},
+              {"max_depth_m", max_depth_m},
+              {"boxes", boxes},
+              {"invalid_fraction", invalid_fraction},
+              {"random_seed", random_seed}};
 }
 
 namespace {
@@ -95,7 +100,8 @@ SynthPair SynthesizeScene(const SynthOptions& o, const KinectNoiseOptions& noise
     Box b;
     const double z = z_min + range * (0.15 + 0.6 * uni(rng));
     const double size = 0.12 * z * (0.6 + 0.8 * uni(rng));
-    b.half = Eigen::Vector3d(size * (0.6 + 0.6 * uni(rng)), size * (0.5 + 0.7 * uni(rng)), size * (0.6 + 0.6 * uni(rng)));
+    b.half =
+        Eigen::Vector3d(size * (0.6 + 0.6 * uni(rng)), size * (0.5 + 0.7 * uni(rng)), size * (0.6 + 0.6 * uni(rng)));
     const double half_fov_x = k.cx / k.fx;
     b.centre = Eigen::Vector3d((uni(rng) * 2 - 1) * 0.7 * half_fov_x * z, floor_y - b.half.y(), z);
     b.yaw = (uni(rng) - 0.5) * 1.2;

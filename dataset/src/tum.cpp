@@ -107,7 +107,8 @@ std::vector<GtPose> ReadGroundTruth(const std::string& path) {
     double v[7];
     for (int i = 0; i < 7; ++i)
       if (!ParseNumber(e.fields[i], &v[i]))
-        throw Error(Where(path, e.line) + ": field " + std::to_string(i + 2) + " '" + e.fields[i] + "' is not a number");
+        throw Error(Where(path, e.line) + ": field " + std::to_string(i + 2) + " '" + e.fields[i] +
+                    "' is not a number");
     const double norm = std::sqrt(v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]);
     // TUM writes 4 decimals; anything further from unit length is not a rotation.
     if (std::abs(norm - 1) > 1e-3)
@@ -183,8 +184,11 @@ Intrinsics ReadCalibration(const std::string& path) {
     std::vector<std::string> tok;
     for (std::string t; tokens >> t;) tok.push_back(t);
     if (tok.empty() || tok[0][0] == '#') continue;
-    if (!v.empty()) throw Error(Where(path, line) + ": a second calibration line (the one on line " + std::to_string(at) + " is used)");
-    if (tok.size() != 4) throw Error(Where(path, line) + ": " + std::to_string(tok.size()) + " fields, expected 'fx fy cx cy'");
+    if (!v.empty())
+      throw Error(Where(path, line) + ": a second calibration line (the one on line " + std::to_string(at) +
+                  " is used)");
+    if (tok.size() != 4)
+      throw Error(Where(path, line) + ": " + std::to_string(tok.size()) + " fields, expected 'fx fy cx cy'");
     for (const std::string& t : tok) {
       double x;
       if (!ParseNumber(t, &x)) throw Error(Where(path, line) + ": '" + t + "' is not a number");
@@ -209,7 +213,8 @@ struct PngHeader {
 // The IHDR chunk, which the PNG standard puts first.
 PngHeader ReadPngHeader(const std::string& bytes, const std::string& where) {
   static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-  if (bytes.size() < 33 || !std::equal(kSignature, kSignature + 8, reinterpret_cast<const unsigned char*>(bytes.data())) ||
+  if (bytes.size() < 33 ||
+      !std::equal(kSignature, kSignature + 8, reinterpret_cast<const unsigned char*>(bytes.data())) ||
       bytes.compare(12, 4, "IHDR") != 0)
     throw Error(where + ": not a PNG file");
   auto be32 = [&](std::size_t at) {
@@ -218,7 +223,8 @@ PngHeader ReadPngHeader(const std::string& bytes, const std::string& where) {
   };
   PngHeader h;
   const std::uint32_t w = be32(16), hh = be32(20);
-  if (w == 0 || hh == 0 || w > 16384 || hh > 16384) throw Error(where + ": PNG size " + std::to_string(w) + "x" + std::to_string(hh) + " is not plausible");
+  if (w == 0 || hh == 0 || w > 16384 || hh > 16384)
+    throw Error(where + ": PNG size " + std::to_string(w) + "x" + std::to_string(hh) + " is not plausible");
   h.width = static_cast<int>(w);
   h.height = static_cast<int>(hh);
   h.bit_depth = static_cast<unsigned char>(bytes[24]);
@@ -228,11 +234,16 @@ PngHeader ReadPngHeader(const std::string& bytes, const std::string& where) {
 
 const char* ColorTypeName(int type) {
   switch (type) {
-    case 0: return "grayscale";
-    case 2: return "RGB";
-    case 3: return "palette";
-    case 4: return "grayscale + alpha";
-    case 6: return "RGBA";
+    case 0:
+      return "grayscale";
+    case 2:
+      return "RGB";
+    case 3:
+      return "palette";
+    case 4:
+      return "grayscale + alpha";
+    case 6:
+      return "RGBA";
   }
   return "unknown colour type";
 }
@@ -294,10 +305,11 @@ Frame LoadFrame(const FrameFile& f, const Sequence& seq, const TumImportOptions&
   };
   size_check(dh, dwhere);
   size_check(ch, cwhere);
-  const cv::Mat depth = cv::imdecode(cv::Mat(1, static_cast<int>(dbytes.size()), CV_8U, const_cast<char*>(dbytes.data())),
-                                     cv::IMREAD_UNCHANGED);
-  const cv::Mat colour = cv::imdecode(cv::Mat(1, static_cast<int>(cbytes.size()), CV_8U, const_cast<char*>(cbytes.data())),
-                                      cv::IMREAD_COLOR);  // BGR, alpha dropped
+  const cv::Mat depth = cv::imdecode(
+      cv::Mat(1, static_cast<int>(dbytes.size()), CV_8U, const_cast<char*>(dbytes.data())), cv::IMREAD_UNCHANGED);
+  const cv::Mat colour =
+      cv::imdecode(cv::Mat(1, static_cast<int>(cbytes.size()), CV_8U, const_cast<char*>(cbytes.data())),
+                   cv::IMREAD_COLOR);  // BGR, alpha dropped
   if (depth.empty() || depth.type() != CV_16UC1 || depth.cols != *width || depth.rows != *height)
     throw Error(dwhere + ": cannot decode as a 16-bit grayscale PNG");
   if (colour.empty() || colour.type() != CV_8UC3 || colour.cols != *width || colour.rows != *height)
@@ -331,11 +343,12 @@ Json FrameJson(const FrameFile& f, const Sequence& seq) {
               {"depth_timestamp", f.depth_t},
               {"rgb_minus_depth_s", f.rgb_t - f.depth_t},
               {"T_world_from_camera", MatrixJson(f.pose.T_world_from_camera)},
-              {"gt_interpolation", {{"timestamps", {g0.t, g1.t}},
-                                    {"lines", {g0.line, g1.line}},
-                                    {"weight", f.pose.weight},
-                                    {"nearest_sample_s", f.pose.nearest_s},
-                                    {"bracket_s", g1.t - g0.t}}}};
+              {"gt_interpolation",
+               {{"timestamps", {g0.t, g1.t}},
+                {"lines", {g0.line, g1.line}},
+                {"weight", f.pose.weight},
+                {"nearest_sample_s", f.pose.nearest_s},
+                {"bracket_s", g1.t - g0.t}}}};
 }
 
 std::string DefaultPrefix(const std::string& root) {
@@ -359,7 +372,7 @@ void TumImportOptions::Check() const {
 }
 
 std::vector<std::pair<std::size_t, std::size_t>> AssociateTimestamps(const std::vector<double>& a,
-                                                                    const std::vector<double>& b, double max_dt) {
+                                                                     const std::vector<double>& b, double max_dt) {
   struct Candidate {
     double dt;
     std::size_t i, j;
@@ -438,11 +451,15 @@ Sequence ReadSequence(const TumImportOptions& o, TumImportResult* out) {
     f.depth_t = depth[j].t;
     f.depth_index = j;
     f.pose = InterpolatePose(seq.gt, f.depth_t, o.max_gt_gap_s);
-    if (f.pose.status == Interpolated::kOutside) ++result.skipped_outside_gt;
-    else if (f.pose.status == Interpolated::kGap) ++result.skipped_gt_gap;
-    else seq.frames.push_back(f);
+    if (f.pose.status == Interpolated::kOutside)
+      ++result.skipped_outside_gt;
+    else if (f.pose.status == Interpolated::kGap)
+      ++result.skipped_gt_gap;
+    else
+      seq.frames.push_back(f);
   }
-  std::sort(seq.frames.begin(), seq.frames.end(), [](const FrameFile& x, const FrameFile& y) { return x.depth_t < y.depth_t; });
+  std::sort(seq.frames.begin(), seq.frames.end(),
+            [](const FrameFile& x, const FrameFile& y) { return x.depth_t < y.depth_t; });
   result.usable_frames = seq.frames.size();
   if (pairs.empty())
     throw Error(seq.rgb_list + " and " + seq.depth_list + ": no colour and depth timestamps within " +
@@ -523,20 +540,22 @@ TumImportResult ImportTum(const TumImportOptions& o) {
                       {"source_b", b["depth"]},
                       {"intrinsics", IntrinsicsToJson(result.intrinsics)},
                       {"intrinsics_source", result.intrinsics_source},
-                      {"residual", {{"T_b_from_a", MatrixJson(t)},
-                                    {"rotation_deg", RotationMagnitudeDeg(t)},
-                                    {"rotation_about_optical_axis_deg", AngleFromRigidDeg(t)},
-                                    {"translation_m", t.topRightCorner<3, 1>().norm()},
-                                    {"static", false},
-                                    {"source", "mocap: groundtruth.txt"}}},
-                      {"tum", {{"root", fs::absolute(o.root).lexically_normal().string()},
-                               {"lists", lists},
-                               {"depth_factor", o.depth_factor},
-                               {"pairs_gap", o.pairs_gap},
-                               {"max_association_dt_s", o.max_association_dt_s},
-                               {"max_gt_gap_s", o.max_gt_gap_s},
-                               {"a", a},
-                               {"b", b}}}};
+                      {"residual",
+                       {{"T_b_from_a", MatrixJson(t)},
+                        {"rotation_deg", RotationMagnitudeDeg(t)},
+                        {"rotation_about_optical_axis_deg", AngleFromRigidDeg(t)},
+                        {"translation_m", t.topRightCorner<3, 1>().norm()},
+                        {"static", false},
+                        {"source", "mocap: groundtruth.txt"}}},
+                      {"tum",
+                       {{"root", fs::absolute(o.root).lexically_normal().string()},
+                        {"lists", lists},
+                        {"depth_factor", o.depth_factor},
+                        {"pairs_gap", o.pairs_gap},
+                        {"max_association_dt_s", o.max_association_dt_s},
+                        {"max_gt_gap_s", o.max_gt_gap_s},
+                        {"a", a},
+                        {"b", b}}}};
     if (editor.HasScene(scene.name)) editor.RemoveScene(scene.name);  // --replace, checked above
     editor.AddScene(scene);
     result.scenes.push_back(scene.name);

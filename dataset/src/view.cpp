@@ -175,8 +175,7 @@ std::vector<PlannedPose> PlanViewPoses(const ViewPosesOptions& o) {
   auto add = [&](const ViewPose& p, const std::string& source, const std::string& where) {
     CheckViewPose(p, where);
     const ViewPose s = Snapped(p);
-    if (!names.insert(ViewSampleName(s)).second)
-      throw Error(where + ": pose " + ViewSampleName(s) + " is given twice");
+    if (!names.insert(ViewSampleName(s)).second) throw Error(where + ": pose " + ViewSampleName(s) + " is given twice");
     out.push_back({s, source});
   };
   const std::vector<double>* lists[] = {&o.yaw_deg, &o.pitch_deg, &o.roll_deg, &o.tx_m, &o.ty_m, &o.tz_m};
@@ -191,8 +190,8 @@ std::vector<PlannedPose> PlanViewPoses(const ViewPosesOptions& o) {
             for (double ty : v[4])
               for (double tz : v[5]) {
                 // Ranges accumulate rounding (0.1 * 3 != 0.3); the grid value is what was meant.
-                ViewPose p{OnGrid(yaw, kViewAngleStepDeg / 1000), OnGrid(pitch, kViewAngleStepDeg / 1000),
-                           OnGrid(roll, kViewAngleStepDeg / 1000), OnGrid(tx, kViewTranslationStepM / 1000),
+                ViewPose p{OnGrid(yaw, kViewAngleStepDeg / 1000),    OnGrid(pitch, kViewAngleStepDeg / 1000),
+                           OnGrid(roll, kViewAngleStepDeg / 1000),   OnGrid(tx, kViewTranslationStepM / 1000),
                            OnGrid(ty, kViewTranslationStepM / 1000), OnGrid(tz, kViewTranslationStepM / 1000)};
                 add(p, "grid", "grid pose (" + PoseText(p) + ")");
               }
@@ -207,8 +206,9 @@ std::vector<PlannedPose> PlanViewPoses(const ViewPosesOptions& o) {
     int made = 0;
     for (long attempt = 0; made < o.random_count; ++attempt) {
       if (attempt > 1000L * o.random_count + 1000)
-        throw Error("--random " + std::to_string(o.random_count) + ": cannot draw that many distinct poses within --max-angle " +
-                    std::to_string(o.max_angle_deg) + " and --max-translation " + std::to_string(o.max_translation_m));
+        throw Error("--random " + std::to_string(o.random_count) +
+                    ": cannot draw that many distinct poses within --max-angle " + std::to_string(o.max_angle_deg) +
+                    " and --max-translation " + std::to_string(o.max_translation_m));
       ViewPose p;
       p.yaw_deg = angle(rng);
       p.pitch_deg = angle(rng);
@@ -419,12 +419,13 @@ SampleRecord MakeViewSample(const SceneRecord& scene, const PlannedPose& planned
   Json prov{{"pose_source", planned.source},
             {"pivot_z_m", pivot_z_m},
             {"rendered_from", from_a ? "A" : "B"},
-            {"render", {{"rule", "pixel-grid mesh, z-buffer, nearest vertex (dataset/SCHEMA.md)"},
-                        {"max_edge_jump", o.render.max_edge_jump},
-                        {"near_m", o.render.near_m},
-                        {"max_triangle_px", o.render.max_triangle_px},
-                        {"triangles", view.triangles},
-                        {"isolated_points", view.isolated_points}}}};
+            {"render",
+             {{"rule", "pixel-grid mesh, z-buffer, nearest vertex (dataset/SCHEMA.md)"},
+              {"max_edge_jump", o.render.max_edge_jump},
+              {"near_m", o.render.near_m},
+              {"max_triangle_px", o.render.max_triangle_px},
+              {"triangles", view.triangles},
+              {"isolated_points", view.isolated_points}}}};
   if (planned.source == "random") prov["random_seed"] = planned.random_seed;
   if (from_a && o.add_noise) {
     KinectNoiseOptions noise = o.noise;
@@ -441,8 +442,7 @@ SampleRecord MakeViewSample(const SceneRecord& scene, const PlannedPose& planned
     prov["noise"] = from_a ? "none" : "sensor (captured B, nothing added)";
   }
   s.view_meta = prov;
-  if (s.frame.CountValid() == 0)
-    throw Error("scene " + scene.name + ": pose " + s.name + " sees nothing of the scene");
+  if (s.frame.CountValid() == 0) throw Error("scene " + scene.name + ": pose " + s.name + " sees nothing of the scene");
   return s;
 }
 

@@ -26,7 +26,8 @@ class Akaze final : public mdreg::Descriptor2D {
     out.norm = mdreg::DescriptorNorm::kHamming;
     if (descriptors.empty()) return out;
     out.dims = descriptors.cols;
-    for (const cv::KeyPoint& k : keypoints) out.keypoints.push_back({k.pt.x, k.pt.y, k.size, k.angle, k.response, k.octave, k.class_id});
+    for (const cv::KeyPoint& k : keypoints)
+      out.keypoints.push_back({k.pt.x, k.pt.y, k.size, k.angle, k.response, k.octave, k.class_id});
     out.u8.assign(descriptors.ptr<std::uint8_t>(), descriptors.ptr<std::uint8_t>() + descriptors.total());
     return out;
   }

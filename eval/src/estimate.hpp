@@ -15,8 +15,18 @@ using ::mdreg::Modality;
 
 // The built-in measures' ids, as in the 2014 report's tables, plus ours (measures/builtins.cpp).
 enum MeasureId : int {
-  kSift = 0, kSurf = 1, kOrb = 2, kBrisk = 3, kFpfh = 4, kShot352 = 5, kShot1344 = 6,
-  kMd2dR = 7, kMd3dR = 8, kMd3dUR = 9, kMdv = 10, kMdvPlus = 11,
+  kSift = 0,
+  kSurf = 1,
+  kOrb = 2,
+  kBrisk = 3,
+  kFpfh = 4,
+  kShot352 = 5,
+  kShot1344 = 6,
+  kMd2dR = 7,
+  kMd3dR = 8,
+  kMd3dUR = 9,
+  kMdv = 10,
+  kMdvPlus = 11,
 };
 inline constexpr int kMeasureCount = 12;  // built-in ids 0..11; plugins from kFirstPluginMeasureId
 // Through the registry (mdreg/measures.hpp), plugins included.
@@ -34,10 +44,10 @@ struct Correspondence {
 struct Estimate {
   int measure_id = -1;
   bool ok = false;
-  std::string reason;  // why it failed, empty when ok
+  std::string reason;                                              // why it failed, empty when ok
   double rotation_deg = std::numeric_limits<double>::quiet_NaN();  // about the optical axis
-  Eigen::Matrix3d H_sample_from_a = Eigen::Matrix3d::Identity();  // 2D measures
-  Eigen::Matrix4d T_sample_from_a = Eigen::Matrix4d::Identity();  // 3D and fused measures
+  Eigen::Matrix3d H_sample_from_a = Eigen::Matrix3d::Identity();   // 2D measures
+  Eigen::Matrix4d T_sample_from_a = Eigen::Matrix4d::Identity();   // 3D and fused measures
   // T_sample_from_a is a 6-DoF estimate (3D and fused measures when ok; 2D measures when their
   // pose fit succeeded, see features2d/pose2d.hpp). For a 2D measure, ok refers to the headline
   // (the homography on rotation samples, the pose on view samples).

@@ -14,6 +14,7 @@ NativeSampleInfo, the C++ twins the evaluator uses; the public names are ``mdreg
 ``mdreg.Catalogue``, ``mdreg.Intrinsics`` and ``mdreg.SampleInfo``.
 Command line: ``python -m mdreg {batch,score,plot,report} --help``.
 """
+
 import os
 from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
@@ -22,9 +23,27 @@ from .catalogue import Catalogue, Frame, Intrinsics, Sample, SampleInfo, Scene
 from .results import Results, MEASURES
 from .plugins import load_plugin, measures, register_descriptor2d, register_descriptor3d
 
-__all__ = ["Catalogue", "Error", "Frame", "Intrinsics", "MEASURES", "Results", "Sample",
-           "SampleInfo", "Scene", "has_core", "ingest", "load_pcd", "load_plugin", "measures",
-           "register_descriptor2d", "register_descriptor3d", "rotate", "save_pcd", "verify"]
+__all__ = [
+    "Catalogue",
+    "Error",
+    "Frame",
+    "Intrinsics",
+    "MEASURES",
+    "Results",
+    "Sample",
+    "SampleInfo",
+    "Scene",
+    "has_core",
+    "ingest",
+    "load_pcd",
+    "load_plugin",
+    "measures",
+    "register_descriptor2d",
+    "register_descriptor3d",
+    "rotate",
+    "save_pcd",
+    "verify",
+]
 # The one place of the version: the top-level CMakeLists.txt (the tools, _core) and
 # pyproject.toml (pip) read it from this line.
 __version__ = "0.1.0"
@@ -57,8 +76,11 @@ def load_pcd(path: PathLike, intrinsics: Optional[Intrinsics] = None) -> Frame:
     """Reads an organized PCD as a Frame; a PCD holds no intrinsics: the frame gets `intrinsics`
     (default: the Kinect v1 ones). Raises mdreg.Error naming the file."""
     core = _core_module()
-    k = core.NativeIntrinsics() if intrinsics is None else core.NativeIntrinsics(intrinsics.fx, intrinsics.fy,
-                                                                     intrinsics.cx, intrinsics.cy)
+    k = (
+        core.NativeIntrinsics()
+        if intrinsics is None
+        else core.NativeIntrinsics(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy)
+    )
     f = core.load_pcd(os.fspath(path), k)
     return Frame(xyz=f.xyz, rgb=f.rgb, intrinsics=Intrinsics(k.fx, k.fy, k.cx, k.cy))
 
@@ -68,11 +90,19 @@ def save_pcd(path: PathLike, frame: Frame, format: str = "binary_compressed") ->
     _core_module().save_pcd(os.fspath(path), frame.xyz, frame.rgb, format)
 
 
-def ingest(catalogue: PathLike, *, scene: Optional[str] = None, a: Optional[PathLike] = None,
-           b: Optional[PathLike] = None, meta: Optional[PathLike] = None,
-           capture_dir: Optional[PathLike] = None, replace: bool = False,
-           lock_timeout_s: Optional[float] = None, progress: Optional[ProgressFn] = None,
-           **config: Any) -> Dict[str, Any]:
+def ingest(
+    catalogue: PathLike,
+    *,
+    scene: Optional[str] = None,
+    a: Optional[PathLike] = None,
+    b: Optional[PathLike] = None,
+    meta: Optional[PathLike] = None,
+    capture_dir: Optional[PathLike] = None,
+    replace: bool = False,
+    lock_timeout_s: Optional[float] = None,
+    progress: Optional[ProgressFn] = None,
+    **config: Any,
+) -> Dict[str, Any]:
     """Adds scenes to a catalogue (created if missing), as ``mdreg-dataset ingest``: one scene
     from snapshots `a` and `b` (or `a` alone with ``synthesize_b="kinect"``), or every scene
     directory mdreg-capture wrote under `capture_dir`. A captured pair is measured by ICP: static
@@ -96,16 +126,21 @@ def ingest(catalogue: PathLike, *, scene: Optional[str] = None, a: Optional[Path
     else:
         if scene is None or a is None:
             raise Error("ingest: scene and a are required (or capture_dir)")
-        sources = [(scene, os.fspath(a), "" if b is None else os.fspath(b),
-                    "" if meta is None else os.fspath(meta))]
+        sources = [(scene, os.fspath(a), "" if b is None else os.fspath(b), "" if meta is None else os.fspath(meta))]
     timeout = core.DEFAULT_LOCK_TIMEOUT_S if lock_timeout_s is None else lock_timeout_s
-    return core.ingest(os.fspath(catalogue), sources, config, replace, timeout,
-                       "mdreg.ingest (Python)", progress)
+    return core.ingest(os.fspath(catalogue), sources, config, replace, timeout, "mdreg.ingest (Python)", progress)
 
 
-def rotate(catalogue: PathLike, *, scenes: Optional[Sequence[str]] = None, threads: Optional[int] = None,
-           replace: bool = False, lock_timeout_s: Optional[float] = None,
-           progress: Optional[ProgressFn] = None, **config: Any) -> Dict[str, Any]:
+def rotate(
+    catalogue: PathLike,
+    *,
+    scenes: Optional[Sequence[str]] = None,
+    threads: Optional[int] = None,
+    replace: bool = False,
+    lock_timeout_s: Optional[float] = None,
+    progress: Optional[ProgressFn] = None,
+    **config: Any,
+) -> Dict[str, Any]:
     """Adds rotation samples (B rotated about the optical axis, exact geometry) to `scenes`
     (default: all), as ``mdreg-dataset rotate``; the samples do not depend on `threads`.
 
@@ -116,8 +151,15 @@ def rotate(catalogue: PathLike, *, scenes: Optional[Sequence[str]] = None, threa
     """
     core = _core_module()
     timeout = core.DEFAULT_LOCK_TIMEOUT_S if lock_timeout_s is None else lock_timeout_s
-    return core.rotate(os.fspath(catalogue), list(scenes or []), config,
-                       core.DEFAULT_THREADS if threads is None else threads, replace, timeout, progress)
+    return core.rotate(
+        os.fspath(catalogue),
+        list(scenes or []),
+        config,
+        core.DEFAULT_THREADS if threads is None else threads,
+        replace,
+        timeout,
+        progress,
+    )
 
 
 def verify(catalogue: PathLike, *, progress: Optional[ProgressFn] = None) -> Dict[str, Any]:

@@ -1,4 +1,5 @@
 """``python -m mdreg`` (also the ``mdreg`` console script): batch, score, plot and report."""
+
 from __future__ import annotations
 
 import argparse
@@ -11,6 +12,7 @@ from .errors import Error
 
 def _batch(args: argparse.Namespace) -> int:
     from .batch import run_batch
+
     settings = list(args.set)
     if args.measures:
         settings.append(f"run.measures={args.measures}")
@@ -18,14 +20,25 @@ def _batch(args: argparse.Namespace) -> int:
         settings.append(f"run.random_seed={args.seed}")
     if args.exclude_from_fusion:
         settings.append(f"run.fusion_exclude={args.exclude_from_fusion}")
-    report = run_batch(args.catalogues, args.out, scheduler=args.scheduler, workers=args.workers,
-                       threads=args.threads, config_file=args.config, settings=settings,
-                       progress=not args.no_progress,
-                       command_line=" ".join(["mdreg"] + sys.argv[1:]),
-                       plugins2d=args.plugin2d, plugins3d=args.plugin3d, plugins=args.plugin)
+    report = run_batch(
+        args.catalogues,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        threads=args.threads,
+        config_file=args.config,
+        settings=settings,
+        progress=not args.no_progress,
+        command_line=" ".join(["mdreg"] + sys.argv[1:]),
+        plugins2d=args.plugin2d,
+        plugins3d=args.plugin3d,
+        plugins=args.plugin,
+    )
     rate = report.evaluated / report.seconds if report.seconds > 0 else 0.0
-    print(f"mdreg batch: {report.evaluated} evaluated, {report.skipped} already done, "
-          f"{len(report.failed)} failed in {report.seconds:.1f} s ({rate:.2f} samples/s)")
+    print(
+        f"mdreg batch: {report.evaluated} evaluated, {report.skipped} already done, "
+        f"{len(report.failed)} failed in {report.seconds:.1f} s ({rate:.2f} samples/s)"
+    )
     if report.task_seconds:
         print(f"  median seconds per sample in a worker: {statistics.median(report.task_seconds):.3f}")
     for sid, why in report.failed.items():
@@ -41,6 +54,7 @@ def _batch(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from .plot import plot_results
     from .results import Results
+
     charts = plot_results(Results(args.results, catalogue=args.catalogue), args.out)
     for name, paths in charts.items():
         print(f"{name}: {', '.join(paths)}")
@@ -50,6 +64,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from .report import write_report
     from .results import Results
+
     out = write_report(Results(args.results, catalogue=args.catalogue), args.out)
     print(f"report: {out['html']} (self-contained) and {out['markdown']}")
     return 0
@@ -59,17 +74,26 @@ def _score(args: argparse.Namespace) -> int:
     import numpy as np
     from .results import Results
     from .score import score
-    r = score(args.catalogue, args.estimates, args.out, merge_into=args.merge_into, force=args.force,
-              command_line=" ".join(["mdreg"] + sys.argv[1:]))
+
+    r = score(
+        args.catalogue,
+        args.estimates,
+        args.out,
+        merge_into=args.merge_into,
+        force=args.force,
+        command_line=" ".join(["mdreg"] + sys.argv[1:]),
+    )
     f = r.estimates
     print(f"mdreg score: {len(f.estimates)} {f.kind} estimate(s) of {len(f.methods)} method(s) from {f.path}")
     summary = Results(r.out).summary
     for name, (mid, n) in r.methods.items():
         print(f"  {name} (measure id {mid}): {n} row(s)" + (" (replaced)" if name in r.replaced else ""))
         for i in np.flatnonzero(summary["measure_id"] == mid):
-            print(f"    {summary['gt'][i]:9s} {int(summary['samples'][i])} sample(s), abs error mean "
-                  f"{summary['mean_abs_error_deg'][i]:.4f} deg, median {summary['median_abs_error_deg'][i]:.4f}, "
-                  f"max {summary['max_abs_error_deg'][i]:.4f}")
+            print(
+                f"    {summary['gt'][i]:9s} {int(summary['samples'][i])} sample(s), abs error mean "
+                f"{summary['mean_abs_error_deg'][i]:.4f} deg, median {summary['median_abs_error_deg'][i]:.4f}, "
+                f"max {summary['max_abs_error_deg'][i]:.4f}"
+            )
     if args.merge_into:
         print(f"  merged with {r.merged_rows} row(s) of {args.merge_into}")
     print(f"  results: {r.out}/results.csv, summary.csv, results.h5")
@@ -77,47 +101,84 @@ def _score(args: argparse.Namespace) -> int:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    parser = argparse.ArgumentParser(prog="mdreg", description="mdreg from Python: batch evaluation on a "
-                                     "Dask cluster, the 2014 report's charts, HTML/Markdown reports.")
+    parser = argparse.ArgumentParser(
+        prog="mdreg",
+        description="mdreg from Python: batch evaluation on a "
+        "Dask cluster, the 2014 report's charts, HTML/Markdown reports.",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     b = sub.add_parser("batch", help="evaluate every sample of catalogues on a Dask cluster (resumable)")
     b.add_argument("catalogues", nargs="+", metavar="CATALOGUE", help="catalogue files (HDF5)")
     b.add_argument("--out", required=True, metavar="RESULTS", help="results directory (parts/ keeps finished samples)")
-    b.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)")
+    b.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)"
+    )
     b.add_argument("--workers", type=int, metavar="N", help="local cluster worker processes (default: one per core)")
     b.add_argument("--threads", type=int, metavar="N", help="evaluator threads per sample (default: cores / workers)")
     b.add_argument("--config", metavar="FILE", help="evaluator configuration, TOML or JSON (as mdreg-eval --config)")
     b.add_argument("--measures", metavar="LIST", help="comma list of measures (names or ids), as mdreg-eval")
     b.add_argument("--seed", type=int, metavar="N", help="base random seed (run.random_seed), as mdreg-eval")
-    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one option, e.g. ransac2d.threshold_px=3.0 (repeatable)")
-    b.add_argument("--plugin2d", action="append", default=[], metavar="NAME=module:function",
-                   help="a Python 2D descriptor fn(rgb, mask) -> (keypoints, descriptors) (repeatable; see mdreg.plugins)")
-    b.add_argument("--plugin3d", action="append", default=[], metavar="NAME=module:function",
-                   help="a Python 3D descriptor fn(xyz, rgb, keypoints) -> descriptors (repeatable)")
-    b.add_argument("--plugin", action="append", default=[], metavar="LIB.so",
-                   help="a C++ descriptor plugin (repeatable; eval/PLUGINS.md)")
-    b.add_argument("--exclude-from-fusion", metavar="LIST",
-                   help="comma list of measures that do not vote in MDv and MDv+ (run.fusion_exclude)")
+    b.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one option, e.g. ransac2d.threshold_px=3.0 (repeatable)",
+    )
+    b.add_argument(
+        "--plugin2d",
+        action="append",
+        default=[],
+        metavar="NAME=module:function",
+        help="a Python 2D descriptor fn(rgb, mask) -> (keypoints, descriptors) (repeatable; see mdreg.plugins)",
+    )
+    b.add_argument(
+        "--plugin3d",
+        action="append",
+        default=[],
+        metavar="NAME=module:function",
+        help="a Python 3D descriptor fn(xyz, rgb, keypoints) -> descriptors (repeatable)",
+    )
+    b.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="LIB.so",
+        help="a C++ descriptor plugin (repeatable; eval/PLUGINS.md)",
+    )
+    b.add_argument(
+        "--exclude-from-fusion",
+        metavar="LIST",
+        help="comma list of measures that do not vote in MDv and MDv+ (run.fusion_exclude)",
+    )
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.set_defaults(func=_batch)
 
-    s = sub.add_parser("score", help="score estimates made outside mdreg against a catalogue's ground truth",
-                       description="Validates EST.csv as a whole (columns sample, method, then rotation_deg, "
-                       "or T00..T23, or H00..H22; see the README), then writes results.csv, summary.csv and "
-                       "results.h5 as mdreg-eval does. Nothing is written when any line is bad.")
+    s = sub.add_parser(
+        "score",
+        help="score estimates made outside mdreg against a catalogue's ground truth",
+        description="Validates EST.csv as a whole (columns sample, method, then rotation_deg, "
+        "or T00..T23, or H00..H22; see the README), then writes results.csv, summary.csv and "
+        "results.h5 as mdreg-eval does. Nothing is written when any line is bad.",
+    )
     s.add_argument("--catalogue", required=True, metavar="CAT.h5", help="the catalogue the estimates are of")
     s.add_argument("--estimates", required=True, metavar="EST.csv", help="the estimates (at most 256 MiB)")
     s.add_argument("--out", required=True, metavar="DIR", help="results directory to write (may be --merge-into's)")
-    s.add_argument("--merge-into", metavar="RESULTS_DIR",
-                   help="also write the rows of this results directory (same catalogue only)")
-    s.add_argument("--force", action="store_true",
-                   help="replace methods already in --merge-into, and results already in --out")
+    s.add_argument(
+        "--merge-into",
+        metavar="RESULTS_DIR",
+        help="also write the rows of this results directory (same catalogue only)",
+    )
+    s.add_argument(
+        "--force", action="store_true", help="replace methods already in --merge-into, and results already in --out"
+    )
     s.set_defaults(func=_score)
 
-    for name, func, what in (("plot", _plot, "charts as PNG and SVG"),
-                             ("report", _report, "self-contained HTML report and its Markdown twin")):
+    for name, func, what in (
+        ("plot", _plot, "charts as PNG and SVG"),
+        ("report", _report, "self-contained HTML report and its Markdown twin"),
+    ):
         p = sub.add_parser(name, help=what)
         p.add_argument("results", metavar="RESULTS", help="results directory or results.h5 / results.csv")
         p.add_argument("--out", required=True, metavar="DIR", help="output directory")

@@ -8,6 +8,7 @@ Internal: ``NativeIntrinsics``, ``NativeFrame`` and ``NativeCatalogue`` here are
 works on; the public names are ``mdreg.Intrinsics``, ``mdreg.Frame`` and ``mdreg.Catalogue``
 (``mdreg.load_pcd`` / ``save_pcd`` / ``ingest`` / ``rotate`` / ``verify`` wrap this module).
 """
+
 from os import PathLike
 from typing import Any, Callable, Dict, List, Optional, Tuple, Union, overload
 
@@ -31,8 +32,9 @@ class NativeIntrinsics:
 
 class NativeFrame:
     """An organized RGB-D frame. ``xyz`` and ``rgb`` return copies; assigning replaces the pixels."""
-    def __init__(self, xyz: npt.ArrayLike, rgb: Optional[npt.ArrayLike] = None,
-                 intrinsics: NativeIntrinsics = ...) -> None: ...
+    def __init__(
+        self, xyz: npt.ArrayLike, rgb: Optional[npt.ArrayLike] = None, intrinsics: NativeIntrinsics = ...
+    ) -> None: ...
     @property
     def width(self) -> int: ...
     @property
@@ -46,8 +48,9 @@ def load_pcd(path: str, intrinsics: NativeIntrinsics = ...) -> NativeFrame: ...
 @overload
 def save_pcd(path: str, frame: NativeFrame, format: str = "binary_compressed") -> None: ...
 @overload
-def save_pcd(path: str, xyz: npt.ArrayLike, rgb: Optional[npt.ArrayLike] = None,
-             format: str = "binary_compressed") -> None: ...
+def save_pcd(
+    path: str, xyz: npt.ArrayLike, rgb: Optional[npt.ArrayLike] = None, format: str = "binary_compressed"
+) -> None: ...
 
 class NativeSampleInfo:
     @property
@@ -117,12 +120,27 @@ class NativeCatalogue:
 ProgressFn = Optional[Callable[[int, int], Optional[bool]]]
 DEFAULT_LOCK_TIMEOUT_S: float
 DEFAULT_THREADS: int
+
 def capture_sources(dir: str) -> List[Tuple[str, str, str, str]]: ...
 def default_config(command: str) -> str: ...
-def ingest(catalogue: str, sources: List[Tuple[str, str, str, str]], config: Dict[str, Any], replace: bool,
-           lock_timeout_s: float, command_line: str, progress: ProgressFn) -> Dict[str, Any]: ...
-def rotate(catalogue: str, scenes: List[str], config: Dict[str, Any], threads: int, replace: bool,
-           lock_timeout_s: float, progress: ProgressFn) -> Dict[str, Any]: ...
+def ingest(
+    catalogue: str,
+    sources: List[Tuple[str, str, str, str]],
+    config: Dict[str, Any],
+    replace: bool,
+    lock_timeout_s: float,
+    command_line: str,
+    progress: ProgressFn,
+) -> Dict[str, Any]: ...
+def rotate(
+    catalogue: str,
+    scenes: List[str],
+    config: Dict[str, Any],
+    threads: int,
+    replace: bool,
+    lock_timeout_s: float,
+    progress: ProgressFn,
+) -> Dict[str, Any]: ...
 def verify(catalogue: str, progress: ProgressFn) -> Dict[str, Any]: ...
 
 class EvalOptions:
@@ -209,17 +227,31 @@ class Evaluator:
     def evaluate_sample(self, catalogue: NativeCatalogue, sample_id: str) -> SampleResult: ...
     def clear_cache(self) -> None: ...
 
-def evaluate_sample(catalogue: Union[str, "PathLike[str]", NativeCatalogue], sample_id: str,
-                    options: Optional[EvalOptions] = None, threads: int = 1) -> SampleResult: ...
-
-def write_results(dir: str, results: List[SampleResult], catalogue: str, catalogue_id: str, options: EvalOptions,
-                  threads: int = 1, command_line: str = "", plugins: Optional[List[Dict[str, Any]]] = None) -> None: ...
+def evaluate_sample(
+    catalogue: Union[str, "PathLike[str]", NativeCatalogue],
+    sample_id: str,
+    options: Optional[EvalOptions] = None,
+    threads: int = 1,
+) -> SampleResult: ...
+def write_results(
+    dir: str,
+    results: List[SampleResult],
+    catalogue: str,
+    catalogue_id: str,
+    options: EvalOptions,
+    threads: int = 1,
+    command_line: str = "",
+    plugins: Optional[List[Dict[str, Any]]] = None,
+) -> None: ...
 
 # The descriptor registry (eval/include/mdreg/measures.hpp); mdreg.plugins wraps these.
 descriptor_api_version: int
-def register_descriptor2d(name: str, fn: Callable[[Any, Any], Any], provenance: Optional[Dict[str, Any]] = None,
-                          id: int = -1) -> int: ...
-def register_descriptor3d(name: str, fn: Callable[[Any, Any, Any], Any], provenance: Optional[Dict[str, Any]] = None,
-                          id: int = -1) -> int: ...
+
+def register_descriptor2d(
+    name: str, fn: Callable[[Any, Any], Any], provenance: Optional[Dict[str, Any]] = None, id: int = -1
+) -> int: ...
+def register_descriptor3d(
+    name: str, fn: Callable[[Any, Any, Any], Any], provenance: Optional[Dict[str, Any]] = None, id: int = -1
+) -> int: ...
 def load_plugin(path: str) -> List[int]: ...
 def measures() -> List[Dict[str, Any]]: ...

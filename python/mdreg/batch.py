@@ -15,6 +15,7 @@ Layout of RESULTS:
 A rerun skips samples that have a part; the merged files are rewritten (atomically) when every sample
 of a catalogue has one.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -39,21 +40,30 @@ def _core():
     try:
         from . import _core
     except ImportError as e:
-        raise Error(f"mdreg batch needs the native module mdreg._core ({e}); build it with CMake "
-                    "(-DMDREG_BUILD_PYTHON=ON) and pip install -e python") from None
+        raise Error(
+            f"mdreg batch needs the native module mdreg._core ({e}); build it with CMake "
+            "(-DMDREG_BUILD_PYTHON=ON) and pip install -e python"
+        ) from None
     if not getattr(_core, "has_eval", False):
         raise Error("mdreg._core was built without the evaluator (configure with -DMDREG_BUILD_EVAL=ON)")
     return _core
 
 
-def evaluate_task(catalogue_path: str, catalogue_id: str, sample_id: str, config_json: str, threads: int,
-                  plugins: Sequence[Dict[str, Any]] = ()) -> Dict:
+def evaluate_task(
+    catalogue_path: str,
+    catalogue_id: str,
+    sample_id: str,
+    config_json: str,
+    threads: int,
+    plugins: Sequence[Dict[str, Any]] = (),
+) -> Dict:
     """Runs in a worker: evaluates one sample; returns its part (the SampleResult as JSON, timings)."""
     core = _core()
     t0 = time.perf_counter()
     plugins_key = json.dumps(list(plugins), sort_keys=True)
     if plugins and _WORKER_STATE.get("plugins") != plugins_key:
         from .plugins import ensure
+
         ensure(plugins)  # before the options: they may select the plugins' measures
         _WORKER_STATE["plugins"] = plugins_key
     key = ("evaluator", catalogue_path, catalogue_id, config_json, threads, plugins_key)
@@ -70,15 +80,23 @@ def evaluate_task(catalogue_path: str, catalogue_id: str, sample_id: str, config
         catalogue = core.NativeCatalogue(catalogue_path)
         found = catalogue.attributes().get("catalogue_id")
         if found != catalogue_id:  # another copy at that path on this worker: its rows would be of other data
-            raise Error(f"{catalogue_path} on worker {socket.gethostname()} is catalogue {found}, not the client's "
-                        f"{catalogue_id}: every worker must see the client's catalogue file at the same path")
+            raise Error(
+                f"{catalogue_path} on worker {socket.gethostname()} is catalogue {found}, not the client's "
+                f"{catalogue_id}: every worker must see the client's catalogue file at the same path"
+            )
         for k in [k for k in _WORKER_STATE if k[:2] == ("catalogue", catalogue_path)]:
             del _WORKER_STATE[k]
         _WORKER_STATE[cat_key] = catalogue
     result = evaluator.evaluate_sample(catalogue, sample_id)
-    return dict(sample_id=sample_id, catalogue_id=catalogue_id,
-                config_sha=hashlib.sha256(config_json.encode()).hexdigest(), result=json.loads(result.to_json()),
-                seconds=result.seconds, task_seconds=time.perf_counter() - t0, worker_pid=os.getpid())
+    return dict(
+        sample_id=sample_id,
+        catalogue_id=catalogue_id,
+        config_sha=hashlib.sha256(config_json.encode()).hexdigest(),
+        result=json.loads(result.to_json()),
+        seconds=result.seconds,
+        task_seconds=time.perf_counter() - t0,
+        worker_pid=os.getpid(),
+    )
 
 
 def _atomic_json(path: str, data: Any) -> None:
@@ -125,7 +143,7 @@ class BatchReport:
     skipped: int = 0
     failed: Dict[str, str] = field(default_factory=dict)  # sample id -> error
     seconds: float = 0.0
-    task_seconds: List[float] = field(default_factory=list)   # in-worker time per evaluated sample
+    task_seconds: List[float] = field(default_factory=list)  # in-worker time per evaluated sample
     sample_seconds: List[float] = field(default_factory=list)  # evaluator's own time per sample
     outputs: List[str] = field(default_factory=list)
 
@@ -146,9 +164,12 @@ def _plan(catalogues: Sequence[str], out: str) -> List[CatalogueJob]:
         raise Error("the same catalogue (catalogue_id) is given twice: " + ", ".join(j.path for j in jobs))
     if len(jobs) > 1:
         for job, path in zip(jobs, catalogues):
-            job.out_dir = os.path.join(out, os.path.splitext(os.path.basename(job.path))[0] if
-                                       sum(os.path.basename(j.path) == os.path.basename(job.path) for j in jobs) == 1
-                                       else job.catalogue_id[:12])
+            job.out_dir = os.path.join(
+                out,
+                os.path.splitext(os.path.basename(job.path))[0]
+                if sum(os.path.basename(j.path) == os.path.basename(job.path) for j in jobs) == 1
+                else job.catalogue_id[:12],
+            )
     return jobs
 
 
@@ -159,8 +180,10 @@ def _check_manifest(out: str, config: Dict[str, Any], jobs: List[CatalogueJob]) 
         with open(path, encoding="utf-8") as f:
             old = json.load(f)
         if old.get("config") != config:
-            raise Error(f"{out} holds results computed with another configuration (see {path}): "
-                        "use another --out, or remove that directory to start over")
+            raise Error(
+                f"{out} holds results computed with another configuration (see {path}): "
+                "use another --out, or remove that directory to start over"
+            )
         manifest["catalogues"] = {**old.get("catalogues", {}), **manifest["catalogues"]}
     os.makedirs(out, exist_ok=True)
     _atomic_json(path, manifest)
@@ -173,8 +196,9 @@ def _merge(job: CatalogueJob, options: Any, threads: int, command_line: str, plu
         with open(job.part_path(sid), encoding="utf-8") as f:
             results.append(core.SampleResult.from_json(json.dumps(json.load(f)["result"])))
     os.makedirs(job.out_dir, exist_ok=True)
-    core.write_results(job.out_dir, results, job.path, job.catalogue_id, options, threads, command_line,
-                       core_plugins(plugins))
+    core.write_results(
+        job.out_dir, results, job.path, job.catalogue_id, options, threads, command_line, core_plugins(plugins)
+    )
     return job.out_dir
 
 
@@ -185,8 +209,14 @@ def core_plugins(plugins: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
     for spec in plugins:
         for mid in spec.get("ids") or []:
             name = spec["name"] or next((m["name"] for m in _core().measures() if m["id"] == mid), "")
-            out.append({"id": mid, "name": name, "modality": {"2d": "2D", "3d": "3D"}.get(spec["kind"], "plugin"),
-                        "provenance": {k: spec[k] for k in ("kind", "module", "function", "path", "sha256")}})
+            out.append(
+                {
+                    "id": mid,
+                    "name": name,
+                    "modality": {"2d": "2D", "3d": "3D"}.get(spec["kind"], "plugin"),
+                    "provenance": {k: spec[k] for k in ("kind", "module", "function", "path", "sha256")},
+                }
+            )
     return out
 
 
@@ -202,10 +232,22 @@ def _options(config_file: Optional[str], settings: Sequence[str]):
     return options
 
 
-def run_batch(catalogues: Sequence[str], out: str, *, scheduler: Optional[str] = None, workers: Optional[int] = None,
-              threads: Optional[int] = None, config_file: Optional[str] = None, settings: Sequence[str] = (),
-              progress: bool = True, command_line: str = "", on_part: Optional[Callable[[Dict[str, Any]], None]] = None,
-              plugins2d: Sequence[str] = (), plugins3d: Sequence[str] = (), plugins: Sequence[str] = ()) -> BatchReport:
+def run_batch(
+    catalogues: Sequence[str],
+    out: str,
+    *,
+    scheduler: Optional[str] = None,
+    workers: Optional[int] = None,
+    threads: Optional[int] = None,
+    config_file: Optional[str] = None,
+    settings: Sequence[str] = (),
+    progress: bool = True,
+    command_line: str = "",
+    on_part: Optional[Callable[[Dict[str, Any]], None]] = None,
+    plugins2d: Sequence[str] = (),
+    plugins3d: Sequence[str] = (),
+    plugins: Sequence[str] = (),
+) -> BatchReport:
     """Evaluates every sample of ``catalogues`` into ``out`` (see the module doc). Returns a BatchReport.
 
     plugins2d / plugins3d: ``NAME=module:function`` Python descriptors; plugins: C++ plugin libraries
@@ -223,8 +265,12 @@ def run_batch(catalogues: Sequence[str], out: str, *, scheduler: Optional[str] =
     t_start = time.perf_counter()
     out = os.path.abspath(out)
     from .plugins import parse_spec, resolve
-    specs = ([parse_spec(p, "cpp") for p in plugins] + [parse_spec(p, "2d") for p in plugins2d] +
-             [parse_spec(p, "3d") for p in plugins3d])
+
+    specs = (
+        [parse_spec(p, "cpp") for p in plugins]
+        + [parse_spec(p, "2d") for p in plugins2d]
+        + [parse_spec(p, "3d") for p in plugins3d]
+    )
     plugin_list = [s.to_dict() for s in resolve(specs)]
     options = _options(config_file, settings)
     config = options.to_dict()
@@ -251,21 +297,36 @@ def run_batch(catalogues: Sequence[str], out: str, *, scheduler: Optional[str] =
             n_workers = max(1, len(client.scheduler_info().get("workers", {})))
         else:
             n_workers = workers or cores
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
             client = Client(cluster)
         per_task_threads = threads or max(1, cores // n_workers)
         try:
             futures = {}
             for job, sid in todo:
-                fut = client.submit(evaluate_task, job.path, job.catalogue_id, sid, config_json, per_task_threads,
-                                    plugin_list, key=f"mdreg-{job.catalogue_id[:12]}-{sid}", pure=False)
+                fut = client.submit(
+                    evaluate_task,
+                    job.path,
+                    job.catalogue_id,
+                    sid,
+                    config_json,
+                    per_task_threads,
+                    plugin_list,
+                    key=f"mdreg-{job.catalogue_id[:12]}-{sid}",
+                    pure=False,
+                )
                 futures[fut] = (job, sid)
             bar = None
             if progress:
                 from tqdm import tqdm
-                bar = tqdm(total=len(todo) + report.skipped, initial=report.skipped, unit="sample",
-                           desc="mdreg batch", file=sys.stderr, smoothing=0.1)
+
+                bar = tqdm(
+                    total=len(todo) + report.skipped,
+                    initial=report.skipped,
+                    unit="sample",
+                    desc="mdreg batch",
+                    file=sys.stderr,
+                    smoothing=0.1,
+                )
             for fut in as_completed(futures):
                 job, sid = futures[fut]
                 try:

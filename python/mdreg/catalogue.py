@@ -13,6 +13,7 @@ Every problem with the file (missing, not HDF5, another schema, a schema version
 not know, a missing dataset or attribute, a wrong shape) raises ``mdreg.Error`` naming the file and
 the object.
 """
+
 from __future__ import annotations
 
 import json
@@ -26,7 +27,7 @@ import numpy as np
 from .errors import Error
 
 SCHEMA = "mdreg.catalogue"
-SCHEMA_VERSION = 2           # the newest version this reader knows (what mdreg-dataset writes)
+SCHEMA_VERSION = 2  # the newest version this reader knows (what mdreg-dataset writes)
 READ_VERSIONS = (1, 2)
 GT_KINDS = ("exact", "estimated", "mocap")
 SAMPLE_KINDS = ("rotation", "view")
@@ -37,6 +38,7 @@ VIEW_ATTRS = POSE_ATTRS + ("overlap", "pivot_z_m", "view_json")
 @dataclass(frozen=True)
 class Intrinsics:
     """Pinhole intrinsics of the colour camera (px)."""
+
     fx: float
     fy: float
     cx: float
@@ -51,6 +53,7 @@ class Intrinsics:
 @dataclass
 class Frame:
     """An organized RGB-D frame: xyz (H, W, 3) float32 metres, NaN invalid; rgb (H, W, 3) uint8."""
+
     xyz: np.ndarray
     rgb: np.ndarray
     intrinsics: Intrinsics
@@ -73,12 +76,13 @@ class Frame:
 @dataclass(frozen=True)
 class SampleInfo:
     """A sample's identity and ground truth, without pixels."""
+
     scene: str
     name: str
-    rotation_deg: float         # NaN for view samples
+    rotation_deg: float  # NaN for view samples
     reference_angle_deg: float  # NaN for view samples
     gt: str
-    kind: str = "rotation"      # "rotation" | "view"
+    kind: str = "rotation"  # "rotation" | "view"
     overlap: float = float("nan")  # view: fraction of A's valid pixels visible in the sample
 
     @property
@@ -89,9 +93,10 @@ class SampleInfo:
 @dataclass
 class Scene:
     """A scene: A/B snapshot pair (frames loaded on request), provenance, residual motion."""
+
     name: str
-    b_origin: str          # "captured" | "synthesized"
-    gt: str                # "exact" | "estimated" | "mocap"
+    b_origin: str  # "captured" | "synthesized"
+    gt: str  # "exact" | "estimated" | "mocap"
     is_static: bool
     width: int
     height: int
@@ -105,13 +110,14 @@ class Scene:
 @dataclass
 class Sample:
     """A sample: scene B moved by a known motion, with its ground truth."""
+
     scene: str
     name: str
     rotation_deg: float
     reference_angle_deg: float
     gt: str
     frame: Frame
-    image_mask: np.ndarray       # (H, W) uint8, 1 where the sample's image has data
+    image_mask: np.ndarray  # (H, W) uint8, 1 where the sample's image has data
     H_sample_from_a: np.ndarray  # (3, 3) px; all NaN for view samples
     T_sample_from_a: np.ndarray  # (4, 4) m
     kind: str = "rotation"
@@ -176,11 +182,13 @@ def _type_matches(dtype: np.dtype, want: str) -> bool:
         return h5py.check_string_dtype(dtype) is not None
     if h5py.check_string_dtype(dtype) is not None:
         return False
-    return {"float64": dtype.kind == "f" and dtype.itemsize == 8,
-            "float32": dtype.kind == "f" and dtype.itemsize == 4,
-            "uint8": dtype.kind == "u" and dtype.itemsize == 1,
-            "int": dtype.kind in "iu",
-            "float": dtype.kind == "f"}.get(want, False)
+    return {
+        "float64": dtype.kind == "f" and dtype.itemsize == 8,
+        "float32": dtype.kind == "f" and dtype.itemsize == 4,
+        "uint8": dtype.kind == "u" and dtype.itemsize == 1,
+        "int": dtype.kind in "iu",
+        "float": dtype.kind == "f",
+    }.get(want, False)
 
 
 def _type_name(dtype: np.dtype) -> str:
@@ -240,8 +248,10 @@ class Catalogue:
         self._check_attrs(root, table["root"])  # schema_version a scalar integer, as in C++
         version = int(root.attrs["schema_version"])
         if version not in table["read_versions"]:
-            self._fail(f"schema_version {version!r} is not supported by this reader "
-                       f"(it reads versions {', '.join(map(str, table['read_versions']))})")
+            self._fail(
+                f"schema_version {version!r} is not supported by this reader "
+                f"(it reads versions {', '.join(map(str, table['read_versions']))})"
+            )
         self._version = version
         for g in table["root"]["groups"]:
             self._need_group(root, g)
@@ -298,8 +308,10 @@ class Catalogue:
         v = self._check_attrs(scene, spec)
         w, h = v["width"], v["height"]
         if not (1 <= w <= table["max_width"] and 1 <= h <= table["max_height"]):
-            self._fail(f"{_shown(scene.name)} claims a {w} x {h} frame, expected width 1..{table['max_width']} "
-                       f"and height 1..{table['max_height']} (SCHEMA.md)")
+            self._fail(
+                f"{_shown(scene.name)} claims a {w} x {h} frame, expected width 1..{table['max_width']} "
+                f"and height 1..{table['max_height']} (SCHEMA.md)"
+            )
         self._check_datasets(scene, spec, h, w)
         for g in spec["groups"]:
             self._need_group(scene, g)
@@ -328,8 +340,9 @@ class Catalogue:
             self._fail(f"{_shown(s.name)} attribute '{attr}' has type {_type_name(dtype)}, expected a scalar string")
         kind = _text(s.attrs[attr])
         if kind not in spec["kinds"]:
-            self._fail(f"{_shown(s.name)} attribute '{attr}' is '{_shown(kind)}', expected "
-                       f"{' or '.join(spec['kinds'])}")
+            self._fail(
+                f"{_shown(s.name)} attribute '{attr}' is '{_shown(kind)}', expected {' or '.join(spec['kinds'])}"
+            )
         return kind
 
     # -- access -------------------------------------------------------------------------------
@@ -338,8 +351,11 @@ class Catalogue:
         """Root attributes (schema, schema_version, catalogue_id, created_utc, tool_version, ...)."""
         out = {}
         for k, v in self._file.attrs.items():
-            out[k] = int(v) if np.issubdtype(np.asarray(v).dtype, np.integer) else (
-                _text(v) if isinstance(v, (bytes, str)) else v)
+            out[k] = (
+                int(v)
+                if np.issubdtype(np.asarray(v).dtype, np.integer)
+                else (_text(v) if isinstance(v, (bytes, str)) else v)
+            )
         return out
 
     @property
@@ -386,12 +402,21 @@ class Catalogue:
             meta = None
         max_depth = schema_table()["max_json_depth"]
         if meta is None or _json_depth(meta) > max_depth:  # as the C++ reader: it refuses the same
-            self._fail(f"{_shown(g.name)}/meta_json: JSON nested deeper than {max_depth} levels; expected "
-                       "provenance (dataset/SCHEMA.md meta_json)")
-        scene = Scene(name=name, b_origin=_text(g.attrs["b_origin"]), gt=_text(g.attrs["gt"]),
-                      is_static=bool(int(g.attrs["static"])), width=int(g.attrs["width"]),
-                      height=int(g.attrs["height"]), intrinsics=k, T_b_from_a=g["T_b_from_a"][()],
-                      meta=meta)
+            self._fail(
+                f"{_shown(g.name)}/meta_json: JSON nested deeper than {max_depth} levels; expected "
+                "provenance (dataset/SCHEMA.md meta_json)"
+            )
+        scene = Scene(
+            name=name,
+            b_origin=_text(g.attrs["b_origin"]),
+            gt=_text(g.attrs["gt"]),
+            is_static=bool(int(g.attrs["static"])),
+            width=int(g.attrs["width"]),
+            height=int(g.attrs["height"]),
+            intrinsics=k,
+            T_b_from_a=g["T_b_from_a"][()],
+            meta=meta,
+        )
         if with_frames:
             scene.a = self._frame(g["A"], k)
             scene.b = self._frame(g["B"], k)
@@ -407,10 +432,17 @@ class Catalogue:
         out = []
         for n in names:
             for sname, s in self._scene_group(n)["samples"].items():
-                out.append(SampleInfo(scene=n, name=sname, rotation_deg=float(s.attrs["rotation_deg"]),
-                                      reference_angle_deg=float(s.attrs["reference_angle_deg"]),
-                                      gt=_text(s.attrs["gt"]), kind=self._kind(s),
-                                      overlap=float(s.attrs.get("overlap", np.nan))))
+                out.append(
+                    SampleInfo(
+                        scene=n,
+                        name=sname,
+                        rotation_deg=float(s.attrs["rotation_deg"]),
+                        reference_angle_deg=float(s.attrs["reference_angle_deg"]),
+                        gt=_text(s.attrs["gt"]),
+                        kind=self._kind(s),
+                        overlap=float(s.attrs.get("overlap", np.nan)),
+                    )
+                )
         return out
 
     def sample_ids(self) -> List[str]:
@@ -427,12 +459,18 @@ class Catalogue:
             self._fail(f"scene '{scene_or_id}' has no sample '{name}'")
         s = g["samples"][name]
         fx, fy, cx, cy = (float(v) for v in g["intrinsics"][()])
-        sample = Sample(scene=scene_or_id, name=name, rotation_deg=float(s.attrs["rotation_deg"]),
-                        reference_angle_deg=float(s.attrs["reference_angle_deg"]), gt=_text(s.attrs["gt"]),
-                        frame=self._frame(s, Intrinsics(fx, fy, cx, cy)), image_mask=self._read(s, "image_mask"),
-                        H_sample_from_a=self._read(s, "H_sample_from_a"),
-                        T_sample_from_a=self._read(s, "T_sample_from_a"),
-                        kind=self._kind(s))
+        sample = Sample(
+            scene=scene_or_id,
+            name=name,
+            rotation_deg=float(s.attrs["rotation_deg"]),
+            reference_angle_deg=float(s.attrs["reference_angle_deg"]),
+            gt=_text(s.attrs["gt"]),
+            frame=self._frame(s, Intrinsics(fx, fy, cx, cy)),
+            image_mask=self._read(s, "image_mask"),
+            H_sample_from_a=self._read(s, "H_sample_from_a"),
+            T_sample_from_a=self._read(s, "T_sample_from_a"),
+            kind=self._kind(s),
+        )
         if sample.kind == "view":
             sample.overlap = float(s.attrs["overlap"])
             sample.pose = {a: float(s.attrs[a]) for a in POSE_ATTRS}

@@ -16,6 +16,7 @@ Exact and estimated ground truth are never pooled: one chart each. Bars show the
 over the samples at that rotation, whiskers their minimum and maximum; failed estimates are marked
 with an x at the bottom of the axis.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,12 +28,45 @@ from .results import MEASURES, MEASURES_2D, MEASURES_3D, MEASURES_FUSED, Results
 
 FIRST_OUTSIDE_ID = 1000  # mdreg score's ids (python/mdreg/score.py)
 # One colour per built-in measure, the same in every chart (tab20 has enough distinct hues).
-_COLOURS = {m: c for m, c in zip(MEASURES, (
-    "#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#17becf", "#9467bd",
-    "#8c564b", "#c49c94", "#d62728", "#000000"))}
+_COLOURS = {
+    m: c
+    for m, c in zip(
+        MEASURES,
+        (
+            "#1f77b4",
+            "#aec7e8",
+            "#ff7f0e",
+            "#ffbb78",
+            "#2ca02c",
+            "#98df8a",
+            "#17becf",
+            "#9467bd",
+            "#8c564b",
+            "#c49c94",
+            "#d62728",
+            "#000000",
+        ),
+    )
+}
 # Plugins and outside methods take these in id order (none of them is a built-in's colour).
-_EXTRA_COLOURS = ("#e377c2", "#bcbd22", "#7f7f7f", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173",
-                  "#f7b6d2", "#dbdb8d", "#9edae5", "#c5b0d5", "#ff9896", "#5254a3", "#b5cf6b", "#e7ba52")
+_EXTRA_COLOURS = (
+    "#e377c2",
+    "#bcbd22",
+    "#7f7f7f",
+    "#393b79",
+    "#637939",
+    "#8c6d31",
+    "#843c39",
+    "#7b4173",
+    "#f7b6d2",
+    "#dbdb8d",
+    "#9edae5",
+    "#c5b0d5",
+    "#ff9896",
+    "#5254a3",
+    "#b5cf6b",
+    "#e7ba52",
+)
 
 
 def measure_groups(results: Results) -> Dict[str, List[str]]:
@@ -72,8 +106,10 @@ def measure_colours(results: Results) -> Dict[str, str]:
 
 def _pyplot():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     plt.rcParams["svg.fonttype"] = "none"  # text stays text in the SVG: searchable, smaller
     return plt
 
@@ -98,8 +134,9 @@ VIEW_ANGLE_BINS = (0, 5, 10, 15, 20, 25, 30, 35, 45, 60, 90, 180)
 OVERLAP_BINS = (0.0, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 
-def _view_chart(results: Results, column: str, bins: Sequence[float], xlabel: str, out_dir: str,
-                name: str) -> List[str]:
+def _view_chart(
+    results: Results, column: str, bins: Sequence[float], xlabel: str, out_dir: str, name: str
+) -> List[str]:
     """Registration recall (1 deg, 2 cm) and median RRE of every measure against a view sample
     property (eval/METRICS.md; a failure counts as not registered and is left out of the median)."""
     rows = results.rows
@@ -142,8 +179,10 @@ def _view_chart(results: Results, column: str, bins: Sequence[float], xlabel: st
     ax_rr.set_ylabel("registration recall (RRE <= 1 deg and RTE <= 2 cm)")
     ax_err.set_yscale("log")
     ax_err.set_ylabel("median RRE over the ok rows (deg, log)")
-    fig.suptitle(f"View samples ({int(np.sum(view & (rows['measure'] == results.measures[0])))} per measure): "
-                 "solid 2D, dashed 3D, dash-dot fused")
+    fig.suptitle(
+        f"View samples ({int(np.sum(view & (rows['measure'] == results.measures[0])))} per measure): "
+        "solid 2D, dashed 3D, dash-dot fused"
+    )
     ax_err.legend(ncol=1, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     paths = _save(fig, out_dir, name)
     plt.close(fig)
@@ -179,19 +218,26 @@ def _error_chart(results: Results, gt: str, measures: Sequence[str], title: str,
                 means.append(np.nan), lo.append(0.0), hi.append(0.0)
         x = np.arange(len(rotations)) + (k - (len(present) - 1) / 2) * width
         bold = m in MEASURES_FUSED
-        ax.bar(x, means, width, color=colours[m], label=m, edgecolor="black" if bold else "none",
-               linewidth=0.6, yerr=[lo, hi], error_kw=dict(elinewidth=0.6, capsize=1.5, ecolor="#444444"))
+        ax.bar(
+            x,
+            means,
+            width,
+            color=colours[m],
+            label=m,
+            edgecolor="black" if bold else "none",
+            linewidth=0.6,
+            yerr=[lo, hi],
+            error_kw=dict(elinewidth=0.6, capsize=1.5, ecolor="#444444"),
+        )
         if failed_x:
-            ax.plot(failed_x, [floor * 1.3] * len(failed_x), "x", color=colours[m], markersize=6,
-                    markeredgewidth=1.5)
+            ax.plot(failed_x, [floor * 1.3] * len(failed_x), "x", color=colours[m], markersize=6, markeredgewidth=1.5)
     ax.set_yscale("log")
     ax.set_xticks(np.arange(len(rotations)))
     ax.set_xticklabels([f"{r:g}" for r in rotations])
     ax.set_xlabel("simulated rotation about the optical axis (deg)")
     ax.set_ylabel("absolute rotation error (deg, log scale)")
     samples_per_rot = len({(s, n) for s, n, g in zip(rows["scene"], rows["sample"], rows["gt"]) if g == gt})
-    ax.set_title(f"{title}: {gt} ground truth, {samples_per_rot} samples "
-                 f"(bar: mean, whisker: min-max, x: failed)")
+    ax.set_title(f"{title}: {gt} ground truth, {samples_per_rot} samples (bar: mean, whisker: min-max, x: failed)")
     ax.grid(True, axis="y", which="major", alpha=0.3)
     ax.legend(ncol=min(len(present), 7), loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False)
     paths = _save(fig, out_dir, name)
@@ -204,8 +250,12 @@ def _inlier_chart(results: Results, gt: str, out_dir: str) -> List[str]:
     rows = results.rows
     colours, groups = measure_colours(results), measure_groups(results)
     # Estimators with inlier rates: not the votes (MDv, MDv+) nor outside methods (no correspondences).
-    measures = [m for m in results.measures if m not in groups["fused"] + groups["outside"]
-                and np.any((rows["measure"] == m) & (rows["gt"] == gt) & np.isfinite(rows["inlier_rate"]))]
+    measures = [
+        m
+        for m in results.measures
+        if m not in groups["fused"] + groups["outside"]
+        and np.any((rows["measure"] == m) & (rows["gt"] == gt) & np.isfinite(rows["inlier_rate"]))
+    ]
     if not measures:
         return []
     rotations = _rotations(results, gt)
@@ -245,18 +295,24 @@ def _timing_chart(results: Results, out_dir: str) -> List[str]:
         med.append(q50), lo.append(q50 - q10), hi.append(q90 - q50)
     fig, ax = plt.subplots(figsize=(8.0, 0.42 * len(measures) + 1.6))
     y = np.arange(len(measures))
-    ax.barh(y, med, xerr=[lo, hi], color=[colours[m] for m in measures],
-            error_kw=dict(elinewidth=0.7, capsize=2))
+    ax.barh(y, med, xerr=[lo, hi], color=[colours[m] for m in measures], error_kw=dict(elinewidth=0.7, capsize=2))
     ax.set_yticks(y)
     ax.set_yticklabels(measures)
     ax.invert_yaxis()
     for yi, v, up in zip(y, med, hi):
         if np.isfinite(v):
-            ax.annotate(f"{v:.0f} ms" if v >= 10 else f"{v:.2g} ms", (v + (up if np.isfinite(up) else 0), yi),
-                        xytext=(4, -4), textcoords="offset points", fontsize=8)
+            ax.annotate(
+                f"{v:.0f} ms" if v >= 10 else f"{v:.2g} ms",
+                (v + (up if np.isfinite(up) else 0), yi),
+                xytext=(4, -4),
+                textcoords="offset points",
+                fontsize=8,
+            )
     ax.set_xlabel("wall time per sample (ms; bar: median, whisker: 10th-90th percentile)")
-    ax.set_title(f"Time per measure over {len(results.sample_ids)} samples "
-                 "(work shared by several measures is not counted twice)")
+    ax.set_title(
+        f"Time per measure over {len(results.sample_ids)} samples "
+        "(work shared by several measures is not counted twice)"
+    )
     ax.grid(True, axis="x", alpha=0.3)
     paths = _save(fig, out_dir, "timing")
     plt.close(fig)
@@ -274,11 +330,15 @@ def plot_results(results: "Results | str", out_dir: str) -> Dict[str, List[str]]
         if not np.any(results.rows["gt"] == gt) or not len(_rotations(results, gt)):
             continue  # no in-plane samples of this gt kind (view samples have their own charts)
         for name, measures, title in (
-                (f"error_2d_{gt}", groups["2D"] + groups["fused"], "2D measures with MDv and MDv+"),
-                (f"error_3d_{gt}", groups["3D"] + groups["fused"], "3D measures with MDv and MDv+"),
-                (f"error_outside_{gt}", groups["outside"] + groups["other"] + groups["fused"],
-                 ("Outside methods" if not groups["other"] else "Outside methods and other measures")
-                 + " with MDv and MDv+")):
+            (f"error_2d_{gt}", groups["2D"] + groups["fused"], "2D measures with MDv and MDv+"),
+            (f"error_3d_{gt}", groups["3D"] + groups["fused"], "3D measures with MDv and MDv+"),
+            (
+                f"error_outside_{gt}",
+                groups["outside"] + groups["other"] + groups["fused"],
+                ("Outside methods" if not groups["other"] else "Outside methods and other measures")
+                + " with MDv and MDv+",
+            ),
+        ):
             if name.startswith("error_outside") and not groups["outside"] + groups["other"]:
                 continue
             paths = _error_chart(results, gt, measures, title, out_dir, name)
@@ -288,8 +348,14 @@ def plot_results(results: "Results | str", out_dir: str) -> Dict[str, List[str]]
         if paths:
             charts[f"inlier_rate_{gt}"] = paths
     for name, column, bins, label in (
-            ("view_vs_angle", "view_angle_deg", VIEW_ANGLE_BINS, "viewpoint change: geodesic angle of the ground truth (deg)"),
-            ("view_vs_overlap", "overlap", OVERLAP_BINS, "overlap: fraction of A's valid pixels visible")):
+        (
+            "view_vs_angle",
+            "view_angle_deg",
+            VIEW_ANGLE_BINS,
+            "viewpoint change: geodesic angle of the ground truth (deg)",
+        ),
+        ("view_vs_overlap", "overlap", OVERLAP_BINS, "overlap: fraction of A's valid pixels visible"),
+    ):
         paths = _view_chart(results, column, bins, label, out_dir, name)
         if paths:
             charts[name] = paths

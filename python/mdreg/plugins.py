@@ -15,6 +15,7 @@ scores them, and lets them vote in MDv and MDv+ (``run.fusion_exclude`` keeps na
 the votes). A function that raises or returns the wrong shape or dtype gives failed rows whose reason is
 its message; the run goes on. Registered measures get ids from 100 in order of registration.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -29,6 +30,7 @@ from .errors import Error
 
 def _core():
     from .batch import _core as core
+
     return core()
 
 
@@ -47,8 +49,12 @@ def provenance(fn: Callable) -> Dict[str, Any]:
     module = inspect.getmodule(fn)
     path = getattr(module, "__file__", None)
     path = os.path.abspath(path) if path else None
-    return {"module": getattr(fn, "__module__", None), "function": getattr(fn, "__qualname__", repr(fn)),
-            "path": path, "sha256": _sha256(path)}
+    return {
+        "module": getattr(fn, "__module__", None),
+        "function": getattr(fn, "__qualname__", repr(fn)),
+        "path": path,
+        "sha256": _sha256(path),
+    }
 
 
 def register_descriptor2d(name: str, fn: Callable, *, id: Optional[int] = None) -> int:
@@ -78,9 +84,10 @@ def measures() -> List[Dict[str, Any]]:
 @dataclass
 class PluginSpec:
     """One ``--plugin2d NAME=module:function`` (or 3D, or a C++ ``--plugin PATH``) of a batch."""
-    kind: str                 # "2d", "3d" or "cpp"
-    name: str                 # the measure's name ("" for a C++ plugin: it names its own)
-    module: str               # module name, or the library path for a C++ plugin
+
+    kind: str  # "2d", "3d" or "cpp"
+    name: str  # the measure's name ("" for a C++ plugin: it names its own)
+    module: str  # module name, or the library path for a C++ plugin
     function: str = ""
     path: Optional[str] = None
     sha256: Optional[str] = None
@@ -146,8 +153,10 @@ def ensure(specs: Sequence[Dict[str, Any]]) -> None:
                 raise Error(f"plugin {spec.path} changed since the batch started (sha256 differs)")
             ids = load_plugin(spec.path)
             if ids != spec.ids:
-                raise Error(f"plugin {spec.path} registered ids {ids} in this worker, the client {spec.ids}: "
-                            "use a fresh worker process for this batch")
+                raise Error(
+                    f"plugin {spec.path} registered ids {ids} in this worker, the client {spec.ids}: "
+                    "use a fresh worker process for this batch"
+                )
             continue
         fn = _import(spec)
         prov = provenance(fn)

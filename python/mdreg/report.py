@@ -5,6 +5,7 @@ Sections: provenance and configuration, the summary table (per gt kind and measu
 InlierRate ObjFuncEstErr ObjFuncRot numVotes`` sorted by error, where the ObjFunc columns and
 numVotes are MDv's (the report's layout), followed by MDv's vote clusters when recorded.
 """
+
 from __future__ import annotations
 
 import base64
@@ -43,31 +44,65 @@ def outside_sources(results: Results) -> List[tuple]:
     for i, d in enumerate(results.details):
         if isinstance(d, dict) and d.get("source") == "outside":
             mid = int(results.rows["measure_id"][i])
-            seen.setdefault(mid, (f"outside {results.rows['measure'][i]} (id {mid})",
-                                  f"{d.get('estimates_file', '?')} (sha256 {d.get('sha256', '?')})"))
+            seen.setdefault(
+                mid,
+                (
+                    f"outside {results.rows['measure'][i]} (id {mid})",
+                    f"{d.get('estimates_file', '?')} (sha256 {d.get('sha256', '?')})",
+                ),
+            )
     return [seen[k] for k in sorted(seen)]
 
 
-_METRIC_COLUMNS = (("mean_rre_deg", "mean RRE (deg)", 4), ("mean_rte_m", "mean RTE (m)", 4),
-                   ("rr_1deg_2cm", "RR 1deg/2cm", 3), ("rr_rmse_20cm", "RR RMSE<0.2m", 3),
-                   ("maa_rot_10deg", "mAA rot 10deg", 3), ("fmr", "FMR", 3), ("mma_3px", "MMA 3px", 3))
+_METRIC_COLUMNS = (
+    ("mean_rre_deg", "mean RRE (deg)", 4),
+    ("mean_rte_m", "mean RTE (m)", 4),
+    ("rr_1deg_2cm", "RR 1deg/2cm", 3),
+    ("rr_rmse_20cm", "RR RMSE<0.2m", 3),
+    ("maa_rot_10deg", "mAA rot 10deg", 3),
+    ("fmr", "FMR", 3),
+    ("mma_3px", "MMA 3px", 3),
+)
 
 
 def summary_table(results: Results) -> tuple:
     s = results.summary
     metrics = [c for c in _METRIC_COLUMNS if c[0] in s]  # results written before the 6-DoF metrics lack them
-    header = (["kind"] if "kind" in s else []) + [
-        "gt", "id", "measure", "samples", "failures", "mean |err| (deg)", "median (deg)", "p90 (deg)", "max (deg)",
-        "mean inlier rate", "median time (s)"] + [c[1] for c in metrics]
+    header = (
+        (["kind"] if "kind" in s else [])
+        + [
+            "gt",
+            "id",
+            "measure",
+            "samples",
+            "failures",
+            "mean |err| (deg)",
+            "median (deg)",
+            "p90 (deg)",
+            "max (deg)",
+            "mean inlier rate",
+            "median time (s)",
+        ]
+        + [c[1] for c in metrics]
+    )
     body = []
     for i in range(len(s["measure"])):
-        body.append(([s["kind"][i]] if "kind" in s else []) +
-                    [s["gt"][i], str(int(s["measure_id"][i])), s["measure"][i], str(int(s["samples"][i])),
-                     str(int(s["failures"][i]))] +
-                    [_num(s[c][i], 4) for c in ("mean_abs_error_deg", "median_abs_error_deg", "p90_abs_error_deg",
-                                                "max_abs_error_deg")] +
-                    [_num(s["mean_inlier_rate"][i], 3), _num(s["median_seconds"][i], 3)] +
-                    [_num(s[c][i], d) for c, _, d in metrics])
+        body.append(
+            ([s["kind"][i]] if "kind" in s else [])
+            + [
+                s["gt"][i],
+                str(int(s["measure_id"][i])),
+                s["measure"][i],
+                str(int(s["samples"][i])),
+                str(int(s["failures"][i])),
+            ]
+            + [
+                _num(s[c][i], 4)
+                for c in ("mean_abs_error_deg", "median_abs_error_deg", "p90_abs_error_deg", "max_abs_error_deg")
+            ]
+            + [_num(s["mean_inlier_rate"][i], 3), _num(s["median_seconds"][i], 3)]
+            + [_num(s[c][i], d) for c, _, d in metrics]
+        )
     return header, body
 
 
@@ -83,9 +118,14 @@ def _clusters(details: Dict[str, Any]) -> List[str]:
             continue
         mean = c.get("mean_deg", c.get("rotation_deg", c.get("mean")))
         members = c.get("member_names") or c.get("measures") or c.get("members") or c.get("votes") or []
-        extra = {key: v for key, v in c.items() if key not in ("mean_deg", "rotation_deg", "mean", "measures",
-                                                               "votes", "members", "member_names")}
-        text = ("winner " if k == winner else "") + f"cluster {k}: mean {_num(mean, 3)} deg, {len(members) if isinstance(members, list) else '?'} votes"
+        extra = {
+            key: v
+            for key, v in c.items()
+            if key not in ("mean_deg", "rotation_deg", "mean", "measures", "votes", "members", "member_names")
+        }
+        text = (
+            "winner " if k == winner else ""
+        ) + f"cluster {k}: mean {_num(mean, 3)} deg, {len(members) if isinstance(members, list) else '?'} votes"
         if members:
             text += f" ({', '.join(str(m) for m in members)})"
         if extra:
@@ -114,17 +154,33 @@ def sample_tables(results: Results) -> List[Dict[str, Any]]:
         def key(i):
             e = rows["abs_error_deg"][i]
             return (rows["status"][i] != "ok", e if np.isfinite(e) else math.inf, rows["measure_id"][i])
+
         table = []
         for i in sorted(idx, key=key):
             fused = rows["measure"][i] in ("MDv", "MDv+")
-            table.append([f"{rows['measure'][i]} ({int(rows['measure_id'][i])})",
-                          _num(rows["computed_rotation_deg"][i]), _num(rows["abs_error_deg"][i]),
-                          "n/a" if fused else _num(rows["inlier_rate"][i]), _num(obj_err), _num(obj_rot),
-                          "n/a" if not mdv else str(int(votes)),
-                          rows["status"][i] + (f": {rows['reason'][i]}" if rows["reason"][i] else "")])
-        out.append(dict(id=sid, gt=rows["gt"][idx[0]], rotation_deg=float(rows["rotation_deg"][idx[0]]),
-                        reference_angle_deg=float(rows["reference_angle_deg"][idx[0]]), header=header,
-                        rows=table, clusters=clusters))
+            table.append(
+                [
+                    f"{rows['measure'][i]} ({int(rows['measure_id'][i])})",
+                    _num(rows["computed_rotation_deg"][i]),
+                    _num(rows["abs_error_deg"][i]),
+                    "n/a" if fused else _num(rows["inlier_rate"][i]),
+                    _num(obj_err),
+                    _num(obj_rot),
+                    "n/a" if not mdv else str(int(votes)),
+                    rows["status"][i] + (f": {rows['reason'][i]}" if rows["reason"][i] else ""),
+                ]
+            )
+        out.append(
+            dict(
+                id=sid,
+                gt=rows["gt"][idx[0]],
+                rotation_deg=float(rows["rotation_deg"][idx[0]]),
+                reference_angle_deg=float(rows["reference_angle_deg"][idx[0]]),
+                header=header,
+                rows=table,
+                clusters=clusters,
+            )
+        )
     return out
 
 
@@ -155,49 +211,84 @@ def write_report(results: "Results | str", out_dir: str) -> Dict[str, str]:
     os.makedirs(out_dir, exist_ok=True)
     charts = plot_results(results, os.path.join(out_dir, "plots"))
     title = "mdreg evaluation report"
-    prov = [("results", results.path), ("catalogue", results.catalogue_path or "n/a"),
-            ("catalogue_id", results.catalogue_id or "n/a"), ("tool_version", results.tool_version or "n/a"),
-            ("created_utc", results.created_utc or "n/a"), ("samples", str(len(results.sample_ids))),
-            ("rows", str(len(results))), ("measures", ", ".join(results.measures))]
+    prov = [
+        ("results", results.path),
+        ("catalogue", results.catalogue_path or "n/a"),
+        ("catalogue_id", results.catalogue_id or "n/a"),
+        ("tool_version", results.tool_version or "n/a"),
+        ("created_utc", results.created_utc or "n/a"),
+        ("samples", str(len(results.sample_ids))),
+        ("rows", str(len(results))),
+        ("measures", ", ".join(results.measures)),
+    ]
     prov += outside_sources(results)
     config = _flatten(results.config)
     s_header, s_body = summary_table(results)
     samples = sample_tables(results)
 
-    md = [f"# {title}", "", _md_table(["", "value"], prov), "", "## Summary",
-          "Absolute in-plane rotation errors over the ok rows and the standard metrics of eval/METRICS.md, per sample kind and ground-truth kind (never pooled).", "",
-          _md_table(s_header, s_body), "", "## Charts", ""]
+    md = [
+        f"# {title}",
+        "",
+        _md_table(["", "value"], prov),
+        "",
+        "## Summary",
+        "Absolute in-plane rotation errors over the ok rows and the standard metrics of eval/METRICS.md, per sample kind and ground-truth kind (never pooled).",
+        "",
+        _md_table(s_header, s_body),
+        "",
+        "## Charts",
+        "",
+    ]
     for name, paths in charts.items():
         md.append(f"![{name}](plots/{os.path.basename(paths[0])})")
         md.append("")
-    md += ["## Per-sample tables (the report's Figure 10)",
-           "EstError is |computed - reference| in degrees; ObjFuncEstErr, ObjFuncRot and numVotes are MDv's.", ""]
+    md += [
+        "## Per-sample tables (the report's Figure 10)",
+        "EstError is |computed - reference| in degrees; ObjFuncEstErr, ObjFuncRot and numVotes are MDv's.",
+        "",
+    ]
     for t in samples:
-        md += [f"### {t['id']} ({t['gt']} ground truth, rotation {t['rotation_deg']:g} deg, "
-               f"reference {t['reference_angle_deg']:.3f} deg)", "", _md_table(t["header"], t["rows"]), ""]
+        md += [
+            f"### {t['id']} ({t['gt']} ground truth, rotation {t['rotation_deg']:g} deg, "
+            f"reference {t['reference_angle_deg']:.3f} deg)",
+            "",
+            _md_table(t["header"], t["rows"]),
+            "",
+        ]
         if t["clusters"]:
             md += ["MDv vote clusters:", ""] + [f"- {c}" for c in t["clusters"]] + [""]
     md += ["## Configuration", "", _md_table(["key", "value"], config) if config else "(not recorded)", ""]
 
-    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{title}</title>"
-             f"<style>{_CSS}</style></head><body><h1>{title}</h1>", _html_table(["", "value"], prov),
-             "<h2>Summary</h2><p>Absolute in-plane rotation errors over the ok rows and the standard metrics of "
-             "eval/METRICS.md, per sample kind and ground-truth kind (never pooled).</p>",
-             _html_table(s_header, s_body), "<h2>Charts</h2>"]
+    parts = [
+        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{title}</title>"
+        f"<style>{_CSS}</style></head><body><h1>{title}</h1>",
+        _html_table(["", "value"], prov),
+        "<h2>Summary</h2><p>Absolute in-plane rotation errors over the ok rows and the standard metrics of "
+        "eval/METRICS.md, per sample kind and ground-truth kind (never pooled).</p>",
+        _html_table(s_header, s_body),
+        "<h2>Charts</h2>",
+    ]
     for name, paths in charts.items():
         with open(paths[0], "rb") as f:
             data = base64.b64encode(f.read()).decode("ascii")
-        parts.append(f"<figure><img alt='{html.escape(name)}' src='data:image/png;base64,{data}'>"
-                     f"<figcaption>{html.escape(name)}</figcaption></figure>")
-    parts.append("<h2>Per-sample tables (the report's Figure 10)</h2><p>EstError is |computed - reference| in "
-                 "degrees; ObjFuncEstErr, ObjFuncRot and numVotes are MDv's.</p>")
+        parts.append(
+            f"<figure><img alt='{html.escape(name)}' src='data:image/png;base64,{data}'>"
+            f"<figcaption>{html.escape(name)}</figcaption></figure>"
+        )
+    parts.append(
+        "<h2>Per-sample tables (the report's Figure 10)</h2><p>EstError is |computed - reference| in "
+        "degrees; ObjFuncEstErr, ObjFuncRot and numVotes are MDv's.</p>"
+    )
     for t in samples:
-        parts.append(f"<h3>{html.escape(t['id'])} ({t['gt']} ground truth, rotation {t['rotation_deg']:g} deg, "
-                     f"reference {t['reference_angle_deg']:.3f} deg)</h3>")
+        parts.append(
+            f"<h3>{html.escape(t['id'])} ({t['gt']} ground truth, rotation {t['rotation_deg']:g} deg, "
+            f"reference {t['reference_angle_deg']:.3f} deg)</h3>"
+        )
         parts.append(_html_table(t["header"], t["rows"]))
         if t["clusters"]:
-            parts.append("<p>MDv vote clusters:</p><ul>" +
-                         "".join(f"<li>{html.escape(c)}</li>" for c in t["clusters"]) + "</ul>")
+            parts.append(
+                "<p>MDv vote clusters:</p><ul>" + "".join(f"<li>{html.escape(c)}</li>" for c in t["clusters"]) + "</ul>"
+            )
     parts.append("<h2>Configuration</h2>")
     parts.append(_html_table(["key", "value"], config) if config else "<p>(not recorded)</p>")
     parts.append("</body></html>")

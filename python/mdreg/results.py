@@ -4,6 +4,7 @@
 Writing is left to the C++ writer (``mdreg-eval``, and ``mdreg._core.write_results`` for batch), so
 there is one writer of the format.
 """
+
 from __future__ import annotations
 
 import csv
@@ -21,23 +22,43 @@ SCHEMA_VERSION = 1
 # The built-in measures' names, by id: the 2014 report's (0..10) plus MDv+ (11). Rows of other
 # measures (descriptor plugins from id 100, outside methods scored by ``mdreg score`` from id 1000)
 # carry their own names in the ``measure`` column.
-MEASURES = ("SIFT", "SURF", "ORB", "BRISK", "FPFH", "SHOT352", "SHOT1344", "MD2dR", "MD3dR", "MD3dUR",
-            "MDv", "MDv+")
+MEASURES = ("SIFT", "SURF", "ORB", "BRISK", "FPFH", "SHOT352", "SHOT1344", "MD2dR", "MD3dR", "MD3dUR", "MDv", "MDv+")
 MEASURES_2D = ("SIFT", "SURF", "ORB", "BRISK", "MD2dR")
 MEASURES_3D = ("FPFH", "SHOT352", "SHOT1344", "MD3dR", "MD3dUR")
 MEASURES_FUSED = ("MDv", "MDv+")
 
 # results.csv columns and their types (str, int, float), in file order.
 ROW_COLUMNS = (
-    ("scene", str), ("sample", str), ("gt", str), ("rotation_deg", float), ("reference_angle_deg", float),
-    ("measure_id", int), ("measure", str), ("computed_rotation_deg", float), ("error_deg", float),
-    ("abs_error_deg", float), ("correspondences", int), ("inliers", int), ("inlier_rate", float),
-    ("iterations", int), ("seconds", float), ("status", str), ("reason", str),
+    ("scene", str),
+    ("sample", str),
+    ("gt", str),
+    ("rotation_deg", float),
+    ("reference_angle_deg", float),
+    ("measure_id", int),
+    ("measure", str),
+    ("computed_rotation_deg", float),
+    ("error_deg", float),
+    ("abs_error_deg", float),
+    ("correspondences", int),
+    ("inliers", int),
+    ("inlier_rate", float),
+    ("iterations", int),
+    ("seconds", float),
+    ("status", str),
+    ("reason", str),
 )
 SUMMARY_COLUMNS = (
-    ("gt", str), ("measure_id", int), ("measure", str), ("samples", int), ("failures", int),
-    ("mean_abs_error_deg", float), ("median_abs_error_deg", float), ("p90_abs_error_deg", float),
-    ("max_abs_error_deg", float), ("mean_inlier_rate", float), ("median_seconds", float),
+    ("gt", str),
+    ("measure_id", int),
+    ("measure", str),
+    ("samples", int),
+    ("failures", int),
+    ("mean_abs_error_deg", float),
+    ("median_abs_error_deg", float),
+    ("p90_abs_error_deg", float),
+    ("max_abs_error_deg", float),
+    ("mean_inlier_rate", float),
+    ("median_seconds", float),
 )
 # Extra per-row datasets of results.h5 (not in the CSV).
 MATRIX_COLUMNS = (("T_sample_from_a", (4, 4)), ("H_sample_from_a", (3, 3)))
@@ -125,7 +146,9 @@ class Results:
                 self._fail(f"schema is '{schema}', expected '{SCHEMA}'")
             version = f.attrs.get("schema_version")
             if version is None or int(version) != SCHEMA_VERSION:
-                self._fail(f"schema_version {np.asarray(version).tolist()!r} is not supported (this reader reads {SCHEMA_VERSION})")
+                self._fail(
+                    f"schema_version {np.asarray(version).tolist()!r} is not supported (this reader reads {SCHEMA_VERSION})"
+                )
             for key in ("catalogue_id",):
                 if key not in f.attrs:
                     self._fail(f"no root attribute '{key}'")
@@ -142,8 +165,10 @@ class Results:
                 if f"rows/{name}" in f:
                     ds = f[f"rows/{name}"]
                     if not isinstance(ds, h5py.Dataset) or ds.shape != (n,) + shape or ds.dtype.kind != "f":
-                        self._fail(f"/rows/{name} is {getattr(ds, 'dtype', 'a group')} {getattr(ds, 'shape', '')}, "
-                                   f"expected float64 {(n,) + shape}")
+                        self._fail(
+                            f"/rows/{name} is {getattr(ds, 'dtype', 'a group')} {getattr(ds, 'shape', '')}, "
+                            f"expected float64 {(n,) + shape}"
+                        )
                     setattr(self, name, ds[()])
                 else:
                     setattr(self, name, np.full((n,) + shape, np.nan))
@@ -182,13 +207,16 @@ class Results:
     def check_catalogue(self, catalogue: Any) -> None:
         """Raises mdreg.Error when these results were not computed from ``catalogue``."""
         from .catalogue import Catalogue
+
         opened = catalogue if isinstance(catalogue, Catalogue) else Catalogue(catalogue)
         try:
             if self.catalogue_id is None:
                 self._fail(f"has no catalogue_id (a CSV file): cannot check it against {opened.path}")
             if self.catalogue_id != opened.catalogue_id:
-                self._fail(f"computed from catalogue {self.catalogue_id} ({self.catalogue_path or 'unknown path'}), "
-                           f"not from {opened.path} (catalogue_id {opened.catalogue_id})")
+                self._fail(
+                    f"computed from catalogue {self.catalogue_id} ({self.catalogue_path or 'unknown path'}), "
+                    f"not from {opened.path} (catalogue_id {opened.catalogue_id})"
+                )
         finally:
             if opened is not catalogue:
                 opened.close()
@@ -272,6 +300,7 @@ def summarize(rows: Mapping[str, np.ndarray]) -> Dict[str, np.ndarray]:
 
             def stat(fn, v):
                 return float(fn(v)) if len(v) else float("nan")
+
             out["gt"].append(gt)
             out["measure_id"].append(mid)
             out["measure"].append(str(rows["measure"][sel][0]))

@@ -12,6 +12,7 @@ The whole file is validated before anything is scored or written; every problem 
 native writer (``mdreg._core.write_results``), the one writer of mdreg-eval's format, so that
 ``Results``, ``plot`` and ``report`` read them like the evaluator's own.
 """
+
 from __future__ import annotations
 
 import csv
@@ -31,10 +32,10 @@ from .errors import Error
 from .results import MEASURES, Results
 
 MAX_ESTIMATES_BYTES = 256 * 1024 * 1024  # larger files are refused before they are read
-FIRST_OUTSIDE_ID = 1000                   # measure ids of outside methods: 1000, 1001, ...
-MAX_ERRORS_LISTED = 20                    # problems listed in one error message
-ORTHONORMAL_TOL = 1e-6                    # max |R^T R - I| of a T's rotation
-MAX_ROTATION_DEG = 1e6                    # |rotation_deg| beyond this is refused (not an angle)
+FIRST_OUTSIDE_ID = 1000  # measure ids of outside methods: 1000, 1001, ...
+MAX_ERRORS_LISTED = 20  # problems listed in one error message
+ORTHONORMAL_TOL = 1e-6  # max |R^T R - I| of a T's rotation
+MAX_ROTATION_DEG = 1e6  # |rotation_deg| beyond this is refused (not an angle)
 METHOD_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
 # A decimal number as C's strtod reads it, without the words (nan, inf) and the underscores and
 # surrounding blanks that Python's float() also takes.
@@ -52,30 +53,33 @@ _BUILTIN_NAMES = {m.lower() for m in MEASURES}
 @dataclass(frozen=True)
 class Estimate:
     """One row of an estimates file: a method's estimate on one sample."""
+
     line: int
-    sample: str                 # "scene/sample"
+    sample: str  # "scene/sample"
     method: str
-    values: Tuple[float, ...]   # in the order of ESTIMATE_COLUMNS[kind]
+    values: Tuple[float, ...]  # in the order of ESTIMATE_COLUMNS[kind]
 
 
 @dataclass
 class EstimatesFile:
     """A validated estimates file."""
+
     path: str
     sha256: str
-    kind: str                   # "rotation" | "T" | "H"
+    kind: str  # "rotation" | "T" | "H"
     estimates: List[Estimate]
-    methods: List[str]          # in order of first appearance
+    methods: List[str]  # in order of first appearance
 
 
 @dataclass
 class ScoreReport:
     """What ``score`` did: rows written per method (name -> (id, rows)), into which directory."""
+
     out: str
     estimates: EstimatesFile
     methods: Dict[str, Tuple[int, int]] = field(default_factory=dict)
     replaced: List[str] = field(default_factory=list)
-    merged_rows: int = 0        # rows carried over from --merge-into
+    merged_rows: int = 0  # rows carried over from --merge-into
 
 
 def _problems(path: str, problems: List[str]) -> Error:
@@ -96,22 +100,30 @@ def _header_kind(path: str, header: List[str]) -> Tuple[str, Dict[str, int]]:
     present = {k: [c for c in cols if c in header] for k, cols in ESTIMATE_COLUMNS.items()}
     kinds = [k for k, cols in present.items() if cols]
     if not kinds:
-        raise Error(f"{where}: no estimate columns; expected rotation_deg, or T00..T23, or H00..H22 "
-                    f"(found: {', '.join(header)})")
+        raise Error(
+            f"{where}: no estimate columns; expected rotation_deg, or T00..T23, or H00..H22 "
+            f"(found: {', '.join(header)})"
+        )
     # A row has one estimate; columns of two kinds would leave it unclear which one is scored.
     if len(kinds) > 1:
-        raise Error(f"{where}: columns of more than one estimate kind ({', '.join(kinds)}); a file holds "
-                    "rotation_deg, or T00..T23, or H00..H22, not a mix (write one file per kind)")
+        raise Error(
+            f"{where}: columns of more than one estimate kind ({', '.join(kinds)}); a file holds "
+            "rotation_deg, or T00..T23, or H00..H22, not a mix (write one file per kind)"
+        )
     kind = kinds[0]
     absent = [c for c in ESTIMATE_COLUMNS[kind] if c not in header]
     if absent:
-        raise Error(f"{where}: missing column(s) {', '.join(absent)} (a {kind} estimate needs "
-                    f"{', '.join(ESTIMATE_COLUMNS[kind])})")
+        raise Error(
+            f"{where}: missing column(s) {', '.join(absent)} (a {kind} estimate needs "
+            f"{', '.join(ESTIMATE_COLUMNS[kind])})"
+        )
     known = set(KEY_COLUMNS) | set(ESTIMATE_COLUMNS[kind])
     unknown = [c for c in header if c not in known]
     if unknown:
-        raise Error(f"{where}: unknown column(s) {', '.join(repr(c) for c in unknown)} (expected sample, method "
-                    f"and {', '.join(ESTIMATE_COLUMNS[kind])})")
+        raise Error(
+            f"{where}: unknown column(s) {', '.join(repr(c) for c in unknown)} (expected sample, method "
+            f"and {', '.join(ESTIMATE_COLUMNS[kind])})"
+        )
     return kind, {c: header.index(c) for c in header}
 
 
@@ -156,8 +168,10 @@ def read_estimates(path: str, sample_ids: Set[str]) -> EstimatesFile:
     if not os.path.isfile(path):
         raise Error(f"estimates {path}: not a regular file")
     if st.st_size > MAX_ESTIMATES_BYTES:
-        raise Error(f"estimates {path}: {st.st_size} bytes, more than the {MAX_ESTIMATES_BYTES} bytes "
-                    "(256 MiB) this reader takes; split it into several files")
+        raise Error(
+            f"estimates {path}: {st.st_size} bytes, more than the {MAX_ESTIMATES_BYTES} bytes "
+            "(256 MiB) this reader takes; split it into several files"
+        )
     try:
         with open(path, "rb") as f:
             raw = f.read(MAX_ESTIMATES_BYTES + 1)
@@ -169,7 +183,7 @@ def read_estimates(path: str, sample_ids: Set[str]) -> EstimatesFile:
     try:
         text = raw.decode("utf-8-sig")  # a leading byte-order mark (spreadsheets write one) is dropped
     except UnicodeDecodeError as e:
-        line = raw[:e.start].count(b"\n") + 1
+        line = raw[: e.start].count(b"\n") + 1
         raise Error(f"estimates {path}:{line}: not UTF-8 text (byte {e.start})") from None
     if not text.strip():
         raise Error(f"estimates {path}: empty file (expected a header line: sample,method,...)")
@@ -204,12 +218,15 @@ def read_estimates(path: str, sample_ids: Set[str]) -> EstimatesFile:
             problems.append(f"{where}: sample {sample!r} is not in the catalogue (expected scene/sample)")
             bad = True
         if not METHOD_NAME.fullmatch(method):
-            problems.append(f"{where}: method {method!r} is not a name (1 to 64 of A-Z a-z 0-9 _ . + -, "
-                            "starting with a letter or digit)")
+            problems.append(
+                f"{where}: method {method!r} is not a name (1 to 64 of A-Z a-z 0-9 _ . + -, "
+                "starting with a letter or digit)"
+            )
             bad = True
         elif method.lower() in _BUILTIN_NAMES:
-            problems.append(f"{where}: method {method!r} is the name of a built-in measure "
-                            f"({', '.join(MEASURES)}); choose another")
+            problems.append(
+                f"{where}: method {method!r} is the name of a built-in measure ({', '.join(MEASURES)}); choose another"
+            )
             bad = True
         values = []
         for c in columns:
@@ -280,18 +297,41 @@ def _outside_measure(est: Estimate, f: EstimatesFile, measure_id: int, reference
         T[:3, :] = np.array(est.values).reshape(3, 4)
     elif f.kind == "H":
         H = np.array(est.values).reshape(3, 3)
-    return {"measure_id": measure_id, "measure": est.method, "ok": True, "reason": "",
-            "computed_rotation_deg": computed, "error_deg": error, "abs_error_deg": abs(error),
-            "correspondences": 0, "inliers": 0, "inlier_rate": None, "iterations": 0, "seconds": None,
-            "T_sample_from_a": _matrix_json(T), "H_sample_from_a": _matrix_json(H),
-            "details": {"source": "outside", "estimates_file": os.path.abspath(f.path), "sha256": f.sha256,
-                        "line": est.line}}
+    return {
+        "measure_id": measure_id,
+        "measure": est.method,
+        "ok": True,
+        "reason": "",
+        "computed_rotation_deg": computed,
+        "error_deg": error,
+        "abs_error_deg": abs(error),
+        "correspondences": 0,
+        "inliers": 0,
+        "inlier_rate": None,
+        "iterations": 0,
+        "seconds": None,
+        "T_sample_from_a": _matrix_json(T),
+        "H_sample_from_a": _matrix_json(H),
+        "details": {
+            "source": "outside",
+            "estimates_file": os.path.abspath(f.path),
+            "sha256": f.sha256,
+            "line": est.line,
+        },
+    }
 
 
 def _sample_json(info: SampleInfo) -> Dict[str, Any]:
     """A sample new to the results: no evaluator time (seconds NaN)."""
-    return {"scene": info.scene, "sample": info.name, "gt": info.gt, "rotation_deg": info.rotation_deg,
-            "reference_angle_deg": info.reference_angle_deg, "seconds": None, "measures": []}
+    return {
+        "scene": info.scene,
+        "sample": info.name,
+        "gt": info.gt,
+        "rotation_deg": info.rotation_deg,
+        "reference_angle_deg": info.reference_angle_deg,
+        "seconds": None,
+        "measures": [],
+    }
 
 
 _SAMPLE_METRICS = ("overlap", "view_angle_deg", "gt_translation_m")
@@ -308,29 +348,42 @@ def results_to_json(results: Results) -> List[Dict[str, Any]]:
     out: Dict[Tuple[str, str], Dict[str, Any]] = {}
     for i in range(len(results)):
         key = (rows["scene"][i], rows["sample"][i])
-        head = {"scene": key[0], "sample": key[1], "gt": rows["gt"][i],
-                "rotation_deg": _json_number(float(rows["rotation_deg"][i])),
-                "reference_angle_deg": _json_number(float(rows["reference_angle_deg"][i])),
-                "seconds": None if sample_seconds is None else _json_number(float(sample_seconds[i]))}
+        head = {
+            "scene": key[0],
+            "sample": key[1],
+            "gt": rows["gt"][i],
+            "rotation_deg": _json_number(float(rows["rotation_deg"][i])),
+            "reference_angle_deg": _json_number(float(rows["reference_angle_deg"][i])),
+            "seconds": None if sample_seconds is None else _json_number(float(sample_seconds[i])),
+        }
         if "kind" in rows:  # results with the 6-DoF metrics (eval/METRICS.md) carry them over
             head.update({"kind": rows["kind"][i], **{k: _json_number(float(rows[k][i])) for k in _SAMPLE_METRICS}})
         s = out.setdefault(key, dict(head, measures=[]))
         if any(s[k] != head[k] for k in head):
-            raise Error(f"results {results.path}: row {i} of sample {key[0]}/{key[1]} disagrees with the "
-                        "sample's earlier rows on gt, rotation_deg, reference_angle_deg or sample_seconds")
-        s["measures"].append({
-            "measure_id": int(rows["measure_id"][i]), "measure": rows["measure"][i],
-            "ok": rows["status"][i] == "ok", "reason": rows["reason"][i],
-            "computed_rotation_deg": _json_number(float(rows["computed_rotation_deg"][i])),
-            "error_deg": _json_number(float(rows["error_deg"][i])),
-            "abs_error_deg": _json_number(float(rows["abs_error_deg"][i])),
-            "correspondences": int(rows["correspondences"][i]), "inliers": int(rows["inliers"][i]),
-            "inlier_rate": _json_number(float(rows["inlier_rate"][i])), "iterations": int(rows["iterations"][i]),
-            "seconds": _json_number(float(rows["seconds"][i])),
-            "T_sample_from_a": _matrix_json(results.T_sample_from_a[i]),
-            "H_sample_from_a": _matrix_json(results.H_sample_from_a[i]),
-            "details": results.details[i],
-            **({k: _json_number(float(rows[k][i])) for k in _ROW_METRICS} if "rre_deg" in rows else {})})
+            raise Error(
+                f"results {results.path}: row {i} of sample {key[0]}/{key[1]} disagrees with the "
+                "sample's earlier rows on gt, rotation_deg, reference_angle_deg or sample_seconds"
+            )
+        s["measures"].append(
+            {
+                "measure_id": int(rows["measure_id"][i]),
+                "measure": rows["measure"][i],
+                "ok": rows["status"][i] == "ok",
+                "reason": rows["reason"][i],
+                "computed_rotation_deg": _json_number(float(rows["computed_rotation_deg"][i])),
+                "error_deg": _json_number(float(rows["error_deg"][i])),
+                "abs_error_deg": _json_number(float(rows["abs_error_deg"][i])),
+                "correspondences": int(rows["correspondences"][i]),
+                "inliers": int(rows["inliers"][i]),
+                "inlier_rate": _json_number(float(rows["inlier_rate"][i])),
+                "iterations": int(rows["iterations"][i]),
+                "seconds": _json_number(float(rows["seconds"][i])),
+                "T_sample_from_a": _matrix_json(results.T_sample_from_a[i]),
+                "H_sample_from_a": _matrix_json(results.H_sample_from_a[i]),
+                "details": results.details[i],
+                **({k: _json_number(float(rows[k][i])) for k in _ROW_METRICS} if "rre_deg" in rows else {}),
+            }
+        )
     return list(out.values())
 
 
@@ -338,8 +391,10 @@ def _core_module():
     try:
         from . import _core
     except ImportError as e:
-        raise Error(f"score needs the native module mdreg._core, which writes the results files ({e}); "
-                    "build it: cmake --build build --target _core (or tools/quickstart.sh)") from None
+        raise Error(
+            f"score needs the native module mdreg._core, which writes the results files ({e}); "
+            "build it: cmake --build build --target _core (or tools/quickstart.sh)"
+        ) from None
     return _core
 
 
@@ -377,26 +432,32 @@ def _same_dir(a: str, b: str) -> bool:
 @dataclass
 class _Base:
     """What the outside rows are added to: nothing, or the results of --merge-into."""
-    samples: List[Dict[str, Any]]   # SampleResult JSON, in row order
-    ids: Dict[str, int]             # outside methods present -> their measure ids
+
+    samples: List[Dict[str, Any]]  # SampleResult JSON, in row order
+    ids: Dict[str, int]  # outside methods present -> their measure ids
     replaced: List[str]
-    options: Any                    # mdreg._core.EvalOptions
+    options: Any  # mdreg._core.EvalOptions
     threads: int
-    plugins: Any                    # the plugin record of the merged config, or None
+    plugins: Any  # the plugin record of the merged config, or None
     command_line: str
 
 
-def _merge_base(core: Any, merge_into: str, f: EstimatesFile, catalogue_path: str, catalogue_id: str,
-                force: bool, command_line: str) -> _Base:
+def _merge_base(
+    core: Any, merge_into: str, f: EstimatesFile, catalogue_path: str, catalogue_id: str, force: bool, command_line: str
+) -> _Base:
     existing = Results(merge_into)
     if not existing.path.endswith(".h5"):
-        raise Error(f"results {existing.path}: --merge-into needs a results directory with its results.h5 "
-                    "(the CSV files do not hold the estimates, details and configuration)")
+        raise Error(
+            f"results {existing.path}: --merge-into needs a results directory with its results.h5 "
+            "(the CSV files do not hold the estimates, details and configuration)"
+        )
     where = os.path.dirname(existing.path) or "."
     if existing.catalogue_id != catalogue_id:
-        raise Error(f"results {existing.path}: computed from catalogue {existing.catalogue_id} "
-                    f"({existing.catalogue_path or 'unknown path'}), not from {catalogue_path} "
-                    f"(catalogue_id {catalogue_id}); refusing to merge")
+        raise Error(
+            f"results {existing.path}: computed from catalogue {existing.catalogue_id} "
+            f"({existing.catalogue_path or 'unknown path'}), not from {catalogue_path} "
+            f"(catalogue_id {catalogue_id}); refusing to merge"
+        )
     present = existing.measure_names
     by_name = {name: mid for mid, name in present.items()}
     replaced = []
@@ -404,11 +465,15 @@ def _merge_base(core: Any, merge_into: str, f: EstimatesFile, catalogue_path: st
         if m not in by_name:
             continue
         if by_name[m] < FIRST_OUTSIDE_ID:
-            raise Error(f"estimates {f.path}: method {m!r} is measure {by_name[m]} of mdreg in {where}, "
-                        "not an outside method; choose another name")
+            raise Error(
+                f"estimates {f.path}: method {m!r} is measure {by_name[m]} of mdreg in {where}, "
+                "not an outside method; choose another name"
+            )
         if not force:
-            raise Error(f"estimates {f.path}: method {m!r} is already in {where} (measure id "
-                        f"{by_name[m]}); pass --force to replace its rows, or rename it")
+            raise Error(
+                f"estimates {f.path}: method {m!r} is already in {where} (measure id "
+                f"{by_name[m]}); pass --force to replace its rows, or rename it"
+            )
         replaced.append(m)
     options, threads, plugins = _merged_options(core, existing)
     if plugins and not _writer_takes_plugins(core):
@@ -416,10 +481,15 @@ def _merge_base(core: Any, merge_into: str, f: EstimatesFile, catalogue_path: st
     samples = results_to_json(existing)
     for s in samples:  # --force: every row of a replaced method goes, wherever the new file has it or not
         s["measures"] = [m for m in s["measures"] if m["measure"] not in replaced]
-    return _Base(samples=[s for s in samples if s["measures"]],
-                 ids={name: mid for name, mid in by_name.items() if mid >= FIRST_OUTSIDE_ID},
-                 replaced=replaced, options=options, threads=threads, plugins=plugins,
-                 command_line=f"{command_line} (merged into results of: {existing.command_line or 'unknown command'})")
+    return _Base(
+        samples=[s for s in samples if s["measures"]],
+        ids={name: mid for name, mid in by_name.items() if mid >= FIRST_OUTSIDE_ID},
+        replaced=replaced,
+        options=options,
+        threads=threads,
+        plugins=plugins,
+        command_line=f"{command_line} (merged into results of: {existing.command_line or 'unknown command'})",
+    )
 
 
 def _add_outside_rows(base: _Base, f: EstimatesFile, infos: Dict[str, SampleInfo]) -> Dict[str, Tuple[int, int]]:
@@ -439,15 +509,22 @@ def _add_outside_rows(base: _Base, f: EstimatesFile, infos: Dict[str, SampleInfo
     for e in f.estimates:
         info = infos[e.sample]
         by_key[(info.scene, info.name)]["measures"].append(
-            _outside_measure(e, f, base.ids[e.method], info.reference_angle_deg))
+            _outside_measure(e, f, base.ids[e.method], info.reference_angle_deg)
+        )
         counts[e.method] += 1
     for s in base.samples:
         s["measures"].sort(key=lambda m: m["measure_id"])  # stable: the evaluator's rows keep their order
     return {m: (base.ids[m], counts[m]) for m in f.methods}
 
 
-def score(catalogue_path: str, estimates_path: str, out: str, merge_into: Optional[str] = None,
-          force: bool = False, command_line: str = "") -> ScoreReport:
+def score(
+    catalogue_path: str,
+    estimates_path: str,
+    out: str,
+    merge_into: Optional[str] = None,
+    force: bool = False,
+    command_line: str = "",
+) -> ScoreReport:
     """Validates an estimates file, scores it against the catalogue's ground truth and writes
     results.csv, summary.csv and results.h5 into ``out`` (with the rows of ``merge_into``).
 
@@ -464,11 +541,17 @@ def score(catalogue_path: str, estimates_path: str, out: str, merge_into: Option
     if merge_into is not None:
         base = _merge_base(core, merge_into, f, catalogue_path, catalogue_id, force, command_line)
     else:
-        base = _Base(samples=[], ids={}, replaced=[], options=core.EvalOptions(), threads=1, plugins=None,
-                     command_line=command_line)
+        base = _Base(
+            samples=[],
+            ids={},
+            replaced=[],
+            options=core.EvalOptions(),
+            threads=1,
+            plugins=None,
+            command_line=command_line,
+        )
     if (merge_into is None or not _same_dir(out, merge_into)) and _has_results(out) and not force:
-        raise Error(f"{out} already holds results; pass --merge-into {out} to add to them, or --force to "
-                    "replace them")
+        raise Error(f"{out} already holds results; pass --merge-into {out} to add to them, or --force to replace them")
     if os.path.exists(out) and not os.path.isdir(out):
         raise Error(f"--out {out}: exists and is not a directory")
     carried = sum(len(s["measures"]) for s in base.samples)
@@ -483,6 +566,14 @@ def score(catalogue_path: str, estimates_path: str, out: str, merge_into: Option
     except OSError as e:
         raise Error(f"--out {out}: cannot make the directory ({e.strerror})") from None
     kwargs = {"plugins": base.plugins} if base.plugins is not None and _writer_takes_plugins(core) else {}
-    core.write_results(out, results, os.path.abspath(catalogue_path), catalogue_id, base.options, base.threads,
-                       base.command_line, **kwargs)
+    core.write_results(
+        out,
+        results,
+        os.path.abspath(catalogue_path),
+        catalogue_id,
+        base.options,
+        base.threads,
+        base.command_line,
+        **kwargs,
+    )
     return ScoreReport(out=out, estimates=f, methods=methods, replaced=base.replaced, merged_rows=carried)

@@ -22,8 +22,7 @@ namespace {
 
 std::string IntrinsicsRepr(const Intrinsics& k) {
   char text[160];
-  std::snprintf(text, sizeof(text), "Intrinsics(fx=%.6g, fy=%.6g, cx=%.6g, cy=%.6g)", k.fx, k.fy,
-                k.cx, k.cy);
+  std::snprintf(text, sizeof(text), "Intrinsics(fx=%.6g, fy=%.6g, cx=%.6g, cy=%.6g)", k.fx, k.fy, k.cx, k.cy);
   return text;
 }
 
@@ -116,21 +115,21 @@ void DefineDataset(pyb::module_& m) {
       .def_readwrite("fy", &Intrinsics::fy, "focal length along v (px)")
       .def_readwrite("cx", &Intrinsics::cx, "principal point u (px)")
       .def_readwrite("cy", &Intrinsics::cy, "principal point v (px)")
-      .def_property_readonly("K", [](const Intrinsics& k) { return MatrixToNumpy(k.K()); },
-                             "3x3 camera matrix (float64)")
+      .def_property_readonly(
+          "K", [](const Intrinsics& k) { return MatrixToNumpy(k.K()); }, "3x3 camera matrix (float64)")
       .def("check", &Intrinsics::Check, "Raises mdreg.Error naming the bad field.")
       .def("__repr__", &IntrinsicsRepr)
-      .def(pyb::pickle(
-          [](const Intrinsics& k) { return pyb::make_tuple(k.fx, k.fy, k.cx, k.cy); },
-          [](const pyb::tuple& t) {
-            Intrinsics k;
-            k.fx = t[0].cast<double>(), k.fy = t[1].cast<double>();
-            k.cx = t[2].cast<double>(), k.cy = t[3].cast<double>();
-            return k;
-          }));
+      .def(pyb::pickle([](const Intrinsics& k) { return pyb::make_tuple(k.fx, k.fy, k.cx, k.cy); },
+                       [](const pyb::tuple& t) {
+                         Intrinsics k;
+                         k.fx = t[0].cast<double>(), k.fy = t[1].cast<double>();
+                         k.cx = t[2].cast<double>(), k.cy = t[3].cast<double>();
+                         return k;
+                       }));
 
   pyb::class_<Frame>(m, "NativeFrame",
-                     "Native twin of mdreg.Frame (the public name), for the evaluator. An organized RGB-D frame. `xyz` and `rgb` return numpy copies: (H, W, 3) "
+                     "Native twin of mdreg.Frame (the public name), for the evaluator. An organized RGB-D frame. `xyz` "
+                     "and `rgb` return numpy copies: (H, W, 3) "
                      "float32 metres with NaN where invalid, and (H, W, 3) uint8 R, G, B.")
       .def(pyb::init([](pyb::object xyz, pyb::object rgb, const Intrinsics& intrinsics) {
              Frame frame = FrameFromNumpy(xyz, rgb, intrinsics);
@@ -145,8 +144,8 @@ void DefineDataset(pyb::module_& m) {
                     [](Frame& f, pyb::object xyz) {
                       Frame g = FrameFromNumpy(xyz, pyb::none(), f.intrinsics);
                       if (g.width != f.width || g.height != f.height)
-                        throw Error("xyz: the frame is " + std::to_string(f.height) + "x" +
-                                    std::to_string(f.width) + ", the array is not");
+                        throw Error("xyz: the frame is " + std::to_string(f.height) + "x" + std::to_string(f.width) +
+                                    ", the array is not");
                       f.xyz = std::move(g.xyz);
                     })
       .def_property("rgb", &RgbToNumpy,
@@ -162,8 +161,7 @@ void DefineDataset(pyb::module_& m) {
       });
 
   m.def(
-      "load_pcd",
-      [](const std::string& path, const Intrinsics& intrinsics) { return LoadPcd(path, intrinsics); },
+      "load_pcd", [](const std::string& path, const Intrinsics& intrinsics) { return LoadPcd(path, intrinsics); },
       arg("path"), arg("intrinsics") = Intrinsics{},
       "Reads an organized PCD (ascii, binary or binary_compressed; x y z and rgb/rgba). A PCD holds "
       "no intrinsics: the frame gets `intrinsics`. Raises mdreg.Error naming the file.");
@@ -193,8 +191,9 @@ void DefineDataset(pyb::module_& m) {
       .def_readonly("overlap", &SampleInfo::overlap)
       .def_property_readonly("id", &SampleInfo::Id)
       .def("__repr__", [](const SampleInfo& s) {
-        return "SampleInfo('" + s.Id() + "', rotation_deg=" + pyb::str(pyb::float_(s.rotation_deg)).cast<std::string>() +
-               ", gt='" + ToString(s.gt) + "')";
+        return "SampleInfo('" + s.Id() +
+               "', rotation_deg=" + pyb::str(pyb::float_(s.rotation_deg)).cast<std::string>() + ", gt='" +
+               ToString(s.gt) + "')";
       });
 
   pyb::class_<SceneRecord>(m, "SceneRecord", "A scene: A/B frames, provenance and residual motion.")
@@ -214,8 +213,8 @@ void DefineDataset(pyb::module_& m) {
           "meta", [](const SceneRecord& s) { return JsonToPython(s.meta); },
           [](SceneRecord& s, pyb::object meta) { s.meta = JsonFromPython(meta); })
       .def("__repr__", [](const SceneRecord& s) {
-        return "SceneRecord('" + s.name + "', " + std::to_string(s.a.width) + "x" +
-               std::to_string(s.a.height) + ", b_origin='" + s.b_origin + "', gt='" + ToString(s.gt) + "')";
+        return "SceneRecord('" + s.name + "', " + std::to_string(s.a.width) + "x" + std::to_string(s.a.height) +
+               ", b_origin='" + s.b_origin + "', gt='" + ToString(s.gt) + "')";
       });
 
   pyb::class_<SampleRecord>(m, "SampleRecord", "A sample: the moved B frame and its ground truth.")
@@ -231,12 +230,10 @@ void DefineDataset(pyb::module_& m) {
       .def_readonly("overlap", &SampleRecord::overlap)
       .def_readwrite("frame", &SampleRecord::frame)
       .def_property(
-          "image_mask",
-          [](const SampleRecord& s) { return MaskToNumpy(s.image_mask, s.frame.width, s.frame.height); },
+          "image_mask", [](const SampleRecord& s) { return MaskToNumpy(s.image_mask, s.frame.width, s.frame.height); },
           [](SampleRecord& s, pyb::object mask) {
             pyb::buffer_info info;
-            pyb::object keep = ContiguousArray(mask, "uint8", {s.frame.height, s.frame.width},
-                                               "image_mask", &info);
+            pyb::object keep = ContiguousArray(mask, "uint8", {s.frame.height, s.frame.width}, "image_mask", &info);
             const auto* p = static_cast<const std::uint8_t*>(info.ptr);
             s.image_mask.assign(p, p + s.frame.Pixels());
           })
@@ -248,24 +245,27 @@ void DefineDataset(pyb::module_& m) {
           [](SampleRecord& s, pyb::object T) { s.T_sample_from_a = MatrixFromNumpy(T, 4, 4, "T_sample_from_a"); })
       .def_property_readonly("id", &SampleRecord::Id)
       .def("__repr__", [](const SampleRecord& s) {
-        return "SampleRecord('" + s.Id() + "', rotation_deg=" +
-               pyb::str(pyb::float_(s.rotation_deg)).cast<std::string>() + ", gt='" + ToString(s.gt) + "')";
+        return "SampleRecord('" + s.Id() +
+               "', rotation_deg=" + pyb::str(pyb::float_(s.rotation_deg)).cast<std::string>() + ", gt='" +
+               ToString(s.gt) + "')";
       });
 
   // The C++ reader (the one mdreg-eval uses); mdreg.Catalogue is the pure-h5py twin.
-  pyb::class_<Catalogue>(m, "NativeCatalogue", "Native twin of mdreg.Catalogue (the public name): the read-only C++ reader mdreg-eval uses.")
+  pyb::class_<Catalogue>(m, "NativeCatalogue",
+                         "Native twin of mdreg.Catalogue (the public name): the read-only C++ reader mdreg-eval uses.")
       .def(pyb::init([](const std::string& path) { return Catalogue::Open(path); }), arg("path"),
            "Raises mdreg.Error naming the file: missing, not HDF5, wrong schema or version.")
       .def_property_readonly("path", &Catalogue::path)
-      .def("attributes", [](const Catalogue& c) { return JsonToPython(c.attributes()); },
-           "Root attributes as a dict (schema, schema_version, catalogue_id, ...).")
+      .def(
+          "attributes", [](const Catalogue& c) { return JsonToPython(c.attributes()); },
+          "Root attributes as a dict (schema, schema_version, catalogue_id, ...).")
       .def("scenes", &Catalogue::Scenes)
       .def("has_scene", &Catalogue::HasScene, arg("name"))
       .def("load_scene", &Catalogue::LoadScene, arg("name"), arg("with_frames") = true)
       .def("samples", &Catalogue::Samples, arg("scene") = "",
            "Samples of one scene, or of all scenes when scene is empty.")
-      .def("load_sample", pyb::overload_cast<const std::string&>(&Catalogue::LoadSample, pyb::const_),
-           arg("id"), "Loads 'scene/sample'.")
+      .def("load_sample", pyb::overload_cast<const std::string&>(&Catalogue::LoadSample, pyb::const_), arg("id"),
+           "Loads 'scene/sample'.")
       .def("load_sample",
            pyb::overload_cast<const std::string&, const std::string&>(&Catalogue::LoadSample, pyb::const_),
            arg("scene"), arg("name"))
@@ -273,70 +273,85 @@ void DefineDataset(pyb::module_& m) {
 
   // The library functions behind mdreg-dataset (mdreg/commands.hpp); mdreg.ingest, mdreg.rotate
   // and mdreg.verify (python/mdreg/__init__.py) are the public face.
-  m.def("capture_sources", [](const std::string& dir) {
-    pyb::list out;
-    for (const IngestSource& s : CaptureSources(dir)) out.append(pyb::make_tuple(s.scene, s.a, s.b, s.meta));
-    return out;
-  }, arg("dir"), "The scene directories mdreg-capture wrote under dir: (scene, A, B, meta) tuples.");
-  m.def("default_config", [](const std::string& command) {
-    if (command == "ingest") return ToToml(IngestOptions{}, "ingest");
-    if (command == "rotate") return ToToml(RotateOptions{}, "rotate");
-    throw Error("default_config: no configuration for '" + command + "' (ingest, rotate)");
-  }, arg("command"), "The defaults as mdreg-dataset COMMAND --dump-config prints them.");
-  m.def("ingest", [](const std::string& catalogue, const std::vector<std::tuple<std::string, std::string, std::string, std::string>>& rows,
-                     pyb::dict config, bool replace, double lock_timeout_s, const std::string& command_line,
-                     pyb::object progress) {
-    IngestOptions options = OptionsFromDict(config, "ingest", IngestOptions{});
-    options.replace = replace, options.lock_timeout_s = lock_timeout_s, options.command_line = command_line;
-    options.Check();
-    std::vector<IngestSource> sources;
-    for (const auto& [scene, a, b, meta] : rows) sources.push_back({scene, a, b, meta});
-    PyProgress stop(progress);
-    IngestResult r;
-    {
-      pyb::gil_scoped_release release;
-      r = Ingest(catalogue, sources, options, stop.Callback());
-    }
-    stop.RaiseIfStopped();
-    pyb::dict d;
-    pyb::list scenes;
-    for (const IngestedScene& s : r.scenes) scenes.append(IngestedSceneDict(s));
-    d["scenes"] = scenes, d["completed"] = r.completed, d["seconds"] = r.seconds;
-    d["config"] = JsonToPython(FieldsToJson(options));
-    return d;
-  }, arg("catalogue"), arg("sources"), arg("config"), arg("replace"), arg("lock_timeout_s"), arg("command_line"),
-     arg("progress"));
-  m.def("rotate", [](const std::string& catalogue, const std::vector<std::string>& scenes, pyb::dict config,
-                     int threads, bool replace, double lock_timeout_s, pyb::object progress) {
-    RotateOptions options = OptionsFromDict(config, "rotate", RotateOptions{});
-    options.threads = threads, options.replace = replace, options.lock_timeout_s = lock_timeout_s;
-    options.Check();
-    PyProgress stop(progress);
-    RotateResult r;
-    {
-      pyb::gil_scoped_release release;
-      r = Rotate(catalogue, scenes, options, stop.Callback());
-    }
-    stop.RaiseIfStopped();
-    pyb::dict d;
-    d["samples"] = r.samples, d["planned"] = r.planned, d["completed"] = r.completed, d["seconds"] = r.seconds;
-    d["config"] = JsonToPython(FieldsToJson(options));
-    return d;
-  }, arg("catalogue"), arg("scenes"), arg("config"), arg("threads"), arg("replace"), arg("lock_timeout_s"),
-     arg("progress"));
-  m.def("verify", [](const std::string& catalogue, pyb::object progress) {
-    PyProgress stop(progress);
-    VerifyResult r;
-    {
-      pyb::gil_scoped_release release;
-      r = Verify(catalogue, stop.Callback());
-    }
-    stop.RaiseIfStopped();
-    pyb::dict d;
-    d["scenes"] = r.scenes, d["samples"] = r.samples, d["problems"] = r.problems, d["completed"] = r.completed;
-    d["ok"] = r.ok();
-    return d;
-  }, arg("catalogue"), arg("progress"));
+  m.def(
+      "capture_sources",
+      [](const std::string& dir) {
+        pyb::list out;
+        for (const IngestSource& s : CaptureSources(dir)) out.append(pyb::make_tuple(s.scene, s.a, s.b, s.meta));
+        return out;
+      },
+      arg("dir"), "The scene directories mdreg-capture wrote under dir: (scene, A, B, meta) tuples.");
+  m.def(
+      "default_config",
+      [](const std::string& command) {
+        if (command == "ingest") return ToToml(IngestOptions{}, "ingest");
+        if (command == "rotate") return ToToml(RotateOptions{}, "rotate");
+        throw Error("default_config: no configuration for '" + command + "' (ingest, rotate)");
+      },
+      arg("command"), "The defaults as mdreg-dataset COMMAND --dump-config prints them.");
+  m.def(
+      "ingest",
+      [](const std::string& catalogue,
+         const std::vector<std::tuple<std::string, std::string, std::string, std::string>>& rows, pyb::dict config,
+         bool replace, double lock_timeout_s, const std::string& command_line, pyb::object progress) {
+        IngestOptions options = OptionsFromDict(config, "ingest", IngestOptions{});
+        options.replace = replace, options.lock_timeout_s = lock_timeout_s, options.command_line = command_line;
+        options.Check();
+        std::vector<IngestSource> sources;
+        for (const auto& [scene, a, b, meta] : rows) sources.push_back({scene, a, b, meta});
+        PyProgress stop(progress);
+        IngestResult r;
+        {
+          pyb::gil_scoped_release release;
+          r = Ingest(catalogue, sources, options, stop.Callback());
+        }
+        stop.RaiseIfStopped();
+        pyb::dict d;
+        pyb::list scenes;
+        for (const IngestedScene& s : r.scenes) scenes.append(IngestedSceneDict(s));
+        d["scenes"] = scenes, d["completed"] = r.completed, d["seconds"] = r.seconds;
+        d["config"] = JsonToPython(FieldsToJson(options));
+        return d;
+      },
+      arg("catalogue"), arg("sources"), arg("config"), arg("replace"), arg("lock_timeout_s"), arg("command_line"),
+      arg("progress"));
+  m.def(
+      "rotate",
+      [](const std::string& catalogue, const std::vector<std::string>& scenes, pyb::dict config, int threads,
+         bool replace, double lock_timeout_s, pyb::object progress) {
+        RotateOptions options = OptionsFromDict(config, "rotate", RotateOptions{});
+        options.threads = threads, options.replace = replace, options.lock_timeout_s = lock_timeout_s;
+        options.Check();
+        PyProgress stop(progress);
+        RotateResult r;
+        {
+          pyb::gil_scoped_release release;
+          r = Rotate(catalogue, scenes, options, stop.Callback());
+        }
+        stop.RaiseIfStopped();
+        pyb::dict d;
+        d["samples"] = r.samples, d["planned"] = r.planned, d["completed"] = r.completed, d["seconds"] = r.seconds;
+        d["config"] = JsonToPython(FieldsToJson(options));
+        return d;
+      },
+      arg("catalogue"), arg("scenes"), arg("config"), arg("threads"), arg("replace"), arg("lock_timeout_s"),
+      arg("progress"));
+  m.def(
+      "verify",
+      [](const std::string& catalogue, pyb::object progress) {
+        PyProgress stop(progress);
+        VerifyResult r;
+        {
+          pyb::gil_scoped_release release;
+          r = Verify(catalogue, stop.Callback());
+        }
+        stop.RaiseIfStopped();
+        pyb::dict d;
+        d["scenes"] = r.scenes, d["samples"] = r.samples, d["problems"] = r.problems, d["completed"] = r.completed;
+        d["ok"] = r.ok();
+        return d;
+      },
+      arg("catalogue"), arg("progress"));
   m.attr("DEFAULT_LOCK_TIMEOUT_S") = kDefaultLockTimeoutS;
   m.attr("DEFAULT_THREADS") = RotateOptions{}.threads;
 }

@@ -156,19 +156,36 @@ Eigen::Matrix<double, R, C> MatrixFromJson(const Json& a) {
 }
 
 Json ResultToJson(const SampleResult& r) {
-  Json j = {{"scene", r.scene}, {"sample", r.sample}, {"gt", ToString(r.gt)}, {"rotation_deg", Number(r.rotation_deg)},
-            {"reference_angle_deg", Number(r.reference_angle_deg)}, {"seconds", Number(r.seconds)},
-            {"kind", ToString(r.kind)}, {"overlap", Number(r.overlap)}, {"view_angle_deg", Number(r.view_angle_deg)},
+  Json j = {{"scene", r.scene},
+            {"sample", r.sample},
+            {"gt", ToString(r.gt)},
+            {"rotation_deg", Number(r.rotation_deg)},
+            {"reference_angle_deg", Number(r.reference_angle_deg)},
+            {"seconds", Number(r.seconds)},
+            {"kind", ToString(r.kind)},
+            {"overlap", Number(r.overlap)},
+            {"view_angle_deg", Number(r.view_angle_deg)},
             {"gt_translation_m", Number(r.gt_translation_m)}};
   Json measures = Json::array();
   for (const auto& m : r.measures) {
-    measures.push_back({{"measure_id", m.measure_id}, {"measure", m.measure}, {"ok", m.ok}, {"reason", m.reason},
-                        {"computed_rotation_deg", Number(m.computed_rotation_deg)}, {"error_deg", Number(m.error_deg)},
-                        {"abs_error_deg", Number(m.abs_error_deg)}, {"correspondences", m.correspondences},
-                        {"inliers", m.inliers}, {"inlier_rate", Number(m.inlier_rate)}, {"iterations", m.iterations},
-                        {"seconds", Number(m.seconds)}, {"T_sample_from_a", MatrixJson(m.T_sample_from_a)},
-                        {"H_sample_from_a", MatrixJson(m.H_sample_from_a)}, {"details", m.details},
-                        {"rre_deg", Number(m.rre_deg)}, {"rte_m", Number(m.rte_m)}, {"rmse_m", Number(m.rmse_m)},
+    measures.push_back({{"measure_id", m.measure_id},
+                        {"measure", m.measure},
+                        {"ok", m.ok},
+                        {"reason", m.reason},
+                        {"computed_rotation_deg", Number(m.computed_rotation_deg)},
+                        {"error_deg", Number(m.error_deg)},
+                        {"abs_error_deg", Number(m.abs_error_deg)},
+                        {"correspondences", m.correspondences},
+                        {"inliers", m.inliers},
+                        {"inlier_rate", Number(m.inlier_rate)},
+                        {"iterations", m.iterations},
+                        {"seconds", Number(m.seconds)},
+                        {"T_sample_from_a", MatrixJson(m.T_sample_from_a)},
+                        {"H_sample_from_a", MatrixJson(m.H_sample_from_a)},
+                        {"details", m.details},
+                        {"rre_deg", Number(m.rre_deg)},
+                        {"rte_m", Number(m.rte_m)},
+                        {"rmse_m", Number(m.rmse_m)},
                         {"ir_gt", Number(m.ir_gt)}});
   }
   j["measures"] = measures;
@@ -238,23 +255,29 @@ void DefineEval(pyb::module_& m) {
       .def(pyb::init(&FromKwargs))
       .def_static("defaults", &EvalConfig::Defaults)
       .def_static("from_file", &EvalConfig::FromFile, arg("path"), "A TOML (.toml) or JSON (.json) file.")
-      .def_static("from_dict", [](pyb::dict d) { return FromJson(JsonFromPython(d)); }, arg("config"),
-                  "Nested {'section': {'field': value}} as to_dict() returns.")
-      .def_static("from_json", [](const std::string& text) { return FromJson(Json::parse(text)); }, arg("text"))
-      .def("set",
-           [](EvalConfig& c, const std::string& key, pyb::object value) { SetOne(c, key, value); },
-           arg("key"), arg("value"))
-      .def("__getitem__", [](const EvalConfig& c, const std::string& key) {
-        std::map<std::string, Json> now;
-        Flatten(c.ToJson(), "", &now);
-        return JsonToPython(now.at(ResolveKey(key)));
-      })
+      .def_static(
+          "from_dict", [](pyb::dict d) { return FromJson(JsonFromPython(d)); }, arg("config"),
+          "Nested {'section': {'field': value}} as to_dict() returns.")
+      .def_static(
+          "from_json", [](const std::string& text) { return FromJson(Json::parse(text)); }, arg("text"))
+      .def(
+          "set", [](EvalConfig& c, const std::string& key, pyb::object value) { SetOne(c, key, value); }, arg("key"),
+          arg("value"))
+      .def("__getitem__",
+           [](const EvalConfig& c, const std::string& key) {
+             std::map<std::string, Json> now;
+             Flatten(c.ToJson(), "", &now);
+             return JsonToPython(now.at(ResolveKey(key)));
+           })
       .def("__setitem__", [](EvalConfig& c, const std::string& key, pyb::object value) { SetOne(c, key, value); })
-      .def_static("keys", [] {
-        std::vector<std::string> keys;
-        for (const auto& kv : FlatDefaults()) keys.push_back(kv.first);
-        return keys;
-      }, "Every option as 'section.field'.")
+      .def_static(
+          "keys",
+          [] {
+            std::vector<std::string> keys;
+            for (const auto& kv : FlatDefaults()) keys.push_back(kv.first);
+            return keys;
+          },
+          "Every option as 'section.field'.")
       .def("to_dict", [](const EvalConfig& c) { return JsonToPython(c.ToJson()); })
       .def("to_json", [](const EvalConfig& c) { return c.ToJson().dump(); })
       .def("to_toml", &EvalConfig::ToToml)
@@ -282,11 +305,13 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("rre_deg", &MeasureResult::rre_deg, "geodesic rotation error (eval/METRICS.md), NaN without a pose")
       .def_readonly("rte_m", &MeasureResult::rte_m, "translation error (m)")
       .def_readonly("rmse_m", &MeasureResult::rmse_m, "true RMSE of A's valid points under the estimate (m)")
-      .def_readonly("ir_gt", &MeasureResult::ir_gt, "fraction of the measure's correspondences right under the ground truth")
+      .def_readonly("ir_gt", &MeasureResult::ir_gt,
+                    "fraction of the measure's correspondences right under the ground truth")
       .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })
       .def_property_readonly("H_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.H_sample_from_a); })
-      .def_property_readonly("details", [](const MeasureResult& r) { return JsonToPython(r.details); },
-                             "Derived parameters, MDv clusters, MDv+ weights and refinement (a dict).")
+      .def_property_readonly(
+          "details", [](const MeasureResult& r) { return JsonToPython(r.details); },
+          "Derived parameters, MDv clusters, MDv+ weights and refinement (a dict).")
       .def_property_readonly("details_json", [](const MeasureResult& r) { return r.details.dump(); })
       .def("__repr__", [](const MeasureResult& r) {
         char text[256];
@@ -313,28 +338,33 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("measures", &SampleResult::measures)
       .def_readonly("seconds", &SampleResult::seconds, "wall time of the whole sample")
       .def("measure", &MeasureByName, arg("name"), "The result of one measure by name ('SIFT' ... 'MDv+').")
-      .def_property_readonly("mdv_clusters", [](const SampleResult& r) -> pyb::object {
-        for (const auto& mr : r.measures) {
-          if (mr.measure == "MDv" && mr.details.contains("clusters")) return JsonToPython(mr.details["clusters"]);
-        }
-        return pyb::none();
-      }, "MDv's vote clusters (from its details), or None when MDv was not evaluated.")
-      .def("to_json", [](const SampleResult& r) { return ResultToJson(r).dump(); },
-           "Lossless JSON (NaN as null); SampleResult.from_json reads it back.")
-      .def_static("from_json", [](const std::string& text) { return ResultFromJson(Json::parse(text)); }, arg("text"))
+      .def_property_readonly(
+          "mdv_clusters",
+          [](const SampleResult& r) -> pyb::object {
+            for (const auto& mr : r.measures) {
+              if (mr.measure == "MDv" && mr.details.contains("clusters")) return JsonToPython(mr.details["clusters"]);
+            }
+            return pyb::none();
+          },
+          "MDv's vote clusters (from its details), or None when MDv was not evaluated.")
+      .def(
+          "to_json", [](const SampleResult& r) { return ResultToJson(r).dump(); },
+          "Lossless JSON (NaN as null); SampleResult.from_json reads it back.")
+      .def_static(
+          "from_json", [](const std::string& text) { return ResultFromJson(Json::parse(text)); }, arg("text"))
       .def(pyb::pickle([](const SampleResult& r) { return ResultToJson(r).dump(); },
                        [](const std::string& text) { return ResultFromJson(Json::parse(text)); }))
       .def("__repr__", [](const SampleResult& r) {
-        return "SampleResult('" + r.scene + "/" + r.sample + "', " + std::to_string(r.measures.size()) +
-               " measures, " + std::to_string(r.seconds) + " s)";
+        return "SampleResult('" + r.scene + "/" + r.sample + "', " + std::to_string(r.measures.size()) + " measures, " +
+               std::to_string(r.seconds) + " s)";
       });
 
   pyb::class_<Evaluator>(m, "Evaluator",
                          "Evaluates samples; the model side (scene A) is cached per scene name, so use "
                          "one Evaluator per catalogue.")
       .def(pyb::init([](pyb::object options, int threads) {
-             return std::make_unique<Evaluator>(
-                 options.is_none() ? EvalConfig::Defaults() : options.cast<EvalConfig>(), threads);
+             return std::make_unique<Evaluator>(options.is_none() ? EvalConfig::Defaults() : options.cast<EvalConfig>(),
+                                                threads);
            }),
            arg("options") = pyb::none(), arg("threads") = 1)
       .def("evaluate", &EvaluateWithoutGil, arg("scene"), arg("sample"))

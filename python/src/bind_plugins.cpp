@@ -193,8 +193,9 @@ pyb::object MeasureToPython(const MeasureInfo& m) {
   d["id"] = m.id;
   d["name"] = m.name;
   d["modality"] = ToString(m.modality);
-  d["kind"] = m.kind == MeasureKind::kDescriptor ? "descriptor" : m.kind == MeasureKind::kCombination ? "combination"
-                                                                                                      : "fusion";
+  d["kind"] = m.kind == MeasureKind::kDescriptor    ? "descriptor"
+              : m.kind == MeasureKind::kCombination ? "combination"
+                                                    : "fusion";
   d["builtin"] = m.builtin;
   d["provenance"] = JsonToPython(m.provenance);
   return std::move(d);

@@ -102,9 +102,7 @@ Frame FrameFromNumpy(pyb::handle xyz, pyb::handle rgb, const Intrinsics& intrins
   return frame;
 }
 
-pyb::object JsonToPython(const Json& j) {
-  return pyb::module_::import("json").attr("loads")(j.dump());
-}
+pyb::object JsonToPython(const Json& j) { return pyb::module_::import("json").attr("loads")(j.dump()); }
 
 Json JsonFromPython(pyb::handle obj) {
   std::string text = pyb::str(pyb::module_::import("json").attr("dumps")(obj));

@@ -1,4 +1,5 @@
 """A tiny catalogue written with h5py from dataset/SCHEMA.md (version 1), for the harness tests."""
+
 import json
 import math
 
@@ -69,8 +70,9 @@ def add_view_samples(path, scene, poses, overlap=0.9):
             s.attrs["gt"] = g.attrs["gt"]
             s.attrs["rotation_deg"] = s.attrs["reference_angle_deg"] = float("nan")
             s.attrs["overlap"] = float(overlap)
-            for k, v in zip(("yaw_deg", "pitch_deg", "roll_deg", "tx_m", "ty_m", "tz_m"),
-                            (yaw, 0.0, 0.0, 0.0, 0.0, tz)):
+            for k, v in zip(
+                ("yaw_deg", "pitch_deg", "roll_deg", "tx_m", "ty_m", "tz_m"), (yaw, 0.0, 0.0, 0.0, 0.0, tz)
+            ):
                 s.attrs[k] = float(v)
             s.create_dataset("rgb", data=np.zeros((h, w, 3), np.uint8))
             s.create_dataset("xyz", data=np.full((h, w, 3), np.nan, np.float32))

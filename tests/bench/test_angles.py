@@ -6,9 +6,22 @@ import pytest
 from peers_lib.angles import angle_from_h_deg, angle_from_t_deg, signed_error_deg, wrap_deg
 
 
-@pytest.mark.parametrize("angle, wrapped", [
-    (0.0, 0.0), (180.0, 180.0), (-180.0, 180.0), (190.0, -170.0), (-190.0, 170.0),
-    (540.0, 180.0), (-540.0, 180.0), (359.5, -0.5), (-359.5, 0.5), (720.25, 0.25), (179.999, 179.999)])
+@pytest.mark.parametrize(
+    "angle, wrapped",
+    [
+        (0.0, 0.0),
+        (180.0, 180.0),
+        (-180.0, 180.0),
+        (190.0, -170.0),
+        (-190.0, 170.0),
+        (540.0, 180.0),
+        (-540.0, 180.0),
+        (359.5, -0.5),
+        (-359.5, 0.5),
+        (720.25, 0.25),
+        (179.999, 179.999),
+    ],
+)
 def test_wrap_deg_maps_into_half_open_interval(angle, wrapped):
     assert wrap_deg(angle) == pytest.approx(wrapped, abs=1e-9)
 

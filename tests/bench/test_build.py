@@ -1,4 +1,5 @@
 """The benchmark's scene list, on the real shared data (fails, does not skip, when it is missing)."""
+
 import os
 
 import pytest

@@ -7,16 +7,24 @@ from peers_lib import catalogue as cat
 
 @pytest.fixture
 def catalogue(tmp_path):
-    return write_catalogue(str(tmp_path / "c.h5"), {
-        "milk": ("exact", 0.0, [30.0, 0.0, 5.0]),
-        "pair": ("estimated", -0.6, [0.0, 10.0]),
-    })
+    return write_catalogue(
+        str(tmp_path / "c.h5"),
+        {
+            "milk": ("exact", 0.0, [30.0, 0.0, 5.0]),
+            "pair": ("estimated", -0.6, [0.0, 10.0]),
+        },
+    )
 
 
 def test_lists_every_sample_sorted_with_its_ground_truth(catalogue):
     refs = cat.list_samples(catalogue)
     assert [(r.scene, r.rotation_deg) for r in refs] == [
-        ("milk", 0.0), ("milk", 5.0), ("milk", 30.0), ("pair", 0.0), ("pair", 10.0)]
+        ("milk", 0.0),
+        ("milk", 5.0),
+        ("milk", 30.0),
+        ("pair", 0.0),
+        ("pair", 10.0),
+    ]
     pair10 = refs[-1]
     assert pair10.sample == "rot_+010.00" and pair10.sample_id == "pair/rot_+010.00"
     assert pair10.gt == "estimated"
@@ -26,9 +34,14 @@ def test_lists_every_sample_sorted_with_its_ground_truth(catalogue):
 
 def test_filters_by_scene_and_rotation(catalogue):
     assert [r.sample_id for r in cat.list_samples(catalogue, scenes=["pair"])] == [
-        "pair/rot_+000.00", "pair/rot_+010.00"]
+        "pair/rot_+000.00",
+        "pair/rot_+010.00",
+    ]
     assert [r.sample_id for r in cat.list_samples(catalogue, rotations=[0, 30.0000000001])] == [
-        "milk/rot_+000.00", "milk/rot_+030.00", "pair/rot_+000.00"]
+        "milk/rot_+000.00",
+        "milk/rot_+030.00",
+        "pair/rot_+000.00",
+    ]
 
 
 def test_loads_scene_and_sample_arrays(catalogue):
@@ -56,6 +69,7 @@ def test_refuses_other_schema_versions(tmp_path):
 
 def test_reads_version_2_and_skips_view_samples(tmp_path):
     import h5py
+
     path = write_catalogue(str(tmp_path / "v2.h5"), {"a": ("exact", 0.0, [0.0, 5.0])}, schema_version=2)
     with h5py.File(path, "a") as f:
         for s in f["scenes/a/samples"].values():
@@ -69,6 +83,7 @@ def test_reads_version_2_and_skips_view_samples(tmp_path):
 
 def test_names_a_missing_attribute(catalogue):
     import h5py
+
     with h5py.File(catalogue, "a") as f:
         del f["scenes/milk/samples/rot_+005.00"].attrs["reference_angle_deg"]
     with pytest.raises(cat.CatalogueError, match="rot_\\+005.00 lacks attribute reference_angle_deg"):

@@ -1,4 +1,5 @@
 """mdreg-eval's results.csv (eval/RESULTS.md) as the benchmark reads it."""
+
 import csv
 
 import pytest
@@ -7,9 +8,25 @@ from bench_helpers import write_catalogue
 from peers_lib import catalogue as cat
 from peers_lib.mdreg_results import ResultsError, read_results, run_eval
 
-COLUMNS = ["scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "measure_id", "measure",
-           "computed_rotation_deg", "error_deg", "abs_error_deg", "correspondences", "inliers",
-           "inlier_rate", "iterations", "seconds", "status", "reason"]
+COLUMNS = [
+    "scene",
+    "sample",
+    "gt",
+    "rotation_deg",
+    "reference_angle_deg",
+    "measure_id",
+    "measure",
+    "computed_rotation_deg",
+    "error_deg",
+    "abs_error_deg",
+    "correspondences",
+    "inliers",
+    "inlier_rate",
+    "iterations",
+    "seconds",
+    "status",
+    "reason",
+]
 
 
 def _write(path, rows, extra_columns=()):
@@ -23,28 +40,46 @@ def _write(path, rows, extra_columns=()):
 
 def _row(ref, measure_id, measure, computed, seconds=0.5, status="ok", error=None):
     err = "" if computed == "" else (computed - ref.reference_angle_deg if error is None else error)
-    return {"scene": ref.scene, "sample": ref.sample, "gt": ref.gt, "rotation_deg": ref.rotation_deg,
-            "reference_angle_deg": repr(ref.reference_angle_deg), "measure_id": measure_id,
-            "measure": measure, "computed_rotation_deg": computed, "error_deg": err,
-            "abs_error_deg": "" if err == "" else abs(err), "correspondences": 100, "inliers": 50,
-            "inlier_rate": 0.5, "iterations": 10, "seconds": seconds, "status": status,
-            "reason": "" if status == "ok" else "too few inliers"}
+    return {
+        "scene": ref.scene,
+        "sample": ref.sample,
+        "gt": ref.gt,
+        "rotation_deg": ref.rotation_deg,
+        "reference_angle_deg": repr(ref.reference_angle_deg),
+        "measure_id": measure_id,
+        "measure": measure,
+        "computed_rotation_deg": computed,
+        "error_deg": err,
+        "abs_error_deg": "" if err == "" else abs(err),
+        "correspondences": 100,
+        "inliers": 50,
+        "inlier_rate": 0.5,
+        "iterations": 10,
+        "seconds": seconds,
+        "status": status,
+        "reason": "" if status == "ok" else "too few inliers",
+    }
 
 
 @pytest.fixture
 def samples(tmp_path):
-    path = write_catalogue(str(tmp_path / "c.h5"), {
-        "milk": ("exact", 0.0, [0.0, 30.0]), "pair": ("estimated", -0.6, [10.0])})
+    path = write_catalogue(
+        str(tmp_path / "c.h5"), {"milk": ("exact", 0.0, [0.0, 30.0]), "pair": ("estimated", -0.6, [10.0])}
+    )
     return cat.list_samples(path)
 
 
 def test_reads_rows_and_recomputes_the_error_from_the_catalogue(tmp_path, samples):
     milk0, milk30, pair10 = samples
-    path = _write(tmp_path / "results.csv", [
-        _row(milk0, 0, "SIFT", 0.01, 0.25), _row(milk0, 11, "MDv+", -0.002, 0.75),
-        _row(milk30, 11, "MDv+", "", 1.0, status="failed"),
-        _row(pair10, 11, "MDv+", 9.45, 2.0),
-    ])
+    path = _write(
+        tmp_path / "results.csv",
+        [
+            _row(milk0, 0, "SIFT", 0.01, 0.25),
+            _row(milk0, 11, "MDv+", -0.002, 0.75),
+            _row(milk30, 11, "MDv+", "", 1.0, status="failed"),
+            _row(pair10, 11, "MDv+", 9.45, 2.0),
+        ],
+    )
     rows, missing, per_sample = read_results(path, samples, threads=1)
     assert missing == []
     by = {(r["scene"], r["sample"], r["method"]): r for r in rows}
@@ -74,7 +109,8 @@ def test_wraps_across_the_seam(tmp_path, samples):
 
 def test_ignores_samples_not_selected(tmp_path, samples):
     rows, missing, _ = read_results(
-        _write(tmp_path / "r.csv", [_row(samples[0], 0, "SIFT", 0.0)]), samples[1:], threads=1)
+        _write(tmp_path / "r.csv", [_row(samples[0], 0, "SIFT", 0.0)]), samples[1:], threads=1
+    )
     assert rows == [] and len(missing) == 2
 
 
@@ -109,10 +145,12 @@ def test_a_missing_evaluator_is_reported_not_run(tmp_path):
 
 def test_run_info_and_sample_count_give_the_whole_run_time_per_sample(tmp_path, samples):
     from peers_lib.mdreg_results import count_samples, read_run_info, write_run_info
+
     assert read_run_info(str(tmp_path)) is None
     write_run_info(str(tmp_path), 12.0, 2, ["mdreg-eval"])
     assert read_run_info(str(tmp_path))["wall_seconds"] == 12.0
-    path = _write(tmp_path / "results.csv", [
-        _row(samples[0], 0, "SIFT", 0.0), _row(samples[0], 11, "MDv+", 0.0),
-        _row(samples[1], 0, "SIFT", 30.0)])
+    path = _write(
+        tmp_path / "results.csv",
+        [_row(samples[0], 0, "SIFT", 0.0), _row(samples[0], 11, "MDv+", 0.0), _row(samples[1], 0, "SIFT", 30.0)],
+    )
     assert count_samples(path) == 2

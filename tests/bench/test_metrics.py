@@ -1,4 +1,5 @@
 """eval/METRICS.md (metrics_version 1) as the peers compute it, on hand-computed cases."""
+
 import math
 
 import numpy as np
@@ -62,10 +63,12 @@ def _r(rre, rte, rmse, status="ok"):
 
 
 def test_summary_counts_failures_as_wrong_and_keeps_the_threshold_rules():
-    rows = [_r(0.5, 0.01, 0.01),
-            _r(1.0, 0.02, 0.19),         # exactly on 1 deg / 2 cm: inclusive, counts
-            _r(3.5, 0.25, 0.2),          # RMSE exactly 0.2: strict, does not count
-            _r(math.nan, math.nan, math.nan, status="failed")]
+    rows = [
+        _r(0.5, 0.01, 0.01),
+        _r(1.0, 0.02, 0.19),  # exactly on 1 deg / 2 cm: inclusive, counts
+        _r(3.5, 0.25, 0.2),  # RMSE exactly 0.2: strict, does not count
+        _r(math.nan, math.nan, math.nan, status="failed"),
+    ]
     s = metrics.pose_summary(rows)
     assert s["pairs"] == 4 and s["failures"] == 1
     assert s["mean_rre_deg"] == pytest.approx(5.0 / 3)
@@ -90,8 +93,14 @@ def test_ir_gt_2d_projects_a_through_the_ground_truth():
     K = np.array([[525.0, 0, 320.0], [0, 525.0, 240.0], [0, 0, 1]])
     T = _T(t=(0.1, 0, 0))  # (0, 0, 1) -> (0.1, 0, 1) -> u = 525 * 0.1 + 320 = 372.5, v = 240
     a = np.array([[0, 0, 1.0], [0, 0, 1.0], [0, 0, 1.0], [0, 0, -2.0]])
-    b = np.array([[372.5, 240.0], [375.5, 240.0],   # on it; exactly 3 px away (inclusive)
-                  [372.5, 243.01], [320.0, 240.0]])  # 3.01 px away; a point behind the camera
+    b = np.array(
+        [
+            [372.5, 240.0],
+            [375.5, 240.0],  # on it; exactly 3 px away (inclusive)
+            [372.5, 243.01],
+            [320.0, 240.0],
+        ]
+    )  # 3.01 px away; a point behind the camera
     assert metrics.ir_gt_2d(a, b, T, K) == pytest.approx(0.5)
     assert math.isnan(metrics.ir_gt_2d(np.zeros((0, 3)), np.zeros((0, 2)), T, K))
     with pytest.raises(ValueError, match="2 points of A against 1"):

@@ -1,4 +1,5 @@
 """View samples (6-DoF) in the harness: catalogue listing, lifting, mdreg's rows, peer rows, report."""
+
 import csv
 import math
 import re
@@ -38,6 +39,7 @@ def test_lists_view_samples_by_kind_with_overlap_angle_and_pose(catalogue):
 
 def test_a_view_sample_without_overlap_is_refused(catalogue):
     import h5py
+
     with h5py.File(catalogue, "a") as f:
         del f[f"scenes/milk/samples/{VIEW}"].attrs["overlap"]
     with pytest.raises(cat.CatalogueError, match=re.escape(f"{VIEW} lacks attribute overlap")):
@@ -53,8 +55,21 @@ def test_lift_back_projects_keypoints_with_the_depth_of_their_nearest_pixel():
     assert np.all(np.isnan(p[1]))  # no depth there
 
 
-COLUMNS = ["scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "measure_id", "measure",
-           "computed_rotation_deg", "error_deg", "abs_error_deg", "seconds", "status", "reason"]
+COLUMNS = [
+    "scene",
+    "sample",
+    "gt",
+    "rotation_deg",
+    "reference_angle_deg",
+    "measure_id",
+    "measure",
+    "computed_rotation_deg",
+    "error_deg",
+    "abs_error_deg",
+    "seconds",
+    "status",
+    "reason",
+]
 POSE = ["rre_deg", "rte_m", "rmse_m", "ir_gt", "kind", "overlap", "view_angle_deg"]
 
 
@@ -69,26 +84,43 @@ def _write(path, rows, columns):
 
 def _mdreg_row(ref, measure, rre, rte, rmse, status="ok", overlap=None, kind=None):
     view = ref.kind == "view"
-    return {"scene": ref.scene, "sample": ref.sample, "gt": ref.gt,
-            "rotation_deg": "" if view else ref.rotation_deg,
-            "reference_angle_deg": "" if view else repr(ref.reference_angle_deg),
-            "measure_id": 11, "measure": measure,
-            "computed_rotation_deg": "" if view else ref.reference_angle_deg,
-            "error_deg": "" if view else 0.0, "abs_error_deg": "" if view else 0.0, "seconds": 0.5,
-            "status": status, "reason": "" if status == "ok" else "too few inliers",
-            "rre_deg": rre, "rte_m": rte, "rmse_m": rmse, "ir_gt": 0.4,
-            "kind": kind or ref.kind, "overlap": ref.overlap if overlap is None else overlap,
-            "view_angle_deg": ref.view_angle_deg}
+    return {
+        "scene": ref.scene,
+        "sample": ref.sample,
+        "gt": ref.gt,
+        "rotation_deg": "" if view else ref.rotation_deg,
+        "reference_angle_deg": "" if view else repr(ref.reference_angle_deg),
+        "measure_id": 11,
+        "measure": measure,
+        "computed_rotation_deg": "" if view else ref.reference_angle_deg,
+        "error_deg": "" if view else 0.0,
+        "abs_error_deg": "" if view else 0.0,
+        "seconds": 0.5,
+        "status": status,
+        "reason": "" if status == "ok" else "too few inliers",
+        "rre_deg": rre,
+        "rte_m": rte,
+        "rmse_m": rmse,
+        "ir_gt": 0.4,
+        "kind": kind or ref.kind,
+        "overlap": ref.overlap if overlap is None else overlap,
+        "view_angle_deg": ref.view_angle_deg,
+    }
 
 
 def test_mdreg_view_rows_come_from_the_metric_columns(tmp_path, catalogue):
     samples = cat.list_samples(catalogue, kinds=("rotation", "view"))
     by_name = {r.sample: r for r in samples}
     rot0, v30, v_m10 = by_name["rot_+000.00"], by_name[VIEW], by_name[view_name(-10, 0, 0, 0, 0, 0)]
-    path = _write(tmp_path / "results.csv", [
-        _mdreg_row(rot0, "MDv+", "", "", ""),
-        _mdreg_row(v30, "MDv+", 0.05, 0.003, 0.004),
-        _mdreg_row(v_m10, "MDv+", "", "", "", status="failed")], COLUMNS + POSE)
+    path = _write(
+        tmp_path / "results.csv",
+        [
+            _mdreg_row(rot0, "MDv+", "", "", ""),
+            _mdreg_row(v30, "MDv+", 0.05, 0.003, 0.004),
+            _mdreg_row(v_m10, "MDv+", "", "", "", status="failed"),
+        ],
+        COLUMNS + POSE,
+    )
     rows, missing, _ = read_results(path, samples, threads=1)
     by = {r["sample"]: r for r in rows}
     assert missing == ["milk/rot_+005.00"]
@@ -103,8 +135,7 @@ def test_mdreg_view_rows_come_from_the_metric_columns(tmp_path, catalogue):
 
 def test_mdreg_results_without_the_metric_columns_leave_view_rows_out_and_say_so(tmp_path, catalogue):
     samples = cat.list_samples(catalogue, kinds=("rotation", "view"))
-    path = _write(tmp_path / "results.csv", [_mdreg_row(s, "SIFT", "", "", "") for s in samples],
-                  COLUMNS)
+    path = _write(tmp_path / "results.csv", [_mdreg_row(s, "SIFT", "", "", "") for s in samples], COLUMNS)
     notes = []
     rows, missing, _ = read_results(path, samples, threads=1, notes=notes)
     assert [r["sample_kind"] for r in rows] == ["rotation", "rotation"] and missing == []
@@ -114,12 +145,14 @@ def test_mdreg_results_without_the_metric_columns_leave_view_rows_out_and_say_so
 
 def test_mdreg_view_rows_must_agree_with_the_catalogue(tmp_path, catalogue):
     samples = cat.list_samples(catalogue, kinds=("view",))
-    bad_overlap = _write(tmp_path / "a.csv", [_mdreg_row(samples[0], "MDv+", 0.1, 0.0, 0.0,
-                                                         overlap=0.5)], COLUMNS + POSE)
+    bad_overlap = _write(
+        tmp_path / "a.csv", [_mdreg_row(samples[0], "MDv+", 0.1, 0.0, 0.0, overlap=0.5)], COLUMNS + POSE
+    )
     with pytest.raises(ResultsError, match="overlap 0.5, catalogue says 0.8"):
         read_results(bad_overlap, samples, threads=1)
-    bad_kind = _write(tmp_path / "b.csv", [_mdreg_row(samples[0], "MDv+", 0.1, 0.0, 0.0,
-                                                      kind="rotation")], COLUMNS + POSE)
+    bad_kind = _write(
+        tmp_path / "b.csv", [_mdreg_row(samples[0], "MDv+", 0.1, 0.0, 0.0, kind="rotation")], COLUMNS + POSE
+    )
     with pytest.raises(ResultsError, match="kind 'rotation', catalogue says 'view'"):
         read_results(bad_kind, samples, threads=1)
     wrong_angle = _mdreg_row(samples[0], "MDv+", 0.1, 0.0, 0.0)
@@ -127,8 +160,7 @@ def test_mdreg_view_rows_must_agree_with_the_catalogue(tmp_path, catalogue):
     bad_angle = _write(tmp_path / "d.csv", [wrong_angle], COLUMNS + POSE)
     with pytest.raises(ResultsError, match="view_angle_deg 29.9, the catalogue's"):
         read_results(bad_angle, samples, threads=1)
-    bad_rre = _write(tmp_path / "c.csv", [_mdreg_row(samples[0], "MDv+", -1.0, 0.0, 0.0)],
-                     COLUMNS + POSE)
+    bad_rre = _write(tmp_path / "c.csv", [_mdreg_row(samples[0], "MDv+", -1.0, 0.0, 0.0)], COLUMNS + POSE)
     with pytest.raises(ResultsError, match="out of range"):
         read_results(bad_rre, samples, threads=1)
 
@@ -148,9 +180,15 @@ def test_peer_view_row_scores_the_estimate_and_keeps_a_failure_a_failure(catalog
     T_gt = _T(30.0, 0.2)
     est = T_gt.copy()
     est[0, 3] += 0.01  # 1 cm off in x, rotation exact
-    result = {"status": "ok", "reason": "", "T": est, "time": Lap(1.0, 0.5),
-              "model_time": Lap(4.0, 2.0), "details": {},
-              "correspondences_3d2d": (pts, np.array([[320.0, 240.0], [0.0, 0.0]]))}
+    result = {
+        "status": "ok",
+        "reason": "",
+        "T": est,
+        "time": Lap(1.0, 0.5),
+        "model_time": Lap(4.0, 2.0),
+        "details": {},
+        "correspondences_3d2d": (pts, np.array([[320.0, 240.0], [0.0, 0.0]])),
+    }
     r = make_view_row(ref, "cv-SIFT-PnP-MAGSAC", 1, result, 4, T_gt, pts, K)
     assert r["sample_kind"] == "view" and r["status"] == "ok"
     assert r["rre_deg"] == pytest.approx(0.0, abs=1e-9)
@@ -160,36 +198,58 @@ def test_peer_view_row_scores_the_estimate_and_keeps_a_failure_a_failure(catalog
     # T_gt projects (0, 0, 1) to u = 320 + 525 * 0.5 / 1.066 (not 320) and (0.1, 0, 1) nowhere
     # near (0, 0): no correspondence is right
     assert r["ir_gt"] == 0.0
-    failed = make_view_row(ref, "o3d-FPFH-RANSAC", 1, dict(result, status="failed", T=None,
-                                                          reason="RANSAC found no model",
-                                                          correspondences_3d2d=None),
-                           4, T_gt, pts, K)
+    failed = make_view_row(
+        ref,
+        "o3d-FPFH-RANSAC",
+        1,
+        dict(result, status="failed", T=None, reason="RANSAC found no model", correspondences_3d2d=None),
+        4,
+        T_gt,
+        pts,
+        K,
+    )
     assert failed["status"] == "failed" and failed["reason"] == "RANSAC found no model"
     assert math.isnan(failed["rre_deg"]) and math.isnan(failed["ir_gt"])
     assert failed["family"] == "open3d"
     # an "ok" without a finite estimate is a failure, never a made-up motion
-    nan_T = make_view_row(ref, "cv-SIFT-PnP-MAGSAC", 1, dict(result, T=np.full((4, 4), np.nan)),
-                          4, T_gt, pts, K)
+    nan_T = make_view_row(ref, "cv-SIFT-PnP-MAGSAC", 1, dict(result, T=np.full((4, 4), np.nan)), 4, T_gt, pts, K)
     assert nan_T["status"] == "failed" and nan_T["reason"] == "no finite 4x4 estimate"
 
 
 def _vrow(method, rre, rte, angle, overlap, status="ok", threads=1, seconds=1.0):
-    return {"sample_kind": "view", "scene": "s", "sample": f"v{angle}-{overlap}", "gt": "exact",
-            "method": method, "family": "mdreg" if method.startswith("mdreg-") else "opencv",
-            "threads": threads, "status": status, "reason": "" if status == "ok" else "no model",
-            "rre_deg": rre, "rte_m": rte, "rmse_m": rte, "ir_gt": 0.5, "seconds": seconds,
-            "view_angle_deg": angle, "overlap": overlap}
+    return {
+        "sample_kind": "view",
+        "scene": "s",
+        "sample": f"v{angle}-{overlap}",
+        "gt": "exact",
+        "method": method,
+        "family": "mdreg" if method.startswith("mdreg-") else "opencv",
+        "threads": threads,
+        "status": status,
+        "reason": "" if status == "ok" else "no model",
+        "rre_deg": rre,
+        "rte_m": rte,
+        "rmse_m": rte,
+        "ir_gt": 0.5,
+        "seconds": seconds,
+        "view_angle_deg": angle,
+        "overlap": overlap,
+    }
 
 
 def test_view_summary_tables_and_bins():
-    rows = [_vrow("cv-SIFT-PnP-MAGSAC", 0.5, 0.01, 2.0, 0.95),
-            _vrow("cv-SIFT-PnP-MAGSAC", 2.0, 0.05, 20.0, 0.6),
-            _vrow("cv-SIFT-PnP-MAGSAC", math.nan, math.nan, 40.0, 0.4, status="failed"),
-            _vrow("cv-SIFT-PnP-MAGSAC", 9.0, 9.0, 40.0, 0.4, threads=2, seconds=0.5),  # timing only
-            _vrow("mdreg-MDv+", 0.01, 0.001, 2.0, 0.95), _vrow("mdreg-MDv+", 0.02, 0.002, 20.0, 0.6),
-            _vrow("mdreg-MDv+", 0.03, 0.003, 40.0, 0.4)]
-    rows.append({"scene": "s", "sample": "rot_+000.00", "gt": "exact", "method": "cv-SIFT-RANSAC",
-                 "threads": 1, "status": "ok"})  # a rotation row: not a view row
+    rows = [
+        _vrow("cv-SIFT-PnP-MAGSAC", 0.5, 0.01, 2.0, 0.95),
+        _vrow("cv-SIFT-PnP-MAGSAC", 2.0, 0.05, 20.0, 0.6),
+        _vrow("cv-SIFT-PnP-MAGSAC", math.nan, math.nan, 40.0, 0.4, status="failed"),
+        _vrow("cv-SIFT-PnP-MAGSAC", 9.0, 9.0, 40.0, 0.4, threads=2, seconds=0.5),  # timing only
+        _vrow("mdreg-MDv+", 0.01, 0.001, 2.0, 0.95),
+        _vrow("mdreg-MDv+", 0.02, 0.002, 20.0, 0.6),
+        _vrow("mdreg-MDv+", 0.03, 0.003, 40.0, 0.4),
+    ]
+    rows.append(
+        {"scene": "s", "sample": "rot_+000.00", "gt": "exact", "method": "cv-SIFT-RANSAC", "threads": 1, "status": "ok"}
+    )  # a rotation row: not a view row
     ss = report.view_summarise(rows, 1, [1, 2], {1: {"s/v2.0-0.95": 3.0}})
     by = {s["method"]: s for s in ss}
     sift = by["cv-SIFT-PnP-MAGSAC"]
@@ -211,7 +271,19 @@ def test_view_summary_tables_and_bins():
 
 def test_view_build_arguments_are_the_targets_grid_and_random_poses():
     from peers_lib import build
+
     args = build.view_args([-30, 0, 30], [-30, 0, 30], [-0.2, 0.0, 0.2], 5, 30.0, 0.2, 1)
-    assert args == ["--yaw=-30,0,30", "--pitch=-30,0,30", "--tz=-0.2,0,0.2", "--random", "5",
-                    "--max-angle", "30", "--max-translation", "0.2", "--seed", "1"]
+    assert args == [
+        "--yaw=-30,0,30",
+        "--pitch=-30,0,30",
+        "--tz=-0.2,0,0.2",
+        "--random",
+        "5",
+        "--max-angle",
+        "30",
+        "--max-translation",
+        "0.2",
+        "--seed",
+        "1",
+    ]
     assert build.view_args(None, None, [0.1], 0, 30.0, 0.2, 1) == ["--tz=0.1"]

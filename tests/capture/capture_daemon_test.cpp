@@ -162,7 +162,7 @@ class DaemonClients : public ::testing::Test {
     const std::string bin = test::BinDir() + "/mdreg-capture";
     const std::string pcd = test::DataDir() + "/kinect/grabber_sequences/pcd";
     const std::string out = dir_ + "/out", log = dir_ + "/daemon.log";
-    std::vector<std::string> args = {bin,    "daemon", "--fps",    "30",    "--loop",    "--source", pcd,
+    std::vector<std::string> args = {bin,     "daemon", "--fps",    "30",    "--loop",   "--source", pcd,
                                      "--out", out,      "--socket", socket_, "--gap-ms", "50"};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -252,8 +252,7 @@ TEST_F(DaemonClients, ADribblerIsCutOffAtItsDeadline) {
   // A valid request, one byte every 400 ms: its newline would come at 2.4 s, past the 2 s deadline.
   Dribbler dribbler(socket_, "status\n", 400);
   ASSERT_TRUE(dribbler.connected());
-  for (int i = 0; i < 200 && !dribbler.finished(); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  for (int i = 0; i < 200 && !dribbler.finished(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   dribbler.Stop();
   const Reply& r = dribbler.reply();
   EXPECT_TRUE(r.closed) << "the daemon let a dribbler run past its deadline: " << r.text;

@@ -129,8 +129,8 @@ TEST_F(CaptureE2E, ReplayPairWritesAnIngestibleScene) {
   ASSERT_EQ(a.Pixels(), src.Pixels());
   EXPECT_EQ(a.CountValid(), src.CountValid());
   EXPECT_EQ(m["files"]["A.pcd"]["sha256"], Sha256File(scene + "/A.pcd"));
-  for (const char* k : {"backend", "device", "uri", "color_intrinsics", "depth_intrinsics", "registration",
-                        "snapshots", "temporal_noise", "noise_model", "host", "software", "config"})
+  for (const char* k : {"backend", "device", "uri", "color_intrinsics", "depth_intrinsics", "registration", "snapshots",
+                        "temporal_noise", "noise_model", "host", "software", "config"})
     EXPECT_TRUE(m.contains(k)) << k;
   // Frames 1 and 2 are 0.25 s apart: the timestamps come from their file names.
   EXPECT_NEAR(m["snapshots"]["B"]["frames"][0]["depth_timestamp_us"].get<double>() -
@@ -142,14 +142,16 @@ TEST_F(CaptureE2E, ReplayPairWritesAnIngestibleScene) {
   EXPECT_GT(band["median_abs_dz_m"].get<double>(), 0.0);
   EXPECT_LT(band["median_abs_dz_m"].get<double>(), 0.01);
   // The same name again is refused; the first scene is untouched.
-  Result again = Sh(Bin("mdreg-capture") + " pair --fps 0 --source " + PcdDir() + " --out " + dir_ + "/out --scene desk");
+  Result again =
+      Sh(Bin("mdreg-capture") + " pair --fps 0 --source " + PcdDir() + " --out " + dir_ + "/out --scene desk");
   EXPECT_NE(again.code, 0);
   EXPECT_NE(again.output.find("already exists"), std::string::npos) << again.output;
 }
 
 TEST_F(CaptureE2E, DatasetIngestReadsWhatPairWrites) {
   const std::string out = dir_ + "/cap";
-  Result r = Sh(Bin("mdreg-capture") + " pair --fps 0 --source " + PcdDir() + " --out " + out + " --scene desk --gap-ms 0");
+  Result r =
+      Sh(Bin("mdreg-capture") + " pair --fps 0 --source " + PcdDir() + " --out " + out + " --scene desk --gap-ms 0");
   ASSERT_EQ(r.code, 0) << r.output;
   // A killed pair leaves a hidden temporary directory: ingest must skip it.
   fs::create_directories(out + "/.half.tmp-1-0");
@@ -214,7 +216,8 @@ TEST_F(CaptureE2E, FreenectUnderFakenectReproducesTheFramesWithinRawQuantisation
     EXPECT_GT(checked, src.Pixels() / 2);
   }
   // fakenect does not loop: three frames make one pair, a second needs frames 3 and 4.
-  Result tail = Sh(Fakenect(dump) + " pair --backend freenect --out " + dir_ + "/out --scene fk2 --gap-ms 0 --average 2");
+  Result tail =
+      Sh(Fakenect(dump) + " pair --backend freenect --out " + dir_ + "/out --scene fk2 --gap-ms 0 --average 2");
   EXPECT_NE(tail.code, 0);
   EXPECT_NE(tail.output.find("end of input"), std::string::npos) << tail.output;
   EXPECT_FALSE(fs::exists(dir_ + "/out/fk2"));
@@ -258,8 +261,10 @@ TEST_F(CaptureE2E, NoDeviceIsAClearErrorNamingTheBackend) {
 }
 
 TEST_F(CaptureE2E, BadSceneNamesAreRefusedOnTheCommandLine) {
-  for (const std::string& name : std::vector<std::string>{"..", "a/b", "/tmp/abs", std::string(129, 'n'), "'a\tb'", "'a\x01'"}) {
-    Result r = Sh(Bin("mdreg-capture") + " pair --fps 0 --source " + PcdDir() + " --out " + dir_ + "/out --scene " + name);
+  for (const std::string& name :
+       std::vector<std::string>{"..", "a/b", "/tmp/abs", std::string(129, 'n'), "'a\tb'", "'a\x01'"}) {
+    Result r =
+        Sh(Bin("mdreg-capture") + " pair --fps 0 --source " + PcdDir() + " --out " + dir_ + "/out --scene " + name);
     EXPECT_NE(r.code, 0) << name;
     EXPECT_NE(r.output.find("scene name"), std::string::npos) << r.output;
   }
@@ -310,7 +315,8 @@ TEST_F(CaptureE2E, DumpConfigPrintsWhatConfigReadsBack) {
   EXPECT_FALSE(fs::exists(dir_ + "/out/never"));
 
   // record: both limits in one run is an error (a file lists both, 0 meaning no limit).
-  Result both = Sh(Bin("mdreg-capture") + " record --source " + PcdDir() + " --out " + dir_ + " --seconds 1 --frames 2");
+  Result both =
+      Sh(Bin("mdreg-capture") + " record --source " + PcdDir() + " --out " + dir_ + " --seconds 1 --frames 2");
   EXPECT_EQ(both.code, 1) << both.output;
   EXPECT_NE(both.output.find("not both"), std::string::npos) << both.output;
 }
@@ -411,9 +417,9 @@ TEST_F(CaptureE2E, RecordSurvivesALostDeviceByReconnecting) {
   // Removing the last ten frames while recording loses the "device"; it is reopened and the
   // recording goes on.
   const std::string src = LinkFrames(dir_ + "/frames");
-  const pid_t pid = Spawn(Bin("mdreg-capture") + " record --fps 30 --loop --source " + src + " --out " + dir_ +
-                              " --scene lost --frames 60",
-                          dir_ + "/lost.log");
+  const pid_t pid = Spawn(
+      Bin("mdreg-capture") + " record --fps 30 --loop --source " + src + " --out " + dir_ + " --scene lost --frames 60",
+      dir_ + "/lost.log");
   std::this_thread::sleep_for(std::chrono::milliseconds(400));
   UnplugLastTen(src);
   EXPECT_EQ(WaitExit(pid), 0);
@@ -521,8 +527,8 @@ std::size_t MismatchWithClosestGrabberFrame(const Frame& a) {
 
 TEST_F(CaptureE2E, Openni2PairAndRecordThroughTheReplayDriver) {
   const std::string env = "MDREG_OPENNI2_REPLAY_DIR=" + PcdDir() + " ";
-  Result r = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " pair --backend openni2 --out " + dir_ +
-                                            "/out --scene on --gap-ms 0"));
+  Result r = Sh(WithPrivateOpenni(
+      dir_, env + Bin("mdreg-capture") + " pair --backend openni2 --out " + dir_ + "/out --scene on --gap-ms 0"));
   ASSERT_EQ(r.code, 0) << r.output;
   Json m = LoadMeta(dir_ + "/out/on/meta.json");
   EXPECT_EQ(m["backend"], "openni2");
@@ -534,8 +540,8 @@ TEST_F(CaptureE2E, Openni2PairAndRecordThroughTheReplayDriver) {
   // Like a live sensor the driver runs from stream start, so A is whichever of the three frames came
   // first: compare with each, the match must be exact to the millimetre.
   EXPECT_EQ(MismatchWithClosestGrabberFrame(LoadPcd(dir_ + "/out/on/A.pcd")), 0u);
-  Result rec = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " record --backend openni2 --out " + dir_ +
-                                              " --scene onrec --frames 15"));
+  Result rec = Sh(WithPrivateOpenni(
+      dir_, env + Bin("mdreg-capture") + " record --backend openni2 --out " + dir_ + " --scene onrec --frames 15"));
   ASSERT_EQ(rec.code, 0) << rec.output;
   Json rm = LoadMeta(dir_ + "/onrec/meta.json");
   EXPECT_TRUE(rm["complete"].get<bool>());
@@ -552,8 +558,8 @@ TEST_F(CaptureE2E, Openni2RecordsAnOniAndCapturesBackFromIt) {
   // openni::Recorder writes an .oni of the device; OpenNI2's own file driver plays it back.
   const std::string env = "MDREG_OPENNI2_REPLAY_DIR=" + PcdDir() + " ";
   const std::string oni = dir_ + "/rec.oni";
-  Result rec = Sh(WithPrivateOpenni(dir_, env + Bin("mdreg-capture") + " oni-record --backend openni2 --out " + oni +
-                                              " --frames 6"));
+  Result rec = Sh(WithPrivateOpenni(
+      dir_, env + Bin("mdreg-capture") + " oni-record --backend openni2 --out " + oni + " --frames 6"));
   ASSERT_EQ(rec.code, 0) << rec.output;
   const Json written = LastJson(rec.output);
   EXPECT_EQ(written["frames_grabbed"], 6);
@@ -593,8 +599,8 @@ TEST_F(CaptureE2E, Openni2RecordsAnOniAndCapturesBackFromIt) {
   }
 
   // A pair at the recording's own rate.
-  Result pair = Sh(WithPrivateOpenni(dir_, Bin("mdreg-capture") + " pair --backend openni2 --device " + oni + " --out " +
-                                               dir_ + "/out --scene fromoni --gap-ms 0"));
+  Result pair = Sh(WithPrivateOpenni(dir_, Bin("mdreg-capture") + " pair --backend openni2 --device " + oni +
+                                               " --out " + dir_ + "/out --scene fromoni --gap-ms 0"));
   ASSERT_EQ(pair.code, 0) << pair.output;
   EXPECT_EQ(MismatchWithClosestGrabberFrame(LoadPcd(dir_ + "/out/fromoni/A.pcd")), 0u);
   EXPECT_EQ(MismatchWithClosestGrabberFrame(LoadPcd(dir_ + "/out/fromoni/B.pcd")), 0u);
@@ -676,15 +682,16 @@ TEST_F(DaemonE2E, SocketIsPrivateAndCommandsWork) {
   EXPECT_TRUE(IntrinsicsFromMeta(m).has_value());
 
   // Malformed and dangerous requests: an error reply each, and the daemon goes on.
-  for (const std::string& bad : std::vector<std::string>{"snap ..", "snap a/b", "snap /etc", "snap " + std::string(129, 'n'), "reboot",
+  for (const std::string& bad :
+       std::vector<std::string>{"snap ..", "snap a/b", "snap /etc", "snap " + std::string(129, 'n'), "reboot",
                                 "status%20now", "snap desk", "record stop"}) {
     Json e = Ctl(bad, &code);
     EXPECT_NE(code, 0) << bad;
     EXPECT_FALSE(e["ok"].get<bool>()) << bad;
     EXPECT_TRUE(e["error"].is_string()) << bad;
   }
-  for (const std::string& bytes : std::vector<std::string>{std::string("snap a\0b\n", 9), std::string("snap a\x01\n"), std::string("status \n"),
-                                  std::string(2000, 'x') + "\n"}) {
+  for (const std::string& bytes : std::vector<std::string>{std::string("snap a\0b\n", 9), std::string("snap a\x01\n"),
+                                                           std::string("status \n"), std::string(2000, 'x') + "\n"}) {
     Json e = Json::parse(Raw(socket_, bytes), nullptr, false);
     ASSERT_FALSE(e.is_discarded());
     EXPECT_FALSE(e["ok"].get<bool>());

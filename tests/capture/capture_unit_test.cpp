@@ -78,10 +78,30 @@ TEST(Protocol, ParsesTheKnownCommands) {
 }
 
 TEST(Protocol, RejectsMalformedRequests) {
-  for (const std::string& bad : std::vector<std::string>{"", "STATUS", "status ", " status", "status now", "snap", "snap a  100", "snap a 10x", "snap a -5",
-        "snap a 99999999", "snap a 1 2", "snap .. ", "snap ..", "snap a/b", "snap /abs", "record", "record go",
-        "record stop now", "reboot", std::string("snap a\0b", 8), "snap a\x01", "snap \xc3\xa9t\xc3\xa9",
-        "snap " + std::string(200, 'x'), std::string(600, 's')})
+  for (const std::string& bad : std::vector<std::string>{"",
+                                                         "STATUS",
+                                                         "status ",
+                                                         " status",
+                                                         "status now",
+                                                         "snap",
+                                                         "snap a  100",
+                                                         "snap a 10x",
+                                                         "snap a -5",
+                                                         "snap a 99999999",
+                                                         "snap a 1 2",
+                                                         "snap .. ",
+                                                         "snap ..",
+                                                         "snap a/b",
+                                                         "snap /abs",
+                                                         "record",
+                                                         "record go",
+                                                         "record stop now",
+                                                         "reboot",
+                                                         std::string("snap a\0b", 8),
+                                                         "snap a\x01",
+                                                         "snap \xc3\xa9t\xc3\xa9",
+                                                         "snap " + std::string(200, 'x'),
+                                                         std::string(600, 's')})
     EXPECT_THROW(ParseCommand(bad), Error) << "accepted: " << bad;
   // A bad byte is named in hex (it was printed in decimal behind "0x": 0xff read "0x255").
   try {

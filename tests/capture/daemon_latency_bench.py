@@ -8,6 +8,7 @@ the other, --interval-ms apart. Prints one JSON line: count, failures, median an
 
   python tests/capture/daemon_latency_bench.py --bin build/bin/mdreg-capture --idle 10 --dribblers 1
 """
+
 import argparse
 import json
 import os
@@ -99,8 +100,12 @@ def main():
     ap.add_argument("--requests", type=int, default=100)
     ap.add_argument("--idle", type=int, default=0)
     ap.add_argument("--dribblers", type=int, default=0)
-    ap.add_argument("--interval-ms", type=float, default=50.0,
-                    help="pause between requests, so that they span the load's deadlines and reconnects")
+    ap.add_argument(
+        "--interval-ms",
+        type=float,
+        default=50.0,
+        help="pause between requests, so that they span the load's deadlines and reconnects",
+    )
     ap.add_argument("--timeout", type=float, default=30.0, help="s per status request")
     ap.add_argument("--budget", type=float, default=120.0, help="s for all requests; stop early beyond")
     args = ap.parse_args()
@@ -109,9 +114,22 @@ def main():
     sock = os.path.join(work, "sock", "capture.sock")
     log = open(os.path.join(work, "daemon.log"), "w")
     daemon = subprocess.Popen(
-        [args.bin, "daemon", "--fps", "30", "--loop", "--source",
-         os.path.join(args.data, "kinect/grabber_sequences/pcd"), "--out", os.path.join(work, "out"),
-         "--socket", sock], stdout=log, stderr=log)
+        [
+            args.bin,
+            "daemon",
+            "--fps",
+            "30",
+            "--loop",
+            "--source",
+            os.path.join(args.data, "kinect/grabber_sequences/pcd"),
+            "--out",
+            os.path.join(work, "out"),
+            "--socket",
+            sock,
+        ],
+        stdout=log,
+        stderr=log,
+    )
     stop = threading.Event()
     threads = []
     try:
@@ -136,12 +154,20 @@ def main():
                 failures.append(str(e))
             time.sleep(args.interval_ms / 1000)
         ms = [1000 * t for t in times]
-        print(json.dumps({
-            "idle": args.idle, "dribblers": args.dribblers, "requests": len(times), "failures": len(failures),
-            "median_ms": round(statistics.median(ms), 2) if ms else None,
-            "max_ms": round(max(ms), 2) if ms else None,
-            "seconds": round(time.monotonic() - t_start, 1),
-            "first_failure": failures[0] if failures else None}))
+        print(
+            json.dumps(
+                {
+                    "idle": args.idle,
+                    "dribblers": args.dribblers,
+                    "requests": len(times),
+                    "failures": len(failures),
+                    "median_ms": round(statistics.median(ms), 2) if ms else None,
+                    "max_ms": round(max(ms), 2) if ms else None,
+                    "seconds": round(time.monotonic() - t_start, 1),
+                    "first_failure": failures[0] if failures else None,
+                }
+            )
+        )
     finally:
         stop.set()
         daemon.terminate()

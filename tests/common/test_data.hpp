@@ -39,8 +39,7 @@ inline std::string BinDir() {
 // A fresh temporary directory per call, removed by the caller if it wishes.
 inline std::string TempDir(const std::string& tag) {
   auto dir = std::filesystem::temp_directory_path() /
-             ("mdreg-test-" + tag + "-" + std::to_string(::getpid()) + "-" +
-              std::to_string(std::rand()));
+             ("mdreg-test-" + tag + "-" + std::to_string(::getpid()) + "-" + std::to_string(std::rand()));
   std::filesystem::create_directories(dir);
   return dir.string();
 }

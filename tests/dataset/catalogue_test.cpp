@@ -86,7 +86,7 @@ TEST(Catalogue, UncommittedEditsLeaveTheCatalogueAsItWas) {
     other.name = "other";
     editor.AddScene(other);
     EXPECT_THROW(editor.AddScene(other), Error);  // exists
-  }  // no Commit
+  }                                               // no Commit
   EXPECT_EQ(Sha256File(path), before);
   std::size_t files = 0;
   for (auto& e : fs::directory_iterator(dir))  // the writers' lock file stays, by design

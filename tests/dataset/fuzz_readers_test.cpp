@@ -53,19 +53,30 @@ std::string Mutate(std::string s, std::mt19937_64& rng) {
   for (int k = 0; k < count && !s.empty(); ++k) {
     const std::size_t at = rng() % s.size();
     switch (op(rng)) {
-      case 0: s[at] = static_cast<char>(s[at] ^ (1 << (rng() % 8))); break;
-      case 1: s[at] = static_cast<char>(byte(rng)); break;
-      case 2: s.insert(at, 1 + rng() % 8, static_cast<char>(byte(rng))); break;
-      case 3: s.erase(at, 1 + rng() % 16); break;
-      case 4: s.resize(at); break;
+      case 0:
+        s[at] = static_cast<char>(s[at] ^ (1 << (rng() % 8)));
+        break;
+      case 1:
+        s[at] = static_cast<char>(byte(rng));
+        break;
+      case 2:
+        s.insert(at, 1 + rng() % 8, static_cast<char>(byte(rng)));
+        break;
+      case 3:
+        s.erase(at, 1 + rng() % 16);
+        break;
+      case 4:
+        s.resize(at);
+        break;
       case 5: {
-        static const char* words[] = {"0", "-1", "4294967296", "99999999999999999999", "nan", "inf", "0.1x", "1e308",
-                                      "16383", "4097", " ", "\n"};
+        static const char* words[] = {
+            "0", "-1", "4294967296", "99999999999999999999", "nan", "inf", "0.1x", "1e308", "16383", "4097", " ", "\n"};
         s.insert(at, words[rng() % 12]);
         break;
       }
       default: {  // a header digit run replaced
-        const std::size_t header_end = std::min(s.size(), s.find("DATA") == std::string::npos ? s.size() : s.find("DATA"));
+        const std::size_t header_end =
+            std::min(s.size(), s.find("DATA") == std::string::npos ? s.size() : s.find("DATA"));
         const std::size_t d = s.find_first_of("0123456789", rng() % std::max<std::size_t>(1, header_end));
         if (d < header_end) s.replace(d, 1, std::to_string(rng() % 100000));
       }
@@ -111,14 +122,22 @@ TEST(Fuzz, PcdReaderOnlyEverThrowsMdregError) {
 void MutateCatalogue(const std::string& path, std::mt19937_64& rng) {
   const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
   ASSERT_GE(file, 0);
-  static const char* objects[] = {"/scenes/s/intrinsics", "/scenes/s/K", "/scenes/s/T_b_from_a", "/scenes/s/meta_json",
-                                  "/scenes/s/A/rgb", "/scenes/s/A/xyz", "/scenes/s/B/xyz",
-                                  "/scenes/s/samples/rot_+010.00/xyz", "/scenes/s/samples/rot_+010.00/image_mask",
+  static const char* objects[] = {"/scenes/s/intrinsics",
+                                  "/scenes/s/K",
+                                  "/scenes/s/T_b_from_a",
+                                  "/scenes/s/meta_json",
+                                  "/scenes/s/A/rgb",
+                                  "/scenes/s/A/xyz",
+                                  "/scenes/s/B/xyz",
+                                  "/scenes/s/samples/rot_+010.00/xyz",
+                                  "/scenes/s/samples/rot_+010.00/image_mask",
                                   "/scenes/s/samples/rot_+010.00/H_sample_from_a",
-                                  "/scenes/s/samples/rot_+010.00/T_sample_from_a", "/scenes/s/samples/rot_+010.00/rgb"};
+                                  "/scenes/s/samples/rot_+010.00/T_sample_from_a",
+                                  "/scenes/s/samples/rot_+010.00/rgb"};
   static const char* groups[] = {"/", "/scenes/s", "/scenes/s/samples/rot_+010.00"};
-  static const char* attrs[] = {"schema_version", "width", "height", "static", "gt", "b_origin", "rotation_deg",
-                                "reference_angle_deg", "schema", "catalogue_id"};
+  static const char* attrs[] = {
+      "schema_version",      "width",  "height",      "static", "gt", "b_origin", "rotation_deg",
+      "reference_angle_deg", "schema", "catalogue_id"};
   const int count = 1 + static_cast<int>(rng() % 3);
   for (int k = 0; k < count; ++k) {
     const int op = static_cast<int>(rng() % 4);

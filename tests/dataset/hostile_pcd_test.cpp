@@ -76,9 +76,9 @@ long SelfRssKb() {
 
 std::string Header(const std::string& data, long w, long h, const std::string& fields = "x y z rgb",
                    const std::string& size = "4 4 4 4", const std::string& type = "F F F U") {
-  return "# .PCD v0.7\nVERSION 0.7\nFIELDS " + fields + "\nSIZE " + size + "\nTYPE " + type + "\nCOUNT 1 1 1 1\nWIDTH " +
-         std::to_string(w) + "\nHEIGHT " + std::to_string(h) + "\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " +
-         std::to_string(w * h) + "\nDATA " + data + "\n";
+  return "# .PCD v0.7\nVERSION 0.7\nFIELDS " + fields + "\nSIZE " + size + "\nTYPE " + type +
+         "\nCOUNT 1 1 1 1\nWIDTH " + std::to_string(w) + "\nHEIGHT " + std::to_string(h) +
+         "\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " + std::to_string(w * h) + "\nDATA " + data + "\n";
 }
 
 void ExpectRefusedUnder(const std::string& path, long bound_kb, const std::string& fragment) {
@@ -115,8 +115,8 @@ TEST(HostilePcd, ClaimedSizesAreCheckedBeforeAnythingIsAllocated) {
   AtomicWriteText(dir + "/short_binary.pcd", Header("binary", 4096, 4096) + std::string(64, '\0'));
   ExpectRefusedUnder(dir + "/short_binary.pcd", bound, "truncated");
   // Header numbers are parsed whole, never wrapped: -1 would become 2^64 - 1.
-  AtomicWriteText(dir + "/negative.pcd", Header("ascii", 2, 2).replace(
-                                             Header("ascii", 2, 2).find("WIDTH 2"), 7, "WIDTH -1") + "0 0 1 0\n");
+  AtomicWriteText(dir + "/negative.pcd",
+                  Header("ascii", 2, 2).replace(Header("ascii", 2, 2).find("WIDTH 2"), 7, "WIDTH -1") + "0 0 1 0\n");
   ExpectRefusedUnder(dir + "/negative.pcd", bound, "WIDTH '-1'");
   // A 50 MB header line is not read into memory whole (before: 320 MB peak), nor is /dev/zero read.
   AtomicWriteText(dir + "/longline.pcd", "# .PCD v0.7\nVERSION 0.7\nFIELDS " + std::string(50'000'000, 'x') + "\n");

@@ -42,11 +42,11 @@ TEST(Icp, GrabberPairResidualMatchesTheMeasurement) {
   const IcpResult back = PointToPlaneIcp(b, a, IcpOptions{});
   ASSERT_TRUE(back.converged) << back.reason;
   EXPECT_NEAR(ZAngleDeg(back.T_target_from_source), -ZAngleDeg(r.T_target_from_source), 0.03);
-  std::printf("grabber 1->2: total %.3f deg, z %.3f deg, t %.2f mm, fitness %.3f, rmse %.2f mm, "
-              "%d iterations, %.3f s\n",
-              TotalAngleDeg(r.T_target_from_source), ZAngleDeg(r.T_target_from_source),
-              TranslationM(r.T_target_from_source) * 1000, r.fitness,
-              r.rmse_m * 1000, r.iterations, r.seconds);
+  std::printf(
+      "grabber 1->2: total %.3f deg, z %.3f deg, t %.2f mm, fitness %.3f, rmse %.2f mm, "
+      "%d iterations, %.3f s\n",
+      TotalAngleDeg(r.T_target_from_source), ZAngleDeg(r.T_target_from_source),
+      TranslationM(r.T_target_from_source) * 1000, r.fitness, r.rmse_m * 1000, r.iterations, r.seconds);
 }
 
 // Exact ground truth: B synthesised from the milk frame with Kinect noise and rotated by a

@@ -73,9 +73,10 @@ TEST(PcdIo, BadFilesGiveClearErrors) {
                   "# .PCD v0.7\nVERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 2\n"
                   "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA ascii\n0 0 1\n0 1 1\n1 0 1\n1 1 1\n");
   ExpectError(dir + "/noxyz.pcd", "no x y z");
-  AtomicWriteText(dir + "/nan.pcd",
-                  "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 2\n"
-                  "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA ascii\nnan nan nan\nnan nan nan\nnan nan nan\nnan nan nan\n");
+  AtomicWriteText(
+      dir + "/nan.pcd",
+      "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 2\n"
+      "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA ascii\nnan nan nan\nnan nan nan\nnan nan nan\nnan nan nan\n");
   ExpectError(dir + "/nan.pcd", "no valid point");
   AtomicWriteText(dir + "/garbage.pcd", std::string(5000, '\x7f'));
   ExpectError(dir + "/garbage.pcd", "not a readable PCD");

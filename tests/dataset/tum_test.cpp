@@ -34,9 +34,9 @@ constexpr double kFactor = 5000;
 constexpr double kT0 = 1305031102.0;  // a TUM-like epoch timestamp (s)
 constexpr double kPeriod = 0.1;       // s between depth frames
 constexpr int kFrames = 14;
-constexpr int kComments = 3;          // comment lines at the top of every list, as TUM writes
-constexpr int kGapFrame = 6;          // ground truth has a dropout around this frame
-constexpr int kBeyondFrame = 9;       // its colour timestamp is 0.03 s off: no association
+constexpr int kComments = 3;     // comment lines at the top of every list, as TUM writes
+constexpr int kGapFrame = 6;     // ground truth has a dropout around this frame
+constexpr int kBeyondFrame = 9;  // its colour timestamp is 0.03 s off: no association
 
 // The known trajectory, camera to world: a tilted base orientation turning at a constant rate
 // about a fixed oblique axis, and a constant velocity. Slerp and linear interpolation reproduce
@@ -44,7 +44,8 @@ constexpr int kBeyondFrame = 9;       // its colour timestamp is 0.03 s off: no 
 Eigen::Matrix4d TrueWorldFromCamera(double t) {
   const double s = t - kT0;
   const Eigen::Matrix3d base = (Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -1, 0.4).normalized())).toRotationMatrix();
-  const Eigen::Matrix3d turn = Eigen::AngleAxisd(0.35 * s, Eigen::Vector3d(0.3, 0.9, -0.2).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d turn =
+      Eigen::AngleAxisd(0.35 * s, Eigen::Vector3d(0.3, 0.9, -0.2).normalized()).toRotationMatrix();
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
   T.topLeftCorner<3, 3>() = base * turn;
   T.topRightCorner<3, 1>() = Eigen::Vector3d(1.2, -0.4, 0.9) + s * Eigen::Vector3d(0.21, -0.08, 0.13);
@@ -70,9 +71,7 @@ const std::vector<Frame>& Sources() {
 }
 const Frame& SourceOf(int k) { return Sources()[k % Sources().size()]; }
 
-void WritePng(const std::string& path, const cv::Mat& image) {
-  ASSERT_TRUE(cv::imwrite(path, image)) << path;
-}
+void WritePng(const std::string& path, const cv::Mat& image) { ASSERT_TRUE(cv::imwrite(path, image)) << path; }
 
 cv::Mat DepthPng(const Frame& f) {
   cv::Mat d(f.height, f.width, CV_16UC1);
@@ -197,7 +196,8 @@ TEST(TumImport, KnownPosesDepthAndColourAndSkippedFrames) {
   EXPECT_EQ(r.height, 480);
 
   std::vector<std::string> expected;
-  for (std::size_t i = 0; i + 2 < usable.size(); ++i) expected.push_back(Name("rgbd_dataset_test", usable[i], usable[i + 2]));
+  for (std::size_t i = 0; i + 2 < usable.size(); ++i)
+    expected.push_back(Name("rgbd_dataset_test", usable[i], usable[i + 2]));
   EXPECT_EQ(r.scenes, expected);
   Catalogue c = Catalogue::Open(cat);
   EXPECT_EQ(c.Scenes(), expected);
@@ -230,7 +230,8 @@ TEST(TumImport, KnownPosesDepthAndColourAndSkippedFrames) {
           ++valid;
           const double z = src.Point(u, v)[2];
           if (std::abs(p[2] - z) > 0.5 / kFactor + 1e-6) ++bad;
-          if (std::abs(p[0] - (u - in.cx) * p[2] / in.fx) > 1e-6 || std::abs(p[1] - (v - in.cy) * p[2] / in.fy) > 1e-6) ++bad;
+          if (std::abs(p[0] - (u - in.cx) * p[2] / in.fx) > 1e-6 || std::abs(p[1] - (v - in.cy) * p[2] / in.fy) > 1e-6)
+            ++bad;
         }
       EXPECT_GT(valid, 100000u);
       EXPECT_EQ(bad, 0u) << expected[n] << " frame " << k;
@@ -448,10 +449,12 @@ TEST(TumCli, ImportRotateVerifyEvaluate) {
                        " --scene-prefix tum --max-pairs 2 --intrinsics fr1");
   ASSERT_EQ(rc, 0) << log;
   EXPECT_NE(log.find("skipped 4 frames outside the ground truth's time range and 1 with no pose within 0.02 s"),
-            std::string::npos) << log;
+            std::string::npos)
+      << log;
   EXPECT_NE(log.find("(1 colour and 1 depth frames unmatched)"), std::string::npos) << log;
   EXPECT_NE(log.find("2 scene(s) added"), std::string::npos) << log;
-  std::tie(rc, log) = run(bin + "/mdreg-dataset import-tum --catalogue " + cat + " --root " + root + " --depth-factor 0");
+  std::tie(rc, log) =
+      run(bin + "/mdreg-dataset import-tum --catalogue " + cat + " --root " + root + " --depth-factor 0");
   EXPECT_NE(rc, 0);
   EXPECT_NE(log.find("--depth-factor must be > 0"), std::string::npos) << log;
   std::tie(rc, log) = run(bin + "/mdreg-dataset rotate --catalogue " + cat + " --rotations 0,20 --quiet");
@@ -460,16 +463,18 @@ TEST(TumCli, ImportRotateVerifyEvaluate) {
   for (const SampleInfo& s : c.Samples()) {
     EXPECT_EQ(s.gt, GroundTruth::kMocap);
     const SampleRecord rec = c.LoadSample(s.scene, s.name);
-    const Eigen::Matrix4d expected = (Eigen::Matrix4d() << std::cos(s.rotation_deg * M_PI / 180), -std::sin(s.rotation_deg * M_PI / 180), 0, 0,
-                                      std::sin(s.rotation_deg * M_PI / 180), std::cos(s.rotation_deg * M_PI / 180), 0, 0, 0, 0, 1, 0, 0, 0, 0, 1)
-                                         .finished() *
-                                     c.LoadScene(s.scene, false).T_b_from_a;
+    const Eigen::Matrix4d expected =
+        (Eigen::Matrix4d() << std::cos(s.rotation_deg * M_PI / 180), -std::sin(s.rotation_deg * M_PI / 180), 0, 0,
+         std::sin(s.rotation_deg * M_PI / 180), std::cos(s.rotation_deg * M_PI / 180), 0, 0, 0, 0, 1, 0, 0, 0, 0, 1)
+            .finished() *
+        c.LoadScene(s.scene, false).T_b_from_a;
     EXPECT_LT((rec.T_sample_from_a - expected).cwiseAbs().maxCoeff(), 1e-12) << s.Id();
   }
   std::tie(rc, log) = run(bin + "/mdreg-dataset verify --catalogue " + cat);
   EXPECT_EQ(rc, 0) << log;
 #ifdef MDREG_TEST_HAVE_EVAL  // the evaluator is an optional part of the build (MDREG_BUILD_EVAL)
-  std::tie(rc, log) = run(bin + "/mdreg-eval --catalogue " + cat + " --out " + dir + "/r --rotations 20 --measures SIFT,ORB --threads 1 --quiet");
+  std::tie(rc, log) = run(bin + "/mdreg-eval --catalogue " + cat + " --out " + dir +
+                          "/r --rotations 20 --measures SIFT,ORB --threads 1 --quiet");
   ASSERT_EQ(rc, 0) << log;
   std::istringstream rows(ReadText(dir + "/r/results.csv"));
   std::string header, row;

@@ -61,8 +61,8 @@ TEST(View, EveryVisiblePixelIsAnExactPointOfA) {
   const Frame a = LoadPcd(test::MilkPcd());
   const double pivot = MedianDepth(a);
   RenderViewOptions o;
-  for (const ViewPose& pose : {ViewPose{20, 0, 0, 0, 0, 0}, ViewPose{0, -15, 0, 0, 0, -0.2}, ViewPose{-10, 10, 30, 0.05, -0.05, 0.1},
-                               ViewPose{30, 30, 0, 0, 0, 0.2}}) {
+  for (const ViewPose& pose : {ViewPose{20, 0, 0, 0, 0, 0}, ViewPose{0, -15, 0, 0, 0, -0.2},
+                               ViewPose{-10, 10, 30, 0.05, -0.05, 0.1}, ViewPose{30, 30, 0, 0, 0, 0.2}}) {
     const Eigen::Matrix4d T = ViewTransform(pose, pivot);
     const RenderedView view = RenderView(a, T, o);
     ExpectExactGroundTruth(a, view, T, o, ViewSampleName(pose));
@@ -96,7 +96,8 @@ TEST(View, NoPinholesOnTheRealFrame) {
   for (std::size_t i = 0; i < a.Pixels(); ++i) valid_a[i] = a.IsValid(i);
   const std::size_t own = Pinholes(valid_a, a.width, a.height);
   const RenderViewOptions o;
-  for (const ViewPose& pose : {ViewPose{30, -20, 0, 0, 0, -0.2}, ViewPose{-30, 30, 0, 0, 0, 0}, ViewPose{0, 0, 0, 0, 0, -0.2}}) {
+  for (const ViewPose& pose :
+       {ViewPose{30, -20, 0, 0, 0, -0.2}, ViewPose{-30, 30, 0, 0, 0, 0}, ViewPose{0, 0, 0, 0, 0, -0.2}}) {
     const RenderedView view = RenderView(a, ViewTransform(pose, MedianDepth(a)), o);
     const std::size_t holes = Pinholes(view.image_mask, a.width, a.height);
     std::printf("%s: %zu pinholes (A has %zu)\n", ViewSampleName(pose).c_str(), holes, own);
@@ -159,7 +160,8 @@ TEST(View, NearPlaneOccludesFarPlaneWithoutSeeThroughAndDisocclusionsStayEmpty) 
   const double pivot = MedianDepth(a);
   const RenderViewOptions o;
   const double margin = 2.0;
-  for (const ViewPose& pose : {ViewPose{15, 0, 0, 0, 0, 0}, ViewPose{0, -12, 0, 0, 0, -0.4}, ViewPose{-20, 5, 30, 0.1, 0, 0.1}}) {
+  for (const ViewPose& pose :
+       {ViewPose{15, 0, 0, 0, 0, 0}, ViewPose{0, -12, 0, 0, 0, -0.4}, ViewPose{-20, 5, 30, 0.1, 0, 0.1}}) {
     const Eigen::Matrix4d T = ViewTransform(pose, pivot);
     const RenderedView view = RenderView(a, T, o);
     const Eigen::Matrix4d inv = T.inverse();
@@ -227,22 +229,33 @@ TEST(View, PoseConventions) {
   const Eigen::Vector3d pivot(0, 0, d);
   // The pivot stays put under any rotation; t moves it.
   EXPECT_LT((apply(ViewTransform({12, -7, 33, 0, 0, 0}, d), pivot) - pivot).norm(), 1e-12);
-  EXPECT_LT((apply(ViewTransform({12, -7, 33, 0.1, -0.2, 0.3}, d), pivot) - (pivot + Eigen::Vector3d(0.1, -0.2, 0.3))).norm(),
-            1e-12);
+  EXPECT_LT(
+      (apply(ViewTransform({12, -7, 33, 0.1, -0.2, 0.3}, d), pivot) - (pivot + Eigen::Vector3d(0.1, -0.2, 0.3))).norm(),
+      1e-12);
   // yaw about y: +z towards +x; pitch about x: +y towards +z; roll about z: +x towards +y.
-  EXPECT_LT((apply(ViewTransform({90, 0, 0, 0, 0, 0}, d), pivot + Eigen::Vector3d(0, 0, 1)) - (pivot + Eigen::Vector3d(1, 0, 0))).norm(), 1e-12);
-  EXPECT_LT((apply(ViewTransform({0, 90, 0, 0, 0, 0}, d), pivot + Eigen::Vector3d(0, 1, 0)) - (pivot + Eigen::Vector3d(0, 0, 1))).norm(), 1e-12);
-  EXPECT_LT((apply(ViewTransform({0, 0, 90, 0, 0, 0}, d), pivot + Eigen::Vector3d(1, 0, 0)) - (pivot + Eigen::Vector3d(0, 1, 0))).norm(), 1e-12);
+  EXPECT_LT((apply(ViewTransform({90, 0, 0, 0, 0, 0}, d), pivot + Eigen::Vector3d(0, 0, 1)) -
+             (pivot + Eigen::Vector3d(1, 0, 0)))
+                .norm(),
+            1e-12);
+  EXPECT_LT((apply(ViewTransform({0, 90, 0, 0, 0, 0}, d), pivot + Eigen::Vector3d(0, 1, 0)) -
+             (pivot + Eigen::Vector3d(0, 0, 1)))
+                .norm(),
+            1e-12);
+  EXPECT_LT((apply(ViewTransform({0, 0, 90, 0, 0, 0}, d), pivot + Eigen::Vector3d(1, 0, 0)) -
+             (pivot + Eigen::Vector3d(0, 1, 0)))
+                .norm(),
+            1e-12);
   // roll alone is rotate's motion; the order is Ry(yaw) Rx(pitch) Rz(roll).
   EXPECT_LT((ViewTransform({0, 0, 25, 0, 0, 0}, d) - RotationAboutOpticalAxis(25)).cwiseAbs().maxCoeff(), 1e-12);
   const Eigen::Matrix3d r = ViewRotation({10, 20, 30, 0, 0, 0});
-  const Eigen::Matrix3d expected = ViewRotation({10, 0, 0, 0, 0, 0}) * ViewRotation({0, 20, 0, 0, 0, 0}) *
-                                   ViewRotation({0, 0, 30, 0, 0, 0});
+  const Eigen::Matrix3d expected =
+      ViewRotation({10, 0, 0, 0, 0, 0}) * ViewRotation({0, 20, 0, 0, 0, 0}) * ViewRotation({0, 0, 30, 0, 0, 0});
   EXPECT_LT((r - expected).cwiseAbs().maxCoeff(), 1e-12);
-  EXPECT_GT((r - ViewRotation({0, 0, 30, 0, 0, 0}) * ViewRotation({0, 20, 0, 0, 0, 0}) * ViewRotation({10, 0, 0, 0, 0, 0}))
-                .cwiseAbs()
-                .maxCoeff(),
-            1e-3);
+  EXPECT_GT(
+      (r - ViewRotation({0, 0, 30, 0, 0, 0}) * ViewRotation({0, 20, 0, 0, 0, 0}) * ViewRotation({10, 0, 0, 0, 0, 0}))
+          .cwiseAbs()
+          .maxCoeff(),
+      1e-3);
 }
 
 TEST(View, NamesAreStableUniqueAndPosesStrict) {
@@ -272,7 +285,8 @@ TEST(View, NamesAreStableUniqueAndPosesStrict) {
   }
   // Seeded: the same seed gives the same poses, another seed others.
   const std::vector<PlannedPose> again = PlanViewPoses(o);
-  for (std::size_t i = 0; i < poses.size(); ++i) EXPECT_EQ(ViewSampleName(again[i].pose), ViewSampleName(poses[i].pose));
+  for (std::size_t i = 0; i < poses.size(); ++i)
+    EXPECT_EQ(ViewSampleName(again[i].pose), ViewSampleName(poses[i].pose));
   o.random_seed = 5;
   EXPECT_NE(ViewSampleName(PlanViewPoses(o).back().pose), ViewSampleName(poses.back().pose));
   // Strict: repeats, off-grid values, malformed tuples and lists are refused.
@@ -356,7 +370,8 @@ SceneRecord SynthesizedScene(const std::string& name, const Frame& a, std::uint6
 
 TEST(View, NoiseIsOneKinectObservationAtTheNewDepths) {
   for (const bool real : {false, true}) {
-    const SceneRecord scene = SynthesizedScene(real ? "milk" : "plane", real ? LoadPcd(test::MilkPcd()) : TiltedPlane(), 3);
+    const SceneRecord scene =
+        SynthesizedScene(real ? "milk" : "plane", real ? LoadPcd(test::MilkPcd()) : TiltedPlane(), 3);
     const double pivot = MedianDepth(scene.a);
     PlannedPose pose{{12, -8, 5, 0.02, 0, 0.3}, "pose"};
     ViewSampleOptions with;
@@ -376,7 +391,8 @@ TEST(View, NoiseIsOneKinectObservationAtTheNewDepths) {
                                            : std::vector<double>{1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0};
     const auto bins = MeasureNoise(clean.frame, noisy.frame, with.noise, edges);
     PrintNoise(std::string(real ? "milk" : "tilted plane") + ", view sample (one observation):", bins);
-    if (!real) PrintNoise("tilted plane, noise on noise (for contrast):", MeasureNoise(clean.frame, twice, with.noise, edges));
+    if (!real)
+      PrintNoise("tilted plane, noise on noise (for contrast):", MeasureNoise(clean.frame, twice, with.noise, edges));
     std::size_t judged = 0;
     for (const NoiseBin& b : bins) {
       if (b.n < 2000) continue;
@@ -398,7 +414,8 @@ TEST(View, SampleSeedsAndResultsAreDeterministic) {
   EXPECT_EQ(0, std::memcmp(a.frame.xyz.data(), b.frame.xyz.data(), a.frame.xyz.size() * sizeof(float)));
   EXPECT_EQ(a.frame.rgb, b.frame.rgb);
   PlannedPose other{{10, 0, 0, 0, 0, 0.001}, "grid"};
-  EXPECT_NE(MakeViewSample(scene, other, 2.0, o).view_meta["noise_model"]["random_seed"], a.view_meta["noise_model"]["random_seed"]);
+  EXPECT_NE(MakeViewSample(scene, other, 2.0, o).view_meta["noise_model"]["random_seed"],
+            a.view_meta["noise_model"]["random_seed"]);
 }
 
 // Writes a version-1 file: the v2 writer's output with kind removed and the version set to 1

@@ -105,8 +105,10 @@ TEST(Evaluator, EveryMeasureGivesAPoseOnAViewSample) {
     EXPECT_TRUE(std::isnan(m.error_deg)) << m.measure << ": no in-plane reference";
     // The metrics are those of METRICS.md, computed from the row's own pose.
     EXPECT_NEAR(m.rre_deg, Geodesic(m.T_sample_from_a, f.sample.T_sample_from_a), 1e-6) << m.measure;
-    EXPECT_NEAR(m.rte_m, (m.T_sample_from_a.topRightCorner<3, 1>() - f.sample.T_sample_from_a.topRightCorner<3, 1>()).norm(),
-                1e-12) << m.measure;
+    EXPECT_NEAR(m.rte_m,
+                (m.T_sample_from_a.topRightCorner<3, 1>() - f.sample.T_sample_from_a.topRightCorner<3, 1>()).norm(),
+                1e-12)
+        << m.measure;
     EXPECT_GE(m.rmse_m, 0) << m.measure;
     // Unrefined single measures within ~1.5 deg and 3 cm at this pose; MDv+ refined.
     const bool plus = m.measure == "MDv+";
@@ -259,8 +261,10 @@ TEST(Evaluator, FarRoomSceneStaysBoundedAndAccurate) {
   const Json& d = fpfh.details["derived3d"];
   EXPECT_GT(d["median_depth_m"].get<double>(), 3.0);
   EXPECT_GT(d["leaf_size_m"].get<double>(), 0.05) << "the leaf follows the noise at depth";
-  EXPECT_LE(d["model_points"].get<std::size_t>(), EvalConfig::Defaults().ToJson()["features3d"]["max_points"].get<std::size_t>());
-  EXPECT_LE(fpfh.details["keypoints_b"].get<std::size_t>(), EvalConfig::Defaults().ToJson()["features3d"]["max_keypoints"].get<std::size_t>());
+  EXPECT_LE(d["model_points"].get<std::size_t>(),
+            EvalConfig::Defaults().ToJson()["features3d"]["max_points"].get<std::size_t>());
+  EXPECT_LE(fpfh.details["keypoints_b"].get<std::size_t>(),
+            EvalConfig::Defaults().ToJson()["features3d"]["max_keypoints"].get<std::size_t>());
   const MeasureResult& plus = Find(r, "MDv+");
   ASSERT_TRUE(plus.ok) << plus.reason;
   // Measured 0.002-0.010 deg on this room at 0/20/45 deg; 2D votes carry it where 3D is coarse.

@@ -34,11 +34,10 @@ cv::Mat TexturedImage(int width, int height, std::uint64_t seed) {
     const cv::Point c(rng.uniform(0, width), rng.uniform(0, height));
     const cv::Scalar colour(rng.uniform(0, 256), rng.uniform(0, 256), rng.uniform(0, 256));
     if (i % 2) {
-      cv::ellipse(img, c, {rng.uniform(4, 40), rng.uniform(4, 40)}, rng.uniform(0, 180), 0, 360,
-                  colour, cv::FILLED, cv::LINE_AA);
+      cv::ellipse(img, c, {rng.uniform(4, 40), rng.uniform(4, 40)}, rng.uniform(0, 180), 0, 360, colour, cv::FILLED,
+                  cv::LINE_AA);
     } else {
-      cv::rectangle(img, c, c + cv::Point(rng.uniform(4, 50), rng.uniform(4, 50)), colour,
-                    cv::FILLED, cv::LINE_AA);
+      cv::rectangle(img, c, c + cv::Point(rng.uniform(4, 50), rng.uniform(4, 50)), colour, cv::FILLED, cv::LINE_AA);
     }
   }
   return img;
@@ -176,10 +175,14 @@ TEST(Features2D, MatchingSortsCrossChecksAndKeepsBestK) {
   Match2DOptions mo;
   auto m = MatchFeatures2D(a, b, mo);
   ASSERT_EQ(m.size(), 4u);
-  EXPECT_EQ(m[0].a, 1); EXPECT_EQ(m[0].b, 2);
-  EXPECT_EQ(m[1].a, 0); EXPECT_EQ(m[1].b, 1);
-  EXPECT_EQ(m[2].a, 3); EXPECT_EQ(m[2].b, 0);
-  EXPECT_EQ(m[3].a, 2); EXPECT_EQ(m[3].b, 3);
+  EXPECT_EQ(m[0].a, 1);
+  EXPECT_EQ(m[0].b, 2);
+  EXPECT_EQ(m[1].a, 0);
+  EXPECT_EQ(m[1].b, 1);
+  EXPECT_EQ(m[2].a, 3);
+  EXPECT_EQ(m[2].b, 0);
+  EXPECT_EQ(m[3].a, 2);
+  EXPECT_EQ(m[3].b, 3);
   EXPECT_NEAR(m[0].distance, 0.2f, 1e-5);
   mo.best_k = 2;
   m = MatchFeatures2D(a, b, mo);
@@ -322,8 +325,9 @@ TEST(Features2D, OptionsCheckNamesTheField) {
   EXPECT_FALSE(Model2DSupports(Model2D::kAffine, Method2D::kRho));
   EXPECT_EQ(MethodFor(Model2D::kSimilarity, Method2D::kMagsac), Method2D::kRansac);
   EXPECT_EQ(MethodFor(Model2D::kAffine, Method2D::kMagsac), Method2D::kMagsac);
-  EXPECT_NE(message([&] { ParseEnum<AngleReading>("middle", "ransac2d.angle_reading"); })
-                .find("ransac2d.angle_reading must be origin or centroid, got 'middle'"),
+  EXPECT_NE(message([&] {
+              ParseEnum<AngleReading>("middle", "ransac2d.angle_reading");
+            }).find("ransac2d.angle_reading must be origin or centroid, got 'middle'"),
             std::string::npos);
   r = Ransac2DOptions();
   r.threshold_px = 0;
@@ -398,8 +402,10 @@ TEST(Features2D, UsacSeedIsUsed) {
     const cv::Point2f p(rng.uniform(0.f, 640.f), rng.uniform(0.f, 480.f));
     const Eigen::Vector3d q = h * Eigen::Vector3d(p.x, p.y, 1);
     pa.push_back(p);
-    if (i % 3 == 0) pb.emplace_back(rng.uniform(0.f, 640.f), rng.uniform(0.f, 480.f));
-    else pb.emplace_back(q[0] / q[2] + rng.gaussian(0.7), q[1] / q[2] + rng.gaussian(0.7));
+    if (i % 3 == 0)
+      pb.emplace_back(rng.uniform(0.f, 640.f), rng.uniform(0.f, 480.f));
+    else
+      pb.emplace_back(q[0] / q[2] + rng.gaussian(0.7), q[1] / q[2] + rng.gaussian(0.7));
   }
   Ransac2DOptions o;
   o.method = Method2D::kMagsac;

@@ -71,8 +71,7 @@ struct Sample {
   double rotation_deg = 0;
 };
 Sample MakeSample(const Scene& scene, double rotation_deg) {
-  return {Prepare3D(RotateFrame(scene.b, rotation_deg), scene.options, scene.derived, kAll3D),
-          rotation_deg};
+  return {Prepare3D(RotateFrame(scene.b, rotation_deg), scene.options, scene.derived, kAll3D), rotation_deg};
 }
 
 Estimate Run(const Scene& scene, const Sample& sample, int id) {
@@ -102,8 +101,8 @@ void ExpectRecovers(const Scene& scene, double rotation_deg) {
     EXPECT_GT(e.residual_rms, 0.0);
     EXPECT_LT(e.residual_rms, scene.derived.ransac_threshold_m);
     EXPECT_GT(e.inlier_spread, 0.05);
-    std::printf("rot %4.1f measure %d: err %+.3f deg, inliers %zu/%zu, rms %.2f mm\n",
-                rotation_deg, id, err, e.inliers, e.correspondences, e.residual_rms * 1000);
+    std::printf("rot %4.1f measure %d: err %+.3f deg, inliers %zu/%zu, rms %.2f mm\n", rotation_deg, id, err, e.inliers,
+                e.correspondences, e.residual_rms * 1000);
   }
 }
 
@@ -117,9 +116,9 @@ TEST(Features3D, ParallelStagesAreExactlyPcls) {
   const Scene& grabber = Grabber();
   const Sample sample = MakeSample(milk, 35.0);
   const Features3DOptions o;
-  for (const auto& [cloud, derived] : {std::make_pair(milk.model->cloud, milk.derived),
-                                       std::make_pair(grabber.model->cloud, grabber.derived),
-                                       std::make_pair(sample.prepared->cloud, milk.derived)}) {
+  for (const auto& [cloud, derived] :
+       {std::make_pair(milk.model->cloud, milk.derived), std::make_pair(grabber.model->cloud, grabber.derived),
+        std::make_pair(sample.prepared->cloud, milk.derived)}) {
     ASSERT_GT(cloud->size(), 1000u);
     pcl::NormalEstimation<Point3D, pcl::Normal> ne;
     ne.setInputCloud(cloud);
@@ -138,7 +137,8 @@ TEST(Features3D, ParallelStagesAreExactlyPcls) {
     ASSERT_GT(want_keypoints.size(), 20u);
     for (int threads : {1, 2}) {
       tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
-      const Normals3D normals = ParallelNormals(cloud, SortedTree(cloud), derived.normal_radius_m, Eigen::Vector3f::Zero());
+      const Normals3D normals =
+          ParallelNormals(cloud, SortedTree(cloud), derived.normal_radius_m, Eigen::Vector3f::Zero());
       ASSERT_EQ(normals.size(), want_normals.size());
       for (std::size_t i = 0; i < normals.size(); ++i)  // bits, so that NaN equals NaN
         ASSERT_EQ(std::memcmp(normals[i].data_n, want_normals[i].data_n, 3 * sizeof(float)), 0) << "point " << i;
@@ -158,18 +158,15 @@ TEST(Features3D, CombinedSetsRecoverTheRotation) {
   const Scene& scene = Milk();
   const Sample sample = MakeSample(scene, 40.0);
   std::vector<std::vector<Correspondence>> sets;
-  for (int id : kAll3D)
-    sets.push_back(MatchFeatures3D(*scene.model, *sample.prepared, id, Match3DOptions{}));
+  for (int id : kAll3D) sets.push_back(MatchFeatures3D(*scene.model, *sample.prepared, id, Match3DOptions{}));
   const auto md3dr = Interleave3D(sets);
   EXPECT_GT(md3dr.size(), sets[0].size());
-  const Estimate r = EstimateRigid3D(*scene.model, *sample.prepared, md3dr, scene.ransac,
-                                     scene.derived);
+  const Estimate r = EstimateRigid3D(*scene.model, *sample.prepared, md3dr, scene.ransac, scene.derived);
   ASSERT_TRUE(r.ok) << r.reason;
   EXPECT_LT(std::abs(WrapDeg(r.rotation_deg - 40.0)), kToleranceDeg);
   const auto md3dur = Intersect3D(sets[0], sets[1]);
   ASSERT_GE(md3dur.size(), 3u);
-  const Estimate u = EstimateRigid3D(*scene.model, *sample.prepared, md3dur, scene.ransac,
-                                     scene.derived);
+  const Estimate u = EstimateRigid3D(*scene.model, *sample.prepared, md3dur, scene.ransac, scene.derived);
   ASSERT_TRUE(u.ok) << u.reason;
   // Descriptors that agree are mostly right (the report: few, high inlier rate).
   EXPECT_GT(u.inlier_rate, 0.6);
@@ -242,10 +239,8 @@ TEST(Features3D, InterleaveTakesRanksInTurnAndSkipsRepeats) {
 }
 
 TEST(Features3D, IntersectKeepsPairsBothAgreeOnInFirstOrder) {
-  const std::vector<Correspondence> x = {C(5, 1, 0.1f), C(2, 2, 0.2f), C(3, 9, 0.3f),
-                                         C(7, 7, 0.4f), C(5, 1, 0.5f)};
-  const std::vector<Correspondence> y = {C(7, 7, 10.f), C(3, 8, 11.f), C(5, 1, 12.f),
-                                         C(2, 3, 13.f)};
+  const std::vector<Correspondence> x = {C(5, 1, 0.1f), C(2, 2, 0.2f), C(3, 9, 0.3f), C(7, 7, 0.4f), C(5, 1, 0.5f)};
+  const std::vector<Correspondence> y = {C(7, 7, 10.f), C(3, 8, 11.f), C(5, 1, 12.f), C(2, 3, 13.f)};
   const auto out = Intersect3D(x, y);
   ASSERT_EQ(out.size(), 2u);
   EXPECT_EQ(out[0].a, 5);
@@ -270,8 +265,7 @@ Pairs MakePairs(std::size_t n, double inlier_fraction, std::uint64_t seed) {
   std::normal_distribution<float> noise(0.0f, 0.002f);
   Pairs p;
   p.T.block<3, 3>(0, 0) =
-      Eigen::AngleAxisd(20.0 / kDeg, Eigen::Vector3d(0.1, -0.2, 1.0).normalized())
-          .toRotationMatrix();
+      Eigen::AngleAxisd(20.0 / kDeg, Eigen::Vector3d(0.1, -0.2, 1.0).normalized()).toRotationMatrix();
   p.T.block<3, 1>(0, 3) = Eigen::Vector3d(0.05, -0.02, 0.1);
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector3f x(box(rng), box(rng), 1.5f + box(rng));
@@ -293,9 +287,7 @@ double RotationDiffDeg(const Eigen::Matrix4d& x, const Eigen::Matrix4d& y) {
   return Eigen::AngleAxisd(d).angle() * kDeg;
 }
 
-std::vector<int> Inliers(const Estimate& e) {
-  return e.details.at("inlier_indices").get<std::vector<int>>();
-}
+std::vector<int> Inliers(const Estimate& e) { return e.details.at("inlier_indices").get<std::vector<int>>(); }
 
 TEST(Ransac3D, RecoversASyntheticMotionAndIsSeeded) {
   const Pairs p = MakePairs(300, 0.3, 5);
@@ -305,7 +297,7 @@ TEST(Ransac3D, RecoversASyntheticMotionAndIsSeeded) {
   EXPECT_LT(RotationDiffDeg(e1.T_sample_from_a, p.T), 0.1);
   const double t_err_m = (e1.T_sample_from_a.block<3, 1>(0, 3) - p.T.block<3, 1>(0, 3)).norm();
   EXPECT_LT(t_err_m, 0.003);
-  EXPECT_EQ(e1.inliers, 90u);  // 2 mm noise (3.5 mm norm) vs 10 mm: all inliers, no outlier
+  EXPECT_EQ(e1.inliers, 90u);                  // 2 mm noise (3.5 mm norm) vs 10 mm: all inliers, no outlier
   EXPECT_LT(e1.iterations, o.max_iterations);  // adaptive stop
   const Estimate e2 = EstimateRigidFromPairs(p.a, p.b, 0.01, o);
   EXPECT_EQ(e1.T_sample_from_a, e2.T_sample_from_a);  // same seed, same bits
@@ -317,14 +309,12 @@ TEST(Ransac3D, RecoversASyntheticMotionAndIsSeeded) {
 }
 
 TEST(Ransac3D, AgreesWithPclSampleConsensusRejector) {
-  auto compare = [](const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vector3f>& b,
-                    double threshold, double max_rotation_diff_deg, double min_jaccard,
-                    const Eigen::Matrix4d& truth) {
+  auto compare = [](const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vector3f>& b, double threshold,
+                    double max_rotation_diff_deg, double min_jaccard, const Eigen::Matrix4d& truth) {
     Ransac3DOptions o;
     const Estimate ours = EstimateRigidFromPairs(a, b, threshold, o);
     ASSERT_TRUE(ours.ok) << ours.reason;
-    pcl::PointCloud<pcl::PointXYZ>::Ptr ca(new pcl::PointCloud<pcl::PointXYZ>),
-        cb(new pcl::PointCloud<pcl::PointXYZ>);
+    pcl::PointCloud<pcl::PointXYZ>::Ptr ca(new pcl::PointCloud<pcl::PointXYZ>), cb(new pcl::PointCloud<pcl::PointXYZ>);
     pcl::Correspondences in;
     for (std::size_t i = 0; i < a.size(); ++i) {
       ca->push_back(pcl::PointXYZ(a[i].x(), a[i].y(), a[i].z()));
@@ -358,10 +348,10 @@ TEST(Ransac3D, AgreesWithPclSampleConsensusRejector) {
     s_union.insert(s_theirs.begin(), s_theirs.end());
     const double jaccard = static_cast<double>(common) / s_union.size();
     const double rot = RotationDiffDeg(ours.T_sample_from_a, theirs);
-    std::printf("vs PCL: ours %zu inliers, PCL %zu, Jaccard %.3f, rotation diff %.4f deg "
-                "(%.4f to PCL's unrefined model)\n",
-                s_ours.size(), s_theirs.size(), jaccard, rot,
-                RotationDiffDeg(ours.T_sample_from_a, theirs_raw));
+    std::printf(
+        "vs PCL: ours %zu inliers, PCL %zu, Jaccard %.3f, rotation diff %.4f deg "
+        "(%.4f to PCL's unrefined model)\n",
+        s_ours.size(), s_theirs.size(), jaccard, rot, RotationDiffDeg(ours.T_sample_from_a, theirs_raw));
     EXPECT_GE(jaccard, min_jaccard);
     EXPECT_LT(rot, max_rotation_diff_deg);
     // Ours refits on the inliers, so it keeps at least about as many.
@@ -369,8 +359,7 @@ TEST(Ransac3D, AgreesWithPclSampleConsensusRejector) {
     // And it is at least about as close to the truth as PCL's refitted answer.
     const double err_ours = RotationDiffDeg(ours.T_sample_from_a, truth);
     const double err_theirs = RotationDiffDeg(theirs, truth);
-    std::printf("        error to the truth: ours %.4f deg, PCL refitted %.4f deg\n", err_ours,
-                err_theirs);
+    std::printf("        error to the truth: ours %.4f deg, PCL refitted %.4f deg\n", err_ours, err_theirs);
     EXPECT_LE(err_ours, err_theirs + 0.1);
   };
   {
@@ -406,8 +395,7 @@ TEST(Features3D, ResultsDoNotDependOnThreads) {
     std::vector<Estimate> estimates(3);
     tbb::parallel_for(0, 3, [&](int k) {
       sets[k] = MatchFeatures3D(*scene.model, *prepared, kAll3D[k], Match3DOptions{});
-      estimates[k] =
-          EstimateRigid3D(*scene.model, *prepared, sets[k], scene.ransac, scene.derived);
+      estimates[k] = EstimateRigid3D(*scene.model, *prepared, sets[k], scene.ransac, scene.derived);
     });
     return std::make_pair(sets, estimates);
   };
@@ -456,9 +444,8 @@ TEST(Features3D, NoValidDepthOrTooFewCorrespondencesFailCleanly) {
   EXPECT_FALSE(j.ok);
   EXPECT_FALSE(j.reason.empty());
   // Out-of-range indices are a caller bug: an exception, not a crash.
-  EXPECT_THROW(EstimateRigid3D(*scene.model, *sample.prepared, {C(0, 1 << 20, 0), C(1, 1, 0),
-                                                                 C(2, 2, 0)},
-                               scene.ransac, scene.derived),
+  EXPECT_THROW(EstimateRigid3D(*scene.model, *sample.prepared, {C(0, 1 << 20, 0), C(1, 1, 0), C(2, 2, 0)}, scene.ransac,
+                               scene.derived),
                Error);
 }
 
@@ -481,8 +468,8 @@ TEST(Features3D, ProfilesAndDerivedParameters) {
   EXPECT_NEAR(a.descriptor_radius_m / a.leaf_size_m, 10.0, 1e-9);
   EXPECT_NEAR(a.ransac_threshold_m, a.leaf_size_m, 1e-12);
   const Json j = a.ToJson();
-  for (const char* key : {"leaf_size_m", "normal_radius_m", "descriptor_radius_m",
-                          "fpfh_radius_m", "ransac_threshold_m", "median_depth_m", "sigma_z_m"})
+  for (const char* key : {"leaf_size_m", "normal_radius_m", "descriptor_radius_m", "fpfh_radius_m",
+                          "ransac_threshold_m", "median_depth_m", "sigma_z_m"})
     EXPECT_TRUE(j.contains(key)) << key;
 
   // A far scene: the leaf follows the noise (3 sigma_z at 4 m is ~8 cm) and the cloud stays
@@ -510,7 +497,8 @@ TEST(Features3D, CheckNamesTheBadField) {
     }
   };
   Features3DOptions f;
-  expect_field([&] { ParseEnum<Profile3D>("fast", "features3d.profile"); }, "features3d.profile must be adaptive or report");
+  expect_field([&] { ParseEnum<Profile3D>("fast", "features3d.profile"); },
+               "features3d.profile must be adaptive or report");
   expect_field([&] { ParseEnum<Keypoints3D>("harris", "features3d.keypoints"); }, "must be sift, uniform or iss");
   f.leaf_size_m = 0;
   expect_field([&] { f.Check(); }, "leaf_size_m");

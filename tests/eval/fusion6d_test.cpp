@@ -87,10 +87,12 @@ TEST(Mdv6D, ClustersByRotationThenTranslationAndAveragesTheWinner) {
   const Eigen::Matrix4d T = Truth();
   // Four votes within 0.1 deg and 5 mm of the truth, one 2D outlier (3 deg off) and a 3D vote
   // with the right rotation but 0.2 m off in translation: it must not join.
-  const std::vector<Estimate> in = {
-      PoseVote(kSift, Perturb(T, 0.05, kX, {0.002, 0, 0})), PoseVote(kSurf, Perturb(T, 3.0, kY, {0, 0, 0})),
-      PoseVote(kOrb, Perturb(T, 0.08, kY, {0, -0.003, 0})), PoseVote(kFpfh, Perturb(T, 0.04, kZ, {0, 0, 0.004})),
-      PoseVote(kShot352, Perturb(T, 0.0, kZ, {0.2, 0, 0})),  PoseVote(kMd3dR, Perturb(T, 0.06, -kX, {-0.001, 0.001, 0}))};
+  const std::vector<Estimate> in = {PoseVote(kSift, Perturb(T, 0.05, kX, {0.002, 0, 0})),
+                                    PoseVote(kSurf, Perturb(T, 3.0, kY, {0, 0, 0})),
+                                    PoseVote(kOrb, Perturb(T, 0.08, kY, {0, -0.003, 0})),
+                                    PoseVote(kFpfh, Perturb(T, 0.04, kZ, {0, 0, 0.004})),
+                                    PoseVote(kShot352, Perturb(T, 0.0, kZ, {0.2, 0, 0})),
+                                    PoseVote(kMd3dR, Perturb(T, 0.06, -kX, {-0.001, 0.001, 0}))};
   const FusionResult r = MultiDescriptorVote6D(in, VoteOptions{});
   ASSERT_TRUE(r.estimate.ok) << r.estimate.reason;
   ASSERT_GE(r.winner, 0);
@@ -135,11 +137,10 @@ TEST(MdvPlus6D, WeightsPreciseVotesAndIgnoresOutliers) {
   const Eigen::Matrix4d T = Truth();
   // A precise 3D vote 0.01 deg / 0.5 mm off, coarse 2D votes 0.15-0.2 deg off to one side, and
   // a far outlier. The weighted mean must sit much nearer the precise vote than a plain mean.
-  const std::vector<Estimate> in = {
-      PoseVote(kSift, Perturb(T, 0.15, kX, {0.004, 0, 0}), 0.1, 0.006),
-      PoseVote(kSurf, Perturb(T, 0.2, kX, {0.005, 0, 0}), 0.1, 0.006),
-      PoseVote(kOrb, Perturb(T, 4.0, kY, {0.05, 0, 0}), 0.1, 0.006),
-      PoseVote(kFpfh, Perturb(T, 0.01, kX, {0.0005, 0, 0}), 0.01, 0.0005)};
+  const std::vector<Estimate> in = {PoseVote(kSift, Perturb(T, 0.15, kX, {0.004, 0, 0}), 0.1, 0.006),
+                                    PoseVote(kSurf, Perturb(T, 0.2, kX, {0.005, 0, 0}), 0.1, 0.006),
+                                    PoseVote(kOrb, Perturb(T, 4.0, kY, {0.05, 0, 0}), 0.1, 0.006),
+                                    PoseVote(kFpfh, Perturb(T, 0.01, kX, {0.0005, 0, 0}), 0.01, 0.0005)};
   const FusionResult r = MdvPlus6D(in, Frame{}, Frame{}, NoRefine());
   ASSERT_TRUE(r.estimate.ok) << r.estimate.reason;
   const VoteCluster& w = r.clusters[r.winner];

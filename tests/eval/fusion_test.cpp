@@ -78,8 +78,8 @@ const Json& VoteJson(const FusionResult& r, int id) {
 // Measure names.
 
 TEST(Measures, NamesRoundTripAndModalities) {
-  const std::vector<std::string> names = {"SIFT",  "SURF",  "ORB",    "BRISK", "FPFH", "SHOT352",
-                                          "SHOT1344", "MD2dR", "MD3dR", "MD3dUR", "MDv", "MDv+"};
+  const std::vector<std::string> names = {"SIFT",     "SURF",  "ORB",   "BRISK",  "FPFH", "SHOT352",
+                                          "SHOT1344", "MD2dR", "MD3dR", "MD3dUR", "MDv",  "MDv+"};
   ASSERT_EQ(names.size(), std::size_t(kMeasureCount));
   for (int id = 0; id < kMeasureCount; ++id) {
     EXPECT_EQ(MeasureName(id), names[id]);
@@ -91,8 +91,7 @@ TEST(Measures, NamesRoundTripAndModalities) {
   EXPECT_EQ(MeasureFromName(""), -1);
   EXPECT_STREQ(MeasureName(12), "unknown");
   for (int id : {kSift, kSurf, kOrb, kBrisk, kMd2dR}) EXPECT_EQ(MeasureModality(id), Modality::k2D);
-  for (int id : {kFpfh, kShot352, kShot1344, kMd3dR, kMd3dUR})
-    EXPECT_EQ(MeasureModality(id), Modality::k3D);
+  for (int id : {kFpfh, kShot352, kShot1344, kMd3dR, kMd3dUR}) EXPECT_EQ(MeasureModality(id), Modality::k3D);
   EXPECT_EQ(MeasureModality(kMdv), Modality::kFused);
   EXPECT_EQ(MeasureModality(kMdvPlus), Modality::kFused);
   EXPECT_THROW(MeasureModality(-1), Error);
@@ -104,8 +103,8 @@ TEST(Measures, NamesRoundTripAndModalities) {
 
 TEST(Mdv, FirstVoteAnchorsItsCluster) {
   // ORB is 0.16 from SURF but 0.35 from SIFT, the cluster's first vote: it starts its own.
-  const FusionResult r = MultiDescriptorVote(
-      {Vote(kSift, 20.0), Vote(kSurf, 20.19), Vote(kOrb, 20.35), Vote(kFpfh, 20.1)}, {});
+  const FusionResult r =
+      MultiDescriptorVote({Vote(kSift, 20.0), Vote(kSurf, 20.19), Vote(kOrb, 20.35), Vote(kFpfh, 20.1)}, {});
   ASSERT_EQ(r.clusters.size(), 2u);
   EXPECT_EQ(r.clusters[0].members, (std::vector<int>{kSift, kSurf, kFpfh}));
   EXPECT_EQ(r.clusters[1].members, (std::vector<int>{kOrb}));
@@ -123,8 +122,7 @@ TEST(Mdv, FirstVoteAnchorsItsCluster) {
 }
 
 TEST(Mdv, ThresholdDecidesMembership) {
-  const std::vector<Estimate> in = {Vote(kSift, 10.0), Vote(kSurf, 10.19), Vote(kOrb, 10.21),
-                                    Vote(kFpfh, 10.0)};
+  const std::vector<Estimate> in = {Vote(kSift, 10.0), Vote(kSurf, 10.19), Vote(kOrb, 10.21), Vote(kFpfh, 10.0)};
   const FusionResult r = MultiDescriptorVote(in, {});
   ASSERT_EQ(r.clusters.size(), 2u);
   EXPECT_EQ(r.clusters[0].members, (std::vector<int>{kSift, kSurf, kFpfh}));
@@ -146,9 +144,8 @@ TEST(Mdv, WrapsAroundPlusMinus180) {
 
 TEST(Mdv, WinnerMustHoldBothModalities) {
   // Four 2D votes agree at 10.0; the only mixed cluster is smaller and wins.
-  const FusionResult r = MultiDescriptorVote({Vote(kSift, 10.0), Vote(kSurf, 10.0),
-                                              Vote(kOrb, 10.0), Vote(kBrisk, 10.01),
-                                              Vote(kMd2dR, 10.5), Vote(kFpfh, 10.55)},
+  const FusionResult r = MultiDescriptorVote({Vote(kSift, 10.0), Vote(kSurf, 10.0), Vote(kOrb, 10.0),
+                                              Vote(kBrisk, 10.01), Vote(kMd2dR, 10.5), Vote(kFpfh, 10.55)},
                                              {});
   ASSERT_EQ(r.clusters.size(), 2u);
   EXPECT_EQ(r.winner, 1);
@@ -179,24 +176,21 @@ TEST(Mdv, OneModalityMissingEntirelyFallsBackToTheLargestCluster) {
 
 TEST(Mdv, TiesGoToTheLowerSpread) {
   // Two mixed clusters of two votes: spread 0.075 at 5 deg, 0.01 at 6 deg.
-  const FusionResult r = MultiDescriptorVote(
-      {Vote(kSift, 5.0), Vote(kSurf, 6.0), Vote(kFpfh, 5.15), Vote(kShot352, 6.02)}, {});
+  const FusionResult r =
+      MultiDescriptorVote({Vote(kSift, 5.0), Vote(kSurf, 6.0), Vote(kFpfh, 5.15), Vote(kShot352, 6.02)}, {});
   ASSERT_EQ(r.clusters.size(), 2u);
   EXPECT_NEAR(r.clusters[0].spread_deg, 0.075, 1e-12);
   EXPECT_NEAR(r.clusters[1].spread_deg, 0.01, 1e-12);
   EXPECT_EQ(r.winner, 1);
   EXPECT_NEAR(r.estimate.rotation_deg, 6.01, 1e-12);
   // Larger beats tighter.
-  const FusionResult s = MultiDescriptorVote({Vote(kSift, 5.0), Vote(kSurf, 6.0),
-                                              Vote(kFpfh, 5.15), Vote(kShot352, 6.02),
-                                              Vote(kMd3dR, 5.1)},
-                                             {});
+  const FusionResult s = MultiDescriptorVote(
+      {Vote(kSift, 5.0), Vote(kSurf, 6.0), Vote(kFpfh, 5.15), Vote(kShot352, 6.02), Vote(kMd3dR, 5.1)}, {});
   EXPECT_EQ(s.winner, 0);
 }
 
 TEST(Mdv, AllFailedIsFailed) {
-  const FusionResult r =
-      MultiDescriptorVote({Failed(kSift), Failed(kFpfh), Failed(kMd3dR, "too few points")}, {});
+  const FusionResult r = MultiDescriptorVote({Failed(kSift), Failed(kFpfh), Failed(kMd3dR, "too few points")}, {});
   EXPECT_FALSE(r.estimate.ok);
   EXPECT_EQ(r.winner, -1);
   EXPECT_TRUE(r.clusters.empty());
@@ -215,10 +209,10 @@ TEST(Mdv, OnlyOkEstimatesWithEnoughInliersVote) {
   failed_with_angle.reason = "degenerate";
   Estimate fused = Vote(kSift, 40.0);
   fused.measure_id = kMdv;
-  const FusionResult r = MultiDescriptorVote(
-      {Vote(kSift, 30.0, 0.05, 3), Vote(kSurf, 30.0, 0.05, 4), Vote(kFpfh, 30.1, 0.05, 4),
-       failed_with_angle, fused, Vote(kShot352, 40.0, 0.05, 3)},
-      {});
+  const FusionResult r =
+      MultiDescriptorVote({Vote(kSift, 30.0, 0.05, 3), Vote(kSurf, 30.0, 0.05, 4), Vote(kFpfh, 30.1, 0.05, 4),
+                           failed_with_angle, fused, Vote(kShot352, 40.0, 0.05, 3)},
+                          {});
   ASSERT_EQ(r.clusters.size(), 1u);
   EXPECT_EQ(r.clusters[0].members, (std::vector<int>{kSurf, kFpfh}));
   EXPECT_EQ(r.estimate.correspondences, 2u);
@@ -228,17 +222,16 @@ TEST(Mdv, OnlyOkEstimatesWithEnoughInliersVote) {
   // min_inliers is an option.
   VoteOptions three;
   three.min_inliers = 3;
-  EXPECT_EQ(MultiDescriptorVote({Vote(kSift, 30.0, 0.05, 3), Vote(kFpfh, 30.0, 0.05, 3)}, three)
-                .estimate.correspondences,
-            2u);
+  EXPECT_EQ(
+      MultiDescriptorVote({Vote(kSift, 30.0, 0.05, 3), Vote(kFpfh, 30.0, 0.05, 3)}, three).estimate.correspondences,
+      2u);
   Estimate bad_id = Vote(kSift, 1.0);
   bad_id.measure_id = -1;
   EXPECT_THROW(MultiDescriptorVote({bad_id}, {}), Error);
 }
 
 TEST(Mdv, VotesInIdOrderSoInputOrderDoesNotMatterButLabelsDo) {
-  std::vector<Estimate> in = {Vote(kSift, 20.0), Vote(kSurf, 20.19), Vote(kOrb, 20.35),
-                              Vote(kFpfh, 20.3)};
+  std::vector<Estimate> in = {Vote(kSift, 20.0), Vote(kSurf, 20.19), Vote(kOrb, 20.35), Vote(kFpfh, 20.3)};
   const double reference = MultiDescriptorVote(in, {}).estimate.rotation_deg;
   std::mt19937 rng(7);
   for (int k = 0; k < 20; ++k) {
@@ -247,10 +240,9 @@ TEST(Mdv, VotesInIdOrderSoInputOrderDoesNotMatterButLabelsDo) {
   }
   // The same four angles with SIFT and ORB swapped: a different first vote, a different answer
   // (the report's order dependence, kept on purpose).
-  const double swapped = MultiDescriptorVote({Vote(kSift, 20.35), Vote(kSurf, 20.19),
-                                              Vote(kOrb, 20.0), Vote(kFpfh, 20.3)},
-                                             {})
-                             .estimate.rotation_deg;
+  const double swapped =
+      MultiDescriptorVote({Vote(kSift, 20.35), Vote(kSurf, 20.19), Vote(kOrb, 20.0), Vote(kFpfh, 20.3)}, {})
+          .estimate.rotation_deg;
   EXPECT_GT(std::abs(swapped - reference), 0.03);  // 20.325 vs 20.28
 }
 
@@ -273,15 +265,14 @@ TEST(Mdv, OptionsCheckNamesTheField) {
 // The proxy's worst MDv case (grabber, 60 deg, as signed errors): four 2D-ish votes biased by
 // -0.15..-0.27, an unrefined 3D vote at -0.077 and the precise vote at +0.012.
 std::vector<Estimate> WorstProxyCase() {
-  return {Vote(kSift, 60 - 0.192, 0.04),  Vote(kSurf, 60 - 0.155, 0.04),
-          Vote(kOrb, 60 - 0.269, 0.1),    Vote(kFpfh, 60 + 0.012, 0.003),
-          Vote(kMd3dR, 60 - 0.077, 0.2)};
+  return {Vote(kSift, 60 - 0.192, 0.04), Vote(kSurf, 60 - 0.155, 0.04), Vote(kOrb, 60 - 0.269, 0.1),
+          Vote(kFpfh, 60 + 0.012, 0.003), Vote(kMd3dR, 60 - 0.077, 0.2)};
 }
 
 TEST(MdvPlus, SameAnswerForAnyVoteOrder) {
   std::vector<Estimate> in = WorstProxyCase();
-  in.push_back(Vote(kBrisk, 60.9, 0.05));     // an outlier
-  in.push_back(Vote(kShot352, 59.2, 0.3));    // another
+  in.push_back(Vote(kBrisk, 60.9, 0.05));   // an outlier
+  in.push_back(Vote(kShot352, 59.2, 0.3));  // another
   in.push_back(Vote(kMd2dR, 60 - 0.1, 0.03));
   in.push_back(Failed(kShot1344));
   const FusionResult reference = Plus(in);
@@ -299,13 +290,11 @@ TEST(MdvPlus, SameAnswerForAnyVoteOrder) {
 TEST(MdvPlus, RelabellingTheVotesDoesNotChangeIt) {
   // The MDv label test above, through MDv+: swapping which 2D measure carries which angle
   // changes MDv by 0.045 deg and MDv+ not at all.
-  const std::vector<Estimate> a = {Vote(kSift, 20.0), Vote(kSurf, 20.19), Vote(kOrb, 20.35),
-                                   Vote(kFpfh, 20.3)};
-  const std::vector<Estimate> b = {Vote(kSift, 20.35), Vote(kSurf, 20.19), Vote(kOrb, 20.0),
-                                   Vote(kFpfh, 20.3)};
-  EXPECT_GT(std::abs(MultiDescriptorVote(a, {}).estimate.rotation_deg -
-                     MultiDescriptorVote(b, {}).estimate.rotation_deg),
-            0.03);
+  const std::vector<Estimate> a = {Vote(kSift, 20.0), Vote(kSurf, 20.19), Vote(kOrb, 20.35), Vote(kFpfh, 20.3)};
+  const std::vector<Estimate> b = {Vote(kSift, 20.35), Vote(kSurf, 20.19), Vote(kOrb, 20.0), Vote(kFpfh, 20.3)};
+  EXPECT_GT(
+      std::abs(MultiDescriptorVote(a, {}).estimate.rotation_deg - MultiDescriptorVote(b, {}).estimate.rotation_deg),
+      0.03);
   EXPECT_EQ(Plus(a).estimate.rotation_deg, Plus(b).estimate.rotation_deg);
 }
 
@@ -329,8 +318,7 @@ TEST(MdvPlus, FixesTheAnchoringWorstCase) {
 TEST(MdvPlus, DownWeightsANoisyVote) {
   // SIFT and FPFH agree at 30.0 (sigma 0.02); BRISK, 0.15 off, is noisy (sigma 0.3). MDv takes
   // the plain mean (30.05); MDv+ gives BRISK weight ~ (0.022/0.3)^2 / 2.
-  const std::vector<Estimate> in = {Vote(kSift, 30.0, 0.02), Vote(kBrisk, 30.15, 0.3),
-                                    Vote(kFpfh, 30.0, 0.02)};
+  const std::vector<Estimate> in = {Vote(kSift, 30.0, 0.02), Vote(kBrisk, 30.15, 0.3), Vote(kFpfh, 30.0, 0.02)};
   EXPECT_NEAR(MultiDescriptorVote(in, {}).estimate.rotation_deg, 30.05, 1e-12);
   const FusionResult r = Plus(in);
   ASSERT_TRUE(r.estimate.ok);
@@ -342,8 +330,7 @@ TEST(MdvPlus, DownWeightsANoisyVote) {
   EXPECT_LT(w.weights[1], 0.005);
   EXPECT_NEAR(r.estimate.rotation_deg, 30.0 + 0.15 * w_noisy / (2 * w_fine + w_noisy), 1e-9);
   EXPECT_LT(r.estimate.rotation_deg - 30.0, 0.001);
-  EXPECT_NEAR(r.estimate.details["fused_sigma_deg"].get<double>(),
-              1 / std::sqrt(2 * w_fine + w_noisy), 1e-9);
+  EXPECT_NEAR(r.estimate.details["fused_sigma_deg"].get<double>(), 1 / std::sqrt(2 * w_fine + w_noisy), 1e-9);
   // Without residuals a vote falls back to its modality's default sigma.
   Estimate blind = Vote(kBrisk, 30.15);
   blind.residual_rms = std::numeric_limits<double>::quiet_NaN();
@@ -356,9 +343,8 @@ TEST(MdvPlus, DownWeightsANoisyVote) {
 
 TEST(MdvPlus, RequiresBothModalitiesWhenBothVoted) {
   // A tight 2D-only mode at 10.0 (four votes) and a 2D+3D mode at 11.0.
-  const std::vector<Estimate> in = {Vote(kSift, 10.0, 0.02), Vote(kSurf, 10.0, 0.02),
-                                    Vote(kOrb, 10.01, 0.02), Vote(kBrisk, 10.0, 0.02),
-                                    Vote(kMd2dR, 11.0, 0.05), Vote(kShot352, 11.05, 0.1)};
+  const std::vector<Estimate> in = {Vote(kSift, 10.0, 0.02),  Vote(kSurf, 10.0, 0.02),  Vote(kOrb, 10.01, 0.02),
+                                    Vote(kBrisk, 10.0, 0.02), Vote(kMd2dR, 11.0, 0.05), Vote(kShot352, 11.05, 0.1)};
   const FusionResult r = Plus(in);
   ASSERT_TRUE(r.estimate.ok) << r.estimate.reason;
   ASSERT_EQ(r.clusters.size(), 2u);
@@ -421,10 +407,8 @@ TEST(MdvPlus, BeatsMdvAndEveryMeasureOnSimulatedVotes) {
     double sigma_deg, outlier_rate;
   };
   const std::vector<Model> models = {
-      {kSift, 0.03, 0.05},    {kSurf, 0.035, 0.06},   {kOrb, 0.08, 0.18},
-      {kBrisk, 0.06, 0.12},   {kFpfh, 0.15, 0.36},    {kShot352, 0.12, 0.25},
-      {kShot1344, 0.08, 0.2}, {kMd2dR, 0.04, 0.07},   {kMd3dR, 0.1, 0.2},
-      {kMd3dUR, 0.2, 0.3}};
+      {kSift, 0.03, 0.05},    {kSurf, 0.035, 0.06},   {kOrb, 0.08, 0.18},   {kBrisk, 0.06, 0.12}, {kFpfh, 0.15, 0.36},
+      {kShot352, 0.12, 0.25}, {kShot1344, 0.08, 0.2}, {kMd2dR, 0.04, 0.07}, {kMd3dR, 0.1, 0.2},   {kMd3dUR, 0.2, 0.3}};
   std::mt19937 rng(2014);
   std::normal_distribution<double> normal(0, 1);
   std::uniform_real_distribution<double> unit(0, 1);
@@ -453,16 +437,15 @@ TEST(MdvPlus, BeatsMdvAndEveryMeasureOnSimulatedVotes) {
     plus_failed += !plus.estimate.ok;
     mdv_sum += mdv.estimate.ok ? std::abs(mdv.estimate.rotation_deg - truth) : 1.0;
     plus_sum += plus.estimate.ok ? std::abs(plus.estimate.rotation_deg - truth) : 1.0;
-    plus_uniform_sum +=
-        plus_uniform.estimate.ok ? std::abs(plus_uniform.estimate.rotation_deg - truth) : 1.0;
+    plus_uniform_sum += plus_uniform.estimate.ok ? std::abs(plus_uniform.estimate.rotation_deg - truth) : 1.0;
   }
   const double mdv_mean = mdv_sum / trials, plus_mean = plus_sum / trials;
   const double best_single = *std::min_element(single_sum.begin(), single_sum.end()) / trials;
-  std::printf("simulated votes, %d trials: mean abs error MDv %.4f (%d failed), MDv+ %.4f (%d "
-              "failed), MDv+ with equal sigmas %.4f, best single measure %.4f deg\n",
-              trials, mdv_mean, mdv_failed, plus_mean, plus_failed, plus_uniform_sum / trials,
-              best_single);
-  EXPECT_LT(plus_mean, 0.85 * mdv_mean);  // measured 0.0185 vs 0.0243
+  std::printf(
+      "simulated votes, %d trials: mean abs error MDv %.4f (%d failed), MDv+ %.4f (%d "
+      "failed), MDv+ with equal sigmas %.4f, best single measure %.4f deg\n",
+      trials, mdv_mean, mdv_failed, plus_mean, plus_failed, plus_uniform_sum / trials, best_single);
+  EXPECT_LT(plus_mean, 0.85 * mdv_mean);    // measured 0.0185 vs 0.0243
   EXPECT_LT(plus_mean, 0.5 * best_single);  // 0.0185 vs 0.057
   EXPECT_EQ(plus_failed, 0);
   // The weights, not only the mode seeking, bring the gain (equal sigmas: 0.0273).
@@ -495,8 +478,8 @@ class MdvPlusMilk : public ::testing::Test {
  protected:
   // Votes 0.1-0.3 deg off the truth; the most precise 3D vote carries Rz(20.2).
   static std::vector<Estimate> Votes() {
-    return {Vote(kSift, 20.1, 0.04),  Vote(kSurf, 19.85, 0.05), Vote(kOrb, 20.3, 0.1),
-            Vote(kFpfh, 20.2, 0.08),  Vote(kShot352, 19.75, 0.2), Vote(kMd3dR, 20.25, 0.15)};
+    return {Vote(kSift, 20.1, 0.04), Vote(kSurf, 19.85, 0.05),   Vote(kOrb, 20.3, 0.1),
+            Vote(kFpfh, 20.2, 0.08), Vote(kShot352, 19.75, 0.2), Vote(kMd3dR, 20.25, 0.15)};
   }
   static constexpr double kTruthDeg = kMilkTruthDeg;
 };
@@ -516,18 +499,18 @@ TEST_F(MdvPlusMilk, IcpRefinesTheFusedMotion) {
   EXPECT_LT(ref["rmse_m"].get<double>(), 0.01);
   EXPECT_DOUBLE_EQ(r.estimate.residual_rms, ref["rmse_m"].get<double>());
   const double fused = r.estimate.details["fused_deg"].get<double>();
-  std::printf("milk 20 deg: fused %.4f, ICP %.4f (error %.4f deg), fitness %.3f, rmse %.4f m, "
-              "%.2f s\n",
-              fused, r.estimate.rotation_deg, r.estimate.rotation_deg - kTruthDeg,
-              ref["fitness"].get<double>(), ref["rmse_m"].get<double>(),
-              ref["seconds"].get<double>());
+  std::printf(
+      "milk 20 deg: fused %.4f, ICP %.4f (error %.4f deg), fitness %.3f, rmse %.4f m, "
+      "%.2f s\n",
+      fused, r.estimate.rotation_deg, r.estimate.rotation_deg - kTruthDeg, ref["fitness"].get<double>(),
+      ref["rmse_m"].get<double>(), ref["seconds"].get<double>());
   EXPECT_GT(std::abs(fused - kTruthDeg), std::abs(r.estimate.rotation_deg - kTruthDeg));
 }
 
 TEST_F(MdvPlusMilk, StartsFromTheFusedAngleWithoutA3dVote) {
   // Every 3D measure failed (say, its features did): the 2D mode has no 3D vote to start from.
-  const std::vector<Estimate> in = {Vote(kSift, 20.1, 0.04), Vote(kSurf, 19.85, 0.05),
-                                    Vote(kOrb, 20.3, 0.1), Failed(kFpfh), Failed(kMd3dR)};
+  const std::vector<Estimate> in = {Vote(kSift, 20.1, 0.04), Vote(kSurf, 19.85, 0.05), Vote(kOrb, 20.3, 0.1),
+                                    Failed(kFpfh), Failed(kMd3dR)};
   const FusionResult r = MdvPlus(in, Milk().model, Milk().sample, MdvPlusOptions{});
   ASSERT_TRUE(r.estimate.ok) << r.estimate.reason;
   const Json& ref = r.estimate.details["refinement"];

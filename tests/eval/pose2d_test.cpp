@@ -48,9 +48,12 @@ Case Make(std::size_t outliers) {
       const float* p = c.a.Point(u, v);
       if (!(std::isfinite(p[2]) && p[2] > 0)) continue;
       // A keypoint sits at the pixel centre its point was measured at.
-      const cv::Point2f ka(static_cast<float>(k.fx * p[0] / p[2] + k.cx), static_cast<float>(k.fy * p[1] / p[2] + k.cy));
-      const Eigen::Vector3d q = c.T.topLeftCorner<3, 3>() * Eigen::Vector3d(p[0], p[1], p[2]) + c.T.topRightCorner<3, 1>();
-      const cv::Point2f kb(static_cast<float>(k.fx * q.x() / q.z() + k.cx), static_cast<float>(k.fy * q.y() / q.z() + k.cy));
+      const cv::Point2f ka(static_cast<float>(k.fx * p[0] / p[2] + k.cx),
+                           static_cast<float>(k.fy * p[1] / p[2] + k.cy));
+      const Eigen::Vector3d q =
+          c.T.topLeftCorner<3, 3>() * Eigen::Vector3d(p[0], p[1], p[2]) + c.T.topRightCorner<3, 1>();
+      const cv::Point2f kb(static_cast<float>(k.fx * q.x() / q.z() + k.cx),
+                           static_cast<float>(k.fy * q.y() / q.z() + k.cy));
       if (!LiftPixel(c.b, kb).allFinite()) continue;  // occluded or out of view
       c.pa.push_back(ka);
       c.pb.push_back(kb);

@@ -28,8 +28,7 @@ struct Features {
   cv::Mat descriptors;
 };
 
-Features Surf(const cv::Mat& gray, const cv::Mat& mask = cv::Mat(),
-              const SurfOptions& options = SurfOptions()) {
+Features Surf(const cv::Mat& gray, const cv::Mat& mask = cv::Mat(), const SurfOptions& options = SurfOptions()) {
   Features f;
   DetectAndComputeSurf(gray, mask, options, &f.keypoints, &f.descriptors);
   return f;
@@ -55,10 +54,8 @@ double Median(std::vector<double> v) {
 }
 
 cv::Point2f Map(const cv::Mat& m, const cv::Point2f& p) {  // 2x3 CV_64F
-  return {static_cast<float>(m.at<double>(0, 0) * p.x + m.at<double>(0, 1) * p.y +
-                             m.at<double>(0, 2)),
-          static_cast<float>(m.at<double>(1, 0) * p.x + m.at<double>(1, 1) * p.y +
-                             m.at<double>(1, 2))};
+  return {static_cast<float>(m.at<double>(0, 0) * p.x + m.at<double>(0, 1) * p.y + m.at<double>(0, 2)),
+          static_cast<float>(m.at<double>(1, 0) * p.x + m.at<double>(1, 1) * p.y + m.at<double>(1, 2))};
 }
 
 // The image rotated counter-clockwise on screen by angle_deg about `centre`, and the mask of its
@@ -69,11 +66,9 @@ struct Rotated {
 Rotated Rotate(const cv::Mat& image, const cv::Point2f& centre, double angle_deg) {
   Rotated r;
   r.m_b_from_a = cv::getRotationMatrix2D(centre, angle_deg, 1.0);
-  cv::warpAffine(image, r.image, r.m_b_from_a, image.size(), cv::INTER_LINEAR,
-                 cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::warpAffine(image, r.image, r.m_b_from_a, image.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
   cv::Mat ones(image.size(), CV_8UC1, cv::Scalar(255));
-  cv::warpAffine(ones, r.mask, r.m_b_from_a, image.size(), cv::INTER_NEAREST,
-                 cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::warpAffine(ones, r.mask, r.m_b_from_a, image.size(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar(0));
   cv::erode(r.mask, r.mask, cv::Mat(), cv::Point(-1, -1), 2);
   return r;
 }
@@ -117,8 +112,7 @@ TEST(Surf, ScaleFollowsBlobSize) {
       for (int y = 0; y < side; ++y) {
         for (int x = 0; x < side; ++x) {
           const double r2 = (x - cx) * (x - cx) + (y - cy) * (y - cy);
-          image.at<float>(y, x) =
-              static_cast<float>(128.0 + polarity * 100.0 * std::exp(-r2 / (2 * sigma * sigma)));
+          image.at<float>(y, x) = static_cast<float>(128.0 + polarity * 100.0 * std::exp(-r2 / (2 * sigma * sigma)));
         }
       }
       cv::Mat gray;
@@ -127,14 +121,15 @@ TEST(Surf, ScaleFollowsBlobSize) {
       // The strongest response in the image is the blob (overlapping octaves may report it
       // more than once, at nearly the same place and scale).
       ASSERT_FALSE(f.keypoints.empty()) << "sigma " << sigma;
-      const cv::KeyPoint& kp = *std::max_element(
-          f.keypoints.begin(), f.keypoints.end(),
-          [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response < b.response; });
+      const cv::KeyPoint& kp =
+          *std::max_element(f.keypoints.begin(), f.keypoints.end(),
+                            [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response < b.response; });
       const double s = 1.2 * kp.size / 9.0;
       const double error_px = std::hypot(kp.pt.x - cx, kp.pt.y - cy);
-      std::printf("blob sigma %5.1f polarity %+d: s %6.3f  s/sigma %.3f  position error %.3f px  "
-                  "octave %d  class_id %+d\n",
-                  sigma, polarity, s, s / sigma, error_px, kp.octave, kp.class_id);
+      std::printf(
+          "blob sigma %5.1f polarity %+d: s %6.3f  s/sigma %.3f  position error %.3f px  "
+          "octave %d  class_id %+d\n",
+          sigma, polarity, s, s / sigma, error_px, kp.octave, kp.class_id);
       // Sampling steps grow to 8 px in the third octave; 1 px there is 1/8 of a sample.
       EXPECT_LT(error_px, 1.0) << "sigma " << sigma;
       // Bright blob: Dxx + Dyy < 0 at its centre.
@@ -157,17 +152,17 @@ TEST(Surf, ScaleFollowsDiscRadius) {
     const int side = 200;
     cv::Mat image(side, side, CV_8UC1, cv::Scalar(50));
     // Anti-aliased disc, drawn at 1/16 px precision.
-    cv::circle(image, cv::Point(side * 8 + 5, side * 8 - 3), static_cast<int>(radius * 16),
-               cv::Scalar(200), cv::FILLED, cv::LINE_AA, 4);
+    cv::circle(image, cv::Point(side * 8 + 5, side * 8 - 3), static_cast<int>(radius * 16), cv::Scalar(200), cv::FILLED,
+               cv::LINE_AA, 4);
     const double cx = (side * 8 + 5) / 16.0, cy = (side * 8 - 3) / 16.0;
     const Features f = Surf(image);
     ASSERT_FALSE(f.keypoints.empty());
-    const cv::KeyPoint& kp = *std::max_element(
-        f.keypoints.begin(), f.keypoints.end(),
-        [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response < b.response; });
+    const cv::KeyPoint& kp =
+        *std::max_element(f.keypoints.begin(), f.keypoints.end(),
+                          [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response < b.response; });
     const double s = 1.2 * kp.size / 9.0;
-    std::printf("disc r %5.1f: s %6.3f  s/r %.3f  position error %.3f px\n", radius, s,
-                s / radius, std::hypot(kp.pt.x - cx, kp.pt.y - cy));
+    std::printf("disc r %5.1f: s %6.3f  s/r %.3f  position error %.3f px\n", radius, s, s / radius,
+                std::hypot(kp.pt.x - cx, kp.pt.y - cy));
     EXPECT_LT(std::hypot(kp.pt.x - cx, kp.pt.y - cy), 1.0);
     ratios.push_back(s / radius);
   }
@@ -185,8 +180,7 @@ cv::Mat SyntheticTexture(int width, int height, std::uint64_t seed) {
     const int value = rng.uniform(20, 236);
     if (rng.uniform(0, 2) == 0) {
       const cv::Size axes(rng.uniform(3, 25), rng.uniform(3, 25));
-      cv::ellipse(image, centre, axes, rng.uniform(0.0, 180.0), 0, 360, cv::Scalar(value),
-                  cv::FILLED, cv::LINE_AA);
+      cv::ellipse(image, centre, axes, rng.uniform(0.0, 180.0), 0, 360, cv::Scalar(value), cv::FILLED, cv::LINE_AA);
     } else {
       std::vector<cv::Point> triangle;
       for (int k = 0; k < 3; ++k) {
@@ -224,10 +218,11 @@ TEST(Surf, RotationCovariantOnSyntheticTexture) {
       orientation_error_deg.push_back(std::abs(Wrap180(kb.angle - ka.angle + angle)));
     }
     const double median_orientation_error = Median(orientation_error_deg);
-    std::printf("texture rot %5.1f: kp %zu/%zu matches %zu correct %d inliers %d  rotation error "
-                "%+.4f deg  median orientation error %.2f deg\n",
-                angle, fa.keypoints.size(), fb.keypoints.size(), matches.size(), correct,
-                cv::countNonZero(inliers), error_deg, median_orientation_error);
+    std::printf(
+        "texture rot %5.1f: kp %zu/%zu matches %zu correct %d inliers %d  rotation error "
+        "%+.4f deg  median orientation error %.2f deg\n",
+        angle, fa.keypoints.size(), fb.keypoints.size(), matches.size(), correct, cv::countNonZero(inliers), error_deg,
+        median_orientation_error);
     EXPECT_LT(std::abs(error_deg), 0.1) << "angle " << angle;
     EXPECT_GT(correct, 100) << "angle " << angle;
     // Measured 2.2-3.5 deg: box Haar wavelets on an axis-aligned sample grid are not exactly
@@ -426,8 +421,7 @@ TEST(Surf, RepeatabilityAndMatchingOnKinectFrameBesideSift) {
   cv::Mat rgb(frame.height, frame.width, CV_8UC3, const_cast<std::uint8_t*>(frame.rgb.data()));
   cv::Mat gray;
   cv::cvtColor(rgb, gray, cv::COLOR_RGB2GRAY);
-  const cv::Point2f centre(static_cast<float>(frame.intrinsics.cx),
-                           static_cast<float>(frame.intrinsics.cy));
+  const cv::Point2f centre(static_cast<float>(frame.intrinsics.cx), static_cast<float>(frame.intrinsics.cy));
 
   // Detector cost on a 640 x 480 frame, as CPU time of this thread (robust to a busy machine).
   std::vector<double> cpu_ms;
@@ -439,24 +433,25 @@ TEST(Surf, RepeatabilityAndMatchingOnKinectFrameBesideSift) {
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
     cpu_ms.push_back((t1.tv_sec - t0.tv_sec) * 1e3 + (t1.tv_nsec - t0.tv_nsec) * 1e-6);
   }
-  std::printf("SURF on %dx%d: %zu keypoints, median %.1f ms CPU (single thread)\n", gray.cols,
-              gray.rows, surf_a.keypoints.size(), Median(cpu_ms));
+  std::printf("SURF on %dx%d: %zu keypoints, median %.1f ms CPU (single thread)\n", gray.cols, gray.rows,
+              surf_a.keypoints.size(), Median(cpu_ms));
   EXPECT_LT(Median(cpu_ms), 100.0);
   const Features sift_a = Sift(gray);
 
-  std::printf("angle | SURF kpA kpB  repeat matches correct precision ori.err rot.err | "
-              "SIFT kpA kpB  repeat matches correct precision ori.err rot.err\n");
+  std::printf(
+      "angle | SURF kpA kpB  repeat matches correct precision ori.err rot.err | "
+      "SIFT kpA kpB  repeat matches correct precision ori.err rot.err\n");
   for (double angle : {0.0, 15.0, 30.0, 45.0, 60.0}) {
     const Rotated b = Rotate(gray, centre, angle);
     const RealFigures surf = Evaluate(surf_a, Surf(b.image, b.mask), b, angle);
     const RealFigures sift = Evaluate(sift_a, Sift(b.image, b.mask), b, angle);
-    std::printf("%5.0f |      %4zu %4zu  %.3f  %4zu    %4d    %.3f  %5.2f %+.4f |      %4zu %4zu  "
-                "%.3f  %4zu    %4d    %.3f  %5.2f %+.4f\n",
-                angle, surf.keypoints_a, surf.keypoints_b, surf.repeatability(), surf.matches,
-                surf.correct, surf.precision(), surf.median_orientation_error_deg,
-                surf.rotation_error_deg, sift.keypoints_a, sift.keypoints_b, sift.repeatability(),
-                sift.matches, sift.correct, sift.precision(), sift.median_orientation_error_deg,
-                sift.rotation_error_deg);
+    std::printf(
+        "%5.0f |      %4zu %4zu  %.3f  %4zu    %4d    %.3f  %5.2f %+.4f |      %4zu %4zu  "
+        "%.3f  %4zu    %4d    %.3f  %5.2f %+.4f\n",
+        angle, surf.keypoints_a, surf.keypoints_b, surf.repeatability(), surf.matches, surf.correct, surf.precision(),
+        surf.median_orientation_error_deg, surf.rotation_error_deg, sift.keypoints_a, sift.keypoints_b,
+        sift.repeatability(), sift.matches, sift.correct, sift.precision(), sift.median_orientation_error_deg,
+        sift.rotation_error_deg);
     if (angle == 0.0) {
       // The same image: every keypoint is found again and matched to itself.
       EXPECT_GT(surf.repeatability(), 0.99);

@@ -4,6 +4,7 @@ shared Kinect frames, and mdreg-eval's results on it.
 Binaries: $MDREG_BIN (default <repo>/build/bin). Data: $MDREG_DATA (default <repo>/../shared/data).
 Missing binaries, data or the native module fail the tests that need them (never skip).
 """
+
 import os
 import subprocess
 import sys
@@ -54,8 +55,10 @@ def core():
     try:
         from mdreg import _core
     except ImportError as e:
-        pytest.fail(f"mdreg._core is not importable ({e}): configure with -DMDREG_BUILD_PYTHON=ON, "
-                    "build target _core, pip install -e python")
+        pytest.fail(
+            f"mdreg._core is not importable ({e}): configure with -DMDREG_BUILD_PYTHON=ON, "
+            "build target _core, pip install -e python"
+        )
     return _core
 
 
@@ -65,11 +68,39 @@ def catalogue(tmp_path_factory, data) -> Path:
     path = tmp_path_factory.mktemp("catalogue") / "cat.h5"
     ds = tool("mdreg-dataset")
     kinect = data / "kinect"
-    run([ds, "ingest", "--catalogue", path, "--scene", "milk", "--a", kinect / "milk_cartoon_all_small_clorox.pcd",
-         "--synthesize-b", "kinect", "--seed", "1"])
+    run(
+        [
+            ds,
+            "ingest",
+            "--catalogue",
+            path,
+            "--scene",
+            "milk",
+            "--a",
+            kinect / "milk_cartoon_all_small_clorox.pcd",
+            "--synthesize-b",
+            "kinect",
+            "--seed",
+            "1",
+        ]
+    )
     pcd = kinect / "grabber_sequences" / "pcd"
-    run([ds, "ingest", "--catalogue", path, "--scene", "grabber", "--a", pcd / f"{GRABBER[0]}.pcd",
-         "--b", pcd / f"{GRABBER[1]}.pcd", "--intrinsics", "fit"])
+    run(
+        [
+            ds,
+            "ingest",
+            "--catalogue",
+            path,
+            "--scene",
+            "grabber",
+            "--a",
+            pcd / f"{GRABBER[0]}.pcd",
+            "--b",
+            pcd / f"{GRABBER[1]}.pcd",
+            "--intrinsics",
+            "fit",
+        ]
+    )
     run([ds, "rotate", "--catalogue", path, "--rotations", *ROTATIONS, "--quiet"])
     return path
 

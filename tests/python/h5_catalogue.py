@@ -4,6 +4,7 @@ Scene 'plane': a textured, tilted plane with a hole of invalid depth; B = A (syn
 samples at 0 and 180 deg. With cx = (W - 1) / 2 and cy = (H - 1) / 2 a 180 deg rotation about the
 principal point maps pixel centres onto pixel centres, so the samples are exact without resampling.
 """
+
 import json
 
 import h5py
@@ -38,16 +39,25 @@ def write_catalogue(path, schema_version=1, drop=None) -> str:
     cid = "0123456789abcdef0123456789abcdef"
     items = {}
     with h5py.File(path, "w", libver=("earliest", "v110")) as f:
-        f.attrs.update(schema="mdreg.catalogue", schema_version=np.int64(schema_version), catalogue_id=cid,
-                       created_utc="2026-12-12T00:00:00Z", modified_utc="2026-12-12T00:00:00Z",
-                       tool_version="h5py test writer", conventions="see dataset/SCHEMA.md")
+        f.attrs.update(
+            schema="mdreg.catalogue",
+            schema_version=np.int64(schema_version),
+            catalogue_id=cid,
+            created_utc="2026-12-12T00:00:00Z",
+            modified_utc="2026-12-12T00:00:00Z",
+            tool_version="h5py test writer",
+            conventions="see dataset/SCHEMA.md",
+        )
         s = f.create_group("scenes/plane")
         s.attrs.update(b_origin="synthesized", gt="exact", static=np.int64(1), width=np.int64(W), height=np.int64(H))
         items["scenes/plane/intrinsics"] = np.array([FX, FY, CX, CY])
         items["scenes/plane/K"] = K
         items["scenes/plane/T_b_from_a"] = np.eye(4)
-        meta = {"intrinsics": {"fx": FX, "fy": FY, "cx": CX, "cy": CY}, "intrinsics_source": "flag",
-                "tool": {"name": "h5_catalogue.py"}}
+        meta = {
+            "intrinsics": {"fx": FX, "fy": FY, "cx": CX, "cy": CY},
+            "intrinsics_source": "flag",
+            "tool": {"name": "h5_catalogue.py"},
+        }
         for side in ("A", "B"):
             items[f"scenes/plane/{side}/rgb"] = rgb
             items[f"scenes/plane/{side}/xyz"] = xyz

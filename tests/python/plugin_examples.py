@@ -4,6 +4,7 @@ harris_rings: Harris corners with a rotation-invariant descriptor (mean and spre
 rings around the corner); local_shape: a rotation-invariant 3D descriptor (neighbour counts and the
 eigenvalues of the neighbourhood's scatter at four radii). Neither is meant to be good, only real.
 """
+
 import numpy as np
 
 RADII_PX = np.arange(2, 12, dtype=np.float32)  # ring radii (px)
@@ -23,8 +24,12 @@ def _bilinear(img, x, y):
     y = np.clip(y, 0, h - 1.001)
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
     fx, fy = x - x0, y - y0
-    return ((1 - fx) * (1 - fy) * img[y0, x0] + fx * (1 - fy) * img[y0, x0 + 1] +
-            (1 - fx) * fy * img[y0 + 1, x0] + fx * fy * img[y0 + 1, x0 + 1])
+    return (
+        (1 - fx) * (1 - fy) * img[y0, x0]
+        + fx * (1 - fy) * img[y0, x0 + 1]
+        + (1 - fx) * fy * img[y0 + 1, x0]
+        + fx * fy * img[y0 + 1, x0 + 1]
+    )
 
 
 def harris_rings(rgb, mask):
@@ -40,7 +45,7 @@ def harris_rings(rgb, mask):
     local_max = np.ones_like(valid)
     for dy in range(7):
         for dx in range(7):
-            local_max &= response >= pad[dy:dy + response.shape[0], dx:dx + response.shape[1]]
+            local_max &= response >= pad[dy : dy + response.shape[0], dx : dx + response.shape[1]]
     ys, xs = np.nonzero(valid & local_max & (response > 0))
     order = np.argsort(-response[ys, xs], kind="stable")[:600]
     ys, xs = ys[order].astype(np.float32), xs[order].astype(np.float32)

@@ -1,4 +1,5 @@
 """Bad input gives a clear mdreg.Error naming the file and what is wrong."""
+
 import shutil
 
 import h5py
@@ -32,9 +33,16 @@ def test_not_a_catalogue(tmp_path):
         mdreg.Catalogue(other)
 
 
-@pytest.mark.parametrize("drop", ["scenes/plane/samples/rot_+180.00/xyz", "scenes/plane/B/rgb",
-                                  "scenes/plane/intrinsics", "scenes/plane/meta_json",
-                                  "scenes/plane/samples/rot_+000.00/T_sample_from_a"])
+@pytest.mark.parametrize(
+    "drop",
+    [
+        "scenes/plane/samples/rot_+180.00/xyz",
+        "scenes/plane/B/rgb",
+        "scenes/plane/intrinsics",
+        "scenes/plane/meta_json",
+        "scenes/plane/samples/rot_+000.00/T_sample_from_a",
+    ],
+)
 def test_missing_dataset(tmp_path, drop):
     path = tmp_path / "broken.h5"
     write_catalogue(path, drop=drop)
@@ -66,8 +74,11 @@ def test_results_from_another_catalogue(tmp_path, eval_results, catalogue):
     other = tmp_path / "other.h5"
     other_id = write_catalogue(other)
     mdreg.Results(eval_results, catalogue=catalogue)  # its own catalogue: accepted
-    with pytest.raises(mdreg.Error, match=rf"results\.h5: computed from catalogue [0-9a-f]+ .*not from .*other\.h5 "
-                                          rf"\(catalogue_id {other_id}\)"):
+    with pytest.raises(
+        mdreg.Error,
+        match=rf"results\.h5: computed from catalogue [0-9a-f]+ .*not from .*other\.h5 "
+        rf"\(catalogue_id {other_id}\)",
+    ):
         mdreg.Results(eval_results, catalogue=other)
     with pytest.raises(mdreg.Error, match="computed from catalogue"):
         mdreg.Results(eval_results, catalogue=mdreg.Catalogue(other))

@@ -1,5 +1,6 @@
 """mdreg batch on a local Dask cluster: same per-sample results as mdreg-eval, resumable, survives a
 killed worker."""
+
 import json
 import os
 import signal
@@ -41,7 +42,9 @@ def assert_same_results(a, b):
     assert da == db
     assert a.catalogue_id == b.catalogue_id
     # The same configuration; "threads" (recorded beside it) does not change results.
-    assert {k: v for k, v in a.config.items() if k != "threads"} == {k: v for k, v in b.config.items() if k != "threads"}
+    assert {k: v for k, v in a.config.items() if k != "threads"} == {
+        k: v for k, v in b.config.items() if k != "threads"
+    }
 
 
 @pytest.fixture(scope="module")
@@ -52,11 +55,16 @@ def batch_out(tmp_path_factory, catalogue, core):
 
     out = tmp_path_factory.mktemp("batch")
     killed, done = {}, {}
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+
         def batch():
-            done["report"] = run_batch([str(catalogue)], str(out), scheduler=cluster.scheduler_address, threads=1,
-                                       progress=False)
+            done["report"] = run_batch(
+                [str(catalogue)], str(out), scheduler=cluster.scheduler_address, threads=1, progress=False
+            )
+
         thread = threading.Thread(target=batch)
         thread.start()
         deadline = time.monotonic() + 60
@@ -102,6 +110,7 @@ def test_killed_worker_loses_only_its_sample(batch_out, catalogue):
 def test_rerun_skips_finished_samples(batch_out, catalogue, eval_results):
     """The default local cluster; a rerun evaluates only what has no part, and merges everything again."""
     from mdreg.batch import run_batch
+
     out, _, _ = batch_out
     before = (out / "results.h5").stat().st_mtime_ns
     part = next((out / "parts").rglob("*.json"))

@@ -1,4 +1,5 @@
 """mdreg.Catalogue (h5py only) reads exactly what the C++ side wrote, and C++ reads what h5py wrote."""
+
 import subprocess
 
 import numpy as np
@@ -31,8 +32,9 @@ def test_reads_what_cpp_wrote(catalogue, core):
             same_array(getattr(a, side).xyz, getattr(b, side).xyz)
             same_array(getattr(a, side).rgb, getattr(b, side).rgb)
             assert int(getattr(a, side).valid().sum()) == getattr(b, side).count_valid()
-    assert [(s.id, s.rotation_deg, s.reference_angle_deg, s.gt) for s in py.samples()] == \
-           [(s.id, s.rotation_deg, s.reference_angle_deg, s.gt) for s in cpp.samples()]
+    assert [(s.id, s.rotation_deg, s.reference_angle_deg, s.gt) for s in py.samples()] == [
+        (s.id, s.rotation_deg, s.reference_angle_deg, s.gt) for s in cpp.samples()
+    ]
     assert len(py) == 2 * len(ROTATIONS)
     for info in py.samples():
         a, b = py.load_sample(info.id), cpp.load_sample(info.id)
@@ -79,6 +81,7 @@ def test_cpp_reads_what_h5py_wrote(tmp_path, core):
 def test_verify_catches_a_wrong_ground_truth(tmp_path):
     """The check above is meaningful: mdreg-dataset verify fails a sample whose T disagrees."""
     import h5py
+
     path = tmp_path / "wrong.h5"
     write_catalogue(path)
     with h5py.File(path, "r+") as f:

@@ -10,6 +10,7 @@ restart of a crashed worker is test_batch.py's case. Mid-run is decided by watch
 by the clock: the kill comes once the batch has written its first part and the scheduler reports the
 victim busy with a sample, and the catalogue's 4 samples take seconds, so the batch is still running.
 """
+
 import json
 import os
 import re
@@ -29,8 +30,8 @@ sys.path.insert(0, str(REPO / "tools" / "bench" / "python"))
 from bench_dask_cluster import end_processes  # noqa: E402  (the benchmark's cluster uses it too)
 
 DASK = Path(sys.executable).with_name("dask")  # distributed's command-line tool, beside this Python
-START_S = 60   # bound on a process start-up (scheduler file written, worker registered)
-RUN_S = 180    # bound on one batch run
+START_S = 60  # bound on a process start-up (scheduler file written, worker registered)
+RUN_S = 180  # bound on one batch run
 SUMMARY = re.compile(r"mdreg batch: (\d+) evaluated, (\d+) already done, (\d+) failed")
 
 
@@ -53,13 +54,26 @@ class Cluster:
 
     def __init__(self, tmp: Path, pythonpath=()):
         self.tmp, self.procs, self.client = tmp, {}, None
-        self.env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            [str(REPO / "python"), *map(str, pythonpath)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
+        self.env = dict(
+            os.environ,
+            PYTHONPATH=os.pathsep.join(
+                [str(REPO / "python"), *map(str, pythonpath)]
+                + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])
+            ),
+        )
 
     def spawn(self, name, cmd, **kw):
         with open(self.tmp / f"{name}.log", "w") as log:
-            p = subprocess.Popen([str(c) for c in cmd], stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 env=self.env, cwd=self.tmp, start_new_session=True, **kw)
+            p = subprocess.Popen(
+                [str(c) for c in cmd],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=self.env,
+                cwd=self.tmp,
+                start_new_session=True,
+                **kw,
+            )
         self.procs[name] = p
         return p
 
@@ -72,28 +86,66 @@ class Cluster:
         file = self.tmp / "scheduler.json"
         # Port 0: the scheduler binds a free loopback port itself and writes it to the scheduler file.
         # --idle-timeout and the workers' --death-timeout end them should this test die without closing.
-        sched = self.spawn("scheduler", [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                                         "--scheduler-file", file, "--idle-timeout", "600"])
+        sched = self.spawn(
+            "scheduler",
+            [
+                DASK,
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                file,
+                "--idle-timeout",
+                "600",
+            ],
+        )
 
         def address():
             try:
                 return json.loads(file.read_text())["address"]
             except (OSError, ValueError, KeyError):
                 return None  # not written yet, or half written
+
         self.address = wait_for("the scheduler file", address, START_S, [sched])
         assert self.address.startswith("tcp://127.0.0.1:")
         for name in workers:
             self.worker(name, nthreads)
         from dask.distributed import Client
+
         self.client = Client(self.address, timeout=START_S)
-        wait_for(f"workers {workers} to register",
-                 lambda: sorted(self.workers()) == sorted(workers), START_S, list(self.procs.values()))
+        wait_for(
+            f"workers {workers} to register",
+            lambda: sorted(self.workers()) == sorted(workers),
+            START_S,
+            list(self.procs.values()),
+        )
 
     def worker(self, name, nthreads=1):
         """Starts `dask worker` (no nanny: a killed worker stays dead; exits 60 s after losing the scheduler)."""
-        return self.spawn(name, [DASK, "worker", "--scheduler-file", self.tmp / "scheduler.json", "--host", "127.0.0.1",
-                                 "--no-nanny", "--nthreads", nthreads, "--no-dashboard", "--name", name,
-                                 "--death-timeout", "60", "--local-directory", self.tmp / name])
+        return self.spawn(
+            name,
+            [
+                DASK,
+                "worker",
+                "--scheduler-file",
+                self.tmp / "scheduler.json",
+                "--host",
+                "127.0.0.1",
+                "--no-nanny",
+                "--nthreads",
+                nthreads,
+                "--no-dashboard",
+                "--name",
+                name,
+                "--death-timeout",
+                "60",
+                "--local-directory",
+                self.tmp / name,
+            ],
+        )
 
     def workers(self):
         """name -> (address, pid) of the workers the scheduler knows."""
@@ -116,8 +168,24 @@ def cluster(tmp_path_factory, request):
 
 def batch(cluster, name, catalogue, out, *options):
     """Starts `python -m mdreg batch --scheduler` as a process (output in DIR/<name>.log)."""
-    return cluster.spawn(name, [sys.executable, "-m", "mdreg", "batch", catalogue, "--out", out,
-                                "--scheduler", cluster.address, "--threads", "1", "--no-progress", *options])
+    return cluster.spawn(
+        name,
+        [
+            sys.executable,
+            "-m",
+            "mdreg",
+            "batch",
+            catalogue,
+            "--out",
+            out,
+            "--scheduler",
+            cluster.address,
+            "--threads",
+            "1",
+            "--no-progress",
+            *options,
+        ],
+    )
 
 
 def finish(cluster, name, proc):
@@ -135,8 +203,10 @@ def finish(cluster, name, proc):
 
 def parts(out):
     """sample id -> (bytes, mtime_ns) of every finished sample's part."""
-    return {json.loads(p.read_text())["sample_id"]: (p.read_bytes(), p.stat().st_mtime_ns)
-            for p in (out / "parts").rglob("*.json")}
+    return {
+        json.loads(p.read_text())["sample_id"]: (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in (out / "parts").rglob("*.json")
+    }
 
 
 @pytest.fixture(scope="module")
@@ -149,6 +219,7 @@ def killed_run(cluster, catalogue, tmp_path_factory):
         if not any((out / "parts").rglob("*.json")):
             return None
         return next(((w, keys) for w, keys in cluster.client.processing().items() if keys), None)
+
     victim, keys = wait_for("a first part and a busy worker", busy_after_first_part, RUN_S, [proc])
     name, pid = next((n, pid) for n, (a, pid) in cluster.workers().items() if a == victim)
     assert pid == cluster.procs[name].pid  # no nanny: the worker is the process started here
@@ -240,8 +311,22 @@ def two_catalogues(tmp_path, data):
     for seed in (1, 2):
         path = tmp_path / f"milk-seed{seed}.h5"
         ds = tool("mdreg-dataset")
-        run([ds, "ingest", "--catalogue", path, "--scene", "milk", "--a",
-             data / "kinect" / "milk_cartoon_all_small_clorox.pcd", "--synthesize-b", "kinect", "--seed", seed])
+        run(
+            [
+                ds,
+                "ingest",
+                "--catalogue",
+                path,
+                "--scene",
+                "milk",
+                "--a",
+                data / "kinect" / "milk_cartoon_all_small_clorox.pcd",
+                "--synthesize-b",
+                "kinect",
+                "--seed",
+                seed,
+            ]
+        )
         run([ds, "rotate", "--catalogue", path, "--rotations", "0", "--quiet"])
         paths.append(path)
     return paths
@@ -259,8 +344,12 @@ def test_worker_opens_the_catalogue_the_client_planned(tmp_path_factory, request
     link = tmp / "cat.h5"
     link.symlink_to(a)
     proc = batch(c, "batch-a", link, tmp / "out-a")
-    wait_for("the batch's tasks", lambda: c.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) >= 1,
-             RUN_S, [proc])
+    wait_for(
+        "the batch's tasks",
+        lambda: c.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) >= 1,
+        RUN_S,
+        [proc],
+    )
     link.unlink()
     link.symlink_to(b)  # what the worker will find at the path the client planned with
     c.worker("worker")
@@ -269,7 +358,9 @@ def test_worker_opens_the_catalogue_the_client_planned(tmp_path_factory, request
     except subprocess.TimeoutExpired:
         pytest.fail(f"batch-a still running after {RUN_S} s:\n{c.log('batch-a')}")
     ids = [mdreg.Catalogue(p).catalogue_id for p in (a, b)]
-    assert proc.returncode == 1 and f"is catalogue {ids[1]}, not the client's {ids[0]}" in c.log("batch-a"), c.log("batch-a")
+    assert proc.returncode == 1 and f"is catalogue {ids[1]}, not the client's {ids[0]}" in c.log("batch-a"), c.log(
+        "batch-a"
+    )
     assert not (tmp / "out-a" / "parts").exists() or not any((tmp / "out-a" / "parts").rglob("*.json"))
 
     # The worker evaluates b (and keeps it open); then a is put at the path again.

@@ -4,6 +4,7 @@ Python. A catalogue built with them from the shared Kinect frames is accepted by
 milk with B synthesized, seed 1; grabber, a captured pair with fitted intrinsics; rotations 0, 30).
 Progress callbacks see every item, can stop the work, and Ctrl-C stops it cleanly.
 """
+
 import json
 import os
 import shutil
@@ -31,11 +32,18 @@ def py_catalogue(tmp_path_factory, data, core):
     path = tmp_path_factory.mktemp("pycat") / "cat.h5"
     milk, g1, g2 = sources(data)
     seen = {"ingest": [], "rotate": []}
-    r1 = mdreg.ingest(path, scene="milk", a=milk, synthesize_b="kinect", noise={"random_seed": 1},
-                      progress=lambda d, t: seen["ingest"].append((d, t)))
+    r1 = mdreg.ingest(
+        path,
+        scene="milk",
+        a=milk,
+        synthesize_b="kinect",
+        noise={"random_seed": 1},
+        progress=lambda d, t: seen["ingest"].append((d, t)),
+    )
     r2 = mdreg.ingest(path, scene="grabber", a=g1, b=g2, intrinsics="fit")
-    rr = mdreg.rotate(path, rotations=[float(r) for r in ROTATIONS],
-                      progress=lambda d, t: seen["rotate"].append((d, t)))
+    rr = mdreg.rotate(
+        path, rotations=[float(r) for r in ROTATIONS], progress=lambda d, t: seen["rotate"].append((d, t))
+    )
     return path, r1, r2, rr, seen
 
 
@@ -49,10 +57,10 @@ def test_verify_accepts_the_python_catalogue(py_catalogue):
 
 def test_results_say_what_was_decided(py_catalogue):
     _, r1, r2, rr, seen = py_catalogue
-    milk, = r1["scenes"]
+    (milk,) = r1["scenes"]
     assert (milk["name"], milk["b_origin"], milk["gt"], milk["measured"]) == ("milk", "synthesized", "exact", False)
     assert r1["config"]["noise"]["random_seed"] == 1 and r1["config"]["synthesize_b"] == "kinect"
-    grabber, = r2["scenes"]
+    (grabber,) = r2["scenes"]
     # A hand-held pair moved between the snapshots: measured, not static, estimated ground truth.
     assert grabber["measured"] and grabber["intrinsics_source"] == "fit"
     assert grabber["is_static"] is False and grabber["gt"] == "estimated"
@@ -67,9 +75,11 @@ def test_results_say_what_was_decided(py_catalogue):
 def _datasets(path):
     out = {}
     with h5py.File(path, "r") as f:
+
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):
                 out[name] = obj[()]
+
         f.visititems(visit)
     return out
 
@@ -141,6 +151,7 @@ def test_an_exception_in_the_callback_stops_the_work_and_is_raised(py_catalogue,
     def progress(done, total):
         if done == 1:
             raise ValueError("enough")
+
     with pytest.raises(ValueError, match="enough"):
         mdreg.rotate(path, rotations=[10, 20], progress=progress)
     assert len(mdreg.Catalogue(path)) == 5 and mdreg.verify(path)["ok"]
@@ -157,6 +168,7 @@ def test_ctrl_c_stops_rotate_cleanly(py_catalogue, tmp_path):
         if not calls:
             threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
         calls.append(done)
+
     with pytest.raises(KeyboardInterrupt):
         mdreg.rotate(path, rotations=rotations, progress=progress)
     written = len(mdreg.Catalogue(path)) - 4
@@ -168,6 +180,7 @@ def test_ctrl_c_stops_rotate_cleanly(py_catalogue, tmp_path):
 def test_tqdm_bar_as_progress(py_catalogue, tmp_path):
     import io
     from tqdm import tqdm
+
     path = _copy(py_catalogue[0], tmp_path)
     shown = io.StringIO()
     bar = tqdm(unit="sample", file=shown, mininterval=0)
@@ -175,6 +188,7 @@ def test_tqdm_bar_as_progress(py_catalogue, tmp_path):
     def progress(done, total):
         bar.total = total
         bar.update(done - bar.n)
+
     mdreg.rotate(path, rotations=[10, 20], progress=progress)
     bar.close()
     assert (bar.n, bar.total) == (4, 4) and "4/4" in shown.getvalue()
@@ -200,6 +214,7 @@ def test_load_and_save_pcd_speak_mdreg_frame(data, tmp_path):
 def test_the_readme_example_runs(tmp_path, data, core, monkeypatch):
     import re
     from conftest import REPO
+
     text = (REPO / "README.md").read_text(encoding="utf-8")
     code = re.search(r"```python\n(import mdreg\nfrom tqdm.*?)```", text, re.S)
     assert code, "README has no mdreg.ingest example"

@@ -1,4 +1,5 @@
 """The evaluator from Python: options take their keys and defaults from C++, results match mdreg-eval."""
+
 import math
 import pickle
 import tomllib
@@ -50,8 +51,9 @@ def test_options_kwargs_repr_errors(core):
 def test_evaluate_sample_matches_mdreg_eval(core, catalogue, eval_results):
     sid = "milk/rot_+030.00"
     # The built-in measures only: descriptors another test registered in this process would be in "all".
-    result = core.evaluate_sample(str(catalogue), sid, core.EvalOptions(run_measures=",".join(mdreg.MEASURES)),
-                                  threads=2)
+    result = core.evaluate_sample(
+        str(catalogue), sid, core.EvalOptions(run_measures=",".join(mdreg.MEASURES)), threads=2
+    )
     assert result.id == sid and result.gt == "exact" and result.rotation_deg == 30.0
     assert [m.measure for m in result.measures] == list(mdreg.MEASURES)
     ev = mdreg.Results(eval_results)
@@ -59,7 +61,10 @@ def test_evaluate_sample_matches_mdreg_eval(core, catalogue, eval_results):
     for m, i in zip(result.measures, rows):
         assert m.measure_id == ev.rows["measure_id"][i] and m.status == ev.rows["status"][i]
         assert (m.correspondences, m.inliers, m.iterations) == (
-            ev.rows["correspondences"][i], ev.rows["inliers"][i], ev.rows["iterations"][i])
+            ev.rows["correspondences"][i],
+            ev.rows["inliers"][i],
+            ev.rows["iterations"][i],
+        )
         if m.ok:  # bit-identical: seeds derive from (base seed, sample id, measure), not from the run
             assert m.computed_rotation_deg == ev.rows["computed_rotation_deg"][i]
             assert m.error_deg == ev.rows["error_deg"][i]

@@ -2,6 +2,7 @@
 (mdreg.Catalogue), the C++ reader (_core.NativeCatalogue) and the CLI (mdreg-dataset verify) all refuse
 the same files, each with a message naming the file and the object; a catalogue declaring
 30000 x 30000 frames is refused before anything is allocated (peak RSS of a child asserted)."""
+
 import os
 import re
 import subprocess
@@ -34,53 +35,121 @@ def _attr(f, group, name, value):
 
 # (id, mutation, object the message must name, fragment of the message)
 CASES = [
-    ("intrinsics_long", lambda f: _replace(f, f"{S}/intrinsics", np.arange(1, 10, dtype=np.float64)),
-     f"/{S}/intrinsics", "shape (9,)"),
-    ("intrinsics_short", lambda f: _replace(f, f"{S}/intrinsics", np.array([60.0, 60.0, 31.5])),
-     f"/{S}/intrinsics", "shape (3,)"),
-    ("intrinsics_float32", lambda f: _replace(f, f"{S}/intrinsics", np.array([60, 60, 31.5, 23.5], np.float32)),
-     f"/{S}/intrinsics", "float32"),
-    ("mask_extra_dim", lambda f: _replace(f, f"{SAMPLE}/image_mask", np.ones((H, W, 1), np.uint8)),
-     f"/{SAMPLE}/image_mask", "shape (48, 64, 1)"),
-    ("mask_uint16", lambda f: _replace(f, f"{SAMPLE}/image_mask", np.ones((H, W), np.uint16)),
-     f"/{SAMPLE}/image_mask", "uint16"),
+    (
+        "intrinsics_long",
+        lambda f: _replace(f, f"{S}/intrinsics", np.arange(1, 10, dtype=np.float64)),
+        f"/{S}/intrinsics",
+        "shape (9,)",
+    ),
+    (
+        "intrinsics_short",
+        lambda f: _replace(f, f"{S}/intrinsics", np.array([60.0, 60.0, 31.5])),
+        f"/{S}/intrinsics",
+        "shape (3,)",
+    ),
+    (
+        "intrinsics_float32",
+        lambda f: _replace(f, f"{S}/intrinsics", np.array([60, 60, 31.5, 23.5], np.float32)),
+        f"/{S}/intrinsics",
+        "float32",
+    ),
+    (
+        "mask_extra_dim",
+        lambda f: _replace(f, f"{SAMPLE}/image_mask", np.ones((H, W, 1), np.uint8)),
+        f"/{SAMPLE}/image_mask",
+        "shape (48, 64, 1)",
+    ),
+    (
+        "mask_uint16",
+        lambda f: _replace(f, f"{SAMPLE}/image_mask", np.ones((H, W), np.uint16)),
+        f"/{SAMPLE}/image_mask",
+        "uint16",
+    ),
     ("xyz_float64", lambda f: _replace(f, f"{S}/A/xyz", np.zeros((H, W, 3), np.float64)), f"/{S}/A/xyz", "float64"),
-    ("sample_xyz_float64", lambda f: _replace(f, f"{SAMPLE}/xyz", np.zeros((H, W, 3), np.float64)),
-     f"/{SAMPLE}/xyz", "float64"),
+    (
+        "sample_xyz_float64",
+        lambda f: _replace(f, f"{SAMPLE}/xyz", np.zeros((H, W, 3), np.float64)),
+        f"/{SAMPLE}/xyz",
+        "float64",
+    ),
     ("rgb_int16", lambda f: _replace(f, f"{S}/B/rgb", np.zeros((H, W, 3), np.int16)), f"/{S}/B/rgb", "int16"),
-    ("rgb_4_channels", lambda f: _replace(f, f"{SAMPLE}/rgb", np.zeros((H, W, 4), np.uint8)), f"/{SAMPLE}/rgb",
-     "shape (48, 64, 4)"),
+    (
+        "rgb_4_channels",
+        lambda f: _replace(f, f"{SAMPLE}/rgb", np.zeros((H, W, 4), np.uint8)),
+        f"/{SAMPLE}/rgb",
+        "shape (48, 64, 4)",
+    ),
     ("K_wrong_shape", lambda f: _replace(f, f"{S}/K", np.eye(4)), f"/{S}/K", "shape (4, 4)"),
     ("T_b_from_a_3x4", lambda f: _replace(f, f"{S}/T_b_from_a", np.eye(4)[:3]), f"/{S}/T_b_from_a", "shape (3, 4)"),
-    ("H_rank3", lambda f: _replace(f, f"{SAMPLE}/H_sample_from_a", np.eye(3)[None]), f"/{SAMPLE}/H_sample_from_a",
-     "shape (1, 3, 3)"),
-    ("T_sample_int", lambda f: _replace(f, f"{SAMPLE}/T_sample_from_a", np.eye(4, dtype=np.int64)),
-     f"/{SAMPLE}/T_sample_from_a", "int64"),
-    ("meta_json_array", lambda f: _replace(f, f"{S}/meta_json", np.array([b"{}", b"{}"])), f"/{S}/meta_json",
-     "shape (2,)"),
-    ("declared_30000", lambda f: _replace(f, f"{SAMPLE}/xyz", shape=(30000, 30000, 3), dtype=np.float32,
-                                          chunks=(64, 64, 3)), f"/{SAMPLE}/xyz", "shape (30000, 30000, 3)"),
-    ("width_30000", lambda f: (_attr(f, S, "width", np.int64(30000)), _attr(f, S, "height", np.int64(30000))),
-     f"/{S}", "30000 x 30000"),
+    (
+        "H_rank3",
+        lambda f: _replace(f, f"{SAMPLE}/H_sample_from_a", np.eye(3)[None]),
+        f"/{SAMPLE}/H_sample_from_a",
+        "shape (1, 3, 3)",
+    ),
+    (
+        "T_sample_int",
+        lambda f: _replace(f, f"{SAMPLE}/T_sample_from_a", np.eye(4, dtype=np.int64)),
+        f"/{SAMPLE}/T_sample_from_a",
+        "int64",
+    ),
+    (
+        "meta_json_array",
+        lambda f: _replace(f, f"{S}/meta_json", np.array([b"{}", b"{}"])),
+        f"/{S}/meta_json",
+        "shape (2,)",
+    ),
+    (
+        "declared_30000",
+        lambda f: _replace(f, f"{SAMPLE}/xyz", shape=(30000, 30000, 3), dtype=np.float32, chunks=(64, 64, 3)),
+        f"/{SAMPLE}/xyz",
+        "shape (30000, 30000, 3)",
+    ),
+    (
+        "width_30000",
+        lambda f: (_attr(f, S, "width", np.int64(30000)), _attr(f, S, "height", np.int64(30000))),
+        f"/{S}",
+        "30000 x 30000",
+    ),
     ("width_float", lambda f: _attr(f, S, "width", 64.0), f"/{S} attribute 'width'", "float64"),
     ("width_string", lambda f: _attr(f, S, "width", "64"), f"/{S} attribute 'width'", "string"),
     ("width_array", lambda f: _attr(f, S, "width", np.array([64, 64])), f"/{S} attribute 'width'", "shape (2,)"),
-    ("schema_version_1_5", lambda f: _attr(f, "/", "schema_version", 1.5), "/ attribute 'schema_version'",
-     "has type float64"),
-    ("schema_version_string", lambda f: _attr(f, "/", "schema_version", "1"), "/ attribute 'schema_version'",
-     "has type string"),
+    (
+        "schema_version_1_5",
+        lambda f: _attr(f, "/", "schema_version", 1.5),
+        "/ attribute 'schema_version'",
+        "has type float64",
+    ),
+    (
+        "schema_version_string",
+        lambda f: _attr(f, "/", "schema_version", "1"),
+        "/ attribute 'schema_version'",
+        "has type string",
+    ),
     ("gt_unknown", lambda f: _attr(f, S, "gt", "guessed"), f"/{S} attribute 'gt'", "guessed"),
     ("sample_gt_unknown", lambda f: _attr(f, SAMPLE, "gt", "maybe"), f"/{SAMPLE} attribute 'gt'", "maybe"),
     ("b_origin_unknown", lambda f: _attr(f, S, "b_origin", "dreamed"), f"/{S} attribute 'b_origin'", "dreamed"),
-    ("rotation_string", lambda f: _attr(f, SAMPLE, "rotation_deg", "180"), f"/{SAMPLE} attribute 'rotation_deg'",
-     "string"),
+    (
+        "rotation_string",
+        lambda f: _attr(f, SAMPLE, "rotation_deg", "180"),
+        f"/{SAMPLE} attribute 'rotation_deg'",
+        "string",
+    ),
     ("static_missing", lambda f: f[S].attrs.__delitem__("static"), f"/{S}", "no attribute"),
     ("catalogue_id_missing", lambda f: f["/"].attrs.__delitem__("catalogue_id"), "catalogue_id", "catalogue_id"),
-    ("samples_not_group", lambda f: (f.__delitem__(f"{S}/samples"), f.create_dataset(f"{S}/samples", data=1)),
-     f"/{S}/samples", "not a group"),
+    (
+        "samples_not_group",
+        lambda f: (f.__delitem__(f"{S}/samples"), f.create_dataset(f"{S}/samples", data=1)),
+        f"/{S}/samples",
+        "not a group",
+    ),
     ("A_not_group", lambda f: (f.__delitem__(f"{S}/A"), f.create_dataset(f"{S}/A", data=1)), f"/{S}/A", ""),
-    ("bad_bytes_in_name", lambda f: (f.move(S, "scenes/pl\x01ne"), f.__delitem__("scenes/pl\x01ne/K")),
-     "/scenes/pl\\x01ne/K", "missing"),
+    (
+        "bad_bytes_in_name",
+        lambda f: (f.move(S, "scenes/pl\x01ne"), f.__delitem__("scenes/pl\x01ne/K")),
+        "/scenes/pl\\x01ne/K",
+        "missing",
+    ),
 ]
 
 
@@ -146,10 +215,16 @@ def test_declared_30000x30000_costs_no_memory(tmp_path, reader):
         _attr(f, S, "width", np.int64(30000))
         _attr(f, S, "height", np.int64(30000))
     assert os.path.getsize(path) < 10_000_000
-    opener = "mdreg.Catalogue(p).load_scene('plane')" if reader == "python" else \
-        "mdreg._core.NativeCatalogue(p).load_scene('plane')"
-    code = ("import sys, mdreg, mdreg._core\np = sys.argv[1]\ntry:\n    " + opener +
-            "\nexcept mdreg.Error as e:\n    print(e, file=sys.stderr); sys.exit(3)\n")
+    opener = (
+        "mdreg.Catalogue(p).load_scene('plane')"
+        if reader == "python"
+        else "mdreg._core.NativeCatalogue(p).load_scene('plane')"
+    )
+    code = (
+        "import sys, mdreg, mdreg._core\np = sys.argv[1]\ntry:\n    "
+        + opener
+        + "\nexcept mdreg.Error as e:\n    print(e, file=sys.stderr); sys.exit(3)\n"
+    )
     rc, err, peak = _peak_rss_mb(code, path)
     assert rc == 3, err
     assert "30000 x 30000" in err and "bomb.h5" in err, err
@@ -179,13 +254,17 @@ def test_save_pcd_onto_a_full_disk_is_an_error(tmp_path, core, data, fmt):
     target = tmp_path / "f.pcd"
     target.write_text("previous")
     src = data / "kinect" / "grabber_sequences" / "pcd" / "frame_20121214T142255.814212.pcd"
-    code = ("import resource, signal, sys, mdreg\nfrom mdreg import _core\n"
-            "f = _core.load_pcd(sys.argv[1])\nsignal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
-            "resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))\n"
-            "try:\n    _core.save_pcd(sys.argv[2], f, format=sys.argv[3])\n"
-            "except mdreg.Error as e:\n    print(e, file=sys.stderr); sys.exit(3)\n")
+    code = (
+        "import resource, signal, sys, mdreg\nfrom mdreg import _core\n"
+        "f = _core.load_pcd(sys.argv[1])\nsignal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))\n"
+        "try:\n    _core.save_pcd(sys.argv[2], f, format=sys.argv[3])\n"
+        "except mdreg.Error as e:\n    print(e, file=sys.stderr); sys.exit(3)\n"
+    )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    r = subprocess.run([sys.executable, "-c", code, str(src), str(target), fmt], env=env, capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(src), str(target), fmt], env=env, capture_output=True, text=True
+    )
     assert r.returncode == 3, r.stderr
     assert f"{target}: write failed" in r.stderr, r.stderr
     assert target.read_text() == "previous"

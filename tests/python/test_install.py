@@ -3,6 +3,7 @@ non-editable distribution built from python/ with its _core, whose version is th
 
 A fresh venv plus `pip install ./python` is the same install with a cold build (minutes); this
 checks the result without the rebuild."""
+
 import json
 import subprocess
 import sys
@@ -50,15 +51,18 @@ def test_installed_files_are_the_source_trees(tmp_path):
     info = installed(tmp_path)
     url = info["direct_url"].get("url", "")
     assert url.startswith("file://"), info["direct_url"]
-    source = Path(url[len("file://"):])
+    source = Path(url[len("file://") :])
     if (REPO / ".venv").resolve() == Path(sys.prefix).resolve():
         assert source.resolve() == (REPO / "python").resolve(), f"{sys.prefix} was installed from {source}"
     site = Path(sysconfig.get_paths()["platlib"]).resolve()
     files = {f for f in info["files"] if f.startswith("mdreg/") and "__pycache__" not in f}
     core = {f for f in files if Path(f).name.startswith("_core.") and f.endswith(".so")}
     assert len(core) == 1, core
-    tracked = {str(p.relative_to(source)) for p in (source / "mdreg").rglob("*")
-               if p.is_file() and "__pycache__" not in p.parts and not p.name.endswith((".so", ".pyc"))}
+    tracked = {
+        str(p.relative_to(source))
+        for p in (source / "mdreg").rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts and not p.name.endswith((".so", ".pyc"))
+    }
     assert files - core == tracked
     stale = [f for f in tracked if (site / f).read_bytes() != (source / f).read_bytes()]
     assert not stale, f"installed copies differ from {source}: {stale}; rerun tools/setup.sh"
@@ -67,8 +71,13 @@ def test_installed_files_are_the_source_trees(tmp_path):
 def test_one_version_for_package_core_and_tools(tmp_path):
     info = installed(tmp_path)
     import mdreg  # the source tree's
-    versions = {"mdreg.__version__ (source)": mdreg.__version__, "mdreg.__version__": info["version"],
-                "mdreg._core.__version__": info["core_version"], "distribution": info["dist_version"]}
+
+    versions = {
+        "mdreg.__version__ (source)": mdreg.__version__,
+        "mdreg.__version__": info["version"],
+        "mdreg._core.__version__": info["core_version"],
+        "distribution": info["dist_version"],
+    }
     for name in ("mdreg-eval", "mdreg-dataset", "mdreg-capture"):
         versions[f"{name} --version"] = tool_version(name)
     assert len(set(versions.values())) == 1, versions
@@ -81,7 +90,22 @@ def test_console_script_runs_on_the_installed_core(tmp_path, catalogue):
     assert all(c in help_text for c in ("batch", "score", "plot", "report")), help_text
     # A real command on the installed _core: one measure on the session catalogue's 4 samples.
     out = tmp_path / "batch"
-    r = run([mdreg, "batch", catalogue, "--out", out, "--workers", "1", "--threads", "1", "--measures", "SIFT",
-             "--no-progress"], cwd=tmp_path)
+    r = run(
+        [
+            mdreg,
+            "batch",
+            catalogue,
+            "--out",
+            out,
+            "--workers",
+            "1",
+            "--threads",
+            "1",
+            "--measures",
+            "SIFT",
+            "--no-progress",
+        ],
+        cwd=tmp_path,
+    )
     assert "mdreg batch: 4 evaluated, 0 already done, 0 failed" in r.stdout, r.stdout
     assert (out / "results.csv").is_file()

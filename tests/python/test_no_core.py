@@ -1,4 +1,5 @@
 """import mdreg, the Catalogue and Results readers work with numpy and h5py alone (no _core)."""
+
 import subprocess
 import sys
 

@@ -1,4 +1,5 @@
 """_core PCD I/O: numpy arrays in the documented layout, lossless round trips, clear errors."""
+
 import numpy as np
 import pytest
 

@@ -1,4 +1,5 @@
 """plot and report on mdreg-eval's results: files exist, images are non-trivial, every measure is named."""
+
 import re
 import shutil
 import subprocess
@@ -10,12 +11,12 @@ import pytest
 import mdreg
 from mdreg.results import MEASURES_2D, MEASURES_3D, MEASURES_FUSED
 
-CHARTS = {"error_2d": MEASURES_2D + MEASURES_FUSED, "error_3d": MEASURES_3D + MEASURES_FUSED,
-          "timing": mdreg.MEASURES}
+CHARTS = {"error_2d": MEASURES_2D + MEASURES_FUSED, "error_3d": MEASURES_3D + MEASURES_FUSED, "timing": mdreg.MEASURES}
 
 
 def non_trivial_png(path, min_w=500, min_h=250):
     import matplotlib.image
+
     img = matplotlib.image.imread(str(path))
     h, w = img.shape[:2]
     assert w >= min_w and h >= min_h, f"{path}: {w}x{h}"
@@ -28,8 +29,9 @@ def non_trivial_png(path, min_w=500, min_h=250):
 @pytest.fixture(scope="module")
 def plots(tmp_path_factory, eval_results):
     out = tmp_path_factory.mktemp("plots")
-    r = subprocess.run([sys.executable, "-m", "mdreg", "plot", str(eval_results), "--out", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mdreg", "plot", str(eval_results), "--out", str(out)], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     return out
 
@@ -54,8 +56,9 @@ def test_plots(plots, eval_results):
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, eval_results):
     out = tmp_path_factory.mktemp("report")
-    r = subprocess.run([sys.executable, "-m", "mdreg", "report", str(eval_results), "--out", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mdreg", "report", str(eval_results), "--out", str(out)], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     return out
 
@@ -80,10 +83,24 @@ def test_report_renders_in_chromium(tmp_path, report):
     if not chromium:
         pytest.skip("chromium is not installed (apt-get install -y chromium)")
     shot = tmp_path / "shot.png"
-    r = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                        "--disable-component-update", "--disable-sync", "--no-first-run",
-                        f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1280,2400",
-                        f"--screenshot={shot}", f"file://{report / 'report.html'}"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--window-size=1280,2400",
+            f"--screenshot={shot}",
+            f"file://{report / 'report.html'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert shot.exists(), r.stderr
     non_trivial_png(shot, min_w=1280, min_h=2400)

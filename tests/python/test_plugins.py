@@ -1,6 +1,7 @@
 """Python descriptor plugins end to end through `batch`: numpy-only 2D and 3D descriptors scored and
 voting like the built-ins, and plugins that raise or return bad shapes, dtypes or NaN keypoints giving
 failed rows with their own message while the run goes on."""
+
 import hashlib
 import json
 import os
@@ -12,9 +13,13 @@ import pytest
 import mdreg
 
 HERE = Path(__file__).resolve().parent
-PLUGINS_2D = ["harris=plugin_examples:harris_rings", "raiser=plugin_examples:raises",
-              "shape2d=plugin_examples:wrong_shape", "dtype2d=plugin_examples:wrong_dtype",
-              "nan2d=plugin_examples:nan_keypoints"]
+PLUGINS_2D = [
+    "harris=plugin_examples:harris_rings",
+    "raiser=plugin_examples:raises",
+    "shape2d=plugin_examples:wrong_shape",
+    "dtype2d=plugin_examples:wrong_dtype",
+    "nan2d=plugin_examples:nan_keypoints",
+]
 PLUGINS_3D = ["shape3d=plugin_examples:local_shape", "rows3d=plugin_examples:wrong_rows_3d"]
 NAMES = ["harris", "raiser", "shape2d", "dtype2d", "nan2d", "shape3d", "rows3d"]
 
@@ -22,20 +27,30 @@ NAMES = ["harris", "raiser", "shape2d", "dtype2d", "nan2d", "shape3d", "rows3d"]
 @pytest.fixture(scope="module")
 def plugin_batch(tmp_path_factory, catalogue, core):
     from mdreg.batch import run_batch
+
     # The workers import the plugin module by name, as a user's would from their PYTHONPATH.
     os.environ["PYTHONPATH"] = os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])
     out = tmp_path_factory.mktemp("plugin-batch")
-    report = run_batch([str(catalogue)], str(out), workers=2, threads=1, progress=False,
-                       settings=["run.measures=SIFT,FPFH,MDv,MDv+," + ",".join(NAMES)],
-                       plugins2d=PLUGINS_2D, plugins3d=PLUGINS_3D)
+    report = run_batch(
+        [str(catalogue)],
+        str(out),
+        workers=2,
+        threads=1,
+        progress=False,
+        settings=["run.measures=SIFT,FPFH,MDv,MDv+," + ",".join(NAMES)],
+        plugins2d=PLUGINS_2D,
+        plugins3d=PLUGINS_3D,
+    )
     assert not report.failed, report.failed
     return out, mdreg.Results(str(out))
 
 
 def rows_of(results, name):
     sel = results.select(measure=name)
-    return {f"{results.rows['scene'][i]}/{results.rows['sample'][i]}": {k: results.rows[k][i] for k in results.rows}
-            for i in sel}
+    return {
+        f"{results.rows['scene'][i]}/{results.rows['sample'][i]}": {k: results.rows[k][i] for k in results.rows}
+        for i in sel
+    }
 
 
 def test_plugins_get_ids_from_100_in_order_and_are_recorded(plugin_batch):
@@ -49,7 +64,11 @@ def test_plugins_get_ids_from_100_in_order_and_are_recorded(plugin_batch):
     sha = hashlib.sha256((HERE / "plugin_examples.py").read_bytes()).hexdigest()
     for p in recorded:
         prov = p["provenance"]
-        assert prov["module"] == "plugin_examples" and prov["sha256"] == sha and prov["path"].endswith("plugin_examples.py")
+        assert (
+            prov["module"] == "plugin_examples"
+            and prov["sha256"] == sha
+            and prov["path"].endswith("plugin_examples.py")
+        )
     assert recorded[0]["provenance"]["function"] == "harris_rings" and recorded[0]["modality"] == "2D"
     assert recorded[5]["modality"] == "3D"
 
@@ -71,13 +90,16 @@ def test_a_working_2d_and_3d_plugin_are_scored_and_vote(plugin_batch):
     assert results.rows["status"][i] == "ok" and abs(results.rows["error_deg"][i]) < 0.05
 
 
-@pytest.mark.parametrize("name, message", [
-    ("raiser", "raiser raised ValueError: this plugin always fails"),
-    ("shape2d", "shape2d: keypoints must be (N, 2) float32, got (10, 3) float32"),
-    ("dtype2d", "dtype2d: keypoints must be (N, 2) float32, got (10, 2) float64"),
-    ("nan2d", "nan2d: keypoint 2 is not finite"),
-    ("rows3d", "rows3d: descriptors must be (K, D) float32 with K = "),
-])
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("raiser", "raiser raised ValueError: this plugin always fails"),
+        ("shape2d", "shape2d: keypoints must be (N, 2) float32, got (10, 3) float32"),
+        ("dtype2d", "dtype2d: keypoints must be (N, 2) float32, got (10, 2) float64"),
+        ("nan2d", "nan2d: keypoint 2 is not finite"),
+        ("rows3d", "rows3d: descriptors must be (K, D) float32 with K = "),
+    ],
+)
 def test_a_failing_plugin_gives_failed_rows_with_its_message(plugin_batch, name, message):
     _, results = plugin_batch
     rows = rows_of(results, name)
@@ -100,14 +122,23 @@ def test_failing_plugins_do_not_change_the_built_ins(plugin_batch, eval_results)
 
 def test_a_rerun_with_other_plugins_is_refused(plugin_batch, catalogue):
     from mdreg.batch import run_batch
+
     out, _ = plugin_batch
     with pytest.raises(mdreg.Error, match="another configuration"):
-        run_batch([str(catalogue)], str(out), workers=1, threads=1, progress=False,
-                  settings=["run.measures=SIFT,harris"], plugins2d=PLUGINS_2D[:1])
+        run_batch(
+            [str(catalogue)],
+            str(out),
+            workers=1,
+            threads=1,
+            progress=False,
+            settings=["run.measures=SIFT,harris"],
+            plugins2d=PLUGINS_2D[:1],
+        )
 
 
 def test_registration_is_strict(core):
     import plugin_examples
+
     with pytest.raises(mdreg.Error, match="is taken by a built-in"):
         mdreg.register_descriptor2d("sift", plugin_examples.harris_rings)
     with pytest.raises(mdreg.Error, match="not valid"):
@@ -118,6 +149,7 @@ def test_registration_is_strict(core):
         mdreg.register_descriptor2d("notfn", 42)
     with pytest.raises(mdreg.Error, match="expected NAME=module:function"):
         from mdreg.plugins import parse_spec
+
         parse_spec("nameonly", "2d")
     # The same function again keeps its id; another function under the same name is refused.
     a = mdreg.register_descriptor2d("again", plugin_examples.harris_rings)
@@ -129,6 +161,7 @@ def test_registration_is_strict(core):
 
 def test_fusion_exclude_keeps_a_plugin_out_of_the_votes(core, catalogue):
     import plugin_examples
+
     mdreg.register_descriptor2d("harris_x", plugin_examples.harris_rings)
     cat = core.NativeCatalogue(str(catalogue))
     opts = core.EvalOptions(run_measures="harris_x,MDv,MDv+", run_fusion_exclude="harris_x")

@@ -1,4 +1,5 @@
 """The README's "Bring your own descriptor" example, as printed there, registers and scores."""
+
 import math
 import re
 import sys
@@ -17,6 +18,7 @@ def test_the_readme_plugin_example_works(tmp_path, catalogue, core):
     sys.path.insert(0, str(tmp_path))
     try:
         import readme_mine
+
         mdreg.register_descriptor2d("readme_patch", readme_mine.describe)
         cat = core.NativeCatalogue(str(catalogue))
         ev = core.Evaluator(core.EvalOptions(run_measures="readme_patch"), 1)

@@ -1,4 +1,5 @@
 """mdreg.Results reads mdreg-eval's files: the HDF5 and CSV views agree, typed as documented."""
+
 import json
 
 import numpy as np
@@ -17,8 +18,14 @@ def test_h5_and_csv_agree(eval_results, catalogue):
         assert np.array_equal(h5.rows[name], csv.rows[name]), name
         assert h5.rows[name].dtype == np.int64
     # The CSV rounds reals (6 decimals for angles, 4 for rates and seconds); the HDF5 file does not.
-    for name, tol in (("rotation_deg", 1e-4), ("computed_rotation_deg", 1e-6), ("error_deg", 1e-6),
-                      ("abs_error_deg", 1e-6), ("inlier_rate", 1e-4), ("seconds", 1e-4)):
+    for name, tol in (
+        ("rotation_deg", 1e-4),
+        ("computed_rotation_deg", 1e-6),
+        ("error_deg", 1e-6),
+        ("abs_error_deg", 1e-6),
+        ("inlier_rate", 1e-4),
+        ("seconds", 1e-4),
+    ):
         a, b = h5.rows[name], csv.rows[name]
         assert np.array_equal(np.isnan(a), np.isnan(b)), name
         assert np.allclose(a[~np.isnan(a)], b[~np.isnan(b)], atol=tol, rtol=0), name
@@ -43,6 +50,7 @@ def test_contents(eval_results, catalogue):
     assert any("clusters" in r.details[i] for i in mdv)
     # The summary recomputed in Python matches the C++ one (same quantile rule).
     from mdreg.results import summarize
+
     mine = summarize(r.rows)
     for name in ("gt", "measure", "samples", "failures"):
         assert list(mine[name]) == list(r.summary[name])

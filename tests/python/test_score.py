@@ -1,5 +1,6 @@
 """``python -m mdreg score``: estimates made outside mdreg, scored against the Kinect fixture's ground
 truth, validated line by line, merged into mdreg-eval's results, and shown by plot and report."""
+
 import csv
 import hashlib
 import json
@@ -31,8 +32,12 @@ def write_csv(path, header, rows):
 
 def score(*args, ok=True):
     """Runs the command line; returns the CompletedProcess (asserting its exit status)."""
-    r = subprocess.run([sys.executable, "-m", "mdreg", "score", *map(str, args)], capture_output=True, text=True,
-                       env=dict(os.environ, PYTHONPATH=str(REPO / "python")))
+    r = subprocess.run(
+        [sys.executable, "-m", "mdreg", "score", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(REPO / "python")),
+    )
     if ok:
         assert r.returncode == 0, r.stderr
     else:
@@ -63,12 +68,21 @@ def perfect(tmp_path_factory, catalogue, truth, core):
     scored into one directory (the second and third merged into the first)."""
     d = tmp_path_factory.mktemp("perfect")
     files = {
-        "T": write_csv(d / "T.csv", ["sample", "method"] + T_COLUMNS,
-                       [[sid, "PerfectT"] + [repr(float(v)) for v in T[:3, :].ravel()] for sid, (_, T, _) in truth.items()]),
-        "H": write_csv(d / "H.csv", ["method", "sample"] + H_COLUMNS,  # column order is free
-                       [["PerfectH", sid] + [repr(float(v)) for v in H.ravel()] for sid, (_, _, H) in truth.items()]),
-        "rot": write_csv(d / "rot.csv", ["sample", "method", "rotation_deg"],
-                         [[sid, "PerfectRot", repr(i.reference_angle_deg)] for sid, (i, _, _) in truth.items()]),
+        "T": write_csv(
+            d / "T.csv",
+            ["sample", "method"] + T_COLUMNS,
+            [[sid, "PerfectT"] + [repr(float(v)) for v in T[:3, :].ravel()] for sid, (_, T, _) in truth.items()],
+        ),
+        "H": write_csv(
+            d / "H.csv",
+            ["method", "sample"] + H_COLUMNS,  # column order is free
+            [["PerfectH", sid] + [repr(float(v)) for v in H.ravel()] for sid, (_, _, H) in truth.items()],
+        ),
+        "rot": write_csv(
+            d / "rot.csv",
+            ["sample", "method", "rotation_deg"],
+            [[sid, "PerfectRot", repr(i.reference_angle_deg)] for sid, (i, _, _) in truth.items()],
+        ),
     }
     out = d / "out"
     score("--catalogue", catalogue, "--estimates", files["T"], "--out", out)
@@ -113,8 +127,10 @@ def test_perfect_estimates_give_zero_error(perfect, truth, catalogue):
             assert details["sha256"] == hashlib.sha256(f.read()).hexdigest()
         assert details["line"] == 2 + list(truth).index(sid)
     s = r.summary
-    got = {(g, m): (n, f, mx) for g, m, n, f, mx in zip(s["gt"], s["measure"], s["samples"], s["failures"],
-                                                          s["max_abs_error_deg"])}
+    got = {
+        (g, m): (n, f, mx)
+        for g, m, n, f, mx in zip(s["gt"], s["measure"], s["samples"], s["failures"], s["max_abs_error_deg"])
+    }
     for gt in ("exact", "estimated"):
         for m in ("PerfectT", "PerfectH", "PerfectRot"):
             n, f, mx = got[(gt, m)]
@@ -127,11 +143,27 @@ def test_perfect_estimates_give_zero_error(perfect, truth, catalogue):
 
 def test_known_offsets_give_that_signed_error(tmp_path, catalogue, truth, core):
     # computed - reference for each method: the wrap is half open, (-180, 180].
-    offsets = {"plus_half": 0.5, "minus_half": -0.5, "over_seam": 359.5, "seam_pair": -359.8, "half_turn": 180.0,
-               "minus_half_turn": -180.0, "two_turns": 720.25}
-    expected = {"plus_half": 0.5, "minus_half": -0.5, "over_seam": -0.5, "seam_pair": 0.2, "half_turn": 180.0,
-                "minus_half_turn": 180.0, "two_turns": 0.25}
-    rows = [[sid, m, repr(i.reference_angle_deg + off)] for m, off in offsets.items() for sid, (i, _, _) in truth.items()]
+    offsets = {
+        "plus_half": 0.5,
+        "minus_half": -0.5,
+        "over_seam": 359.5,
+        "seam_pair": -359.8,
+        "half_turn": 180.0,
+        "minus_half_turn": -180.0,
+        "two_turns": 720.25,
+    }
+    expected = {
+        "plus_half": 0.5,
+        "minus_half": -0.5,
+        "over_seam": -0.5,
+        "seam_pair": 0.2,
+        "half_turn": 180.0,
+        "minus_half_turn": 180.0,
+        "two_turns": 0.25,
+    }
+    rows = [
+        [sid, m, repr(i.reference_angle_deg + off)] for m, off in offsets.items() for sid, (i, _, _) in truth.items()
+    ]
     rot = write_csv(tmp_path / "rot.csv", ["sample", "method", "rotation_deg"], rows)
     # -179.9 against +179.9, written as T and as -2 H (H is read after dividing by H22).
     t_rows, h_rows = [], []
@@ -140,12 +172,16 @@ def test_known_offsets_give_that_signed_error(tmp_path, catalogue, truth, core):
         T[:3, :3] = rz(i.reference_angle_deg + 0.5)
         T[:3, 3] = (0.01, -0.02, 0.5)
         t_rows.append([sid, "T_plus_half"] + [repr(float(v)) for v in T[:3, :].ravel()])
-        h_rows.append([sid, "H_minus_quarter"] + [repr(float(v)) for v in (-2.0 * rz(i.reference_angle_deg - 0.25)).ravel()])
+        h_rows.append(
+            [sid, "H_minus_quarter"] + [repr(float(v)) for v in (-2.0 * rz(i.reference_angle_deg - 0.25)).ravel()]
+        )
     tf = write_csv(tmp_path / "t.csv", ["sample", "method"] + T_COLUMNS, t_rows)
     hf = write_csv(tmp_path / "h.csv", ["sample", "method"] + H_COLUMNS, h_rows)
     out = tmp_path / "out"
     for f in (rot, tf, hf):
-        r = score("--catalogue", catalogue, "--estimates", f, "--out", out, *(["--merge-into", out] if f != rot else []))
+        r = score(
+            "--catalogue", catalogue, "--estimates", f, "--out", out, *(["--merge-into", out] if f != rot else [])
+        )
         if f == rot:
             assert "plus_half (measure id 1000): 4 row(s)" in r.stdout
             assert "exact     2 sample(s), abs error mean 0.5000 deg, median 0.5000, max 0.5000" in r.stdout
@@ -156,7 +192,7 @@ def test_known_offsets_give_that_signed_error(tmp_path, catalogue, truth, core):
         assert abs(r.rows["error_deg"][i] - expected[m]) < 1e-9, (m, r.rows["error_deg"][i])
         assert abs(r.rows["abs_error_deg"][i] - abs(expected[m])) < 1e-9
     assert sorted(set(r.rows["measure"])) == sorted(expected)
-    assert r.measures[:len(offsets)] == list(offsets)  # ids in order of first appearance
+    assert r.measures[: len(offsets)] == list(offsets)  # ids in order of first appearance
 
 
 def test_wrap_matches_the_cpp_convention():
@@ -183,16 +219,32 @@ BAD_FILES = [
     ("underscore", [ROT, [MILK0, "m", "1_0"]], 2, "'1_0'"),
     ("hex", [ROT, [MILK0, "m", "0x10"]], 2, "'0x10'"),
     ("scaled T", [["sample", "method"] + T_COLUMNS, [MILK0, "m", "1.01"] + I12[1:]], 2, "not orthonormal"),
-    ("reflection T", [["sample", "method"] + T_COLUMNS, [MILK0, "m", "1"] + I12[1:],
-                      [MILK30, "m", "-1"] + I12[1:]], 3, "reflection"),
+    (
+        "reflection T",
+        [["sample", "method"] + T_COLUMNS, [MILK0, "m", "1"] + I12[1:], [MILK30, "m", "-1"] + I12[1:]],
+        3,
+        "reflection",
+    ),
     ("T with nan", [["sample", "method"] + T_COLUMNS, [MILK0, "m"] + I12[:3] + ["nan"] + I12[4:]], 2, "T03"),
-    ("H22 zero", [["sample", "method"] + H_COLUMNS, [MILK0, "m", "1", "0", "0", "0", "1", "0", "0", "0", "0"]], 2,
-     "H22 is 0"),
+    (
+        "H22 zero",
+        [["sample", "method"] + H_COLUMNS, [MILK0, "m", "1", "0", "0", "0", "1", "0", "0", "0", "0"]],
+        2,
+        "H22 is 0",
+    ),
     ("rotation beyond an angle", [ROT, [MILK0, "m", "-1e7"]], 2, "not an angle"),
-    ("singular H", [["sample", "method"] + H_COLUMNS, [MILK0, "m", "1", "0", "0", "2", "0", "0", "0", "0", "1"]], 2,
-     "singular"),
-    ("H22 inf", [["sample", "method"] + H_COLUMNS, [MILK0, "m", "1", "0", "0", "0", "1", "0", "0", "0", "inf"]], 2,
-     "H22"),
+    (
+        "singular H",
+        [["sample", "method"] + H_COLUMNS, [MILK0, "m", "1", "0", "0", "2", "0", "0", "0", "0", "1"]],
+        2,
+        "singular",
+    ),
+    (
+        "H22 inf",
+        [["sample", "method"] + H_COLUMNS, [MILK0, "m", "1", "0", "0", "0", "1", "0", "0", "0", "inf"]],
+        2,
+        "H22",
+    ),
     ("missing T column", [["sample", "method"] + T_COLUMNS[:-1], [MILK0, "m"] + I12[:-1]], 1, "missing column(s) T23"),
     ("missing method column", [["sample", "rotation_deg"], [MILK0, "1"]], 1, "missing column(s) method"),
     ("no estimate column", [["sample", "method"], [MILK0, "m"]], 1, "no estimate columns"),
@@ -230,8 +282,9 @@ def test_bad_file_is_refused_naming_its_line(tmp_path, catalogue, core, name, li
 
 
 def test_every_problem_is_listed_before_anything_is_scored(tmp_path, catalogue, core):
-    est = write_csv(tmp_path / "est.csv", ROT, [[MILK0, "m", "1"], ["nope/x", "m", "1"], [MILK30, "m", "nan"],
-                                                [MILK0, "m", "2"]])
+    est = write_csv(
+        tmp_path / "est.csv", ROT, [[MILK0, "m", "1"], ["nope/x", "m", "1"], [MILK30, "m", "nan"], [MILK0, "m", "2"]]
+    )
     r = score("--catalogue", catalogue, "--estimates", est, "--out", tmp_path / "out", ok=False)
     assert "3 problem(s)" in r.stderr and all(f"line {n}:" in r.stderr for n in (3, 4, 5)), r.stderr
 
@@ -275,8 +328,11 @@ def merged(tmp_path_factory, eval_results, catalogue, truth, core):
     d = tmp_path_factory.mktemp("merged")
     out = d / "eval"
     shutil.copytree(eval_results, out)
-    est = write_csv(d / "T.csv", ["sample", "method"] + T_COLUMNS,
-                    [[sid, "PerfectT"] + [repr(float(v)) for v in T[:3, :].ravel()] for sid, (_, T, _) in truth.items()])
+    est = write_csv(
+        d / "T.csv",
+        ["sample", "method"] + T_COLUMNS,
+        [[sid, "PerfectT"] + [repr(float(v)) for v in T[:3, :].ravel()] for sid, (_, T, _) in truth.items()],
+    )
     score("--catalogue", catalogue, "--estimates", est, "--out", out, "--merge-into", out)
     return out, est
 
@@ -337,23 +393,37 @@ def test_merge_refuses_present_methods_unless_forced(merged, tmp_path, catalogue
     shutil.copytree(work, fake)
     as_plugin(fake / "results.h5")
     plugin = write_csv(tmp_path / "p.csv", ROT, [[first, "AKAZE", "1"]])
-    r = score("--catalogue", catalogue, "--estimates", plugin, "--out", fake, "--merge-into", fake, "--force",
-              ok=False)
+    r = score("--catalogue", catalogue, "--estimates", plugin, "--out", fake, "--merge-into", fake, "--force", ok=False)
     assert "'AKAZE' is measure 100 of mdreg" in r.stderr
 
 
 def test_merge_refuses_another_catalogues_results(tmp_path, data, eval_results, catalogue):
     other = tmp_path / "other.h5"
     ds = tool("mdreg-dataset")
-    run([ds, "ingest", "--catalogue", other, "--scene", "milk", "--a",
-         data / "kinect" / "milk_cartoon_all_small_clorox.pcd", "--synthesize-b", "kinect", "--seed", "1"])
+    run(
+        [
+            ds,
+            "ingest",
+            "--catalogue",
+            other,
+            "--scene",
+            "milk",
+            "--a",
+            data / "kinect" / "milk_cartoon_all_small_clorox.pcd",
+            "--synthesize-b",
+            "kinect",
+            "--seed",
+            "1",
+        ]
+    )
     run([ds, "rotate", "--catalogue", other, "--rotations", "0", "--quiet"])
     with mdreg.Catalogue(other) as o, mdreg.Catalogue(catalogue) as c:
         ids = (o.catalogue_id, c.catalogue_id)
     assert ids[0] != ids[1]
     est = write_csv(tmp_path / "est.csv", ROT, [[MILK0, "m", "0"]])
-    r = score("--catalogue", other, "--estimates", est, "--out", tmp_path / "out", "--merge-into", eval_results,
-              ok=False)
+    r = score(
+        "--catalogue", other, "--estimates", est, "--out", tmp_path / "out", "--merge-into", eval_results, ok=False
+    )
     assert ids[0] in r.stderr and ids[1] in r.stderr and "refusing to merge" in r.stderr
     assert not (tmp_path / "out").exists()
 
@@ -367,16 +437,26 @@ def test_out_with_results_is_not_overwritten_silently(tmp_path, eval_results, ca
     assert (out / "results.h5").read_bytes() == (eval_results / "results.h5").read_bytes()
     score("--catalogue", catalogue, "--estimates", est, "--out", out, "--force")
     assert mdreg.Results(out).measures == ["m"]
-    r = score("--catalogue", catalogue, "--estimates", est, "--out", tmp_path / "o2", "--merge-into",
-              tmp_path / "nothing", ok=False)
+    r = score(
+        "--catalogue",
+        catalogue,
+        "--estimates",
+        est,
+        "--out",
+        tmp_path / "o2",
+        "--merge-into",
+        tmp_path / "nothing",
+        ok=False,
+    )
     assert "no such file" in r.stderr
 
 
 def test_plot_and_report_show_the_outside_method(merged, tmp_path):
     out, _ = merged
     plots = tmp_path / "plots"
-    r = subprocess.run([sys.executable, "-m", "mdreg", "plot", str(out), "--out", str(plots)], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mdreg", "plot", str(out), "--out", str(plots)], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     for gt in ("exact", "estimated"):
         svg = (plots / f"error_outside_{gt}.svg").read_text()
@@ -384,8 +464,9 @@ def test_plot_and_report_show_the_outside_method(merged, tmp_path):
         assert ">PerfectT<" not in (plots / f"error_2d_{gt}.svg").read_text()
     assert ">PerfectT<" not in (plots / "timing.svg").read_text()  # outside methods have no time
     rep = tmp_path / "report"
-    r = subprocess.run([sys.executable, "-m", "mdreg", "report", str(out), "--out", str(rep)], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mdreg", "report", str(out), "--out", str(rep)], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     md = (rep / "report.md").read_text()
     assert "| exact | 1000 | PerfectT | 2 | 0 | 0.0000 |" in md
@@ -413,14 +494,17 @@ def test_damaged_results_are_refused(merged, tmp_path, catalogue):
         T = f["rows/T_sample_from_a"][()]
         del f["rows/T_sample_from_a"]
         f["rows"].create_dataset("T_sample_from_a", data=T[:-1])
-    with pytest.raises(mdreg.Error, match=r"/rows/T_sample_from_a is float64 \(51, 4, 4\), expected float64 \(52, 4, 4\)"):
+    with pytest.raises(
+        mdreg.Error, match=r"/rows/T_sample_from_a is float64 \(51, 4, 4\), expected float64 \(52, 4, 4\)"
+    ):
         mdreg.Results(bad)
     with h5py.File(bad / "results.h5", "a") as f:
         del f["rows/T_sample_from_a"]
     with pytest.raises(mdreg.Error, match=r"/rows/details_json\[5\] is not JSON"):
         mdreg.Results(bad)
-    r = score("--catalogue", catalogue, "--estimates", est, "--out", tmp_path / "o", "--merge-into", bad, "--force",
-              ok=False)
+    r = score(
+        "--catalogue", catalogue, "--estimates", est, "--out", tmp_path / "o", "--merge-into", bad, "--force", ok=False
+    )
     assert "details_json[5] is not JSON" in r.stderr and not (tmp_path / "o").exists()
     est_file = tmp_path / "file"
     est_file.write_text("x")
@@ -432,6 +516,7 @@ def test_peers_benchmark_reads_outside_rows(merged, catalogue):
     sys.path.insert(0, str(REPO / "tools" / "bench"))
     from peers_lib import catalogue as peers_catalogue, report
     from peers_lib.mdreg_results import read_results
+
     out, _ = merged
     rows, missing, _ = read_results(str(out / "results.csv"), peers_catalogue.list_samples(str(catalogue)), threads=1)
     assert missing == []
@@ -454,7 +539,9 @@ sys.exit(main(["score", "--catalogue", {catalogue!r}, "--estimates", {est!r}, "-
 
 def test_without_core_says_so(tmp_path, catalogue):
     est = write_csv(tmp_path / "est.csv", ROT, [[MILK0, "m", "0"]])
-    code = WITHOUT_CORE.format(python=str(REPO / "python"), catalogue=str(catalogue), est=str(est), out=str(tmp_path / "o"))
+    code = WITHOUT_CORE.format(
+        python=str(REPO / "python"), catalogue=str(catalogue), est=str(est), out=str(tmp_path / "o")
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 2 and "needs the native module mdreg._core" in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
@@ -468,10 +555,13 @@ def test_plot_places_plugin_measures_by_their_recorded_modality(merged, tmp_path
     res = mdreg.Results(fake)
     assert res.measures == list(mdreg.MEASURES[1:]) + ["AKAZE", "PerfectT"]
     plots = tmp_path / "plots"
-    r = subprocess.run([sys.executable, "-m", "mdreg", "plot", str(fake), "--out", str(plots)], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mdreg", "plot", str(fake), "--out", str(plots)], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     assert ">AKAZE<" in (plots / "error_2d_exact.svg").read_text()
     assert ">AKAZE<" not in (plots / "error_3d_exact.svg").read_text()
     assert ">AKAZE<" not in (plots / "error_outside_exact.svg").read_text()
-    assert ">AKAZE<" in (plots / "timing.svg").read_text() and ">AKAZE<" in (plots / "inlier_rate_exact.svg").read_text()
+    assert (
+        ">AKAZE<" in (plots / "timing.svg").read_text() and ">AKAZE<" in (plots / "inlier_rate_exact.svg").read_text()
+    )

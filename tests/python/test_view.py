@@ -1,6 +1,7 @@
 """mdreg-dataset view end to end on the shared Kinect frames: samples verify, read back with h5py
 alone (schema 2), hold exact ground truth, refuse overwrites and bad input, do not depend on the
 thread count; version-1 catalogues still read and are upgraded when edited."""
+
 import hashlib
 import json
 import shutil
@@ -28,7 +29,7 @@ def pose_of(name):
     out = {}
     for p in parts:
         key = p.rstrip("+-.0123456789")
-        out[keys[key]] = float(p[len(key):])
+        out[keys[key]] = float(p[len(key) :])
     return out
 
 
@@ -51,8 +52,24 @@ def viewed(tmp_path_factory, catalogue):
     """The session catalogue (milk synthesized, grabber captured) plus a view grid and 2 random poses."""
     path = tmp_path_factory.mktemp("view") / "cat.h5"
     shutil.copy(catalogue, path)
-    r = run([tool("mdreg-dataset"), "view", "--catalogue", path, *GRID, "--random", "2", "--seed", "3",
-             "--max-angle", "30", "--max-translation", "0.2", "--quiet"])
+    r = run(
+        [
+            tool("mdreg-dataset"),
+            "view",
+            "--catalogue",
+            path,
+            *GRID,
+            "--random",
+            "2",
+            "--seed",
+            "3",
+            "--max-angle",
+            "30",
+            "--max-translation",
+            "0.2",
+            "--quiet",
+        ]
+    )
     assert "view sample(s) written" in r.stderr
     return path
 
@@ -84,8 +101,9 @@ def test_view_samples_verify_and_read_back(viewed, catalogue):
         s = cat.load_sample(v.id)
         scene = cat.scene(v.scene)
         assert s.pose == pytest.approx(pose_of(v.name), abs=1e-12)
-        np.testing.assert_allclose(s.T_sample_from_a, view_transform(s.pose, s.pivot_z_m) @ scene.T_b_from_a,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            s.T_sample_from_a, view_transform(s.pose, s.pivot_z_m) @ scene.T_b_from_a, atol=1e-12
+        )
         assert np.isnan(s.H_sample_from_a).all() and np.isnan(s.rotation_deg) and np.isnan(s.reference_angle_deg)
         valid = s.frame.valid()
         assert not (valid & (s.image_mask == 0)).any()
@@ -103,8 +121,21 @@ def test_noise_free_view_holds_exact_points_of_a(tmp_path, catalogue):
     it projects to (float precision), and that A point is visible from the sample's pixel."""
     path = tmp_path / "cat.h5"
     shutil.copy(catalogue, path)
-    run([tool("mdreg-dataset"), "view", "--catalogue", path, "--scene", "milk", "--pose", "15,-10,5,0.03,0,-0.1",
-         "--noise", "none", "--quiet"])
+    run(
+        [
+            tool("mdreg-dataset"),
+            "view",
+            "--catalogue",
+            path,
+            "--scene",
+            "milk",
+            "--pose",
+            "15,-10,5,0.03,0,-0.1",
+            "--noise",
+            "none",
+            "--quiet",
+        ]
+    )
     cat = mdreg.Catalogue(path)
     s = cat.load_sample("milk/view_y+15.0_p-10.0_r+05.0_tx+0.030_ty+0.000_tz-0.100")
     a = cat.load_scene("milk").a
@@ -132,41 +163,78 @@ def test_refuses_to_overwrite_without_replace(viewed, tmp_path):
     shutil.copy(viewed, path)
     before = sha(path)
     ds = tool("mdreg-dataset")
-    r = subprocess.run([str(ds), "view", "--catalogue", str(path), "--scene", "milk", "--yaw", "20", "--pitch", "10",
-                        "--tz", "0.2", "--quiet"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            str(ds),
+            "view",
+            "--catalogue",
+            str(path),
+            "--scene",
+            "milk",
+            "--yaw",
+            "20",
+            "--pitch",
+            "10",
+            "--tz",
+            "0.2",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode != 0
     assert "milk/view_y+20.0_p+10.0_r+00.0_tx+0.000_ty+0.000_tz+0.200 already exists (use --replace" in r.stderr
     assert sha(path) == before
-    run([ds, "view", "--catalogue", path, "--scene", "milk", "--yaw", "20", "--pitch", "10", "--tz", "0.2",
-         "--replace", "--quiet"])
+    run(
+        [
+            ds,
+            "view",
+            "--catalogue",
+            path,
+            "--scene",
+            "milk",
+            "--yaw",
+            "20",
+            "--pitch",
+            "10",
+            "--tz",
+            "0.2",
+            "--replace",
+            "--quiet",
+        ]
+    )
     assert len(mdreg.Catalogue(path)) == len(mdreg.Catalogue(viewed))
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--pose", "1,2,3"], "expected yaw,pitch,roll,tx,ty,tz"),
-    (["--pose", "1,2,3,0,0,x"], "'x' is not a finite number"),
-    (["--yaw", "10.05"], "not a multiple of 0.1 deg"),
-    (["--yaw", "nan"], "not a finite number"),
-    (["--yaw", "1,,2"], "'' is not a finite number"),
-    (["--yaw", "30:-30:10"], "needs MIN <= MAX and STEP > 0"),
-    (["--pitch", "91"], "outside [-90, 90]"),
-    (["--tz", "0.0005"], "not a multiple of 1 mm"),
-    (["--yaw", "10,10"], "is given twice"),
-    (["--noise", "gauss", "--yaw", "10"], "--noise 'gauss' is neither kinect nor none"),
-    ([], "no pose given"),
-    (["--random", "-1"], "--random must be >= 0"),
-    (["--random", "5", "--max-angle", "0", "--max-translation", "0"], "cannot draw that many distinct poses"),
-    (["--scene", "nope", "--yaw", "10"], "no scene 'nope'"),
-    (["--yaw", "10", "--threads", "0"], "--threads must be >= 1"),
-    (["--yaw", "10", "--random", "1", "--seed", "-1"], "--seed"),
-    (["--yaw", "10", "--noise-seed", "-1"], "--noise-seed"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--pose", "1,2,3"], "expected yaw,pitch,roll,tx,ty,tz"),
+        (["--pose", "1,2,3,0,0,x"], "'x' is not a finite number"),
+        (["--yaw", "10.05"], "not a multiple of 0.1 deg"),
+        (["--yaw", "nan"], "not a finite number"),
+        (["--yaw", "1,,2"], "'' is not a finite number"),
+        (["--yaw", "30:-30:10"], "needs MIN <= MAX and STEP > 0"),
+        (["--pitch", "91"], "outside [-90, 90]"),
+        (["--tz", "0.0005"], "not a multiple of 1 mm"),
+        (["--yaw", "10,10"], "is given twice"),
+        (["--noise", "gauss", "--yaw", "10"], "--noise 'gauss' is neither kinect nor none"),
+        ([], "no pose given"),
+        (["--random", "-1"], "--random must be >= 0"),
+        (["--random", "5", "--max-angle", "0", "--max-translation", "0"], "cannot draw that many distinct poses"),
+        (["--scene", "nope", "--yaw", "10"], "no scene 'nope'"),
+        (["--yaw", "10", "--threads", "0"], "--threads must be >= 1"),
+        (["--yaw", "10", "--random", "1", "--seed", "-1"], "--seed"),
+        (["--yaw", "10", "--noise-seed", "-1"], "--noise-seed"),
+    ],
+)
 def test_bad_input_is_refused_and_changes_nothing(viewed, tmp_path, args, message):
     path = tmp_path / "cat.h5"
     shutil.copy(viewed, path)
     before = sha(path)
-    r = subprocess.run([str(tool("mdreg-dataset")), "view", "--catalogue", str(path), *args], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [str(tool("mdreg-dataset")), "view", "--catalogue", str(path), *args], capture_output=True, text=True
+    )
     assert r.returncode != 0
     assert message in r.stderr, r.stderr
     assert sha(path) == before
@@ -178,8 +246,27 @@ def test_results_do_not_depend_on_threads(tmp_path, catalogue):
     for threads in ("1", "2"):
         path = tmp_path / f"t{threads}.h5"
         shutil.copy(catalogue, path)
-        run([tool("mdreg-dataset"), "view", "--catalogue", path, "--scene", "milk", "--yaw", "-10,10", "--tz", "0.1",
-             "--random", "2", "--seed", "9", "--threads", threads, "--quiet"])
+        run(
+            [
+                tool("mdreg-dataset"),
+                "view",
+                "--catalogue",
+                path,
+                "--scene",
+                "milk",
+                "--yaw",
+                "-10,10",
+                "--tz",
+                "0.1",
+                "--random",
+                "2",
+                "--seed",
+                "9",
+                "--threads",
+                threads,
+                "--quiet",
+            ]
+        )
         paths.append(path)
     a, b = mdreg.Catalogue(paths[0]), mdreg.Catalogue(paths[1])
     assert a.sample_ids() == b.sample_ids()
@@ -222,11 +309,14 @@ def test_version_2_sample_without_kind_is_refused(viewed, tmp_path):
     assert r.returncode != 0 and "has no attribute kind" in r.stderr
 
 
-@pytest.mark.parametrize("attr, value, message", [
-    ("yaw_deg", 11.0, "T_sample_from_a is not ViewTransform(pose, pivot_z_m) * T_b_from_a"),
-    ("overlap", 1.5, "overlap 1.500000 is not in [0, 1]"),
-    ("pivot_z_m", -1.0, "pivot_z_m is not a positive depth"),
-])
+@pytest.mark.parametrize(
+    "attr, value, message",
+    [
+        ("yaw_deg", 11.0, "T_sample_from_a is not ViewTransform(pose, pivot_z_m) * T_b_from_a"),
+        ("overlap", 1.5, "overlap 1.500000 is not in [0, 1]"),
+        ("pivot_z_m", -1.0, "pivot_z_m is not a positive depth"),
+    ],
+)
 def test_verify_catches_tampered_view_samples(viewed, tmp_path, attr, value, message):
     path = tmp_path / "cat.h5"
     shutil.copy(viewed, path)
@@ -243,8 +333,22 @@ def view_results(tmp_path_factory, data):
     """mdreg-eval on milk (B synthesized) with rotations 0 and 30 and two view samples."""
     small = tmp_path_factory.mktemp("view-small") / "small.h5"
     ds = tool("mdreg-dataset")
-    run([ds, "ingest", "--catalogue", small, "--scene", "milk", "--a",
-         data / "kinect" / "milk_cartoon_all_small_clorox.pcd", "--synthesize-b", "kinect", "--seed", "1"])
+    run(
+        [
+            ds,
+            "ingest",
+            "--catalogue",
+            small,
+            "--scene",
+            "milk",
+            "--a",
+            data / "kinect" / "milk_cartoon_all_small_clorox.pcd",
+            "--synthesize-b",
+            "kinect",
+            "--seed",
+            "1",
+        ]
+    )
     run([ds, "rotate", "--catalogue", small, "--rotations", "0,30", "--quiet"])
     run([ds, "view", "--catalogue", small, "--pose", "15,-10,0,0,0,0.1", "--pose", "-20,5,3,0.05,0,-0.1", "--quiet"])
     out = tmp_path_factory.mktemp("view-eval")
@@ -289,6 +393,7 @@ def test_view_rows_carry_the_metrics_and_rotation_rows_keep_the_angle(view_resul
 def test_view_charts_and_report(view_results, tmp_path):
     from mdreg.plot import plot_results
     from mdreg.report import write_report
+
     out, _ = view_results
     charts = plot_results(out, tmp_path / "plots")
     assert {"view_vs_angle", "view_vs_overlap"} <= set(charts)
@@ -300,6 +405,7 @@ def test_view_charts_and_report(view_results, tmp_path):
 def test_batch_scores_view_samples_like_mdreg_eval(view_results, tmp_path, core):
     from mdreg.batch import run_batch
     from test_batch import assert_same_results
+
     out, small = view_results
     report = run_batch([str(small)], str(tmp_path / "batch"), workers=1, threads=2, progress=False)
     assert report.failed == {} and report.evaluated == 4

@@ -38,8 +38,10 @@ int Run(int argc, char** argv) {
   int repeat = 1;
   double start_time_s = 1355495000.0;
   app.add_option("--out", out_dir, "dump directory (created; must be empty)")->required();
-  app.add_option("--fps", fps, "frame rate written into the file names, Hz (0: all frames at one time, "
-                               "fakenect then plays at full speed)")->capture_default_str();
+  app.add_option("--fps", fps,
+                 "frame rate written into the file names, Hz (0: all frames at one time, "
+                 "fakenect then plays at full speed)")
+      ->capture_default_str();
   app.add_option("--repeat", repeat, "list the input sequence this many times (later copies are symlinks)")
       ->capture_default_str();
   app.add_option("--start-time", start_time_s, "time of the first frame, s since the epoch")->capture_default_str();
@@ -111,8 +113,11 @@ int Run(int argc, char** argv) {
                    {"intrinsics", mdreg::IntrinsicsToJson(intrinsics)},
                    {"intrinsics_fit_rms_px", fit_rms_px},
                    {"timestamp_unit", "us"},
-                   {"depth_model", {{"formula", "z = 1 / (a raw + b)"}, {"a_per_raw", model.a_per_raw},
-                                    {"b_per_m", model.b_per_m}, {"invalid_raw", model.invalid_raw}}},
+                   {"depth_model",
+                    {{"formula", "z = 1 / (a raw + b)"},
+                     {"a_per_raw", model.a_per_raw},
+                     {"b_per_m", model.b_per_m},
+                     {"invalid_raw", model.invalid_raw}}},
                    {"fps", fps},
                    {"repeat", repeat},
                    {"valid_points_in", valid_in},

@@ -31,8 +31,8 @@ const char* ToString(SampleKind kind);
 
 struct SceneRecord {
   std::string name;
-  Frame a, b;                 // both carry the scene intrinsics
-  std::string b_origin;       // "captured" | "synthesized"
+  Frame a, b;            // both carry the scene intrinsics
+  std::string b_origin;  // "captured" | "synthesized"
   GroundTruth gt = GroundTruth::kExact;
   bool is_static = true;
   // Measured residual motion B <- A (identity for synthesized B).
@@ -42,9 +42,9 @@ struct SceneRecord {
 
 struct SampleRecord {
   std::string scene;
-  std::string name;           // e.g. rot_+005.00, view_y+10.0_p-05.0_r+00.0_tx+0.000_ty+0.000_tz+0.200
+  std::string name;  // e.g. rot_+005.00, view_y+10.0_p-05.0_r+00.0_tx+0.000_ty+0.000_tz+0.200
   SampleKind kind = SampleKind::kRotation;
-  double rotation_deg = 0;    // rotation: simulated rotation of B about the optical axis; view: NaN
+  double rotation_deg = 0;  // rotation: simulated rotation of B about the optical axis; view: NaN
   GroundTruth gt = GroundTruth::kExact;
   double reference_angle_deg = 0;  // rotation: 2D reference, rotation + residual's optical-axis component; view: NaN
   // view only (NaN / zero for rotation samples): fraction of A's valid pixels visible, the pose,
@@ -53,8 +53,8 @@ struct SampleRecord {
   ViewPose pose;
   double pivot_z_m = std::numeric_limits<double>::quiet_NaN();
   Json view_meta = Json::object();
-  Frame frame;                // the rotated B
-  std::vector<std::uint8_t> image_mask;  // H x W, 1 where the rotated image has data
+  Frame frame;                                                    // the rotated B
+  std::vector<std::uint8_t> image_mask;                           // H x W, 1 where the rotated image has data
   Eigen::Matrix3d H_sample_from_a = Eigen::Matrix3d::Identity();  // view: all NaN (no homography)
   Eigen::Matrix4d T_sample_from_a = Eigen::Matrix4d::Identity();
   std::string Id() const { return scene + "/" + name; }

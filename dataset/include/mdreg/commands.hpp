@@ -42,8 +42,8 @@ struct FieldList<KinectNoiseOptions> {
 
 // A real pair is static (exact ground truth) when the residual A->B motion is below both.
 struct StaticTolerance {
-  double rotation_deg = 0.02;   // deg
-  double translation_m = 0.001; // m
+  double rotation_deg = 0.02;    // deg
+  double translation_m = 0.001;  // m
   void Check() const;
   template <class Self, class Visitor>
   static void VisitFields(Self& s, Visitor&& v) {
@@ -68,15 +68,15 @@ struct IngestSource {
 std::vector<IngestSource> CaptureSources(const std::string& dir);
 
 struct IngestOptions {
-  std::string intrinsics;                          // "" (sidecar, else Kinect default) | "fit" | "fx,fy,cx,cy" (px)
-  SynthesizeB synthesize_b = SynthesizeB::kNone;   // kinect: B = A with Kinect noise (sources give no b)
-  bool require_static = false;                     // a pair that is not static is an error
+  std::string intrinsics;                         // "" (sidecar, else Kinect default) | "fit" | "fx,fy,cx,cy" (px)
+  SynthesizeB synthesize_b = SynthesizeB::kNone;  // kinect: B = A with Kinect noise (sources give no b)
+  bool require_static = false;                    // a pair that is not static is an error
   StaticTolerance static_tolerance;
-  KinectNoiseOptions noise;                        // synthesized B; seed in noise.random_seed
+  KinectNoiseOptions noise;  // synthesized B; seed in noise.random_seed
   // Not configuration: how this run writes.
-  bool replace = false;                            // replace scenes of the same name
-  double lock_timeout_s = kDefaultLockTimeoutS;    // wait for another writer of the catalogue (s)
-  std::string command_line;                        // recorded in each scene's meta_json
+  bool replace = false;                          // replace scenes of the same name
+  double lock_timeout_s = kDefaultLockTimeoutS;  // wait for another writer of the catalogue (s)
+  std::string command_line;                      // recorded in each scene's meta_json
   void Check() const;
   template <class Self, class Visitor>
   static void VisitFields(Self& s, Visitor&& v) {
@@ -91,24 +91,24 @@ struct IngestOptions {
 struct IngestedScene {
   std::string name;
   int width = 0, height = 0;
-  std::size_t valid_points = 0;          // of A
-  std::string b_origin;                  // captured | synthesized
+  std::size_t valid_points = 0;  // of A
+  std::string b_origin;          // captured | synthesized
   GroundTruth gt = GroundTruth::kExact;
   bool is_static = true;
   Intrinsics intrinsics;
-  std::string intrinsics_source;         // meta | fit | flag | default
+  std::string intrinsics_source;  // meta | fit | flag | default
   // Captured B only: the measured residual A->B motion (ICP).
   bool measured = false;
   double residual_rotation_deg = 0, residual_about_axis_deg = 0, residual_translation_m = 0;
   double fitness = 0, rmse_m = 0;
-  std::string static_by;                 // measurement | construction (synthetic pair)
+  std::string static_by;  // measurement | construction (synthetic pair)
   std::vector<std::string> warnings;
   double seconds = 0;
 };
 
 struct IngestResult {
-  std::vector<IngestedScene> scenes;     // ingested, in order
-  bool completed = true;                 // false: stopped by progress; then nothing was committed
+  std::vector<IngestedScene> scenes;  // ingested, in order
+  bool completed = true;              // false: stopped by progress; then nothing was committed
   double seconds = 0;
 };
 
@@ -125,12 +125,12 @@ inline constexpr double kMinRotationResDeg = 0.01;
 inline constexpr std::size_t kMaxSweepSamples = 3601;
 
 struct RotateOptions {
-  double max_rotation_deg = 60;          // sweep 0..max inclusive (deg; negative allowed)
-  double rotation_res_deg = 5;           // sweep step (deg)
-  std::vector<double> rotations;         // explicit rotations (deg), instead of the sweep
+  double max_rotation_deg = 60;   // sweep 0..max inclusive (deg; negative allowed)
+  double rotation_res_deg = 5;    // sweep step (deg)
+  std::vector<double> rotations;  // explicit rotations (deg), instead of the sweep
   // Not configuration: how this run writes.
-  int threads = 2;                       // 1..kMaxThreads; results do not depend on it
-  bool replace = false;                  // replace samples that exist (else: an error, nothing written)
+  int threads = 2;       // 1..kMaxThreads; results do not depend on it
+  bool replace = false;  // replace samples that exist (else: an error, nothing written)
   double lock_timeout_s = kDefaultLockTimeoutS;
   void Check() const;
   template <class Self, class Visitor>
@@ -142,9 +142,9 @@ struct RotateOptions {
 };
 
 struct RotateResult {
-  std::vector<std::string> samples;      // ids written, scene/name
-  std::size_t planned = 0;               // scenes x rotations
-  bool completed = true;                 // false: stopped by progress; the written ones were kept
+  std::vector<std::string> samples;  // ids written, scene/name
+  std::size_t planned = 0;           // scenes x rotations
+  bool completed = true;             // false: stopped by progress; the written ones were kept
   double seconds = 0;
 };
 
@@ -153,15 +153,15 @@ std::vector<double> PlannedRotations(const RotateOptions& options);
 std::vector<double> RotationSweep(double max_deg, double res_deg);
 // Adds B rotated about the optical axis by each rotation, with exact geometry, to each scene
 // (`scenes` empty: all). progress: per sample.
-RotateResult Rotate(const std::string& catalogue, const std::vector<std::string>& scenes,
-                    const RotateOptions& options, const Progress& progress = {});
+RotateResult Rotate(const std::string& catalogue, const std::vector<std::string>& scenes, const RotateOptions& options,
+                    const Progress& progress = {});
 
 // ---- verify ----
 
 struct VerifyResult {
-  std::size_t scenes = 0, samples = 0;   // checked
-  std::vector<std::string> problems;     // "scene X: ..." / "sample X/Y: ..."
-  bool completed = true;                 // false: stopped by progress
+  std::size_t scenes = 0, samples = 0;  // checked
+  std::vector<std::string> problems;    // "scene X: ..." / "sample X/Y: ..."
+  bool completed = true;                // false: stopped by progress
   bool ok() const { return completed && problems.empty(); }
 };
 

@@ -111,7 +111,9 @@ Json FieldToJson(const V& value) {
 // "config KEY: expected ..., got ...". Integers are range-checked (never wrapped), reals finite.
 template <class V>
 void AssignField(V& v, const Json& value, const std::string& key) {
-  auto bad = [&](const std::string& want) { return Error("config " + key + ": expected " + want + ", got " + value.dump()); };
+  auto bad = [&](const std::string& want) {
+    return Error("config " + key + ": expected " + want + ", got " + value.dump());
+  };
   if constexpr (std::is_same_v<V, bool>) {
     if (!value.is_boolean()) throw bad("true or false");
     v = value.get<bool>();
@@ -150,7 +152,8 @@ void AssignField(V& v, const Json& value, const std::string& key) {
       // An integral real (3.0) is accepted where it is exact in a double.
       const double d = value.get<double>();
       if (!(std::floor(d) == d) || std::abs(d) > 9007199254740992.0 ||
-          d < static_cast<double>(std::numeric_limits<V>::min()) || d > static_cast<double>(std::numeric_limits<V>::max()))
+          d < static_cast<double>(std::numeric_limits<V>::min()) ||
+          d > static_cast<double>(std::numeric_limits<V>::max()))
         throw bad(range);
       v = static_cast<V>(d);
     } else {
@@ -166,11 +169,16 @@ Json ParseFieldText(TextKind kind, bool list, const std::string& text, const std
 
 template <class V>
 constexpr TextKind TextKindOf() {
-  if constexpr (IsVector<V>::value) return TextKindOf<typename V::value_type>();
-  else if constexpr (std::is_same_v<V, bool>) return TextKind::kBool;
-  else if constexpr (std::is_same_v<V, std::string> || std::is_enum_v<V>) return TextKind::kString;
-  else if constexpr (std::is_floating_point_v<V>) return TextKind::kReal;
-  else return TextKind::kInteger;
+  if constexpr (IsVector<V>::value)
+    return TextKindOf<typename V::value_type>();
+  else if constexpr (std::is_same_v<V, bool>)
+    return TextKind::kBool;
+  else if constexpr (std::is_same_v<V, std::string> || std::is_enum_v<V>)
+    return TextKind::kString;
+  else if constexpr (std::is_floating_point_v<V>)
+    return TextKind::kReal;
+  else
+    return TextKind::kInteger;
 }
 
 // Calls fn(key, field) for every leaf field, keys "prefix.name" (nested: "prefix.sub.name").
@@ -179,8 +187,10 @@ void ForEachField(T& options, const std::string& prefix, Fn&& fn) {
   VisitFields(options, [&](const char* name, auto& value) {
     using V = std::decay_t<decltype(value)>;
     const std::string key = prefix.empty() ? std::string(name) : prefix + "." + name;
-    if constexpr (HasFields<V>::value) ForEachField(value, key, fn);
-    else fn(key, value);
+    if constexpr (HasFields<V>::value)
+      ForEachField(value, key, fn);
+    else
+      fn(key, value);
   });
 }
 
@@ -225,7 +235,9 @@ std::string FieldsToToml(const std::vector<std::pair<std::string, Json>>& fields
 template <class T>
 std::string ToToml(const T& options, const std::string& section) {
   std::vector<std::pair<std::string, Json>> fields;
-  ForEachField(options, section, [&](const std::string& key, const auto& v) { fields.push_back({key, FieldToJson(v)}); });
+  ForEachField(options, section, [&](const std::string& key, const auto& v) {
+    fields.push_back({key, FieldToJson(v)});
+  });
   return FieldsToToml(fields);
 }
 

@@ -23,7 +23,7 @@ void AtomicWriteText(const std::string& path, const std::string& text);
 // temporary file), so that a full disk is reported, not hidden.
 void WriteFileChecked(const std::string& path, const std::string& bytes, const std::string& shown = "");
 
-std::string ReadText(const std::string& path);  // throws mdreg::Error naming the file
+std::string ReadText(const std::string& path);    // throws mdreg::Error naming the file
 std::string Sha256File(const std::string& path);  // hex digest
 void FsyncPath(const std::string& path);
 

@@ -9,9 +9,9 @@
 namespace mdreg {
 
 struct IcpOptions {
-  int pixel_step = 2;                  // use every n-th pixel in u and v
-  double voxel_m = 0.0;                // optional voxel grid on top (0: off)
-  double max_correspondence_m = 0.05;  // final association distance
+  int pixel_step = 2;                    // use every n-th pixel in u and v
+  double voxel_m = 0.0;                  // optional voxel grid on top (0: off)
+  double max_correspondence_m = 0.05;    // final association distance
   double coarse_correspondence_m = 0.2;  // first stage (0: one stage)
   int max_iterations = 40;
   double max_depth_m = 6.0;
@@ -32,10 +32,10 @@ struct IcpOptions {
 
 struct IcpResult {
   bool converged = false;
-  std::string reason;                            // why not, when !converged
+  std::string reason;  // why not, when !converged
   Eigen::Matrix4d T_target_from_source = Eigen::Matrix4d::Identity();
-  double fitness = 0;                            // fraction of source points with a partner
-  double rmse_m = 0;                             // over those partners
+  double fitness = 0;  // fraction of source points with a partner
+  double rmse_m = 0;   // over those partners
   int iterations = 0;
   std::size_t source_points = 0, target_points = 0;
   double seconds = 0;

@@ -19,8 +19,7 @@ Frame LoadPcd(const std::string& path, const Intrinsics& intrinsics = {});
 // Encodes the file in memory and writes it with WriteFileChecked to a temporary name beside the
 // target (links followed), then fsyncs and renames it into place: a full disk is an error in every
 // format, and the previous file stays.
-void SavePcd(const Frame& frame, const std::string& path,
-             PcdFormat format = PcdFormat::kBinaryCompressed);
+void SavePcd(const Frame& frame, const std::string& path, PcdFormat format = PcdFormat::kBinaryCompressed);
 
 PcdFormat ParsePcdFormat(const std::string& name);  // "binary_compressed" | "binary" | "ascii"
 

@@ -25,34 +25,34 @@ struct TumProgress {
 };
 
 struct TumImportOptions {
-  std::string catalogue;              // catalogue file, created if missing
-  std::string root;                   // sequence directory
-  std::string scene_prefix;           // "" = the directory's name
-  int pairs_gap = 1;                  // pairs (i, i + pairs_gap) of usable frames
-  int max_pairs = 0;                  // 0 = every pair
-  std::string intrinsics;             // "" (calibration.txt, else ros) | fr1 | fr2 | fr3 | ros | fx,fy,cx,cy
-  double depth_factor = 5000;         // stored depth units per metre
-  double max_association_dt_s = 0.02; // colour/depth timestamps pair within this (s)
-  double max_gt_gap_s = 0.02;         // a frame needs a ground-truth sample this close (s)
-  bool replace = false;               // replace scenes of the same names
-  std::string command_line;           // recorded in meta_json
-  const std::atomic<bool>* interrupted = nullptr;            // stop (nothing committed) when set
-  std::function<void(const TumProgress&)> progress;          // called after each pair
-  void Check() const;                 // throws mdreg::Error naming the bad field
+  std::string catalogue;               // catalogue file, created if missing
+  std::string root;                    // sequence directory
+  std::string scene_prefix;            // "" = the directory's name
+  int pairs_gap = 1;                   // pairs (i, i + pairs_gap) of usable frames
+  int max_pairs = 0;                   // 0 = every pair
+  std::string intrinsics;              // "" (calibration.txt, else ros) | fr1 | fr2 | fr3 | ros | fx,fy,cx,cy
+  double depth_factor = 5000;          // stored depth units per metre
+  double max_association_dt_s = 0.02;  // colour/depth timestamps pair within this (s)
+  double max_gt_gap_s = 0.02;          // a frame needs a ground-truth sample this close (s)
+  bool replace = false;                // replace scenes of the same names
+  std::string command_line;            // recorded in meta_json
+  const std::atomic<bool>* interrupted = nullptr;    // stop (nothing committed) when set
+  std::function<void(const TumProgress&)> progress;  // called after each pair
+  void Check() const;                                // throws mdreg::Error naming the bad field
 };
 
 // Why frames did not become part of a pair, and what was written.
 struct TumImportResult {
   std::size_t rgb_frames = 0, depth_frames = 0, gt_poses = 0;
-  std::size_t associated = 0;         // colour/depth pairs
+  std::size_t associated = 0;  // colour/depth pairs
   std::size_t unmatched_rgb = 0, unmatched_depth = 0;
-  std::size_t skipped_outside_gt = 0; // depth timestamp before the first or after the last pose
-  std::size_t skipped_gt_gap = 0;     // nearest pose more than max_gt_gap_s away
-  std::size_t usable_frames = 0;      // associated and with ground truth
+  std::size_t skipped_outside_gt = 0;  // depth timestamp before the first or after the last pose
+  std::size_t skipped_gt_gap = 0;      // nearest pose more than max_gt_gap_s away
+  std::size_t usable_frames = 0;       // associated and with ground truth
   Intrinsics intrinsics;
-  std::string intrinsics_source;      // calibration.txt | fr1 | fr2 | fr3 | ros | flag
+  std::string intrinsics_source;  // calibration.txt | fr1 | fr2 | fr3 | ros | flag
   int width = 0, height = 0;
-  std::vector<std::string> scenes;    // written, in order
+  std::vector<std::string> scenes;  // written, in order
   double seconds = 0;
 };
 
@@ -65,7 +65,6 @@ TumImportResult ImportTum(const TumImportOptions& options);
 // TUM's association rule on increasing timestamps: (index in a, index in b) with |a - b| <= max_dt,
 // closest first, each index used once; returned in increasing a.
 std::vector<std::pair<std::size_t, std::size_t>> AssociateTimestamps(const std::vector<double>& a,
-                                                                    const std::vector<double>& b,
-                                                                    double max_dt);
+                                                                     const std::vector<double>& b, double max_dt);
 
 }  // namespace mdreg

@@ -50,14 +50,14 @@ struct ViewPosesOptions {
   std::vector<double> yaw_deg, pitch_deg, roll_deg, tx_m, ty_m, tz_m;
   std::vector<ViewPose> poses;
   int random_count = 0;
-  double max_angle_deg = 30;      // random: rotation magnitude of R at most this (deg)
-  double max_translation_m = 0.2; // random: |t| at most this (m)
-  std::uint64_t random_seed = 1;  // random: std::mt19937_64 seed
+  double max_angle_deg = 30;       // random: rotation magnitude of R at most this (deg)
+  double max_translation_m = 0.2;  // random: |t| at most this (m)
+  std::uint64_t random_seed = 1;   // random: std::mt19937_64 seed
   void Check() const;
 };
 struct PlannedPose {
   ViewPose pose;
-  std::string source;  // "grid" | "pose" | "random"
+  std::string source;             // "grid" | "pose" | "random"
   std::uint64_t random_seed = 0;  // the --seed of a random pose
 };
 // Grid first (yaw outermost, tz innermost), then explicit poses, then random ones. Throws if there
@@ -78,12 +78,12 @@ struct RenderViewOptions {
 };
 
 struct RenderedView {
-  Frame frame;                          // moved points, NaN where nothing is seen
-  std::vector<std::uint8_t> image_mask; // 1 where a point was drawn
-  std::vector<float> depth;             // the z-buffer (surface depth at pixel centres), +inf empty
-  std::vector<std::int32_t> source;     // index of the source pixel each pixel holds, -1 empty
-  std::size_t triangles = 0;            // drawn: one surface, front-facing, at most max_triangle_px long
-  std::size_t isolated_points = 0;      // points in no triangle, splatted to their nearest pixel
+  Frame frame;                           // moved points, NaN where nothing is seen
+  std::vector<std::uint8_t> image_mask;  // 1 where a point was drawn
+  std::vector<float> depth;              // the z-buffer (surface depth at pixel centres), +inf empty
+  std::vector<std::int32_t> source;      // index of the source pixel each pixel holds, -1 empty
+  std::size_t triangles = 0;             // drawn: one surface, front-facing, at most max_triangle_px long
+  std::size_t isolated_points = 0;       // points in no triangle, splatted to their nearest pixel
   double seconds = 0;
 };
 

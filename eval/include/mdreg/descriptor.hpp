@@ -21,7 +21,7 @@ inline constexpr int kDescriptorApiVersion = 1;
 
 struct Image2D {
   int width = 0, height = 0;
-  const std::uint8_t* rgb = nullptr;   // height x width x 3, row-major, R G B
+  const std::uint8_t* rgb = nullptr;  // height x width x 3, row-major, R G B
   // height x width, non-zero where the image has data (eroded by features2d.mask_erode_px);
   // nullptr: every pixel has data. Keypoints outside it are dropped by mdreg.
   const std::uint8_t* mask = nullptr;
@@ -102,13 +102,12 @@ class DescriptorRegistrar {
 // A plugin defines its registration with this macro, once per shared library:
 //   MDREG_DESCRIPTOR_PLUGIN(registrar) { registrar.Add2D("AKAZE", std::make_shared<Akaze>()); }
 // It exports the interface version the plugin was built against; mdreg refuses another version.
-#define MDREG_DESCRIPTOR_PLUGIN(registrar)                                                     \
-  extern "C" __attribute__((visibility("default"))) int mdreg_descriptor_api_version() {      \
-    return ::mdreg::kDescriptorApiVersion;                                                     \
-  }                                                                                            \
-  static void mdreg_descriptor_plugin_body(::mdreg::DescriptorRegistrar&);                     \
-  extern "C" __attribute__((visibility("default"))) void mdreg_register_descriptors(           \
-      ::mdreg::DescriptorRegistrar* r) {                                                       \
-    mdreg_descriptor_plugin_body(*r);                                                          \
-  }                                                                                            \
+#define MDREG_DESCRIPTOR_PLUGIN(registrar)                                                                             \
+  extern "C" __attribute__((visibility("default"))) int mdreg_descriptor_api_version() {                               \
+    return ::mdreg::kDescriptorApiVersion;                                                                             \
+  }                                                                                                                    \
+  static void mdreg_descriptor_plugin_body(::mdreg::DescriptorRegistrar&);                                             \
+  extern "C" __attribute__((visibility("default"))) void mdreg_register_descriptors(::mdreg::DescriptorRegistrar* r) { \
+    mdreg_descriptor_plugin_body(*r);                                                                                  \
+  }                                                                                                                    \
   static void mdreg_descriptor_plugin_body(::mdreg::DescriptorRegistrar& registrar)

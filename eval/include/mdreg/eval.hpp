@@ -27,9 +27,9 @@ class EvalConfig {
   // Sets one field from text ("0.1", "true", "magsac"); throws mdreg::Error naming the key.
   void Set(const std::string& key, const std::string& value);
   void SetJson(const std::string& key, const Json& value);
-  Json ToJson() const;       // nested: {"section": {"field": value}}
+  Json ToJson() const;  // nested: {"section": {"field": value}}
   std::string ToToml() const;
-  void Check() const;        // every component's Check()
+  void Check() const;  // every component's Check()
   EvalConfig();
   ~EvalConfig();
   EvalConfig(const EvalConfig&);
@@ -49,7 +49,7 @@ struct MeasureResult {
   bool ok = false;
   std::string reason;
   double computed_rotation_deg = 0;
-  double error_deg = 0;      // signed, wrapped to (-180, 180]
+  double error_deg = 0;  // signed, wrapped to (-180, 180]
   double abs_error_deg = 0;
   std::size_t correspondences = 0, inliers = 0;
   double inlier_rate = 0;
@@ -72,9 +72,9 @@ struct SampleResult {
   GroundTruth gt = GroundTruth::kExact;
   double rotation_deg = 0, reference_angle_deg = 0;
   SampleKind kind = SampleKind::kRotation;
-  double overlap = std::numeric_limits<double>::quiet_NaN();         // view samples
-  double view_angle_deg = std::numeric_limits<double>::quiet_NaN();  // geodesic angle of T_gt
-  double gt_translation_m = std::numeric_limits<double>::quiet_NaN(); // |t| of T_gt
+  double overlap = std::numeric_limits<double>::quiet_NaN();           // view samples
+  double view_angle_deg = std::numeric_limits<double>::quiet_NaN();    // geodesic angle of T_gt
+  double gt_translation_m = std::numeric_limits<double>::quiet_NaN();  // |t| of T_gt
   std::vector<MeasureResult> measures;  // in measure id order, only the selected measures
   double seconds = 0;                   // wall time of the whole sample
 };

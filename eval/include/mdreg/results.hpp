@@ -18,7 +18,7 @@ struct SummaryRow {
   // The standard metrics (eval/METRICS.md, metrics_version kResultsMetricsVersion); NaN where undefined.
   double mean_rre_deg = 0, median_rre_deg = 0, max_rre_deg = 0, mean_rte_m = 0;
   double rr_1deg_2cm = 0, rr_15deg_30cm = 0, rr_rmse_20cm = 0, maa_rot_10deg = 0;
-  double fmr = 0;                                   // 3D measures
+  double fmr = 0;                                              // 3D measures
   double mma_1px = 0, mma_3px = 0, mma_5px = 0, mma_10px = 0;  // 2D measures
 };
 inline constexpr int kResultsMetricsVersion = 1;  // eval/METRICS.md
@@ -31,7 +31,7 @@ struct RunInfo {
   std::string config_toml;  // written as config.toml with the results ("" = no config.toml)
   int threads = 1;
   std::string command_line;
-  bool force = false;       // replace results of another catalogue, or files mdreg-eval did not write
+  bool force = false;  // replace results of another catalogue, or files mdreg-eval did not write
 };
 
 class FileLock;  // mdreg/files.hpp

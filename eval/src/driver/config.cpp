@@ -68,10 +68,14 @@ std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int m
 
 eval::Model2D PlusModel(const RunOptions& run, eval::Model2D model2d) {
   switch (run.mdv_plus_model2d) {
-    case PlusModel2D::kSame: return model2d;
-    case PlusModel2D::kHomography: return eval::Model2D::kHomography;
-    case PlusModel2D::kSimilarity: return eval::Model2D::kSimilarity;
-    case PlusModel2D::kAffine: return eval::Model2D::kAffine;
+    case PlusModel2D::kSame:
+      return model2d;
+    case PlusModel2D::kHomography:
+      return eval::Model2D::kHomography;
+    case PlusModel2D::kSimilarity:
+      return eval::Model2D::kSimilarity;
+    case PlusModel2D::kAffine:
+      return eval::Model2D::kAffine;
   }
   return model2d;
 }
@@ -83,8 +87,10 @@ template <class T>
 void AddFields(std::vector<Field>& out, const std::string& prefix, T& options) {
   T::VisitFields(options, [&](const char* name, auto& value) {
     using V = std::decay_t<decltype(value)>;
-    if constexpr (eval::HasFields<V>::value) AddFields(out, prefix + name + ".", value);
-    else out.push_back({prefix + name, FieldPtr(&value)});
+    if constexpr (eval::HasFields<V>::value)
+      AddFields(out, prefix + name + ".", value);
+    else
+      out.push_back({prefix + name, FieldPtr(&value)});
   });
 }
 
@@ -111,8 +117,10 @@ Json ValueJson(const FieldPtr& p) {
   return std::visit(
       [](auto* v) {
         using T = std::remove_pointer_t<decltype(v)>;
-        if constexpr (std::is_enum_v<T>) return Json(eval::ToString(*v));
-        else return Json(*v);
+        if constexpr (std::is_enum_v<T>)
+          return Json(eval::ToString(*v));
+        else
+          return Json(*v);
       },
       p);
 }

@@ -37,9 +37,9 @@ namespace mdreg {
 
 struct RunOptions {
   RunProfile profile = RunProfile::kDefault;
-  std::string measures = "all";      // comma list of names or ids, or "all"
-  std::uint64_t random_seed = 1;     // base seed; each sample and measure derives its own
-  bool md3dur_with_shot1344 = false; // MD3dUR: intersect SHOT1344 too
+  std::string measures = "all";       // comma list of names or ids, or "all"
+  std::uint64_t random_seed = 1;      // base seed; each sample and measure derives its own
+  bool md3dur_with_shot1344 = false;  // MD3dUR: intersect SHOT1344 too
   // MDv+ refines by ICP only on scenes whose median depth is below this (m): beyond it the Kinect
   // noise (sigma > 1 cm) makes ICP less precise than the fused votes (measured on a 3-5 m room:
   // fused 0.007 deg, ICP at pixel step 4 0.069 deg, at step 2 no convergence in 1.8 s).
@@ -82,9 +82,9 @@ struct EvalConfig::Impl {
 // std::uint64_t is std::size_t here (LP64), so one alternative serves both.
 static_assert(std::is_same_v<std::uint64_t, std::size_t>);
 // Every field type of the options structs; enums are named at this boundary only.
-using FieldPtr = std::variant<int*, double*, float*, bool*, std::string*, std::size_t*, eval::Model2D*,
-                              eval::Method2D*, eval::AngleReading*, eval::Pose2D*, eval::Profile3D*, eval::Keypoints3D*, RunProfile*,
-                              PlusModel2D*>;
+using FieldPtr =
+    std::variant<int*, double*, float*, bool*, std::string*, std::size_t*, eval::Model2D*, eval::Method2D*,
+                 eval::AngleReading*, eval::Pose2D*, eval::Profile3D*, eval::Keypoints3D*, RunProfile*, PlusModel2D*>;
 struct Field {
   std::string key;  // section.field or section.sub.field
   FieldPtr ptr;

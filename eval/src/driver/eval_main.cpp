@@ -104,9 +104,9 @@ int main(int argc, char** argv) {
     Catalogue cat = Catalogue::Open(catalogue_path);
     std::vector<SampleInfo> samples = cat.Samples(scene);
     if (kind != "all")
-      samples.erase(std::remove_if(samples.begin(), samples.end(),
-                                   [&](const SampleInfo& s) { return ToString(s.kind) != kind; }),
-                    samples.end());
+      samples.erase(
+          std::remove_if(samples.begin(), samples.end(), [&](const SampleInfo& s) { return ToString(s.kind) != kind; }),
+          samples.end());
     if (!rotations.empty()) {
       // Each asked rotation must select samples, and be asked once.
       std::vector<SampleInfo> kept;
@@ -132,7 +132,8 @@ int main(int argc, char** argv) {
           }
       samples = ordered;
     }
-    if (samples.empty()) throw Error(catalogue_path + ": no samples to evaluate (run mdreg-dataset rotate, or check --scene/--rotations)");
+    if (samples.empty())
+      throw Error(catalogue_path + ": no samples to evaluate (run mdreg-dataset rotate, or check --scene/--rotations)");
     // Locked for the whole run and written as a unit at the end (config.toml with the results):
     // a failed or killed run leaves the previous results as they were.
     ResultsDir out(out_dir, cat.attributes().value("catalogue_id", ""), force);
@@ -167,8 +168,8 @@ int main(int argc, char** argv) {
       results.push_back(evaluator.Evaluate(scenes[info.scene], sample));
       const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
       if (quiet) {
-        std::fprintf(stderr, "\r[%4zu/%zu] %-28s %.2f samples/s, ETA %.0f s   ", i + 1, samples.size(), info.Id().c_str(),
-                     (i + 1) / elapsed, (samples.size() - i - 1) * elapsed / (i + 1));
+        std::fprintf(stderr, "\r[%4zu/%zu] %-28s %.2f samples/s, ETA %.0f s   ", i + 1, samples.size(),
+                     info.Id().c_str(), (i + 1) / elapsed, (samples.size() - i - 1) * elapsed / (i + 1));
         std::fflush(stderr);
       } else {
         std::cout << "\n[" << i + 1 << "/" << samples.size() << "] " << Figure10Table(results.back()) << "sample time "
@@ -187,9 +188,11 @@ int main(int argc, char** argv) {
     run.config_toml = toml;
     out.Write(run, results);
     std::cout << "\n" << SummaryTable(Summarize(results));
-    std::cout << "\nresults: " << out_dir << "/results.csv, " << out_dir << "/summary.csv, " << out_dir << "/results.h5\n";
+    std::cout << "\nresults: " << out_dir << "/results.csv, " << out_dir << "/summary.csv, " << out_dir
+              << "/results.h5\n";
     if (interrupted) {
-      std::cerr << "interrupted: " << results.size() << " of " << samples.size() << " sample(s) evaluated and written\n";
+      std::cerr << "interrupted: " << results.size() << " of " << samples.size()
+                << " sample(s) evaluated and written\n";
       return 130;
     }
     return 0;

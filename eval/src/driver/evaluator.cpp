@@ -42,7 +42,7 @@ struct Side2D {
 };
 
 struct Model {
-  std::map<int, Side2D> f2d;  // by measure id, every wanted 2D descriptor
+  std::map<int, Side2D> f2d;            // by measure id, every wanted 2D descriptor
   std::vector<Eigen::Vector3d> points;  // A's valid points, for the true RMSE (metrics)
   eval::Derived3D derived;
   eval::MdvPlusOptions mdv_plus;  // with the refinement's ICP scaled to the scene's depth
@@ -134,12 +134,12 @@ struct Evaluator::Impl {
   EvalConfig config;
   const EvalConfig::Impl& c;
   tbb::task_arena arena;
-  std::vector<MeasureInfo> measures;     // the registry when this evaluator was made
-  std::vector<Slot2D> d2;                // wanted 2D descriptors, id order
+  std::vector<MeasureInfo> measures;       // the registry when this evaluator was made
+  std::vector<Slot2D> d2;                  // wanted 2D descriptors, id order
   std::vector<eval::Descriptor3DSlot> d3;  // wanted 3D descriptors, id order
-  std::vector<int> selected;             // reported, id order
-  std::set<int> wanted;                  // computed: selected plus what they need
-  std::set<int> excluded;                // from the votes (run.fusion_exclude)
+  std::vector<int> selected;               // reported, id order
+  std::set<int> wanted;                    // computed: selected plus what they need
+  std::set<int> excluded;                  // from the votes (run.fusion_exclude)
   std::mutex mutex;
   std::map<std::string, std::shared_ptr<Model>> models;
 
@@ -156,8 +156,7 @@ struct Evaluator::Impl {
 Evaluator::Impl::Impl(const EvalConfig& cfg, int threads)
     : config(cfg), c(config.impl()), arena(threads), measures(RegisteredMeasures()) {
   selected = SelectedMeasures(c.run);
-  for (int id : ParseMeasureList(c.run.fusion_exclude, "run.fusion_exclude", /*allow_empty=*/true))
-    excluded.insert(id);
+  for (int id : ParseMeasureList(c.run.fusion_exclude, "run.fusion_exclude", /*allow_empty=*/true)) excluded.insert(id);
   for (int id : excluded)
     if (Info(id).kind != MeasureKind::kDescriptor && Info(id).kind != MeasureKind::kCombination)
       throw Error("run.fusion_exclude: " + Info(id).name + " does not vote (only descriptors and combinations do)");
@@ -178,8 +177,10 @@ Evaluator::Impl::Impl(const EvalConfig& cfg, int threads)
   if (need3d) wanted.insert(std::begin(kBuiltin3D), std::end(kBuiltin3D));
   for (const MeasureInfo& m : measures) {
     if (m.kind != MeasureKind::kDescriptor || !Contains(wanted, m.id)) continue;
-    if (m.modality == Modality::k2D) d2.push_back({m.id, m.make2d(config)});
-    else d3.push_back(eval::Slot3D(m, config));
+    if (m.modality == Modality::k2D)
+      d2.push_back({m.id, m.make2d(config)});
+    else
+      d3.push_back(eval::Slot3D(m, config));
   }
 }
 
@@ -194,8 +195,7 @@ std::shared_ptr<Model> Evaluator::Impl::ModelFor(const SceneRecord& scene) {
   m->mdv_plus = c.mdv_plus;
   m->mdv_plus.icp = IcpOptionsForDepth(scene.a, c.mdv_plus.icp);
   for (std::size_t i = 0; i < scene.a.Pixels(); ++i)
-    if (scene.a.IsValid(i))
-      m->points.emplace_back(scene.a.xyz[3 * i], scene.a.xyz[3 * i + 1], scene.a.xyz[3 * i + 2]);
+    if (scene.a.IsValid(i)) m->points.emplace_back(scene.a.xyz[3 * i], scene.a.xyz[3 * i + 1], scene.a.xyz[3 * i + 2]);
   const cv::Mat rgb = eval::RgbMat(scene.a);
   for (const Slot2D& s : d2) m->f2d[s.id];  // every entry exists before the tasks write them
   tbb::task_group g;
@@ -274,10 +274,16 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     };
     // The pose of a 2D measure's matches; on view samples it is the estimate, on rotation samples
     // it rides along the homography (T_sample_from_a, has_pose, details.pose).
-    auto with_pose = [&](int mid, eval::Estimate e, const std::vector<cv::Point2f>& pa, const std::vector<cv::Point2f>& pb) {
-      eval::Estimate p = eval::EstimatePose2D(pa, pb, scene.a, sample.frame, pose2d(mid), model->derived.ransac_threshold_m);
-      Json pose = {{"ok", p.ok},           {"reason", p.reason},           {"correspondences", p.correspondences},
-                   {"inliers", p.inliers}, {"residual_rms", p.residual_rms}, {"seconds", p.seconds},
+    auto with_pose = [&](int mid, eval::Estimate e, const std::vector<cv::Point2f>& pa,
+                         const std::vector<cv::Point2f>& pb) {
+      eval::Estimate p =
+          eval::EstimatePose2D(pa, pb, scene.a, sample.frame, pose2d(mid), model->derived.ransac_threshold_m);
+      Json pose = {{"ok", p.ok},
+                   {"reason", p.reason},
+                   {"correspondences", p.correspondences},
+                   {"inliers", p.inliers},
+                   {"residual_rms", p.residual_rms},
+                   {"seconds", p.seconds},
                    {"details", p.details}};
       if (six_dof) {
         p.measure_id = mid;
@@ -323,13 +329,17 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
           b.error = e.what();
         }
         eval::Estimate& e = est.at(mid);
-        if (!a.error.empty()) e = Failed(mid, "model features: " + a.error);
-        else if (!b.error.empty()) e = Failed(mid, "sample features or matching: " + b.error);
+        if (!a.error.empty())
+          e = Failed(mid, "model features: " + a.error);
+        else if (!b.error.empty())
+          e = Failed(mid, "sample features or matching: " + b.error);
         else {
           std::vector<cv::Point2f> pa, pb;
           MatchedPixels(a.features, b.features, m2.at(mid), &pa, &pb);
           e = Guarded(mid, [&] {
-            eval::Estimate fit = six_dof ? eval::Estimate{} : eval::FitDescriptor2D(mid, a.features, b.features, m2.at(mid), ransac2d(mid));
+            eval::Estimate fit = six_dof
+                                     ? eval::Estimate{}
+                                     : eval::FitDescriptor2D(mid, a.features, b.features, m2.at(mid), ransac2d(mid));
             if (six_dof) {
               fit.keypoints_a = a.features.keypoints.size();
               fit.keypoints_b = b.features.keypoints.size();
@@ -343,14 +353,15 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
         }
       });
     // 3D: one prepared cloud (shared keypoints, every wanted descriptor), then the rigid fits.
-    if (!d3.empty()) g.run([&] {
-      try {
-        if (!model->p3) throw Error("model side: " + model->p3_error);
-        p3 = eval::Prepare3D(sample.frame, c.features3d, model->derived, d3);
-      } catch (const std::exception& e) {
-        p3_error = e.what();
-      }
-    });
+    if (!d3.empty())
+      g.run([&] {
+        try {
+          if (!model->p3) throw Error("model side: " + model->p3_error);
+          p3 = eval::Prepare3D(sample.frame, c.features3d, model->derived, d3);
+        } catch (const std::exception& e) {
+          p3_error = e.what();
+        }
+      });
     g.wait();
 
     std::map<int, std::vector<eval::Correspondence>> m3;
@@ -360,7 +371,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       match_error[s.measure_id];
     }
     const eval::Prepared3DInfo info = p3 ? eval::Info(*p3) : eval::Prepared3DInfo{};  // outlives the tasks
-    std::vector<Eigen::Vector3f> keypoints_a, keypoints_b;  // for ir_gt
+    std::vector<Eigen::Vector3f> keypoints_a, keypoints_b;                            // for ir_gt
     std::shared_ptr<const eval::Prepared3D> model3 = model->p3;
     if (p3 && model3 && !info.keypoint_detector.empty() &&
         info.keypoint_detector != eval::Info(*model3).keypoint_detector) {
@@ -402,7 +413,8 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
             ScoreMatches3D(&r, keypoints_a, keypoints_b, m3.at(mid), T_gt);
             return r;
           });
-          if (info.seconds.contains(name) && info.seconds[name].is_number()) e.seconds += info.seconds[name].get<double>();
+          if (info.seconds.contains(name) && info.seconds[name].is_number())
+            e.seconds += info.seconds[name].get<double>();
         });
     } else {
       for (const auto& s : d3) est.at(s.measure_id) = Failed(s.measure_id, "sample 3D features: " + p3_error);
@@ -416,28 +428,30 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
         md2dr_b.push_back(&f2d.at(mid).features);
         md2dr_matches.push_back(m2.at(mid));
       }
-    if (Contains(wanted, eval::kMd2dR)) g.run([&] {
-      if (md2dr_a.empty()) {
-        est.at(eval::kMd2dR) = Failed(eval::kMd2dR, "no 2D descriptor has features");
-        return;
-      }
-      std::vector<cv::Point2f> pa, pb;
-      for (const eval::PointPair2D& p : eval::Md2dRInput(md2dr_a, md2dr_b, md2dr_matches)) {
-        pa.push_back(p.a);
-        pb.push_back(p.b);
-      }
-      eval::Estimate& e = est.at(eval::kMd2dR);
-      e = Guarded(eval::kMd2dR, [&] {
-        eval::Estimate fit = six_dof ? eval::Estimate{} : eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, ransac2d(eval::kMd2dR));
-        if (six_dof)
-          for (std::size_t d = 0; d < md2dr_a.size(); ++d) {
-            fit.keypoints_a += md2dr_a[d]->keypoints.size();
-            fit.keypoints_b += md2dr_b[d]->keypoints.size();
-          }
-        return with_pose(eval::kMd2dR, fit, pa, pb);
+    if (Contains(wanted, eval::kMd2dR))
+      g.run([&] {
+        if (md2dr_a.empty()) {
+          est.at(eval::kMd2dR) = Failed(eval::kMd2dR, "no 2D descriptor has features");
+          return;
+        }
+        std::vector<cv::Point2f> pa, pb;
+        for (const eval::PointPair2D& p : eval::Md2dRInput(md2dr_a, md2dr_b, md2dr_matches)) {
+          pa.push_back(p.a);
+          pb.push_back(p.b);
+        }
+        eval::Estimate& e = est.at(eval::kMd2dR);
+        e = Guarded(eval::kMd2dR, [&] {
+          eval::Estimate fit =
+              six_dof ? eval::Estimate{} : eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, ransac2d(eval::kMd2dR));
+          if (six_dof)
+            for (std::size_t d = 0; d < md2dr_a.size(); ++d) {
+              fit.keypoints_a += md2dr_a[d]->keypoints.size();
+              fit.keypoints_b += md2dr_b[d]->keypoints.size();
+            }
+          return with_pose(eval::kMd2dR, fit, pa, pb);
+        });
+        ScoreMatches2D(&e, pa, pb, scene.a, sample.frame, T_gt);
       });
-      ScoreMatches2D(&e, pa, pb, scene.a, sample.frame, T_gt);
-    });
     g.wait();
     if (p3) {
       auto combine = [&](int mid, std::vector<eval::Correspondence> input) {
@@ -449,15 +463,17 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
           return e;
         });
       };
-      if (Contains(wanted, eval::kMd3dR)) g.run([&] {
-        est.at(eval::kMd3dR) = combine(eval::kMd3dR, eval::Interleave3D({m3.at(eval::kFpfh), m3.at(eval::kShot352),
-                                                                        m3.at(eval::kShot1344)}));
-      });
-      if (Contains(wanted, eval::kMd3dUR)) g.run([&] {
-        auto input = eval::Intersect3D(m3.at(eval::kFpfh), m3.at(eval::kShot352));
-        if (c.run.md3dur_with_shot1344) input = eval::Intersect3D(input, m3.at(eval::kShot1344));
-        est.at(eval::kMd3dUR) = combine(eval::kMd3dUR, std::move(input));
-      });
+      if (Contains(wanted, eval::kMd3dR))
+        g.run([&] {
+          est.at(eval::kMd3dR) = combine(
+              eval::kMd3dR, eval::Interleave3D({m3.at(eval::kFpfh), m3.at(eval::kShot352), m3.at(eval::kShot1344)}));
+        });
+      if (Contains(wanted, eval::kMd3dUR))
+        g.run([&] {
+          auto input = eval::Intersect3D(m3.at(eval::kFpfh), m3.at(eval::kShot352));
+          if (c.run.md3dur_with_shot1344) input = eval::Intersect3D(input, m3.at(eval::kShot1344));
+          est.at(eval::kMd3dUR) = combine(eval::kMd3dUR, std::move(input));
+        });
       g.wait();
     } else {
       for (int mid : {eval::kMd3dR, eval::kMd3dUR})
@@ -494,33 +510,38 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       }
       g.wait();
     }
-    if (Contains(wanted, eval::kMdv)) g.run([&] {
-      const auto tm = Clock::now();
-      eval::Estimate& e = est.at(eval::kMdv);
-      try {
-        e = six_dof ? eval::MultiDescriptorVote6D(votes, c.vote).estimate : eval::MultiDescriptorVote(votes, c.vote).estimate;
-      } catch (const std::exception& ex) {
-        e = Failed(eval::kMdv, ex.what());
-      }
-      e.measure_id = eval::kMdv;
-      e.seconds = Since(tm);
-    });
-    if (Contains(wanted, eval::kMdvPlus)) g.run([&] {
-      const auto tm = Clock::now();
-      eval::Estimate& e = est.at(eval::kMdvPlus);
-      try {
-        e = six_dof ? eval::MdvPlus6D(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate
-                    : eval::MdvPlus(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate;
-        e.details["model2d_votes"] = six_dof ? std::string("pose2d ") + eval::ToString(c.pose2d.method) : eval::ToString(model2d_plus);
-        if (!model->mdv_plus.refine && c.mdv_plus.refine)
-          e.details["refinement"]["reason"] =
-              "skipped: median depth " + std::to_string(model->derived.median_depth_m) + " m > run.refine_max_depth_m";
-      } catch (const std::exception& ex) {
-        e = Failed(eval::kMdvPlus, ex.what());
-      }
-      e.measure_id = eval::kMdvPlus;
-      e.seconds = Since(tm);
-    });
+    if (Contains(wanted, eval::kMdv))
+      g.run([&] {
+        const auto tm = Clock::now();
+        eval::Estimate& e = est.at(eval::kMdv);
+        try {
+          e = six_dof ? eval::MultiDescriptorVote6D(votes, c.vote).estimate
+                      : eval::MultiDescriptorVote(votes, c.vote).estimate;
+        } catch (const std::exception& ex) {
+          e = Failed(eval::kMdv, ex.what());
+        }
+        e.measure_id = eval::kMdv;
+        e.seconds = Since(tm);
+      });
+    if (Contains(wanted, eval::kMdvPlus))
+      g.run([&] {
+        const auto tm = Clock::now();
+        eval::Estimate& e = est.at(eval::kMdvPlus);
+        try {
+          e = six_dof ? eval::MdvPlus6D(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate
+                      : eval::MdvPlus(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate;
+          e.details["model2d_votes"] =
+              six_dof ? std::string("pose2d ") + eval::ToString(c.pose2d.method) : eval::ToString(model2d_plus);
+          if (!model->mdv_plus.refine && c.mdv_plus.refine)
+            e.details["refinement"]["reason"] = "skipped: median depth " +
+                                                std::to_string(model->derived.median_depth_m) +
+                                                " m > run.refine_max_depth_m";
+        } catch (const std::exception& ex) {
+          e = Failed(eval::kMdvPlus, ex.what());
+        }
+        e.measure_id = eval::kMdvPlus;
+        e.seconds = Since(tm);
+      });
     g.wait();
     for (int mid : {eval::kMdv, eval::kMdvPlus})
       if (Contains(wanted, mid) && !excluded.empty()) {
@@ -561,7 +582,8 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     r.iterations = e.iterations;
     r.seconds = e.seconds;
     r.T_sample_from_a = has_pose ? e.T_sample_from_a : Eigen::Matrix4d::Constant(kNaN);
-    r.H_sample_from_a = m.modality == Modality::k2D && !six_dof && r.ok ? e.H_sample_from_a : Eigen::Matrix3d::Constant(kNaN);
+    r.H_sample_from_a =
+        m.modality == Modality::k2D && !six_dof && r.ok ? e.H_sample_from_a : Eigen::Matrix3d::Constant(kNaN);
     if (has_pose && T_gt.allFinite()) {
       r.rre_deg = eval::RotationErrorDeg(r.T_sample_from_a.topLeftCorner<3, 3>(), T_gt.topLeftCorner<3, 3>());
       r.rte_m = eval::TranslationErrorM(r.T_sample_from_a.topRightCorner<3, 1>(), T_gt.topRightCorner<3, 1>());
@@ -587,7 +609,9 @@ Evaluator::Evaluator(const EvalConfig& config, int threads) {
   impl_ = std::make_unique<Impl>(config, threads);
 }
 Evaluator::~Evaluator() = default;
-SampleResult Evaluator::Evaluate(const SceneRecord& scene, const SampleRecord& sample) { return impl_->Evaluate(scene, sample); }
+SampleResult Evaluator::Evaluate(const SceneRecord& scene, const SampleRecord& sample) {
+  return impl_->Evaluate(scene, sample);
+}
 void Evaluator::ClearCache() {
   std::lock_guard<std::mutex> lock(impl_->mutex);
   impl_->models.clear();

@@ -196,13 +196,14 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
          "kind,overlap,view_angle_deg,gt_translation_m,rre_deg,rte_m,rmse_m,ir_gt\n";
   for (const Row& r : rows) {
     const MeasureResult& m = *r.m;
-    csv << Csv(r.s->scene) << "," << Csv(r.s->sample) << "," << ToString(r.s->gt) << "," << Num(r.s->rotation_deg, 4) << ","
-        << Num(r.s->reference_angle_deg, 6) << "," << m.measure_id << "," << m.measure << "," << Num(m.computed_rotation_deg)
-        << "," << Num(m.error_deg) << "," << Num(m.abs_error_deg) << "," << m.correspondences << "," << m.inliers << ","
-        << Num(m.inlier_rate, 4) << "," << m.iterations << "," << Num(m.seconds, 4) << "," << (m.ok ? "ok" : "failed")
-        << "," << Csv(m.reason) << "," << Num(r.s->seconds, 4) << "," << ToString(r.s->kind) << "," << Num(r.s->overlap, 6)
-        << "," << Num(r.s->view_angle_deg, 6) << "," << Num(r.s->gt_translation_m, 6) << "," << Num(m.rre_deg, 8) << ","
-        << Num(m.rte_m, 8) << "," << Num(m.rmse_m, 8) << "," << Num(m.ir_gt, 6) << "\n";
+    csv << Csv(r.s->scene) << "," << Csv(r.s->sample) << "," << ToString(r.s->gt) << "," << Num(r.s->rotation_deg, 4)
+        << "," << Num(r.s->reference_angle_deg, 6) << "," << m.measure_id << "," << m.measure << ","
+        << Num(m.computed_rotation_deg) << "," << Num(m.error_deg) << "," << Num(m.abs_error_deg) << ","
+        << m.correspondences << "," << m.inliers << "," << Num(m.inlier_rate, 4) << "," << m.iterations << ","
+        << Num(m.seconds, 4) << "," << (m.ok ? "ok" : "failed") << "," << Csv(m.reason) << "," << Num(r.s->seconds, 4)
+        << "," << ToString(r.s->kind) << "," << Num(r.s->overlap, 6) << "," << Num(r.s->view_angle_deg, 6) << ","
+        << Num(r.s->gt_translation_m, 6) << "," << Num(m.rre_deg, 8) << "," << Num(m.rte_m, 8) << ","
+        << Num(m.rmse_m, 8) << "," << Num(m.ir_gt, 6) << "\n";
   }
   WriteFileChecked(dir + "/results.csv", csv.str(), shown + "/results.csv");
   // summary.csv
@@ -212,13 +213,14 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
          "max_abs_error_deg,mean_inlier_rate,median_seconds,kind,mean_rre_deg,median_rre_deg,max_rre_deg,mean_rte_m,"
          "rr_1deg_2cm,rr_15deg_30cm,rr_rmse_20cm,maa_rot_10deg,fmr,mma_1px,mma_3px,mma_5px,mma_10px,metrics_version\n";
   for (const SummaryRow& r : summary)
-    sum << r.gt << "," << r.measure_id << "," << r.measure << "," << r.samples << "," << r.failures << "," << Num(r.mean_abs)
-        << "," << Num(r.median_abs) << "," << Num(r.p90_abs) << "," << Num(r.max_abs) << "," << Num(r.mean_inlier_rate, 4)
-        << "," << Num(r.median_seconds, 4) << "," << r.kind << "," << Num(r.mean_rre_deg, 8) << ","
-        << Num(r.median_rre_deg, 8) << "," << Num(r.max_rre_deg, 8) << "," << Num(r.mean_rte_m, 8) << ","
-        << Num(r.rr_1deg_2cm, 4) << "," << Num(r.rr_15deg_30cm, 4) << "," << Num(r.rr_rmse_20cm, 4) << ","
-        << Num(r.maa_rot_10deg, 4) << "," << Num(r.fmr, 4) << "," << Num(r.mma_1px, 4) << "," << Num(r.mma_3px, 4) << ","
-        << Num(r.mma_5px, 4) << "," << Num(r.mma_10px, 4) << "," << kResultsMetricsVersion << "\n";
+    sum << r.gt << "," << r.measure_id << "," << r.measure << "," << r.samples << "," << r.failures << ","
+        << Num(r.mean_abs) << "," << Num(r.median_abs) << "," << Num(r.p90_abs) << "," << Num(r.max_abs) << ","
+        << Num(r.mean_inlier_rate, 4) << "," << Num(r.median_seconds, 4) << "," << r.kind << ","
+        << Num(r.mean_rre_deg, 8) << "," << Num(r.median_rre_deg, 8) << "," << Num(r.max_rre_deg, 8) << ","
+        << Num(r.mean_rte_m, 8) << "," << Num(r.rr_1deg_2cm, 4) << "," << Num(r.rr_15deg_30cm, 4) << ","
+        << Num(r.rr_rmse_20cm, 4) << "," << Num(r.maa_rot_10deg, 4) << "," << Num(r.fmr, 4) << "," << Num(r.mma_1px, 4)
+        << "," << Num(r.mma_3px, 4) << "," << Num(r.mma_5px, 4) << "," << Num(r.mma_10px, 4) << ","
+        << kResultsMetricsVersion << "\n";
   WriteFileChecked(dir + "/summary.csv", sum.str(), shown + "/summary.csv");
   // results.h5
   {
@@ -331,9 +333,9 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       H5::Group sg = f.createGroup("summary");
       std::vector<std::string> sgt, smeasure, skind;
       std::map<std::string, std::vector<double>> smetric;  // every name present even with no row
-      for (const char* name : {"mean_rre_deg", "median_rre_deg", "max_rre_deg", "mean_rte_m", "rr_1deg_2cm",
-                               "rr_15deg_30cm", "rr_rmse_20cm", "maa_rot_10deg", "fmr", "mma_1px", "mma_3px",
-                               "mma_5px", "mma_10px"})
+      for (const char* name :
+           {"mean_rre_deg", "median_rre_deg", "max_rre_deg", "mean_rte_m", "rr_1deg_2cm", "rr_15deg_30cm",
+            "rr_rmse_20cm", "maa_rot_10deg", "fmr", "mma_1px", "mma_3px", "mma_5px", "mma_10px"})
         smetric[name];
       std::vector<long long> sid, ssamples, sfail;
       std::vector<double> smean, smed, sp90, smax, srate, ssec;
@@ -350,12 +352,19 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         srate.push_back(r.mean_inlier_rate);
         ssec.push_back(r.median_seconds);
         skind.push_back(r.kind);
-        for (const auto& [name, value] :
-             {std::pair<const char*, double>{"mean_rre_deg", r.mean_rre_deg}, {"median_rre_deg", r.median_rre_deg},
-              {"max_rre_deg", r.max_rre_deg}, {"mean_rte_m", r.mean_rte_m}, {"rr_1deg_2cm", r.rr_1deg_2cm},
-              {"rr_15deg_30cm", r.rr_15deg_30cm}, {"rr_rmse_20cm", r.rr_rmse_20cm}, {"maa_rot_10deg", r.maa_rot_10deg},
-              {"fmr", r.fmr}, {"mma_1px", r.mma_1px}, {"mma_3px", r.mma_3px}, {"mma_5px", r.mma_5px},
-              {"mma_10px", r.mma_10px}})
+        for (const auto& [name, value] : {std::pair<const char*, double>{"mean_rre_deg", r.mean_rre_deg},
+                                          {"median_rre_deg", r.median_rre_deg},
+                                          {"max_rre_deg", r.max_rre_deg},
+                                          {"mean_rte_m", r.mean_rte_m},
+                                          {"rr_1deg_2cm", r.rr_1deg_2cm},
+                                          {"rr_15deg_30cm", r.rr_15deg_30cm},
+                                          {"rr_rmse_20cm", r.rr_rmse_20cm},
+                                          {"maa_rot_10deg", r.maa_rot_10deg},
+                                          {"fmr", r.fmr},
+                                          {"mma_1px", r.mma_1px},
+                                          {"mma_3px", r.mma_3px},
+                                          {"mma_5px", r.mma_5px},
+                                          {"mma_10px", r.mma_10px}})
           smetric[name].push_back(value);
       }
       WriteStrings(sg, "gt", sgt);
@@ -387,7 +396,6 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
     delete wrapper;  // its id is closed: deleting it closes nothing
   }
 }
-
 
 // Read back the catalogue a results file belongs to ("" if it cannot be read as mdreg results).
 std::string ResultsCatalogueId(const std::string& path) {
@@ -443,7 +451,8 @@ ResultsDir::ResultsDir(const std::string& dir, const std::string& catalogue_id, 
   if (fs::exists(h5) && !force) {
     const std::string id = ResultsCatalogueId(h5.string());
     if (id.empty())
-      throw Error(h5.string() + ": not readable as mdreg results (no catalogue_id); use another --out, or --force "
+      throw Error(h5.string() +
+                  ": not readable as mdreg results (no catalogue_id); use another --out, or --force "
                   "to replace it");
     if (id != catalogue_id)
       throw Error(dir + ": holds the results of another catalogue (catalogue_id " + Printable(id) + ", this one is " +
@@ -507,16 +516,18 @@ std::string ViewTable(const SampleResult& r) {
   });
   std::ostringstream s;
   char line[256];
-  std::snprintf(line, sizeof line, "%s/%s  view %.2f deg, %.3f m (overlap %.3f, gt %s)\n", r.scene.c_str(), r.sample.c_str(),
-                r.view_angle_deg, r.gt_translation_m, r.overlap, ToString(r.gt));
+  std::snprintf(line, sizeof line, "%s/%s  view %.2f deg, %.3f m (overlap %.3f, gt %s)\n", r.scene.c_str(),
+                r.sample.c_str(), r.view_angle_deg, r.gt_translation_m, r.overlap, ToString(r.gt));
   s << line << "measure             rre_deg     rte_m    rmse_m   ir_gt  inliers   seconds\n";
   for (const MeasureResult* m : order) {
     const std::string id = m->measure + " (" + std::to_string(m->measure_id) + ")";
     if (m->ok)
       std::snprintf(line, sizeof line, "%-16s %10s %9s %9s %7s %8zu %9.3f\n", id.c_str(), Num(m->rre_deg, 4).c_str(),
-                    Num(m->rte_m, 4).c_str(), Num(m->rmse_m, 4).c_str(), Num(m->ir_gt, 3).c_str(), m->inliers, m->seconds);
+                    Num(m->rte_m, 4).c_str(), Num(m->rmse_m, 4).c_str(), Num(m->ir_gt, 3).c_str(), m->inliers,
+                    m->seconds);
     else
-      std::snprintf(line, sizeof line, "%-16s %10s %9s  failed: %s\n", id.c_str(), "-", "-", m->reason.substr(0, 80).c_str());
+      std::snprintf(line, sizeof line, "%-16s %10s %9s  failed: %s\n", id.c_str(), "-", "-",
+                    m->reason.substr(0, 80).c_str());
     s << line;
   }
   return s.str();
@@ -536,20 +547,22 @@ std::string Figure10Table(const SampleResult& r) {
   });
   std::ostringstream s;
   char line[256];
-  std::snprintf(line, sizeof line, "%s/%s  rotation %.2f deg (reference %.4f, gt %s)\n", r.scene.c_str(), r.sample.c_str(),
-                r.rotation_deg, r.reference_angle_deg, ToString(r.gt));
+  std::snprintf(line, sizeof line, "%s/%s  rotation %.2f deg (reference %.4f, gt %s)\n", r.scene.c_str(),
+                r.sample.c_str(), r.rotation_deg, r.reference_angle_deg, ToString(r.gt));
   s << line;
   s << "DescID         ComputedRot  EstError  InlierRate  ObjFuncEstErr  ObjFuncRot  numVotes   seconds\n";
   for (const MeasureResult* m : order) {
     std::string id = m->measure + " (" + std::to_string(m->measure_id) + ")";
     if (m->ok) {
-      std::snprintf(line, sizeof line, "%-14s %11.3f  %8.3f  %10s  %13s  %10s  %8s  %8.3f\n", id.c_str(), m->computed_rotation_deg,
-                    m->error_deg, IsFusion(m->measure_id) ? "n/a" : Num(m->inlier_rate, 3).c_str(),
+      std::snprintf(line, sizeof line, "%-14s %11.3f  %8.3f  %10s  %13s  %10s  %8s  %8.3f\n", id.c_str(),
+                    m->computed_rotation_deg, m->error_deg,
+                    IsFusion(m->measure_id) ? "n/a" : Num(m->inlier_rate, 3).c_str(),
                     mdv && mdv->ok ? Num(mdv->abs_error_deg, 3).c_str() : "n/a",
                     mdv && mdv->ok ? Num(mdv->computed_rotation_deg, 3).c_str() : "n/a",
                     mdv && mdv->ok ? std::to_string(mdv->inliers).c_str() : "n/a", m->seconds);
     } else {
-      std::snprintf(line, sizeof line, "%-14s %11s  %8s  failed: %s\n", id.c_str(), "-", "-", m->reason.substr(0, 80).c_str());
+      std::snprintf(line, sizeof line, "%-14s %11s  %8s  failed: %s\n", id.c_str(), "-", "-",
+                    m->reason.substr(0, 80).c_str());
     }
     s << line;
   }
@@ -570,9 +583,9 @@ std::string Figure10Table(const SampleResult& r) {
 std::string SummaryTable(const std::vector<SummaryRow>& rows) {
   std::ostringstream s;
   char line[256];
-  std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s %9s %9s %7s\n", "kind", "gt", "measure",
-                "samples", "fail", "mean|err|", "median", "p90", "max", "inliers", "median_s", "mean_rre", "mean_rte",
-                "rr_1/2");
+  std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s %9s %9s %7s\n", "kind", "gt",
+                "measure", "samples", "fail", "mean|err|", "median", "p90", "max", "inliers", "median_s", "mean_rre",
+                "mean_rte", "rr_1/2");
   s << line;
   for (const SummaryRow& r : rows) {
     std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f %9s %9s %7s\n", r.kind.c_str(),

@@ -44,9 +44,8 @@ void Canonicalise(const cv::Mat& mask, std::vector<cv::KeyPoint>* keypoints, cv:
     }
     order.push_back(i);
   }
-  std::stable_sort(order.begin(), order.end(), [&](int i, int j) {
-    return KeypointLess((*keypoints)[i], (*keypoints)[j]);
-  });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int i, int j) { return KeypointLess((*keypoints)[i], (*keypoints)[j]); });
   std::vector<cv::KeyPoint> kept(order.size());
   cv::Mat rows(static_cast<int>(order.size()), descriptors->cols, descriptors->type());
   for (std::size_t k = 0; k < order.size(); ++k) {
@@ -73,22 +72,20 @@ cv::Mat ErodedMask(const cv::Mat& mask, int erode_px) {
 void Features2DOptions::Check() const {
   Require(sift_features >= 0, "sift_features", sift_features, "must be >= 0 (0: all)");
   Require(sift_octave_layers >= 1, "sift_octave_layers", sift_octave_layers, "must be >= 1");
-  Require(sift_contrast_threshold > 0 && std::isfinite(sift_contrast_threshold),
-          "sift_contrast_threshold", sift_contrast_threshold, "must be > 0");
-  Require(sift_edge_threshold > 0 && std::isfinite(sift_edge_threshold), "sift_edge_threshold",
-          sift_edge_threshold, "must be > 0");
+  Require(sift_contrast_threshold > 0 && std::isfinite(sift_contrast_threshold), "sift_contrast_threshold",
+          sift_contrast_threshold, "must be > 0");
+  Require(sift_edge_threshold > 0 && std::isfinite(sift_edge_threshold), "sift_edge_threshold", sift_edge_threshold,
+          "must be > 0");
   Require(sift_sigma > 0 && std::isfinite(sift_sigma), "sift_sigma", sift_sigma, "must be > 0");
   Require(orb_features >= 1, "orb_features", orb_features, "must be >= 1");
-  Require(orb_scale_factor > 1.0f && std::isfinite(orb_scale_factor), "orb_scale_factor",
-          orb_scale_factor, "must be > 1");
+  Require(orb_scale_factor > 1.0f && std::isfinite(orb_scale_factor), "orb_scale_factor", orb_scale_factor,
+          "must be > 1");
   Require(orb_levels >= 1, "orb_levels", orb_levels, "must be >= 1");
-  Require(orb_fast_threshold >= 1 && orb_fast_threshold <= 255, "orb_fast_threshold",
-          orb_fast_threshold, "must be in 1..255");
-  Require(brisk_threshold >= 1 && brisk_threshold <= 255, "brisk_threshold", brisk_threshold,
+  Require(orb_fast_threshold >= 1 && orb_fast_threshold <= 255, "orb_fast_threshold", orb_fast_threshold,
           "must be in 1..255");
+  Require(brisk_threshold >= 1 && brisk_threshold <= 255, "brisk_threshold", brisk_threshold, "must be in 1..255");
   Require(brisk_octaves >= 0, "brisk_octaves", brisk_octaves, "must be >= 0");
-  Require(mask_erode_px >= 0 && mask_erode_px <= 100, "mask_erode_px", mask_erode_px,
-          "must be in 0..100");
+  Require(mask_erode_px >= 0 && mask_erode_px <= 100, "mask_erode_px", mask_erode_px, "must be in 0..100");
 #ifdef MDREG_HAVE_SURF
   surf.Check();
 #endif
@@ -98,8 +95,8 @@ Features2D ComputeFeatures2D(const Descriptor2D& descriptor, const cv::Mat& rgb,
                              const Features2DOptions& options) {
   options.Check();
   if (rgb.empty() || rgb.type() != CV_8UC3) {
-    throw Error("ComputeFeatures2D: rgb must be a non-empty CV_8UC3 image (got type " +
-                std::to_string(rgb.type()) + ")");
+    throw Error("ComputeFeatures2D: rgb must be a non-empty CV_8UC3 image (got type " + std::to_string(rgb.type()) +
+                ")");
   }
   if (!mask.empty() && (mask.type() != CV_8UC1 || mask.size() != rgb.size())) {
     throw Error("ComputeFeatures2D: mask must be empty or CV_8UC1 of the image size");
@@ -117,8 +114,9 @@ Features2D ComputeFeatures2D(const Descriptor2D& descriptor, const cv::Mat& rgb,
   // What the interface promises, checked before anything is read from it.
   const std::size_t n = found.keypoints.size();
   const bool l2 = found.norm == DescriptorNorm::kL2;
-  if (n > 0 && found.dims <= 0) throw Error("descriptor returned " + std::to_string(n) + " keypoints but dims = " +
-                                            std::to_string(found.dims) + " (expected dims >= 1)");
+  if (n > 0 && found.dims <= 0)
+    throw Error("descriptor returned " + std::to_string(n) + " keypoints but dims = " + std::to_string(found.dims) +
+                " (expected dims >= 1)");
   const std::size_t want = n * static_cast<std::size_t>(std::max(found.dims, 0));
   const std::size_t have = l2 ? found.f32.size() : found.u8.size();
   if (have != want)
@@ -161,8 +159,10 @@ Features2DOut ToFeatures2DOut(const std::vector<cv::KeyPoint>& keypoints, const 
   for (const cv::KeyPoint& k : keypoints)
     out.keypoints.push_back({k.pt.x, k.pt.y, k.size, k.angle, k.response, k.octave, k.class_id});
   const cv::Mat rows = descriptors.isContinuous() ? descriptors : descriptors.clone();
-  if (norm == DescriptorNorm::kL2) out.f32.assign(rows.ptr<float>(), rows.ptr<float>() + rows.total());
-  else out.u8.assign(rows.ptr<std::uint8_t>(), rows.ptr<std::uint8_t>() + rows.total());
+  if (norm == DescriptorNorm::kL2)
+    out.f32.assign(rows.ptr<float>(), rows.ptr<float>() + rows.total());
+  else
+    out.u8.assign(rows.ptr<std::uint8_t>(), rows.ptr<std::uint8_t>() + rows.total());
   return out;
 }
 

@@ -106,9 +106,9 @@ cv::Mat MaskView(const Image2D& image);
 cv::Mat GrayOf(const Image2D& image);
 
 struct Match2DOptions {
-  bool cross_check = true;     // keep (i, j) only if each is the other's nearest neighbour
-  double lowe_ratio = 0.0;     // keep if d1 < ratio * d2 (0: off)
-  std::size_t best_k = 100;    // keep the K smallest distances (0: all)
+  bool cross_check = true;   // keep (i, j) only if each is the other's nearest neighbour
+  double lowe_ratio = 0.0;   // keep if d1 < ratio * d2 (0: off)
+  std::size_t best_k = 100;  // keep the K smallest distances (0: all)
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>
@@ -122,13 +122,12 @@ struct Match2DOptions {
 // Brute force, L2 or Hamming by norm_type; sorted by ascending distance (ties by a, then b),
 // the best K kept. Correspondence.a indexes a.keypoints, .b indexes b.keypoints. Throws
 // mdreg::Error if the two sides' descriptors are incompatible.
-std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b,
-                                            const Match2DOptions& options);
+std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b, const Match2DOptions& options);
 
 struct Ransac2DOptions {
   Model2D model = Model2D::kHomography;
   Method2D method = Method2D::kRansac;  // supported by the model (Model2DSupports)
-  double threshold_px = 3.0;  // inlier reprojection threshold (the 2014 run's 0.1 is unstable)
+  double threshold_px = 3.0;            // inlier reprojection threshold (the 2014 run's 0.1 is unstable)
   int max_iterations = 2000;
   double confidence = 0.995;
   // Seeds the USAC methods (magsac, prosac). OpenCV's ransac, lmeds and rho draw from a fixed
@@ -164,13 +163,12 @@ struct Ransac2DOptions {
 // refine_rounds (similarity).
 // Too few pairs, a degenerate configuration or no model: ok = false with a reason (never throws
 // for bad data; throws mdreg::Error for bad options or pts_a/pts_b of different sizes).
-Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
-                          const std::vector<cv::Point2f>& pts_b, const Ransac2DOptions& options);
+Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a, const std::vector<cv::Point2f>& pts_b,
+                          const Ransac2DOptions& options);
 
 // Match + fit for one descriptor. seconds: matching and fitting only (features carry their own
 // seconds); details adds matches, match_seconds, fit_seconds, features_seconds_b.
-Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
-                         const Match2DOptions& match_options,
+Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b, const Match2DOptions& match_options,
                          const Ransac2DOptions& ransac_options);
 // The fit alone, on matches from MatchFeatures2D: matches are computed once per descriptor and
 // fitted by several models (the 2D measures, MDv+'s votes, MD2dR).
@@ -186,13 +184,11 @@ struct PointPair2D {
 
 // MD2dR's input: each descriptor's best-K correspondences, sorted per descriptor, concatenated
 // in list order; a point pair (same a and b coordinates) already present is kept once.
-std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
-                                    const std::vector<const Features2D*>& b,
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
                                     const Match2DOptions& match_options);
 
 // The same from matches already computed (matches[i]: MatchFeatures2D(*a[i], *b[i])).
-std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
-                                    const std::vector<const Features2D*>& b,
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
                                     const std::vector<std::vector<Correspondence>>& matches);
 Estimate FitMd2dR(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
                   const std::vector<std::vector<Correspondence>>& matches, const Ransac2DOptions& ransac_options);

@@ -42,11 +42,10 @@ static cv::Mat TexturedImage(int width, int height, std::uint64_t seed) {
     const cv::Point c(rng.uniform(0, width), rng.uniform(0, height));
     const cv::Scalar colour(rng.uniform(0, 256), rng.uniform(0, 256), rng.uniform(0, 256));
     if (i % 2) {
-      cv::ellipse(img, c, {rng.uniform(4, 40), rng.uniform(4, 40)}, rng.uniform(0, 180), 0, 360,
-                  colour, cv::FILLED, cv::LINE_AA);
+      cv::ellipse(img, c, {rng.uniform(4, 40), rng.uniform(4, 40)}, rng.uniform(0, 180), 0, 360, colour, cv::FILLED,
+                  cv::LINE_AA);
     } else {
-      cv::rectangle(img, c, c + cv::Point(rng.uniform(4, 50), rng.uniform(4, 50)), colour,
-                    cv::FILLED, cv::LINE_AA);
+      cv::rectangle(img, c, c + cv::Point(rng.uniform(4, 50), rng.uniform(4, 50)), colour, cv::FILLED, cv::LINE_AA);
     }
   }
   return img;
@@ -65,14 +64,22 @@ int main(int argc, char** argv) {
   int refine = Ransac2DOptions().refine_iterations;
   for (int i = 2; i < argc; ++i) {
     std::string f = argv[i];
-    if (f == "--seeds") seeds = std::atoi(argv[++i]);
-    else if (f == "--threshold") threshold = std::atof(argv[++i]);
-    else if (f == "--method") method = argv[++i];
-    else if (f == "--step") step = std::atof(argv[++i]);
-    else if (f == "--max-rot") max_rot = std::atof(argv[++i]);
-    else if (f == "--clean") clean = true;
-    else if (f == "--refine") refine = std::atoi(argv[++i]);
-    else if (f == "--single-thread") cv::setNumThreads(1);  // then the CPU column is the whole cost
+    if (f == "--seeds")
+      seeds = std::atoi(argv[++i]);
+    else if (f == "--threshold")
+      threshold = std::atof(argv[++i]);
+    else if (f == "--method")
+      method = argv[++i];
+    else if (f == "--step")
+      step = std::atof(argv[++i]);
+    else if (f == "--max-rot")
+      max_rot = std::atof(argv[++i]);
+    else if (f == "--clean")
+      clean = true;
+    else if (f == "--refine")
+      refine = std::atoi(argv[++i]);
+    else if (f == "--single-thread")
+      cv::setNumThreads(1);  // then the CPU column is the whole cost
   }
   const bool synthetic = pcd == "--synthetic";
   const Frame a = synthetic ? Frame() : LoadPcd(pcd);
@@ -85,7 +92,11 @@ int main(int argc, char** argv) {
   for (int id : ids) fa.push_back(ComputeFeatures2D(id, synthetic ? synth_a : RgbMat(a), cv::Mat(), fopt));
 
   const std::vector<std::string> models = {"homography", "similarity", "affine"};
-  struct Acc { double sum = 0, max = 0; int n = 0, fail = 0; double seconds = 0, inl = 0; };
+  struct Acc {
+    double sum = 0, max = 0;
+    int n = 0, fail = 0;
+    double seconds = 0, inl = 0;
+  };
   std::map<std::string, Acc> acc;
   std::map<int, double> feat_seconds, feat_cpu;
   std::map<int, double> kp_count;
@@ -98,8 +109,8 @@ int main(int argc, char** argv) {
       cv::Mat rgb, mask;
       if (synthetic) {
         const Intrinsics k;
-        cv::warpAffine(synth_a, rgb, cv::getRotationMatrix2D(cv::Point2f(k.cx, k.cy), -r, 1.0),
-                       synth_a.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));
+        cv::warpAffine(synth_a, rgb, cv::getRotationMatrix2D(cv::Point2f(k.cx, k.cy), -r, 1.0), synth_a.size(),
+                       cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));
         mask = RotatedImageMask(k, 640, 480, r);
       } else {
         std::vector<std::uint8_t> m;
@@ -137,7 +148,10 @@ int main(int argc, char** argv) {
           }
           Acc& x = acc[key];
           x.seconds += e.seconds;
-          if (!e.ok) { ++x.fail; continue; }
+          if (!e.ok) {
+            ++x.fail;
+            continue;
+          }
           if (model == "homography") {  // the same homography, read through its closest similarity
             Acc& y = acc[key + "-at-centroid"];
             const double err = std::abs(WrapDeg(e.details["rotation_at_centroid_deg"].get<double>() - r));
@@ -148,23 +162,32 @@ int main(int argc, char** argv) {
           x.max = std::max(x.max, err);
           x.inl += e.inlier_rate;
           ++x.n;
-          if (std::getenv("VERBOSE")) std::printf("seed %d r %5.1f %-18s err %+.4f inl %zu/%zu\n", seed, r, key.c_str(), WrapDeg(e.rotation_deg - r), e.inliers, e.correspondences);
+          if (std::getenv("VERBOSE"))
+            std::printf("seed %d r %5.1f %-18s err %+.4f inl %zu/%zu\n", seed, r, key.c_str(),
+                        WrapDeg(e.rotation_deg - r), e.inliers, e.correspondences);
         }
       }
     }
   }
-  std::printf("samples %d, threshold %.2f px, method %s, similarity refine rounds %d%s\n", samples,
-              threshold, method.c_str(), refine, clean ? ", clean B = A" : synthetic ? ", synthetic" : "");
-  std::printf("| measure | model | mean abs (deg) | max abs (deg) | failed | mean inlier rate | match+fit s |\n|---|---|---|---|---|---|---|\n");
+  std::printf("samples %d, threshold %.2f px, method %s, similarity refine rounds %d%s\n", samples, threshold,
+              method.c_str(), refine,
+              clean       ? ", clean B = A"
+              : synthetic ? ", synthetic"
+                          : "");
+  std::printf(
+      "| measure | model | mean abs (deg) | max abs (deg) | failed | mean inlier rate | match+fit s "
+      "|\n|---|---|---|---|---|---|---|\n");
   for (const auto& [key, x] : acc) {
     const auto slash = key.find('/');
     std::printf("| %s | %s | %.4f | %.4f | %d | %.3f | %.4f |\n", key.substr(0, slash).c_str(),
-                key.substr(slash + 1).c_str(), x.n ? x.sum / x.n : NAN, x.max, x.fail,
-                x.n ? x.inl / x.n : NAN, x.seconds / samples);
+                key.substr(slash + 1).c_str(), x.n ? x.sum / x.n : NAN, x.max, x.fail, x.n ? x.inl / x.n : NAN,
+                x.seconds / samples);
   }
-  std::printf("| descriptor | keypoints (sample, mean) | features wall s (sample, mean) | calling-thread CPU s |\n|---|---|---|---|\n");
+  std::printf(
+      "| descriptor | keypoints (sample, mean) | features wall s (sample, mean) | calling-thread CPU s "
+      "|\n|---|---|---|---|\n");
   for (std::size_t d = 0; d < ids.size(); ++d)
-    std::printf("| %s | %.0f | %.4f | %.4f |\n", names[d], kp_count[ids[d]] / samples,
-                feat_seconds[ids[d]] / samples, feat_cpu[ids[d]] / samples);
+    std::printf("| %s | %.0f | %.4f | %.4f |\n", names[d], kp_count[ids[d]] / samples, feat_seconds[ids[d]] / samples,
+                feat_cpu[ids[d]] / samples);
   return 0;
 }

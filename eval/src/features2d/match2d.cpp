@@ -20,12 +20,11 @@ void Match2DOptions::Check() const {
   }
 }
 
-std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b,
-                                            const Match2DOptions& options) {
+std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b, const Match2DOptions& options) {
   options.Check();
   if (a.norm_type != b.norm_type) {
-    throw Error("MatchFeatures2D: the two sides use different norms (" +
-                std::to_string(a.norm_type) + " vs " + std::to_string(b.norm_type) + ")");
+    throw Error("MatchFeatures2D: the two sides use different norms (" + std::to_string(a.norm_type) + " vs " +
+                std::to_string(b.norm_type) + ")");
   }
   if (a.norm_type != cv::NORM_L2 && a.norm_type != cv::NORM_HAMMING) {
     throw Error("MatchFeatures2D: norm_type must be cv::NORM_L2 or cv::NORM_HAMMING (got " +
@@ -37,13 +36,12 @@ std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2
   }
   if (na == 0 || nb == 0) return {};
   if (a.descriptors.cols != b.descriptors.cols || a.descriptors.type() != b.descriptors.type()) {
-    throw Error("MatchFeatures2D: descriptors differ in length or type (" +
-                std::to_string(a.descriptors.cols) + " vs " + std::to_string(b.descriptors.cols) + ")");
+    throw Error("MatchFeatures2D: descriptors differ in length or type (" + std::to_string(a.descriptors.cols) +
+                " vs " + std::to_string(b.descriptors.cols) + ")");
   }
   // Full na x nb distance matrix; every element is computed independently of the work split.
   cv::Mat dist;
-  cv::batchDistance(a.descriptors, b.descriptors, dist, -1, cv::noArray(), a.norm_type, 0,
-                    cv::noArray(), 0, false);
+  cv::batchDistance(a.descriptors, b.descriptors, dist, -1, cv::noArray(), a.norm_type, 0, cv::noArray(), 0, false);
   if (dist.type() != CV_32F) dist.convertTo(dist, CV_32F);
 
   constexpr float kInf = std::numeric_limits<float>::infinity();

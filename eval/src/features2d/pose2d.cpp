@@ -70,8 +70,8 @@ Eigen::Vector3d LiftPixel(const Frame& frame, const cv::Point2f& p) {
   return {(p.x - k.cx) * z / k.fx, (p.y - k.cy) * z / k.fy, static_cast<double>(z)};
 }
 
-Estimate EstimatePose2D(const std::vector<cv::Point2f>& pts_a, const std::vector<cv::Point2f>& pts_b,
-                        const Frame& a, const Frame& b, const Pose2DOptions& options, double rigid_threshold_m) {
+Estimate EstimatePose2D(const std::vector<cv::Point2f>& pts_a, const std::vector<cv::Point2f>& pts_b, const Frame& a,
+                        const Frame& b, const Pose2DOptions& options, double rigid_threshold_m) {
   options.Check();
   if (pts_a.size() != pts_b.size())
     throw Error("EstimatePose2D: " + std::to_string(pts_a.size()) + " a-points but " + std::to_string(pts_b.size()) +
@@ -134,8 +134,10 @@ Estimate EstimatePose2D(const std::vector<cv::Point2f>& pts_a, const std::vector
 
   if (xa.size() < kMinPnp) return fail("too few pairs with depth in the model: " + std::to_string(xa.size()) + " < 4");
   std::vector<cv::Point3f> object;
-  for (const Eigen::Vector3d& x : xa) object.emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()), static_cast<float>(x.z()));
-  cv::Mat K = (cv::Mat_<double>(3, 3) << b.intrinsics.fx, 0, b.intrinsics.cx, 0, b.intrinsics.fy, b.intrinsics.cy, 0, 0, 1);
+  for (const Eigen::Vector3d& x : xa)
+    object.emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()), static_cast<float>(x.z()));
+  cv::Mat K =
+      (cv::Mat_<double>(3, 3) << b.intrinsics.fx, 0, b.intrinsics.cx, 0, b.intrinsics.fy, b.intrinsics.cy, 0, 0, 1);
   cv::Mat rvec, tvec, inlier_idx;
   cv::UsacParams p;
   p.threshold = options.threshold_px;

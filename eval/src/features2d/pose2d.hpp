@@ -24,11 +24,11 @@ struct EnumNames<Pose2D> {
 
 struct Pose2DOptions {
   Pose2D method = Pose2D::kRigid;  // chosen by measurement (eval/METRICS.md, "2D poses")
-  double threshold_px = 3.0;     // pnp: reprojection inlier threshold
-  double rigid_threshold_m = 0;  // rigid: inlier distance; 0 = the scene's 3D RANSAC threshold
+  double threshold_px = 3.0;       // pnp: reprojection inlier threshold
+  double rigid_threshold_m = 0;    // rigid: inlier distance; 0 = the scene's 3D RANSAC threshold
   int max_iterations = 2000;
   double confidence = 0.999;
-  bool refine = true;            // pnp: LM refinement of the pose on the inliers
+  bool refine = true;             // pnp: LM refinement of the pose on the inliers
   std::uint64_t random_seed = 1;  // derived per sample and measure by the evaluator
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
@@ -54,7 +54,7 @@ Eigen::Vector3d LiftPixel(const Frame& frame, const cv::Point2f& p);
 // inliers, inlier_rate, iterations, residual_rms (px for pnp, m for rigid), inlier_spread (same
 // unit: RMS distance of the inlier a-pixels, or a-points, from their centroid), details (method,
 // pairs_without_depth, translation sigma). Never throws for bad data.
-Estimate EstimatePose2D(const std::vector<cv::Point2f>& pts_a, const std::vector<cv::Point2f>& pts_b,
-                        const Frame& a, const Frame& b, const Pose2DOptions& options, double rigid_threshold_m);
+Estimate EstimatePose2D(const std::vector<cv::Point2f>& pts_a, const std::vector<cv::Point2f>& pts_b, const Frame& a,
+                        const Frame& b, const Pose2DOptions& options, double rigid_threshold_m);
 
 }  // namespace mdreg::eval

@@ -22,9 +22,12 @@ double SecondsSince(std::chrono::steady_clock::time_point start) {
 
 int MinimalSample(Model2D model) {
   switch (model) {
-    case Model2D::kHomography: return 4;
-    case Model2D::kAffine: return 3;
-    case Model2D::kSimilarity: return 2;
+    case Model2D::kHomography:
+      return 4;
+    case Model2D::kAffine:
+      return 3;
+    case Model2D::kSimilarity:
+      return 2;
   }
   return 4;
 }
@@ -104,9 +107,12 @@ Estimate Fail(Estimate e, const std::string& reason, std::chrono::steady_clock::
 
 bool Model2DSupports(Model2D model, Method2D method) {
   switch (model) {
-    case Model2D::kHomography: return true;
-    case Model2D::kSimilarity: return method == Method2D::kRansac || method == Method2D::kLmeds;
-    case Model2D::kAffine: return method != Method2D::kRho;
+    case Model2D::kHomography:
+      return true;
+    case Model2D::kSimilarity:
+      return method == Method2D::kRansac || method == Method2D::kLmeds;
+    case Model2D::kAffine:
+      return method != Method2D::kRho;
   }
   return false;
 }
@@ -120,7 +126,8 @@ void Ransac2DOptions::Check() const {
   if (!Model2DSupports(model, method)) {
     std::string supported;
     for (const char* m : EnumNames<Method2D>::kNames)
-      if (Model2DSupports(model, ParseEnum<Method2D>(m, "method"))) supported += std::string(supported.empty() ? "" : ", ") + m;
+      if (Model2DSupports(model, ParseEnum<Method2D>(m, "method")))
+        supported += std::string(supported.empty() ? "" : ", ") + m;
     msg << "Ransac2DOptions.method = '" << ToString(method) << "': the " << ToString(model) << " model supports "
         << supported << " only (OpenCV)";
   } else if (!(threshold_px > 0 && std::isfinite(threshold_px))) {
@@ -137,13 +144,12 @@ void Ransac2DOptions::Check() const {
   throw Error(msg.str());
 }
 
-
-Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
-                          const std::vector<cv::Point2f>& pts_b, const Ransac2DOptions& options) {
+Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a, const std::vector<cv::Point2f>& pts_b,
+                          const Ransac2DOptions& options) {
   options.Check();
   if (pts_a.size() != pts_b.size()) {
-    throw Error("EstimateMotion2D: " + std::to_string(pts_a.size()) + " a-points but " +
-                std::to_string(pts_b.size()) + " b-points");
+    throw Error("EstimateMotion2D: " + std::to_string(pts_a.size()) + " a-points but " + std::to_string(pts_b.size()) +
+                " b-points");
   }
   const auto start = std::chrono::steady_clock::now();
   Estimate e;
@@ -152,8 +158,10 @@ Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
   const std::size_t n = pts_a.size();
   const int min_sample = MinimalSample(options.model);
   if (n < static_cast<std::size_t>(min_sample)) {
-    return Fail(e, "too few correspondences: " + std::to_string(n) + " < " +
-                       std::to_string(min_sample) + " for a " + ToString(options.model), start);
+    return Fail(e,
+                "too few correspondences: " + std::to_string(n) + " < " + std::to_string(min_sample) + " for a " +
+                    ToString(options.model),
+                start);
   }
   for (std::size_t i = 0; i < n; ++i) {
     if (!std::isfinite(pts_a[i].x) || !std::isfinite(pts_a[i].y) || !std::isfinite(pts_b[i].x) ||
@@ -181,29 +189,29 @@ Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
       if (IsUsac(options.method)) {
         model = cv::findHomography(pts_a, pts_b, mask, MakeUsacParams(options));
       } else {
-        model = cv::findHomography(pts_a, pts_b, ClassicFlag(options.method), options.threshold_px,
-                                   mask, options.max_iterations, options.confidence);
+        model = cv::findHomography(pts_a, pts_b, ClassicFlag(options.method), options.threshold_px, mask,
+                                   options.max_iterations, options.confidence);
       }
     } else if (options.model == Model2D::kAffine) {
       if (IsUsac(options.method)) {
         model = cv::estimateAffine2D(pts_a, pts_b, mask, MakeUsacParams(options));
       } else {
-        model = cv::estimateAffine2D(pts_a, pts_b, mask, ClassicFlag(options.method),
-                                     options.threshold_px, options.max_iterations,
-                                     options.confidence, 10);
+        model = cv::estimateAffine2D(pts_a, pts_b, mask, ClassicFlag(options.method), options.threshold_px,
+                                     options.max_iterations, options.confidence, 10);
       }
     } else {
-      model = cv::estimateAffinePartial2D(pts_a, pts_b, mask, ClassicFlag(options.method),
-                                          options.threshold_px, options.max_iterations,
-                                          options.confidence, 10);
+      model = cv::estimateAffinePartial2D(pts_a, pts_b, mask, ClassicFlag(options.method), options.threshold_px,
+                                          options.max_iterations, options.confidence, 10);
     }
   } catch (const cv::Exception& ex) {
     // USAC throws on some degenerate inputs; that is a failed estimate, not an error.
     return Fail(e, std::string("OpenCV could not fit a ") + ToString(options.model) + ": " + ex.what(), start);
   }
   if (model.empty() || mask.empty()) {
-    return Fail(e, "no " + std::string(ToString(options.model)) + " found by " + ToString(options.method) + " (degenerate input?)",
-                start);
+    return Fail(
+        e,
+        "no " + std::string(ToString(options.model)) + " found by " + ToString(options.method) + " (degenerate input?)",
+        start);
   }
   Eigen::Matrix3d H = Eigen::Matrix3d::Identity();
   model.convertTo(model, CV_64F);
@@ -236,8 +244,9 @@ Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
   H /= H(2, 2);
   const double det = H(0, 0) * H(1, 1) - H(0, 1) * H(1, 0);
   if (!(det > 1e-6)) {
-    return Fail(e, "degenerate " + std::string(ToString(options.model)) + ": det of the linear part " + std::to_string(det),
-                start);
+    return Fail(
+        e, "degenerate " + std::string(ToString(options.model)) + ": det of the linear part " + std::to_string(det),
+        start);
   }
   e.H_sample_from_a = H;
   e.rotation_deg = std::atan2(H(1, 0), H(0, 0)) * 180.0 / kPi;
@@ -254,8 +263,7 @@ Estimate EstimateMotion2D(const std::vector<cv::Point2f>& pts_a,
   e.inliers = count;
   e.inlier_rate = static_cast<double>(count) / static_cast<double>(n);
   if (count < static_cast<std::size_t>(min_sample)) {
-    return Fail(e, "too few inliers: " + std::to_string(count) + " < " + std::to_string(min_sample),
-                start);
+    return Fail(e, "too few inliers: " + std::to_string(count) + " < " + std::to_string(min_sample), start);
   }
   sx /= count, sy /= count;
   double spread2 = 0;
@@ -306,8 +314,8 @@ Estimate FitDescriptor2D(int measure_id, const Features2D& a, const Features2D& 
   return e;
 }
 
-Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b,
-                         const Match2DOptions& match_options, const Ransac2DOptions& ransac_options) {
+Estimate RunDescriptor2D(int measure_id, const Features2D& a, const Features2D& b, const Match2DOptions& match_options,
+                         const Ransac2DOptions& ransac_options) {
   const auto start = std::chrono::steady_clock::now();
   const std::vector<Correspondence> matches = MatchFeatures2D(a, b, match_options);
   const double match_seconds = SecondsSince(start);
@@ -323,8 +331,8 @@ std::vector<std::vector<Correspondence>> MatchEach(const std::vector<const Featu
                                                    const std::vector<const Features2D*>& b,
                                                    const Match2DOptions& match_options) {
   if (a.size() != b.size()) {
-    throw Error("Md2dRInput: " + std::to_string(a.size()) + " model feature sets but " +
-                std::to_string(b.size()) + " sample feature sets");
+    throw Error("Md2dRInput: " + std::to_string(a.size()) + " model feature sets but " + std::to_string(b.size()) +
+                " sample feature sets");
   }
   std::vector<std::vector<Correspondence>> matches;
   for (std::size_t d = 0; d < a.size(); ++d) {
@@ -335,8 +343,7 @@ std::vector<std::vector<Correspondence>> MatchEach(const std::vector<const Featu
 }
 }  // namespace
 
-std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
-                                    const std::vector<const Features2D*>& b,
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
                                     const std::vector<std::vector<Correspondence>>& matches) {
   if (a.size() != b.size() || a.size() != matches.size()) {
     throw Error("Md2dRInput: " + std::to_string(a.size()) + " model feature sets, " + std::to_string(b.size()) +
@@ -356,8 +363,7 @@ std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
   return out;
 }
 
-std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a,
-                                    const std::vector<const Features2D*>& b,
+std::vector<PointPair2D> Md2dRInput(const std::vector<const Features2D*>& a, const std::vector<const Features2D*>& b,
                                     const Match2DOptions& match_options) {
   return Md2dRInput(a, b, MatchEach(a, b, match_options));
 }

@@ -41,31 +41,31 @@ struct Features3DOptions {
   // adaptive: the values below scaled to the model scene (DeriveParameters3D);
   // report: the values below as they are (the 2014 run).
   Profile3D profile = Profile3D::kAdaptive;
-  double leaf_size_m = 0.01;          // voxel grid
-  double normal_radius_m = 0.05;      // normals (FPFH is very sensitive to it)
-  double descriptor_radius_m = 0.1;   // FPFH and SHOT support
+  double leaf_size_m = 0.01;         // voxel grid
+  double normal_radius_m = 0.05;     // normals (FPFH is very sensitive to it)
+  double descriptor_radius_m = 0.1;  // FPFH and SHOT support
   // adaptive: FPFH radius = factor * descriptor radius. FPFH combines the histograms of the
   // neighbours' neighbourhoods, so its support is twice its radius: 0.5 gives it SHOT's support,
   // at a quarter of the cost and with no loss of accuracy (measured, see the report).
   double fpfh_radius_factor = 0.5;
-  double reference_depth_m = 1.0;     // adaptive: the report's values hold at this median depth
+  double reference_depth_m = 1.0;  // adaptive: the report's values hold at this median depth
   // adaptive: the leaf is at least noise_leaf_sigmas * sigma_z(median depth) ...
   double noise_leaf_sigmas = 3.0;
   // ... and grown until the model cloud has at most this many points (cost cap: ~0.5-0.7 s CPU
   // per sample for the whole 3D side at 10000; 20000 doubles it for ~0.02 deg of accuracy)
   std::size_t max_points = 10000;
-  double max_depth_m = 8.0;           // points beyond are dropped
+  double max_depth_m = 8.0;                    // points beyond are dropped
   Keypoints3D keypoints = Keypoints3D::kSift;  // one set for every 3D descriptor
-  double sift_min_scale_m = 0.005;    // report profile; adaptive: leaf / 2
+  double sift_min_scale_m = 0.005;             // report profile; adaptive: leaf / 2
   int sift_octaves = 10;
   int sift_scales_per_octave = 8;
-  double sift_min_contrast = 1.5;     // on intensity 0..255
-  double uniform_radius_m = 0.02;     // uniform / iss spacing (adaptive: scaled like the leaf)
-  std::size_t max_keypoints = 1500;   // cost cap: an evenly spread deterministic subset is kept
+  double sift_min_contrast = 1.5;    // on intensity 0..255
+  double uniform_radius_m = 0.02;    // uniform / iss spacing (adaptive: scaled like the leaf)
+  std::size_t max_keypoints = 1500;  // cost cap: an evenly spread deterministic subset is kept
   // sift finds nothing on a textureless surface although its geometry is there: below this many
   // intensity keypoints the frame falls back to uniform keypoints (recorded in Prepared3DInfo).
   std::size_t min_keypoints = 30;
-  void Check() const;                 // throws mdreg::Error naming the bad field
+  void Check() const;  // throws mdreg::Error naming the bad field
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>  // each field once (options.hpp)
   static void VisitFields(Self& s, Visitor&& v) {
@@ -94,7 +94,7 @@ struct Ransac3DOptions {
   int max_iterations = 10000;
   double confidence = 0.999;  // adaptive stop: enough samples to hit an all-inlier triple
   std::uint64_t random_seed = 1;
-  int refit_rounds = 3;       // least-squares refit on the inliers / re-classify rounds
+  int refit_rounds = 3;  // least-squares refit on the inliers / re-classify rounds
   // Optional point-to-plane ICP of the model frame onto the sample frame from the RANSAC result
   // (mdreg::PointToPlaneIcp, organized frames). Its association radii are raised to at least
   // 2 leaf (fine) and 2x that (coarse) on far, noisy scenes. Accepted when it converges with
@@ -120,8 +120,8 @@ struct Ransac3DOptions {
 struct Derived3D {
   std::string profile;
   double median_depth_m = 0;
-  double sigma_z_m = 0;            // Kinect axial noise at the median depth
-  double pixel_spacing_m = 0;      // lateral size of one pixel at the median depth
+  double sigma_z_m = 0;        // Kinect axial noise at the median depth
+  double pixel_spacing_m = 0;  // lateral size of one pixel at the median depth
   double leaf_size_m = 0;
   double normal_radius_m = 0;
   double descriptor_radius_m = 0;  // SHOT352, SHOT1344
@@ -129,7 +129,7 @@ struct Derived3D {
   double sift_min_scale_m = 0;
   double uniform_radius_m = 0;
   double ransac_threshold_m = 0;
-  std::size_t model_points = 0;    // model cloud size after the voxel grid
+  std::size_t model_points = 0;  // model cloud size after the voxel grid
   Json ToJson() const;
 };
 
@@ -140,19 +140,18 @@ struct Derived3D {
 // descriptor radius; ransac threshold = leaf (the report's 0.01 m at 0.01 m leaf). report: the
 // option values (fpfh radius = descriptor radius). Throws mdreg::Error on a frame with no
 // valid depth.
-Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& options,
-                             const Ransac3DOptions& ransac);
+Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& options, const Ransac3DOptions& ransac);
 
 class Prepared3D;  // opaque: downsampled cloud + normals, keypoints, descriptors, a frame copy
 
 struct Prepared3DInfo {
-  std::size_t points = 0;     // after the voxel grid
+  std::size_t points = 0;  // after the voxel grid
   std::size_t keypoints = 0;
-  std::vector<int> measures;  // descriptor types computed
+  std::vector<int> measures;                   // descriptor types computed
   std::vector<std::size_t> valid_descriptors;  // per measure: keypoints with a finite descriptor
-  Json seconds = Json::object();  // downsample, normals, keypoints, per descriptor, total
-  std::string reason;             // non-empty when the frame gave nothing usable
-  std::string keypoint_detector;  // the detector actually used (sift, uniform, iss; "" if none ran)
+  Json seconds = Json::object();               // downsample, normals, keypoints, per descriptor, total
+  std::string reason;                          // non-empty when the frame gave nothing usable
+  std::string keypoint_detector;               // the detector actually used (sift, uniform, iss; "" if none ran)
 };
 
 // One 3D descriptor as the pipeline runs it: its measure id, its name (for timings) and itself.
@@ -168,8 +167,7 @@ struct Descriptor3DSlot {
 // mdreg::Error. A descriptor that throws or returns a malformed array does not take the others
 // down: its error is kept (DescriptorError) and matching it throws that message.
 std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3DOptions& options,
-                                            const Derived3D& derived,
-                                            const std::vector<Descriptor3DSlot>& descriptors);
+                                            const Derived3D& derived, const std::vector<Descriptor3DSlot>& descriptors);
 // "" when measure_id was computed without error on `prepared`.
 std::string DescriptorError(const Prepared3D& prepared, int measure_id);
 // The interface's view of a prepared cloud (valid while `prepared` lives).
@@ -205,16 +203,15 @@ void UniquenessFilter3D(std::vector<std::vector<Correspondence>>* sets);
 // Brute-force L2 between the keypoints of a and b that have a finite descriptor of measure_id;
 // sorted by ascending distance (ties by a, then b), the best K kept. a indexes a's keypoints, b
 // b's. Throws mdreg::Error if measure_id was not prepared on both sides.
-std::vector<Correspondence> MatchFeatures3D(const Prepared3D& a, const Prepared3D& b,
-                                            int measure_id, const Match3DOptions& options);
+std::vector<Correspondence> MatchFeatures3D(const Prepared3D& a, const Prepared3D& b, int measure_id,
+                                            const Match3DOptions& options);
 
 // MD3dR input: the 1st of every set, then the 2nd of every set, ...; a pair (a, b) already taken
 // is skipped. Each set should already be sorted (MatchFeatures3D output).
 std::vector<Correspondence> Interleave3D(const std::vector<std::vector<Correspondence>>& sets);
 // MD3dUR input: the correspondences of x whose (a, b) also occurs in y, in x's order and with
 // x's distance (distances of different descriptors do not compare); duplicates in x kept once.
-std::vector<Correspondence> Intersect3D(const std::vector<Correspondence>& x,
-                                        const std::vector<Correspondence>& y);
+std::vector<Correspondence> Intersect3D(const std::vector<Correspondence>& x, const std::vector<Correspondence>& y);
 
 // PCL's console: warnings and below off when quiet (e.g. SHOT's "local reference frame is not
 // valid" per keypoint; the evaluator counts those keypoints in details instead), restored otherwise.
@@ -227,14 +224,12 @@ void SetPclConsoleQuiet(bool quiet);
 // distance of the inlier model keypoints from their centroid), seconds, details (threshold,
 // derived parameters, inlier indices, icp fitness/rmse). measure_id is left for the caller.
 // Fewer than 3 usable correspondences, or no model with 3 inliers: ok = false with a reason.
-Estimate EstimateRigid3D(const Prepared3D& a, const Prepared3D& b,
-                         const std::vector<Correspondence>& correspondences,
+Estimate EstimateRigid3D(const Prepared3D& a, const Prepared3D& b, const std::vector<Correspondence>& correspondences,
                          const Ransac3DOptions& options, const Derived3D& derived);
 
 // The same fit on raw point pairs (model a[i] <-> sample b[i]): the core of EstimateRigid3D,
 // exposed for tests and for a comparison with PCL's sample-consensus rejector.
-Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a,
-                                const std::vector<Eigen::Vector3f>& b, double threshold_m,
-                                const Ransac3DOptions& options);
+Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vector3f>& b,
+                                double threshold_m, const Ransac3DOptions& options);
 
 }  // namespace mdreg::eval

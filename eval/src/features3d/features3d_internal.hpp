@@ -19,16 +19,16 @@ struct Descriptors3D {
   std::vector<float> data;  // rows x dims, row-major: finite descriptors only
   std::vector<int> rows;    // row -> keypoint index
   double seconds = 0;
-  std::string error;        // the descriptor's failure (then no rows)
+  std::string error;  // the descriptor's failure (then no rows)
 };
 
 class Prepared3D {
  public:
-  PointCloud3D::Ptr cloud{new PointCloud3D};        // voxel-downsampled, points with a normal only
-  Normals3D::Ptr normals{new Normals3D};  // in step with cloud
-  std::vector<int> keypoint_indices;      // into cloud
+  PointCloud3D::Ptr cloud{new PointCloud3D};  // voxel-downsampled, points with a normal only
+  Normals3D::Ptr normals{new Normals3D};      // in step with cloud
+  std::vector<int> keypoint_indices;          // into cloud
   std::vector<Descriptors3D> descriptors;
-  Frame frame;                            // the input, for ICP refinement and PointCloud3D
+  Frame frame;  // the input, for ICP refinement and PointCloud3D
   Prepared3DInfo info;
   // The cloud as flat arrays, for the descriptor interface (PointCloud3D).
   std::vector<float> flat_xyz, flat_normals;

@@ -32,14 +32,14 @@ bool Before(const Correspondence& x, const Correspondence& y) {
 
 }  // namespace
 
-std::vector<Correspondence> MatchFeatures3D(const Prepared3D& a, const Prepared3D& b,
-                                            int measure_id, const Match3DOptions& options) {
+std::vector<Correspondence> MatchFeatures3D(const Prepared3D& a, const Prepared3D& b, int measure_id,
+                                            const Match3DOptions& options) {
   options.Check();
   const Descriptors3D* da = a.Find(measure_id);
   const Descriptors3D* db = b.Find(measure_id);
   if (!da || !db)
-    throw Error("MatchFeatures3D: measure " + std::to_string(measure_id) +
-                " was not prepared on " + (da ? "the sample side" : "the model side"));
+    throw Error("MatchFeatures3D: measure " + std::to_string(measure_id) + " was not prepared on " +
+                (da ? "the sample side" : "the model side"));
   if (!da->error.empty()) throw Error("model side: " + da->error);
   if (!db->error.empty()) throw Error("sample side: " + db->error);
   const int dims = da->dims;
@@ -83,15 +83,12 @@ std::vector<Correspondence> MatchFeatures3D(const Prepared3D& a, const Prepared3
     const int j = best_b[i];
     if (j < 0) continue;
     if (options.reciprocal && best_a[j] != i) continue;
-    if (options.lowe_ratio > 0 && nb > 1 &&
-        !(std::max(d1[i], 0.0f) < ratio2 * std::max(d2[i], 0.0f)))
-      continue;
+    if (options.lowe_ratio > 0 && nb > 1 && !(std::max(d1[i], 0.0f) < ratio2 * std::max(d2[i], 0.0f))) continue;
     Correspondence c;
     c.a = da->rows[i];
     c.b = db->rows[j];
-    c.distance = static_cast<float>(
-        ExactDistance(&da->data[static_cast<std::size_t>(i) * dims],
-                      &db->data[static_cast<std::size_t>(j) * dims], dims));
+    c.distance = static_cast<float>(ExactDistance(&da->data[static_cast<std::size_t>(i) * dims],
+                                                  &db->data[static_cast<std::size_t>(j) * dims], dims));
     out.push_back(c);
   }
   std::sort(out.begin(), out.end(), Before);
@@ -113,8 +110,7 @@ std::vector<Correspondence> Interleave3D(const std::vector<std::vector<Correspon
   return out;
 }
 
-std::vector<Correspondence> Intersect3D(const std::vector<Correspondence>& x,
-                                        const std::vector<Correspondence>& y) {
+std::vector<Correspondence> Intersect3D(const std::vector<Correspondence>& x, const std::vector<Correspondence>& y) {
   std::set<std::pair<int, int>> in_y;
   for (const auto& c : y) in_y.insert({c.a, c.b});
   std::set<std::pair<int, int>> taken;

@@ -12,8 +12,7 @@
 namespace mdreg::eval {
 namespace {
 
-[[noreturn]] void Fail(const std::string& owner, const std::string& field, const Json& value,
-                       const std::string& why) {
+[[noreturn]] void Fail(const std::string& owner, const std::string& field, const Json& value, const std::string& why) {
   throw Error(owner + "." + field + " = " + value.dump() + ": " + why);
 }
 void Positive(const std::string& owner, const std::string& field, double v) {
@@ -50,8 +49,7 @@ void Features3DOptions::Check() const {
   Positive(o, "max_depth_m", max_depth_m);
   Positive(o, "sift_min_scale_m", sift_min_scale_m);
   if (sift_octaves < 1) Fail(o, "sift_octaves", sift_octaves, "must be >= 1");
-  if (sift_scales_per_octave < 1)
-    Fail(o, "sift_scales_per_octave", sift_scales_per_octave, "must be >= 1");
+  if (sift_scales_per_octave < 1) Fail(o, "sift_scales_per_octave", sift_scales_per_octave, "must be >= 1");
   if (!(sift_min_contrast >= 0)) Fail(o, "sift_min_contrast", sift_min_contrast, "must be >= 0");
   Positive(o, "uniform_radius_m", uniform_radius_m);
   if (max_keypoints < 3) Fail(o, "max_keypoints", max_keypoints, "must be >= 3");
@@ -92,8 +90,7 @@ Json Derived3D::ToJson() const {
               {"model_points", model_points}};
 }
 
-Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& options,
-                             const Ransac3DOptions& ransac) {
+Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& options, const Ransac3DOptions& ransac) {
   options.Check();
   ransac.Check();
   model.Check("3D model frame");

@@ -16,8 +16,8 @@ SearchTree3D::Ptr SortedTree(const PointCloud3D::ConstPtr& cloud);
 // pcl::NormalEstimation over every point of `cloud` with the given radius and viewpoint: the
 // points are split into fixed chunks, each described by its own NormalEstimation sharing `tree`
 // (built on `cloud`), so each point's normal is PCL's own computation.
-Normals3D ParallelNormals(const PointCloud3D::ConstPtr& cloud, const SearchTree3D::Ptr& tree,
-                          double radius_m, const Eigen::Vector3f& viewpoint);
+Normals3D ParallelNormals(const PointCloud3D::ConstPtr& cloud, const SearchTree3D::Ptr& tree, double radius_m,
+                          const Eigen::Vector3f& viewpoint);
 
 // pcl::SIFTKeypoint<Point3D, PointWithScale> on the intensity (0.299 R + 0.587 G + 0.114 B, as
 // PCL selects it for RGBA points): per octave a voxel grid at the octave's scale, the

@@ -20,9 +20,7 @@ namespace mdreg::eval {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
+double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 // Maps detector output positions to the nearest cloud point (descriptors are computed at cloud
 // points), dropping duplicates; ascending cloud order.
@@ -52,11 +50,9 @@ std::vector<int> UniformKeypoints(const PointCloud3D& cloud, double cell_m) {
   for (std::size_t i = 0; i < cloud.size(); ++i) {
     const auto& p = cloud[i];
     const double fx = p.x / cell_m, fy = p.y / cell_m, fz = p.z / cell_m;
-    const auto key = std::make_tuple(static_cast<long>(std::floor(fx)),
-                                     static_cast<long>(std::floor(fy)),
+    const auto key = std::make_tuple(static_cast<long>(std::floor(fx)), static_cast<long>(std::floor(fy)),
                                      static_cast<long>(std::floor(fz)));
-    const double dx = fx - std::floor(fx) - 0.5, dy = fy - std::floor(fy) - 0.5,
-                 dz = fz - std::floor(fz) - 0.5;
+    const double dx = fx - std::floor(fx) - 0.5, dy = fy - std::floor(fy) - 0.5, dz = fz - std::floor(fz) - 0.5;
     const float d2 = static_cast<float>(dx * dx + dy * dy + dz * dz);
     auto it = best.find(key);
     if (it == best.end() || d2 < it->second.first) best[key] = {d2, static_cast<int>(i)};
@@ -68,8 +64,7 @@ std::vector<int> UniformKeypoints(const PointCloud3D& cloud, double cell_m) {
   return out;
 }
 
-std::vector<int> DetectKeypoints(const PointCloud3D::Ptr& cloud, const Features3DOptions& o,
-                                 const Derived3D& d) {
+std::vector<int> DetectKeypoints(const PointCloud3D::Ptr& cloud, const Features3DOptions& o, const Derived3D& d) {
   if (o.keypoints == Keypoints3D::kUniform) return UniformKeypoints(*cloud, d.uniform_radius_m);
   if (o.keypoints == Keypoints3D::kIss) {
     pcl::ISSKeypoint3D<Point3D, Point3D> iss;
@@ -92,7 +87,8 @@ std::vector<int> DetectKeypoints(const PointCloud3D::Ptr& cloud, const Features3
   return SnapToCloud(found, cloud);
 }
 
-void ComputeDescriptor(const Descriptor3DSlot& slot, const Prepared3D& p, const ::mdreg::Cloud3D& view, Descriptors3D* out) {
+void ComputeDescriptor(const Descriptor3DSlot& slot, const Prepared3D& p, const ::mdreg::Cloud3D& view,
+                       Descriptors3D* out) {
   const auto t0 = Clock::now();
   out->measure_id = slot.measure_id;
   try {
@@ -173,8 +169,7 @@ std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3D
     const Normals3D normals = ParallelNormals(down, SortedTree(down), derived.normal_radius_m, Eigen::Vector3f::Zero());
     for (std::size_t i = 0; i < down->size(); ++i) {
       const auto& n = normals[i];
-      if (!std::isfinite(n.normal_x) || !std::isfinite(n.normal_y) || !std::isfinite(n.normal_z))
-        continue;
+      if (!std::isfinite(n.normal_x) || !std::isfinite(n.normal_y) || !std::isfinite(n.normal_z)) continue;
       p->cloud->push_back((*down)[i]);
       p->normals->push_back(n);
     }
@@ -195,8 +190,7 @@ std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3D
     if (p->keypoint_indices.size() > options.max_keypoints) {
       // An evenly spread, deterministic subset (cloud order is voxel order).
       std::vector<int> kept;
-      const double stride =
-          static_cast<double>(p->keypoint_indices.size()) / options.max_keypoints;
+      const double stride = static_cast<double>(p->keypoint_indices.size()) / options.max_keypoints;
       for (std::size_t k = 0; k < options.max_keypoints; ++k)
         kept.push_back(p->keypoint_indices[static_cast<std::size_t>(k * stride)]);
       p->keypoint_indices = std::move(kept);
@@ -224,9 +218,8 @@ std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3D
   }
   const ::mdreg::Cloud3D view = CloudView(*p, derived);
   p->descriptors.resize(descriptors.size());
-  tbb::parallel_for(std::size_t(0), descriptors.size(), [&](std::size_t k) {
-    ComputeDescriptor(descriptors[k], *p, view, &p->descriptors[k]);
-  });
+  tbb::parallel_for(std::size_t(0), descriptors.size(),
+                    [&](std::size_t k) { ComputeDescriptor(descriptors[k], *p, view, &p->descriptors[k]); });
   for (std::size_t k = 0; k < descriptors.size(); ++k) {
     p->info.valid_descriptors.push_back(p->descriptors[k].rows.size());
     p->info.seconds[descriptors[k].name] = p->descriptors[k].seconds;

@@ -32,8 +32,8 @@ struct Scored {
   double cost = 0;  // sum of squared residuals truncated at the threshold (tie-break)
 };
 
-Scored Score(const Eigen::Matrix4d& T, const std::vector<Eigen::Vector3f>& a,
-             const std::vector<Eigen::Vector3f>& b, double thr2, std::vector<int>* inliers) {
+Scored Score(const Eigen::Matrix4d& T, const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vector3f>& b,
+             double thr2, std::vector<int>* inliers) {
   const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
   const Eigen::Vector3d t = T.topRightCorner<3, 1>();
   Scored s;
@@ -65,9 +65,8 @@ double RequiredSamples(double inlier_fraction, double confidence) {
 
 }  // namespace
 
-Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a,
-                                const std::vector<Eigen::Vector3f>& b, double threshold_m,
-                                const Ransac3DOptions& options) {
+Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vector3f>& b,
+                                double threshold_m, const Ransac3DOptions& options) {
   const auto t0 = Clock::now();
   options.Check();
   if (!(threshold_m > 0)) throw Error("EstimateRigidFromPairs: threshold_m must be > 0");
@@ -98,8 +97,10 @@ Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a,
   pcl::Indices s(3);
   for (; it < options.max_iterations && it < needed; ++it) {
     s[0] = static_cast<int>(pick(rng));
-    do s[1] = static_cast<int>(pick(rng)); while (s[1] == s[0]);
-    do s[2] = static_cast<int>(pick(rng)); while (s[2] == s[0] || s[2] == s[1]);
+    do s[1] = static_cast<int>(pick(rng));
+    while (s[1] == s[0]);
+    do s[2] = static_cast<int>(pick(rng));
+    while (s[2] == s[0] || s[2] == s[1]);
     // A rigid motion keeps distances: reject inconsistent triples before fitting them, and
     // degenerate (nearly collinear) ones that fix no rotation.
     bool consistent = true;
@@ -168,8 +169,7 @@ Estimate EstimateRigidFromPairs(const std::vector<Eigen::Vector3f>& a,
   return finish("");
 }
 
-Estimate EstimateRigid3D(const Prepared3D& a, const Prepared3D& b,
-                         const std::vector<Correspondence>& correspondences,
+Estimate EstimateRigid3D(const Prepared3D& a, const Prepared3D& b, const std::vector<Correspondence>& correspondences,
                          const Ransac3DOptions& options, const Derived3D& derived) {
   const auto t0 = Clock::now();
   std::vector<Eigen::Vector3f> pa, pb;
@@ -179,14 +179,12 @@ Estimate EstimateRigid3D(const Prepared3D& a, const Prepared3D& b,
   const int nb = static_cast<int>(b.keypoint_indices.size());
   for (const auto& c : correspondences) {
     if (c.a < 0 || c.a >= na || c.b < 0 || c.b >= nb)
-      throw Error("EstimateRigid3D: correspondence (" + std::to_string(c.a) + ", " +
-                  std::to_string(c.b) + ") outside the keypoints (" + std::to_string(na) + ", " +
-                  std::to_string(nb) + ")");
+      throw Error("EstimateRigid3D: correspondence (" + std::to_string(c.a) + ", " + std::to_string(c.b) +
+                  ") outside the keypoints (" + std::to_string(na) + ", " + std::to_string(nb) + ")");
     pa.push_back(a.Keypoint(c.a));
     pb.push_back(b.Keypoint(c.b));
   }
-  const double threshold = derived.ransac_threshold_m > 0 ? derived.ransac_threshold_m
-                                                          : options.threshold_m;
+  const double threshold = derived.ransac_threshold_m > 0 ? derived.ransac_threshold_m : options.threshold_m;
   Estimate e = EstimateRigidFromPairs(pa, pb, threshold, options);
   e.keypoints_a = a.keypoint_indices.size();
   e.keypoints_b = b.keypoint_indices.size();
@@ -201,16 +199,15 @@ Estimate EstimateRigid3D(const Prepared3D& a, const Prepared3D& b,
     // Association radii no narrower than the scene's noise allows (far scenes: sigma_z of
     // several cm); near scenes keep the options' values.
     IcpOptions icp_options = options.icp;
-    icp_options.max_correspondence_m =
-        std::max(icp_options.max_correspondence_m, 2 * derived.leaf_size_m);
+    icp_options.max_correspondence_m = std::max(icp_options.max_correspondence_m, 2 * derived.leaf_size_m);
     if (icp_options.coarse_correspondence_m > 0)
       icp_options.coarse_correspondence_m =
           std::max(icp_options.coarse_correspondence_m, 2 * icp_options.max_correspondence_m);
     const IcpResult icp = PointToPlaneIcp(a.frame, b.frame, icp_options, e.T_sample_from_a);
-    Json j{{"converged", icp.converged}, {"reason", icp.reason}, {"fitness", icp.fitness},
-           {"max_correspondence_m", icp_options.max_correspondence_m},
-           {"rmse_m", icp.rmse_m}, {"iterations", icp.iterations}, {"seconds", icp.seconds},
-           {"ransac_rotation_deg", e.rotation_deg}};
+    Json j{{"converged", icp.converged}, {"reason", icp.reason},
+           {"fitness", icp.fitness},     {"max_correspondence_m", icp_options.max_correspondence_m},
+           {"rmse_m", icp.rmse_m},       {"iterations", icp.iterations},
+           {"seconds", icp.seconds},     {"ransac_rotation_deg", e.rotation_deg}};
     // Accept a refinement that found partners for most model points; keep RANSAC's otherwise.
     const bool accept = icp.converged && icp.fitness >= 0.3;
     j["accepted"] = accept;

@@ -30,11 +30,11 @@ struct VoteOptions {
 };
 
 struct VoteCluster {
-  std::vector<int> members;     // measure ids, in vote order (MDv) or in id order (MDv+)
-  double first_deg = 0;         // the anchor members were compared with: MDv's first vote,
-                                // MDv+'s density mode
-  double mean_deg = 0;          // MDv: plain mean; MDv+: inverse-variance weighted mean
-  double spread_deg = 0;        // RMS (MDv+: weighted RMS) deviation of the members from mean_deg
+  std::vector<int> members;  // measure ids, in vote order (MDv) or in id order (MDv+)
+  double first_deg = 0;      // the anchor members were compared with: MDv's first vote,
+                             // MDv+'s density mode
+  double mean_deg = 0;       // MDv: plain mean; MDv+: inverse-variance weighted mean
+  double spread_deg = 0;     // RMS (MDv+: weighted RMS) deviation of the members from mean_deg
   bool has_2d = false;
   bool has_3d = false;
   std::vector<double> weights;  // per member, summing to 1 (MDv: all equal)
@@ -61,8 +61,7 @@ struct FusionResult {
 // 3D votes (ties: lower spread, then the earlier cluster); MDv is the plain mean of the winner.
 // estimate: measure_id kMdv, correspondences = votes, inliers = winner size, T = Rz(mean),
 // details = options, votes, clusters, winner. No qualifying cluster: ok = false with a reason.
-FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates,
-                                 const VoteOptions& options);
+FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates, const VoteOptions& options);
 
 struct MdvPlusOptions {
   std::size_t min_inliers = 4;  // as MDv: fewer inliers carry no usable rotation
@@ -70,7 +69,7 @@ struct MdvPlusOptions {
   // are found by mean shift from every vote. bandwidth: about the error of a correct unrefined
   // vote, well below the distance of an outlier (eval/FUSION.md).
   double bandwidth_deg = 0.1;
-  double gate_sigma = 3.0;        // a vote belongs to a mode when |vote - mode| <= gate_sigma * s
+  double gate_sigma = 3.0;  // a vote belongs to a mode when |vote - mode| <= gate_sigma * s
   // sigma = scale * residual_rms / (inlier_spread * sqrt(inliers)) rad -> deg, at least the floor.
   double sigma_floor_deg = 0.01;  // no unrefined vote is trusted below this
   double sigma_scale_2d = 1.0;    // calibration factors (predicted vs measured error)
@@ -126,8 +125,8 @@ struct MdvPlusOptions {
 // (status, initial guess, fitness, rmse_m, angle, shift, reason), source ("icp" or "fused").
 // No vote, or no mode holding both modalities when both voted: ok = false with a reason.
 // model is the scene A frame, sample the sample frame (T maps model to sample coordinates).
-FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
-                     const Frame& sample, const MdvPlusOptions& options);
+FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model, const Frame& sample,
+                     const MdvPlusOptions& options);
 
 // The same two fusions on SE(3), for samples whose motion is not an in-plane rotation (view
 // samples): every vote is an estimate with has_pose and a finite T_sample_from_a.

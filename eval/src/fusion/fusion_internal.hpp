@@ -17,8 +17,7 @@ struct Vote {
 // The votes of `estimates` in input order: ok, not fused (ids 0..9), >= min_inliers inliers and
 // a finite rotation. Throws mdreg::Error for a measure id out of range. `record` (if not null)
 // receives one entry per estimate: id, name, rotation, whether it votes and why not.
-std::vector<Vote> CollectVotes(const std::vector<Estimate>& estimates, std::size_t min_inliers,
-                               Json* record);
+std::vector<Vote> CollectVotes(const std::vector<Estimate>& estimates, std::size_t min_inliers, Json* record);
 
 // The winning cluster: the best by `better(candidate, current)` among the clusters that hold both
 // modalities when need_both (all of them otherwise); -1 if none qualifies. Earlier wins ties.

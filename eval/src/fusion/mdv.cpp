@@ -17,9 +17,12 @@ namespace fusion_internal {
 
 const char* ModalityName(Modality modality) {
   switch (modality) {
-    case Modality::k2D: return "2D";
-    case Modality::k3D: return "3D";
-    case Modality::kFused: return "fused";
+    case Modality::k2D:
+      return "2D";
+    case Modality::k3D:
+      return "3D";
+    case Modality::kFused:
+      return "fused";
   }
   return "?";
 }
@@ -34,8 +37,7 @@ Json MatrixToJson(const Eigen::MatrixXd& m) {
   return rows;
 }
 
-std::vector<Vote> CollectVotes(const std::vector<Estimate>& estimates, std::size_t min_inliers,
-                               Json* record) {
+std::vector<Vote> CollectVotes(const std::vector<Estimate>& estimates, std::size_t min_inliers, Json* record) {
   std::vector<Vote> votes;
   if (record) *record = Json::array();
   for (const Estimate& e : estimates) {
@@ -89,9 +91,9 @@ void VoteOptions::Check() const {
 Json VoteCluster::ToJson() const {
   Json names = Json::array();
   for (int id : members) names.push_back(MeasureName(id));
-  Json j = {{"members", members}, {"member_names", names}, {"first_deg", first_deg},
+  Json j = {{"members", members},   {"member_names", names},    {"first_deg", first_deg},
             {"mean_deg", mean_deg}, {"spread_deg", spread_deg}, {"has_2d", has_2d},
-            {"has_3d", has_3d},     {"weights", weights},     {"density", density}};
+            {"has_3d", has_3d},     {"weights", weights},       {"density", density}};
   if (six_dof) {
     j["T"] = fusion_internal::MatrixToJson(T);
     j["spread_m"] = spread_m;
@@ -120,8 +122,7 @@ Json FusionResult::ToJson() const {
           {"details", e.details}};
 }
 
-FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates,
-                                 const VoteOptions& options) {
+FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates, const VoteOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   options.Check();
   FusionResult result;
@@ -130,17 +131,14 @@ FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates,
   Json record;
   std::vector<Vote> votes = fusion_internal::CollectVotes(estimates, options.min_inliers, &record);
   // The report casts the votes in id order; stable so that equal ids keep the input order.
-  std::stable_sort(votes.begin(), votes.end(),
-                   [](const Vote& x, const Vote& y) { return x.id < y.id; });
+  std::stable_sort(votes.begin(), votes.end(), [](const Vote& x, const Vote& y) { return x.id < y.id; });
 
   // Clusters as (first vote, offsets of the members from it).
   std::vector<std::vector<double>> offsets;
   for (const Vote& v : votes) {
     std::size_t k = 0;
     for (; k < result.clusters.size(); ++k) {
-      if (std::abs(WrapDeg(v.angle_deg - result.clusters[k].first_deg)) <=
-          options.vote_threshold_deg)
-        break;
+      if (std::abs(WrapDeg(v.angle_deg - result.clusters[k].first_deg)) <= options.vote_threshold_deg) break;
     }
     if (k == result.clusters.size()) {
       VoteCluster c;
@@ -177,19 +175,18 @@ FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates,
   }
   const bool need_both = any_2d && any_3d;
   // Largest; ties: lower spread, then the earlier cluster.
-  result.winner = fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& best) {
-    return c.members.size() > best.members.size() ||
-           (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
-  });
+  result.winner =
+      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& best) {
+        return c.members.size() > best.members.size() ||
+               (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
+      });
 
   out.correspondences = votes.size();
   if (votes.empty()) {
-    out.reason = "no estimate voted (none ok with >= " + std::to_string(options.min_inliers) +
-                 " inliers)";
+    out.reason = "no estimate voted (none ok with >= " + std::to_string(options.min_inliers) + " inliers)";
   } else if (result.winner < 0) {
-    out.reason = "no vote cluster holds both 2D and 3D votes (" +
-                 std::to_string(result.clusters.size()) + " clusters from " +
-                 std::to_string(votes.size()) + " votes)";
+    out.reason = "no vote cluster holds both 2D and 3D votes (" + std::to_string(result.clusters.size()) +
+                 " clusters from " + std::to_string(votes.size()) + " votes)";
   } else {
     const VoteCluster& w = result.clusters[result.winner];
     out.ok = true;

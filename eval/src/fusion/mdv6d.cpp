@@ -60,13 +60,18 @@ std::vector<Vote> CollectPoseVotes(const std::vector<Estimate>& estimates, std::
                   ", which is not a registered measure");
     const Modality modality = MeasureModality(e.measure_id);
     std::string why;
-    if (modality == Modality::kFused) why = "fused measure";
-    else if (!e.has_pose) why = e.ok ? "no 6-DoF pose" : "failed: " + e.reason;
+    if (modality == Modality::kFused)
+      why = "fused measure";
+    else if (!e.has_pose)
+      why = e.ok ? "no 6-DoF pose" : "failed: " + e.reason;
     else if (e.inliers < min_inliers)
       why = std::to_string(e.inliers) + " inliers < min_inliers " + std::to_string(min_inliers);
-    else if (!e.T_sample_from_a.allFinite()) why = "pose not finite";
-    Json r = {{"measure_id", e.measure_id}, {"measure", MeasureName(e.measure_id)},
-              {"modality", fusion_internal::ModalityName(modality)}, {"inliers", e.inliers},
+    else if (!e.T_sample_from_a.allFinite())
+      why = "pose not finite";
+    Json r = {{"measure_id", e.measure_id},
+              {"measure", MeasureName(e.measure_id)},
+              {"modality", fusion_internal::ModalityName(modality)},
+              {"inliers", e.inliers},
               {"votes", why.empty()}};
     if (e.T_sample_from_a.allFinite()) r["T_sample_from_a"] = fusion_internal::MatrixToJson(e.T_sample_from_a);
     if (!why.empty()) r["why_not"] = why;
@@ -151,13 +156,15 @@ FusionResult MultiDescriptorVote6D(const std::vector<Estimate>& estimates, const
   bool any_2d, any_3d;
   Modalities(votes, &any_2d, &any_3d);
   const bool need_both = any_2d && any_3d;
-  result.winner = fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& best) {
-    return c.members.size() > best.members.size() ||
-           (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
-  });
+  result.winner =
+      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& best) {
+        return c.members.size() > best.members.size() ||
+               (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
+      });
   out.correspondences = votes.size();
   if (votes.empty()) {
-    out.reason = "no estimate voted (none with a 6-DoF pose and >= " + std::to_string(options.min_inliers) + " inliers)";
+    out.reason =
+        "no estimate voted (none with a 6-DoF pose and >= " + std::to_string(options.min_inliers) + " inliers)";
   } else if (result.winner < 0) {
     out.reason = "no vote cluster holds both 2D and 3D votes (" + std::to_string(result.clusters.size()) +
                  " clusters from " + std::to_string(votes.size()) + " votes)";
@@ -172,7 +179,7 @@ FusionResult MultiDescriptorVote6D(const std::vector<Estimate>& estimates, const
   }
   Json clusters_json = Json::array();
   for (const VoteCluster& c : result.clusters) clusters_json.push_back(c.ToJson());
-  out.details = {{"options", options.ToJson()}, {"space", "SE(3)"},   {"votes", record},
+  out.details = {{"options", options.ToJson()}, {"space", "SE(3)"},        {"votes", record},
                  {"clusters", clusters_json},   {"winner", result.winner}, {"both_modalities_required", need_both}};
   out.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   return result;
@@ -319,11 +326,12 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
     fused_of.push_back(c.T);
     sum_w_of.push_back(sum_r);
   }
-  result.winner = fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& b) {
-    return c.density > b.density ||
-           (c.density == b.density && (c.members.size() > b.members.size() ||
-                                       (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg)));
-  });
+  result.winner =
+      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& b) {
+        return c.density > b.density ||
+               (c.density == b.density && (c.members.size() > b.members.size() ||
+                                           (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg)));
+      });
   Json votes_json = Json::array();
   for (std::size_t i = 0; i < votes.size(); ++i) {
     const PoseVote& w = votes[i];
@@ -337,10 +345,14 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
           weight = result.clusters[result.winner].weights[j];
         }
     }
-    votes_json.push_back({{"measure_id", w.vote.id}, {"measure", MeasureName(w.vote.id)},
+    votes_json.push_back({{"measure_id", w.vote.id},
+                          {"measure", MeasureName(w.vote.id)},
                           {"modality", fusion_internal::ModalityName(w.vote.modality)},
-                          {"rotation_magnitude_deg", w.vote.angle_deg}, {"sigma_deg", w.sigma_deg},
-                          {"sigma_m", w.sigma_m}, {"sigma_from_fit", w.sigma_from_fit}, {"in_winner", in_winner},
+                          {"rotation_magnitude_deg", w.vote.angle_deg},
+                          {"sigma_deg", w.sigma_deg},
+                          {"sigma_m", w.sigma_m},
+                          {"sigma_from_fit", w.sigma_from_fit},
+                          {"in_winner", in_winner},
                           {"weight", weight}});
   }
   Json clusters_json = Json::array();
@@ -354,7 +366,8 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
                  {"modalities_voting", {{"2d", any_2d}, {"3d", any_3d}}},
                  {"both_required", need_both}};
   if (votes.empty()) {
-    out.reason = "no estimate voted (none with a 6-DoF pose and >= " + std::to_string(options.min_inliers) + " inliers)";
+    out.reason =
+        "no estimate voted (none with a 6-DoF pose and >= " + std::to_string(options.min_inliers) + " inliers)";
     return finish();
   }
   if (result.winner < 0) {
@@ -385,7 +398,8 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
       refinement["shift_deg"] = shift_deg;
       refinement["shift_m"] = shift_m;
       std::ostringstream why;
-      if (!icp.converged) why << "ICP did not converge (" << icp.reason << ")";
+      if (!icp.converged)
+        why << "ICP did not converge (" << icp.reason << ")";
       else if (shift_deg > options.max_refinement_shift_deg)
         why << "ICP moved the rotation " << shift_deg << " deg from the fused one (bound "
             << options.max_refinement_shift_deg << ")";

@@ -22,11 +22,10 @@ double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit) {
   const Estimate& e = *v.estimate;
   const bool is_2d = v.modality == Modality::k2D;
   double sigma = is_2d ? o.default_sigma_2d_deg : o.default_sigma_3d_deg;
-  *from_fit = std::isfinite(e.residual_rms) && e.residual_rms >= 0 &&
-              std::isfinite(e.inlier_spread) && e.inlier_spread > 0 && e.inliers > 0;
+  *from_fit = std::isfinite(e.residual_rms) && e.residual_rms >= 0 && std::isfinite(e.inlier_spread) &&
+              e.inlier_spread > 0 && e.inliers > 0;
   if (*from_fit) {
-    const double rad =
-        e.residual_rms / (e.inlier_spread * std::sqrt(static_cast<double>(e.inliers)));
+    const double rad = e.residual_rms / (e.inlier_spread * std::sqrt(static_cast<double>(e.inliers)));
     sigma = (is_2d ? o.sigma_scale_2d : o.sigma_scale_3d) * rad * 180.0 / 3.14159265358979323846;
   }
   return std::sqrt(sigma * sigma + o.sigma_floor_deg * o.sigma_floor_deg);
@@ -89,8 +88,8 @@ constexpr double kModeMergeDeg = 1e-6;  // starts that reach the same mode agree
 
 struct WeightedVote {
   Vote vote;
-  double sigma_deg = 0;    // estimated angular uncertainty
-  double kernel_deg = 0;   // width of its kernel in the mode search
+  double sigma_deg = 0;   // estimated angular uncertainty
+  double kernel_deg = 0;  // width of its kernel in the mode search
   bool sigma_from_fit = false;
 };
 
@@ -135,19 +134,15 @@ double MeanShift(const std::vector<WeightedVote>& votes, double start_deg) {
 
 void MdvPlusOptions::Check() const {
   auto positive = [](double v) { return std::isfinite(v) && v > 0; };
-  if (!positive(bandwidth_deg) || bandwidth_deg >= 180)
-    Fail("bandwidth_deg", bandwidth_deg, "must be in (0, 180)");
+  if (!positive(bandwidth_deg) || bandwidth_deg >= 180) Fail("bandwidth_deg", bandwidth_deg, "must be in (0, 180)");
   if (!positive(gate_sigma)) Fail("gate_sigma", gate_sigma, "must be > 0");
   if (!positive(sigma_floor_deg))
     Fail("sigma_floor_deg", sigma_floor_deg, "must be > 0 (else a zero residual takes all weight)");
   if (!positive(sigma_scale_2d)) Fail("sigma_scale_2d", sigma_scale_2d, "must be > 0");
   if (!positive(sigma_scale_3d)) Fail("sigma_scale_3d", sigma_scale_3d, "must be > 0");
-  if (!positive(default_sigma_2d_deg))
-    Fail("default_sigma_2d_deg", default_sigma_2d_deg, "must be > 0");
-  if (!positive(default_sigma_3d_deg))
-    Fail("default_sigma_3d_deg", default_sigma_3d_deg, "must be > 0");
-  if (!positive(max_refinement_shift_deg))
-    Fail("max_refinement_shift_deg", max_refinement_shift_deg, "must be > 0");
+  if (!positive(default_sigma_2d_deg)) Fail("default_sigma_2d_deg", default_sigma_2d_deg, "must be > 0");
+  if (!positive(default_sigma_3d_deg)) Fail("default_sigma_3d_deg", default_sigma_3d_deg, "must be > 0");
+  if (!positive(max_refinement_shift_deg)) Fail("max_refinement_shift_deg", max_refinement_shift_deg, "must be > 0");
   if (!positive(bandwidth_m)) Fail("bandwidth_m", bandwidth_m, "must be > 0");
   if (!positive(sigma_floor_m)) Fail("sigma_floor_m", sigma_floor_m, "must be > 0");
   if (!positive(default_sigma_t_m)) Fail("default_sigma_t_m", default_sigma_t_m, "must be > 0");
@@ -163,8 +158,8 @@ void MdvPlusOptions::Check() const {
   }
 }
 
-FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
-                     const Frame& sample, const MdvPlusOptions& options) {
+FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model, const Frame& sample,
+                     const MdvPlusOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   options.Check();
   FusionResult result;
@@ -190,12 +185,10 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
     if (x.vote.id != y.vote.id) return x.vote.id < y.vote.id;
     return x.sigma_deg < y.sigma_deg;
   });
-  const bool any_2d = std::any_of(votes.begin(), votes.end(), [](const WeightedVote& w) {
-    return w.vote.modality == Modality::k2D;
-  });
-  const bool any_3d = std::any_of(votes.begin(), votes.end(), [](const WeightedVote& w) {
-    return w.vote.modality == Modality::k3D;
-  });
+  const bool any_2d =
+      std::any_of(votes.begin(), votes.end(), [](const WeightedVote& w) { return w.vote.modality == Modality::k2D; });
+  const bool any_3d =
+      std::any_of(votes.begin(), votes.end(), [](const WeightedVote& w) { return w.vote.modality == Modality::k3D; });
   const bool need_both = options.require_both_modalities && any_2d && any_3d;
   out.correspondences = votes.size();
 
@@ -203,9 +196,8 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
   std::vector<double> modes;
   for (const WeightedVote& w : votes) {
     const double m = MeanShift(votes, w.vote.angle_deg);
-    const bool known = std::any_of(modes.begin(), modes.end(), [&](double x) {
-      return std::abs(WrapDeg(x - m)) < kModeMergeDeg;
-    });
+    const bool known =
+        std::any_of(modes.begin(), modes.end(), [&](double x) { return std::abs(WrapDeg(x - m)) < kModeMergeDeg; });
     if (!known) modes.push_back(m);
   }
   std::sort(modes.begin(), modes.end());
@@ -226,9 +218,8 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
     }
     if (members.empty()) continue;  // a mode no vote is close enough to support
     // Members listed in id order (their order carries no meaning here).
-    std::stable_sort(members.begin(), members.end(), [&](std::size_t a, std::size_t b) {
-      return votes[a].vote.id < votes[b].vote.id;
-    });
+    std::stable_sort(members.begin(), members.end(),
+                     [&](std::size_t a, std::size_t b) { return votes[a].vote.id < votes[b].vote.id; });
     // Two modes gating the same votes are one cluster (same fused angle): keep the denser.
     const auto same = std::find(members_of.begin(), members_of.end(), members);
     if (same != members_of.end()) {
@@ -258,12 +249,12 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
 
   // Winner: the densest eligible mode; ties (exact) by more members, then lower spread, then the
   // lower angle (clusters are in angle order).
-  result.winner = fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& b) {
-    return c.density > b.density ||
-           (c.density == b.density &&
-            (c.members.size() > b.members.size() ||
-             (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg)));
-  });
+  result.winner =
+      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& b) {
+        return c.density > b.density ||
+               (c.density == b.density && (c.members.size() > b.members.size() ||
+                                           (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg)));
+      });
 
   Json votes_json = Json::array();
   for (std::size_t i = 0; i < votes.size(); ++i) {
@@ -290,22 +281,17 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
   }
   Json clusters_json = Json::array();
   for (const VoteCluster& c : result.clusters) clusters_json.push_back(c.ToJson());
-  out.details = {{"options", options.ToJson()},
-                 {"estimates", record},
-                 {"votes", votes_json},
-                 {"clusters", clusters_json},
-                 {"winner", result.winner},
-                 {"modalities_voting", {{"2d", any_2d}, {"3d", any_3d}}},
+  out.details = {{"options", options.ToJson()}, {"estimates", record},
+                 {"votes", votes_json},         {"clusters", clusters_json},
+                 {"winner", result.winner},     {"modalities_voting", {{"2d", any_2d}, {"3d", any_3d}}},
                  {"both_required", need_both}};
 
   if (votes.empty()) {
-    out.reason = "no estimate voted (none ok with >= " + std::to_string(options.min_inliers) +
-                 " inliers)";
+    out.reason = "no estimate voted (none ok with >= " + std::to_string(options.min_inliers) + " inliers)";
     return finish();
   }
   if (result.winner < 0) {
-    out.reason = "no vote mode holds both 2D and 3D votes (" +
-                 std::to_string(result.clusters.size()) + " modes from " +
+    out.reason = "no vote mode holds both 2D and 3D votes (" + std::to_string(result.clusters.size()) + " modes from " +
                  std::to_string(votes.size()) + " votes): the modalities disagree";
     return finish();
   }
@@ -338,12 +324,12 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
     // The 3D vote brings the out-of-plane part and the translation; its angle about the optical
     // axis is replaced by the fused one, which the weighted votes know better.
     const Eigen::Matrix4d initial =
-        best_3d ? Eigen::Matrix4d(RotationAboutOpticalAxis(WrapDeg(
-                                      fused_deg - AngleFromRigidDeg(best_3d->vote.estimate->T_sample_from_a))) *
+        best_3d ? Eigen::Matrix4d(RotationAboutOpticalAxis(
+                                      WrapDeg(fused_deg - AngleFromRigidDeg(best_3d->vote.estimate->T_sample_from_a))) *
                                   best_3d->vote.estimate->T_sample_from_a)
                 : RotationAboutOpticalAxis(fused_deg);
-    refinement["initial"] = best_3d ? std::string("3D vote ") + MeasureName(best_3d->vote.id)
-                                    : std::string("Rz(fused)");
+    refinement["initial"] =
+        best_3d ? std::string("3D vote ") + MeasureName(best_3d->vote.id) : std::string("Rz(fused)");
     refinement["initial_deg"] = AngleFromRigidDeg(initial);
     std::string failure, rejection;
     const IcpResult icp = fusion_internal::RefineByIcp(model, sample, options.icp, initial, &failure, &refinement);
@@ -352,16 +338,14 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
       const double shift = WrapDeg(angle - fused_deg);
       refinement["angle_deg"] = angle;
       refinement["shift_deg"] = shift;
-      refinement["tilt_deg"] =
-          RotationMagnitudeDeg(RotationAboutOpticalAxis(-angle) * icp.T_target_from_source);
+      refinement["tilt_deg"] = RotationMagnitudeDeg(RotationAboutOpticalAxis(-angle) * icp.T_target_from_source);
       std::ostringstream why;
       // An ICP that ran out of iterations may still be oscillating (measured: a 0.22 deg move
       // away from a 0.04 deg fused estimate on mosd-learn25 at 50 deg): keep the fused angle.
       if (!icp.converged) {
         why << "ICP did not converge (" << icp.reason << ")";
       } else if (std::abs(shift) > options.max_refinement_shift_deg) {
-        why << "ICP moved " << shift << " deg from the fused angle (bound "
-            << options.max_refinement_shift_deg << ")";
+        why << "ICP moved " << shift << " deg from the fused angle (bound " << options.max_refinement_shift_deg << ")";
       } else if (icp.fitness < options.min_refinement_fitness) {
         why << "ICP fitness " << icp.fitness << " < " << options.min_refinement_fitness;
       }

@@ -18,8 +18,7 @@ const std::vector<MeasureInfo>& BuiltinMeasures();
 
 // Built-in descriptors by id, with the given options (tests, benches): kSift .. kBrisk, and
 // kFpfh .. kShot1344. Throws mdreg::Error for another id.
-Features2D ComputeFeatures2D(int measure_id, const cv::Mat& rgb, const cv::Mat& mask,
-                             const Features2DOptions& options);
+Features2D ComputeFeatures2D(int measure_id, const cv::Mat& rgb, const cv::Mat& mask, const Features2DOptions& options);
 std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3DOptions& options,
                                             const Derived3D& derived, const std::vector<int>& measure_ids);
 // The slot of a registered 3D descriptor measure, made with `config`.

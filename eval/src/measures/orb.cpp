@@ -12,8 +12,8 @@ class Orb final : public Descriptor2D {
   explicit Orb(const Features2DOptions& o) : o_(o) {}
   Features2DOut Compute(const Image2D& image) const override {
     // Edge threshold and patch size stay at OpenCV's 31 px; the 2014 code used the defaults.
-    auto orb = cv::ORB::create(o_.orb_features, o_.orb_scale_factor, o_.orb_levels, 31, 0, 2, cv::ORB::HARRIS_SCORE,
-                               31, o_.orb_fast_threshold);
+    auto orb = cv::ORB::create(o_.orb_features, o_.orb_scale_factor, o_.orb_levels, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31,
+                               o_.orb_fast_threshold);
     std::vector<cv::KeyPoint> keypoints;
     cv::Mat descriptors;
     orb->detectAndCompute(GrayOf(image), MaskView(image), keypoints, descriptors);

@@ -39,7 +39,8 @@ void CheckName(const std::string& name) {
   const bool ok_chars = !name.empty() && name.size() <= 64 && std::all_of(name.begin(), name.end(), [](char c) {
     return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '+' || c == '.';
   });
-  const bool all_digits = std::all_of(name.begin(), name.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); });
+  const bool all_digits =
+      std::all_of(name.begin(), name.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); });
   if (!ok_chars || all_digits)
     throw Error("measure name '" + name +
                 "' is not valid: 1 to 64 letters, digits, '_', '-', '+' or '.', and not all digits");
@@ -100,9 +101,12 @@ class Collector final : public DescriptorRegistrar {
 
 const char* ToString(Modality modality) {
   switch (modality) {
-    case Modality::k2D: return "2D";
-    case Modality::k3D: return "3D";
-    case Modality::kFused: return "fused";
+    case Modality::k2D:
+      return "2D";
+    case Modality::k3D:
+      return "3D";
+    case Modality::kFused:
+      return "fused";
   }
   return "?";
 }
@@ -157,7 +161,8 @@ int RegisterDescriptor3D(const std::string& name, Descriptor3DFactory factory, J
 
 std::vector<int> LoadDescriptorPlugin(const std::string& path) {
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw Error(path + ": plugin not found (expected a shared library, e.g. libfoo.so)");
+  if (!std::filesystem::is_regular_file(path, ec))
+    throw Error(path + ": plugin not found (expected a shared library, e.g. libfoo.so)");
   // RTLD_LOCAL: two plugins may define the same internal symbols. The handle is never closed:
   // registered descriptors live in it.
   void* handle = ::dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
@@ -167,7 +172,8 @@ std::vector<int> LoadDescriptorPlugin(const std::string& path) {
   auto version = reinterpret_cast<VersionFn>(::dlsym(handle, "mdreg_descriptor_api_version"));
   auto reg = reinterpret_cast<RegisterFn>(::dlsym(handle, "mdreg_register_descriptors"));
   if (!version || !reg)
-    throw Error(path + ": not an mdreg descriptor plugin (no mdreg_descriptor_api_version / "
+    throw Error(path +
+                ": not an mdreg descriptor plugin (no mdreg_descriptor_api_version / "
                 "mdreg_register_descriptors: define it with MDREG_DESCRIPTOR_PLUGIN, see eval/PLUGINS.md)");
   const int v = version();
   if (v != kDescriptorApiVersion)

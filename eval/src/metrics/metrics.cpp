@@ -19,9 +19,7 @@ double RotationErrorDeg(const Eigen::Matrix3d& R_est, const Eigen::Matrix3d& R_g
   return std::acos(c) * 180.0 / kPi;
 }
 
-double TranslationErrorM(const Eigen::Vector3d& t_est, const Eigen::Vector3d& t_gt) {
-  return (t_est - t_gt).norm();
-}
+double TranslationErrorM(const Eigen::Vector3d& t_est, const Eigen::Vector3d& t_gt) { return (t_est - t_gt).norm(); }
 
 double PointRmseM(const std::vector<Eigen::Vector3d>& points, const Eigen::Matrix4d& T_est,
                   const Eigen::Matrix4d& T_gt) {
@@ -33,8 +31,8 @@ double PointRmseM(const std::vector<Eigen::Vector3d>& points, const Eigen::Matri
   return std::sqrt(sum / static_cast<double>(points.size()));
 }
 
-double RegistrationRecall(const std::vector<double>& rre_deg, const std::vector<double>& rte_m,
-                          double max_rre_deg, double max_rte_m) {
+double RegistrationRecall(const std::vector<double>& rre_deg, const std::vector<double>& rte_m, double max_rre_deg,
+                          double max_rte_m) {
   const std::size_t n = std::min(rre_deg.size(), rte_m.size());
   if (n == 0) return kNaN;
   std::size_t ok = 0;

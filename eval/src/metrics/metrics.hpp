@@ -20,8 +20,8 @@ double PointRmseM(const std::vector<Eigen::Vector3d>& points, const Eigen::Matri
 
 // Registration recall of a set of pairs: the fraction with rre <= max_rre_deg and rte <= max_rte_m
 // (thresholds inclusive; a failed pair, NaN errors, counts as not registered). NaN for no pair.
-double RegistrationRecall(const std::vector<double>& rre_deg, const std::vector<double>& rte_m,
-                          double max_rre_deg, double max_rte_m);
+double RegistrationRecall(const std::vector<double>& rre_deg, const std::vector<double>& rte_m, double max_rre_deg,
+                          double max_rte_m);
 // The fraction of values <= threshold (inclusive; NaN counts as above). NaN for no value.
 double FractionWithin(const std::vector<double>& values, double threshold);
 // The fraction of values < threshold (strict; NaN counts as above). NaN for no value.

@@ -59,8 +59,7 @@ class Integral {
     const int r = std::min(static_cast<int>(v), height_ - 1);
     const double fu = u - c, fv = v - r;
     const double* p = data_ + static_cast<std::ptrdiff_t>(r) * stride_ + c;
-    return (1.0 - fv) * ((1.0 - fu) * p[0] + fu * p[1]) +
-           fv * ((1.0 - fu) * p[stride_] + fu * p[stride_ + 1]);
+    return (1.0 - fv) * ((1.0 - fu) * p[0] + fu * p[1]) + fv * ((1.0 - fu) * p[stride_] + fu * p[stride_ + 1]);
   }
   bool InsideContinuous(double x0, double y0, double x1, double y1) const {
     return x0 >= -0.5 && y0 >= -0.5 && x1 <= width_ - 0.5 && y1 <= height_ - 0.5;
@@ -84,13 +83,11 @@ inline Hessian BoxHessian(const Integral& in, int x, int y, int filter) {
   const int half = (filter - 1) / 2;
   const int wide = 2 * l - 1;  // the lobes' extent across the derivative direction
   // Dyy: +1 -2 +1 lobes stacked along y = the whole column minus 3 times the middle lobe.
-  const double dyy = in.Box(x - l + 1, y - half, wide, filter) -
-                     3.0 * in.Box(x - l + 1, y - half + l, wide, l);
-  const double dxx = in.Box(x - half, y - l + 1, filter, wide) -
-                     3.0 * in.Box(x - half + l, y - l + 1, l, wide);
+  const double dyy = in.Box(x - l + 1, y - half, wide, filter) - 3.0 * in.Box(x - l + 1, y - half + l, wide, l);
+  const double dxx = in.Box(x - half, y - l + 1, filter, wide) - 3.0 * in.Box(x - half + l, y - l + 1, l, wide);
   // Dxy: four l x l lobes around the centre, one pixel apart; + on the diagonal where x y > 0.
-  const double dxy = in.Box(x - l, y - l, l, l) + in.Box(x + 1, y + 1, l, l) -
-                     in.Box(x + 1, y - l, l, l) - in.Box(x - l, y + 1, l, l);
+  const double dxy =
+      in.Box(x - l, y - l, l, l) + in.Box(x + 1, y + 1, l, l) - in.Box(x + 1, y - l, l, l) - in.Box(x - l, y + 1, l, l);
   // Scale normalisation by the filter area (the paper), times a gain of 5: L^2 / 5 is the lobe
   // area OpenCV divides Dxx and Dyy by at L = 15, the first size where maxima are found, so that
   // hessian_threshold reads as OpenCV's there; unlike OpenCV's per-lobe areas it stays exactly
@@ -137,9 +134,8 @@ struct Candidate {
 };
 
 // 3x3x3 maxima of the middle layer `mid` between `below` and `above`, interpolated.
-void FindMaxima(const Integral& in, const Integral* mask, const Layer& below, const Layer& mid,
-                const Layer& above, int octave, double threshold,
-                std::vector<Candidate>* out) {
+void FindMaxima(const Integral& in, const Integral* mask, const Layer& below, const Layer& mid, const Layer& above,
+                int octave, double threshold, std::vector<Candidate>* out) {
   const int step = mid.step;
   // Every neighbour must hold a response of the largest filter.
   const int half = (above.filter - 1) / 2;
@@ -174,9 +170,7 @@ void FindMaxima(const Integral& in, const Integral* mask, const Layer& below, co
       // terms drag the position: det(H) is far from quadratic across the coarse scale steps
       // (L 51 -> 75 in the third octave), and on Gaussian blobs at random sub-pixel centres the
       // joint fit was up to 1.9 px off, the separate fits at most 0.85 px (sigma 2.5..18).
-      auto at = [&](int s, int dr, int dc) {
-        return static_cast<double>(layers[s]->At(r + dr, c + dc));
-      };
+      auto at = [&](int s, int dr, int dc) { return static_cast<double>(layers[s]->At(r + dr, c + dc)); };
       const double gx = 0.5 * (at(1, 0, 1) - at(1, 0, -1));
       const double gy = 0.5 * (at(1, 1, 0) - at(1, -1, 0));
       const double gs = 0.5 * (at(2, 0, 0) - at(0, 0, 0));
@@ -187,8 +181,7 @@ void FindMaxima(const Integral& in, const Integral* mask, const Layer& below, co
       const double det2 = dxx * dyy - dxy * dxy;
       // A maximum needs a negative definite spatial Hessian and a concave scale profile.
       if (!(det2 > 0.0) || !(dxx < 0.0) || !(dss < 0.0)) continue;
-      const double offset[3] = {-(dyy * gx - dxy * gy) / det2, -(dxx * gy - dxy * gx) / det2,
-                                -gs / dss};
+      const double offset[3] = {-(dyy * gx - dxy * gy) / det2, -(dxx * gy - dxy * gx) / det2, -gs / dss};
       const double g[3] = {gx, gy, gs};
       // A fit that leaves the sampled cell is not a stable extremum.
       if (std::abs(offset[0]) > 1.0 || std::abs(offset[1]) > 1.0 || std::abs(offset[2]) > 1.0) {
@@ -202,8 +195,7 @@ void FindMaxima(const Integral& in, const Integral* mask, const Layer& below, co
         const int side = static_cast<int>(std::lround(filter));
         const int x0 = static_cast<int>(std::lround(x)) - side / 2;
         const int y0 = static_cast<int>(std::lround(y)) - side / 2;
-        if (!mask->Inside(x0, y0, side, side) ||
-            mask->Box(x0, y0, side, side) < static_cast<double>(side) * side) {
+        if (!mask->Inside(x0, y0, side, side) || mask->Box(x0, y0, side, side) < static_cast<double>(side) * side) {
           continue;
         }
       }
@@ -282,8 +274,7 @@ double DominantOrientation(const Integral& in, const cv::KeyPoint& kp) {
     responses.push_back({angle, dx, dy});
   }
   if (responses.empty()) return 0.0;
-  std::sort(responses.begin(), responses.end(),
-            [](const Response& a, const Response& b) { return a.angle < b.angle; });
+  std::sort(responses.begin(), responses.end(), [](const Response& a, const Response& b) { return a.angle < b.angle; });
   const std::size_t n = responses.size();
   const double window = kPi / 3.0;
   double best_norm = -1.0, best_x = 0.0, best_y = 0.0;
@@ -327,8 +318,7 @@ const std::array<double, 400>& DescriptorWeights() {
 }
 
 // The 64-D (or 128-D) descriptor of the 20 s square turned by `angle` (radians).
-void Describe(const Integral& in, const cv::KeyPoint& kp, double angle, bool extended,
-              float* out) {
+void Describe(const Integral& in, const cv::KeyPoint& kp, double angle, bool extended, float* out) {
   const double s = 1.2 * kp.size / 9.0;
   const double haar = 2.0 * s;
   const double co = std::cos(angle), si = std::sin(angle);
@@ -396,13 +386,12 @@ void DetectAndComputeSurf(const cv::Mat& gray, const cv::Mat& mask, const SurfOp
     throw Error("DetectAndComputeSurf: keypoints and descriptors must not be null");
   }
   if (gray.empty() || gray.type() != CV_8UC1) {
-    throw Error("DetectAndComputeSurf: image must be a non-empty CV_8UC1, got type " +
-                Str(gray.type()) + " size " + Str(gray.cols) + "x" + Str(gray.rows));
+    throw Error("DetectAndComputeSurf: image must be a non-empty CV_8UC1, got type " + Str(gray.type()) + " size " +
+                Str(gray.cols) + "x" + Str(gray.rows));
   }
   if (!mask.empty() && (mask.type() != CV_8UC1 || mask.size() != gray.size())) {
-    throw Error("DetectAndComputeSurf: mask must be empty or CV_8UC1 " + Str(gray.cols) + "x" +
-                Str(gray.rows) + ", got type " + Str(mask.type()) + " size " + Str(mask.cols) +
-                "x" + Str(mask.rows));
+    throw Error("DetectAndComputeSurf: mask must be empty or CV_8UC1 " + Str(gray.cols) + "x" + Str(gray.rows) +
+                ", got type " + Str(mask.type()) + " size " + Str(mask.cols) + "x" + Str(mask.rows));
   }
   keypoints->clear();
   const Integral in(gray);
@@ -424,16 +413,13 @@ void DetectAndComputeSurf(const cv::Mat& gray, const cv::Mat& mask, const SurfOp
       layers.push_back(ComputeLayer(in, 3 * ((2 << o) * (i + 1) + 1), step));
     }
     for (int i = 1; i + 1 < options.intervals; ++i) {
-      FindMaxima(in, mask_sum.get(), layers[i - 1], layers[i], layers[i + 1], o,
-                 options.hessian_threshold, &candidates);
+      FindMaxima(in, mask_sum.get(), layers[i - 1], layers[i], layers[i + 1], o, options.hessian_threshold,
+                 &candidates);
     }
   }
-  if (options.max_features > 0 &&
-      candidates.size() > static_cast<std::size_t>(options.max_features)) {
+  if (options.max_features > 0 && candidates.size() > static_cast<std::size_t>(options.max_features)) {
     std::stable_sort(candidates.begin(), candidates.end(),
-                     [](const Candidate& a, const Candidate& b) {
-                       return a.keypoint.response > b.keypoint.response;
-                     });
+                     [](const Candidate& a, const Candidate& b) { return a.keypoint.response > b.keypoint.response; });
     candidates.resize(options.max_features);
     std::sort(candidates.begin(), candidates.end(),
               [](const Candidate& a, const Candidate& b) { return a.order < b.order; });

@@ -8,6 +8,7 @@ Stages: the sample's wall time; the sample side's 3D chain (prepare3d: voxel gri
 keypoints, each descriptor, total); each 2D descriptor's features on the sample; each measure's
 own seconds; MDv+'s ICP refinement. The model side (once per scene) is not in these figures.
 """
+
 import json
 import sys
 

@@ -1,4 +1,5 @@
 """The one error definition used for every method: signed, wrapped to (-180, 180] degrees."""
+
 import math
 
 import numpy as np

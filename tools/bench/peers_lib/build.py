@@ -1,4 +1,5 @@
 """Builds the benchmark's catalogue from the shared Kinect data with mdreg-dataset."""
+
 import glob
 import os
 import subprocess
@@ -24,11 +25,13 @@ def scene_plan(data):
     the consecutive grabber pairs (captured B, estimated ground truth)."""
     grabber = sorted(glob.glob(os.path.join(data, "kinect", "grabber_sequences", "pcd", "*.pcd")))
     milk = os.path.join(data, "kinect", "milk_cartoon_all_small_clorox.pcd")
-    mosd = sorted(glob.glob(os.path.join(data, "mosd", "*.pcd")),
-                  key=lambda p: (len(os.path.basename(p)), os.path.basename(p)))
+    mosd = sorted(
+        glob.glob(os.path.join(data, "mosd", "*.pcd")), key=lambda p: (len(os.path.basename(p)), os.path.basename(p))
+    )
     if not grabber or not os.path.exists(milk):
-        raise BuildError(f"{data}: expected kinect/milk_cartoon_all_small_clorox.pcd and "
-                         "kinect/grabber_sequences/pcd/*.pcd")
+        raise BuildError(
+            f"{data}: expected kinect/milk_cartoon_all_small_clorox.pcd and kinect/grabber_sequences/pcd/*.pcd"
+        )
     synth = ["--synthesize-b", "kinect", "--seed", "1"]
     plan = [("milk", ["--a", milk, *synth])]
     for i, f in enumerate(grabber, start=1):
@@ -36,8 +39,12 @@ def scene_plan(data):
     for f in mosd:
         plan.append((f"mosd-{os.path.splitext(os.path.basename(f))[0]}", ["--a", f, *synth]))
     for i in range(len(grabber) - 1):
-        plan.append((f"grabber-pair-{i + 1}-{i + 2}",
-                     ["--a", grabber[i], "--b", grabber[i + 1], "--intrinsics", GRABBER_INTRINSICS]))
+        plan.append(
+            (
+                f"grabber-pair-{i + 1}-{i + 2}",
+                ["--a", grabber[i], "--b", grabber[i + 1], "--intrinsics", GRABBER_INTRINSICS],
+            )
+        )
     return plan
 
 
@@ -45,9 +52,10 @@ def check_plan(data):
     """Noise-free pairs (B is the same file as A) for the harness check."""
     grabber = sorted(glob.glob(os.path.join(data, "kinect", "grabber_sequences", "pcd", "*.pcd")))
     milk = os.path.join(data, "kinect", "milk_cartoon_all_small_clorox.pcd")
-    return [("milk-clean", ["--a", milk, "--b", milk]),
-            ("grabber-1-clean", ["--a", grabber[0], "--b", grabber[0],
-                                 "--intrinsics", GRABBER_INTRINSICS])]
+    return [
+        ("milk-clean", ["--a", milk, "--b", milk]),
+        ("grabber-1-clean", ["--a", grabber[0], "--b", grabber[0], "--intrinsics", GRABBER_INTRINSICS]),
+    ]
 
 
 def _run(cmd, log):
@@ -67,13 +75,32 @@ def view_args(yaw, pitch, tz, random_n, max_angle, max_translation, seed):
         if values:
             out.append(f"{flag}=" + ",".join(f"{v:g}" for v in values))
     if random_n:
-        out += ["--random", str(random_n), "--max-angle", f"{max_angle:g}",
-                "--max-translation", f"{max_translation:g}", "--seed", str(seed)]
+        out += [
+            "--random",
+            str(random_n),
+            "--max-angle",
+            f"{max_angle:g}",
+            "--max-translation",
+            f"{max_translation:g}",
+            "--seed",
+            str(seed),
+        ]
     return out
 
 
-def build(binary, catalogue_path, plan, rotations=None, max_rotation=60.0, rotation_res=5.0,
-          log_path=None, scenes=None, rotate=True, views=None, view_threads=1):
+def build(
+    binary,
+    catalogue_path,
+    plan,
+    rotations=None,
+    max_rotation=60.0,
+    rotation_res=5.0,
+    log_path=None,
+    scenes=None,
+    rotate=True,
+    views=None,
+    view_threads=1,
+):
     """Creates catalogue_path (replacing it) with the planned scenes and their samples: rotated
     ones (unless rotate is False) and, when views is a list of view_args, view samples."""
     if not os.access(binary, os.X_OK):
@@ -89,14 +116,17 @@ def build(binary, catalogue_path, plan, rotations=None, max_rotation=60.0, rotat
     try:
         for name, args in plan:
             _run([binary, "ingest", "--catalogue", catalogue_path, "--scene", name, *args], log)
-        rot = ([binary, "rotate", "--catalogue", catalogue_path, "--quiet"] +
-               (["--rotations=" + ",".join(f"{r:g}" for r in rotations)] if rotations else
-                ["--max-rotation", f"{max_rotation:g}", "--rotation-res", f"{rotation_res:g}"]))
+        rot = [binary, "rotate", "--catalogue", catalogue_path, "--quiet"] + (
+            ["--rotations=" + ",".join(f"{r:g}" for r in rotations)]
+            if rotations
+            else ["--max-rotation", f"{max_rotation:g}", "--rotation-res", f"{rotation_res:g}"]
+        )
         if rotate:
             _run(rot, log)
         if views:
-            _run([binary, "view", "--catalogue", catalogue_path, "--quiet",
-                  "--threads", str(view_threads), *views], log)
+            _run(
+                [binary, "view", "--catalogue", catalogue_path, "--quiet", "--threads", str(view_threads), *views], log
+            )
     finally:
         if log_path:
             log.close()

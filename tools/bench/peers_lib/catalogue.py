@@ -3,6 +3,7 @@
 Rotation samples (kind = "rotation", and every sample of version 1) and view samples (schema 2,
 kind = "view": a 6-DoF motion) are listed apart: list_samples selects by kind, rotation by default.
 """
+
 import dataclasses
 import json
 
@@ -29,9 +30,9 @@ class SampleRef:
     rotation_deg: float
     reference_angle_deg: float
     kind: str = "rotation"
-    overlap: float = float("nan")         # view samples: fraction of A's valid pixels visible
+    overlap: float = float("nan")  # view samples: fraction of A's valid pixels visible
     view_angle_deg: float = float("nan")  # view samples: geodesic angle of T_sample_from_a
-    pose: tuple = ()                      # view samples: POSE_ATTRS values
+    pose: tuple = ()  # view samples: POSE_ATTRS values
 
     @property
     def sample_id(self):
@@ -48,8 +49,7 @@ def _check_root(f, path):
         raise CatalogueError(f"{path}: attribute schema is {schema!r}, expected {SCHEMA!r}")
     version = int(f.attrs.get("schema_version", -1))
     if version not in READ_VERSIONS:
-        raise CatalogueError(
-            f"{path}: schema_version {version} is not supported (this reader knows 1 and 2)")
+        raise CatalogueError(f"{path}: schema_version {version} is not supported (this reader knows 1 and 2)")
     if "scenes" not in f:
         raise CatalogueError(f"{path}: no /scenes group")
 
@@ -91,20 +91,19 @@ def list_samples(path, scenes=None, rotations=None, kinds=("rotation",)):
                 if kind not in kinds:
                     continue
                 need = ("rotation_deg", "reference_angle_deg", "gt") + (
-                    ("overlap",) + POSE_ATTRS if kind == "view" else ())
+                    ("overlap",) + POSE_ATTRS if kind == "view" else ()
+                )
                 for attr in need:
                     if attr not in s.attrs:
                         raise CatalogueError(f"{where} lacks attribute {attr}")
                 gt = _text(s.attrs["gt"])
                 if gt not in ("exact", "estimated", "mocap"):
-                    raise CatalogueError(
-                        f"{where}: gt {gt!r} is not 'exact', 'estimated' or 'mocap'")
+                    raise CatalogueError(f"{where}: gt {gt!r} is not 'exact', 'estimated' or 'mocap'")
                 rot = float(s.attrs["rotation_deg"])
                 if kind == "rotation":
                     if keep_rot is not None and not any(abs(rot - r) < 1e-6 for r in keep_rot):
                         continue
-                    out.append(SampleRef(scene_name, sample_name, gt, rot,
-                                         float(s.attrs["reference_angle_deg"])))
+                    out.append(SampleRef(scene_name, sample_name, gt, rot, float(s.attrs["reference_angle_deg"])))
                     continue
                 if "T_sample_from_a" not in s:
                     raise CatalogueError(f"{where}/T_sample_from_a is missing")
@@ -112,12 +111,20 @@ def list_samples(path, scenes=None, rotations=None, kinds=("rotation",)):
                     angle = view_angle_deg(s["T_sample_from_a"][()])
                 except ValueError as e:
                     raise CatalogueError(f"{where}/T_sample_from_a: {e}") from None
-                out.append(SampleRef(scene_name, sample_name, gt, rot,
-                                     float(s.attrs["reference_angle_deg"]), kind,
-                                     float(s.attrs["overlap"]), angle,
-                                     tuple(float(s.attrs[a]) for a in POSE_ATTRS)))
-    out.sort(key=lambda r: (r.scene, KINDS.index(r.kind),
-                            r.rotation_deg if r.kind == "rotation" else 0.0, r.sample))
+                out.append(
+                    SampleRef(
+                        scene_name,
+                        sample_name,
+                        gt,
+                        rot,
+                        float(s.attrs["reference_angle_deg"]),
+                        kind,
+                        float(s.attrs["overlap"]),
+                        angle,
+                        tuple(float(s.attrs[a]) for a in POSE_ATTRS),
+                    )
+                )
+    out.sort(key=lambda r: (r.scene, KINDS.index(r.kind), r.rotation_deg if r.kind == "rotation" else 0.0, r.sample))
     return out
 
 
@@ -125,8 +132,8 @@ def list_samples(path, scenes=None, rotations=None, kinds=("rotation",)):
 class SceneData:
     name: str
     intrinsics: np.ndarray  # fx, fy, cx, cy (px)
-    rgb_a: np.ndarray       # H x W x 3 uint8
-    xyz_a: np.ndarray       # H x W x 3 float32, NaN invalid
+    rgb_a: np.ndarray  # H x W x 3 uint8
+    xyz_a: np.ndarray  # H x W x 3 float32, NaN invalid
     meta: dict
 
     @property
@@ -138,8 +145,8 @@ class SceneData:
 @dataclasses.dataclass
 class SampleData:
     ref: SampleRef
-    rgb: np.ndarray         # H x W x 3 uint8
-    xyz: np.ndarray         # H x W x 3 float32, NaN invalid
+    rgb: np.ndarray  # H x W x 3 uint8
+    xyz: np.ndarray  # H x W x 3 float32, NaN invalid
     image_mask: np.ndarray  # H x W uint8, 1 where the sample's image has data
     T_sample_from_a: np.ndarray
     H_sample_from_a: np.ndarray
@@ -150,8 +157,7 @@ def _array(group, name, path, dtype, ndim):
         raise CatalogueError(f"{path}: {group.name}/{name} is missing")
     a = group[name][()]
     if a.dtype != dtype or a.ndim != ndim:
-        raise CatalogueError(
-            f"{path}: {group.name}/{name} is {a.dtype} with {a.ndim} dims, expected {dtype} {ndim}-D")
+        raise CatalogueError(f"{path}: {group.name}/{name} is {a.dtype} with {a.ndim} dims, expected {dtype} {ndim}-D")
     return a
 
 
@@ -167,7 +173,8 @@ def load_scene(path, scene_name):
             intrinsics=np.asarray(g["intrinsics"][()], dtype=np.float64),
             rgb_a=_array(g["A"], "rgb", path, np.uint8, 3),
             xyz_a=_array(g["A"], "xyz", path, np.float32, 3),
-            meta=json.loads(_text(meta_raw)))
+            meta=json.loads(_text(meta_raw)),
+        )
 
 
 def load_sample(path, ref):
@@ -180,7 +187,8 @@ def load_sample(path, ref):
             xyz=_array(g, "xyz", path, np.float32, 3),
             image_mask=_array(g, "image_mask", path, np.uint8, 2),
             T_sample_from_a=np.asarray(g["T_sample_from_a"][()], dtype=np.float64),
-            H_sample_from_a=np.asarray(g["H_sample_from_a"][()], dtype=np.float64))
+            H_sample_from_a=np.asarray(g["H_sample_from_a"][()], dtype=np.float64),
+        )
 
 
 def valid_points(xyz):
@@ -198,5 +206,4 @@ def lift(points_px, xyz, K):
     v = np.clip(np.rint(pts[:, 1]).astype(int), 0, h - 1)
     z = xyz[v, u, 2].astype(np.float64)
     z[~(z > 0)] = np.nan
-    return np.stack([(pts[:, 0] - K[0, 2]) * z / K[0, 0], (pts[:, 1] - K[1, 2]) * z / K[1, 1], z],
-                    axis=1)
+    return np.stack([(pts[:, 0] - K[0, 2]) * z / K[0, 0], (pts[:, 1] - K[1, 2]) * z / K[1, 1], z], axis=1)

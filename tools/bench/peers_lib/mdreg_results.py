@@ -3,6 +3,7 @@ into the benchmark's rows, with the error recomputed by the one definition used 
 
 View samples (6-DoF) are scored by the per-row metric columns of eval/METRICS.md (POSE_COLUMNS),
 which mdreg-eval computes itself; a results.csv without them yields no view rows, and says so."""
+
 import csv
 import math
 import os
@@ -11,9 +12,21 @@ import time
 
 from .angles import signed_error_deg
 
-REQUIRED_COLUMNS = ("scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "measure_id",
-                    "measure", "computed_rotation_deg", "error_deg", "abs_error_deg", "seconds",
-                    "status", "reason")
+REQUIRED_COLUMNS = (
+    "scene",
+    "sample",
+    "gt",
+    "rotation_deg",
+    "reference_angle_deg",
+    "measure_id",
+    "measure",
+    "computed_rotation_deg",
+    "error_deg",
+    "abs_error_deg",
+    "seconds",
+    "status",
+    "reason",
+)
 POSE_COLUMNS = ("rre_deg", "rte_m", "rmse_m")  # needed for view rows (METRICS.md, per pair)
 OPTIONAL_COLUMNS = ("ir_gt", "kind", "overlap", "view_angle_deg")
 PREFIX = "mdreg-"
@@ -37,20 +50,23 @@ def run_eval(binary, catalogue_path, out_dir, threads, extra_args=()):
     if not os.access(binary, os.X_OK):
         return {"ok": False, "reason": f"{binary} not found"}
     os.makedirs(out_dir, exist_ok=True)
-    cmd = [binary, "--catalogue", catalogue_path, "--out", out_dir, "--threads", str(threads),
-           "--quiet", *extra_args]
+    cmd = [binary, "--catalogue", catalogue_path, "--out", out_dir, "--threads", str(threads), "--quiet", *extra_args]
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    info = {"ok": proc.returncode == 0, "command": cmd, "wall_seconds": wall,
-            "loadavg_start": load0, "loadavg_end": os.getloadavg()}
+    info = {
+        "ok": proc.returncode == 0,
+        "command": cmd,
+        "wall_seconds": wall,
+        "loadavg_start": load0,
+        "loadavg_end": os.getloadavg(),
+    }
     if proc.returncode == 0:
         write_run_info(out_dir, wall, threads, cmd, load0, info["loadavg_end"])
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-3:]
-        how = (f"was killed by signal {-proc.returncode}" if proc.returncode < 0
-               else f"exited {proc.returncode}")
+        how = f"was killed by signal {-proc.returncode}" if proc.returncode < 0 else f"exited {proc.returncode}"
         info["reason"] = f"mdreg-eval {how}" + (": " + " | ".join(tail) if tail else "")
     return info
 
@@ -102,22 +118,32 @@ def read_results(csv_path, samples, threads, notes=None):
                 per_sample[sid] = per_sample.get(sid, 0.0) + seconds
             measure_id = int(rec["measure_id"])
             outside = measure_id >= FIRST_OUTSIDE_ID
-            row = {"kind": "row", "sample_kind": ref.kind, "scene": ref.scene, "sample": ref.sample,
-                   "gt": ref.gt, "rotation_deg": ref.rotation_deg,
-                   "reference_angle_deg": ref.reference_angle_deg,
-                   "method": (OUTSIDE_PREFIX if outside else PREFIX) + rec["measure"],
-                   "family": "outside" if outside else "mdreg", "threads": threads,
-                   "seconds": seconds, "cpu_seconds": float("nan"),
-                   "details": {"measure_id": measure_id}}
+            row = {
+                "kind": "row",
+                "sample_kind": ref.kind,
+                "scene": ref.scene,
+                "sample": ref.sample,
+                "gt": ref.gt,
+                "rotation_deg": ref.rotation_deg,
+                "reference_angle_deg": ref.reference_angle_deg,
+                "method": (OUTSIDE_PREFIX if outside else PREFIX) + rec["measure"],
+                "family": "outside" if outside else "mdreg",
+                "threads": threads,
+                "seconds": seconds,
+                "cpu_seconds": float("nan"),
+                "details": {"measure_id": measure_id},
+            }
             if ref.kind == "view":
                 row.update(_view_fields(rec, ref, where))
             else:
                 row.update(_rotation_fields(rec, ref, where))
             rows.append(row)
     if skipped_views:
-        notes.append(f"{csv_path} has no column(s) {', '.join(pose_missing)}: mdreg's rows of "
-                     f"{len(skipped_views)} view sample(s) are left out (an mdreg-eval that writes "
-                     "the per-row metrics of eval/METRICS.md gives them)")
+        notes.append(
+            f"{csv_path} has no column(s) {', '.join(pose_missing)}: mdreg's rows of "
+            f"{len(skipped_views)} view sample(s) are left out (an mdreg-eval that writes "
+            "the per-row metrics of eval/METRICS.md gives them)"
+        )
     missing = sorted(set(by_id) - seen - skipped_views)
     return rows, missing, per_sample
 
@@ -127,17 +153,20 @@ def _rotation_fields(rec, ref, where):
     ok = rec["status"] == "ok" and math.isfinite(angle)
     err = signed_error_deg(angle, ref.reference_angle_deg) if ok else float("nan")
     if abs(_float(rec["reference_angle_deg"]) - ref.reference_angle_deg) > 1e-6:
-        raise ResultsError(f"{where}: reference_angle_deg {rec['reference_angle_deg']}, "
-                           f"catalogue says {ref.reference_angle_deg}")
+        raise ResultsError(
+            f"{where}: reference_angle_deg {rec['reference_angle_deg']}, catalogue says {ref.reference_angle_deg}"
+        )
     if ok:
         theirs = _float(rec["error_deg"])
         if not (abs(signed_error_deg(theirs, err)) <= 1e-6):
-            raise ResultsError(f"{where}: error_deg {theirs} disagrees with computed - "
-                               f"reference = {err}")
-    return {"status": "ok" if ok else "failed",
-            "reason": "" if ok else (rec["reason"] or "failed"),
-            "computed_rotation_deg": angle if ok else float("nan"),
-            "error_deg": err, "abs_error_deg": abs(err)}
+            raise ResultsError(f"{where}: error_deg {theirs} disagrees with computed - reference = {err}")
+    return {
+        "status": "ok" if ok else "failed",
+        "reason": "" if ok else (rec["reason"] or "failed"),
+        "computed_rotation_deg": angle if ok else float("nan"),
+        "error_deg": err,
+        "abs_error_deg": abs(err),
+    }
 
 
 def _view_fields(rec, ref, where):
@@ -148,19 +177,31 @@ def _view_fields(rec, ref, where):
         raise ResultsError(f"{where}: rre_deg {rre} / rte_m {rte} out of range")
     if "overlap" in rec and rec["overlap"] and abs(_float(rec["overlap"]) - ref.overlap) > 1e-6:
         raise ResultsError(f"{where}: overlap {rec['overlap']}, catalogue says {ref.overlap}")
-    if ("view_angle_deg" in rec and rec["view_angle_deg"]
-            and abs(_float(rec["view_angle_deg"]) - ref.view_angle_deg) > 1e-5):
-        raise ResultsError(f"{where}: view_angle_deg {rec['view_angle_deg']}, the catalogue's "
-                           f"T_sample_from_a gives {ref.view_angle_deg}")
+    if (
+        "view_angle_deg" in rec
+        and rec["view_angle_deg"]
+        and abs(_float(rec["view_angle_deg"]) - ref.view_angle_deg) > 1e-5
+    ):
+        raise ResultsError(
+            f"{where}: view_angle_deg {rec['view_angle_deg']}, the catalogue's "
+            f"T_sample_from_a gives {ref.view_angle_deg}"
+        )
     reason = ""
     if not ok:
         reason = rec["reason"] or ("no rre_deg / rte_m" if rec["status"] == "ok" else "failed")
-    return {"status": "ok" if ok else "failed", "reason": reason,
-            "overlap": ref.overlap, "view_angle_deg": ref.view_angle_deg,
-            "computed_rotation_deg": nan, "error_deg": nan, "abs_error_deg": nan,
-            "rre_deg": rre if ok else nan, "rte_m": rte if ok else nan,
-            "rmse_m": rmse if ok else nan,
-            "ir_gt": _float(rec.get("ir_gt", ""))}
+    return {
+        "status": "ok" if ok else "failed",
+        "reason": reason,
+        "overlap": ref.overlap,
+        "view_angle_deg": ref.view_angle_deg,
+        "computed_rotation_deg": nan,
+        "error_deg": nan,
+        "abs_error_deg": nan,
+        "rre_deg": rre if ok else nan,
+        "rte_m": rte if ok else nan,
+        "rmse_m": rmse if ok else nan,
+        "ir_gt": _float(rec.get("ir_gt", "")),
+    }
 
 
 def results_catalogue_id(results_h5):
@@ -168,6 +209,7 @@ def results_catalogue_id(results_h5):
     if not os.path.exists(results_h5):
         return None
     import h5py
+
     with h5py.File(results_h5, "r") as f:
         v = f.attrs.get("catalogue_id")
         return None if v is None else (v.decode() if isinstance(v, bytes) else str(v))
@@ -178,13 +220,24 @@ RUN_INFO = "peers-run.json"  # written by the benchmark beside mdreg-eval's resu
 
 def write_run_info(out_dir, wall_seconds, threads, command, loadavg_start=None, loadavg_end=None):
     import json
+
     with open(os.path.join(out_dir, RUN_INFO), "w") as f:
-        json.dump({"wall_seconds": wall_seconds, "threads": threads, "command": command,
-                   "loadavg_start": loadavg_start, "loadavg_end": loadavg_end}, f, indent=1)
+        json.dump(
+            {
+                "wall_seconds": wall_seconds,
+                "threads": threads,
+                "command": command,
+                "loadavg_start": loadavg_start,
+                "loadavg_end": loadavg_end,
+            },
+            f,
+            indent=1,
+        )
 
 
 def read_run_info(out_dir):
     import json
+
     path = os.path.join(out_dir, RUN_INFO)
     if not os.path.exists(path):
         return None

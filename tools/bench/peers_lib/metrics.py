@@ -3,6 +3,7 @@
 mdreg computes them in C++ (eval/src/metrics/); this is the same definitions in numpy for the peers,
 unit-tested on hand-computed cases in tests/bench/test_metrics.py. Needs numpy only.
 """
+
 import math
 
 import numpy as np
@@ -53,7 +54,8 @@ def view_angle_deg(T_gt):
 
 def _ok(r):
     return r.get("status") == "ok" and all(
-        isinstance(r.get(k), (int, float)) and math.isfinite(r[k]) for k in ("rre_deg", "rte_m"))
+        isinstance(r.get(k), (int, float)) and math.isfinite(r[k]) for k in ("rre_deg", "rte_m")
+    )
 
 
 def pose_summary(rows):
@@ -73,16 +75,18 @@ def pose_summary(rows):
     def frac(k):
         return k / n if n else nan
 
-    out = {"pairs": n, "failures": n - len(ok),
-           "mean_rre_deg": float(rre.mean()) if ok else nan,
-           "median_rre_deg": float(np.median(rre)) if ok else nan,
-           "max_rre_deg": float(rre.max()) if ok else nan,
-           "mean_rte_m": float(rte.mean()) if ok else nan,
-           "rr_1deg_2cm": frac(int(np.sum((rre <= 1.0) & (rte <= 0.02)))),
-           "rr_15deg_30cm": frac(int(np.sum((rre <= 15.0) & (rte <= 0.30)))),
-           "rr_rmse_20cm": frac(int(np.sum(np.isfinite(rmse) & (rmse < 0.2)))),
-           "maa_rot_10deg": (float(np.mean([np.sum(rre <= t) / n for t in MAA_THRESHOLDS_DEG]))
-                             if n else nan)}
+    out = {
+        "pairs": n,
+        "failures": n - len(ok),
+        "mean_rre_deg": float(rre.mean()) if ok else nan,
+        "median_rre_deg": float(np.median(rre)) if ok else nan,
+        "max_rre_deg": float(rre.max()) if ok else nan,
+        "mean_rte_m": float(rte.mean()) if ok else nan,
+        "rr_1deg_2cm": frac(int(np.sum((rre <= 1.0) & (rte <= 0.02)))),
+        "rr_15deg_30cm": frac(int(np.sum((rre <= 15.0) & (rte <= 0.30)))),
+        "rr_rmse_20cm": frac(int(np.sum(np.isfinite(rmse) & (rmse < 0.2)))),
+        "maa_rot_10deg": (float(np.mean([np.sum(rre <= t) / n for t in MAA_THRESHOLDS_DEG])) if n else nan),
+    }
     return out
 
 

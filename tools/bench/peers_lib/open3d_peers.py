@@ -8,6 +8,7 @@ mdreg's leaf size (0.01 m). ICP runs on the downsampled clouds, which carry the 
 Source = scene A, target = the sample, so the result is T_sample_from_a: the same call serves
 rotation samples (scored by its in-plane angle) and view samples (scored as a 6-DoF pose).
 """
+
 import dataclasses
 
 import numpy as np
@@ -30,17 +31,16 @@ class Open3dOptions:
     feature_max_nn: int = 100
     ransac_distance_voxels: float = 1.5
     edge_length_similarity: float = 0.9
-    ransac_max_iterations: int = 100000   # RANSACConvergenceCriteria as in the tutorial
+    ransac_max_iterations: int = 100000  # RANSACConvergenceCriteria as in the tutorial
     ransac_confidence: float = 0.999
     icp_distance_voxels: float = 0.4
-    icp_max_iterations: int = 30          # Open3D's default ICPConvergenceCriteria
-    random_seed: int = 1                  # o3d.utility.random.seed before each RANSAC
+    icp_max_iterations: int = 30  # Open3D's default ICPConvergenceCriteria
+    random_seed: int = 1  # o3d.utility.random.seed before each RANSAC
 
     def check(self):
         if not self.voxel_m > 0:
             raise ValueError(f"voxel_m must be > 0, got {self.voxel_m}")
-        for name in ("normal_radius_voxels", "feature_radius_voxels", "ransac_distance_voxels",
-                     "icp_distance_voxels"):
+        for name in ("normal_radius_voxels", "feature_radius_voxels", "ransac_distance_voxels", "icp_distance_voxels"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
@@ -57,10 +57,12 @@ def _prepare(xyz, o):
     watch = Stopwatch()
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(valid_points(xyz)))
     down = pcd.voxel_down_sample(o.voxel_m)
-    down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(
-        radius=o.voxel_m * o.normal_radius_voxels, max_nn=o.normal_max_nn))
-    fpfh = reg.compute_fpfh_feature(down, o3d.geometry.KDTreeSearchParamHybrid(
-        radius=o.voxel_m * o.feature_radius_voxels, max_nn=o.feature_max_nn))
+    down.estimate_normals(
+        o3d.geometry.KDTreeSearchParamHybrid(radius=o.voxel_m * o.normal_radius_voxels, max_nn=o.normal_max_nn)
+    )
+    fpfh = reg.compute_fpfh_feature(
+        down, o3d.geometry.KDTreeSearchParamHybrid(radius=o.voxel_m * o.feature_radius_voxels, max_nn=o.feature_max_nn)
+    )
     return _Prepared(down, fpfh, len(down.points), watch.lap())
 
 
@@ -79,43 +81,69 @@ class Open3dPeer:
         watch = Stopwatch()
         o3d.utility.random.seed(o.random_seed)
         ransac = reg.registration_ransac_based_on_feature_matching(
-            self.model.cloud, sample.cloud, self.model.fpfh, sample.fpfh, True, dist,
-            reg.TransformationEstimationPointToPoint(False), 3,
-            [reg.CorrespondenceCheckerBasedOnEdgeLength(o.edge_length_similarity),
-             reg.CorrespondenceCheckerBasedOnDistance(dist)],
-            reg.RANSACConvergenceCriteria(o.ransac_max_iterations, o.ransac_confidence))
+            self.model.cloud,
+            sample.cloud,
+            self.model.fpfh,
+            sample.fpfh,
+            True,
+            dist,
+            reg.TransformationEstimationPointToPoint(False),
+            3,
+            [
+                reg.CorrespondenceCheckerBasedOnEdgeLength(o.edge_length_similarity),
+                reg.CorrespondenceCheckerBasedOnDistance(dist),
+            ],
+            reg.RANSACConvergenceCriteria(o.ransac_max_iterations, o.ransac_confidence),
+        )
         ransac_t = watch.lap()
-        base = {"points_a": self.model.points, "points_b": sample.points,
-                "features_b_seconds": sample.time.wall_s, "ransac_seconds": ransac_t.wall_s}
+        base = {
+            "points_a": self.model.points,
+            "points_b": sample.points,
+            "features_b_seconds": sample.time.wall_s,
+            "ransac_seconds": ransac_t.wall_s,
+        }
         out = {}
         ok = len(ransac.correspondence_set) >= 3 and ransac.fitness > 0
-        out[METHODS[0]] = self._row(ok, "RANSAC found no model", ransac,
-                                    sample.time + ransac_t, base)
+        out[METHODS[0]] = self._row(ok, "RANSAC found no model", ransac, sample.time + ransac_t, base)
         if not ok:
-            out[METHODS[1]] = self._row(False, "RANSAC found no model", ransac,
-                                        sample.time + ransac_t, base)
+            out[METHODS[1]] = self._row(False, "RANSAC found no model", ransac, sample.time + ransac_t, base)
             return out
         watch = Stopwatch()
         icp = reg.registration_icp(
-            self.model.cloud, sample.cloud, o.voxel_m * o.icp_distance_voxels,
-            ransac.transformation, reg.TransformationEstimationPointToPlane(),
-            reg.ICPConvergenceCriteria(max_iteration=o.icp_max_iterations))
+            self.model.cloud,
+            sample.cloud,
+            o.voxel_m * o.icp_distance_voxels,
+            ransac.transformation,
+            reg.TransformationEstimationPointToPlane(),
+            reg.ICPConvergenceCriteria(max_iteration=o.icp_max_iterations),
+        )
         icp_t = watch.lap()
         ok_icp = len(icp.correspondence_set) >= 3 and icp.fitness > 0
-        out[METHODS[1]] = self._row(ok_icp, "ICP kept no correspondence", icp,
-                                    sample.time + ransac_t + icp_t,
-                                    dict(base, icp_seconds=icp_t.wall_s,
-                                         icp_iterations_max=self.options.icp_max_iterations))
+        out[METHODS[1]] = self._row(
+            ok_icp,
+            "ICP kept no correspondence",
+            icp,
+            sample.time + ransac_t + icp_t,
+            dict(base, icp_seconds=icp_t.wall_s, icp_iterations_max=self.options.icp_max_iterations),
+        )
         return out
 
     def _row(self, ok, reason, result, lap, details):
         T = np.asarray(result.transformation)
-        details = dict(details, fitness=float(result.fitness),
-                       inlier_rmse_m=float(result.inlier_rmse),
-                       correspondences=len(result.correspondence_set))
+        details = dict(
+            details,
+            fitness=float(result.fitness),
+            inlier_rmse_m=float(result.inlier_rmse),
+            correspondences=len(result.correspondence_set),
+        )
         if ok:
             details["T_sample_from_a"] = T.tolist()
-        return {"status": "ok" if ok else "failed", "reason": "" if ok else reason,
-                "computed_rotation_deg": angle_from_t_deg(T) if ok else float("nan"),
-                "T": T if ok else None,
-                "time": lap, "model_time": self.model.time, "details": details}
+        return {
+            "status": "ok" if ok else "failed",
+            "reason": "" if ok else reason,
+            "computed_rotation_deg": angle_from_t_deg(T) if ok else float("nan"),
+            "T": T if ok else None,
+            "time": lap,
+            "model_time": self.model.time,
+            "details": details,
+        }

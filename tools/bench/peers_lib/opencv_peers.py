@@ -11,6 +11,7 @@ image, with detection restricted to its image_mask (eroded, so that the black bo
 leaves, and the edges of a view's disocclusions, do not produce keypoints). The same options
 (best K, threshold, iterations, confidence, seed) serve both estimators.
 """
+
 import dataclasses
 
 import cv2
@@ -27,12 +28,12 @@ VIEW_ESTIMATOR = "PnP-MAGSAC"  # solvePnPRansac(flags=cv2.USAC_MAGSAC)
 
 @dataclasses.dataclass
 class OpenCvOptions:
-    best_k: int = 100               # correspondences kept, sorted by descriptor distance
-    threshold_px: float = 3.0       # reprojection threshold of findHomography (OpenCV's default)
-    max_iters: int = 2000           # findHomography's default
-    confidence: float = 0.995       # findHomography's default
-    mask_erode_px: int = 5          # erosion of the sample's image_mask before detection
-    random_seed: int = 1            # cv2.setRNGSeed before each estimate
+    best_k: int = 100  # correspondences kept, sorted by descriptor distance
+    threshold_px: float = 3.0  # reprojection threshold of findHomography (OpenCV's default)
+    max_iters: int = 2000  # findHomography's default
+    confidence: float = 0.995  # findHomography's default
+    mask_erode_px: int = 5  # erosion of the sample's image_mask before detection
+    random_seed: int = 1  # cv2.setRNGSeed before each estimate
 
     def check(self):
         if self.best_k < 4:
@@ -121,10 +122,15 @@ class OpenCvPeer:
         model = self.model[d]
         watch = Stopwatch()
         matches = []
-        if (model.descriptors is not None and sample.descriptors is not None
-                and len(model.points) and len(sample.points)):
-            matches = sorted(self.matchers[d].match(model.descriptors, sample.descriptors),
-                             key=lambda m: m.distance)[:self.options.best_k]
+        if (
+            model.descriptors is not None
+            and sample.descriptors is not None
+            and len(model.points)
+            and len(sample.points)
+        ):
+            matches = sorted(self.matchers[d].match(model.descriptors, sample.descriptors), key=lambda m: m.distance)[
+                : self.options.best_k
+            ]
         return sample, matches, sample.time + watch.lap()
 
     def _matched(self, rgb, image_mask):
@@ -145,16 +151,21 @@ class OpenCvPeer:
             src = np.array([model.points[m.queryIdx] for m in matches], np.float32).reshape(-1, 1, 2)
             dst = np.array([sample.points[m.trainIdx] for m in matches], np.float32).reshape(-1, 1, 2)
             for e, flag in ESTIMATORS.items():
-                details = {"keypoints_a": int(len(model.points)), "keypoints_b": int(len(sample.points)),
-                           "correspondences": len(matches), "estimator": e}
+                details = {
+                    "keypoints_a": int(len(model.points)),
+                    "keypoints_b": int(len(sample.points)),
+                    "correspondences": len(matches),
+                    "estimator": e,
+                }
                 watch = Stopwatch()
                 status, reason, angle = "failed", "", float("nan")
                 if len(matches) < 4:
                     reason = f"{len(matches)} correspondences (< 4)"
                 else:
                     cv2.setRNGSeed(o.random_seed)
-                    H, inl = cv2.findHomography(src, dst, flag, o.threshold_px,
-                                                maxIters=o.max_iters, confidence=o.confidence)
+                    H, inl = cv2.findHomography(
+                        src, dst, flag, o.threshold_px, maxIters=o.max_iters, confidence=o.confidence
+                    )
                     if H is None or H.shape != (3, 3) or not np.all(np.isfinite(H)) or H[2, 2] == 0:
                         reason = "findHomography found no model"
                     else:
@@ -164,9 +175,13 @@ class OpenCvPeer:
                         details["H_sample_from_a"] = (H / H[2, 2]).tolist()
                 est_t = watch.lap()
                 out[f"cv-{d}-{e}"] = {
-                    "status": status, "reason": reason, "computed_rotation_deg": angle,
-                    "time": match_t + est_t, "model_time": model.time,
-                    "details": details}
+                    "status": status,
+                    "reason": reason,
+                    "computed_rotation_deg": angle,
+                    "time": match_t + est_t,
+                    "model_time": model.time,
+                    "details": details,
+                }
         return out
 
     def run_view(self, rgb, image_mask):
@@ -183,18 +198,28 @@ class OpenCvPeer:
             img = np.array([sample.points[m.trainIdx] for m in matches], np.float64).reshape(-1, 2)
             keep = np.all(np.isfinite(obj), axis=1)
             obj, img = obj[keep], img[keep]
-            details = {"keypoints_a": int(len(model.points)), "keypoints_b": int(len(sample.points)),
-                       "correspondences": len(matches), "lifted": int(len(obj)),
-                       "estimator": VIEW_ESTIMATOR}
+            details = {
+                "keypoints_a": int(len(model.points)),
+                "keypoints_b": int(len(sample.points)),
+                "correspondences": len(matches),
+                "lifted": int(len(obj)),
+                "estimator": VIEW_ESTIMATOR,
+            }
             status, reason, T = "failed", "", None
             if len(obj) < 4:  # P3P samples plus one to choose among its solutions
                 reason = f"{len(obj)} correspondences with depth (< 4)"
             else:
                 cv2.setRNGSeed(o.random_seed)
                 ok, rvec, tvec, inl = cv2.solvePnPRansac(
-                    obj, img, self.K, None, iterationsCount=o.max_iters,
-                    reprojectionError=o.threshold_px, confidence=o.confidence,
-                    flags=cv2.USAC_MAGSAC)
+                    obj,
+                    img,
+                    self.K,
+                    None,
+                    iterationsCount=o.max_iters,
+                    reprojectionError=o.threshold_px,
+                    confidence=o.confidence,
+                    flags=cv2.USAC_MAGSAC,
+                )
                 if not ok or rvec is None or not np.all(np.isfinite(rvec)) or not np.all(np.isfinite(tvec)):
                     reason = "solvePnPRansac found no model"
                 else:
@@ -206,6 +231,12 @@ class OpenCvPeer:
                     details["T_sample_from_a"] = T.tolist()
             est_t = watch.lap()
             out[f"cv-{d}-{VIEW_ESTIMATOR}"] = {
-                "status": status, "reason": reason, "T": T, "time": match_t + est_t,
-                "model_time": model.time, "details": details, "correspondences_3d2d": (obj, img)}
+                "status": status,
+                "reason": reason,
+                "T": T,
+                "time": match_t + est_t,
+                "model_time": model.time,
+                "details": details,
+                "correspondences_3d2d": (obj, img),
+            }
         return out

@@ -1,5 +1,6 @@
 """Summaries, tables, CSV files and the plot of a benchmark run. Needs numpy (and matplotlib for
 the plot only)."""
+
 import csv
 import json
 import math
@@ -8,16 +9,37 @@ import numpy as np
 
 from . import metrics
 
-GROSS_DEG = 5.0                    # an estimate off by more than this found the wrong motion
-HEADLINE = "mdreg-MDv+"            # the ratios are mdreg's headline measure against each peer
+GROSS_DEG = 5.0  # an estimate off by more than this found the wrong motion
+HEADLINE = "mdreg-MDv+"  # the ratios are mdreg's headline measure against each peer
 HIGHLIGHT = ("mdreg-MDv", "mdreg-MDv+")
 GT_KINDS = ("exact", "estimated", "mocap")  # never pooled: one summary, table and chart each
 PIPELINE = "mdreg (all measures)"  # time-only row: mdreg's whole per-sample work
-ROW_COLUMNS = ("scene", "sample", "gt", "rotation_deg", "reference_angle_deg", "method", "family",
-               "threads", "status", "reason", "computed_rotation_deg", "error_deg", "abs_error_deg",
-               "seconds", "cpu_seconds", "details",
-               # view samples (6-DoF): eval/METRICS.md's per-pair metrics, empty for rotation rows
-               "sample_kind", "overlap", "view_angle_deg", "rre_deg", "rte_m", "rmse_m", "ir_gt")
+ROW_COLUMNS = (
+    "scene",
+    "sample",
+    "gt",
+    "rotation_deg",
+    "reference_angle_deg",
+    "method",
+    "family",
+    "threads",
+    "status",
+    "reason",
+    "computed_rotation_deg",
+    "error_deg",
+    "abs_error_deg",
+    "seconds",
+    "cpu_seconds",
+    "details",
+    # view samples (6-DoF): eval/METRICS.md's per-pair metrics, empty for rotation rows
+    "sample_kind",
+    "overlap",
+    "view_angle_deg",
+    "rre_deg",
+    "rte_m",
+    "rmse_m",
+    "ir_gt",
+)
 
 
 def _finite(values):
@@ -34,8 +56,12 @@ def error_stats(abs_errors):
     v = np.asarray(_finite(abs_errors), dtype=np.float64)
     if v.size == 0:
         return {"mean": math.nan, "median": math.nan, "p90": math.nan, "max": math.nan}
-    return {"mean": float(v.mean()), "median": float(np.median(v)),
-            "p90": float(np.percentile(v, 90)), "max": float(v.max())}
+    return {
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "p90": float(np.percentile(v, 90)),
+        "max": float(v.max()),
+    }
 
 
 def _ratio(a, b):
@@ -44,11 +70,28 @@ def _ratio(a, b):
     return a / b
 
 
-CANONICAL = ([f"cv-{d}-{e}" for d in ("SIFT", "ORB", "BRISK", "AKAZE")
-              for e in ("RANSAC", "MAGSAC", "PnP-MAGSAC")]
-             + ["o3d-FPFH-RANSAC", "o3d-FPFH-RANSAC+ICP"]
-             + ["mdreg-" + m for m in ("SIFT", "SURF", "ORB", "BRISK", "FPFH", "SHOT352", "SHOT1344",
-                                       "MD2dR", "MD3dR", "MD3dUR", "MDv", "MDv+")] + [PIPELINE])
+CANONICAL = (
+    [f"cv-{d}-{e}" for d in ("SIFT", "ORB", "BRISK", "AKAZE") for e in ("RANSAC", "MAGSAC", "PnP-MAGSAC")]
+    + ["o3d-FPFH-RANSAC", "o3d-FPFH-RANSAC+ICP"]
+    + [
+        "mdreg-" + m
+        for m in (
+            "SIFT",
+            "SURF",
+            "ORB",
+            "BRISK",
+            "FPFH",
+            "SHOT352",
+            "SHOT1344",
+            "MD2dR",
+            "MD3dR",
+            "MD3dUR",
+            "MDv",
+            "MDv+",
+        )
+    ]
+    + [PIPELINE]
+)
 
 
 def measure_ids(rows):
@@ -87,8 +130,13 @@ def summarise(rows, error_threads, time_threads, pipeline_seconds=None):
         for m in method_order((r["method"] for r in gt_rows), measure_ids(gt_rows)):
             m_rows = [r for r in gt_rows if r["method"] == m]
             err_rows = [r for r in m_rows if r["threads"] == error_threads]
-            s = {"gt": gt, "method": m, "family": m_rows[0]["family"], "samples": len(err_rows),
-                 "failures": sum(r["status"] != "ok" for r in err_rows)}
+            s = {
+                "gt": gt,
+                "method": m,
+                "family": m_rows[0]["family"],
+                "samples": len(err_rows),
+                "failures": sum(r["status"] != "ok" for r in err_rows),
+            }
             ok_errors = [r["abs_error_deg"] for r in err_rows if r["status"] == "ok"]
             s["gross"] = sum(e > GROSS_DEG for e in ok_errors)
             s.update(error_stats(ok_errors))
@@ -99,10 +147,16 @@ def summarise(rows, error_threads, time_threads, pipeline_seconds=None):
             s["thread_max_diff_deg"] = _thread_diff(m_rows)
             summaries[m] = s
         if pipeline_seconds:
-            s = {"gt": gt, "method": PIPELINE, "family": "mdreg",
-                 "samples": len(sample_ids & set(next(iter(pipeline_seconds.values())))),
-                 "failures": math.nan, "gross": math.nan, **error_stats([]),
-                 "thread_max_diff_deg": math.nan}
+            s = {
+                "gt": gt,
+                "method": PIPELINE,
+                "family": "mdreg",
+                "samples": len(sample_ids & set(next(iter(pipeline_seconds.values())))),
+                "failures": math.nan,
+                "gross": math.nan,
+                **error_stats([]),
+                "thread_max_diff_deg": math.nan,
+            }
             for t in time_threads:
                 per = pipeline_seconds.get(t, {})
                 s[f"median_seconds_{t}"] = _median([per[i] for i in sample_ids if i in per])
@@ -113,11 +167,11 @@ def summarise(rows, error_threads, time_threads, pipeline_seconds=None):
         for m, s in summaries.items():
             peer = s["family"] != "mdreg"
             s["ratio_mean_error"] = _ratio(head["mean"], s["mean"]) if head and peer else math.nan
-            s["ratio_median_error"] = (_ratio(head["median"], s["median"])
-                                       if head and peer else math.nan)
+            s["ratio_median_error"] = _ratio(head["median"], s["median"]) if head and peer else math.nan
             for t in time_threads:
-                s[f"ratio_seconds_{t}"] = (_ratio(pipe[f"median_seconds_{t}"], s[f"median_seconds_{t}"])
-                                           if pipe and peer else math.nan)
+                s[f"ratio_seconds_{t}"] = (
+                    _ratio(pipe[f"median_seconds_{t}"], s[f"median_seconds_{t}"]) if pipe and peer else math.nan
+                )
             out.append(s)
     return out
 
@@ -163,17 +217,30 @@ def markdown_tables(summaries, time_threads, mdreg_note=None):
         ss = [s for s in summaries if s["gt"] == gt]
         if not ss:
             continue
-        title = {"exact": "exact ground truth (synthesised B)",
-                 "estimated": "estimated ground truth (real A/B pairs; reference includes the ICP-measured motion)",
-                 "mocap": "motion-capture ground truth (TUM RGB-D / ETH3D pairs; reference includes the "
-                          "measured motion)"}[gt]
-        lines = [f"#### {title}: abs error (deg), seconds per sample", "",
-                 "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        title = {
+            "exact": "exact ground truth (synthesised B)",
+            "estimated": "estimated ground truth (real A/B pairs; reference includes the ICP-measured motion)",
+            "mocap": "motion-capture ground truth (TUM RGB-D / ETH3D pairs; reference includes the measured motion)",
+        }[gt]
+        lines = [
+            f"#### {title}: abs error (deg), seconds per sample",
+            "",
+            "| " + " | ".join(cols) + " |",
+            "|" + "---|" * len(cols),
+        ]
         for s in ss:
             bold = s["method"] in HIGHLIGHT
             name = f"**{s['method']}**" if bold else s["method"]
-            vals = [name, _fmt(s["samples"]), _fmt(s["failures"]), _fmt(s["gross"]), _fmt(s["mean"]),
-                    _fmt(s["median"]), _fmt(s["p90"]), _fmt(s["max"])]
+            vals = [
+                name,
+                _fmt(s["samples"]),
+                _fmt(s["failures"]),
+                _fmt(s["gross"]),
+                _fmt(s["mean"]),
+                _fmt(s["median"]),
+                _fmt(s["p90"]),
+                _fmt(s["max"]),
+            ]
             vals += [_fmt(s[f"median_seconds_{t}"]) for t in time_threads]
             vals.append(_fmt(s[f"median_cpu_seconds_{time_threads[0]}"]))
             if len(time_threads) > 1:
@@ -192,11 +259,19 @@ def is_view(row):
     return row.get("sample_kind", "rotation") == "view"
 
 
-VIEW_METRICS = ("mean_rre_deg", "median_rre_deg", "max_rre_deg", "mean_rte_m", "rr_1deg_2cm",
-                "rr_15deg_30cm", "rr_rmse_20cm", "maa_rot_10deg")
+VIEW_METRICS = (
+    "mean_rre_deg",
+    "median_rre_deg",
+    "max_rre_deg",
+    "mean_rte_m",
+    "rr_1deg_2cm",
+    "rr_15deg_30cm",
+    "rr_rmse_20cm",
+    "maa_rot_10deg",
+)
 ANGLE_BINS_DEG = (0.0, 5.0, 15.0, 25.0, 35.0, 180.0)  # viewpoint angle (geodesic, of T_gt); edges
 # fall between the grid's angles (0, 10, 14.1, 20, 22.3, 28.2, 30, 31.6, 35.9, 42.2 deg)
-OVERLAP_BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 1.0)          # the last bin includes 1
+OVERLAP_BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 1.0)  # the last bin includes 1
 
 
 def failure_reasons(rows, limit=3):
@@ -234,8 +309,12 @@ def view_summarise(rows, error_threads, time_threads, pipeline_seconds=None):
             out.append(s)
         if pipeline_seconds:
             ids = {f"{r['scene']}/{r['sample']}" for r in gt_rows}
-            s = {"gt": gt, "method": PIPELINE, "family": "mdreg",
-                 "samples": len(ids & set(next(iter(pipeline_seconds.values()))))}
+            s = {
+                "gt": gt,
+                "method": PIPELINE,
+                "family": "mdreg",
+                "samples": len(ids & set(next(iter(pipeline_seconds.values())))),
+            }
             if s["samples"]:
                 for t in time_threads:
                     per = pipeline_seconds.get(t, {})
@@ -250,27 +329,54 @@ def _fmt_mm(v):
 
 def view_markdown(summaries, time_threads, note=None):
     """One table per gt kind of the view summaries (RRE deg, RTE mm, recalls, seconds, failures)."""
-    cols = (["method", "n", "fail", "mean RRE", "median RRE", "max RRE", "mean RTE (mm)",
-             "RR 1deg/2cm", "RR 15deg/30cm", "RR RMSE<20cm", "mAA rot 10deg", "mean IR gt"]
-            + [f"med s ({t} thr)" for t in time_threads] + ["failures"])
+    cols = (
+        [
+            "method",
+            "n",
+            "fail",
+            "mean RRE",
+            "median RRE",
+            "max RRE",
+            "mean RTE (mm)",
+            "RR 1deg/2cm",
+            "RR 15deg/30cm",
+            "RR RMSE<20cm",
+            "mAA rot 10deg",
+            "mean IR gt",
+        ]
+        + [f"med s ({t} thr)" for t in time_threads]
+        + ["failures"]
+    )
     parts = []
     for gt in GT_KINDS:
         ss = [s for s in summaries if s["gt"] == gt]
         if not ss:
             continue
-        lines = [f"#### view samples (6-DoF), {gt} ground truth: RRE (deg), RTE, registration "
-                 "recall and rotation mAA (eval/METRICS.md), seconds per sample", "",
-                 "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        lines = [
+            f"#### view samples (6-DoF), {gt} ground truth: RRE (deg), RTE, registration "
+            "recall and rotation mAA (eval/METRICS.md), seconds per sample",
+            "",
+            "| " + " | ".join(cols) + " |",
+            "|" + "---|" * len(cols),
+        ]
         for s in ss:
             name = f"**{s['method']}**" if s["method"] in HIGHLIGHT else s["method"]
             vals = [name, _fmt(s.get("samples"))]
             if s["method"] == PIPELINE:
                 vals += [""] * 10
             else:
-                vals += [_fmt(s["failures"]), _fmt(s["mean_rre_deg"]), _fmt(s["median_rre_deg"]),
-                         _fmt(s["max_rre_deg"]), _fmt_mm(s["mean_rte_m"]), _fmt(s["rr_1deg_2cm"]),
-                         _fmt(s["rr_15deg_30cm"]), _fmt(s["rr_rmse_20cm"]),
-                         _fmt(s["maa_rot_10deg"]), _fmt(s["mean_ir_gt"])]
+                vals += [
+                    _fmt(s["failures"]),
+                    _fmt(s["mean_rre_deg"]),
+                    _fmt(s["median_rre_deg"]),
+                    _fmt(s["max_rre_deg"]),
+                    _fmt_mm(s["mean_rte_m"]),
+                    _fmt(s["rr_1deg_2cm"]),
+                    _fmt(s["rr_15deg_30cm"]),
+                    _fmt(s["rr_rmse_20cm"]),
+                    _fmt(s["maa_rot_10deg"]),
+                    _fmt(s["mean_ir_gt"]),
+                ]
             vals += [_fmt(s.get(f"median_seconds_{t}")) for t in time_threads]
             vals.append(s.get("failure_reasons", ""))
             lines.append("| " + " | ".join(vals) + " |")
@@ -305,8 +411,7 @@ def binned(rows, threads, key, edges):
 def binned_markdown(rows, threads, key, edges, title, fmt=lambda v: f"{v:g}"):
     """Median RRE (deg) / rr_1deg_2cm per bin of row[key], one row per method, per gt kind."""
     table = binned(rows, threads, key, edges)
-    labels = [_bin_label(edges[i], edges[i + 1], i == len(edges) - 2, fmt)
-              for i in range(len(edges) - 1)]
+    labels = [_bin_label(edges[i], edges[i + 1], i == len(edges) - 2, fmt) for i in range(len(edges) - 1)]
     parts = []
     for gt in GT_KINDS:
         keys = [k for k in table if k[0] == gt]
@@ -314,16 +419,21 @@ def binned_markdown(rows, threads, key, edges, title, fmt=lambda v: f"{v:g}"):
             continue
         counts = [table[keys[0]][i][1]["pairs"] for i in range(len(labels))]
         keep = [i for i, c in enumerate(counts) if c]
-        lines = [f"#### view samples, {gt} ground truth: median RRE (deg) / RR 1deg/2cm by {title}",
-                 "", "| method | " + " | ".join(f"{labels[i]} (n={counts[i]})" for i in keep) + " |",
-                 "|---|" + "---|" * len(keep)]
+        lines = [
+            f"#### view samples, {gt} ground truth: median RRE (deg) / RR 1deg/2cm by {title}",
+            "",
+            "| method | " + " | ".join(f"{labels[i]} (n={counts[i]})" for i in keep) + " |",
+            "|---|" + "---|" * len(keep),
+        ]
         for k in keys:
             cells = table[k]
             vals = []
             for i in keep:
                 ps = cells[i][1]
-                vals.append(f"{_fmt(ps['median_rre_deg'])} / {_fmt(ps['rr_1deg_2cm'], 2)}"
-                            + (f" ({ps['failures']} fail)" if ps["failures"] else ""))
+                vals.append(
+                    f"{_fmt(ps['median_rre_deg'])} / {_fmt(ps['rr_1deg_2cm'], 2)}"
+                    + (f" ({ps['failures']} fail)" if ps["failures"] else "")
+                )
             name = f"**{k[1]}**" if k[1] in HIGHLIGHT else k[1]
             lines.append(f"| {name} | " + " | ".join(vals) + " |")
         parts.append("\n".join(lines))
@@ -333,6 +443,7 @@ def binned_markdown(rows, threads, key, edges, title, fmt=lambda v: f"{v:g}"):
 def plot_view(path, rows, threads, title, dpi=90):
     """Median RRE against viewpoint angle bins and overlap bins, one line per method (log y)."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -343,10 +454,10 @@ def plot_view(path, rows, threads, title, dpi=90):
     floor = 1e-3
     cmap = plt.get_cmap("tab20")
     for row_axes, gt in zip(axes, kinds):
-        for ax, key, edges, xlabel in ((row_axes[0], "view_angle_deg", ANGLE_BINS_DEG,
-                                        "viewpoint angle (deg, bin centre)"),
-                                       (row_axes[1], "overlap", OVERLAP_BINS,
-                                        "overlap (bin centre)")):
+        for ax, key, edges, xlabel in (
+            (row_axes[0], "view_angle_deg", ANGLE_BINS_DEG, "viewpoint angle (deg, bin centre)"),
+            (row_axes[1], "overlap", OVERLAP_BINS, "overlap (bin centre)"),
+        ):
             table = {k: v for k, v in binned(rows, threads, key, edges).items() if k[0] == gt}
             for i, ((_, m), cells) in enumerate(table.items()):
                 xs, ys = [], []
@@ -355,11 +466,13 @@ def plot_view(path, rows, threads, title, dpi=90):
                         hi = min(edges[j + 1], 50.0) if key == "view_angle_deg" else edges[j + 1]
                         xs.append((edges[j] + hi) / 2)
                         ys.append(max(ps["median_rre_deg"], floor))
-                style = (dict(color="black" if m == "mdreg-MDv" else "crimson", lw=3, marker="o")
-                         if m in HIGHLIGHT else
-                         dict(color="0.6", lw=0.9, ls=":") if m.startswith("mdreg-") else
-                         dict(color=cmap(i % 20), lw=1.3, marker=".",
-                              ls="--" if m.startswith("o3d-") else "-"))
+                style = (
+                    dict(color="black" if m == "mdreg-MDv" else "crimson", lw=3, marker="o")
+                    if m in HIGHLIGHT
+                    else dict(color="0.6", lw=0.9, ls=":")
+                    if m.startswith("mdreg-")
+                    else dict(color=cmap(i % 20), lw=1.3, marker=".", ls="--" if m.startswith("o3d-") else "-")
+                )
                 ax.plot(xs, ys, label=m, **style)
             _label_axes(ax, xlabel, "median RRE (deg)", f"{gt} ground truth, {threads} thread")
     _finish(fig, axes, title, path, dpi, 0.84)
@@ -371,8 +484,7 @@ def write_rows_csv(path, rows):
         w = csv.writer(f)
         w.writerow(ROW_COLUMNS)
         for r in rows:
-            w.writerow([json.dumps(r.get(c, {})) if c == "details" else _csv_value(r.get(c))
-                        for c in ROW_COLUMNS])
+            w.writerow([json.dumps(r.get(c, {})) if c == "details" else _csv_value(r.get(c)) for c in ROW_COLUMNS])
 
 
 def _csv_value(v):
@@ -403,8 +515,7 @@ def curves(rows, threads, gt):
             if r["method"] == m:
                 by_rot.setdefault(r["rotation_deg"], []).append(r)
         rots = sorted(by_rot)
-        means = [error_stats([r["abs_error_deg"] for r in by_rot[x] if r["status"] == "ok"])["median"]
-                 for x in rots]
+        means = [error_stats([r["abs_error_deg"] for r in by_rot[x] if r["status"] == "ok"])["median"] for x in rots]
         fails = [sum(r["status"] != "ok" for r in by_rot[x]) for x in rots]
         out[m] = (rots, means, fails)
     return out
@@ -413,6 +524,7 @@ def curves(rows, threads, gt):
 def plot(path, rows, threads, title, dpi=90):
     """Median abs error (over scenes) against rotation, one line per method, MDv and MDv+ thick."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -426,18 +538,25 @@ def plot(path, rows, threads, title, dpi=90):
         for m, (rots, means, fails) in cs.items():
             y = [max(v, floor) if math.isfinite(v) else np.nan for v in means]
             if m in HIGHLIGHT:
-                style = dict(color="black" if m == "mdreg-MDv" else "crimson", lw=3.0, zorder=5,
-                             marker="o", ms=5)
+                style = dict(color="black" if m == "mdreg-MDv" else "crimson", lw=3.0, zorder=5, marker="o", ms=5)
             elif m.startswith("mdreg-"):
                 style = dict(color="0.6", lw=0.9, ls=":", zorder=2)
             else:
                 i = peers.index(m)
-                style = dict(color=peer_cmap(i % 20), lw=1.3, zorder=3,
-                             ls="--" if m.startswith("o3d-") else "-." if m.startswith("outside-") else "-")
+                style = dict(
+                    color=peer_cmap(i % 20),
+                    lw=1.3,
+                    zorder=3,
+                    ls="--" if m.startswith("o3d-") else "-." if m.startswith("outside-") else "-",
+                )
             ax.plot(rots, y, label=m, **style)
         n_scenes = len({r["scene"] for r in rows if r["gt"] == gt})
-        _label_axes(ax, "rotation (deg)", "median abs error over scenes (deg)",
-                    f"{gt} ground truth ({n_scenes} scene(s), {threads} thread)")
+        _label_axes(
+            ax,
+            "rotation (deg)",
+            "median abs error over scenes (deg)",
+            f"{gt} ground truth ({n_scenes} scene(s), {threads} thread)",
+        )
     _finish(fig, axes, title, path, dpi, 0.87)
 
 
@@ -452,6 +571,7 @@ def _label_axes(ax, xlabel, ylabel, title):
 def _finish(fig, axes, title, path, dpi, right):
     """The legend of the first panel at the right, the title, and the PNG written."""
     import matplotlib.pyplot as plt
+
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="center right", fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=10)

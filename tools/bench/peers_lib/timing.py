@@ -1,5 +1,6 @@
 """Wall and CPU time together: on a shared machine the CPU time of a 1-thread run is the figure
 that load from other processes disturbs least, so both are recorded."""
+
 import dataclasses
 import time
 

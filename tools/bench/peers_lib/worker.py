@@ -6,6 +6,7 @@ cv2.setNumThreads and open3d.utility.set_max_threads (Open3D 0.20 ignores OMP_NU
 Writes JSON lines: one {"kind": "info"} line, one {"kind": "row"} per sample and method (flushed
 as it goes, so a long run shows progress and keeps what it did), one {"kind": "end"} line.
 """
+
 import argparse
 import json
 import math
@@ -51,16 +52,26 @@ def make_row(ref, method, threads, result, scene_samples):
     ok = result["status"] == "ok" and math.isfinite(angle)
     err = signed_error_deg(angle, ref.reference_angle_deg) if ok else float("nan")
     return {
-        "kind": "row", "sample_kind": "rotation", "scene": ref.scene, "sample": ref.sample, "gt": ref.gt,
-        "rotation_deg": ref.rotation_deg, "reference_angle_deg": ref.reference_angle_deg,
-        "method": method, "family": _family(method), "threads": threads,
-        "status": "ok" if ok else "failed", "reason": result["reason"] if not ok else "",
+        "kind": "row",
+        "sample_kind": "rotation",
+        "scene": ref.scene,
+        "sample": ref.sample,
+        "gt": ref.gt,
+        "rotation_deg": ref.rotation_deg,
+        "reference_angle_deg": ref.reference_angle_deg,
+        "method": method,
+        "family": _family(method),
+        "threads": threads,
+        "status": "ok" if ok else "failed",
+        "reason": result["reason"] if not ok else "",
         "computed_rotation_deg": angle if ok else float("nan"),
-        "error_deg": err, "abs_error_deg": abs(err),
+        "error_deg": err,
+        "abs_error_deg": abs(err),
         # per sample: its own work plus its share of the model side (computed once per scene)
         "seconds": lap.wall_s + model.wall_s / scene_samples,
         "cpu_seconds": lap.cpu_s + model.cpu_s / scene_samples,
-        "sample_seconds": lap.wall_s, "model_seconds": model.wall_s,
+        "sample_seconds": lap.wall_s,
+        "model_seconds": model.wall_s,
         "details": result["details"],
     }
 
@@ -70,27 +81,38 @@ def make_view_row(ref, method, threads, result, scene_samples, T_gt, points_a, K
     against T_gt; a failure keeps its reason and has no metric (NaN), never a made-up motion."""
     lap, model = result["time"], result["model_time"]
     T = result.get("T")
-    ok = (result["status"] == "ok" and T is not None and np.shape(T) == (4, 4)
-          and bool(np.all(np.isfinite(T))))
+    ok = result["status"] == "ok" and T is not None and np.shape(T) == (4, 4) and bool(np.all(np.isfinite(T)))
     nan = float("nan")
     reason = "" if ok else (result["reason"] or "no finite 4x4 estimate")
     corr = result.get("correspondences_3d2d")
     ir = metrics.ir_gt_2d(corr[0], corr[1], T_gt, K) if corr is not None else nan
     return {
-        "kind": "row", "sample_kind": "view", "scene": ref.scene, "sample": ref.sample,
-        "gt": ref.gt, "rotation_deg": nan, "reference_angle_deg": nan,
-        "overlap": ref.overlap, "view_angle_deg": ref.view_angle_deg,
+        "kind": "row",
+        "sample_kind": "view",
+        "scene": ref.scene,
+        "sample": ref.sample,
+        "gt": ref.gt,
+        "rotation_deg": nan,
+        "reference_angle_deg": nan,
+        "overlap": ref.overlap,
+        "view_angle_deg": ref.view_angle_deg,
         "pose": dict(zip(cat.POSE_ATTRS, ref.pose)),
-        "method": method, "family": _family(method), "threads": threads,
-        "status": "ok" if ok else "failed", "reason": reason,
-        "computed_rotation_deg": nan, "error_deg": nan, "abs_error_deg": nan,
+        "method": method,
+        "family": _family(method),
+        "threads": threads,
+        "status": "ok" if ok else "failed",
+        "reason": reason,
+        "computed_rotation_deg": nan,
+        "error_deg": nan,
+        "abs_error_deg": nan,
         "rre_deg": metrics.rre_deg(T, T_gt) if ok else nan,
         "rte_m": metrics.rte_m(T, T_gt) if ok else nan,
         "rmse_m": metrics.rmse_m(points_a, T, T_gt) if ok else nan,
         "ir_gt": ir,
         "seconds": lap.wall_s + model.wall_s / scene_samples,
         "cpu_seconds": lap.cpu_s + model.cpu_s / scene_samples,
-        "sample_seconds": lap.wall_s, "model_seconds": model.wall_s,
+        "sample_seconds": lap.wall_s,
+        "model_seconds": model.wall_s,
         "details": result["details"],
     }
 
@@ -98,12 +120,22 @@ def make_view_row(ref, method, threads, result, scene_samples, T_gt, points_a, K
 def all_methods():
     """(rotation methods, view methods), in report order; Open3D's serve both kinds."""
     from . import open3d_peers, opencv_peers
+
     o3d = list(open3d_peers.METHODS)
     return opencv_peers.method_names() + o3d, opencv_peers.view_method_names() + o3d
 
 
-def run(catalogue_path, threads, out_path, scenes=None, rotations=None, methods=None,
-        random_seed=1, progress=True, kinds=("rotation",)):
+def run(
+    catalogue_path,
+    threads,
+    out_path,
+    scenes=None,
+    rotations=None,
+    methods=None,
+    random_seed=1,
+    progress=True,
+    kinds=("rotation",),
+):
     pin_thread_env(os.environ, threads)
     import cv2  # noqa: E402 (after the thread environment is pinned)
     import open3d as o3d
@@ -115,8 +147,7 @@ def run(catalogue_path, threads, out_path, scenes=None, rotations=None, methods=
     rot_methods, view_methods = all_methods()
     known = list(dict.fromkeys(rot_methods + view_methods))
     chosen = select_methods(known, methods)
-    per_kind = {"rotation": [m for m in chosen if m in rot_methods],
-                "view": [m for m in chosen if m in view_methods]}
+    per_kind = {"rotation": [m for m in chosen if m in rot_methods], "view": [m for m in chosen if m in view_methods]}
     want_cv = any(m.startswith("cv-") for m in chosen)
     want_o3d = any(m.startswith("o3d-") for m in chosen)
     refs = cat.list_samples(catalogue_path, scenes, rotations, kinds)
@@ -127,46 +158,78 @@ def run(catalogue_path, threads, out_path, scenes=None, rotations=None, methods=
         by_scene.setdefault(r.scene, []).append(r)
     start = time.perf_counter()
     with open(out_path, "w") as out:
-        info = {"kind": "info", "threads": threads, "cv2_threads": cv2.getNumThreads(),
-                "o3d_max_threads": o3d.utility.get_max_threads(), "cv2_version": cv2.__version__,
-                "o3d_version": o3d.__version__, "python": platform.python_version(),
-                "machine": platform.machine(), "cpus": os.cpu_count(),
-                "loadavg_start": os.getloadavg(), "methods": chosen, "samples": len(refs),
-                "random_seed": random_seed,
-                "opencv_options": vars(opencv_peers.OpenCvOptions(random_seed=random_seed)),
-                "open3d_options": vars(open3d_peers.Open3dOptions(random_seed=random_seed))}
+        info = {
+            "kind": "info",
+            "threads": threads,
+            "cv2_threads": cv2.getNumThreads(),
+            "o3d_max_threads": o3d.utility.get_max_threads(),
+            "cv2_version": cv2.__version__,
+            "o3d_version": o3d.__version__,
+            "python": platform.python_version(),
+            "machine": platform.machine(),
+            "cpus": os.cpu_count(),
+            "loadavg_start": os.getloadavg(),
+            "methods": chosen,
+            "samples": len(refs),
+            "random_seed": random_seed,
+            "opencv_options": vars(opencv_peers.OpenCvOptions(random_seed=random_seed)),
+            "open3d_options": vars(open3d_peers.Open3dOptions(random_seed=random_seed)),
+        }
         out.write(json.dumps(info) + "\n")
         done = 0
         for scene_name, scene_refs in by_scene.items():
             scene = cat.load_scene(catalogue_path, scene_name)
             views = any(r.kind == "view" for r in scene_refs)
             points_a = cat.valid_points(scene.xyz_a) if views else None
-            cv_peer = opencv_peers.OpenCvPeer(
-                scene.rgb_a, opencv_peers.OpenCvOptions(random_seed=random_seed),
-                scene.xyz_a if views else None, scene.K if views else None) if want_cv else None
-            o3d_peer = open3d_peers.Open3dPeer(
-                scene.xyz_a, open3d_peers.Open3dOptions(random_seed=random_seed)) if want_o3d else None
+            cv_peer = (
+                opencv_peers.OpenCvPeer(
+                    scene.rgb_a,
+                    opencv_peers.OpenCvOptions(random_seed=random_seed),
+                    scene.xyz_a if views else None,
+                    scene.K if views else None,
+                )
+                if want_cv
+                else None
+            )
+            o3d_peer = (
+                open3d_peers.Open3dPeer(scene.xyz_a, open3d_peers.Open3dOptions(random_seed=random_seed))
+                if want_o3d
+                else None
+            )
             for ref in scene_refs:
                 sample = cat.load_sample(catalogue_path, ref)
                 view = ref.kind == "view"
                 results = {}
                 if cv_peer is not None:
-                    results.update(cv_peer.run_view(sample.rgb, sample.image_mask) if view
-                                   else cv_peer.run(sample.rgb, sample.image_mask))
+                    results.update(
+                        cv_peer.run_view(sample.rgb, sample.image_mask)
+                        if view
+                        else cv_peer.run(sample.rgb, sample.image_mask)
+                    )
                 if o3d_peer is not None:
                     results.update(o3d_peer.run(sample.xyz))
                 for m in per_kind[ref.kind]:
-                    row = (make_view_row(ref, m, threads, results[m], len(scene_refs),
-                                         sample.T_sample_from_a, points_a, scene.K) if view
-                           else make_row(ref, m, threads, results[m], len(scene_refs)))
+                    row = (
+                        make_view_row(
+                            ref, m, threads, results[m], len(scene_refs), sample.T_sample_from_a, points_a, scene.K
+                        )
+                        if view
+                        else make_row(ref, m, threads, results[m], len(scene_refs))
+                    )
                     out.write(json.dumps(row) + "\n")
                 out.flush()
                 done += 1
                 if progress:
-                    print(f"\r[peers, {threads} thread(s)] {done}/{len(refs)} {ref.sample_id}   ",
-                          end="", file=sys.stderr, flush=True)
-        out.write(json.dumps({"kind": "end", "wall_seconds": time.perf_counter() - start,
-                              "loadavg_end": os.getloadavg()}) + "\n")
+                    print(
+                        f"\r[peers, {threads} thread(s)] {done}/{len(refs)} {ref.sample_id}   ",
+                        end="",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+        out.write(
+            json.dumps({"kind": "end", "wall_seconds": time.perf_counter() - start, "loadavg_end": os.getloadavg()})
+            + "\n"
+        )
     if progress:
         print(file=sys.stderr)
 
@@ -187,9 +250,17 @@ def main(argv=None):
         p.error("--threads must be >= 1")
     split = lambda s: [x for x in s.split(",") if x] or None  # noqa: E731
     rotations = split(a.rotations)
-    run(a.catalogue, a.threads, a.out, split(a.scenes),
-        [float(r) for r in rotations] if rotations else None, split(a.methods), a.seed,
-        progress=not a.quiet, kinds=split(a.kinds) or ("rotation",))
+    run(
+        a.catalogue,
+        a.threads,
+        a.out,
+        split(a.scenes),
+        [float(r) for r in rotations] if rotations else None,
+        split(a.methods),
+        a.seed,
+        progress=not a.quiet,
+        kinds=split(a.kinds) or ("rotation",),
+    )
     return 0
 
 

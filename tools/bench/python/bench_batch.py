@@ -9,6 +9,7 @@ samples per second for each way, the in-worker seconds per sample, and the sched
 sample, measured two ways: (wall - cluster start - merge) * workers / samples - in-worker seconds,
 and the round trip of an empty Dask task on the same cluster.
 """
+
 import argparse
 import json
 import os
@@ -27,19 +28,48 @@ def build_catalogue(path: Path, rotations: str, bin_dir: Path, data: Path) -> No
     ds = bin_dir / "mdreg-dataset"
     k = data / "kinect"
     pcd = k / "grabber_sequences" / "pcd"
-    cmds = [[ds, "ingest", "--catalogue", path, "--scene", "milk", "--a", k / "milk_cartoon_all_small_clorox.pcd",
-             "--synthesize-b", "kinect", "--seed", "1"],
-            [ds, "ingest", "--catalogue", path, "--scene", "grabber", "--a", pcd / "frame_20121214T142255.814212.pcd",
-             "--b", pcd / "frame_20121214T142256.068683.pcd", "--intrinsics", "fit"],
-            [ds, "rotate", "--catalogue", path, "--rotations", *rotations.split(","), "--quiet"]]
+    cmds = [
+        [
+            ds,
+            "ingest",
+            "--catalogue",
+            path,
+            "--scene",
+            "milk",
+            "--a",
+            k / "milk_cartoon_all_small_clorox.pcd",
+            "--synthesize-b",
+            "kinect",
+            "--seed",
+            "1",
+        ],
+        [
+            ds,
+            "ingest",
+            "--catalogue",
+            path,
+            "--scene",
+            "grabber",
+            "--a",
+            pcd / "frame_20121214T142255.814212.pcd",
+            "--b",
+            pcd / "frame_20121214T142256.068683.pcd",
+            "--intrinsics",
+            "fit",
+        ],
+        [ds, "rotate", "--catalogue", path, "--rotations", *rotations.split(","), "--quiet"],
+    ]
     for c in cmds:
         subprocess.run([str(x) for x in c], check=True, capture_output=True)
 
 
 def empty_task_round_trip(workers: int, n: int = 200) -> float:
     from dask.distributed import Client, LocalCluster
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+
+    with (
+        LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         client.submit(int, 0, pure=False).result()  # warm up
         t0 = time.perf_counter()
         for i in range(n):
@@ -49,9 +79,12 @@ def empty_task_round_trip(workers: int, n: int = 200) -> float:
 
 def cluster_start(workers: int) -> float:
     from dask.distributed import Client, LocalCluster
+
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster):
+    with (
+        LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster),
+    ):
         return time.perf_counter() - t0
 
 
@@ -70,12 +103,16 @@ def main() -> int:
         build_catalogue(cat, args.rotations, bin_dir, data)
     import mdreg
     from mdreg.batch import run_batch
+
     n = len(mdreg.Catalogue(cat))
     rows = {}
 
     t0 = time.perf_counter()
-    subprocess.run([str(bin_dir / "mdreg-eval"), "--catalogue", str(cat), "--out", str(out / "eval"),
-                    "--threads", "2", "--quiet"], check=True, capture_output=True)
+    subprocess.run(
+        [str(bin_dir / "mdreg-eval"), "--catalogue", str(cat), "--out", str(out / "eval"), "--threads", "2", "--quiet"],
+        check=True,
+        capture_output=True,
+    )
     wall = time.perf_counter() - t0
     rows["mdreg-eval --threads 2"] = dict(wall_s=wall, samples_per_s=n / wall)
 
@@ -91,18 +128,29 @@ def main() -> int:
         task = statistics.median(report.task_seconds)
         overhead = (wall - start) * workers / n - statistics.mean(report.task_seconds)
         rows[f"mdreg batch --workers {workers} (threads {threads})"] = dict(
-            wall_s=wall, samples_per_s=n / wall, cluster_start_s=start, median_task_s=task,
-            overhead_per_sample_s=overhead, empty_task_round_trip_s=empty_task_round_trip(workers))
+            wall_s=wall,
+            samples_per_s=n / wall,
+            cluster_start_s=start,
+            median_task_s=task,
+            overhead_per_sample_s=overhead,
+            empty_task_round_trip_s=empty_task_round_trip(workers),
+        )
 
     print(f"catalogue {cat}: {n} samples; {os.cpu_count()} cores\n")
-    print("| way | wall (s) | samples/s | cluster start (s) | median in-worker s/sample | overhead s/sample | "
-          "empty task round trip (ms) |")
+    print(
+        "| way | wall (s) | samples/s | cluster start (s) | median in-worker s/sample | overhead s/sample | "
+        "empty task round trip (ms) |"
+    )
     print("|---|---|---|---|---|---|---|")
     for way, r in rows.items():
         cells = [f"{r['wall_s']:.1f}", f"{r['samples_per_s']:.2f}"]
         if "cluster_start_s" in r:
-            cells += [f"{r['cluster_start_s']:.1f}", f"{r['median_task_s']:.2f}", f"{r['overhead_per_sample_s']:.3f}",
-                      f"{1000 * r['empty_task_round_trip_s']:.1f}"]
+            cells += [
+                f"{r['cluster_start_s']:.1f}",
+                f"{r['median_task_s']:.2f}",
+                f"{r['overhead_per_sample_s']:.3f}",
+                f"{1000 * r['empty_task_round_trip_s']:.1f}",
+            ]
         else:
             cells += ["-"] * 4
         print(f"| {way} | " + " | ".join(cells) + " |")

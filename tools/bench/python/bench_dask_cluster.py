@@ -13,6 +13,7 @@ start). Each run's rows are checked against mdreg-eval's. Without --catalogue it
 grabber pair rotated by --rotations (26 samples). Prints a Markdown table with `uptime` before and
 after (the machine may be shared) and writes DIR/bench_dask_cluster.json.
 """
+
 import argparse
 import json
 import os
@@ -61,21 +62,53 @@ class Cluster:
 
     def __enter__(self):
         from dask.distributed import Client
+
         file = self.tmp / "scheduler.json"
         try:
-            self._spawn("scheduler", [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                                      "--scheduler-file", file, "--idle-timeout", "600"])
+            self._spawn(
+                "scheduler",
+                [
+                    DASK,
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    "0",
+                    "--no-dashboard",
+                    "--scheduler-file",
+                    file,
+                    "--idle-timeout",
+                    "600",
+                ],
+            )
 
             def address():
                 try:
                     return json.loads(file.read_text())["address"]
                 except (OSError, ValueError, KeyError):
                     return None
+
             self.address = wait_for("the scheduler file", address, self.procs)
             for i in range(self.workers):
-                self._spawn(f"worker-{i}", [DASK, "worker", "--scheduler-file", file, "--host", "127.0.0.1",
-                                            "--no-nanny", "--nthreads", self.nthreads, "--no-dashboard",
-                                            "--death-timeout", "60", "--local-directory", self.tmp / f"worker-{i}"])
+                self._spawn(
+                    f"worker-{i}",
+                    [
+                        DASK,
+                        "worker",
+                        "--scheduler-file",
+                        file,
+                        "--host",
+                        "127.0.0.1",
+                        "--no-nanny",
+                        "--nthreads",
+                        self.nthreads,
+                        "--no-dashboard",
+                        "--death-timeout",
+                        "60",
+                        "--local-directory",
+                        self.tmp / f"worker-{i}",
+                    ],
+                )
             with Client(self.address, timeout=60) as client:
                 wait_for("the workers", lambda: len(client.scheduler_info()["workers"]) == self.workers, self.procs)
         except BaseException:
@@ -85,9 +118,17 @@ class Cluster:
 
     def _spawn(self, name, cmd):
         with open(self.tmp / f"{name}.log", "w") as log:
-            self.procs.append(subprocess.Popen([str(c) for c in cmd], stdout=log, stderr=subprocess.STDOUT,
-                                               stdin=subprocess.DEVNULL, env=self.env, cwd=self.tmp,
-                                               start_new_session=True))
+            self.procs.append(
+                subprocess.Popen(
+                    [str(c) for c in cmd],
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL,
+                    env=self.env,
+                    cwd=self.tmp,
+                    start_new_session=True,
+                )
+            )
 
     def __exit__(self, *exc):
         end_processes(self.procs)
@@ -108,12 +149,14 @@ def end_processes(procs) -> None:
 
 def rows_without_timings(results_dir: Path):
     import mdreg
+
     return {k: v for k, v in mdreg.Results(results_dir).rows.items() if "second" not in k}
 
 
 def same_rows(a, b) -> bool:
     return a.keys() == b.keys() and all(
-        np.array_equal(a[k], b[k], equal_nan=True) if a[k].dtype.kind == "f" else list(a[k]) == list(b[k]) for k in a)
+        np.array_equal(a[k], b[k], equal_nan=True) if a[k].dtype.kind == "f" else list(a[k]) == list(b[k]) for k in a
+    )
 
 
 def main() -> int:
@@ -132,11 +175,17 @@ def main() -> int:
         build_catalogue(cat, args.rotations, bin_dir, data)
     import mdreg
     from mdreg.batch import _atomic_json
+
     n = len([s for s in mdreg.Catalogue(cat).samples() if s.kind != "view"])
-    subprocess.run([str(bin_dir / "mdreg-eval"), "--catalogue", str(cat), "--out", str(out / "eval"),
-                    "--threads", "1", "--quiet"], check=True, capture_output=True)
+    subprocess.run(
+        [str(bin_dir / "mdreg-eval"), "--catalogue", str(cat), "--out", str(out / "eval"), "--threads", "1", "--quiet"],
+        check=True,
+        capture_output=True,
+    )
     reference = rows_without_timings(out / "eval")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO / "python"), os.environ.get("PYTHONPATH")])))
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO / "python"), os.environ.get("PYTHONPATH")]))
+    )
 
     load_before, runs = uptime(), []
     for workers, nthreads, threads in CONFIGS:
@@ -145,9 +194,26 @@ def main() -> int:
             tmp.mkdir()
             with Cluster(tmp, workers, nthreads, env) as cluster:  # env: workers import this tree's mdreg
                 t0 = time.perf_counter()
-                r = subprocess.run([sys.executable, "-m", "mdreg", "batch", str(cat), "--out", str(tmp / "results"),
-                                    "--scheduler", cluster.address, "--threads", str(threads), "--no-progress"],
-                                   capture_output=True, text=True, env=env, timeout=TIMEOUT_S)
+                r = subprocess.run(
+                    [
+                        sys.executable,
+                        "-m",
+                        "mdreg",
+                        "batch",
+                        str(cat),
+                        "--out",
+                        str(tmp / "results"),
+                        "--scheduler",
+                        cluster.address,
+                        "--threads",
+                        str(threads),
+                        "--no-progress",
+                    ],
+                    capture_output=True,
+                    text=True,
+                    env=env,
+                    timeout=TIMEOUT_S,
+                )
                 wall = time.perf_counter() - t0
             m = SUMMARY.search(r.stdout)
             if r.returncode != 0 or not m or int(m.group(1)) != n:
@@ -157,27 +223,57 @@ def main() -> int:
                 print(f"batch {tmp.name}: rows differ from mdreg-eval's", file=sys.stderr)
                 return 1
             seconds = float(m.group(4))
-            runs.append(dict(workers=workers, nthreads=nthreads, threads=threads, run=rep, batch_s=seconds,
-                             process_wall_s=wall, samples_per_s=n / seconds))
+            runs.append(
+                dict(
+                    workers=workers,
+                    nthreads=nthreads,
+                    threads=threads,
+                    run=rep,
+                    batch_s=seconds,
+                    process_wall_s=wall,
+                    samples_per_s=n / seconds,
+                )
+            )
             print(f"{tmp.name}: {n / seconds:.2f} samples/s", file=sys.stderr)
     load_after = uptime()
 
-    table = ["| workers x worker threads | evaluator threads per sample | samples/s (each run) | mean | vs 1 x 1 |",
-             "|---|---|---|---|---|"]
+    table = [
+        "| workers x worker threads | evaluator threads per sample | samples/s (each run) | mean | vs 1 x 1 |",
+        "|---|---|---|---|---|",
+    ]
     means = {}
     for workers, nthreads, threads in CONFIGS:
-        rates = [r["samples_per_s"] for r in runs if (r["workers"], r["nthreads"], r["threads"]) == (workers, nthreads, threads)]
+        rates = [
+            r["samples_per_s"]
+            for r in runs
+            if (r["workers"], r["nthreads"], r["threads"]) == (workers, nthreads, threads)
+        ]
         means[(workers, nthreads, threads)] = statistics.mean(rates)
     for (workers, nthreads, threads), mean in means.items():
-        rates = [r["samples_per_s"] for r in runs if (r["workers"], r["nthreads"], r["threads"]) == (workers, nthreads, threads)]
-        table.append(f"| {workers} x {nthreads} | {threads} | {', '.join(f'{x:.2f}' for x in rates)} | {mean:.2f} | "
-                     f"{mean / means[(1, 1, 1)]:.2f}x |")
+        rates = [
+            r["samples_per_s"]
+            for r in runs
+            if (r["workers"], r["nthreads"], r["threads"]) == (workers, nthreads, threads)
+        ]
+        table.append(
+            f"| {workers} x {nthreads} | {threads} | {', '.join(f'{x:.2f}' for x in rates)} | {mean:.2f} | "
+            f"{mean / means[(1, 1, 1)]:.2f}x |"
+        )
     print(f"catalogue {cat}: {n} samples; {os.cpu_count()} cores; rows equal mdreg-eval's in every run")
     print(f"load before: {load_before}\nload after:  {load_after}\n")
     print("\n".join(table))
-    _atomic_json(str(out / "bench_dask_cluster.json"),
-                 dict(catalogue=str(cat), samples=n, cores=os.cpu_count(), load_before=load_before,
-                      load_after=load_after, runs=runs, table="\n".join(table)))
+    _atomic_json(
+        str(out / "bench_dask_cluster.json"),
+        dict(
+            catalogue=str(cat),
+            samples=n,
+            cores=os.cpu_count(),
+            load_before=load_before,
+            load_after=load_after,
+            runs=runs,
+            table="\n".join(table),
+        ),
+    )
     print(f"\n{out / 'bench_dask_cluster.json'}")
     return 0
 

@@ -14,6 +14,7 @@ Three ways, each on the same samples with `mdreg._core.Evaluator` (1 thread, mod
 Prints the median seconds per sample of each, the differences, and the plugin measure's own seconds
 (the call with its conversions and checks, plus matching and fit), as a Markdown table.
 """
+
 import argparse
 import statistics
 import sys
@@ -29,8 +30,7 @@ import mdreg  # noqa: E402
 from mdreg import _core  # noqa: E402
 
 _rng = np.random.default_rng(1)
-_FIXED = (_rng.uniform(20, 600, size=(500, 2)).astype(np.float32),
-          _rng.normal(size=(500, 64)).astype(np.float32))
+_FIXED = (_rng.uniform(20, 600, size=(500, 2)).astype(np.float32), _rng.normal(size=(500, 64)).astype(np.float32))
 
 
 def null(rgb, mask):
