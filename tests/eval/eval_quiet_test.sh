@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Quiet means quiet (issue 15, part 5): a held-out-like run of mdreg-eval --quiet on a far (3-5 m)
+# synthetic room, whose noisy normals make PCL's SHOT warn per keypoint and whose ICP is the slow
+# kind, prints the start line and the progress line on stderr and the summary table on stdout,
+# nothing else; what PCL would have printed is counted in the results instead.
+set -u
+. "$(dirname "$0")/../common/cli_test.sh"
+cli_test_init eval-quiet
+DS=$BIN/mdreg-dataset
+$DS synth --out "$TMP/far" --seed 2 --depth-range 3:5 2>/dev/null || fail "synth far"
+$DS ingest --catalogue "$TMP/far.h5" --scene room --a "$TMP/far/A.pcd" --b "$TMP/far/B.pcd" \
+  --meta "$TMP/far/meta.json" 2>/dev/null || fail "ingest far"
+$DS rotate --catalogue "$TMP/far.h5" --rotations -30,0,45 --quiet 2>/dev/null || fail "rotate far"
+$BIN/mdreg-eval --catalogue "$TMP/far.h5" --out "$TMP/r" --threads 2 --quiet >"$TMP/out" 2>"$TMP/err" \
+  && pass "mdreg-eval --quiet runs" || fail "mdreg-eval --quiet: $(tail -3 "$TMP/err")"
+python3 - "$TMP/out" "$TMP/err" "$TMP/r/results.csv" <<'PY' && pass "only the start line, the progress line and the summary" \
+  || fail "quiet run printed more: $(head -c 600 "$TMP/err")"
+import csv, re, sys
+# stdout: the summary table (a header, a row per measure) and where the results are.
+out = [line for line in open(sys.argv[1]).read().splitlines() if line.strip()]
+err = [r for r in re.split(r"[\r\n]", open(sys.argv[2]).read()) if r.strip()]
+ok = len(out) == 1 + 12 + 1 and out[0].split()[:3] == ["kind", "gt", "measure"]
+ok &= all(line.split()[0] == "rotation" for line in out[1:-1]) and out[-1].startswith("results: ")
+ok &= bool(err) and re.match(r"mdreg-eval: 3 sample\(s\), 2 thread\(s\); configuration goes to ", err[0]) is not None
+progress = re.compile(r"\[\s*\d+/3\] room/rot_[-+]\d{3}\.\d\d +\d+\.\d+ samples/s, ETA \d+ s\s*$")
+ok &= len(err) > 1 and all(progress.match(r) for r in err[1:])
+rows = list(csv.DictReader(open(sys.argv[3])))
+ok &= len(rows) == 3 * 12
+sys.exit(0 if ok else 1)
+PY
+cli_test_finish eval-quiet
