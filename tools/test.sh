@@ -8,6 +8,8 @@ BUILD=${MDREG_BUILD_DIR:-$ROOT/build}
 export MDREG_DATA=${MDREG_DATA:-$ROOT/../shared/data}
 export MDREG_BIN=$BUILD/bin
 status=0
+echo "== Format (tools/format.sh --check: .clang-format, .ruff.toml)"
+"$ROOT/tools/format.sh" --check || status=1
 echo "== C++ tests (ctest)"
 (cd "$BUILD" && ctest --output-on-failure -j "${MDREG_TEST_JOBS:-2}" --timeout 900) || status=1
 # Two pytest runs: tests/python and tests/bench each have their own conftest and share module names.
