@@ -45,6 +45,11 @@ IcpResult RefineByIcp(const Frame& model, const Frame& sample, const IcpOptions&
 void SettleRefinement(const IcpResult& icp, const std::string& failure, const std::string& rejection,
                       const char* fallback, Estimate* out, Json* refinement);
 
+// Vote `vote`'s weight in the winning cluster (mdv_plus.cpp), 0 when it is not a member or there is
+// no winner; members_of[k] lists cluster k's vote indices in the order of its weights.
+double WinnerWeight(const FusionResult& result, const std::vector<std::vector<std::size_t>>& members_of,
+                    std::size_t vote, bool* in_winner);
+
 Json MatrixToJson(const Eigen::MatrixXd& m);  // row-major nested arrays
 const char* ModalityName(Modality modality);
 

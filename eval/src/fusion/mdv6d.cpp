@@ -335,16 +335,8 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
   Json votes_json = Json::array();
   for (std::size_t i = 0; i < votes.size(); ++i) {
     const PoseVote& w = votes[i];
-    double weight = 0;
     bool in_winner = false;
-    if (result.winner >= 0) {
-      const auto& m = members_of[result.winner];
-      for (std::size_t j = 0; j < m.size(); ++j)
-        if (m[j] == i) {
-          in_winner = true;
-          weight = result.clusters[result.winner].weights[j];
-        }
-    }
+    const double weight = fusion_internal::WinnerWeight(result, members_of, i, &in_winner);
     votes_json.push_back({{"measure_id", w.vote.id},
                           {"measure", MeasureName(w.vote.id)},
                           {"modality", fusion_internal::ModalityName(w.vote.modality)},

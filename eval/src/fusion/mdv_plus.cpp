@@ -74,6 +74,20 @@ void SettleRefinement(const IcpResult& icp, const std::string& failure, const st
   }
 }
 
+double WinnerWeight(const FusionResult& result, const std::vector<std::vector<std::size_t>>& members_of,
+                    std::size_t vote, bool* in_winner) {
+  *in_winner = false;
+  if (result.winner < 0) return 0;
+  const std::vector<std::size_t>& m = members_of[result.winner];
+  double weight = 0;
+  for (std::size_t j = 0; j < m.size(); ++j) {
+    if (m[j] != vote) continue;
+    *in_winner = true;
+    weight = result.clusters[result.winner].weights[j];
+  }
+  return weight;
+}
+
 }  // namespace fusion_internal
 
 using fusion_internal::SigmaDeg;
@@ -260,15 +274,7 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
   for (std::size_t i = 0; i < votes.size(); ++i) {
     const WeightedVote& w = votes[i];
     bool in_winner = false;
-    double weight = 0;
-    if (result.winner >= 0) {
-      const std::vector<std::size_t>& m = members_of[result.winner];
-      for (std::size_t j = 0; j < m.size(); ++j) {
-        if (m[j] != i) continue;
-        in_winner = true;
-        weight = result.clusters[result.winner].weights[j];
-      }
-    }
+    const double weight = fusion_internal::WinnerWeight(result, members_of, i, &in_winner);
     votes_json.push_back({{"measure_id", w.vote.id},
                           {"measure", MeasureName(w.vote.id)},
                           {"modality", fusion_internal::ModalityName(w.vote.modality)},
