@@ -32,6 +32,17 @@ int PickWinner(const std::vector<VoteCluster>& clusters, bool need_both, Better 
   return winner;
 }
 
+// The winner rules, one per vote, the same in-plane and on SE(3).
+// MDv (the report): the largest cluster; ties: lower spread (then the earlier, PickWinner).
+inline bool LargerCluster(const VoteCluster& c, const VoteCluster& best) {
+  return c.members.size() > best.members.size() ||
+         (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
+}
+// MDv+: the densest mode; exact ties: more members, then lower spread (then the earlier).
+inline bool DenserMode(const VoteCluster& c, const VoteCluster& best) {
+  return c.density > best.density || (c.density == best.density && LargerCluster(c, best));
+}
+
 double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit);  // mdv_plus.cpp
 
 // Point-to-plane ICP of model onto sample from `initial` (mdv_plus.cpp): sets *failure when ICP

@@ -175,11 +175,7 @@ FusionResult MultiDescriptorVote(const std::vector<Estimate>& estimates, const V
   }
   const bool need_both = any_2d && any_3d;
   // Largest; ties: lower spread, then the earlier cluster.
-  result.winner =
-      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& best) {
-        return c.members.size() > best.members.size() ||
-               (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
-      });
+  result.winner = fusion_internal::PickWinner(result.clusters, need_both, fusion_internal::LargerCluster);
 
   out.correspondences = votes.size();
   if (votes.empty()) {

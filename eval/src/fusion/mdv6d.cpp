@@ -156,11 +156,7 @@ FusionResult MultiDescriptorVote6D(const std::vector<Estimate>& estimates, const
   bool any_2d, any_3d;
   Modalities(votes, &any_2d, &any_3d);
   const bool need_both = any_2d && any_3d;
-  result.winner =
-      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& best) {
-        return c.members.size() > best.members.size() ||
-               (c.members.size() == best.members.size() && c.spread_deg < best.spread_deg);
-      });
+  result.winner = fusion_internal::PickWinner(result.clusters, need_both, fusion_internal::LargerCluster);
   out.correspondences = votes.size();
   if (votes.empty()) {
     out.reason =
@@ -326,12 +322,7 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
     fused_of.push_back(c.T);
     sum_w_of.push_back(sum_r);
   }
-  result.winner =
-      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& b) {
-        return c.density > b.density ||
-               (c.density == b.density && (c.members.size() > b.members.size() ||
-                                           (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg)));
-      });
+  result.winner = fusion_internal::PickWinner(result.clusters, need_both, fusion_internal::DenserMode);
   Json votes_json = Json::array();
   for (std::size_t i = 0; i < votes.size(); ++i) {
     const PoseVote& w = votes[i];

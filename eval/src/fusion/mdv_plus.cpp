@@ -263,12 +263,7 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
 
   // Winner: the densest eligible mode; ties (exact) by more members, then lower spread, then the
   // lower angle (clusters are in angle order).
-  result.winner =
-      fusion_internal::PickWinner(result.clusters, need_both, [](const VoteCluster& c, const VoteCluster& b) {
-        return c.density > b.density ||
-               (c.density == b.density && (c.members.size() > b.members.size() ||
-                                           (c.members.size() == b.members.size() && c.spread_deg < b.spread_deg)));
-      });
+  result.winner = fusion_internal::PickWinner(result.clusters, need_both, fusion_internal::DenserMode);
 
   Json votes_json = Json::array();
   for (std::size_t i = 0; i < votes.size(); ++i) {
