@@ -109,6 +109,72 @@ void ExpectRecovers(const Scene& scene, double rotation_deg) {
 TEST(Features3D, EachDescriptorRecoversARotationOnMilk) { ExpectRecovers(Milk(), 25.0); }
 TEST(Features3D, EachDescriptorRecoversARotationOnGrabber) { ExpectRecovers(Grabber(), 50.0); }
 
+// PCL's own sorted kd-tree, the reference the faster one is held to.
+SearchTree3D::Ptr PclSortedTree(const PointCloud3D::ConstPtr& cloud) {
+  SearchTree3D::Ptr tree(new SearchTree3D(/*sorted=*/true));
+  tree->setInputCloud(cloud);
+  return tree;
+}
+
+// SortedTree's radius searches give pcl::search::KdTree(sorted)'s neighbours and squared
+// distances, in the same order and to the bit, at every radius the 3D chain uses (normals,
+// descriptors, FPFH, the SIFT scale space's largest), with and without max_nn; k-nearest searches
+// are untouched. On both model clouds and a noisy rotated sample, every point as a query.
+TEST(Features3D, SortedTreeGivesPclsSortedNeighbours) {
+  const Scene& milk = Milk();
+  const Sample sample = MakeSample(milk, 35.0);
+  const Features3DOptions o;
+  std::size_t ties = 0, queries = 0;
+  for (const auto& [cloud, derived] :
+       {std::make_pair(milk.model->cloud, milk.derived), std::make_pair(Grabber().model->cloud, Grabber().derived),
+        std::make_pair(sample.prepared->cloud, milk.derived)}) {
+    const SearchTree3D::Ptr want_tree = PclSortedTree(cloud);
+    const SearchTree3D::Ptr tree = SortedTree(cloud);
+    EXPECT_TRUE(tree->getSortedResults());
+    const double sift_radius =
+        3 * derived.sift_min_scale_m * std::pow(2.0, (o.sift_scales_per_octave + 1.0) / o.sift_scales_per_octave);
+    for (double radius :
+         {derived.normal_radius_m, derived.descriptor_radius_m, derived.fpfh_radius_m, sift_radius, 2 * sift_radius}) {
+      for (unsigned max_nn : {0u, 30u}) {
+        pcl::Indices want_nn, nn;
+        std::vector<float> want_d2, d2;
+        for (std::size_t i = 0; i < cloud->size(); ++i) {
+          const int want_n = want_tree->radiusSearch((*cloud)[i], radius, want_nn, want_d2, max_nn);
+          ASSERT_EQ(tree->radiusSearch((*cloud)[i], radius, nn, d2, max_nn), want_n);
+          ASSERT_EQ(nn, want_nn) << "point " << i << ", radius " << radius << ", max_nn " << max_nn;
+          ASSERT_EQ(d2.size(), want_d2.size());
+          ASSERT_EQ(std::memcmp(d2.data(), want_d2.data(), d2.size() * sizeof(float)), 0) << "point " << i;
+          for (std::size_t k = 1; k < d2.size(); ++k) ties += d2[k] == d2[k - 1];
+          ++queries;
+        }
+      }
+    }
+    pcl::Indices want_nn, nn;
+    std::vector<float> want_d2, d2;
+    for (std::size_t i = 0; i < cloud->size(); i += 7) {
+      want_tree->nearestKSearch((*cloud)[i], 25, want_nn, want_d2);
+      tree->nearestKSearch((*cloud)[i], 25, nn, d2);
+      ASSERT_EQ(nn, want_nn) << "point " << i;
+      ASSERT_EQ(d2, want_d2) << "point " << i;
+    }
+  }
+  // Equal distances occur (a voxel grid's centroids), so the ties' index order was exercised.
+  EXPECT_GT(ties, 0u) << queries << " queries";
+  std::printf("%zu radius queries, %zu equal-distance neighbour pairs\n", queries, ties);
+  // A PCL feature that switches sorting on (SHOT's local frames call setSortedResults(true)) gets
+  // the same sorted answers; sorting off gives FLANN's unsorted set.
+  const PointCloud3D::ConstPtr cloud = milk.model->cloud;
+  const SearchTree3D::Ptr tree = SortedTree(cloud);
+  tree->setSortedResults(false);
+  pcl::Indices nn, want_nn;
+  std::vector<float> d2, want_d2;
+  tree->radiusSearch((*cloud)[0], milk.derived.descriptor_radius_m, nn, d2);
+  PclSortedTree(cloud)->radiusSearch((*cloud)[0], milk.derived.descriptor_radius_m, want_nn, want_d2);
+  std::sort(nn.begin(), nn.end());
+  std::sort(want_nn.begin(), want_nn.end());
+  EXPECT_EQ(nn, want_nn);
+}
+
 // The parallel normals and SIFT keypoints are PCL's, bit for bit, at 1 and 2 threads: on both
 // scenes' model clouds and on a noisy rotated sample.
 TEST(Features3D, ParallelStagesAreExactlyPcls) {
@@ -122,14 +188,14 @@ TEST(Features3D, ParallelStagesAreExactlyPcls) {
     ASSERT_GT(cloud->size(), 1000u);
     pcl::NormalEstimation<Point3D, pcl::Normal> ne;
     ne.setInputCloud(cloud);
-    ne.setSearchMethod(SortedTree(cloud));
+    ne.setSearchMethod(PclSortedTree(cloud));
     ne.setRadiusSearch(derived.normal_radius_m);
     ne.setViewPoint(0, 0, 0);
     Normals3D want_normals;
     ne.compute(want_normals);
     pcl::SIFTKeypoint<Point3D, pcl::PointWithScale> sift;
     sift.setInputCloud(cloud);
-    sift.setSearchMethod(SortedTree(cloud));
+    sift.setSearchMethod(PclSortedTree(cloud));
     sift.setScales(static_cast<float>(derived.sift_min_scale_m), o.sift_octaves, o.sift_scales_per_octave);
     sift.setMinimumContrast(static_cast<float>(o.sift_min_contrast));
     pcl::PointCloud<pcl::PointWithScale> want_keypoints;

@@ -4,6 +4,7 @@ add_library(mdreg_features3d STATIC
   options3d.cpp
   prepare3d.cpp
   parallel3d.cpp
+  sorted_tree.cpp
   match3d.cpp
   ransac3d.cpp
 )
@@ -12,3 +13,5 @@ target_include_directories(mdreg_features3d PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/.
 target_include_directories(mdreg_features3d SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(mdreg_features3d PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(mdreg_features3d PUBLIC mdreg_core PRIVATE ${PCL_LIBRARIES} TBB::tbb)
+# The radius search's distances must round as FLANN's do (sorted_tree.cpp).
+set_source_files_properties(sorted_tree.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

@@ -91,12 +91,6 @@ void Extrema(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vec
 
 }  // namespace
 
-SearchTree3D::Ptr SortedTree(const PointCloud3D::ConstPtr& cloud) {
-  SearchTree3D::Ptr tree(new SearchTree3D(/*sorted=*/true));
-  tree->setInputCloud(cloud);
-  return tree;
-}
-
 Normals3D ParallelNormals(const PointCloud3D::ConstPtr& cloud, const SearchTree3D::Ptr& tree, double radius_m,
                           const Eigen::Vector3f& viewpoint) {
   std::vector<Normals3D> parts(Chunks(cloud->size()));

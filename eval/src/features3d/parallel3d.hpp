@@ -2,16 +2,10 @@
 // exactly PCL's arithmetic: the same normals and the same SIFT keypoints, bit for bit, for any
 // thread count (tests/eval/features3d_test.cpp compares both with PCL's own classes).
 #pragma once
-#include <pcl/search/kdtree.h>
-
 #include "features3d/features3d_internal.hpp"
+#include "features3d/sorted_tree.hpp"
 
 namespace mdreg::eval {
-
-using SearchTree3D = pcl::search::KdTree<Point3D>;
-
-// A sorted kd-tree over the cloud (sorted results: both stages rely on distance order).
-SearchTree3D::Ptr SortedTree(const PointCloud3D::ConstPtr& cloud);
 
 // pcl::NormalEstimation over every point of `cloud` with the given radius and viewpoint: the
 // points are split into fixed chunks, each described by its own NormalEstimation sharing `tree`

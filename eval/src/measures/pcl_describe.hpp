@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 
+#include "features3d/parallel3d.hpp"
 #include "mdreg/descriptor.hpp"
 
 namespace mdreg::eval {
@@ -19,7 +20,7 @@ Descriptors3DOut DescribeWithPcl(Estimator& est, const Cloud3D& cloud, double ra
   Descriptors3DOut out;
   out.dims = kDims;
   if (cloud.keypoints == 0) return out;
-  using Point = pcl::PointXYZRGBA;
+  using Point = Point3D;
   pcl::PointCloud<Point>::Ptr points(new pcl::PointCloud<Point>);
   pcl::PointCloud<pcl::Normal>::Ptr normals(new pcl::PointCloud<pcl::Normal>);
   points->resize(cloud.points);
@@ -39,8 +40,7 @@ Descriptors3DOut DescribeWithPcl(Estimator& est, const Cloud3D& cloud, double ra
     n.normal_z = cloud.normals[3 * i + 2];
   }
   pcl::IndicesPtr indices(new pcl::Indices(cloud.keypoint_indices, cloud.keypoint_indices + cloud.keypoints));
-  pcl::search::KdTree<Point>::Ptr tree(new pcl::search::KdTree<Point>(/*sorted=*/true));
-  tree->setInputCloud(points);
+  const SearchTree3D::Ptr tree = SortedTree(points);  // PCL's sorted kd-tree's results, faster
   est.setInputCloud(points);
   est.setInputNormals(normals);
   est.setIndices(indices);

@@ -1,0 +1,237 @@
+// Compiled with -ffp-contract=off (CMakeLists.txt): the squared distance must round as FLANN's
+// L2_Simple does, one multiply and one add at a time.
+#include "features3d/sorted_tree.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+
+namespace mdreg::eval {
+namespace {
+
+// Cells are this much larger than the radius, so that a neighbour is never two cells away
+// whatever the rounding of its cell's coordinates.
+constexpr double kCellMargin = 1.001;
+// A grid of more cells than this (a tiny radius over a large cloud) is not built: FLANN searches.
+constexpr double kMaxCells = 4294967295.0;
+
+float HighFloat(std::uint64_t key) {
+  const std::uint32_t bits = static_cast<std::uint32_t>(key >> 32);
+  float f;
+  std::memcpy(&f, &bits, sizeof f);
+  return f;
+}
+
+// Ascending 64-bit keys whose high words are non-negative floats' bits (squared distances): a
+// bucket sort on the distance, one bucket per key, followed by an insertion sort, which only has
+// to order keys within a bucket. A neighbourhood's squared distances are spread about evenly up to
+// its radius squared (points on a surface), so the buckets stay small; the result is sorted for
+// any spread. Short lists go to std::sort.
+void SortKeys(std::vector<std::uint64_t>* keys) {
+  const std::size_t n = keys->size();
+  if (n <= 32) {
+    std::sort(keys->begin(), keys->end());
+    return;
+  }
+  float top = 0.0f;
+  for (const std::uint64_t k : *keys) top = std::max(top, HighFloat(k));
+  if (!(top > 0.0f)) {
+    std::sort(keys->begin(), keys->end());
+    return;
+  }
+  thread_local std::vector<std::uint64_t> scratch;
+  thread_local std::vector<std::uint32_t> start;
+  scratch.resize(n);
+  start.assign(n + 1, 0);
+  const float scale = static_cast<float>(n) / top;  // x * scale is monotone in x
+  auto bucket = [&](std::uint64_t k) { return std::min<std::size_t>(n - 1, HighFloat(k) * scale); };
+  for (const std::uint64_t k : *keys) ++start[bucket(k) + 1];
+  for (std::size_t b = 0; b < n; ++b) start[b + 1] += start[b];
+  for (const std::uint64_t k : *keys) scratch[start[bucket(k)]++] = k;
+  std::uint64_t* out = keys->data();
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint64_t k = scratch[i];
+    std::size_t j = i;
+    for (; j > 0 && out[j - 1] > k; --j) out[j] = out[j - 1];
+    out[j] = k;
+  }
+}
+
+std::uint64_t Key(float sqr_distance, pcl::index_t index) {
+  std::uint32_t bits;  // a non-negative float's bits order as the float does
+  std::memcpy(&bits, &sqr_distance, sizeof bits);
+  return (static_cast<std::uint64_t>(bits) << 32) | static_cast<std::uint32_t>(index);
+}
+
+void Unpack(const std::vector<std::uint64_t>& keys, pcl::Indices* indices, std::vector<float>* sqr_distances) {
+  indices->resize(keys.size());
+  sqr_distances->resize(keys.size());
+  for (std::size_t i = 0; i < keys.size(); ++i) {
+    const std::uint32_t bits = static_cast<std::uint32_t>(keys[i] >> 32);
+    std::memcpy(&(*sqr_distances)[i], &bits, sizeof bits);
+    (*indices)[i] = static_cast<pcl::index_t>(static_cast<std::uint32_t>(keys[i]));
+  }
+}
+
+}  // namespace
+
+// The cloud's finite points bucketed by cell, cells in x-fastest order: the 3 cells of a row
+// (x - 1 .. x + 1) are one contiguous range.
+struct SortedSearchTree3D::Grid {
+  double radius = 0, cell = 0;
+  double min_x = 0, min_y = 0, min_z = 0;
+  std::int64_t nx = 0, ny = 0, nz = 0;
+  std::vector<std::uint32_t> cell_of;  // ascending
+  std::vector<float> x, y, z;          // in cell order
+  std::vector<pcl::index_t> index;     // into the cloud
+
+  std::int64_t CellX(double v) const { return static_cast<std::int64_t>(std::floor((v - min_x) / cell)); }
+  std::int64_t CellY(double v) const { return static_cast<std::int64_t>(std::floor((v - min_y) / cell)); }
+  std::int64_t CellZ(double v) const { return static_cast<std::int64_t>(std::floor((v - min_z) / cell)); }
+
+  // Null when the grid would be too fine for 32-bit cell numbers.
+  static std::shared_ptr<const Grid> Build(const PointCloud3D& cloud, double radius) {
+    auto g = std::make_shared<Grid>();
+    g->radius = radius;
+    g->cell = radius * kCellMargin;
+    double lo[3] = {std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
+                    std::numeric_limits<double>::max()};
+    double hi[3] = {-lo[0], -lo[0], -lo[0]};
+    std::size_t finite = 0;
+    for (const Point3D& p : cloud) {
+      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) continue;
+      ++finite;
+      const double v[3] = {p.x, p.y, p.z};
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], v[a]);
+        hi[a] = std::max(hi[a], v[a]);
+      }
+    }
+    if (!(g->cell > 0) || !std::isfinite(g->cell) || finite == 0) return nullptr;
+    const double cells[3] = {std::floor((hi[0] - lo[0]) / g->cell) + 1, std::floor((hi[1] - lo[1]) / g->cell) + 1,
+                             std::floor((hi[2] - lo[2]) / g->cell) + 1};
+    if (!(cells[0] * cells[1] * cells[2] <= kMaxCells)) return nullptr;
+    g->min_x = lo[0];
+    g->min_y = lo[1];
+    g->min_z = lo[2];
+    g->nx = static_cast<std::int64_t>(cells[0]);
+    g->ny = static_cast<std::int64_t>(cells[1]);
+    g->nz = static_cast<std::int64_t>(cells[2]);
+    std::vector<std::uint64_t> order;
+    order.reserve(finite);
+    for (std::size_t i = 0; i < cloud.size(); ++i) {
+      const Point3D& p = cloud[i];
+      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) continue;
+      const std::int64_t cx = std::clamp<std::int64_t>(g->CellX(p.x), 0, g->nx - 1);
+      const std::int64_t cy = std::clamp<std::int64_t>(g->CellY(p.y), 0, g->ny - 1);
+      const std::int64_t cz = std::clamp<std::int64_t>(g->CellZ(p.z), 0, g->nz - 1);
+      const std::uint64_t c = static_cast<std::uint64_t>((cz * g->ny + cy) * g->nx + cx);
+      order.push_back((c << 32) | static_cast<std::uint32_t>(i));
+    }
+    std::sort(order.begin(), order.end());
+    g->cell_of.reserve(order.size());
+    g->x.reserve(order.size());
+    g->y.reserve(order.size());
+    g->z.reserve(order.size());
+    g->index.reserve(order.size());
+    for (const std::uint64_t o : order) {
+      const std::uint32_t i = static_cast<std::uint32_t>(o);
+      g->cell_of.push_back(static_cast<std::uint32_t>(o >> 32));
+      g->x.push_back(cloud[i].x);
+      g->y.push_back(cloud[i].y);
+      g->z.push_back(cloud[i].z);
+      g->index.push_back(static_cast<pcl::index_t>(i));
+    }
+    return g;
+  }
+
+  // Every point with (q - p)^2 summed over x, y, z in float, in that order, below r2: FLANN's
+  // L2_Simple and its radius test. Appended as keys (distance bits, index).
+  void Search(const Point3D& q, float r2, std::vector<std::uint64_t>* out) const {
+    const std::int64_t cx = CellX(q.x), cy = CellY(q.y), cz = CellZ(q.z);
+    const std::int64_t x0 = std::max<std::int64_t>(cx - 1, 0), x1 = std::min<std::int64_t>(cx + 1, nx - 1);
+    if (x0 > x1) return;
+    for (std::int64_t rz = std::max<std::int64_t>(cz - 1, 0); rz <= std::min<std::int64_t>(cz + 1, nz - 1); ++rz)
+      for (std::int64_t ry = std::max<std::int64_t>(cy - 1, 0); ry <= std::min<std::int64_t>(cy + 1, ny - 1); ++ry) {
+        const std::uint32_t row = static_cast<std::uint32_t>((rz * ny + ry) * nx);
+        const auto b = std::lower_bound(cell_of.begin(), cell_of.end(), row + static_cast<std::uint32_t>(x0));
+        const auto e = std::upper_bound(b, cell_of.end(), row + static_cast<std::uint32_t>(x1));
+        for (std::size_t j = b - cell_of.begin(), end = e - cell_of.begin(); j < end; ++j) {
+          float d = 0.0f;
+          float t = q.x - x[j];
+          d += t * t;
+          t = q.y - y[j];
+          d += t * t;
+          t = q.z - z[j];
+          d += t * t;
+          if (d < r2) out->push_back(Key(d, index[j]));
+        }
+      }
+  }
+};
+
+SortedSearchTree3D::SortedSearchTree3D() : SearchTree3D(/*sorted=*/true) { tree_->setSortedResults(false); }
+SortedSearchTree3D::~SortedSearchTree3D() = default;
+
+void SortedSearchTree3D::setInputCloud(const PointCloudConstPtr& cloud, const IndicesConstPtr& indices) {
+  SearchTree3D::setInputCloud(cloud, indices);
+  std::atomic_store(&grid_, std::shared_ptr<const Grid>());
+  // Over an index subset FLANN's tie order follows the subset's order, not the cloud's: FLANN
+  // sorts.
+  use_grid_ = !indices && cloud;
+  tree_->setSortedResults(!use_grid_);
+}
+
+void SortedSearchTree3D::setSortedResults(bool sorted) { sorted_results_ = sorted; }
+
+std::shared_ptr<const SortedSearchTree3D::Grid> SortedSearchTree3D::GridFor(double radius) const {
+  std::shared_ptr<const Grid> g = std::atomic_load(&grid_);
+  if (g && g->radius == radius) return g;
+  g = Grid::Build(*input_, radius);  // two threads may both build it: the same grid
+  if (g) std::atomic_store(&grid_, g);
+  return g;
+}
+
+int SortedSearchTree3D::radiusSearch(const Point3D& point, double radius, pcl::Indices& k_indices,
+                                     std::vector<float>& k_sqr_distances, unsigned int max_nn) const {
+  const std::shared_ptr<const Grid> grid = use_grid_ && radius > 0 ? GridFor(radius) : nullptr;
+  if (!grid) {
+    // FLANN: sorted already over an index subset; otherwise unsorted, sorted here. With max_nn
+    // set, FLANN keeps the max_nn smallest (distance, index) pairs whether or not it sorts.
+    const int n = tree_->radiusSearch(point, radius, k_indices, k_sqr_distances, max_nn);
+    if (sorted_results_ && use_grid_) SortNeighbours(&k_indices, &k_sqr_distances);
+    return n;
+  }
+  thread_local std::vector<std::uint64_t> keys;
+  keys.clear();
+  grid->Search(point, static_cast<float>(radius * radius), &keys);  // PCL's cast of the radius
+  if (sorted_results_ || (max_nn > 0 && max_nn < keys.size())) SortKeys(&keys);
+  if (max_nn > 0 && max_nn < keys.size()) keys.resize(max_nn);  // the max_nn nearest, as FLANN's
+  Unpack(keys, &k_indices, &k_sqr_distances);
+  return static_cast<int>(keys.size());
+}
+
+void SortNeighbours(pcl::Indices* indices, std::vector<float>* sqr_distances) {
+  const std::size_t n = indices->size();
+  if (n < 2) return;
+  thread_local std::vector<std::uint64_t> keys;
+  keys.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const float d = (*sqr_distances)[i];
+    if (!(d >= 0.0f)) throw std::logic_error("SortNeighbours: a squared distance is negative or NaN");
+    keys[i] = Key(d, (*indices)[i]);
+  }
+  SortKeys(&keys);
+  Unpack(keys, indices, sqr_distances);
+}
+
+SearchTree3D::Ptr SortedTree(const PointCloud3D::ConstPtr& cloud) {
+  SearchTree3D::Ptr tree(new SortedSearchTree3D);
+  tree->setInputCloud(cloud);
+  return tree;
+}
+
+}  // namespace mdreg::eval
