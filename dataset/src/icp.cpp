@@ -229,30 +229,38 @@ struct Target {
     const int half = std::max(2, (kProjectiveHalfWindowPx + step - 1) / step);
     if (gu < -half || gv < -half || gu >= grid_w + half || gv >= grid_h + half) return -1;
     const Eigen::Vector3f pf = p.cast<float>();
-    std::ptrdiff_t best = -1;  // cell
-    float best_d2 = max_d2;
     const int x0 = std::max(0, gu - half), x1 = std::min(grid_w - 1, gu + half);
-    for (int y = std::max(0, gv - half); y <= std::min(grid_h - 1, gv + half); ++y) {
-      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * grid_w;
-      const float *cx = cell_x.data() + row + x0, *cy = cell_y.data() + row + x0, *cz = cell_z.data() + row + x0;
-      const int n = x1 - x0 + 1;
-      // Distances first, in a branch-free loop the compiler vectorises; each is
-      // (points[j] - pf).squaredNorm() term for term (Eigen sums x^2 + (y^2 + z^2)): the same bits.
-      float d2[kMaxWindowCells];
+    const int y0 = std::max(0, gv - half), y1 = std::min(grid_h - 1, gv + half);
+    if (x0 > x1 || y0 > y1) return -1;
+    const int n = x1 - x0 + 1;
+    // The window's distances first, row by row in a branch-free loop the compiler vectorises;
+    // each is (points[j] - pf).squaredNorm() term for term (Eigen sums x^2 + (y^2 + z^2)): the
+    // same bits.
+    float d2[kMaxWindowCells * kMaxWindowCells];
+    int cells = 0;
+    for (int y = y0; y <= y1; ++y, cells += n) {
+      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * grid_w + x0;
+      const float *cx = cell_x.data() + row, *cy = cell_y.data() + row, *cz = cell_z.data() + row;
+      float* d = d2 + cells;
       for (int i = 0; i < n; ++i) {
         const float dx = cx[i] - pf.x(), dy = cy[i] - pf.y(), dz = cz[i] - pf.z();
-        d2[i] = dx * dx + (dy * dy + dz * dz);
-      }
-      for (int i = 0; i < n; ++i) {
-        if (d2[i] <= best_d2) {
-          best_d2 = d2[i];
-          best = row + x0 + i;
-        }
+        d[i] = dx * dx + (dy * dy + dz * dz);
       }
     }
-    if (best < 0) return -1;
+    // The nearest is the last cell in scan order at the smallest distance, if that is within
+    // max_d2 (what a scan keeping every d2 <= the best so far picks). The minimum without
+    // branches, over four running minima; NaN and +inf (empty cells) never win.
+    float m[4] = {max_d2, max_d2, max_d2, max_d2};
+    int k = 0;
+    for (; k + 4 <= cells; k += 4)
+      for (int l = 0; l < 4; ++l) m[l] = d2[k + l] < m[l] ? d2[k + l] : m[l];
+    for (; k < cells; ++k) m[0] = d2[k] < m[0] ? d2[k] : m[0];
+    const float best_d2 = std::min(std::min(m[0], m[1]), std::min(m[2], m[3]));
+    int best = cells - 1;
+    while (best >= 0 && !(d2[best] == best_d2)) --best;
+    if (best < 0) return -1;  // nothing within max_d2 (max_d2 itself is attained by equality)
     *d2_out = best_d2;
-    return grid[best];
+    return grid[static_cast<std::ptrdiff_t>(y0 + best / n) * grid_w + x0 + best % n];
   }
 };
 
