@@ -272,8 +272,9 @@ struct StageResult {
 };
 
 // Iterates point-to-plane steps on `source` against `target`, updating T in place.
-StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t stride, bool projective, Target& target,
-                     double max_distance_m, int max_iterations, double tol_rad, double tol_m, Eigen::Matrix4d& T) {
+StageResult RunStage(const std::vector<Eigen::Vector3f>& source, std::size_t stride, bool projective,
+                     const Target& target, double max_distance_m, int max_iterations, double tol_rad, double tol_m,
+                     Eigen::Matrix4d& T) {
   StageResult r;
   const float max_d2 = static_cast<float>(max_distance_m * max_distance_m);
   // Fine stage: after the first iteration, pairs whose point-to-plane residual exceeds
@@ -388,26 +389,32 @@ IcpOptions IcpOptionsForDepth(const Frame& frame, IcpOptions base, double factor
   return base;
 }
 
-IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOptions& options,
-                          const Eigen::Matrix4d& initial) {
+// The target side, prepared once: sampled, with normals and boundary, thinned by the optional
+// voxel grid, indexed for both stages' searches.
+struct IcpTarget {
+  IcpOptions options;  // the fields it was prepared with (see SameTargetFields)
+  Target tgt;
+  double seconds = 0;
+};
+
+namespace {
+
+// The options a prepared target depends on.
+bool SameTargetFields(const IcpOptions& a, const IcpOptions& b) {
+  return a.pixel_step == b.pixel_step && a.voxel_m == b.voxel_m && a.max_depth_m == b.max_depth_m &&
+         a.normal_radius_m == b.normal_radius_m;
+}
+
+}  // namespace
+
+std::shared_ptr<const IcpTarget> PrepareIcpTarget(const Frame& target, const IcpOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   options.Check();
-  source.Check("ICP source");
   target.Check("ICP target");
-  IcpResult result;
-  result.T_target_from_source = initial;
-  auto finish = [&](const std::string& reason) {
-    result.reason = reason;
-    result.converged = reason.empty();
-    result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return result;
-  };
-  if (!initial.allFinite()) return finish("initial transform is not finite");
-
-  const Sampled src_grid = SampleOrganized(source, options.pixel_step, options.max_depth_m);
+  auto prepared = std::make_shared<IcpTarget>();
+  prepared->options = options;
+  Target& tgt = prepared->tgt;
   const Sampled tgt_grid = SampleOrganized(target, options.pixel_step, options.max_depth_m);
-  std::vector<Eigen::Vector3f> src = src_grid.points;
-  Target tgt;
   {
     std::vector<Eigen::Vector3f> normals =
         OrganizedNormals(tgt_grid, target.intrinsics.fx, options.pixel_step, options.normal_radius_m);
@@ -431,7 +438,6 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
     tgt.IndexCells();
   }
   if (options.voxel_m > 0) {
-    src = VoxelDownsample(src, options.voxel_m);
     // The target keeps its organized normals; a voxel grid on it only thins it.
     std::vector<Eigen::Vector3f> kept = VoxelDownsample(tgt.points, options.voxel_m);
     if (kept.size() < tgt.points.size()) {
@@ -459,16 +465,51 @@ IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOpt
       tgt.grid.clear();
     }
   }
+  if (tgt.points.size() >= kMinPoints) {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr tgt_cloud(new pcl::PointCloud<pcl::PointXYZ>);
+    tgt_cloud->reserve(tgt.points.size());
+    for (const auto& p : tgt.points) tgt_cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+    tgt.tree.setInputCloud(tgt_cloud);
+  }
+  prepared->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return prepared;
+}
+
+IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOptions& options,
+                          const Eigen::Matrix4d& initial) {
+  options.Check();
+  source.Check("ICP source");
+  return PointToPlaneIcp(source, *PrepareIcpTarget(target, options), options, initial);
+}
+
+IcpResult PointToPlaneIcp(const Frame& source, const IcpTarget& target, const IcpOptions& options,
+                          const Eigen::Matrix4d& initial) {
+  const auto t0 = std::chrono::steady_clock::now();
+  options.Check();
+  source.Check("ICP source");
+  if (!SameTargetFields(options, target.options))
+    throw Error(
+        "PointToPlaneIcp: the target was prepared with other pixel_step, voxel_m, max_depth_m or "
+        "normal_radius_m than the options given");
+  IcpResult result;
+  result.T_target_from_source = initial;
+  auto finish = [&](const std::string& reason) {
+    result.reason = reason;
+    result.converged = reason.empty();
+    result.seconds = target.seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return result;
+  };
+  if (!initial.allFinite()) return finish("initial transform is not finite");
+
+  const Sampled src_grid = SampleOrganized(source, options.pixel_step, options.max_depth_m);
+  std::vector<Eigen::Vector3f> src = src_grid.points;
+  const Target& tgt = target.tgt;
+  if (options.voxel_m > 0) src = VoxelDownsample(src, options.voxel_m);
   result.source_points = src.size();
   result.target_points = tgt.points.size();
   if (src.size() < kMinPoints) return finish("source has only " + std::to_string(src.size()) + " usable points");
   if (tgt.points.size() < kMinPoints)
     return finish("target has only " + std::to_string(tgt.points.size()) + " points with a normal");
-
-  pcl::PointCloud<pcl::PointXYZ>::Ptr tgt_cloud(new pcl::PointCloud<pcl::PointXYZ>);
-  tgt_cloud->reserve(tgt.points.size());
-  for (const auto& p : tgt.points) tgt_cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  tgt.tree.setInputCloud(tgt_cloud);
 
   Eigen::Matrix4d T = initial;
   if (options.coarse_correspondence_m > 0) {

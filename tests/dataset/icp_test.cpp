@@ -83,6 +83,44 @@ TEST(Icp, IsDeterministic) {
   EXPECT_EQ(r1.iterations, r2.iterations);
 }
 
+// A target prepared ahead (PrepareIcpTarget) gives the one-call result bit for bit, reused across
+// sources and initial guesses, with and without the voxel grid; other target options are refused.
+TEST(Icp, PreparedTargetGivesTheSameResult) {
+  const Frame a = LoadPcd(test::MilkPcd());
+  const Frame b = RotateFrame(SynthesizeKinectB(a, KinectNoiseOptions{}), 4.0);
+  for (const double voxel_m : {0.0, 0.01}) {
+    IcpOptions options;
+    options.voxel_m = voxel_m;
+    const std::shared_ptr<const IcpTarget> prepared = PrepareIcpTarget(b, options);
+    for (const double start_deg : {0.0, 3.0}) {
+      const Eigen::Matrix4d initial = RotationAboutOpticalAxis(start_deg);
+      const IcpResult want = PointToPlaneIcp(a, b, options, initial);
+      const IcpResult got = PointToPlaneIcp(a, *prepared, options, initial);
+      ASSERT_TRUE(want.converged) << want.reason;
+      EXPECT_EQ(got.T_target_from_source, want.T_target_from_source) << "voxel " << voxel_m;
+      EXPECT_EQ(got.fitness, want.fitness);
+      EXPECT_EQ(got.rmse_m, want.rmse_m);
+      EXPECT_EQ(got.iterations, want.iterations);
+      EXPECT_EQ(got.target_points, want.target_points);
+      EXPECT_GE(got.seconds, 0.0);
+    }
+    // Iterations and distances are the run's, not the target's: they may differ.
+    IcpOptions run = options;
+    run.max_iterations = 60;
+    run.max_correspondence_m = 0.08;
+    EXPECT_EQ(PointToPlaneIcp(a, *prepared, run).T_target_from_source, PointToPlaneIcp(a, b, run).T_target_from_source);
+    IcpOptions other = options;
+    other.pixel_step = 4;
+    EXPECT_THROW(PointToPlaneIcp(a, *prepared, other), Error);
+  }
+  // A target without usable depth prepares, and the run says why it cannot.
+  Frame empty = a;
+  std::fill(empty.xyz.begin(), empty.xyz.end(), kInvalidDepth);
+  const IcpResult r = PointToPlaneIcp(a, *PrepareIcpTarget(empty, IcpOptions{}), IcpOptions{});
+  EXPECT_FALSE(r.converged);
+  EXPECT_NE(r.reason.find("target"), std::string::npos) << r.reason;
+}
+
 TEST(Icp, VoxelOptionWorks) {
   const Frame a = LoadPcd(test::MilkPcd());
   const Frame b = RotateFrame(SynthesizeKinectB(a, KinectNoiseOptions{}), 2.0);

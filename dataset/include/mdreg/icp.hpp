@@ -2,6 +2,7 @@
 // between two snapshots and to refine fused estimates.
 #pragma once
 #include <Eigen/Core>
+#include <memory>
 #include <string>
 
 #include "mdreg/frame.hpp"
@@ -38,7 +39,7 @@ struct IcpResult {
   double rmse_m = 0;   // over those partners
   int iterations = 0;
   std::size_t source_points = 0, target_points = 0;
-  double seconds = 0;
+  double seconds = 0;  // the run, plus the target's preparation wherever that ran
 };
 
 // The association distances scaled to the frame's depth: at least `factor` Kinect axial sigmas
@@ -48,6 +49,15 @@ struct IcpResult {
 IcpOptions IcpOptionsForDepth(const Frame& frame, IcpOptions base = {}, double factor = 4.0);
 
 IcpResult PointToPlaneIcp(const Frame& source, const Frame& target, const IcpOptions& options,
+                          const Eigen::Matrix4d& initial = Eigen::Matrix4d::Identity());
+
+// The target's half of that work (sampling, normals, boundary, search structures), which depends
+// only on the target frame and on options' pixel_step, voxel_m, max_depth_m and normal_radius_m:
+// prepared ahead, for instance while other work runs, it gives the same result as above.
+struct IcpTarget;
+std::shared_ptr<const IcpTarget> PrepareIcpTarget(const Frame& target, const IcpOptions& options);
+// Throws mdreg::Error if `target` was prepared with other values of those four fields.
+IcpResult PointToPlaneIcp(const Frame& source, const IcpTarget& target, const IcpOptions& options,
                           const Eigen::Matrix4d& initial = Eigen::Matrix4d::Identity());
 
 }  // namespace mdreg

@@ -3,6 +3,7 @@
 // tasks on an arena of --threads), the combinations, and the votes. Every task is deterministic
 // and seeded from (base seed, sample id, measure id), so results are bit-identical for any
 // thread count.
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
@@ -352,6 +353,18 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
           e.seconds += b.features.seconds + match_seconds;
         }
       });
+    // MDv+'s ICP target (the sample frame) depends on nothing the measures compute: prepared here,
+    // beside the features, rather than after the votes. Should it fail, MDv+ prepares it itself
+    // and reports why.
+    std::shared_ptr<const IcpTarget> icp_target;
+    if (Contains(wanted, eval::kMdvPlus) && model->mdv_plus.refine)
+      g.run([&] {
+        try {
+          icp_target = PrepareIcpTarget(sample.frame, model->mdv_plus.icp);
+        } catch (const std::exception&) {
+          icp_target.reset();
+        }
+      });
     // 3D: one prepared cloud (shared keypoints, every wanted descriptor), then the rigid fits.
     if (!d3.empty())
       g.run([&] {
@@ -528,8 +541,8 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
         const auto tm = Clock::now();
         eval::Estimate& e = est.at(eval::kMdvPlus);
         try {
-          e = six_dof ? eval::MdvPlus6D(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate
-                      : eval::MdvPlus(votes_plus, scene.a, sample.frame, model->mdv_plus).estimate;
+          e = six_dof ? eval::MdvPlus6D(votes_plus, scene.a, sample.frame, model->mdv_plus, icp_target.get()).estimate
+                      : eval::MdvPlus(votes_plus, scene.a, sample.frame, model->mdv_plus, icp_target.get()).estimate;
           e.details["model2d_votes"] =
               six_dof ? std::string("pose2d ") + eval::ToString(c.pose2d.method) : eval::ToString(model2d_plus);
           if (!model->mdv_plus.refine && c.mdv_plus.refine)
@@ -563,14 +576,28 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
 
   const std::shared_ptr<Model> model_hold = ModelFor(scene);  // cached by now
   const std::vector<Eigen::Vector3d>& model_points = model_hold->points;
-  for (int mid : selected) {
+  // A 3D or fused estimate is its pose; a 2D one has a pose when its pose fit succeeded.
+  auto has_pose_of = [&](int mid) {
+    const eval::Estimate& e = est.at(mid);
+    return e.ok && e.T_sample_from_a.allFinite() && (Info(mid).modality != Modality::k2D || e.has_pose);
+  };
+  // The true RMSE over all of A's points, one measure per task (each is its own sum).
+  std::vector<double> rmse(selected.size(), kNaN);
+  if (T_gt.allFinite())
+    arena.execute([&] {
+      tbb::parallel_for(std::size_t(0), selected.size(), [&](std::size_t k) {
+        if (has_pose_of(selected[k]))
+          rmse[k] = eval::PointRmseM(model_points, est.at(selected[k]).T_sample_from_a, T_gt);
+      });
+    });
+  for (std::size_t k = 0; k < selected.size(); ++k) {
+    const int mid = selected[k];
     const eval::Estimate& e = est.at(mid);
     const MeasureInfo& m = Info(mid);
     MeasureResult r;
     r.measure_id = mid;
     r.measure = m.name;
-    // A 3D or fused estimate is its pose; a 2D one has a pose when its pose fit succeeded.
-    const bool has_pose = e.ok && e.T_sample_from_a.allFinite() && (m.modality != Modality::k2D || e.has_pose);
+    const bool has_pose = has_pose_of(mid);
     r.ok = six_dof ? has_pose : e.ok && std::isfinite(e.rotation_deg);
     r.reason = r.ok ? "" : (e.reason.empty() ? (six_dof ? "no pose" : "no rotation") : e.reason);
     r.computed_rotation_deg = r.ok ? e.rotation_deg : kNaN;
@@ -587,7 +614,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     if (has_pose && T_gt.allFinite()) {
       r.rre_deg = eval::RotationErrorDeg(r.T_sample_from_a.topLeftCorner<3, 3>(), T_gt.topLeftCorner<3, 3>());
       r.rte_m = eval::TranslationErrorM(r.T_sample_from_a.topRightCorner<3, 1>(), T_gt.topRightCorner<3, 1>());
-      r.rmse_m = eval::PointRmseM(model_points, r.T_sample_from_a, T_gt);
+      r.rmse_m = rmse[k];
     }
     if (e.details.contains("ir_gt") && e.details["ir_gt"].is_number()) r.ir_gt = e.details["ir_gt"].get<double>();
     r.details = e.details;

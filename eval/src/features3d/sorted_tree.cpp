@@ -177,12 +177,23 @@ SortedSearchTree3D::SortedSearchTree3D() : SearchTree3D(/*sorted=*/true) { tree_
 SortedSearchTree3D::~SortedSearchTree3D() = default;
 
 void SortedSearchTree3D::setInputCloud(const PointCloudConstPtr& cloud, const IndicesConstPtr& indices) {
-  SearchTree3D::setInputCloud(cloud, indices);
+  std::lock_guard<std::mutex> lock(mutex_);
+  input_ = cloud;
+  indices_ = indices;
   std::atomic_store(&grid_, std::shared_ptr<const Grid>());
   // Over an index subset FLANN's tie order follows the subset's order, not the cloud's: FLANN
   // sorts.
   use_grid_ = !indices && cloud;
   tree_->setSortedResults(!use_grid_);
+  flann_built_ = false;
+}
+
+void SortedSearchTree3D::BuildFlann() const {
+  if (flann_built_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (flann_built_) return;
+  tree_->setInputCloud(input_, indices_);
+  flann_built_ = true;
 }
 
 void SortedSearchTree3D::setSortedResults(bool sorted) { sorted_results_ = sorted; }
@@ -190,9 +201,19 @@ void SortedSearchTree3D::setSortedResults(bool sorted) { sorted_results_ = sorte
 std::shared_ptr<const SortedSearchTree3D::Grid> SortedSearchTree3D::GridFor(double radius) const {
   std::shared_ptr<const Grid> g = std::atomic_load(&grid_);
   if (g && g->radius == radius) return g;
-  g = Grid::Build(*input_, radius);  // two threads may both build it: the same grid
+  // One build: a thread arriving meanwhile waits for it rather than building its own.
+  std::lock_guard<std::mutex> lock(mutex_);
+  g = std::atomic_load(&grid_);
+  if (g && g->radius == radius) return g;
+  g = Grid::Build(*input_, radius);
   if (g) std::atomic_store(&grid_, g);
   return g;
+}
+
+int SortedSearchTree3D::nearestKSearch(const Point3D& point, int k, pcl::Indices& k_indices,
+                                       std::vector<float>& k_sqr_distances) const {
+  BuildFlann();
+  return tree_->nearestKSearch(point, k, k_indices, k_sqr_distances);
 }
 
 int SortedSearchTree3D::radiusSearch(const Point3D& point, double radius, pcl::Indices& k_indices,
@@ -201,6 +222,7 @@ int SortedSearchTree3D::radiusSearch(const Point3D& point, double radius, pcl::I
   if (!grid) {
     // FLANN: sorted already over an index subset; otherwise unsorted, sorted here. With max_nn
     // set, FLANN keeps the max_nn smallest (distance, index) pairs whether or not it sorts.
+    BuildFlann();
     const int n = tree_->radiusSearch(point, radius, k_indices, k_sqr_distances, max_nn);
     if (sorted_results_ && use_grid_) SortNeighbours(&k_indices, &k_sqr_distances);
     return n;

@@ -4,7 +4,9 @@
 #pragma once
 #include <pcl/search/kdtree.h>
 
+#include <atomic>
 #include <memory>
+#include <mutex>
 #include <vector>
 
 #include "features3d/features3d_internal.hpp"
@@ -20,7 +22,8 @@ using SearchTree3D = pcl::search::KdTree<Point3D>;
 //   radius, built once per tree and radius) and keeps every point whose squared distance,
 //   computed as FLANN's L2_Simple computes it, is below (float) radius^2: FLANN's exact set.
 // - The neighbours are then sorted as FLANN sorts them, by distance and then index.
-// - k-nearest searches, and trees over an index subset, are FLANN's own.
+// - k-nearest searches, and trees over an index subset, are FLANN's own; FLANN's tree is built on
+//   the first search that needs it (FPFH's and SHOT's trees never do).
 class SortedSearchTree3D : public SearchTree3D {
  public:
   SortedSearchTree3D();
@@ -30,12 +33,18 @@ class SortedSearchTree3D : public SearchTree3D {
   void setSortedResults(bool sorted) override;
   int radiusSearch(const Point3D& point, double radius, pcl::Indices& k_indices, std::vector<float>& k_sqr_distances,
                    unsigned int max_nn = 0) const override;
+  int nearestKSearch(const Point3D& point, int k, pcl::Indices& k_indices,
+                     std::vector<float>& k_sqr_distances) const override;
+  using SearchTree3D::nearestKSearch;
   using SearchTree3D::radiusSearch;
 
  private:
   struct Grid;
   std::shared_ptr<const Grid> GridFor(double radius) const;
-  bool use_grid_ = false;                   // a whole cloud, not an index subset
+  void BuildFlann() const;
+  bool use_grid_ = false;  // a whole cloud, not an index subset
+  mutable std::mutex mutex_;
+  mutable std::atomic<bool> flann_built_{false};
   mutable std::shared_ptr<const Grid> grid_;  // read and replaced atomically (std::atomic_load)
 };
 

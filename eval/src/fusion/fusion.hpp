@@ -125,8 +125,10 @@ struct MdvPlusOptions {
 // (status, initial guess, fitness, rmse_m, angle, shift, reason), source ("icp" or "fused").
 // No vote, or no mode holding both modalities when both voted: ok = false with a reason.
 // model is the scene A frame, sample the sample frame (T maps model to sample coordinates).
+// prepared_sample: the sample's ICP target, prepared ahead with options.icp (PrepareIcpTarget),
+// or null to prepare it here; the result is the same.
 FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model, const Frame& sample,
-                     const MdvPlusOptions& options);
+                     const MdvPlusOptions& options, const IcpTarget* prepared_sample = nullptr);
 
 // The same two fusions on SE(3), for samples whose motion is not an in-plane rotation (view
 // samples): every vote is an estimate with has_pose and a finite T_sample_from_a.
@@ -143,6 +145,6 @@ FusionResult MultiDescriptorVote6D(const std::vector<Estimate>& estimates, const
 // fitness >= min_refinement_fitness and moves the fused motion by at most
 // max_refinement_shift_deg and max_refinement_shift_m. Order-free (votes sorted canonically).
 FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& model, const Frame& sample,
-                       const MdvPlusOptions& options);
+                       const MdvPlusOptions& options, const IcpTarget* prepared_sample = nullptr);
 
 }  // namespace mdreg::eval

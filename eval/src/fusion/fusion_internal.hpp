@@ -47,9 +47,10 @@ double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit);  // mdv
 
 // Point-to-plane ICP of model onto sample from `initial` (mdv_plus.cpp): sets *failure when ICP
 // gave no motion, and records converged, icp_reason, fitness, rmse_m, iterations, seconds and the
-// point counts into *refinement.
+// point counts into *refinement. prepared_sample: the sample's ICP target, or null.
 IcpResult RefineByIcp(const Frame& model, const Frame& sample, const IcpOptions& options,
-                      const Eigen::Matrix4d& initial, std::string* failure, Json* refinement);
+                      const Eigen::Matrix4d& initial, std::string* failure, Json* refinement,
+                      const IcpTarget* prepared_sample);
 
 // The refinement's outcome into *refinement (status, reason): failed to run (`failure`), rejected
 // by the caller's checks (`rejection`), else accepted, when the ICP motion becomes *out's estimate.

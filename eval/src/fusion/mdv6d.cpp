@@ -223,7 +223,7 @@ void MeanShift6D(const std::vector<PoseVote>& votes, Eigen::Matrix3d* R, Eigen::
 }  // namespace
 
 FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& model, const Frame& sample,
-                       const MdvPlusOptions& options) {
+                       const MdvPlusOptions& options, const IcpTarget* prepared_sample) {
   const auto start = Clock::now();
   options.Check();
   FusionResult result;
@@ -374,7 +374,8 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
     IcpOptions icp_options = options.icp;
     icp_options.max_iterations = std::max(icp_options.max_iterations, options.view_icp_iterations);
     std::string failure, rejection;
-    const IcpResult icp = fusion_internal::RefineByIcp(model, sample, icp_options, fused, &failure, &refinement);
+    const IcpResult icp =
+        fusion_internal::RefineByIcp(model, sample, icp_options, fused, &failure, &refinement, prepared_sample);
     if (failure.empty()) {
       const double shift_deg = RotDistDeg(Rot(icp.T_target_from_source), Rot(fused));
       const double shift_m = (Trans(icp.T_target_from_source) - Trans(fused)).norm();

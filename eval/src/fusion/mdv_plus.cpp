@@ -32,10 +32,12 @@ double SigmaDeg(const Vote& v, const MdvPlusOptions& o, bool* from_fit) {
 }
 
 IcpResult RefineByIcp(const Frame& model, const Frame& sample, const IcpOptions& options,
-                      const Eigen::Matrix4d& initial, std::string* failure, Json* refinement) {
+                      const Eigen::Matrix4d& initial, std::string* failure, Json* refinement,
+                      const IcpTarget* prepared_sample) {
   IcpResult icp;
   try {
-    icp = PointToPlaneIcp(model, sample, options, initial);
+    icp = prepared_sample ? PointToPlaneIcp(model, *prepared_sample, options, initial)
+                          : PointToPlaneIcp(model, sample, options, initial);
     // Not converged within the iterations still yields a motion (fitness > 0); the caller's
     // checks judge it. Failed earlier than that, ICP leaves the initial guess and no fitness.
     if (!icp.converged && !(icp.fitness > 0)) *failure = "ICP failed: " + icp.reason;
@@ -173,7 +175,7 @@ void MdvPlusOptions::Check() const {
 }
 
 FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model, const Frame& sample,
-                     const MdvPlusOptions& options) {
+                     const MdvPlusOptions& options, const IcpTarget* prepared_sample) {
   const auto start = std::chrono::steady_clock::now();
   options.Check();
   FusionResult result;
@@ -333,7 +335,8 @@ FusionResult MdvPlus(const std::vector<Estimate>& estimates, const Frame& model,
         best_3d ? std::string("3D vote ") + MeasureName(best_3d->vote.id) : std::string("Rz(fused)");
     refinement["initial_deg"] = AngleFromRigidDeg(initial);
     std::string failure, rejection;
-    const IcpResult icp = fusion_internal::RefineByIcp(model, sample, options.icp, initial, &failure, &refinement);
+    const IcpResult icp =
+        fusion_internal::RefineByIcp(model, sample, options.icp, initial, &failure, &refinement, prepared_sample);
     if (failure.empty()) {
       const double angle = AngleFromRigidDeg(icp.T_target_from_source);
       const double shift = WrapDeg(angle - fused_deg);
