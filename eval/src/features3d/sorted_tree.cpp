@@ -15,8 +15,12 @@ namespace {
 // Cells are this much larger than the radius, so that a neighbour is never two cells away
 // whatever the rounding of its cell's coordinates.
 constexpr double kCellMargin = 1.001;
-// A grid of more cells than this (a tiny radius over a large cloud) is not built: FLANN searches.
+// Limits of a grid (beyond them FLANN searches): 32-bit cell numbers and point counts, and rows
+// (cells in y and z) at most 4 per point or 65536, so that a tiny radius over a large cloud does
+// not allocate a huge row table.
 constexpr double kMaxCells = 4294967295.0;
+constexpr double kRowsPerPoint = 4.0;
+constexpr double kMinRowLimit = 65536.0;
 
 float HighFloat(std::uint64_t key) {
   const std::uint32_t bits = static_cast<std::uint32_t>(key >> 32);
@@ -78,21 +82,24 @@ void Unpack(const std::vector<std::uint64_t>& keys, pcl::Indices* indices, std::
 
 }  // namespace
 
-// The cloud's finite points bucketed by cell, cells in x-fastest order: the 3 cells of a row
-// (x - 1 .. x + 1) are one contiguous range.
+// The cloud's finite points bucketed by cell: grouped by row (the cells' y and z), and within a
+// row ordered by the cell's x, so that the 3 cells of a row (x - 1 .. x + 1) are one contiguous
+// range found from the row's start.
 struct SortedSearchTree3D::Grid {
   double radius = 0, cell = 0;
   double min_x = 0, min_y = 0, min_z = 0;
   std::int64_t nx = 0, ny = 0, nz = 0;
-  std::vector<std::uint32_t> cell_of;  // ascending
-  std::vector<float> x, y, z;          // in cell order
-  std::vector<pcl::index_t> index;     // into the cloud
+  std::vector<std::uint32_t> row_begin;  // per row (z * ny + y), into the arrays below; one past
+  std::vector<std::uint32_t> cell_x;     // the cell's x, ascending within a row
+  std::vector<float> x, y, z;            // the points, in that order
+  std::vector<pcl::index_t> index;       // into the cloud
 
   std::int64_t CellX(double v) const { return static_cast<std::int64_t>(std::floor((v - min_x) / cell)); }
   std::int64_t CellY(double v) const { return static_cast<std::int64_t>(std::floor((v - min_y) / cell)); }
   std::int64_t CellZ(double v) const { return static_cast<std::int64_t>(std::floor((v - min_z) / cell)); }
 
-  // Null when the grid would be too fine for 32-bit cell numbers.
+  // Null when the grid would have too many rows for the cloud (a tiny radius over a large
+  // cloud), or too many points or cells for 32-bit numbers: FLANN searches then.
   static std::shared_ptr<const Grid> Build(const PointCloud3D& cloud, double radius) {
     auto g = std::make_shared<Grid>();
     g->radius = radius;
@@ -110,65 +117,98 @@ struct SortedSearchTree3D::Grid {
         hi[a] = std::max(hi[a], v[a]);
       }
     }
-    if (!(g->cell > 0) || !std::isfinite(g->cell) || finite == 0) return nullptr;
+    if (!(g->cell > 0) || !std::isfinite(g->cell) || finite == 0 || cloud.size() >= kMaxCells) return nullptr;
     const double cells[3] = {std::floor((hi[0] - lo[0]) / g->cell) + 1, std::floor((hi[1] - lo[1]) / g->cell) + 1,
                              std::floor((hi[2] - lo[2]) / g->cell) + 1};
-    if (!(cells[0] * cells[1] * cells[2] <= kMaxCells)) return nullptr;
+    const double rows = cells[1] * cells[2];
+    if (!(cells[0] <= kMaxCells && rows <= std::max(kMinRowLimit, kRowsPerPoint * static_cast<double>(finite))))
+      return nullptr;
     g->min_x = lo[0];
     g->min_y = lo[1];
     g->min_z = lo[2];
     g->nx = static_cast<std::int64_t>(cells[0]);
     g->ny = static_cast<std::int64_t>(cells[1]);
     g->nz = static_cast<std::int64_t>(cells[2]);
-    std::vector<std::uint64_t> order;
-    order.reserve(finite);
+    // Counting sort by row, then each row's points by (cell x, index).
+    std::vector<std::uint32_t> row_of(cloud.size()), x_of(cloud.size());
+    g->row_begin.assign(static_cast<std::size_t>(rows) + 1, 0);
     for (std::size_t i = 0; i < cloud.size(); ++i) {
       const Point3D& p = cloud[i];
-      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) continue;
+      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+        row_of[i] = std::numeric_limits<std::uint32_t>::max();
+        continue;
+      }
       const std::int64_t cx = std::clamp<std::int64_t>(g->CellX(p.x), 0, g->nx - 1);
       const std::int64_t cy = std::clamp<std::int64_t>(g->CellY(p.y), 0, g->ny - 1);
       const std::int64_t cz = std::clamp<std::int64_t>(g->CellZ(p.z), 0, g->nz - 1);
-      const std::uint64_t c = static_cast<std::uint64_t>((cz * g->ny + cy) * g->nx + cx);
-      order.push_back((c << 32) | static_cast<std::uint32_t>(i));
+      row_of[i] = static_cast<std::uint32_t>(cz * g->ny + cy);
+      x_of[i] = static_cast<std::uint32_t>(cx);
+      ++g->row_begin[row_of[i] + 1];
     }
-    std::sort(order.begin(), order.end());
-    g->cell_of.reserve(order.size());
-    g->x.reserve(order.size());
-    g->y.reserve(order.size());
-    g->z.reserve(order.size());
-    g->index.reserve(order.size());
-    for (const std::uint64_t o : order) {
-      const std::uint32_t i = static_cast<std::uint32_t>(o);
-      g->cell_of.push_back(static_cast<std::uint32_t>(o >> 32));
-      g->x.push_back(cloud[i].x);
-      g->y.push_back(cloud[i].y);
-      g->z.push_back(cloud[i].z);
-      g->index.push_back(static_cast<pcl::index_t>(i));
+    for (std::size_t r = 0; r + 1 < g->row_begin.size(); ++r) g->row_begin[r + 1] += g->row_begin[r];
+    std::vector<std::uint64_t> order(finite);
+    std::vector<std::uint32_t> fill(g->row_begin.begin(), g->row_begin.end() - 1);
+    for (std::size_t i = 0; i < cloud.size(); ++i)
+      if (row_of[i] != std::numeric_limits<std::uint32_t>::max())
+        order[fill[row_of[i]]++] = (static_cast<std::uint64_t>(x_of[i]) << 32) | static_cast<std::uint32_t>(i);
+    for (std::size_t r = 0; r + 1 < g->row_begin.size(); ++r)
+      if (g->row_begin[r + 1] - g->row_begin[r] > 1)
+        std::sort(order.begin() + g->row_begin[r], order.begin() + g->row_begin[r + 1]);
+    g->cell_x.resize(finite);
+    g->x.resize(finite);
+    g->y.resize(finite);
+    g->z.resize(finite);
+    g->index.resize(finite);
+    for (std::size_t k = 0; k < finite; ++k) {
+      const std::uint32_t i = static_cast<std::uint32_t>(order[k]);
+      g->cell_x[k] = static_cast<std::uint32_t>(order[k] >> 32);
+      g->x[k] = cloud[i].x;
+      g->y[k] = cloud[i].y;
+      g->z[k] = cloud[i].z;
+      g->index[k] = static_cast<pcl::index_t>(i);
     }
     return g;
   }
 
   // Every point with (q - p)^2 summed over x, y, z in float, in that order, below r2: FLANN's
-  // L2_Simple and its radius test. Appended as keys (distance bits, index).
+  // L2_Simple and its radius test. Appended as keys (distance bits, index): the distances of a
+  // row's candidates first, in a loop the compiler vectorises, then kept without branches.
   void Search(const Point3D& q, float r2, std::vector<std::uint64_t>* out) const {
     const std::int64_t cx = CellX(q.x), cy = CellY(q.y), cz = CellZ(q.z);
     const std::int64_t x0 = std::max<std::int64_t>(cx - 1, 0), x1 = std::min<std::int64_t>(cx + 1, nx - 1);
     if (x0 > x1) return;
+    const float qx = q.x, qy = q.y, qz = q.z;
+    const float *px = x.data(), *py = y.data(), *pz = z.data();
+    const pcl::index_t* pi = index.data();
+    thread_local std::vector<float> d2;
     for (std::int64_t rz = std::max<std::int64_t>(cz - 1, 0); rz <= std::min<std::int64_t>(cz + 1, nz - 1); ++rz)
       for (std::int64_t ry = std::max<std::int64_t>(cy - 1, 0); ry <= std::min<std::int64_t>(cy + 1, ny - 1); ++ry) {
-        const std::uint32_t row = static_cast<std::uint32_t>((rz * ny + ry) * nx);
-        const auto b = std::lower_bound(cell_of.begin(), cell_of.end(), row + static_cast<std::uint32_t>(x0));
-        const auto e = std::upper_bound(b, cell_of.end(), row + static_cast<std::uint32_t>(x1));
-        for (std::size_t j = b - cell_of.begin(), end = e - cell_of.begin(); j < end; ++j) {
-          float d = 0.0f;
-          float t = q.x - x[j];
-          d += t * t;
-          t = q.y - y[j];
-          d += t * t;
-          t = q.z - z[j];
-          d += t * t;
-          if (d < r2) out->push_back(Key(d, index[j]));
+        const std::size_t row = static_cast<std::size_t>(rz * ny + ry);
+        const std::uint32_t* rb = cell_x.data() + row_begin[row];
+        const std::uint32_t* re = cell_x.data() + row_begin[row + 1];
+        const std::uint32_t* b = std::lower_bound(rb, re, static_cast<std::uint32_t>(x0));
+        const std::uint32_t* e = std::upper_bound(b, re, static_cast<std::uint32_t>(x1));
+        const std::size_t first = static_cast<std::size_t>(b - cell_x.data());
+        const std::size_t n = static_cast<std::size_t>(e - b);
+        if (n == 0) continue;
+        if (d2.size() < n) d2.resize(n);
+        float* d = d2.data();
+        for (std::size_t j = 0; j < n; ++j) {
+          const float tx = qx - px[first + j], ty = qy - py[first + j], tz = qz - pz[first + j];
+          float s = 0.0f;
+          s += tx * tx;
+          s += ty * ty;
+          s += tz * tz;
+          d[j] = s;
         }
+        std::size_t kept = out->size();
+        out->resize(kept + n);
+        std::uint64_t* o = out->data();
+        for (std::size_t j = 0; j < n; ++j) {
+          o[kept] = Key(d[j], pi[first + j]);
+          kept += d[j] < r2;
+        }
+        out->resize(kept);
       }
   }
 };
