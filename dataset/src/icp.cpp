@@ -24,6 +24,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 
@@ -256,11 +257,17 @@ struct Target {
       for (int l = 0; l < 4; ++l) m[l] = d2[k + l] < m[l] ? d2[k + l] : m[l];
     for (; k < cells; ++k) m[0] = d2[k] < m[0] ? d2[k] : m[0];
     const float best_d2 = std::min(std::min(m[0], m[1]), std::min(m[2], m[3]));
-    int best = cells - 1;
-    while (best >= 0 && !(d2[best] == best_d2)) --best;
-    if (best < 0) return -1;  // nothing within max_d2 (max_d2 itself is attained by equality)
+    // The last cell at it: flags in a loop the compiler vectorises, then memrchr.
+    unsigned char at_min[kMaxWindowCells * kMaxWindowCells];
+    for (int c = 0; c < cells; ++c) at_min[c] = d2[c] == best_d2;
+    const void* last = memrchr(at_min, 1, static_cast<std::size_t>(cells));
+    if (!last) return -1;  // nothing within max_d2 (max_d2 itself is attained by equality)
+    const int best = static_cast<int>(static_cast<const unsigned char*>(last) - at_min);
+    // best / n without a division: n <= 17 and best < 17 * 17, where the 16-bit reciprocal's
+    // error (< 289 / 65536) stays below 1 / n, so the quotient is exact.
+    const int row = (best * ((65536 + n - 1) / n)) >> 16;
     *d2_out = best_d2;
-    return grid[static_cast<std::ptrdiff_t>(y0 + best / n) * grid_w + x0 + best % n];
+    return grid[static_cast<std::ptrdiff_t>(y0 + row) * grid_w + x0 + (best - row * n)];
   }
 };
 
