@@ -9,3 +9,8 @@ add_executable(mdreg-eval eval_main.cpp omp_inline.cpp)
 target_link_libraries(mdreg-eval PRIVATE mdreg_eval CLI11::CLI11 ${CMAKE_DL_LIBS})
 # omp_inline.cpp's GOMP_parallel must be in the dynamic symbol table to interpose libgomp's.
 target_link_options(mdreg-eval PRIVATE "LINKER:--export-dynamic-symbol=GOMP_parallel")
+
+# tools/bench/eval/threads.sh builds it: the 1 -> 2 thread speed-up in alternating pairs.
+add_executable(mdreg-eval-threads-bench EXCLUDE_FROM_ALL threads_bench.cpp omp_inline.cpp)
+target_link_libraries(mdreg-eval-threads-bench PRIVATE mdreg_eval CLI11::CLI11 ${CMAKE_DL_LIBS})
+target_link_options(mdreg-eval-threads-bench PRIVATE "LINKER:--export-dynamic-symbol=GOMP_parallel")
