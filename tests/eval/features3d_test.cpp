@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <pcl/features/fpfh.h>
 #include <pcl/features/normal_3d.h>
 #include <pcl/keypoints/sift_keypoint.h>
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
@@ -25,6 +26,7 @@
 #include "features3d/features3d_internal.hpp"
 #include "features3d/parallel3d.hpp"
 #include "measures/builtin.hpp"
+#include "measures/pcl_describe.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/geometry.hpp"
 #include "mdreg/noise.hpp"
@@ -217,6 +219,42 @@ TEST(Features3D, ParallelStagesAreExactlyPcls) {
         EXPECT_EQ(keypoints[i].z, want_keypoints[i].z) << "keypoint " << i;
       }
     }
+  }
+}
+
+// The FPFH measure runs PCL's FPFH passes in parallel: its descriptors are PCL's FPFHEstimation's,
+// bit for bit, on both model clouds and a noisy rotated sample (prepared at 1 and at 2 threads).
+TEST(Features3D, FpfhIsPclsBitForBit) {
+  const Scene& milk = Milk();
+  const Scene& grabber = Grabber();
+  const Frame rotated = RotateFrame(milk.b, 35.0);
+  std::shared_ptr<const Prepared3D> one_thread;
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+    one_thread = Prepare3D(rotated, milk.options, milk.derived, kAll3D);
+  }
+  const std::shared_ptr<const Prepared3D> two_threads = Prepare3D(rotated, milk.options, milk.derived, kAll3D);
+  for (const auto& [prepared, derived] :
+       {std::make_pair(milk.model, milk.derived), std::make_pair(grabber.model, grabber.derived),
+        std::make_pair(one_thread, milk.derived), std::make_pair(two_threads, milk.derived)}) {
+    const ::mdreg::Cloud3D view = CloudView(*prepared, derived);
+    ASSERT_GT(view.keypoints, 50u);
+    pcl::FPFHEstimation<Point3D, pcl::Normal, pcl::FPFHSignature33> pcl_fpfh;
+    const Descriptors3DOut want =
+        DescribeWithPcl<decltype(pcl_fpfh), pcl::FPFHSignature33, 33>(pcl_fpfh, view, view.fpfh_radius_m);
+    std::vector<int> want_rows;
+    std::vector<float> want_data;
+    for (std::size_t k = 0; k < view.keypoints; ++k) {
+      const float* h = want.data.data() + 33 * k;
+      if (!std::all_of(h, h + 33, [](float v) { return std::isfinite(v); })) continue;
+      want_rows.push_back(static_cast<int>(k));
+      want_data.insert(want_data.end(), h, h + 33);
+    }
+    const Descriptors3D* got = prepared->Find(kFpfh);
+    ASSERT_NE(got, nullptr);
+    EXPECT_EQ(got->rows, want_rows);
+    ASSERT_EQ(got->data.size(), want_data.size());
+    EXPECT_EQ(std::memcmp(got->data.data(), want_data.data(), want_data.size() * sizeof(float)), 0);
   }
 }
 
