@@ -101,6 +101,7 @@ int main(int argc, char** argv) {
     // Quiet means quiet: PCL's and OpenCV's per-keypoint warnings are counted in the details instead.
     eval::SetPclConsoleQuiet(quiet);
     eval::SetOpenCvLogQuiet(quiet);
+    eval::SetOpenCvThreads(threads);
     Catalogue cat = Catalogue::Open(catalogue_path);
     std::vector<SampleInfo> samples = cat.Samples(scene);
     if (kind != "all")

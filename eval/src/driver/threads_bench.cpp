@@ -35,14 +35,14 @@ std::string Difference(const mdreg::SampleResult& a, const mdreg::SampleResult& 
   if (a.measures.size() != b.measures.size()) return "measure count";
   for (std::size_t k = 0; k < a.measures.size(); ++k) {
     const mdreg::MeasureResult &x = a.measures[k], &y = b.measures[k];
-    const bool same =
-        x.measure_id == y.measure_id && x.ok == y.ok && x.reason == y.reason &&
-        SameBits(x.computed_rotation_deg, y.computed_rotation_deg) && SameBits(x.error_deg, y.error_deg) &&
-        x.correspondences == y.correspondences && x.inliers == y.inliers && x.iterations == y.iterations &&
-        std::memcmp(x.T_sample_from_a.data(), y.T_sample_from_a.data(), sizeof(double) * 16) == 0 &&
-        std::memcmp(x.H_sample_from_a.data(), y.H_sample_from_a.data(), sizeof(double) * 9) == 0 &&
-        SameBits(x.rre_deg, y.rre_deg) && SameBits(x.rte_m, y.rte_m) && SameBits(x.rmse_m, y.rmse_m) &&
-        SameBits(x.ir_gt, y.ir_gt);
+    const bool same = x.measure_id == y.measure_id && x.ok == y.ok && x.reason == y.reason &&
+                      SameBits(x.computed_rotation_deg, y.computed_rotation_deg) &&
+                      SameBits(x.error_deg, y.error_deg) && x.correspondences == y.correspondences &&
+                      x.inliers == y.inliers && x.iterations == y.iterations &&
+                      std::memcmp(x.T_sample_from_a.data(), y.T_sample_from_a.data(), sizeof(double) * 16) == 0 &&
+                      std::memcmp(x.H_sample_from_a.data(), y.H_sample_from_a.data(), sizeof(double) * 9) == 0 &&
+                      SameBits(x.rre_deg, y.rre_deg) && SameBits(x.rte_m, y.rte_m) && SameBits(x.rmse_m, y.rmse_m) &&
+                      SameBits(x.ir_gt, y.ir_gt);
     if (!same) return x.measure;
   }
   return "";
@@ -93,12 +93,21 @@ int main(int argc, char** argv) {
       }
       const SampleRecord sample = cat.LoadSample(info.scene, info.name);
       SampleResult ra, rb;
+      // OpenCV's parallelism is process-wide: set for each evaluation, as mdreg-eval sets it.
+      auto run_a = [&] {
+        eval::SetOpenCvThreads(threads_a);
+        ra = ea.Evaluate(scene_record, sample);
+      };
+      auto run_b = [&] {
+        eval::SetOpenCvThreads(threads_b);
+        rb = eb.Evaluate(scene_record, sample);
+      };
       if (i % 2 == 0) {
-        ra = ea.Evaluate(scene_record, sample);
-        rb = eb.Evaluate(scene_record, sample);
+        run_a();
+        run_b();
       } else {
-        rb = eb.Evaluate(scene_record, sample);
-        ra = ea.Evaluate(scene_record, sample);
+        run_b();
+        run_a();
       }
       const std::string diff = Difference(ra, rb);
       if (!diff.empty()) {
@@ -122,10 +131,11 @@ int main(int argc, char** argv) {
                 sa);
     std::printf("threads %d: median %.3f s, p90 %.3f s, sum %.2f s\n", threads_b, Quantile(tb, 0.5), Quantile(tb, 0.9),
                 sb);
-    std::printf("speed-up: median of per-sample ratios %.3fx (quartiles %.3f-%.3f); ratio of medians %.3fx; of sums "
-                "%.3fx\n",
-                Quantile(ratio, 0.5), Quantile(ratio, 0.25), Quantile(ratio, 0.75), Quantile(ta, 0.5) / Quantile(tb, 0.5),
-                sa / sb);
+    std::printf(
+        "speed-up: median of per-sample ratios %.3fx (quartiles %.3f-%.3f); ratio of medians %.3fx; of sums "
+        "%.3fx\n",
+        Quantile(ratio, 0.5), Quantile(ratio, 0.25), Quantile(ratio, 0.75), Quantile(ta, 0.5) / Quantile(tb, 0.5),
+        sa / sb);
     std::printf("estimates %s\n", status == 0 ? "identical in every pair" : "DIFFER (see above)");
     return g_interrupted ? 130 : status;
   } catch (const std::exception& e) {

@@ -216,4 +216,8 @@ void SetOpenCvLogQuiet(bool quiet) {
   cv::utils::logging::setLogLevel(quiet ? cv::utils::logging::LOG_LEVEL_ERROR : cv::utils::logging::LOG_LEVEL_INFO);
 }
 
+void SetOpenCvThreads(int threads) {
+  if (cv::getNumThreads() != threads) cv::setNumThreads(threads);
+}
+
 }  // namespace mdreg::eval

@@ -201,6 +201,10 @@ Estimate RunMd2dR(const std::vector<const Features2D*>& a, const std::vector<con
 // OpenCV's log: errors only when quiet, its default otherwise.
 void SetOpenCvLogQuiet(bool quiet);
 
+// OpenCV's own parallelism (its TBB arena, process-wide): at most `threads`, so that a run at
+// --threads 1 uses one core for the 2D features too. OpenCV's results do not depend on it.
+void SetOpenCvThreads(int threads);
+
 // Image helpers from the core Frame: rgb as CV_8UC3 (R G B, a copy) and the gray image.
 cv::Mat RgbMat(const Frame& frame);
 cv::Mat GrayMat(const Frame& frame);
