@@ -29,12 +29,17 @@ std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tre
   const std::size_t cols = scales.size() - 1;
   std::vector<float> dog(cloud.size() * cols);
   const float max_radius = 3.0f * scales.back();
+  // Each point's intensity once (PCL's selector recomputes it for every scale: the same value).
+  std::vector<float> value(cloud.size());
+  for (std::size_t i = 0; i < cloud.size(); ++i) value[i] = intensity(cloud[i]);
   tbb::parallel_for(std::size_t(0), Chunks(cloud.size()), [&](std::size_t chunk) {
     pcl::Indices nn;
-    std::vector<float> d2;
+    std::vector<float> d2, v;
     const std::size_t end = std::min(cloud.size(), (chunk + 1) * kChunkPoints);
     for (std::size_t i = chunk * kChunkPoints; i < end; ++i) {
       tree.radiusSearch(static_cast<pcl::index_t>(i), max_radius, nn, d2);
+      v.resize(nn.size());
+      for (std::size_t k = 0; k < nn.size(); ++k) v[k] = value[nn[k]];
       float response = 0.0f;
       for (std::size_t s = 0; s < scales.size(); ++s) {
         const float sigma2 = powf(scales[s], 2.0f);
@@ -42,7 +47,7 @@ std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tre
         for (std::size_t k = 0; k < nn.size(); ++k) {
           if (!(d2[k] <= 9 * sigma2)) break;  // sorted: every further neighbour is beyond 3 sigma
           const float w = std::exp(-0.5f * d2[k] / sigma2);
-          num += intensity(cloud[nn[k]]) * w;
+          num += v[k] * w;
           den += w;
         }
         const float previous = response;
