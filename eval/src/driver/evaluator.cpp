@@ -356,14 +356,18 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     // MDv+'s ICP target (the sample frame) depends on nothing the measures compute: prepared here,
     // beside the features, rather than after the votes. Should it fail, MDv+ prepares it itself
     // and reports why.
+    // Its time counts in MDv+'s seconds.
     std::shared_ptr<const IcpTarget> icp_target;
+    double icp_target_seconds = 0;
     if (Contains(wanted, eval::kMdvPlus) && model->mdv_plus.refine)
       g.run([&] {
+        const auto tp = Clock::now();
         try {
           icp_target = PrepareIcpTarget(sample.frame, model->mdv_plus.icp);
         } catch (const std::exception&) {
           icp_target.reset();
         }
+        icp_target_seconds = Since(tp);
       });
     // 3D: one prepared cloud (shared keypoints, every wanted descriptor), then the rigid fits.
     if (!d3.empty())
@@ -553,7 +557,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
           e = Failed(eval::kMdvPlus, ex.what());
         }
         e.measure_id = eval::kMdvPlus;
-        e.seconds = Since(tm);
+        e.seconds = Since(tm) + icp_target_seconds;
       });
     g.wait();
     for (int mid : {eval::kMdv, eval::kMdvPlus})
