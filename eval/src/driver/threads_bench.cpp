@@ -76,10 +76,10 @@ int main(int argc, char** argv) {
     const Catalogue cat = Catalogue::Open(catalogue_path);
     const std::vector<SampleInfo> samples = cat.Samples(scene);
     if (samples.empty()) throw Error(catalogue_path + ": no samples to evaluate");
+    Evaluator ea(config, threads_a), eb(config, threads_b);  // checks the thread counts
     std::printf("%zu sample(s) of %s; threads %d and %d, alternating; configuration %s\n", samples.size(),
                 catalogue_path.c_str(), threads_a, threads_b, config_path.empty() ? "defaults" : config_path.c_str());
     std::signal(SIGINT, OnSignal);
-    Evaluator ea(config, threads_a), eb(config, threads_b);
     std::vector<double> ta, tb, ratio;
     SceneRecord scene_record;
     int status = 0;
