@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -83,7 +84,8 @@ int main(int argc, char** argv) {
     std::vector<double> ta, tb, ratio;
     SceneRecord scene_record;
     int status = 0;
-    std::printf("%-32s %10s %10s %8s\n", "sample", "a (s)", "b (s)", "a / b");
+    std::printf("%-32s %10s %10s %8s %8s\n", "sample", "a (s)", "b (s)", "a / b", "ETA (s)");
+    const auto start = std::chrono::steady_clock::now();
     for (std::size_t i = 0; i < samples.size() && !g_interrupted; ++i) {
       const SampleInfo& info = samples[i];
       if (i == 0 || info.scene != samples[i - 1].scene) {
@@ -118,7 +120,9 @@ int main(int argc, char** argv) {
       ta.push_back(ra.seconds);
       tb.push_back(rb.seconds);
       ratio.push_back(ra.seconds / rb.seconds);
-      std::printf("%-32s %10.3f %10.3f %8.2f\n", info.Id().c_str(), ra.seconds, rb.seconds, ratio.back());
+      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::printf("%-32s %10.3f %10.3f %8.2f %8.0f\n", info.Id().c_str(), ra.seconds, rb.seconds, ratio.back(),
+                  elapsed / static_cast<double>(i + 1) * static_cast<double>(samples.size() - i - 1));
       std::fflush(stdout);
     }
     double sa = 0, sb = 0;
