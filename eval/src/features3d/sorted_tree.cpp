@@ -80,6 +80,22 @@ void Unpack(const std::vector<std::uint64_t>& keys, pcl::Indices* indices, std::
   }
 }
 
+// Sorts radius results (squared distances >= 0) into FLANN's sorted order: ascending distance,
+// ties by ascending index.
+void SortNeighbours(pcl::Indices* indices, std::vector<float>* sqr_distances) {
+  const std::size_t n = indices->size();
+  if (n < 2) return;
+  thread_local std::vector<std::uint64_t> keys;
+  keys.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const float d = (*sqr_distances)[i];
+    if (!(d >= 0.0f)) throw std::logic_error("SortNeighbours: a squared distance is negative or NaN");
+    keys[i] = Key(d, (*indices)[i]);
+  }
+  SortKeys(&keys);
+  Unpack(keys, indices, sqr_distances);
+}
+
 }  // namespace
 
 // The cloud's finite points bucketed by cell: grouped by row (the cells' y and z), and within a
@@ -274,20 +290,6 @@ int SortedSearchTree3D::radiusSearch(const Point3D& point, double radius, pcl::I
   if (max_nn > 0 && max_nn < keys.size()) keys.resize(max_nn);  // the max_nn nearest, as FLANN's
   Unpack(keys, &k_indices, &k_sqr_distances);
   return static_cast<int>(keys.size());
-}
-
-void SortNeighbours(pcl::Indices* indices, std::vector<float>* sqr_distances) {
-  const std::size_t n = indices->size();
-  if (n < 2) return;
-  thread_local std::vector<std::uint64_t> keys;
-  keys.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const float d = (*sqr_distances)[i];
-    if (!(d >= 0.0f)) throw std::logic_error("SortNeighbours: a squared distance is negative or NaN");
-    keys[i] = Key(d, (*indices)[i]);
-  }
-  SortKeys(&keys);
-  Unpack(keys, indices, sqr_distances);
 }
 
 SearchTree3D::Ptr SortedTree(const PointCloud3D::ConstPtr& cloud) {

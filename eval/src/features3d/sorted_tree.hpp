@@ -52,8 +52,4 @@ class SortedSearchTree3D : public SearchTree3D {
 // order).
 SearchTree3D::Ptr SortedTree(const PointCloud3D::ConstPtr& cloud);
 
-// Sorts radius results (squared distances >= 0) into FLANN's sorted order: ascending distance,
-// ties by ascending index.
-void SortNeighbours(pcl::Indices* indices, std::vector<float>* sqr_distances);
-
 }  // namespace mdreg::eval
