@@ -17,7 +17,7 @@ using PclFpfh = pcl::FPFHEstimation<pcl::PointXYZRGBA, pcl::Normal, pcl::FPFHSig
 // pcl::FPFHEstimation with its two passes in parallel, written here because PCL's FPFHEstimationOMP
 // would start OpenMP threads beside the evaluator's TBB arena: the SPFH of every neighbour of a
 // keypoint, then each keypoint's weighted sum. Each SPFH and each sum is PCL's own function on
-// PCL's own inputs, and the SPFH rows are numbered as PCL numbers them, so the descriptors are
+// PCL's own inputs, and each keypoint reads the same SPFH values as in PCL, so the descriptors are
 // PCL's bit for bit (tests/eval/measures_test.cpp); chunks are fixed, never by thread count.
 class ParallelFpfh final : public PclFpfh {
  protected:
@@ -48,27 +48,23 @@ class ParallelFpfh final : public PclFpfh {
     hist_f1_.setZero(spfh.size(), nr_bins_f1_);
     hist_f2_.setZero(spfh.size(), nr_bins_f2_);
     hist_f3_.setZero(spfh.size(), nr_bins_f3_);
-    // PCL numbers the rows in that order, skipping a point without neighbours; its lookup stays 0.
-    std::vector<pcl::Indices> neighbours(spfh.size());
+    // Row i holds spfh[i]'s SPFH, computed where it is searched. PCL numbers only the points with
+    // neighbours (a point always finds itself), and a point without any reads PCL's row 0: the
+    // first point that has them. The rows differ, the values read are the same.
+    std::vector<char> has_spfh(spfh.size(), 0);
     tbb::parallel_for(std::size_t(0), chunks(spfh.size()), [&](std::size_t c) {
+      pcl::Indices nn;
       std::vector<float> d2;
-      for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i)
-        if (this->searchForNeighbors(*surface_, spfh[i], search_parameter_, neighbours[i], d2) == 0)
-          neighbours[i].clear();
-    });
-    std::vector<int> lookup(surface_->size(), 0), row_of(spfh.size(), -1);
-    int rows = 0;
-    for (std::size_t i = 0; i < spfh.size(); ++i)
-      if (!neighbours[i].empty()) {
-        row_of[i] = rows;
-        lookup[spfh[i]] = rows++;
+      for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i) {
+        if (this->searchForNeighbors(*surface_, spfh[i], search_parameter_, nn, d2) == 0) continue;
+        computePointSPFHSignature(*surface_, *normals_, spfh[i], static_cast<int>(i), nn, hist_f1_, hist_f2_, hist_f3_);
+        has_spfh[i] = 1;
       }
-    tbb::parallel_for(std::size_t(0), chunks(spfh.size()), [&](std::size_t c) {
-      for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i)
-        if (row_of[i] >= 0)
-          computePointSPFHSignature(*surface_, *normals_, spfh[i], row_of[i], neighbours[i], hist_f1_, hist_f2_,
-                                    hist_f3_);
     });
+    const auto first = std::find(has_spfh.begin(), has_spfh.end(), 1);
+    std::vector<int> lookup(surface_->size(), first == has_spfh.end() ? 0 : static_cast<int>(first - has_spfh.begin()));
+    for (std::size_t i = 0; i < spfh.size(); ++i)
+      if (has_spfh[i]) lookup[spfh[i]] = static_cast<int>(i);
     std::vector<char> described(keypoints, 1);
     tbb::parallel_for(std::size_t(0), chunks(keypoints), [&](std::size_t c) {
       pcl::Indices nn;
