@@ -151,14 +151,22 @@ TEST(Features3D, SortedTreeGivesPclsSortedNeighbours) {
         }
       }
     }
+    // k nearest, on the grid of the last radius searched (FLANN where ties or the radius forbid):
+    // 1 as ICP-style lookups, 25 as the SIFT extrema, 200 mostly beyond the radius. Queries at the
+    // cloud's points and between them.
     pcl::Indices want_nn, nn;
     std::vector<float> want_d2, d2;
-    for (std::size_t i = 0; i < cloud->size(); i += 7) {
-      want_tree->nearestKSearch((*cloud)[i], 25, want_nn, want_d2);
-      tree->nearestKSearch((*cloud)[i], 25, nn, d2);
-      ASSERT_EQ(nn, want_nn) << "point " << i;
-      ASSERT_EQ(d2, want_d2) << "point " << i;
-    }
+    for (int k : {1, 25, 200})
+      for (std::size_t i = 0; i < cloud->size(); i += 3) {
+        Point3D q = (*cloud)[i];
+        if (i % 2) {
+          q.x += 0.3f * static_cast<float>(derived.normal_radius_m);
+          q.z -= 0.2f * static_cast<float>(derived.normal_radius_m);
+        }
+        ASSERT_EQ(tree->nearestKSearch(q, k, nn, d2), want_tree->nearestKSearch(q, k, want_nn, want_d2));
+        ASSERT_EQ(nn, want_nn) << "point " << i << ", k " << k;
+        ASSERT_EQ(d2, want_d2) << "point " << i << ", k " << k;
+      }
   }
   // Equal distances occur (a voxel grid's centroids), so the ties' index order was exercised.
   EXPECT_GT(ties, 0u) << queries << " queries";

@@ -268,6 +268,29 @@ std::shared_ptr<const SortedSearchTree3D::Grid> SortedSearchTree3D::GridFor(doub
 
 int SortedSearchTree3D::nearestKSearch(const Point3D& point, int k, pcl::Indices& k_indices,
                                        std::vector<float>& k_sqr_distances) const {
+  // On the grid a radius search built, when the k nearest lie within its radius: the block of
+  // cells around the point holds every point nearer than that, so its k smallest (distance, index)
+  // keys are FLANN's k nearest. FLANN orders equal distances as its traversal meets them, so a tie
+  // among the k, or between the k-th and the next, goes to FLANN.
+  const std::shared_ptr<const Grid> grid = use_grid_ && k > 0 ? std::atomic_load(&grid_) : nullptr;
+  if (grid && std::isfinite(point.x) && std::isfinite(point.y) && std::isfinite(point.z)) {
+    thread_local std::vector<std::uint64_t> keys;
+    keys.clear();
+    grid->Search(point, static_cast<float>(grid->radius * grid->radius), &keys);
+    const std::size_t want = static_cast<std::size_t>(k);
+    if (keys.size() >= want) {
+      const std::size_t check = std::min(want + 1, keys.size());  // the k nearest and the next
+      if (keys.size() > check) std::nth_element(keys.begin(), keys.begin() + (check - 1), keys.end());
+      std::sort(keys.begin(), keys.begin() + check);
+      bool tie = false;
+      for (std::size_t i = 1; i < check; ++i) tie |= (keys[i] >> 32) == (keys[i - 1] >> 32);
+      if (!tie) {
+        keys.resize(want);
+        Unpack(keys, &k_indices, &k_sqr_distances);
+        return k;
+      }
+    }
+  }
   BuildFlann();
   return tree_->nearestKSearch(point, k, k_indices, k_sqr_distances);
 }

@@ -22,8 +22,11 @@ using SearchTree3D = pcl::search::KdTree<Point3D>;
 //   radius, built once per tree and radius) and keeps every point whose squared distance,
 //   computed as FLANN's L2_Simple computes it, is below (float) radius^2: FLANN's exact set.
 // - The neighbours are then sorted as FLANN sorts them, by distance and then index.
-// - k-nearest searches, and trees over an index subset, are FLANN's own; FLANN's tree is built on
-//   the first search that needs it (FPFH's and SHOT's trees never do).
+// - A k-nearest search scans the same cells when a radius search has built the grid and the k
+//   nearest lie within its radius, and no two of them (or the k-th and the next) are at the same
+//   distance, whose order only FLANN's traversal decides. Otherwise FLANN searches.
+// - Trees over an index subset are FLANN's own. FLANN's tree is built on the first search that
+//   needs it (FPFH's and SHOT's trees never do).
 class SortedSearchTree3D : public SearchTree3D {
  public:
   SortedSearchTree3D();
