@@ -282,7 +282,7 @@ Json ParseMetaJson(const std::string& text, const std::string& where) {
   });
 }
 
-SceneRecord ReadScene(const H5::H5File& file, const std::string& name, bool with_frames) {
+SceneRecord ReadScene(const H5::H5File& file, const std::string& name, SceneFrames frames) {
   H5::Group scenes = file.openGroup("/scenes");
   if (!HasChild(scenes, name)) throw Error("no scene '" + name + "' in the catalogue");
   H5::Group g = scenes.openGroup(name);
@@ -295,13 +295,12 @@ SceneRecord ReadScene(const H5::H5File& file, const std::string& name, bool with
   s.T_b_from_a = ReadMatrix<4, 4>(g, "T_b_from_a");
   s.meta = ParseMetaJson(ReadTextDataset(g, "meta_json"), "/scenes/" + name + "/meta_json");
   s.a.intrinsics = s.b.intrinsics = k;
-  if (with_frames) {
-    s.a = ReadFrame(g, "A", k);
-    s.b = ReadFrame(g, "B", k);
-  } else {
+  if (frames != SceneFrames::kBoth) {
     s.a.width = s.b.width = static_cast<int>(GetAttrDouble(g, "width"));
     s.a.height = s.b.height = static_cast<int>(GetAttrDouble(g, "height"));
   }
+  if (frames != SceneFrames::kNone) s.a = ReadFrame(g, "A", k);
+  if (frames == SceneFrames::kBoth) s.b = ReadFrame(g, "B", k);
   return s;
 }
 
@@ -453,7 +452,10 @@ bool Catalogue::HasScene(const std::string& name) const {
   return Guard(impl_->path, [&] { return HasChild(impl_->file.openGroup("/scenes"), name); });
 }
 SceneRecord Catalogue::LoadScene(const std::string& name, bool with_frames) const {
-  return Guard(impl_->path, [&] { return ReadScene(impl_->file, name, with_frames); });
+  return LoadScene(name, with_frames ? SceneFrames::kBoth : SceneFrames::kNone);
+}
+SceneRecord Catalogue::LoadScene(const std::string& name, SceneFrames frames) const {
+  return Guard(impl_->path, [&] { return ReadScene(impl_->file, name, frames); });
 }
 std::vector<SampleInfo> Catalogue::Samples(const std::string& scene) const {
   return Guard(impl_->path, [&] { return ListSamples(impl_->file, scene); });
@@ -577,7 +579,8 @@ std::vector<std::string> CatalogueEditor::Scenes() const {
   return Guard(impl_->path, [&] { return Children(impl_->File().openGroup("/scenes")); });
 }
 SceneRecord CatalogueEditor::LoadScene(const std::string& name, bool with_frames) const {
-  return Guard(impl_->path, [&] { return ReadScene(impl_->File(), name, with_frames); });
+  return Guard(impl_->path,
+               [&] { return ReadScene(impl_->File(), name, with_frames ? SceneFrames::kBoth : SceneFrames::kNone); });
 }
 
 void CatalogueEditor::RemoveScene(const std::string& name) {

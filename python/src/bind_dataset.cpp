@@ -261,7 +261,8 @@ void DefineDataset(pyb::module_& m) {
           "Root attributes as a dict (schema, schema_version, catalogue_id, ...).")
       .def("scenes", &Catalogue::Scenes)
       .def("has_scene", &Catalogue::HasScene, arg("name"))
-      .def("load_scene", &Catalogue::LoadScene, arg("name"), arg("with_frames") = true)
+      .def("load_scene", pyb::overload_cast<const std::string&, bool>(&Catalogue::LoadScene, pyb::const_), arg("name"),
+           arg("with_frames") = true)
       .def("samples", &Catalogue::Samples, arg("scene") = "",
            "Samples of one scene, or of all scenes when scene is empty.")
       .def("load_sample", pyb::overload_cast<const std::string&>(&Catalogue::LoadSample, pyb::const_), arg("id"),

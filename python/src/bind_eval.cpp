@@ -131,7 +131,7 @@ SampleResult EvaluateFromCatalogue(Evaluator& evaluator, const Catalogue& catalo
   const auto slash = id.find('/');
   if (slash == std::string::npos) throw Error("sample id '" + id + "' is not of the form scene/sample");
   SampleRecord sample = catalogue.LoadSample(id);
-  SceneRecord scene = catalogue.LoadScene(sample.scene);
+  SceneRecord scene = catalogue.LoadScene(sample.scene, SceneFrames::kA);  // the evaluator reads A only
   return EvaluateWithoutGil(evaluator, scene, sample);
 }
 

@@ -58,6 +58,19 @@ TEST(Catalogue, ReadsBackExactlyWhatWasWritten) {
   EXPECT_TRUE(BitEqual(back.b.xyz, scene.b.xyz));
   EXPECT_EQ(back.b_origin, "synthesized");
   EXPECT_EQ(back.meta["note"], "test");
+  // A only (what the evaluator reads): A's pixels, B's size and intrinsics without its pixels.
+  const SceneRecord a_only = cat.LoadScene("milk", SceneFrames::kA);
+  EXPECT_EQ(a_only.a.rgb, scene.a.rgb);
+  EXPECT_TRUE(BitEqual(a_only.a.xyz, scene.a.xyz));
+  EXPECT_TRUE(a_only.b.xyz.empty() && a_only.b.rgb.empty());
+  EXPECT_EQ(a_only.b.width, scene.b.width);
+  EXPECT_EQ(a_only.b.height, scene.b.height);
+  EXPECT_EQ(a_only.b.intrinsics.fx, scene.b.intrinsics.fx);
+  EXPECT_TRUE(a_only.T_b_from_a.isApprox(back.T_b_from_a, 0));
+  EXPECT_EQ(a_only.meta, back.meta);
+  const SceneRecord none = cat.LoadScene("milk", SceneFrames::kNone);
+  EXPECT_TRUE(none.a.xyz.empty() && none.b.xyz.empty());
+  EXPECT_EQ(none.a.width, scene.a.width);
   const auto samples = cat.Samples();
   ASSERT_EQ(samples.size(), 1u);
   EXPECT_EQ(samples[0].Id(), "milk/rot_+015.00");

@@ -71,6 +71,9 @@ struct SampleInfo {
 
 std::string SampleName(double rotation_deg);  // rot_+005.00
 
+// Which of a scene's frames LoadScene reads (the skipped ones keep their size, not their pixels).
+enum class SceneFrames { kNone, kA, kBoth };
+
 class Catalogue {
  public:
   // Read-only. Throws mdreg::Error naming the file: missing, not HDF5, wrong schema or version.
@@ -85,6 +88,8 @@ class Catalogue {
   bool HasScene(const std::string& name) const;
   // A and B frames, metadata and residual; `with_frames=false` skips the pixel data.
   SceneRecord LoadScene(const std::string& name, bool with_frames = true) const;
+  // The evaluator needs A only: B's pixels are neither read nor decompressed.
+  SceneRecord LoadScene(const std::string& name, SceneFrames frames) const;
   // Per scene: rotation samples by rotation_deg, then view samples by name.
   std::vector<SampleInfo> Samples(const std::string& scene = "") const;
   SampleRecord LoadSample(const std::string& scene, const std::string& name) const;

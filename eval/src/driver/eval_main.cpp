@@ -163,7 +163,7 @@ int main(int argc, char** argv) {
       if (!scenes.count(info.scene)) {
         scenes.clear();  // samples come scene by scene; keep one scene's frames in memory
         evaluator.ClearCache();
-        scenes[info.scene] = cat.LoadScene(info.scene);
+        scenes[info.scene] = cat.LoadScene(info.scene, SceneFrames::kA);  // B is not evaluated against
       }
       const SampleRecord sample = cat.LoadSample(info.scene, info.name);
       results.push_back(evaluator.Evaluate(scenes[info.scene], sample));

@@ -91,7 +91,7 @@ int main(int argc, char** argv) {
       if (i == 0 || info.scene != samples[i - 1].scene) {
         ea.ClearCache();
         eb.ClearCache();
-        scene_record = cat.LoadScene(info.scene);
+        scene_record = cat.LoadScene(info.scene, SceneFrames::kA);
       }
       const SampleRecord sample = cat.LoadSample(info.scene, info.name);
       SampleResult ra, rb;
