@@ -1,6 +1,7 @@
 """mdreg-eval's results.csv (eval/RESULTS.md) as the benchmark reads it."""
 
 import csv
+import os
 
 import pytest
 
@@ -146,11 +147,40 @@ def test_a_missing_evaluator_is_reported_not_run(tmp_path):
 def test_run_info_and_sample_count_give_the_whole_run_time_per_sample(tmp_path, samples):
     from peers_lib.mdreg_results import count_samples, read_run_info, write_run_info
 
-    assert read_run_info(str(tmp_path)) is None
-    write_run_info(str(tmp_path), 12.0, 2, ["mdreg-eval"])
-    assert read_run_info(str(tmp_path))["wall_seconds"] == 12.0
+    results_dir = str(tmp_path / "mdreg-t2")
+    assert read_run_info(results_dir) is None
+    write_run_info(results_dir, 12.0, 2, ["mdreg-eval"])
+    assert read_run_info(results_dir)["wall_seconds"] == 12.0
     path = _write(
         tmp_path / "results.csv",
         [_row(samples[0], 0, "SIFT", 0.0), _row(samples[0], 11, "MDv+", 0.0), _row(samples[1], 0, "SIFT", 30.0)],
     )
     assert count_samples(path) == 2
+
+
+def test_a_second_run_on_the_same_directory_is_not_refused(tmp_path):
+    """mdreg-eval refuses a results directory holding files it does not write; the harness's run
+    note must stay out of it, so that `peers --quick` can be run again (it reported mdreg as not
+    available on every run after the first)."""
+    from peers_lib.mdreg_results import read_run_info, run_info_path
+
+    fake = tmp_path / "mdreg-eval"
+    # What mdreg-eval checks and writes (eval/src/driver/results_io.cpp): only its own files.
+    fake.write_text(
+        "#!/bin/sh\n"
+        'while [ $# -gt 0 ]; do [ "$1" = --out ] && out=$2; shift; done\n'
+        'for f in "$out"/*; do [ -e "$f" ] || continue\n'
+        '  case $(basename "$f") in config.toml|results.csv|summary.csv|results.h5) ;;\n'
+        '  *) echo "$out: holds files mdreg-eval does not write" >&2; exit 1;; esac; done\n'
+        'echo x > "$out/results.csv"\n'
+    )
+    fake.chmod(0o755)
+    out = tmp_path / "mdreg-t2"
+    out.mkdir()
+    (out / "peers-run.json").write_text('{"wall_seconds": 1}')  # left by the earlier harness
+    for _ in range(2):
+        info = run_eval(str(fake), "c.h5", str(out), 2)
+        assert info["ok"], info.get("reason")
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv"]
+    assert os.path.exists(run_info_path(str(out)))
+    assert read_run_info(str(out))["wall_seconds"] == info["wall_seconds"]

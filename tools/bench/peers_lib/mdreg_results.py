@@ -50,6 +50,11 @@ def run_eval(binary, catalogue_path, out_dir, threads, extra_args=()):
     if not os.access(binary, os.X_OK):
         return {"ok": False, "reason": f"{binary} not found"}
     os.makedirs(out_dir, exist_ok=True)
+    # An earlier version of this harness wrote its run info inside the results directory, which
+    # mdreg-eval then refused to write again (it holds a file mdreg-eval does not write).
+    legacy = os.path.join(out_dir, RUN_INFO)
+    if os.path.isfile(legacy):
+        os.remove(legacy)
     cmd = [binary, "--catalogue", catalogue_path, "--out", out_dir, "--threads", str(threads), "--quiet", *extra_args]
     load0 = os.getloadavg()
     t0 = time.perf_counter()
@@ -215,34 +220,51 @@ def results_catalogue_id(results_h5):
         return None if v is None else (v.decode() if isinstance(v, bytes) else str(v))
 
 
-RUN_INFO = "peers-run.json"  # written by the benchmark beside mdreg-eval's results
+RUN_INFO = "peers-run.json"  # the benchmark's note of an mdreg-eval run: <results dir>.peers-run.json
+
+
+def run_info_path(out_dir):
+    """Beside the results directory, not in it: mdreg-eval refuses a directory holding files it
+    does not write."""
+    return os.path.normpath(out_dir) + "." + RUN_INFO
 
 
 def write_run_info(out_dir, wall_seconds, threads, command, loadavg_start=None, loadavg_end=None):
     import json
+    import tempfile
 
-    with open(os.path.join(out_dir, RUN_INFO), "w") as f:
-        json.dump(
-            {
-                "wall_seconds": wall_seconds,
-                "threads": threads,
-                "command": command,
-                "loadavg_start": loadavg_start,
-                "loadavg_end": loadavg_end,
-            },
-            f,
-            indent=1,
-        )
+    path = run_info_path(out_dir)
+    text = json.dumps(
+        {
+            "wall_seconds": wall_seconds,
+            "threads": threads,
+            "command": command,
+            "loadavg_start": loadavg_start,
+            "loadavg_end": loadavg_end,
+        },
+        indent=1,
+    )
+    fd, tmp = tempfile.mkstemp(prefix=os.path.basename(path) + ".tmp-", dir=os.path.dirname(path) or ".")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, os.path.realpath(path))  # a symbolic link keeps naming the file
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
 
 
 def read_run_info(out_dir):
     import json
 
-    path = os.path.join(out_dir, RUN_INFO)
-    if not os.path.exists(path):
-        return None
-    with open(path) as f:
-        return json.load(f)
+    for path in (run_info_path(out_dir), os.path.join(out_dir, RUN_INFO)):  # then where it used to be
+        if os.path.exists(path):
+            with open(path) as f:
+                return json.load(f)
+    return None
 
 
 def count_samples(csv_path):
