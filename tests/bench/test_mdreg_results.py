@@ -166,12 +166,16 @@ def test_a_second_run_on_the_same_directory_is_not_refused(tmp_path):
 
     fake = tmp_path / "mdreg-eval"
     # What mdreg-eval checks and writes (eval/src/driver/results_io.cpp): only its own files.
+    # Each run's catalogue is new, so earlier results are another catalogue's: kept unless forced.
     fake.write_text(
         "#!/bin/sh\n"
-        'while [ $# -gt 0 ]; do [ "$1" = --out ] && out=$2; shift; done\n'
+        "force=0\n"
+        'while [ $# -gt 0 ]; do [ "$1" = --out ] && out=$2; [ "$1" = --force ] && force=1; shift; done\n'
+        '[ $force = 1 ] && { rm -rf "$out"; mkdir "$out"; }\n'
         'for f in "$out"/*; do [ -e "$f" ] || continue\n'
         '  case $(basename "$f") in config.toml|results.csv|summary.csv|results.h5) ;;\n'
         '  *) echo "$out: holds files mdreg-eval does not write" >&2; exit 1;; esac; done\n'
+        '[ -e "$out/results.csv" ] && { echo "$out: holds the results of another catalogue" >&2; exit 1; }\n'
         'echo x > "$out/results.csv"\n'
     )
     fake.chmod(0o755)
@@ -184,3 +188,8 @@ def test_a_second_run_on_the_same_directory_is_not_refused(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["results.csv"]
     assert os.path.exists(run_info_path(str(out)))
     assert read_run_info(str(out))["wall_seconds"] == info["wall_seconds"]
+    # A file of the user's in the directory: not forced away; mdreg-eval's refusal is reported.
+    (out / "notes.txt").write_text("mine")
+    info = run_eval(str(fake), "c.h5", str(out), 2)
+    assert not info["ok"] and "does not write" in info["reason"]
+    assert (out / "notes.txt").read_text() == "mine"

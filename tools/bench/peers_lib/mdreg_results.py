@@ -56,6 +56,11 @@ def run_eval(binary, catalogue_path, out_dir, threads, extra_args=()):
     if os.path.isfile(legacy):
         os.remove(legacy)
     cmd = [binary, "--catalogue", catalogue_path, "--out", out_dir, "--threads", str(threads), "--quiet", *extra_args]
+    # The benchmark rebuilds its catalogue, so its earlier results are another catalogue's, which
+    # mdreg-eval keeps unless forced. Forced only when the directory holds mdreg-eval's files and
+    # nothing else: anything else in it stays, and mdreg-eval says why it will not write there.
+    if os.listdir(out_dir) and set(os.listdir(out_dir)) <= RESULT_FILES:
+        cmd.append("--force")
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -220,6 +225,7 @@ def results_catalogue_id(results_h5):
         return None if v is None else (v.decode() if isinstance(v, bytes) else str(v))
 
 
+RESULT_FILES = {"config.toml", "results.csv", "summary.csv", "results.h5"}  # what mdreg-eval writes
 RUN_INFO = "peers-run.json"  # the benchmark's note of an mdreg-eval run: <results dir>.peers-run.json
 
 
