@@ -25,16 +25,29 @@ if [ $QUICK = 1 ]; then
 else
   [ -f "$CAT" ] || "$ROOT/tools/bench/make-kinect-catalogue.sh" "$CAT" >/dev/null
 fi
-run() {  # name, mdreg-eval args...: wall seconds and peak RSS into OUT/name/run.txt
+# A run's wall seconds and peak RSS go to OUT/NAME.run.txt, beside mdreg-eval's results directory
+# OUT/NAME and not in it: mdreg-eval refuses to write again into a directory holding other files.
+run() {  # name, mdreg-eval args...
   local name=$1; shift
   python3 - "$OUT/$name" "$BIN/mdreg-eval" "$@" --out "$OUT/$name" --quiet <<'PY'
-import os, resource, subprocess, sys, time
-os.makedirs(sys.argv[1], exist_ok=True)
+import os, resource, subprocess, sys, tempfile, time
+results = sys.argv[1]
+legacy = os.path.join(results, "run.txt")  # where an earlier run.sh wrote it
+if os.path.isfile(legacy):
+    os.remove(legacy)
 t0 = time.monotonic()
-subprocess.run(sys.argv[2:], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+proc = subprocess.run(sys.argv[2:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 wall = time.monotonic() - t0
+if proc.returncode != 0:
+    sys.exit(f"run.sh: {' '.join(sys.argv[2:])} exited {proc.returncode}:\n{proc.stderr.strip()}")
 rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-open(os.path.join(sys.argv[1], "run.txt"), "w").write(f"{wall:.3f} {rss:.0f}\n")
+note = os.path.realpath(results + ".run.txt")
+fd, tmp = tempfile.mkstemp(prefix=os.path.basename(note) + ".tmp-", dir=os.path.dirname(note))
+with os.fdopen(fd, "w") as f:
+    f.write(f"{wall:.3f} {rss:.0f}\n")
+    f.flush()
+    os.fsync(f.fileno())
+os.replace(tmp, note)
 PY
 }
 echo "mdreg-eval benchmark, $(nproc) cores, $(date -u +%Y-%m-%dT%H:%MZ), catalogue $CAT"
@@ -65,7 +78,7 @@ for model in ("homography", "similarity"):
 print("\n### speed (scene milk, 13 rotations)\n")
 walls = {}
 for name in ("sweep-1thread", "sweep-2threads", "homography"):
-    wall, rss = open(os.path.join(out, name, "run.txt")).read().split()
+    wall, rss = open(os.path.join(out, name + ".run.txt")).read().split()
     rows = list(csv.DictReader(open(os.path.join(out, name, "results.csv"))))
     per_sample = {}
     for r in rows:
