@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <malloc.h>
 #include <map>
 
 #include "config_internal.hpp"
@@ -32,6 +33,13 @@ using Clock = std::chrono::steady_clock;
 
 int main(int argc, char** argv) {
   using namespace mdreg;
+  // Fixed malloc thresholds (mallopt(3)). By default glibc raises its mmap threshold as large
+  // blocks are freed, so which of a sample's large buffers stay in the heap depends on the order
+  // of their frees: the same work peaked at 185 or 227 MB at 1 thread on the peers' quick set
+  // between two builds that differed only in reading less. Fixed, blocks up to 64 MB come from the
+  // heap, which is trimmed above 128 MB free (tools/bench/RESULTS.md, issue 14's third round).
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 128 << 20);
   CLI::App app{"mdreg-eval: evaluate 2D/3D descriptors, their combinations and multi-descriptor voting on a catalogue"};
   app.set_version_flag("--version", std::string("mdreg-eval ") + kVersion);
   std::string catalogue_path, out_dir, config_path, scene, measures, profile;
