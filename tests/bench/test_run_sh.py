@@ -33,16 +33,22 @@ def _run(out, bin_dir):
     )
 
 
-def test_run_sh_runs_again_on_the_same_out(tmp_path):
+def _setup(tmp_path):
+    """A bin directory with the stand-in mdreg-eval, and an --out whose catalogue is present (so
+    that run.sh does not build one) and whose homography results directory exists."""
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     fake = bin_dir / "mdreg-eval"
     fake.write_text(FAKE)
     fake.chmod(0o755)
     out = tmp_path / "bench"
-    out.mkdir()
-    (out / "kinect.h5").write_text("")  # present: run.sh does not build the catalogue
-    (out / "homography").mkdir()
+    (out / "homography").mkdir(parents=True)
+    (out / "kinect.h5").write_text("")
+    return bin_dir, out
+
+
+def test_run_sh_runs_again_on_the_same_out(tmp_path):
+    bin_dir, out = _setup(tmp_path)
     (out / "homography" / "run.txt").write_text("1.0 100\n")  # where an earlier run.sh wrote it
     for _ in range(2):
         r = _run(out, bin_dir)
@@ -55,14 +61,7 @@ def test_run_sh_runs_again_on_the_same_out(tmp_path):
 
 
 def test_run_sh_reports_mdreg_evals_error(tmp_path):
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    fake = bin_dir / "mdreg-eval"
-    fake.write_text(FAKE)
-    fake.chmod(0o755)
-    out = tmp_path / "bench"
-    (out / "homography").mkdir(parents=True)
-    (out / "kinect.h5").write_text("")
+    bin_dir, out = _setup(tmp_path)
     (out / "homography" / "notes.txt").write_text("mine")
     r = _run(out, bin_dir)
     assert r.returncode != 0
