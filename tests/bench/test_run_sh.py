@@ -67,3 +67,12 @@ def test_run_sh_reports_mdreg_evals_error(tmp_path):
     assert r.returncode != 0
     assert "holds files mdreg-eval does not write" in r.stderr
     assert (out / "homography" / "notes.txt").read_text() == "mine"
+
+
+def test_run_sh_without_mdreg_eval_says_so(tmp_path):
+    _, out = _setup(tmp_path)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    r = _run(out, empty)
+    assert r.returncode == 2
+    assert "mdreg-eval not found" in r.stderr and "Traceback" not in r.stderr

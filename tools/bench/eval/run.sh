@@ -16,6 +16,7 @@ while [ $# -gt 0 ]; do
     *) echo "usage: $0 [--out DIR] [--quick]" >&2; exit 2 ;;
   esac
 done
+[ -x "$BIN/mdreg-eval" ] || { echo "run.sh: $BIN/mdreg-eval not found: build it first (tools/setup.sh)" >&2; exit 2; }
 mkdir -p "$OUT"
 CAT=$OUT/kinect.h5
 SCENE_ARGS=()
