@@ -282,6 +282,8 @@ Json ParseMetaJson(const std::string& text, const std::string& where) {
   });
 }
 
+SceneFrames FramesFor(bool with_frames) { return with_frames ? SceneFrames::kBoth : SceneFrames::kNone; }
+
 SceneRecord ReadScene(const H5::H5File& file, const std::string& name, SceneFrames frames) {
   H5::Group scenes = file.openGroup("/scenes");
   if (!HasChild(scenes, name)) throw Error("no scene '" + name + "' in the catalogue");
@@ -452,7 +454,7 @@ bool Catalogue::HasScene(const std::string& name) const {
   return Guard(impl_->path, [&] { return HasChild(impl_->file.openGroup("/scenes"), name); });
 }
 SceneRecord Catalogue::LoadScene(const std::string& name, bool with_frames) const {
-  return LoadScene(name, with_frames ? SceneFrames::kBoth : SceneFrames::kNone);
+  return LoadScene(name, FramesFor(with_frames));
 }
 SceneRecord Catalogue::LoadScene(const std::string& name, SceneFrames frames) const {
   return Guard(impl_->path, [&] { return ReadScene(impl_->file, name, frames); });
@@ -579,8 +581,7 @@ std::vector<std::string> CatalogueEditor::Scenes() const {
   return Guard(impl_->path, [&] { return Children(impl_->File().openGroup("/scenes")); });
 }
 SceneRecord CatalogueEditor::LoadScene(const std::string& name, bool with_frames) const {
-  return Guard(impl_->path,
-               [&] { return ReadScene(impl_->File(), name, with_frames ? SceneFrames::kBoth : SceneFrames::kNone); });
+  return Guard(impl_->path, [&] { return ReadScene(impl_->File(), name, FramesFor(with_frames)); });
 }
 
 void CatalogueEditor::RemoveScene(const std::string& name) {

@@ -30,8 +30,9 @@ fi
 # OUT/NAME and not in it: mdreg-eval refuses to write again into a directory holding other files.
 run() {  # name, mdreg-eval args...
   local name=$1; shift
-  python3 - "$OUT/$name" "$BIN/mdreg-eval" "$@" --out "$OUT/$name" --quiet <<'PY'
-import os, resource, subprocess, sys, tempfile, time
+  PYTHONPATH="$ROOT/tools/bench" python3 - "$OUT/$name" "$BIN/mdreg-eval" "$@" --out "$OUT/$name" --quiet <<'PY'
+import os, resource, subprocess, sys, time
+from peers_lib.files import write_text_atomic
 results = sys.argv[1]
 legacy = os.path.join(results, "run.txt")  # where an earlier run.sh wrote it
 if os.path.isfile(legacy):
@@ -42,13 +43,7 @@ wall = time.monotonic() - t0
 if proc.returncode != 0:
     sys.exit(f"run.sh: {' '.join(sys.argv[2:])} exited {proc.returncode}:\n{proc.stderr.strip()}")
 rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-note = os.path.realpath(results + ".run.txt")
-fd, tmp = tempfile.mkstemp(prefix=os.path.basename(note) + ".tmp-", dir=os.path.dirname(note))
-with os.fdopen(fd, "w") as f:
-    f.write(f"{wall:.3f} {rss:.0f}\n")
-    f.flush()
-    os.fsync(f.fileno())
-os.replace(tmp, note)
+write_text_atomic(results + ".run.txt", f"{wall:.3f} {rss:.0f}\n")
 PY
 }
 echo "mdreg-eval benchmark, $(nproc) cores, $(date -u +%Y-%m-%dT%H:%MZ), catalogue $CAT"

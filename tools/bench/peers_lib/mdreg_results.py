@@ -11,6 +11,7 @@ import subprocess
 import time
 
 from .angles import signed_error_deg
+from .files import write_text_atomic
 
 REQUIRED_COLUMNS = (
     "scene",
@@ -237,9 +238,7 @@ def run_info_path(out_dir):
 
 def write_run_info(out_dir, wall_seconds, threads, command, loadavg_start=None, loadavg_end=None):
     import json
-    import tempfile
 
-    path = run_info_path(out_dir)
     text = json.dumps(
         {
             "wall_seconds": wall_seconds,
@@ -250,17 +249,7 @@ def write_run_info(out_dir, wall_seconds, threads, command, loadavg_start=None, 
         },
         indent=1,
     )
-    fd, tmp = tempfile.mkstemp(prefix=os.path.basename(path) + ".tmp-", dir=os.path.dirname(path) or ".")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, os.path.realpath(path))  # a symbolic link keeps naming the file
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    write_text_atomic(run_info_path(out_dir), text)
 
 
 def read_run_info(out_dir):
