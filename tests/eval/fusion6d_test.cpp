@@ -272,6 +272,54 @@ TEST(FeatureRefine, RecoversTheMotionFromBothModalitiesAtTheirOwnScales) {
   EXPECT_NE(none.reason.find("agree with the fused pose"), std::string::npos) << none.reason;
 }
 
+// The ray noise model (ray_noise_2d): lifted 2D pairs precise across their rays (0.5 px) and noisy
+// along them (3 mm at 1 m, growing with depth squared), points 0.8-4 m deep. The fit estimates
+// both scales from the residuals, and through the far points' bearings it recovers the rotation
+// better than the isotropic model, which weighs a far point by its depth error as a whole.
+TEST(FeatureRefine, RayNoiseModelKeepsTheBearingsOfFarPoints) {
+  const Eigen::Matrix4d T = Truth();
+  const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+  const Intrinsics k{525, 525, 319.5, 239.5};
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n01(0, 1);
+  std::uniform_real_distribution<double> u(-0.5, 0.5), z(0.8, 4.0);
+  // A point seen at x, moved across its ray by 0.5 px and along it by 0.003 z^2 (one draw each).
+  auto observe = [&](const Eigen::Vector3d& x) {
+    const Eigen::Vector3d ray = x.normalized();
+    Eigen::Vector3d across = ray.cross(Eigen::Vector3d::UnitX()).normalized();
+    const Eigen::Vector3d across2 = ray.cross(across);
+    const double sl = 0.5 * x.z() / k.fx, sa = 0.003 * x.z() * x.z();
+    across = across * n01(rng) * sl + across2 * n01(rng) * sl;
+    return Eigen::Vector3d(x + across + ray * n01(rng) * sa);
+  };
+  auto surf = std::make_shared<FeatureEvidence>();
+  for (int i = 0; i < 400; ++i) {
+    const double d = z(rng);
+    const Eigen::Vector3d a(u(rng) * d, u(rng) * d * 0.75, d);
+    const Eigen::Vector3d q = R * a + T.topRightCorner<3, 1>();
+    surf->a_m.push_back(observe(a));
+    surf->b_m.push_back(observe(q));
+    surf->b_px.emplace_back(k.fx * q.x() / q.z() + k.cx, k.fy * q.y() / q.z() + k.cy);
+  }
+  const Eigen::Matrix4d start = Perturb(T, 0.1, kY, {0.002, -0.001, 0});
+  FeatureRefineOptions o;
+  o.inlier_m = 0.2;  // every pair takes part: the models differ in weights, not in selection
+  o.lift_2d = true;
+  o.ray_noise_2d = false;
+  const FeatureRefineResult iso = RefineOnFeatures({surf.get()}, k, start, o);
+  o.ray_noise_2d = true;
+  const FeatureRefineResult ray = RefineOnFeatures({surf.get()}, k, start, o);
+  ASSERT_TRUE(iso.ok) << iso.reason;
+  ASSERT_TRUE(ray.ok) << ray.reason;
+  EXPECT_NEAR(ray.scale_ray_px, 0.5, 0.1);      // across the ray: each side's pixel error
+  EXPECT_NEAR(ray.scale_ray_z, 0.003, 0.0008);  // along it, at 1 m
+  const double rre_iso = Rre(iso.T_sample_from_a, T), rre_ray = Rre(ray.T_sample_from_a, T);
+  std::printf("ray noise: isotropic %.4f deg %.5f m, ray model %.4f deg %.5f m (sigma %.4f deg)\n", rre_iso,
+              Rte(iso.T_sample_from_a, T), rre_ray, Rte(ray.T_sample_from_a, T), ray.sigma_deg);
+  EXPECT_LT(rre_ray, 0.6 * rre_iso);
+  EXPECT_LT(rre_ray, 4 * ray.sigma_deg);
+}
+
 // The failure the real-motion benchmark found (issue 22): the votes agree closely, ICP on a real
 // pair converges 0.4 deg away from them, and the old absolute bound (0.5 deg) accepted it. The
 // bound now comes from the votes' own agreement, so that move is rejected and the fused pose

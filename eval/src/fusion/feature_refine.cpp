@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <array>
+#include <map>
 #include <set>
 
 namespace mdreg::eval {
@@ -18,6 +19,8 @@ constexpr double kDeg = 180.0 / 3.14159265358979323846;
 // (Rayleigh) sqrt(2 ln 2), 3D (Maxwell) 1.5382.
 constexpr double kMedianNorm2D = 1.1774100225154747;
 constexpr double kMedianNorm3D = 1.5381722544550522;
+// Median of |x| for a standard normal x (the axial part of a ray-noise residual).
+constexpr double kMedianAbs1D = 0.6744897501960817;
 // Scale floors: exact synthetic pairs have residuals near zero, which must not take all weight.
 constexpr double kMinScalePx = 0.01;
 constexpr double kMinScaleM = 1e-5;
@@ -37,12 +40,66 @@ double Median(std::vector<double> v) {
   return v[h];
 }
 
+using PointPair = std::pair<Eigen::Vector3d, Eigen::Vector3d>;
+
+// Adds lifted 2D pairs (a in A's frame, b in the sample's) to the normal equations with ray-shaped
+// noise (FeatureRefineOptions::ray_noise_2d). A point x seen at depth z is off by
+// sigma_lat = s_lat z / f across its ray u and sigma_ax = s_ax z^2 along it, so the residual
+// r = R a + t - b has the covariance R C_a R^T + C_b with C_x = sl^2 I + (sa^2 - sl^2) u u^T, and
+// enters as r^T C^-1 r with Huber weights on its Mahalanobis norm. s_lat and s_ax are the
+// group's robust scales of the residuals' parts across and along b's ray, normalised by depth.
+void AddRayGroup(const std::vector<PointPair>& pairs, const std::vector<double>& cell_weight, const Eigen::Matrix3d& R,
+                 const Eigen::Vector3d& t, double f, double huber_k, double* s_lat, double* s_ax,
+                 Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<double, 6, 1>* g6) {
+  std::vector<double> lat, ax;
+  lat.reserve(pairs.size());
+  ax.reserve(pairs.size());
+  for (const auto& [a, b] : pairs) {
+    const Eigen::Vector3d r = R * a + t - b;
+    const Eigen::Vector3d u = b.normalized();
+    const double za = a.z(), zb = b.z();
+    const double along = u.dot(r);
+    lat.push_back((r - along * u).norm() * f / std::sqrt(za * za + zb * zb));
+    ax.push_back(std::abs(along) / std::sqrt(za * za * za * za + zb * zb * zb * zb));
+  }
+  *s_lat = std::max(Median(lat) / kMedianNorm2D, kMinScalePx);
+  *s_ax = std::max(Median(ax) / kMedianAbs1D, kMinScaleM);
+  auto cov = [&](const Eigen::Vector3d& u, double z) {
+    const double sl = *s_lat * z / f, sa = *s_ax * z * z;
+    return Eigen::Matrix3d(sl * sl * Eigen::Matrix3d::Identity() + (sa * sa - sl * sl) * u * u.transpose());
+  };
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const auto& [a, b] = pairs[i];
+    const Eigen::Vector3d q = R * a + t;
+    const Eigen::Vector3d r = q - b;
+    const Eigen::Matrix3d C = cov(R * a.normalized(), a.z()) + cov(b.normalized(), b.z());
+    const Eigen::Matrix3d W = C.inverse();
+    const double m = std::sqrt(std::max(0.0, r.dot(W * r)));
+    const double w = cell_weight[i] * (m <= huber_k ? 1.0 : huber_k / m);
+    Eigen::Matrix<double, 3, 6> J;
+    J.leftCols<3>() = -Skew(q);
+    J.rightCols<3>() = Eigen::Matrix3d::Identity();
+    *H += w * J.transpose() * W * J;
+    *g6 += w * J.transpose() * W * r;
+  }
+}
+
 }  // namespace
 
 Json FeatureRefineResult::ToJson() const {
-  Json j = {{"ok", ok},           {"given_2d", given_2d},     {"given_3d", given_3d}, {"kept_2d", kept_2d},
-            {"kept_3d", kept_3d}, {"scale_px", scale_px},     {"scale_m", scale_m},   {"sigma_deg", sigma_deg},
-            {"sigma_m", sigma_m}, {"iterations", iterations}, {"seconds", seconds}};
+  Json j = {{"ok", ok},
+            {"given_2d", given_2d},
+            {"given_3d", given_3d},
+            {"kept_2d", kept_2d},
+            {"kept_3d", kept_3d},
+            {"scale_px", scale_px},
+            {"scale_m", scale_m},
+            {"scale_ray_px", scale_ray_px},
+            {"scale_ray_z", scale_ray_z},
+            {"sigma_deg", sigma_deg},
+            {"sigma_m", sigma_m},
+            {"iterations", iterations},
+            {"seconds", seconds}};
   if (!ok) j["reason"] = reason;
   return j;
 }
@@ -64,13 +121,17 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
   struct Group {
     bool pixels = false;  // b is a pixel (u, v, 0): reprojection residuals; else point distances
     bool is3d = false;    // a 3D measure's keypoint pairs
+    bool ray = false;     // lifted 2D pairs with ray-shaped noise (ray_noise_2d)
     std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> all, in;
+    std::vector<double> cell_weight;  // per pair of `in`: 1 / its cell's count (bucket_px), else 1
     double scale = 0;
+    double scale_lat_px = 0, scale_ax = 0;  // ray: across the ray (px), along it (m at 1 m depth)
   };
   std::vector<Group> groups(o.scale_per_measure ? 0 : 3);
   if (!o.scale_per_measure) {  // 0: 2D pixels, 1: lifted 2D, 2: 3D
     groups[0].pixels = true;
     groups[2].is3d = true;
+    groups[1].ray = o.lift_2d && o.ray_noise_2d;
   }
   std::set<std::array<double, 6>> seen;
   for (const FeatureEvidence* e : evidence) {
@@ -81,6 +142,7 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
       groups.emplace_back();
       groups.back().pixels = pixels;
       groups.back().is3d = !is2d;
+      groups.back().ray = is2d && !pixels && o.ray_noise_2d;
     }
     Group& g = o.scale_per_measure ? groups.back() : groups[pixels ? 0 : is2d ? 1 : 2];
     for (std::size_t i = 0; i < e->a_m.size(); ++i) {
@@ -117,8 +179,24 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
       changed = changed || in != g.in;
       g.in.swap(in);
     }
+    // Each pair's cell in A's image, counted over every group's pairs.
+    std::map<std::pair<long, long>, int> count;
+    auto cell = [&](const Eigen::Vector3d& a) {
+      if (!(a.z() > 0)) return std::pair<long, long>(-1, -1);
+      return std::pair<long, long>(std::lround(std::floor((k.fx * a.x() / a.z() + k.cx) / o.bucket_px)),
+                                   std::lround(std::floor((k.fy * a.y() / a.z() + k.cy) / o.bucket_px)));
+    };
+    if (o.bucket_px > 0)
+      for (const Group& g : groups)
+        for (const auto& p : g.in) ++count[cell(p.first)];
+    for (Group& g : groups) {
+      g.cell_weight.assign(g.in.size(), 1.0);
+      if (o.bucket_px > 0)
+        for (std::size_t i = 0; i < g.in.size(); ++i) g.cell_weight[i] = 1.0 / count[cell(g.in[i].first)];
+    }
     return changed;
   };
+  const double f = 0.5 * (k.fx + k.fy);
   Eigen::Matrix<double, 6, 6> H;
   select();
   for (int round = 0;; ++round) {
@@ -137,15 +215,19 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
       auto huber = [&](double u) { return u <= o.huber_k ? 1.0 : o.huber_k / u; };
       for (Group& g : groups) {
         if (g.in.empty()) continue;
+        Eigen::Vector3d q;
+        if (g.ray) {
+          AddRayGroup(g.in, g.cell_weight, R, t, f, o.huber_k, &g.scale_lat_px, &g.scale_ax, &H, &g6);
+          continue;
+        }
         // Each group's robust per-axis scale at the current pose, from the median residual norm.
         std::vector<double> norms;
-        Eigen::Vector3d q;
         for (const auto& p : g.in) norms.push_back(residual(g, p, &q).norm());
         g.scale = g.pixels ? std::max(Median(norms) / kMedianNorm2D, kMinScalePx)
                            : std::max(Median(norms) / kMedianNorm3D, kMinScaleM);
         for (std::size_t i = 0; i < g.in.size(); ++i) {
           const Eigen::Vector3d r = residual(g, g.in[i], &q);
-          const double w = huber(norms[i] / g.scale) / (g.scale * g.scale);
+          const double w = g.cell_weight[i] * huber(norms[i] / g.scale) / (g.scale * g.scale);
           if (g.pixels) {
             if (!(q.z() > 0)) continue;
             Eigen::Matrix<double, 2, 3> Jp;
@@ -181,7 +263,10 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
   }
   for (const Group& g : groups) {
     if (g.in.empty()) continue;
-    if (g.pixels)
+    if (g.ray) {
+      out.scale_ray_px = std::max(out.scale_ray_px, g.scale_lat_px);
+      out.scale_ray_z = std::max(out.scale_ray_z, g.scale_ax);
+    } else if (g.pixels)
       out.scale_px = std::max(out.scale_px, g.scale);
     else
       out.scale_m = std::max(out.scale_m, g.scale);

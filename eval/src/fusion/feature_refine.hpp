@@ -29,6 +29,19 @@ struct FeatureRefineOptions {
   // One robust scale per measure's matches rather than per modality: a descriptor whose keypoints
   // are placed less precisely (a coarse pyramid level) then weighs less, by its own residuals.
   bool scale_per_measure = true;
+  // Lifted 2D pairs with the depth sensor's noise shape rather than an isotropic one: each point
+  // is precise across its viewing ray (sigma = s_px z / f, the keypoint's pixel error) and noisy
+  // along it (sigma = s_z z^2, a structured-light or stereo sensor's disparity error), with both
+  // scales s_px and s_z estimated per group from the residuals' lateral and axial parts. Far
+  // points then still fix the rotation through their bearings instead of being down-weighted as
+  // a whole for their depth.
+  bool ray_noise_2d = false;
+  // Bucketing: the image of A in square cells of this size (px; 0: off), every occupied cell
+  // weighing as much as any other in total, whatever the number of matches in it (each pair's
+  // weight divided by its cell's count, over all measures). The matches of many descriptors on
+  // one textured patch share that patch's errors (blur, depth bias, a rolling shutter's skew), so
+  // n of them are not n independent observations. As visual odometry buckets its features.
+  double bucket_px = 0;
 };
 
 struct FeatureRefineResult {
@@ -38,6 +51,8 @@ struct FeatureRefineResult {
   std::size_t given_2d = 0, given_3d = 0;  // distinct pairs given (duplicates across measures merged)
   std::size_t kept_2d = 0, kept_3d = 0;    // within the inlier thresholds at the start
   double scale_px = 0, scale_m = 0;        // robust per-axis residual scales at the end
+  // With ray_noise_2d, the lifted pairs' largest scales: across the ray (px) and along it (m at 1 m).
+  double scale_ray_px = 0, scale_ray_z = 0;
   // Standard deviations of the fit (from the inverse of the weighted normal matrix, residuals at
   // their own scales): rotation (geodesic, deg) and translation (m).
   double sigma_deg = 0, sigma_m = 0;

@@ -106,6 +106,10 @@ struct MdvPlusOptions {
       FeatureRefineOptions{}.lift_2d;  // 2D matches as lifted point pairs (both depths), not reprojections
   bool feature_scale_per_measure =
       FeatureRefineOptions{}.scale_per_measure;  // each vote's matches at their own robust scale
+  bool feature_ray_noise =
+      FeatureRefineOptions{}.ray_noise_2d;  // lifted 2D pairs precise across their rays, noisy along them
+  double feature_bucket_px =
+      FeatureRefineOptions{}.bucket_px;  // cells of A's image of equal total weight in the fit (px; 0: off)
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>
@@ -132,6 +136,8 @@ struct MdvPlusOptions {
     v("feature_inlier_m", s.feature_inlier_m);
     v("feature_lift_2d", s.feature_lift_2d);
     v("feature_scale_per_measure", s.feature_scale_per_measure);
+    v("feature_ray_noise", s.feature_ray_noise);
+    v("feature_bucket_px", s.feature_bucket_px);
     v("icp", s.icp);
   }
 };

@@ -393,6 +393,8 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
     fo.inlier_m = options.feature_inlier_m;
     fo.lift_2d = options.feature_lift_2d;
     fo.scale_per_measure = options.feature_scale_per_measure;
+    fo.ray_noise_2d = options.feature_ray_noise;
+    fo.bucket_px = options.feature_bucket_px;
     Json fj = {{"status", "off"}, {"reason", "no vote in the mode carries its matches"}};
     if (!evidence.empty()) {
       const FeatureRefineResult fr = RefineOnFeatures(evidence, sample.intrinsics, fused, fo);
