@@ -153,10 +153,16 @@ std::vector<std::string> Children(const H5::Group& g) {
   return names;
 }
 
-H5::DSetCreatPropList Compressed(const std::vector<hsize_t>& dims) {
+// Chunks of 120 rows, more when rows are so narrow that a chunk would fall below the schema's
+// min_chunk_bytes (readers refuse smaller chunks: a file of tiny chunks is a memory bomb).
+H5::DSetCreatPropList Compressed(const std::vector<hsize_t>& dims, std::size_t element_bytes) {
   H5::DSetCreatPropList p;
   std::vector<hsize_t> chunk = dims;
-  chunk[0] = std::min<hsize_t>(dims[0], 120);
+  hsize_t row_bytes = element_bytes;
+  for (std::size_t i = 1; i < dims.size(); ++i) row_bytes *= dims[i];
+  const hsize_t min_bytes = CatalogueSchemaTable()["min_chunk_bytes"].get<hsize_t>();
+  const hsize_t min_rows = (min_bytes + row_bytes - 1) / std::max<hsize_t>(row_bytes, 1);
+  chunk[0] = std::min<hsize_t>(dims[0], std::max<hsize_t>(120, min_rows));
   p.setChunk(static_cast<int>(chunk.size()), chunk.data());
   p.setShuffle();
   p.setDeflate(1);
@@ -168,11 +174,19 @@ void WriteText(H5::Group& g, const std::string& name, const std::string& text) {
   H5::DataSet d = g.createDataSet(name, VarString(), H5::DataSpace(H5S_SCALAR));
   d.write(text, VarString());
 }
+// A scalar string dataset, variable- or fixed-length (h5py writes either); its length was checked
+// against the schema's limit when the catalogue was opened.
 std::string ReadTextDataset(const H5::Group& g, const std::string& name) {
   H5::DataSet d = g.openDataSet(name);
   std::string text;
-  d.read(text, VarString());
-  return text;
+  H5::StrType type = d.getStrType();
+  if (type.isVariableStr()) {
+    d.read(text, VarString());
+    return text;
+  }
+  std::vector<char> buf(type.getSize() + 1, 0);
+  d.read(buf.data(), type);
+  return buf.data();
 }
 
 template <class Matrix>
@@ -198,10 +212,11 @@ Eigen::Matrix<double, R, C> ReadMatrix(const H5::Group& g, const std::string& na
 void WriteFrame(H5::Group& parent, const std::string& name, const Frame& f) {
   H5::Group g = parent.createGroup(name);
   std::vector<hsize_t> dims = {static_cast<hsize_t>(f.height), static_cast<hsize_t>(f.width), 3};
-  H5::DataSet rgb = g.createDataSet("rgb", H5::PredType::STD_U8LE, H5::DataSpace(3, dims.data()), Compressed(dims));
+  H5::DataSet rgb = g.createDataSet("rgb", H5::PredType::STD_U8LE, H5::DataSpace(3, dims.data()), Compressed(dims, 1));
   rgb.write(f.rgb.data(), H5::PredType::NATIVE_UINT8);
   SetAttr(rgb, "layout", "H x W x 3, R G B, row-major");
-  H5::DataSet xyz = g.createDataSet("xyz", H5::PredType::IEEE_F32LE, H5::DataSpace(3, dims.data()), Compressed(dims));
+  H5::DataSet xyz =
+      g.createDataSet("xyz", H5::PredType::IEEE_F32LE, H5::DataSpace(3, dims.data()), Compressed(dims, 4));
   xyz.write(f.xyz.data(), H5::PredType::NATIVE_FLOAT);
   SetAttr(xyz, "unit", "m");
   SetAttr(xyz, "frame", "camera: x right, y down, z forward");
@@ -261,6 +276,24 @@ SampleKind ReadKind(const H5::Group& sg, int version, bool scene_static, const s
   return kind == SampleKind::kRotation ? RotationKindFor(scene_static) : kind;
 }
 
+// A JSON field (meta_json, view_json) nested deeper than the table's max_json_depth is refused while parsing: printing
+// or copying a JSON value recurses, and a million nested arrays overflowed the stack.
+Json ParseMetaJson(const std::string& text, const std::string& where) {
+  const int max_depth = CatalogueSchemaTable()["max_json_depth"].get<int>();
+  // nlohmann passes the depth outside the value being started: the outermost [] or {} is 0.
+  try {
+    return Json::parse(text, [&](int depth, Json::parse_event_t, Json&) {
+      if (depth >= max_depth)
+        throw Error(Printable(where) + ": JSON nested deeper than " + std::to_string(max_depth) +
+                    " levels; expected provenance "
+                    "(dataset/SCHEMA.md meta_json)");
+      return true;
+    });
+  } catch (const nlohmann::json::parse_error& e) {  // it quotes the bytes it read: shown as \xNN
+    throw Error(Printable(where) + ": is not JSON (" + Printable(e.what()) + ")");
+  }
+}
+
 const char* const kPoseAttrs[] = {"yaw_deg", "pitch_deg", "roll_deg", "tx_m", "ty_m", "tz_m"};
 
 double* PoseField(ViewPose& p, int i) {
@@ -278,7 +311,8 @@ void ReadViewAttrs(const H5::Group& sg, const std::string& where, SampleRecord* 
     if (!HasAttr(sg, kPoseAttrs[i])) throw Error(where + ": view sample has no attribute " + kPoseAttrs[i]);
     *PoseField(s->pose, i) = GetAttrDouble(sg, kPoseAttrs[i]);
   }
-  s->view_meta = Json::parse(GetAttrString(sg, "view_json"));
+  s->view_meta = ParseMetaJson(GetAttrString(sg, "view_json"),
+                               "/scenes/" + s->scene + "/samples/" + s->name + " attribute 'view_json'");
 }
 
 int FileVersion(const H5::H5File& file) {
@@ -290,20 +324,6 @@ int FileVersion(const H5::H5File& file) {
 int CheckSchema(const H5::H5File& file, const std::string& path) {
   ValidateCatalogue(file.getId(), path);
   return FileVersion(file);
-}
-
-// meta_json nested deeper than the table's max_json_depth is refused while parsing: printing or
-// copying a JSON value recurses, and a million nested arrays overflowed the stack.
-Json ParseMetaJson(const std::string& text, const std::string& where) {
-  const int max_depth = CatalogueSchemaTable()["max_json_depth"].get<int>();
-  // nlohmann passes the depth outside the value being started: the outermost [] or {} is 0.
-  return Json::parse(text, [&](int depth, Json::parse_event_t, Json&) {
-    if (depth >= max_depth)
-      throw Error(where + ": JSON nested deeper than " + std::to_string(max_depth) +
-                  " levels; expected provenance "
-                  "(dataset/SCHEMA.md meta_json)");
-    return true;
-  });
 }
 
 SceneFrames FramesFor(bool with_frames) { return with_frames ? SceneFrames::kBoth : SceneFrames::kNone; }
@@ -426,7 +446,7 @@ auto Guard(const std::string& path, F&& f) -> decltype(f()) {
     if (what.rfind(path, 0) == 0) throw;
     throw Error(path + ": " + what);
   } catch (const nlohmann::json::exception& e) {
-    throw Error(path + ": bad metadata JSON: " + e.what());
+    throw Error(path + ": bad metadata JSON: " + Printable(e.what()));  // it quotes the bytes it read
   }
 }
 
@@ -444,6 +464,7 @@ Catalogue::Catalogue(Catalogue&&) noexcept = default;
 Catalogue& Catalogue::operator=(Catalogue&&) noexcept = default;
 
 Catalogue Catalogue::Open(const std::string& path) {
+  DisableHdf5Plugins();
   if (!fs::exists(path)) throw Error(path + ": no such catalogue file");
   if (!fs::is_regular_file(path)) throw Error(path + ": not a regular file; expected an mdreg catalogue (HDF5)");
   return Guard(path, [&] {
@@ -544,6 +565,7 @@ H5::FileAccPropList EditorAccess() {
 }  // namespace
 
 CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s) : impl_(std::make_unique<Impl>()) {
+  DisableHdf5Plugins();
   impl_->path = path;
   impl_->target = ResolveLinks(path);
   const std::string& target = impl_->target;
@@ -677,7 +699,7 @@ void WriteSampleBody(H5::Group& g, const SampleRecord& s) {
   }
   hsize_t dims[2] = {static_cast<hsize_t>(s.frame.height), static_cast<hsize_t>(s.frame.width)};
   std::vector<hsize_t> d(dims, dims + 2);
-  H5::DataSet m = g.createDataSet("image_mask", H5::PredType::STD_U8LE, H5::DataSpace(2, dims), Compressed(d));
+  H5::DataSet m = g.createDataSet("image_mask", H5::PredType::STD_U8LE, H5::DataSpace(2, dims), Compressed(d, 1));
   m.write(s.image_mask.data(), H5::PredType::NATIVE_UINT8);
   WriteMatrix(g, "H_sample_from_a", s.H_sample_from_a, "px");
   WriteMatrix(g, "T_sample_from_a", s.T_sample_from_a, "m (rotation part unitless)");

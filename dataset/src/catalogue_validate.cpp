@@ -1,7 +1,13 @@
 // The catalogue's structure checked against the schema table before anything is read. HDF5's C
-// API is used for the checks: they look only at types and dataspaces, never at the data.
+// API is used for the checks: they look only at links, types, dataspaces and storage layouts, and
+// measure strings before reading them; no pixel is read.
 #include "catalogue_validate.hpp"
 
+#include <algorithm>
+#include <cstdint>
+#include <cstring>
+#include <mutex>
+#include <optional>
 #include <sstream>
 #include <vector>
 
@@ -17,7 +23,59 @@ const Json& CatalogueSchemaTable() {
   return table;
 }
 
+void DisableHdf5Plugins() {
+  // Process-wide: a catalogue names a filter by number, and HDF5 would otherwise search
+  // HDF5_PLUGIN_PATH for a library providing it and run that library's code.
+  H5PLset_loading_state(0);
+}
+
 namespace {
+
+// The byte length of a variable-length string, measured without reading it. Such a string is
+// stored as its length (4 bytes, little endian) and the address of its bytes in the file's global
+// heap; reading it loads it whole (a 200 MB attribute cost 1.6 GB), and HDF5 has no call for the
+// length alone. A conversion registered for a private opaque type is handed the stored form and
+// copies the length out. HDF5 1.10 (Debian 12) converts from the stored form; a library that
+// hands over anything else (another size) gets -1 back, and the caller measures by reading.
+constexpr char kLengthTag[] = "mdreg.vlen_string_length";
+thread_local std::size_t t_stored_vlen_size = 0;  // 4 + sizeof(address) + 4 in the file being read
+
+herr_t CopyStoredLength(hid_t src, hid_t dst, H5T_cdata_t* cdata, size_t n, size_t buf_stride, size_t, void* buf, void*,
+                        hid_t) {
+  if (cdata->command == H5T_CONV_INIT) {
+    if (H5Tis_variable_str(src) <= 0 || H5Tget_class(dst) != H5T_OPAQUE) return -1;
+    char* tag = H5Tget_tag(dst);
+    const bool ours = tag && std::strcmp(tag, kLengthTag) == 0;
+    if (tag) H5free_memory(tag);
+    if (!ours) return -1;
+    cdata->need_bkg = H5T_BKG_NO;
+    return 0;
+  }
+  if (cdata->command != H5T_CONV_CONV) return 0;
+  const std::size_t src_size = H5Tget_size(src);
+  if (t_stored_vlen_size == 0 || src_size != t_stored_vlen_size) return -1;
+  auto* bytes = static_cast<unsigned char*>(buf);
+  for (size_t i = 0; i < n; ++i) {  // in place, front to back: element i is written below where i+1 is read
+    const unsigned char* p = bytes + i * (buf_stride ? buf_stride : src_size);
+    const std::uint64_t length = p[0] | p[1] << 8 | p[2] << 16 | static_cast<std::uint64_t>(p[3]) << 24;
+    std::memcpy(bytes + i * (buf_stride ? buf_stride : sizeof length), &length, sizeof length);
+  }
+  return 0;
+}
+
+hid_t StoredLengthType() {
+  static hid_t type = H5I_INVALID_HID;
+  static std::once_flag once;
+  std::call_once(once, [] {
+    type = H5Tcreate(H5T_OPAQUE, sizeof(std::uint64_t));
+    H5Tset_tag(type, kLengthTag);
+    const hid_t vstr = H5Tcopy(H5T_C_S1);
+    H5Tset_size(vstr, H5T_VARIABLE);
+    H5Tregister(H5T_PERS_SOFT, "mdreg_vlen_string_length", vstr, type, CopyStoredLength);
+    H5Tclose(vstr);
+  });
+  return type;
+}
 
 // Closes an HDF5 id of any kind when it goes out of scope.
 struct Id {
@@ -31,6 +89,61 @@ struct Id {
   bool ok() const { return id >= 0; }
 };
 
+// One link of the file, as H5Lvisit reports it.
+struct LinkEntry {
+  std::string name;  // relative to the root group
+  H5L_type_t type;
+  std::size_t value_size;  // soft and external links: the size of the link's value
+};
+
+herr_t CollectLink(hid_t, const char* name, const H5L_info_t* info, void* data) {
+  try {
+    static_cast<std::vector<LinkEntry>*>(data)->push_back(
+        {name, info->type, info->type == H5L_TYPE_HARD ? 0 : info->u.val_size});
+    return 0;
+  } catch (...) {
+    return -1;  // nothing may unwind through HDF5's C frames
+  }
+}
+
+// Well-formed UTF-8 (Unicode 15, table 3-7: no overlong forms, no surrogates, at most U+10FFFF), as
+// Python's strict decoder takes it: names are text, and h5py hands other names out as bytes.
+bool IsUtf8(const std::string& text) {
+  const auto* s = reinterpret_cast<const unsigned char*>(text.data());
+  const std::size_t n = text.size();
+  for (std::size_t i = 0; i < n;) {
+    const unsigned char c = s[i];
+    std::size_t len = 0;
+    unsigned char lo = 0x80, hi = 0xbf;  // the range of the second byte
+    if (c < 0x80) {
+      ++i;
+      continue;
+    } else if (c >= 0xc2 && c <= 0xdf) {
+      len = 2;
+    } else if (c >= 0xe0 && c <= 0xef) {
+      len = 3;
+      if (c == 0xe0) lo = 0xa0;
+      if (c == 0xed) hi = 0x9f;
+    } else if (c >= 0xf0 && c <= 0xf4) {
+      len = 4;
+      if (c == 0xf0) lo = 0x90;
+      if (c == 0xf4) hi = 0x8f;
+    } else {
+      return false;
+    }
+    if (i + len > n || s[i + 1] < lo || s[i + 1] > hi) return false;
+    for (std::size_t k = 2; k < len; ++k)
+      if (s[i + k] < 0x80 || s[i + k] > 0xbf) return false;
+    i += len;
+  }
+  return true;
+}
+
+const char kUtf8Names[] = "names of UTF-8 text (dataset/SCHEMA.md)";
+
+const char kOwnObjects[] = "only groups and datasets of the catalogue file itself (hard links, dataset/SCHEMA.md)";
+const char kOwnData[] = "data stored in the catalogue file itself (dataset/SCHEMA.md)";
+
 struct Checker {
   std::string path;
   const Json& table = CatalogueSchemaTable();
@@ -39,6 +152,7 @@ struct Checker {
     throw Error(path + ": " + Printable(object) + ": " + problem + "; expected " + expected);
   }
 
+  // Type names as the Python reader prints them.
   static std::string TypeName(hid_t type) {
     const H5T_class_t c = H5Tget_class(type);
     const std::size_t size = H5Tget_size(type);
@@ -49,6 +163,22 @@ struct Checker {
         return "float" + std::to_string(8 * size);
       case H5T_STRING:
         return "string";
+      case H5T_ENUM:
+        return "enum";
+      case H5T_BITFIELD:
+        return "bitfield";
+      case H5T_OPAQUE:
+        return "opaque";
+      case H5T_COMPOUND:
+        return "compound";
+      case H5T_REFERENCE:
+        return "reference";
+      case H5T_ARRAY:
+        return "array";
+      case H5T_VLEN:
+        return "vlen";
+      case H5T_TIME:
+        return "time";
       default:
         return "HDF5 type class " + std::to_string(static_cast<int>(c));
     }
@@ -101,7 +231,70 @@ struct Checker {
     if (ObjType(loc, name) != H5O_TYPE_GROUP) Fail(where + "/" + name, "is not a group", "a group");
   }
 
+  // -- strings: measured before they are read ------------------------------------------------
+  std::uint64_t LimitFor(const std::string& name) const {
+    for (const auto& j : table["json_strings"])
+      if (j == name) return table["max_json_bytes"].get<std::uint64_t>();
+    return table["max_string_bytes"].get<std::uint64_t>();
+  }
+
+  // The bytes of every element of a string attribute (is_attr) or dataset, before reading it:
+  // fixed-length strings by their declared size, variable-length ones by their stored lengths.
+  std::uint64_t StringBytes(hid_t obj, hid_t type, hid_t space, bool is_attr, const std::string& object) const {
+    const hssize_t count = H5Sget_simple_extent_npoints(space);
+    const std::size_t n = count > 0 ? static_cast<std::size_t>(count) : 0;
+    if (H5Tis_variable_str(type) <= 0) return static_cast<std::uint64_t>(n) * H5Tget_size(type);
+    if (n == 0) return 0;
+    std::vector<std::uint64_t> lengths(n, 0);
+    const hid_t probe = StoredLengthType();
+    if ((is_attr ? H5Aread(obj, probe, lengths.data())
+                 : H5Dread(obj, probe, H5S_ALL, H5S_ALL, H5P_DEFAULT, lengths.data())) >= 0) {
+      std::uint64_t sum = 0;
+      for (std::uint64_t l : lengths) sum += l;
+      return sum;
+    }
+    // This HDF5 does not hand over the stored form: measure by reading.
+    Id mem(H5Tcopy(H5T_C_S1));
+    H5Tset_size(mem.id, H5T_VARIABLE);
+    std::vector<char*> texts(n, nullptr);
+    if ((is_attr ? H5Aread(obj, mem.id, texts.data())
+                 : H5Dread(obj, mem.id, H5S_ALL, H5S_ALL, H5P_DEFAULT, texts.data())) < 0)
+      Fail(object, "cannot be read", "a string");
+    std::uint64_t sum = 0;
+    for (char* t : texts) {
+      if (t) sum += std::strlen(t);
+      H5free_memory(t);
+    }
+    return sum;
+  }
+
+  // Refuses a string longer than `limit` bytes (measured before it is read) and a fixed-length
+  // one with bytes after a NUL ("exact\0junk": C reads "exact", Python the whole).
+  void CheckString(hid_t obj, bool is_attr, const std::string& object, std::uint64_t limit) const {
+    Id type(is_attr ? H5Aget_type(obj) : H5Dget_type(obj));
+    Id space(is_attr ? H5Aget_space(obj) : H5Dget_space(obj));
+    if (!type.ok() || !space.ok()) Fail(object, "cannot be opened", "a string");
+    if (H5Tget_class(type.id) != H5T_STRING) return;
+    const std::uint64_t bytes = StringBytes(obj, type.id, space.id, is_attr, object);
+    if (bytes > limit)
+      Fail(object, "is a string of " + std::to_string(bytes) + " bytes",
+           "at most " + std::to_string(limit) + " bytes (dataset/SCHEMA.md)");
+    if (H5Tis_variable_str(type.id) > 0 || bytes == 0) return;
+    std::vector<char> buf(bytes);
+    if ((is_attr ? H5Aread(obj, type.id, buf.data())
+                 : H5Dread(obj, type.id, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data())) < 0)
+      Fail(object, "cannot be read", "a string");
+    const std::size_t size = H5Tget_size(type.id);
+    for (std::size_t at = 0; at < buf.size(); at += size) {
+      const char* s = buf.data() + at;
+      const char* nul = static_cast<const char*>(std::memchr(s, 0, size));
+      if (nul && std::any_of(nul, s + size, [](char c) { return c != 0; }))
+        Fail(object, "holds a NUL byte inside the string", "a string without NUL bytes (dataset/SCHEMA.md)");
+    }
+  }
+
   std::string ReadString(hid_t attr, hid_t type, const std::string& object) const {
+    CheckString(attr, true, object, table["max_string_bytes"].get<std::uint64_t>());
     if (H5Tis_variable_str(type) > 0) {
       Id mem(H5Tcopy(H5T_C_S1));
       H5Tset_size(mem.id, H5T_VARIABLE);
@@ -113,11 +306,35 @@ struct Checker {
       return out;
     }
     const std::size_t size = H5Tget_size(type);
-    if (size > 4096) Fail(object, "is a string of " + std::to_string(size) + " bytes", "at most 4096");
     std::vector<char> buf(size + 1, 0);
     Id mem(H5Tcopy(type));
     if (H5Aread(attr, mem.id, buf.data()) < 0) Fail(object, "cannot be read", "a string");
     return std::string(buf.data());
+  }
+
+  // Every element of a string attribute already measured by CheckString.
+  std::vector<std::string> ReadStrings(hid_t attr, hid_t type) const {
+    Id space(H5Aget_space(attr));
+    const hssize_t count = H5Sget_simple_extent_npoints(space.id);
+    const std::size_t n = count > 0 ? static_cast<std::size_t>(count) : 0;
+    std::vector<std::string> out;
+    if (n == 0) return out;
+    if (H5Tis_variable_str(type) > 0) {
+      Id mem(H5Tcopy(H5T_C_S1));
+      H5Tset_size(mem.id, H5T_VARIABLE);
+      std::vector<char*> texts(n, nullptr);
+      if (H5Aread(attr, mem.id, texts.data()) < 0) return out;
+      for (char* t : texts) {
+        out.emplace_back(t ? t : "");
+        H5free_memory(t);
+      }
+      return out;
+    }
+    const std::size_t size = H5Tget_size(type);
+    std::vector<char> buf(n * size);
+    if (H5Aread(attr, type, buf.data()) < 0) return out;
+    for (std::size_t i = 0; i < n; ++i) out.emplace_back(buf.data() + i * size, strnlen(buf.data() + i * size, size));
+    return out;
   }
 
   // Checks every attribute of `spec` on loc; returns the integer values of the int attributes.
@@ -147,6 +364,7 @@ struct Checker {
       }
       if (H5Sget_simple_extent_type(space.id) != H5S_SCALAR)
         Fail(object, "has shape " + Shape(Dims(space.id)), "a scalar " + want.get<std::string>());
+      if (want == "string") CheckString(attr.id, true, object, LimitFor(name));
       if (want == "int") {
         long long v = 0;
         if (H5Aread(attr.id, H5T_NATIVE_LLONG, &v) < 0) Fail(object, "cannot be read", "an integer");
@@ -165,6 +383,126 @@ struct Checker {
     return values;
   }
 
+  // Every attribute of the root group (the readers return them all): a number, or a string within
+  // the string limit; nothing that points into the heap or elsewhere.
+  void RootAttributes(hid_t root) const {
+    H5O_info_t info;
+    if (H5Oget_info(root, &info) < 0) Fail("/", "cannot be read", "an HDF5 root group");
+    const std::uint64_t limit = table["max_string_bytes"].get<std::uint64_t>();
+    for (hsize_t i = 0; i < info.num_attrs; ++i) {
+      Id attr(H5Aopen_by_idx(root, ".", H5_INDEX_NAME, H5_ITER_INC, i, H5P_DEFAULT, H5P_DEFAULT));
+      if (!attr.ok()) Fail("/", "has an attribute that cannot be opened", "readable attributes");
+      const ssize_t n = H5Aget_name(attr.id, 0, nullptr);
+      std::string name(n > 0 ? static_cast<std::size_t>(n) : 0, '\0');
+      if (n > 0) H5Aget_name(attr.id, name.size() + 1, name.data());
+      const std::string object = "/ attribute '" + name + "'";
+      if (!IsUtf8(name)) Fail(object, "has a name that is not UTF-8", kUtf8Names);
+      Id type(H5Aget_type(attr.id));
+      const H5T_class_t c = H5Tget_class(type.id);
+      if (c == H5T_STRING) {
+        CheckString(attr.id, true, object, limit);
+        for (const std::string& text : ReadStrings(attr.id, type.id))
+          if (!IsUtf8(text)) Fail(object, "is not UTF-8 text", "UTF-8 text (dataset/SCHEMA.md)");
+        continue;
+      }
+      if (c != H5T_INTEGER && c != H5T_FLOAT && c != H5T_ENUM)
+        Fail(object, "has type " + TypeName(type.id), "a number or a string (dataset/SCHEMA.md)");
+      const hsize_t bytes = H5Aget_storage_size(attr.id);
+      if (bytes > limit)
+        Fail(object, "holds " + std::to_string(bytes) + " bytes",
+             "at most " + std::to_string(limit) + " bytes (dataset/SCHEMA.md)");
+    }
+  }
+
+  // -- a catalogue names only itself ---------------------------------------------------------
+  // The value of a soft or external link, for the message (never followed).
+  static std::string LinkTarget(hid_t root, const LinkEntry& link) {
+    if (link.value_size == 0 || link.value_size > 65536) return "?";
+    std::vector<char> buf(link.value_size + 1, 0);
+    if (H5Lget_val(root, link.name.c_str(), buf.data(), link.value_size, H5P_DEFAULT) < 0) return "?";
+    std::string shown;
+    if (link.type == H5L_TYPE_EXTERNAL) {
+      unsigned flags = 0;
+      const char* file = nullptr;
+      const char* object = nullptr;
+      if (H5Lunpack_elink_val(buf.data(), link.value_size, &flags, &file, &object) < 0 || !file || !object) return "?";
+      shown = std::string(file) + ":" + object;
+    } else {
+      shown = buf.data();
+    }
+    return shown.size() > 256 ? shown.substr(0, 256) + "..." : shown;
+  }
+
+  // A dataset's storage: in this file (no virtual or external storage), only the built-in filters
+  // of the table (no plugin is ever looked for), and chunks no smaller than the table's minimum
+  // (a million 4-byte chunks took 12 s and 3.6 GB to read).
+  void Storage(hid_t root, const std::string& name, const std::string& object) const {
+    Id d(H5Dopen2(root, name.c_str(), H5P_DEFAULT));
+    Id dcpl(d.ok() ? H5Dget_create_plist(d.id) : H5I_INVALID_HID);
+    Id type(d.ok() ? H5Dget_type(d.id) : H5I_INVALID_HID);
+    Id space(d.ok() ? H5Dget_space(d.id) : H5I_INVALID_HID);
+    if (!d.ok() || !dcpl.ok() || !type.ok() || !space.ok()) Fail(object, "cannot be opened", "a dataset");
+    const H5D_layout_t layout = H5Pget_layout(dcpl.id);
+    if (layout == H5D_VIRTUAL) Fail(object, "is a virtual dataset (its data is read from other files)", kOwnData);
+    if (H5Pget_external_count(dcpl.id) > 0) {
+      char file[257] = {0};
+      off_t offset = 0;
+      hsize_t size = 0;
+      H5Pget_external(dcpl.id, 0, sizeof file - 1, file, &offset, &size);
+      Fail(object, "stores its data in the external file '" + Printable(file) + "'", kOwnData);
+    }
+    std::string allowed;
+    for (const auto& [id, filter] : table["filters"].items())
+      allowed += (allowed.empty() ? "" : ", ") + filter.get<std::string>() + " (" + id + ")";
+    const int filters = H5Pget_nfilters(dcpl.id);
+    for (int i = 0; i < filters; ++i) {
+      unsigned flags = 0, config = 0;
+      std::size_t values = 0;
+      char filter_name[65] = {0};
+      const H5Z_filter_t id = H5Pget_filter2(dcpl.id, static_cast<unsigned>(i), &flags, &values, nullptr,
+                                             sizeof filter_name - 1, filter_name, &config);
+      if (id < 0 || !table["filters"].contains(std::to_string(id)))
+        Fail(object, "uses HDF5 filter " + std::to_string(id) + " ('" + Printable(filter_name) + "')",
+             "only the built-in filters " + allowed + " (dataset/SCHEMA.md)");
+    }
+    if (layout != H5D_CHUNKED) return;
+    hsize_t chunk[H5S_MAX_RANK];
+    const int rank = H5Pget_chunk(dcpl.id, H5S_MAX_RANK, chunk);
+    const double element = static_cast<double>(H5Tget_size(type.id));
+    double chunk_bytes = element;
+    for (int i = 0; i < rank; ++i) chunk_bytes *= static_cast<double>(chunk[i]);
+    const double data_bytes =
+        element * static_cast<double>(std::max<hssize_t>(H5Sget_simple_extent_npoints(space.id), 0));
+    const double min_bytes = table["min_chunk_bytes"].get<double>();
+    if (chunk_bytes < std::min(min_bytes, data_bytes)) {
+      std::ostringstream problem;
+      problem << "is stored in chunks of " << chunk_bytes << " bytes "
+              << Shape(std::vector<hsize_t>(chunk, chunk + std::max(rank, 0)));
+      Fail(object, problem.str(),
+           "chunks of at least " + std::to_string(static_cast<long long>(min_bytes)) +
+               " bytes, or one chunk for the whole dataset (dataset/SCHEMA.md)");
+    }
+  }
+
+  // Every link in the file is a hard link, and every dataset keeps its data in this file: checked
+  // before any group or dataset is opened by name, so nothing outside the file is ever read,
+  // written through or loaded.
+  void SelfContained(hid_t root) const {
+    std::vector<LinkEntry> links;
+    if (H5Lvisit(root, H5_INDEX_NAME, H5_ITER_INC, CollectLink, &links) < 0)
+      Fail("/", "cannot be walked", "an HDF5 group tree");
+    for (const LinkEntry& link : links) {
+      const std::string object = "/" + link.name;
+      if (link.type == H5L_TYPE_SOFT)
+        Fail(object, "is a soft link to '" + Printable(LinkTarget(root, link)) + "'", kOwnObjects);
+      if (link.type == H5L_TYPE_EXTERNAL)
+        Fail(object, "is an external link to '" + Printable(LinkTarget(root, link)) + "'", kOwnObjects);
+      if (link.type != H5L_TYPE_HARD)
+        Fail(object, "is a user-defined link (type " + std::to_string(static_cast<int>(link.type)) + ")", kOwnObjects);
+      if (!IsUtf8(link.name)) Fail(object, "has a name that is not UTF-8", kUtf8Names);
+      if (ObjType(root, link.name) == H5O_TYPE_DATASET) Storage(root, link.name, object);
+    }
+  }
   void Datasets(hid_t loc, const std::string& where, const Json& spec, long long height, long long width) const {
     if (!spec.contains("datasets")) return;
     for (const auto& [name, want] : spec["datasets"].items()) {
@@ -187,6 +525,7 @@ struct Checker {
       for (std::size_t i = 0; same && i < dims.size(); ++i) same = dims[i] == static_cast<hsize_t>(shape[i]);
       if (shape.empty()) same = H5Sget_simple_extent_type(space.id) == H5S_SCALAR;
       if (!same) Fail(object, "has shape " + Shape(dims), form.str());
+      if (want["dtype"] == "string") CheckString(d.id, false, object, LimitFor(name));
     }
   }
 
@@ -228,6 +567,13 @@ struct Checker {
   }
 
   void Run(hid_t file) const {
+    {
+      // The stored form of a variable-length string (its length and a heap address), to measure it.
+      Id fcpl(H5Fget_create_plist(file));
+      std::size_t address = 8, size = 8;
+      if (fcpl.ok()) H5Pget_sizes(fcpl.id, &address, &size);
+      t_stored_vlen_size = 4 + address + 4;
+    }
     Id root(H5Gopen2(file, "/", H5P_DEFAULT));
     if (!root.ok()) Fail("/", "cannot be opened", "an HDF5 root group");
     const Json& rspec = table["root"];
@@ -250,6 +596,8 @@ struct Checker {
       Fail("/ attribute 'schema_version'",
            "is " + std::to_string(version) + ", a schema version this reader does not know",
            "one of " + table["read_versions"].dump());
+    RootAttributes(root.id);
+    SelfContained(root.id);
     for (const auto& g : rspec["groups"]) Group(root.id, "", g.get<std::string>());
     Id scenes(H5Gopen2(file, "/scenes", H5P_DEFAULT));
     const long long max_w = static_cast<long long>(kMaxFrameWidth), max_h = static_cast<long long>(kMaxFrameHeight);
@@ -281,6 +629,7 @@ struct Checker {
 }  // namespace
 
 void ValidateCatalogue(hid_t file, const std::string& path) {
+  DisableHdf5Plugins();
   Checker c;
   c.path = path;
   c.Run(file);

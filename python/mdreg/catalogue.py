@@ -10,20 +10,24 @@ Version 1 files have rotation samples only (``kind`` reads as ``"rotation"``). V
 ``pivot_z_m``; their ``rotation_deg``, ``reference_angle_deg`` and ``H_sample_from_a`` are NaN.
 
 Every problem with the file (missing, not HDF5, another schema, a schema version this reader does
-not know, a missing dataset or attribute, a wrong shape) raises ``mdreg.Error`` naming the file and
-the object.
+not know, a missing dataset or attribute, a wrong shape, a link out of the file, storage elsewhere,
+a filter that is not built in, tiny chunks, an overlong string) raises ``mdreg.Error`` naming the
+file and the object. Opening a catalogue turns HDF5's plugin loading off in the process
+(``mdreg._hdf5``).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from dataclasses import dataclass
-from typing import Any, Dict, Iterator, List, Optional
+from typing import Any, Callable, Dict, Iterator, List, Optional
 
 import h5py
 import numpy as np
 
+from . import _hdf5
 from .errors import Error
 
 SCHEMA = "mdreg.catalogue"
@@ -168,43 +172,94 @@ def _json_depth(value: Any) -> int:
     return depth
 
 
-def _shown(text: str) -> str:
+def _shown(text: "str | bytes") -> str:
     """Bytes outside printable ASCII as \\xNN (UTF-8 bytes), as the C++ side prints them."""
-    return "".join(chr(b) if 32 <= b < 127 else f"\\x{b:02x}" for b in text.encode("utf-8", "surrogateescape"))
+    raw = text if isinstance(text, bytes) else text.encode("utf-8", "surrogateescape")
+    return "".join(chr(b) if 32 <= b < 127 else f"\\x{b:02x}" for b in raw)
+
+
+def _b(name: str) -> bytes:
+    return name.encode("utf-8", "surrogateescape")
 
 
 def _attr_type(group: h5py.Group, name: str):
-    """An attribute's dtype and shape, without reading its value."""
-    a = h5py.h5a.open(group.id, name.encode("utf-8", "surrogateescape"))
-    return a.dtype, a.shape
+    """An attribute's HDF5 type (h5py TypeID) and shape, without reading its value."""
+    a = h5py.h5a.open(group.id, _b(name))
+    return a.get_type(), a.shape
 
 
-def _type_matches(dtype: np.dtype, want: str) -> bool:
-    if want == "string":
-        return h5py.check_string_dtype(dtype) is not None
-    if h5py.check_string_dtype(dtype) is not None:
-        return False
+_CLASS_NAMES = {
+    h5py.h5t.STRING: "string",
+    h5py.h5t.ENUM: "enum",
+    h5py.h5t.BITFIELD: "bitfield",
+    h5py.h5t.OPAQUE: "opaque",
+    h5py.h5t.COMPOUND: "compound",
+    h5py.h5t.REFERENCE: "reference",
+    h5py.h5t.ARRAY: "array",
+    h5py.h5t.VLEN: "vlen",
+    getattr(h5py.h5t, "TIME", 2): "time",
+}
+
+
+def _type_matches(tid, want: str) -> bool:
+    """By HDF5 type class, size and sign, as the C++ reader (an enum or a bitfield is no integer)."""
+    c, size = tid.get_class(), tid.get_size()
+    unsigned = c == h5py.h5t.INTEGER and tid.get_sign() == h5py.h5t.SGN_NONE
     return {
-        "float64": dtype.kind == "f" and dtype.itemsize == 8,
-        "float32": dtype.kind == "f" and dtype.itemsize == 4,
-        "uint8": dtype.kind == "u" and dtype.itemsize == 1,
-        "int": dtype.kind in "iu",
-        "float": dtype.kind == "f",
+        "float64": c == h5py.h5t.FLOAT and size == 8,
+        "float32": c == h5py.h5t.FLOAT and size == 4,
+        "uint8": unsigned and size == 1,
+        "int": c == h5py.h5t.INTEGER,
+        "float": c == h5py.h5t.FLOAT,
+        "string": c == h5py.h5t.STRING,
     }.get(want, False)
 
 
-def _type_name(dtype: np.dtype) -> str:
-    if h5py.check_string_dtype(dtype) is not None:
-        return "string"
-    return {"f": "float", "i": "int", "u": "uint"}.get(dtype.kind, f"kind {dtype.kind!r} ") + str(8 * dtype.itemsize)
+def _type_name(tid) -> str:
+    c, size = tid.get_class(), tid.get_size()
+    if c == h5py.h5t.INTEGER:
+        return ("uint" if tid.get_sign() == h5py.h5t.SGN_NONE else "int") + str(8 * size)
+    if c == h5py.h5t.FLOAT:
+        return f"float{8 * size}"
+    return _CLASS_NAMES.get(c, f"HDF5 type class {c}")
 
 
 def _text(value: Any) -> str:
+    """A string value as str; bytes that are not UTF-8 kept as surrogates (shown as \\xNN)."""
     if isinstance(value, bytes):
-        return value.decode("utf-8")
+        return value.decode("utf-8", "surrogateescape")
     if isinstance(value, np.ndarray) and value.shape == ():
         return _text(value[()])
     return str(value)
+
+
+def _is_utf8(name: bytes) -> bool:
+    try:
+        name.decode("utf-8")
+        return True
+    except UnicodeDecodeError:
+        return False
+
+
+# What a stray h5py or decoding exception becomes at the reader's boundary (mdreg.Error is itself a
+# RuntimeError, and passes through unchanged).
+_STRAY = (KeyError, RuntimeError, UnicodeError, AttributeError, ValueError, TypeError, OSError)
+
+
+def _reading(method: Callable) -> Callable:
+    """Public reader methods raise mdreg.Error, naming the file and what was being read."""
+
+    @functools.wraps(method)
+    def guarded(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except Error:
+            raise
+        except _STRAY as e:
+            what = method.__name__ + (f"({', '.join(_shown(str(a)) for a in args)})" if args else "")
+            raise Error(f"catalogue {self.path}: {what}: {type(e).__name__}: {_shown(str(e))}") from None
+
+    return guarded
 
 
 def _moving_scene_rule(kind: str, sample: h5py.Group) -> str:
@@ -223,41 +278,124 @@ def _catalogue_order(info: "SampleInfo"):
 class Catalogue:
     """Read-only typed access to a catalogue file, with h5py alone.
 
-    The structure (attributes, datasets, shapes and dtypes of every scene and sample) is checked
-    when the file is opened, so a damaged or foreign file fails at once with a clear message;
-    pixel data is read only when a frame or sample is loaded.
+    The structure (attributes, datasets, shapes and dtypes of every scene and sample, every link,
+    every dataset's storage, every string's length) is checked when the file is opened, so a
+    damaged, foreign or hostile file fails at once with a clear message; pixel data is read only
+    when a frame or sample is loaded.
     """
 
     def __init__(self, path: "os.PathLike[str] | str"):
         self.path = os.fspath(path)
+        self._raw: Optional[_hdf5.CappedFile] = None
         if not os.path.exists(self.path):
             raise Error(f"catalogue {self.path}: no such file")
+        _hdf5.disable_plugins()
+        # Checked through a file whose reads can be capped (strings are measured before they are
+        # read), then read through an ordinary handle on the same file.
         try:
-            self._file = h5py.File(self.path, "r")
+            raw = _hdf5.CappedFile(self.path)
         except OSError as e:
-            raise Error(f"catalogue {self.path}: not a readable HDF5 file ({e})") from None
+            raise Error(f"catalogue {self.path}: cannot be opened ({e})") from None
+        with raw:
+            try:
+                self._file = h5py.File(raw, "r")
+            except OSError as e:
+                raise Error(f"catalogue {self.path}: not a readable HDF5 file ({e})") from None
+            self._raw = raw
+            try:
+                self._guarded_check()
+            finally:
+                self._file.close()
+                self._raw = None
+            try:
+                self._file = h5py.File(self.path, "r")
+            except OSError as e:
+                raise Error(f"catalogue {self.path}: not a readable HDF5 file ({e})") from None
+            if not self._same_file(raw):
+                self._file.close()
+                raise Error(f"catalogue {self.path}: was replaced while it was being opened; open it again")
+
+    def _same_file(self, raw: _hdf5.CappedFile) -> bool:
         try:
-            self._check()
-        except Exception:
-            self._file.close()
-            raise
+            a, b = os.fstat(raw.fileno()), os.fstat(self._file.id.get_vfd_handle())
+        except (OSError, TypeError, ValueError, AttributeError):
+            return True  # a driver without a descriptor: nothing to compare
+        return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+    @_reading
+    def _guarded_check(self) -> None:
+        self._check()
 
     # -- validation ---------------------------------------------------------------------------
     # Driven by the schema table (catalogue_schema.json = dataset/schema/catalogue.json), the
-    # same table the C++ reader compiles in, so both accept and refuse the same files. Only types
-    # and shapes are looked at: nothing is read or allocated before it is known to fit.
+    # same table the C++ reader compiles in, so both accept and refuse the same files. Only links,
+    # types, shapes and storage are looked at, and strings are measured before they are read:
+    # nothing is read or allocated before it is known to fit.
     def _fail(self, what: str) -> None:
         raise Error(f"catalogue {self.path}: {what}")
+
+    def _limit(self, name: str) -> int:
+        table = schema_table()
+        return table["max_json_bytes"] if name in table["json_strings"] else table["max_string_bytes"]
+
+    def _capped(self, read: Callable[[], Any], where: str, limit: int) -> Any:
+        """read(), with single file reads capped while the file is being checked."""
+        raw = self._raw
+        if raw is None:
+            return read()
+        raw.cap, raw.refused = limit + _hdf5.HEAP_SLACK, 0
+        try:
+            return read()
+        except Exception:  # h5py re-raises the file's OSError; whatever it raises, the cap says why
+            if raw.refused:
+                self._fail(
+                    f"{where} is a string of more than {limit} bytes; "
+                    f"expected at most {limit} bytes (dataset/SCHEMA.md)"
+                )
+            raise
+        finally:
+            raw.cap = None
+
+    def _string(self, holder, name: Optional[str], where: str, limit: int, utf8: bool = False) -> str:
+        """The text of a string attribute ``name`` of group ``holder`` (or of the string dataset
+        ``holder`` when name is None), refused when longer than ``limit`` bytes (measured before it
+        is read) or, fixed-length, holding a NUL byte inside (C reads "exact" of "exact\\0junk");
+        with ``utf8``, also when it is not UTF-8 text."""
+        hid = h5py.h5a.open(holder.id, _b(name)) if name is not None else holder.id
+        tid, space = hid.get_type(), hid.get_space()
+        count = max(space.get_simple_extent_npoints(), 0)
+        if tid.get_class() != h5py.h5t.STRING:
+            return ""
+        fixed = not tid.is_variable_str()
+        too_long = f"expected at most {limit} bytes (dataset/SCHEMA.md)"
+        if fixed and tid.get_size() * count > limit:
+            self._fail(f"{where} is a string of {tid.get_size() * count} bytes; {too_long}")
+        value = self._capped(lambda: holder.attrs[name] if name is not None else holder[()], where, limit)
+        items = list(np.ravel(value)) if isinstance(value, np.ndarray) else [value]
+        total = 0
+        for v in items:
+            raw = v if isinstance(v, bytes) else _b(str(v))
+            if fixed and b"\0" in raw:
+                self._fail(f"{where} holds a NUL byte inside the string; expected a string without NUL bytes")
+            if utf8 and not _is_utf8(raw):
+                self._fail(f"{where}: is not UTF-8 text; expected UTF-8 text (dataset/SCHEMA.md)")
+            total += len(raw)
+        if not fixed and total > limit:
+            self._fail(f"{where} is a string of {total} bytes; {too_long}")
+        return _text(items[0]) if len(items) == 1 else ""
 
     def _check(self) -> None:
         table = schema_table()
         root = self._file
         if "schema" not in root.attrs:
             self._fail("no root attribute 'schema': not an mdreg catalogue")
-        atype = _attr_type(root, "schema")
-        schema = _text(root.attrs["schema"]) if h5py.check_string_dtype(atype[0]) else repr(root.attrs["schema"])
+        tid, _ = _attr_type(root, "schema")
+        if tid.get_class() == h5py.h5t.STRING:
+            schema = self._string(root, "schema", "/ attribute 'schema'", table["max_string_bytes"])
+        else:
+            schema = repr(root.attrs["schema"])
         if schema != table["schema"]:
-            self._fail(f"schema is '{schema}', expected '{table['schema']}'")
+            self._fail(f"schema is '{_shown(schema)}', expected '{table['schema']}'")
         if "schema_version" not in root.attrs:
             self._fail("no root attribute 'schema_version'")
         self._check_attrs(root, table["root"])  # schema_version a scalar integer, as in C++
@@ -268,6 +406,8 @@ class Catalogue:
                 f"(it reads versions {', '.join(map(str, table['read_versions']))})"
             )
         self._version = version
+        self._check_root_attributes()
+        self._check_self_contained()
         for g in table["root"]["groups"]:
             self._need_group(root, g)
         for name, scene in self._file["scenes"].items():
@@ -275,22 +415,103 @@ class Catalogue:
                 self._fail(f"{_shown(scene.name)} is not a group; expected a scene group")
             self._check_scene(scene, table)
 
+    def _check_root_attributes(self) -> None:
+        """Every root attribute (``attributes`` returns them all): a number, or a string within the
+        string limit, as the C++ reader checks."""
+        limit = schema_table()["max_string_bytes"]
+        root = self._file
+        for i in range(h5py.h5a.get_num_attrs(root.id)):
+            aid = h5py.h5a.open(root.id, index=i, index_type=h5py.h5.INDEX_NAME, order=h5py.h5.ITER_INC)
+            where = f"/ attribute '{_shown(aid.name)}'"
+            if not _is_utf8(aid.name):
+                self._fail(f"{where}: has a name that is not UTF-8; expected names of UTF-8 text (dataset/SCHEMA.md)")
+            tid = aid.get_type()
+            c = tid.get_class()
+            if c == h5py.h5t.STRING:
+                self._string(root, aid.name.decode("utf-8"), where, limit, utf8=True)
+                continue
+            if c not in (h5py.h5t.INTEGER, h5py.h5t.FLOAT, h5py.h5t.ENUM):
+                self._fail(f"{where}: has type {_type_name(tid)}; expected a number or a string (dataset/SCHEMA.md)")
+            if aid.get_storage_size() > limit:
+                self._fail(
+                    f"{where}: holds {aid.get_storage_size()} bytes; expected at most {limit} bytes (dataset/SCHEMA.md)"
+                )
+
+    def _check_self_contained(self) -> None:
+        """Every link is a hard link with a UTF-8 name and every dataset keeps its data in this file,
+        in built-in filters and chunks no smaller than the table's minimum: checked before any group or
+        dataset is opened by name (the C++ reader's SelfContained, in the same order)."""
+        own = "only groups and datasets of the catalogue file itself (hard links, dataset/SCHEMA.md)"
+        root = h5py.h5g.open(self._file.id, b"/")
+        links: List[tuple] = []
+        root.links.visit(
+            lambda name, info: links.append((name, info.type)),
+            idx_type=h5py.h5.INDEX_NAME,
+            order=h5py.h5.ITER_INC,
+            info=True,
+        )
+        for name, kind in links:
+            where = _shown(b"/" + name)
+            if kind == h5py.h5l.TYPE_SOFT:
+                self._fail(f"{where}: is a soft link to '{_shown(root.links.get_val(name))}'; expected {own}")
+            if kind == h5py.h5l.TYPE_EXTERNAL:
+                file, obj = root.links.get_val(name)
+                self._fail(f"{where}: is an external link to '{_shown(file + b':' + obj)}'; expected {own}")
+            if kind != h5py.h5l.TYPE_HARD:
+                self._fail(f"{where}: is a user-defined link (type {kind}); expected {own}")
+            if not _is_utf8(name):
+                self._fail(f"{where}: has a name that is not UTF-8; expected names of UTF-8 text (dataset/SCHEMA.md)")
+            if h5py.h5o.get_info(root, name).type == h5py.h5o.TYPE_DATASET:
+                self._check_storage(h5py.h5d.open(root, name), where)
+
+    def _check_storage(self, d, where: str) -> None:
+        table = schema_table()
+        own = "data stored in the catalogue file itself (dataset/SCHEMA.md)"
+        dcpl = d.get_create_plist()
+        layout = dcpl.get_layout()
+        if layout == h5py.h5d.VIRTUAL:
+            self._fail(f"{where}: is a virtual dataset (its data is read from other files); expected {own}")
+        if dcpl.get_external_count() > 0:
+            self._fail(
+                f"{where}: stores its data in the external file '{_shown(dcpl.get_external(0)[0])}'; expected {own}"
+            )
+        allowed = ", ".join(f"{name} ({i})" for i, name in table["filters"].items())
+        for i in range(dcpl.get_nfilters()):
+            code, _, _, name = dcpl.get_filter(i)
+            if str(code) not in table["filters"]:
+                self._fail(
+                    f"{where}: uses HDF5 filter {code} ('{_shown(name)}'); expected only the built-in filters "
+                    f"{allowed} (dataset/SCHEMA.md)"
+                )
+        if layout != h5py.h5d.CHUNKED:
+            return
+        chunk = dcpl.get_chunk()
+        element = d.get_type().get_size()
+        chunk_bytes = element * int(np.prod(chunk, dtype=np.float64))
+        data_bytes = element * max(d.get_space().get_simple_extent_npoints(), 0)
+        minimum = table["min_chunk_bytes"]
+        if chunk_bytes < min(minimum, data_bytes):
+            self._fail(
+                f"{where}: is stored in chunks of {chunk_bytes} bytes {tuple(chunk)}; expected chunks of at least "
+                f"{minimum} bytes, or one chunk for the whole dataset (dataset/SCHEMA.md)"
+            )
+
     def _check_attrs(self, group: h5py.Group, spec: Dict[str, Any]) -> Dict[str, int]:
         values = {}
         for a, want in spec.get("attrs", {}).items():
             where = f"{_shown(group.name)} attribute '{a}'"
             if a not in group.attrs:
                 self._fail(f"{_shown(group.name)} has no attribute '{a}'")
-            dtype, shape = _attr_type(group, a)
-            if not _type_matches(dtype, want):
-                self._fail(f"{where} has type {_type_name(dtype)}, expected a scalar {want}")
+            tid, shape = _attr_type(group, a)
+            if not _type_matches(tid, want):
+                self._fail(f"{where} has type {_type_name(tid)}, expected a scalar {want}")
             if shape != ():
                 self._fail(f"{where} has shape {shape}, expected a scalar {want}")
             if want == "int":
                 values[a] = int(group.attrs[a])
-            elif a in spec.get("choices", {}):
-                v = _text(group.attrs[a])
-                if v not in spec["choices"][a]:
+            elif want == "string":
+                v = self._string(group, a, where, self._limit(a))
+                if a in spec.get("choices", {}) and v not in spec["choices"][a]:
                     self._fail(f"{where} is '{_shown(v)}', expected {' or '.join(spec['choices'][a])}")
         return values
 
@@ -308,10 +529,13 @@ class Catalogue:
         ds = group[name]
         if not isinstance(ds, h5py.Dataset):
             self._fail(f"{where} is not a dataset")
-        if not _type_matches(ds.dtype, dtype):
-            self._fail(f"{where} has dtype {_type_name(ds.dtype)}, expected {dtype}")
+        tid = ds.id.get_type()
+        if not _type_matches(tid, dtype):
+            self._fail(f"{where} has dtype {_type_name(tid)}, expected {dtype}")
         if ds.shape != shape:
             self._fail(f"{where} has shape {ds.shape}, expected {shape}")
+        if dtype == "string":
+            self._string(ds, None, where, self._limit(name))
 
     def _check_datasets(self, group: h5py.Group, spec: Dict[str, Any], h: int, w: int) -> None:
         for name, want in spec.get("datasets", {}).items():
@@ -350,18 +574,42 @@ class Catalogue:
             if self._version < spec["required_from_version"]:
                 return _moving_scene_rule(spec["default"], s)
             self._fail(f"{_shown(s.name)} has no attribute '{attr}' (schema version {self._version})")
-        dtype, shape = _attr_type(s, attr)
-        if not _type_matches(dtype, "string") or shape != ():
-            self._fail(f"{_shown(s.name)} attribute '{attr}' has type {_type_name(dtype)}, expected a scalar string")
-        kind = _text(s.attrs[attr])
+        tid, shape = _attr_type(s, attr)
+        if not _type_matches(tid, "string") or shape != ():
+            self._fail(f"{_shown(s.name)} attribute '{attr}' has type {_type_name(tid)}, expected a scalar string")
+        where = f"{_shown(s.name)} attribute '{attr}'"
+        kind = self._string(s, attr, where, schema_table()["max_string_bytes"])
         if kind not in spec["kinds"]:
             self._fail(
                 f"{_shown(s.name)} attribute '{attr}' is '{_shown(kind)}', expected {' or '.join(spec['kinds'])}"
             )
         return _moving_scene_rule(kind, s)
 
+    def _json(self, text: str, where: str) -> Any:
+        """A JSON field (meta_json, view_json) as the C++ reader takes it: UTF-8, JSON, nested at most
+        max_json_depth levels."""
+        try:
+            text.encode("utf-8")
+        except UnicodeEncodeError:
+            self._fail(f"{where} is not JSON (not UTF-8 text)")
+        deep = object()
+        try:
+            value = json.loads(text) if text else {}
+        except json.JSONDecodeError as e:
+            self._fail(f"{where} is not JSON ({e})")
+        except RecursionError:
+            value = deep
+        max_depth = schema_table()["max_json_depth"]
+        if value is deep or _json_depth(value) > max_depth:  # as the C++ reader: it refuses the same
+            self._fail(
+                f"{where}: JSON nested deeper than {max_depth} levels; expected "
+                "provenance (dataset/SCHEMA.md meta_json)"
+            )
+        return value
+
     # -- access -------------------------------------------------------------------------------
     @property
+    @_reading
     def attributes(self) -> Dict[str, Any]:
         """Root attributes (schema, schema_version, catalogue_id, created_utc, tool_version, ...)."""
         out = {}
@@ -369,28 +617,32 @@ class Catalogue:
             out[k] = (
                 int(v)
                 if np.issubdtype(np.asarray(v).dtype, np.integer)
-                else (_text(v) if isinstance(v, (bytes, str)) else v)
+                else (_text(v) if isinstance(v, (bytes, str, np.ndarray)) and np.asarray(v).shape == () else v)
             )
         return out
 
     @property
+    @_reading
     def catalogue_id(self) -> str:
         return _text(self._file.attrs["catalogue_id"])
 
     @property
+    @_reading
     def schema_version(self) -> int:
         return int(self._file.attrs["schema_version"])
 
+    @_reading
     def scenes(self) -> List[str]:
         """Scene names, sorted (HDF5 group order)."""
         return list(self._file["scenes"].keys())
 
+    @_reading
     def has_scene(self, name: str) -> bool:
         return name in self._file["scenes"]
 
     def _scene_group(self, name: str) -> h5py.Group:
         if name not in self._file["scenes"]:
-            self._fail(f"no scene '{name}' (scenes: {', '.join(self.scenes()) or 'none'})")
+            self._fail(f"no scene '{_shown(name)}' (scenes: {', '.join(map(_shown, self.scenes())) or 'none'})")
         return self._file["scenes"][name]
 
     def _read(self, group: h5py.Group, name: str) -> np.ndarray:
@@ -403,24 +655,13 @@ class Catalogue:
     def _frame(self, group: h5py.Group, intrinsics: Intrinsics) -> Frame:
         return Frame(xyz=self._read(group, "xyz"), rgb=self._read(group, "rgb"), intrinsics=intrinsics)
 
+    @_reading
     def scene(self, name: str, with_frames: bool = False) -> Scene:
         """A scene's record; ``with_frames`` also reads the A and B frames."""
         g = self._scene_group(name)
         fx, fy, cx, cy = (float(v) for v in g["intrinsics"][()])
         k = Intrinsics(fx, fy, cx, cy)
-        meta_text = _text(g["meta_json"][()])
-        try:
-            meta = json.loads(meta_text) if meta_text else {}
-        except json.JSONDecodeError as e:
-            self._fail(f"{g.name}/meta_json is not JSON ({e})")
-        except RecursionError:
-            meta = None
-        max_depth = schema_table()["max_json_depth"]
-        if meta is None or _json_depth(meta) > max_depth:  # as the C++ reader: it refuses the same
-            self._fail(
-                f"{_shown(g.name)}/meta_json: JSON nested deeper than {max_depth} levels; expected "
-                "provenance (dataset/SCHEMA.md meta_json)"
-            )
+        meta = self._json(_text(g["meta_json"][()]), f"{_shown(g.name)}/meta_json")
         scene = Scene(
             name=name,
             b_origin=_text(g.attrs["b_origin"]),
@@ -437,10 +678,12 @@ class Catalogue:
             scene.b = self._frame(g["B"], k)
         return scene
 
+    @_reading
     def load_scene(self, name: str) -> Scene:
         """The scene with its A and B frames (as the C++ Catalogue::LoadScene)."""
         return self.scene(name, with_frames=True)
 
+    @_reading
     def samples(self, scene: Optional[str] = None) -> List[SampleInfo]:
         """Samples of one scene, or of every scene, in catalogue order (as the C++ reader: per scene the
         rotation samples by angle, then view samples by name, then the pair sample)."""
@@ -463,18 +706,20 @@ class Catalogue:
             out.extend(sorted(here, key=_catalogue_order))
         return out
 
+    @_reading
     def sample_ids(self) -> List[str]:
         return [s.id for s in self.samples()]
 
+    @_reading
     def load_sample(self, scene_or_id: str, name: Optional[str] = None) -> Sample:
         """Loads ``"scene/sample"`` (or ``scene, name``) with its pixels and ground truth."""
         if name is None:
             if "/" not in scene_or_id:
-                self._fail(f"sample id '{scene_or_id}' is not of the form scene/sample")
+                self._fail(f"sample id '{_shown(scene_or_id)}' is not of the form scene/sample")
             scene_or_id, name = scene_or_id.split("/", 1)
         g = self._scene_group(scene_or_id)
         if name not in g["samples"]:
-            self._fail(f"scene '{scene_or_id}' has no sample '{name}'")
+            self._fail(f"scene '{_shown(scene_or_id)}' has no sample '{_shown(name)}'")
         s = g["samples"][name]
         fx, fy, cx, cy = (float(v) for v in g["intrinsics"][()])
         sample = Sample(
@@ -493,15 +738,13 @@ class Catalogue:
             sample.overlap = float(s.attrs["overlap"])
             sample.pose = {a: float(s.attrs[a]) for a in POSE_ATTRS}
             sample.pivot_z_m = float(s.attrs["pivot_z_m"])
-            try:
-                sample.view_meta = json.loads(_text(s.attrs["view_json"]))
-            except json.JSONDecodeError as e:
-                self._fail(f"{s.name} attribute view_json is not JSON ({e})")
+            sample.view_meta = self._json(_text(s.attrs["view_json"]), f"{_shown(s.name)} attribute 'view_json'")
         return sample
 
     def __iter__(self) -> Iterator[SampleInfo]:
         return iter(self.samples())
 
+    @_reading
     def __len__(self) -> int:
         return sum(len(self._file["scenes"][n]["samples"]) for n in self.scenes())
 

@@ -15,6 +15,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 import h5py
 import numpy as np
 
+from . import _hdf5
 from .errors import Error
 
 SCHEMA = "mdreg.results"
@@ -136,6 +137,7 @@ class Results:
                     self._fail(f"{group}: measure '{name}' has both ids {ids[name]} and {mid}")
 
     def _read_h5(self, path: str) -> None:
+        _hdf5.disable_plugins()  # a results file names filters by number too: no library is loaded for one
         try:
             f = h5py.File(path, "r")
         except OSError as e:
