@@ -250,13 +250,15 @@ int RunInfo(const std::string& path, bool json) {
     scene["samples"] = list;
     out["scenes"].push_back(scene);
   }
-  if (json) {
-    std::cout << out.dump(2) << "\n";
+  if (json) {  // JSON escapes control characters itself; bytes that are not UTF-8 become U+FFFD
+    std::cout << out.dump(2, ' ', false, Json::error_handler_t::replace) << "\n";
     return 0;
   }
+  // Everything a file says is printed as errors print it (Printable): no terminal escape gets through.
+  auto text = [](const Json& v) { return Printable(v.get<std::string>()); };
   std::cout << "catalogue " << path << " (" << out["bytes"].get<std::uintmax_t>() / 1e6 << " MB, schema "
             << kCatalogueSchema << " v" << out["attributes"]["schema_version"] << ", written by mdreg "
-            << out["attributes"].value("tool_version", "?") << ")\n";
+            << Printable(out["attributes"].value("tool_version", "?")) << ")\n";
   std::cout << out["scenes"].size() << " scene(s), " << samples.size() << " sample(s)";
   // Pair samples are B itself (hard links), not a frame of their own.
   const auto pair_samples =
@@ -267,15 +269,14 @@ int RunInfo(const std::string& path, bool json) {
               << " MB per frame stored";
   std::cout << "\n";
   for (const auto& s : out["scenes"]) {
-    std::cout << "  " << s["name"].get<std::string>() << ": " << s["width"] << "x" << s["height"] << ", B "
-              << s["b_origin"].get<std::string>() << ", gt " << s["gt"].get<std::string>() << ", "
-              << s["samples"].size() << " samples";
+    std::cout << "  " << text(s["name"]) << ": " << s["width"] << "x" << s["height"] << ", B " << text(s["b_origin"])
+              << ", gt " << text(s["gt"]) << ", " << s["samples"].size() << " samples";
     const Json& m = s["meta"];
     if (m.contains("residual"))
       std::cout << ", residual " << m["residual"]["rotation_deg"].get<double>() << " deg / "
                 << m["residual"]["translation_m"].get<double>() * 1000 << " mm";
-    if (m.contains("source_a")) std::cout << "\n      A: " << m["source_a"]["path"].get<std::string>();
-    if (m.contains("source_b")) std::cout << "\n      B: " << m["source_b"]["path"].get<std::string>();
+    if (m.contains("source_a")) std::cout << "\n      A: " << text(m["source_a"]["path"]);
+    if (m.contains("source_b")) std::cout << "\n      B: " << text(m["source_b"]["path"]);
     if (m.contains("noise_model")) std::cout << "\n      B synthesized: seed " << m["noise_model"]["random_seed"];
     std::vector<double> rotations, overlaps;
     std::size_t pairs = 0;

@@ -4,7 +4,7 @@ that are not built in are refused before any data is read, by mdreg.Catalogue (h
 reader (_core.NativeCatalogue) and the CLI alike, naming the file and the object; writers refuse them
 before they copy or touch anything; no HDF5 plugin is loaded in a process that reads a catalogue;
 the chunk-count bomb and a 200 MB string are refused quickly and cheaply (peak RSS of a child
-asserted); bad names and bytes are mdreg.Error in Python, as in C++.
+asserted); bad names and bytes are mdreg.Error in Python, as in C++; `info` escapes what it prints.
 """
 
 import hashlib
@@ -467,3 +467,24 @@ def test_200mb_string_attribute_is_refused_before_it_is_read(tmp_path):
         rc, out, seconds, peak = _peak(cmd, env=_env())
         assert rc in (1, 3) and "/ attribute 'catalogue_id'" in out and "at most 4096 bytes" in out, out
         assert peak < limit, f"{reader}: {peak:.0f} MB"
+
+
+def test_info_escapes_what_it_prints(tmp_path):
+    """Scene names and provenance reached the terminal raw (escape sequences included); `info`
+    prints them as errors do (\\xNN), and --json escapes them as JSON."""
+    path = tmp_path / "cat.h5"
+    write_catalogue(path)
+    evil = "pl\x1b]0;owned\x07ne\x1b[2J"
+    with h5py.File(path, "r+", libver=LIBVER) as f:
+        _rename_group(f, "scenes", "plane", evil.encode())
+        del f[f"scenes/{evil}/meta_json"]
+        f.create_dataset(
+            f"scenes/{evil}/meta_json", data='{"source_a": {"path": "/tmp/\\u001b[31mred"}}', dtype=h5py.string_dtype()
+        )
+        _attr(f, "/", "tool_version", "v\x1b[5m")
+    r = run([tool("mdreg-dataset"), "info", "--catalogue", path])
+    assert "\x1b" not in r.stdout and "\x07" not in r.stdout, repr(r.stdout)
+    assert "pl\\x1b]0;owned\\x07ne\\x1b[2J" in r.stdout and "/tmp/\\x1b[31mred" in r.stdout, r.stdout
+    assert "v\\x1b[5m" in r.stdout, r.stdout
+    r = run([tool("mdreg-dataset"), "info", "--catalogue", path, "--json"])
+    assert "\x1b" not in r.stdout and "\\u001b" in r.stdout, r.stdout
