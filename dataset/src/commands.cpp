@@ -501,7 +501,9 @@ VerifyResult Verify(const std::string& path, const Progress& progress) {
     if (scene.a.CountValid() == 0) problem("scene " + name, "A has no valid point");
     if (scene.b.CountValid() == 0) problem("scene " + name, "B has no valid point");
     const Eigen::Matrix3d rb = scene.T_b_from_a.topLeftCorner<3, 3>();
-    if ((rb.transpose() * rb - Eigen::Matrix3d::Identity()).norm() > 1e-6)
+    if (!scene.T_b_from_a.allFinite())  // ground truth with inf or NaN: every sample of it would be too
+      problem("scene " + name, "T_b_from_a has non-finite values (inf or NaN)");
+    else if ((rb.transpose() * rb - Eigen::Matrix3d::Identity()).norm() > 1e-6)
       problem("scene " + name, "T_b_from_a is not a rigid motion");
     if (scene.gt == GroundTruth::kExact && !scene.T_b_from_a.isIdentity(1e-12))
       problem("scene " + name, "gt exact but the residual T_b_from_a is not identity");
@@ -539,9 +541,11 @@ VerifyResult Verify(const std::string& path, const Progress& progress) {
       if ((expected - s.T_sample_from_a).cwiseAbs().maxCoeff() > 1e-9)
         problem(where, "T_sample_from_a is not Rz(rotation_deg) * T_b_from_a");
       const Eigen::Matrix3d h = HomographyFromRigid(k, s.T_sample_from_a);
-      if ((h / h(2, 2) - s.H_sample_from_a / s.H_sample_from_a(2, 2)).cwiseAbs().maxCoeff() > 1e-6)
+      // Written so that NaN fails (a comparison with NaN is false; maxCoeff may skip a NaN).
+      if (!s.H_sample_from_a.allFinite() ||
+          !((h / h(2, 2) - s.H_sample_from_a / s.H_sample_from_a(2, 2)).cwiseAbs().maxCoeff() <= 1e-6))
         problem(where, "H_sample_from_a is not K R K^-1 of T_sample_from_a");
-      if (std::abs(WrapDeg(AngleFromRigidDeg(s.T_sample_from_a) - s.reference_angle_deg)) > 1e-6)
+      if (!(std::abs(WrapDeg(AngleFromRigidDeg(s.T_sample_from_a) - s.reference_angle_deg)) <= 1e-6))
         problem(where, "reference_angle_deg disagrees with T_sample_from_a");
       // A pure rotation about the optical axis reads back exactly from H; an estimated residual
       // with tilt mixes the principal point into H's angle, so only exact samples are held to it.
