@@ -197,6 +197,8 @@ int main(int argc, char** argv) {
   it_config.Flag("--depth-factor", "import-tum.depth_factor", "depth PNG units per metre");
   it_config.AddFieldFlags();
   it->add_flag("--replace", tum.replace, "replace scenes of the same names");
+  it->add_flag("--allow-outside-root", tum.allow_outside_root,
+               "read listed PNGs outside --root (absolute names, '..', links that lead out)");
   it->add_flag("--quiet", tum_quiet, "no progress line");
 
   std::string catalogue, sample, out;

@@ -8,13 +8,17 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
+#include <queue>
 #include <sstream>
+#include <string_view>
 
 #include "mdreg/catalogue.hpp"
 #include "mdreg/error.hpp"
@@ -56,41 +60,109 @@ bool ParseNumber(const std::string& token, double* out) {
   return ec == std::errc() && ptr == end && std::isfinite(*out);
 }
 
-struct ListEntry {
-  int line = 0;                     // 1-based line in the list file
-  double t = 0;                     // s
-  std::vector<std::string> fields;  // after the timestamp
-};
-
 std::string Where(const std::string& file, int line) { return file + ":" + std::to_string(line); }
 
-// "timestamp field..." lines with exactly `fields` fields after the timestamp; '#' comments and
-// blank lines skipped; timestamps strictly increasing.
-std::vector<ListEntry> ReadList(const std::string& path, std::size_t fields, const std::string& form) {
+// Calls add(line, timestamp, fields after the timestamp) for every "timestamp field..." line with
+// exactly `fields` fields after the timestamp; '#' comments and blank lines skipped; timestamps
+// strictly increasing. Streamed: at most kTumMaxListBytes, lines of at most kTumMaxLineBytes and
+// kTumMaxListEntries entries, each refused naming the file (and line) before more is read.
+template <class Add>
+void ReadList(const std::string& path, std::size_t fields, const std::string& form, Add&& add) {
   if (!fs::is_regular_file(path))
     throw Error(path + ": missing (a TUM sequence needs rgb.txt, depth.txt and groundtruth.txt)");
-  std::istringstream in(ReadText(path));
-  std::vector<ListEntry> out;
-  std::string text;
-  int line = 0;
-  while (std::getline(in, text)) {
-    ++line;
-    if (!text.empty() && text.back() == '\r') text.pop_back();
-    std::istringstream tokens(text);
-    std::vector<std::string> tok;
-    for (std::string t; tokens >> t;) tok.push_back(t);
-    if (tok.empty() || tok[0][0] == '#') continue;
-    if (tok.size() != fields + 1)
-      throw Error(Where(path, line) + ": " + std::to_string(tok.size()) + " fields, expected '" + form + "'");
-    ListEntry e;
-    e.line = line;
-    if (!ParseNumber(tok[0], &e.t)) throw Error(Where(path, line) + ": timestamp '" + tok[0] + "' is not a number");
-    if (!out.empty() && !(e.t > out.back().t))
-      throw Error(Where(path, line) + ": timestamp " + tok[0] + " is not after the one on line " +
-                  std::to_string(out.back().line) + " (timestamps must increase)");
-    e.fields.assign(tok.begin() + 1, tok.end());
-    out.push_back(std::move(e));
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  auto too_large = [&](std::uintmax_t bytes) {
+    return Error(path + ": " + std::to_string(bytes) + " bytes or more, larger than the " +
+                 std::to_string(kTumMaxListBytes) + " bytes a list may have (dataset/SCHEMA.md: Input limits)");
+  };
+  if (ec) throw Error(path + ": cannot read its size: " + ec.message());
+  if (size > kTumMaxListBytes) throw too_large(size);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot be opened for reading");
+  std::string text;  // one line, at most kTumMaxLineBytes + 1 bytes
+  std::vector<std::string_view> tok;
+  std::size_t entries = 0, total = 0;
+  double last_t = 0;
+  int line = 0, last_line = 0;
+  char buf[1 << 16];
+  bool done = false;
+  while (!done) {
+    in.read(buf, sizeof buf);
+    const std::size_t got = static_cast<std::size_t>(in.gcount());
+    if (got == 0) {
+      if (in.bad()) throw Error(path + ": read error after " + std::to_string(total) + " bytes");
+      done = true;  // the last line, if it has no newline
+    }
+    total += got;
+    if (total > kTumMaxListBytes) throw too_large(total);  // it grew after the size was read
+    for (std::size_t at = 0; at < got || (done && !text.empty()); ++at) {
+      const bool end_of_line = done || buf[at] == '\n';
+      if (!end_of_line) {
+        text.push_back(buf[at]);
+        if (text.size() > kTumMaxLineBytes)
+          throw Error(Where(path, line + 1) + ": line longer than " + std::to_string(kTumMaxLineBytes) +
+                      " bytes (expected '" + form + "')");
+        continue;
+      }
+      ++line;
+      if (!text.empty() && text.back() == '\r') text.pop_back();
+      tok.clear();
+      for (std::size_t i = 0; i < text.size();) {
+        while (i < text.size() && std::isspace(static_cast<unsigned char>(text[i]))) ++i;
+        const std::size_t first = i;
+        while (i < text.size() && !std::isspace(static_cast<unsigned char>(text[i]))) ++i;
+        if (i > first) tok.emplace_back(text.data() + first, i - first);
+      }
+      if (!tok.empty() && tok[0][0] != '#') {
+        if (tok.size() != fields + 1)
+          throw Error(Where(path, line) + ": " + std::to_string(tok.size()) + " fields, expected '" + form + "'");
+        if (++entries > kTumMaxListEntries)
+          throw Error(Where(path, line) + ": more than " + std::to_string(kTumMaxListEntries) +
+                      " entries, the most a list may have (dataset/SCHEMA.md: Input limits)");
+        double t = 0;
+        if (!ParseNumber(std::string(tok[0]), &t))
+          throw Error(Where(path, line) + ": timestamp '" + std::string(tok[0]) + "' is not a number");
+        if (entries > 1 && !(t > last_t))
+          throw Error(Where(path, line) + ": timestamp " + std::string(tok[0]) + " is not after the one on line " +
+                      std::to_string(last_line) + " (timestamps must increase)");
+        last_t = t, last_line = line;
+        add(line, t, tok);
+      }
+      text.clear();
+      if (done) break;
+    }
   }
+}
+
+// rgb.txt or depth.txt: a timestamp and a file name per entry, the names back to back in one
+// string (a million entries take tens of MB, not a string object each).
+struct FileList {
+  std::vector<double> t;         // s, increasing
+  std::vector<int> line;         // 1-based line in the list file
+  std::vector<std::size_t> end;  // entry i's name is names[end[i - 1], end[i])
+  std::string names;
+  std::string Name(std::size_t i) const {
+    const std::size_t first = i ? end[i - 1] : 0;
+    return names.substr(first, end[i] - first);
+  }
+};
+
+// A list entry's file, relative to the root: absolute names and names that climb out with ".."
+// are refused (before any file is looked at) unless allow_outside.
+FileList ReadFileList(const std::string& path, bool allow_outside) {
+  FileList out;
+  ReadList(path, 1, "timestamp filename", [&](int line, double t, const std::vector<std::string_view>& tok) {
+    const fs::path name{std::string(tok[1])};
+    const fs::path normal = name.lexically_normal();
+    if (!allow_outside && (name.is_absolute() || (!normal.empty() && *normal.begin() == "..")))
+      throw Error(Where(path, line) + ": '" + Printable(std::string(tok[1])) +
+                  "' is outside the sequence directory (use --allow-outside-root to read it)");
+    out.t.push_back(t);
+    out.line.push_back(line);
+    out.names.append(tok[1]);
+    out.end.push_back(out.names.size());
+  });
   return out;
 }
 
@@ -103,23 +175,27 @@ struct GtPose {
 
 std::vector<GtPose> ReadGroundTruth(const std::string& path) {
   std::vector<GtPose> out;
-  for (const ListEntry& e : ReadList(path, 7, "timestamp tx ty tz qx qy qz qw")) {
+  ReadList(path, 7, "timestamp tx ty tz qx qy qz qw", [&](int line, double t, const std::vector<std::string_view>& f) {
     double v[7];
     for (int i = 0; i < 7; ++i)
-      if (!ParseNumber(e.fields[i], &v[i]))
-        throw Error(Where(path, e.line) + ": field " + std::to_string(i + 2) + " '" + e.fields[i] +
+      if (!ParseNumber(std::string(f[i + 1]), &v[i]))
+        throw Error(Where(path, line) + ": field " + std::to_string(i + 2) + " '" + std::string(f[i + 1]) +
                     "' is not a number");
+    for (int i = 0; i < 3; ++i)  // a trajectory, not an overflow: T_b_from_a subtracts positions
+      if (!(std::abs(v[i]) <= kTumMaxPositionM))
+        throw Error(Where(path, line) + ": position " + "xyz"[i] + " = " + Num(v[i]) + " m is beyond +-" +
+                    Num(kTumMaxPositionM) + " m (dataset/SCHEMA.md: Input limits)");
     const double norm = std::sqrt(v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]);
     // TUM writes 4 decimals; anything further from unit length is not a rotation.
     if (std::abs(norm - 1) > 1e-3)
-      throw Error(Where(path, e.line) + ": quaternion qx qy qz qw has norm " + Num(norm) + ", expected 1");
+      throw Error(Where(path, line) + ": quaternion qx qy qz qw has norm " + Num(norm) + ", expected 1");
     GtPose g;
-    g.line = e.line;
-    g.t = e.t;
+    g.line = line;
+    g.t = t;
     g.p = Eigen::Vector3d(v[0], v[1], v[2]);
     g.q = Eigen::Quaterniond(v[6], v[3], v[4], v[5]).normalized();
     out.push_back(g);
-  }
+  });
   return out;
 }
 
@@ -250,7 +326,8 @@ const char* ColorTypeName(int type) {
 
 // One frame of the sequence, as listed and as loaded.
 struct FrameFile {
-  std::string rgb_path, depth_path;
+  std::string rgb_path, depth_path;  // as listed, under the root
+  std::string rgb_real, depth_real;  // the files read: links resolved, checked to be inside the root
   int rgb_line = 0, depth_line = 0;
   double rgb_t = 0, depth_t = 0;
   std::size_t depth_index = 0;  // entry in depth.txt, names the scene
@@ -263,10 +340,12 @@ struct Sequence {
   std::vector<FrameFile> frames;  // usable, by depth timestamp
 };
 
-Json FileJson(const std::string& path, const std::string& list, int line) {
+// `read`: the file to hash when it is not `path` itself (the resolved name of a listed file).
+Json FileJson(const std::string& path, const std::string& list, int line, const std::string& read = "") {
+  const std::string& file = read.empty() ? path : read;
   Json j{{"path", fs::absolute(path).lexically_normal().string()},
-         {"sha256", Sha256File(path)},
-         {"bytes", fs::file_size(path)}};
+         {"sha256", Sha256File(file)},
+         {"bytes", fs::file_size(file)}};
   if (!list.empty()) j["list"] = fs::path(list).filename().string(), j["line"] = line;
   return j;
 }
@@ -289,7 +368,7 @@ std::string RgbWhere(const FrameFile& f, const Sequence& seq) {
 Frame LoadFrame(const FrameFile& f, const Sequence& seq, const TumImportOptions& o, const Intrinsics& k, int* width,
                 int* height) {
   const std::string dwhere = DepthWhere(f, seq), cwhere = RgbWhere(f, seq);
-  const std::string dbytes = ReadText(f.depth_path), cbytes = ReadText(f.rgb_path);
+  const std::string dbytes = ReadText(f.depth_real), cbytes = ReadText(f.rgb_real);
   const PngHeader dh = ReadPngHeader(dbytes, dwhere), ch = ReadPngHeader(cbytes, cwhere);
   if (dh.bit_depth != 16 || dh.color_type != 0)
     throw Error(dwhere + ": " + std::to_string(dh.bit_depth) + "-bit " + ColorTypeName(dh.color_type) +
@@ -337,8 +416,8 @@ Frame LoadFrame(const FrameFile& f, const Sequence& seq, const TumImportOptions&
 
 Json FrameJson(const FrameFile& f, const Sequence& seq) {
   const GtPose &g0 = seq.gt[f.pose.i0], &g1 = seq.gt[f.pose.i1];
-  return Json{{"rgb", FileJson(f.rgb_path, seq.rgb_list, f.rgb_line)},
-              {"depth", FileJson(f.depth_path, seq.depth_list, f.depth_line)},
+  return Json{{"rgb", FileJson(f.rgb_path, seq.rgb_list, f.rgb_line, f.rgb_real)},
+              {"depth", FileJson(f.depth_path, seq.depth_list, f.depth_line, f.depth_real)},
               {"rgb_timestamp", f.rgb_t},
               {"depth_timestamp", f.depth_t},
               {"rgb_minus_depth_s", f.rgb_t - f.depth_t},
@@ -349,6 +428,19 @@ Json FrameJson(const FrameFile& f, const Sequence& seq) {
                 {"weight", f.pose.weight},
                 {"nearest_sample_s", f.pose.nearest_s},
                 {"bracket_s", g1.t - g0.t}}}};
+}
+
+// The file `path` names, links resolved; refused unless it is inside real_root (or allow_outside).
+std::string ResolvedInside(const fs::path& real_root, const std::string& path, const std::string& where,
+                           bool allow_outside) {
+  std::error_code ec;
+  const fs::path real = fs::canonical(path, ec);
+  if (ec) throw Error(where + ": cannot resolve the file name: " + ec.message());
+  const fs::path rel = real.lexically_relative(real_root);
+  if (!allow_outside && (rel.empty() || *rel.begin() == ".."))
+    throw Error(where + ": is " + Printable(real.string()) + " once links are resolved, outside the sequence " +
+                "directory " + Printable(real_root.string()) + " (use --allow-outside-root to read it)");
+  return real.string();
 }
 
 std::string DefaultPrefix(const std::string& root) {
@@ -373,27 +465,50 @@ void TumImportOptions::Check() const {
 
 std::vector<std::pair<std::size_t, std::size_t>> AssociateTimestamps(const std::vector<double>& a,
                                                                      const std::vector<double>& b, double max_dt) {
+  // The rule: all pairs within max_dt, closest first (ties by index), each frame used once. The
+  // closest pair of frames still free is always adjacent in the merged time order of the free
+  // frames (a frame between them would be closer to one of them), so a heap of adjacent pairs
+  // gives the same pairs in O(n log n) time and O(n) memory: taking a pair joins its neighbours.
+  const std::size_t n = a.size() + b.size(), none = n;
+  std::vector<std::size_t> order;  // merged order: node k < a.size() is a[k], else b[k - a.size()]
+  order.reserve(n);
+  for (std::size_t i = 0, j = 0; i < a.size() || j < b.size();)
+    order.push_back(j == b.size() || (i < a.size() && a[i] <= b[j]) ? i++ : a.size() + j++);
+  auto time = [&](std::size_t node) { return node < a.size() ? a[node] : b[node - a.size()]; };
+  std::vector<std::size_t> prev(n), next(n);  // neighbours among the free frames, by position
+  for (std::size_t k = 0; k < n; ++k) prev[k] = k ? k - 1 : none, next[k] = k + 1 < n ? k + 1 : none;
+  std::vector<char> taken(n, 0);
   struct Candidate {
     double dt;
-    std::size_t i, j;
+    std::size_t i, j, left, right;  // indices in a and b; the pair's positions in the merged order
+    bool operator>(const Candidate& o) const { return dt != o.dt ? dt > o.dt : i != o.i ? i > o.i : j > o.j; }
   };
-  std::vector<Candidate> candidates;
-  std::size_t lo = 0;  // both lists increase: a sliding window over b instead of all |a| x |b| pairs
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    while (lo < b.size() && b[lo] < a[i] - max_dt) ++lo;
-    for (std::size_t j = lo; j < b.size() && b[j] <= a[i] + max_dt; ++j)
-      if (std::abs(a[i] - b[j]) <= max_dt) candidates.push_back({std::abs(a[i] - b[j]), i, j});
-  }
-  // Ties broken by index so that the result never depends on the sort's implementation.
-  std::sort(candidates.begin(), candidates.end(), [](const Candidate& x, const Candidate& y) {
-    return x.dt != y.dt ? x.dt < y.dt : x.i != y.i ? x.i < y.i : x.j < y.j;
-  });
-  std::vector<char> used_a(a.size(), 0), used_b(b.size(), 0);
+  std::vector<Candidate> storage;
+  storage.reserve(n + n / 2);  // n - 1 neighbours first, then one per pair taken: never reallocated
+  std::priority_queue<Candidate, std::vector<Candidate>, std::greater<Candidate>> heap(std::greater<Candidate>(),
+                                                                                       std::move(storage));
+  auto consider = [&](std::size_t l, std::size_t r) {  // positions, l before r
+    if (l == none || r == none) return;
+    const std::size_t x = order[l], y = order[r];
+    if ((x < a.size()) == (y < a.size())) return;  // two colour or two depth frames
+    const double dt = std::abs(time(x) - time(y));
+    if (!(dt <= max_dt)) return;
+    const std::size_t i = x < a.size() ? x : y, j = (x < a.size() ? y : x) - a.size();
+    heap.push({dt, i, j, l, r});
+  };
+  for (std::size_t k = 0; k + 1 < n; ++k) consider(k, k + 1);
   std::vector<std::pair<std::size_t, std::size_t>> out;
-  for (const Candidate& c : candidates) {
-    if (used_a[c.i] || used_b[c.j]) continue;
-    used_a[c.i] = used_b[c.j] = 1;
+  while (!heap.empty()) {
+    const Candidate c = heap.top();
+    heap.pop();
+    const std::size_t l = c.left, r = c.right;
+    if (taken[l] || taken[r]) continue;  // one of them was paired since (else they are still neighbours)
+    taken[l] = taken[r] = 1;
     out.emplace_back(c.i, c.j);
+    const std::size_t before = prev[l], after = next[r];
+    if (before != none) next[before] = after;
+    if (after != none) prev[after] = before;
+    consider(before, after);
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -411,11 +526,11 @@ Sequence ReadSequence(const TumImportOptions& o, TumImportResult* out) {
   seq.rgb_list = (root / "rgb.txt").string();
   seq.depth_list = (root / "depth.txt").string();
   seq.gt_list = (root / "groundtruth.txt").string();
-  const std::vector<ListEntry> rgb = ReadList(seq.rgb_list, 1, "timestamp filename");
-  const std::vector<ListEntry> depth = ReadList(seq.depth_list, 1, "timestamp filename");
+  const FileList rgb = ReadFileList(seq.rgb_list, o.allow_outside_root);
+  const FileList depth = ReadFileList(seq.depth_list, o.allow_outside_root);
   seq.gt = ReadGroundTruth(seq.gt_list);
-  result.rgb_frames = rgb.size();
-  result.depth_frames = depth.size();
+  result.rgb_frames = rgb.t.size();
+  result.depth_frames = depth.t.size();
   result.gt_poses = seq.gt.size();
 
   // Intrinsics: the flag, else ETH3D's calibration.txt, else TUM's default.
@@ -434,42 +549,47 @@ Sequence ReadSequence(const TumImportOptions& o, TumImportResult* out) {
   // TUM's calibrations are of its 640x480 Kinect images; other sizes need their own intrinsics.
   if (preset) result.width = 640, result.height = 480;
 
-  std::vector<double> rgb_t, depth_t;
-  for (const ListEntry& e : rgb) rgb_t.push_back(e.t);
-  for (const ListEntry& e : depth) depth_t.push_back(e.t);
-  const auto pairs = AssociateTimestamps(rgb_t, depth_t, o.max_association_dt_s);
+  const auto pairs = AssociateTimestamps(rgb.t, depth.t, o.max_association_dt_s);
   result.associated = pairs.size();
-  result.unmatched_rgb = rgb.size() - pairs.size();
-  result.unmatched_depth = depth.size() - pairs.size();
-  for (const auto& [i, j] : pairs) {
-    FrameFile f;
-    f.rgb_path = (root / rgb[i].fields[0]).string();
-    f.depth_path = (root / depth[j].fields[0]).string();
-    f.rgb_line = rgb[i].line;
-    f.depth_line = depth[j].line;
-    f.rgb_t = rgb[i].t;
-    f.depth_t = depth[j].t;
-    f.depth_index = j;
-    f.pose = InterpolatePose(seq.gt, f.depth_t, o.max_gt_gap_s);
-    if (f.pose.status == Interpolated::kOutside)
+  result.unmatched_rgb = rgb.t.size() - pairs.size();
+  result.unmatched_depth = depth.t.size() - pairs.size();
+  std::vector<std::pair<double, std::size_t>> usable;  // (depth timestamp, pair): 16 bytes a frame
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const Interpolated pose = InterpolatePose(seq.gt, depth.t[pairs[k].second], o.max_gt_gap_s);
+    if (pose.status == Interpolated::kOutside)
       ++result.skipped_outside_gt;
-    else if (f.pose.status == Interpolated::kGap)
+    else if (pose.status == Interpolated::kGap)
       ++result.skipped_gt_gap;
     else
-      seq.frames.push_back(f);
+      usable.emplace_back(depth.t[pairs[k].second], k);
   }
-  std::sort(seq.frames.begin(), seq.frames.end(),
-            [](const FrameFile& x, const FrameFile& y) { return x.depth_t < y.depth_t; });
-  result.usable_frames = seq.frames.size();
+  std::sort(usable.begin(), usable.end());
+  result.usable_frames = usable.size();
+  // Only the frames the pairs use are described (paths, lines, poses): --max-pairs 1 of a
+  // million-frame list keeps two.
+  const std::size_t gap = static_cast<std::size_t>(o.pairs_gap);
+  const std::size_t needed =
+      o.max_pairs > 0 ? std::min(usable.size(), static_cast<std::size_t>(o.max_pairs) + gap) : usable.size();
+  for (std::size_t u = 0; u < needed; ++u) {
+    const auto [i, j] = pairs[usable[u].second];
+    FrameFile f;
+    f.rgb_path = (root / rgb.Name(i)).string();
+    f.depth_path = (root / depth.Name(j)).string();
+    f.rgb_line = rgb.line[i];
+    f.depth_line = depth.line[j];
+    f.rgb_t = rgb.t[i];
+    f.depth_t = depth.t[j];
+    f.depth_index = j;
+    f.pose = InterpolatePose(seq.gt, f.depth_t, o.max_gt_gap_s);
+    seq.frames.push_back(f);
+  }
   if (pairs.empty())
     throw Error(seq.rgb_list + " and " + seq.depth_list + ": no colour and depth timestamps within " +
                 Num(o.max_association_dt_s) + " s of each other (no associable pair)");
-  const std::size_t gap = static_cast<std::size_t>(o.pairs_gap);
-  if (seq.frames.size() <= gap)
-    throw Error((seq.frames.size() < pairs.size() ? seq.gt_list : o.root) + ": only " +
-                std::to_string(seq.frames.size()) + " of " + std::to_string(pairs.size()) +
-                " associated frames have ground truth within " + Num(o.max_gt_gap_s) + " s (" +
-                std::to_string(result.skipped_outside_gt) + " outside its time range, " +
+  if (usable.size() <= gap)
+    throw Error((usable.size() < pairs.size() ? seq.gt_list : o.root) + ": only " + std::to_string(usable.size()) +
+                " of " + std::to_string(pairs.size()) + " associated frames have ground truth within " +
+                Num(o.max_gt_gap_s) + " s (" + std::to_string(result.skipped_outside_gt) + " outside its time range, " +
                 std::to_string(result.skipped_gt_gap) + " in gaps): no pair of frames " + std::to_string(gap) +
                 " apart (--pairs-gap)");
   return seq;
@@ -481,15 +601,19 @@ TumImportResult ImportTum(const TumImportOptions& o) {
   o.Check();
   const auto t0 = Clock::now();
   TumImportResult result;
-  const Sequence seq = ReadSequence(o, &result);
+  Sequence seq = ReadSequence(o, &result);
   const std::size_t gap = static_cast<std::size_t>(o.pairs_gap);
   std::size_t count = seq.frames.size() - gap;
   if (o.max_pairs > 0) count = std::min<std::size_t>(count, o.max_pairs);
 
-  // Every file a pair needs exists, before any is read.
+  // Every file a pair needs exists and, links resolved, lies inside the root, before any is read.
+  const fs::path real_root = fs::canonical(o.root);
   for (std::size_t i = 0; i < count + gap; ++i) {
-    if (!fs::is_regular_file(seq.frames[i].depth_path)) throw Error(DepthWhere(seq.frames[i], seq) + ": no such file");
-    if (!fs::is_regular_file(seq.frames[i].rgb_path)) throw Error(RgbWhere(seq.frames[i], seq) + ": no such file");
+    FrameFile& f = seq.frames[i];
+    if (!fs::is_regular_file(f.depth_path)) throw Error(DepthWhere(f, seq) + ": no such file");
+    if (!fs::is_regular_file(f.rgb_path)) throw Error(RgbWhere(f, seq) + ": no such file");
+    f.depth_real = ResolvedInside(real_root, f.depth_path, DepthWhere(f, seq), o.allow_outside_root);
+    f.rgb_real = ResolvedInside(real_root, f.rgb_path, RgbWhere(f, seq), o.allow_outside_root);
   }
   const std::string prefix = o.scene_prefix.empty() ? DefaultPrefix(o.root) : o.scene_prefix;
   CheckPlainName(prefix, "scene prefix");

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -16,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <random>
 #include <sstream>
 #include <tuple>
 
@@ -172,6 +174,55 @@ TEST(TumAssociation, ClosestPairsFirstEachFrameOnce) {
   p = AssociateTimestamps({0.0, 0.001}, {0.0005}, 0.02);
   ASSERT_EQ(p.size(), 1u);
   EXPECT_EQ(p[0].first, 0u);  // the tie at 0.5 ms goes to the earlier colour frame
+}
+
+// The association rule spelled out: every pair within max_dt, closest first (ties by index), each
+// frame once (what AssociateTimestamps did with a sort of all candidates before issue 23).
+std::vector<std::pair<std::size_t, std::size_t>> AllPairsClosestFirst(const std::vector<double>& a,
+                                                                      const std::vector<double>& b, double max_dt) {
+  std::vector<std::tuple<double, std::size_t, std::size_t>> candidates;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    for (std::size_t j = 0; j < b.size(); ++j)
+      if (std::abs(a[i] - b[j]) <= max_dt) candidates.emplace_back(std::abs(a[i] - b[j]), i, j);
+  std::sort(candidates.begin(), candidates.end());
+  std::vector<char> used_a(a.size(), 0), used_b(b.size(), 0);
+  std::vector<std::pair<std::size_t, std::size_t>> out;
+  for (const auto& [dt, i, j] : candidates) {
+    if (used_a[i] || used_b[j]) continue;
+    used_a[i] = used_b[j] = 1;
+    out.emplace_back(i, j);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+TEST(TumAssociation, SamePairsAsClosestFirstOverAllPairs) {
+  std::mt19937 rng(23);
+  std::uniform_int_distribution<int> size(0, 40), step_ms(1, 30);
+  for (int trial = 0; trial < 2000; ++trial) {
+    // Timestamps on a 1 ms grid in [1, 2) s, so that ties (equal times, equal gaps) happen often.
+    auto list = [&] {
+      std::vector<double> t;
+      int ms = step_ms(rng);
+      for (int k = size(rng); k > 0 && ms < 1000; --k, ms += step_ms(rng)) t.push_back(1 + ms / 1000.0);
+      return t;
+    };
+    const std::vector<double> a = list(), b = list();
+    for (double max_dt : {0.0, 0.005, 0.02})
+      ASSERT_EQ(AssociateTimestamps(a, b, max_dt), AllPairsClosestFirst(a, b, max_dt)) << "trial " << trial;
+  }
+}
+
+TEST(TumAssociation, AMillionFramesAreQuick) {
+  // Issue 23: 10^6 colour and depth frames 1e-7 s apart, each within 0.02 s of 200000 others.
+  const std::size_t n = 1000000;
+  std::vector<double> rgb(n), depth(n);
+  for (std::size_t k = 0; k < n; ++k) depth[k] = 100 + k * 1e-7, rgb[k] = depth[k] + 5e-8;
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto pairs = AssociateTimestamps(rgb, depth, 0.02);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(pairs.size(), n);
+  EXPECT_LT(seconds, 5) << "O(n log n) expected";
 }
 
 TEST(TumImport, KnownPosesDepthAndColourAndSkippedFrames) {
@@ -434,6 +485,60 @@ TEST_F(TumBadInput, WindowsLineEndingsAndReplace) {
   EXPECT_EQ(c.Scenes().size(), 2u);
   const Eigen::Matrix4d truth = TrueWorldFromCamera(DepthTime(3)).inverse() * TrueWorldFromCamera(DepthTime(2));
   EXPECT_LT((c.LoadScene("first_00002_00003", false).T_b_from_a - truth).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+TEST_F(TumBadInput, ListsAreStreamedWithinTheirLimits) {
+  const std::string depth = root_ + "/depth.txt";
+  const int lines = kComments + kFrames;
+  std::ofstream(depth, std::ios::app) << "1305031200.0 depth/" << std::string(kTumMaxLineBytes, 'x') << "\n";
+  ExpectRefused(o_, {depth + ":" + std::to_string(lines + 1) + ":", "line longer than 4096 bytes"});
+  const std::string rgb = root_ + "/rgb.txt";
+  fs::resize_file(rgb, kTumMaxListBytes + 1);  // sparse: no disk space, and nothing read
+  ExpectRefused(o_, {rgb + ": " + std::to_string(kTumMaxListBytes + 1) + " bytes", "larger than the 268435456"});
+}
+
+TEST_F(TumBadInput, ListedFilesMustStayInsideTheRoot) {
+  const std::string rgb = root_ + "/rgb.txt";
+  const std::string text = ReadText(rgb);
+  const int line = kComments + UsableFrames().front() + 1;
+  const std::string stamp = LineOf(text, line).substr(0, LineOf(text, line).find(' '));
+  const std::string outside = dir_ + "/outside.png",
+                    real = root_ + "/rgb/" + Fixed(RgbTime(UsableFrames().front())) + ".png";
+  fs::copy_file(real, outside);
+  const std::string where = rgb + ":" + std::to_string(line);
+  for (const std::string& name : {std::string("rgb/../../outside.png"), outside}) {
+    Rewrite(rgb, [&](std::string) { return ReplaceLine(text, line, stamp + " " + name); });
+    ExpectRefused(o_, {where, "outside the sequence directory", "--allow-outside-root"});
+  }
+  // A link inside the root that leads out of it, as listed or as a directory on the way.
+  fs::create_symlink(outside, root_ + "/rgb/link.png");
+  Rewrite(rgb, [&](std::string) { return ReplaceLine(text, line, stamp + " rgb/link.png"); });
+  ExpectRefused(o_, {where, "outside the sequence directory"});
+  fs::create_directory_symlink(dir_, root_ + "/up");
+  Rewrite(rgb, [&](std::string) { return ReplaceLine(text, line, stamp + " up/outside.png"); });
+  ExpectRefused(o_, {where, "outside the sequence directory"});
+  o_.allow_outside_root = true;
+  o_.scene_prefix = "out";
+  o_.max_pairs = 1;
+  EXPECT_EQ(ImportTum(o_).scenes.size(), 1u);
+  // A link that stays inside is read without the switch.
+  o_.allow_outside_root = false;
+  o_.replace = true;
+  fs::remove(root_ + "/rgb/link.png");
+  fs::create_symlink(real, root_ + "/rgb/link.png");
+  Rewrite(rgb, [&](std::string) { return ReplaceLine(text, line, stamp + " rgb/link.png"); });
+  EXPECT_EQ(ImportTum(o_).scenes.size(), 1u);
+}
+
+TEST_F(TumBadInput, GroundTruthBeyondItsBoundIsRefused) {
+  // Issue 23: +-1.7e308 gave T_b_from_a with inf, imported and verified as OK.
+  const std::string gt = root_ + "/groundtruth.txt";
+  const std::string original = ReadText(gt);
+  const std::string stamp = LineOf(original, 8).substr(0, LineOf(original, 8).find(' '));
+  for (const char* x : {"1.7e308", "-1.7e308", "1000000.5"}) {
+    Rewrite(gt, [&](std::string) { return ReplaceLine(original, 8, stamp + " 0 " + x + " 0 0 0 0 1"); });
+    ExpectRefused(o_, {gt + ":8:", "position y", "beyond +-1e+06 m"});
+  }
 }
 
 // The command line end to end: import, rotate on top of the measured motion, verify, evaluate;

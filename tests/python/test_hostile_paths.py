@@ -3,13 +3,21 @@ issue's table (4, 6, 7, 8, 10, 11, 12) and its "also seen" import-tum and config
 clear error naming the file (and line, attribute or key), with nothing written outside the named
 paths; the bombs are held to a time and a peak memory of the child (wait4's ru_maxrss)."""
 
+import os
+import resource
 import shutil
 import subprocess
+import tempfile
+import threading
+import time
 from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
+from PIL import Image
 
+import mdreg
 from conftest import tool
 
 MILK0 = "milk/rot_+000.00"
@@ -44,3 +52,150 @@ def test_verify_refuses_a_rotation_sample_with_nan_h(tmp_path, catalogue):
     r = subprocess.run([tool("mdreg-dataset"), "verify", "--catalogue", cat], capture_output=True, text=True)
     assert r.returncode != 0, r.stdout + r.stderr
     assert f"sample {MILK0}: H_sample_from_a is not K R K^-1" in r.stdout + r.stderr
+
+
+# --- 6, 7 and the "also seen" cases: import-tum ---------------------------------------------------
+
+
+def _measured(cmd, *, timeout=120.0, max_gb=6.0, env=None):
+    """Runs cmd with its address space capped at max_gb (a bomb fails instead of taking the machine)
+    and returns (exit code, stdout, stderr, seconds, peak RSS MB of the child, from wait4); killed
+    after timeout (exit -9)."""
+    limit = int(max_gb * (1 << 30))
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        t0 = time.perf_counter()
+        p = subprocess.Popen([str(c) for c in cmd], stdout=out, stderr=err, preexec_fn=cap, env=env)
+        killer = threading.Timer(timeout, p.kill)
+        killer.start()
+        try:
+            _, status, usage = os.wait4(p.pid, 0)
+        finally:
+            killer.cancel()
+        seconds = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0), err.seek(0)
+        return p.returncode, out.read(), err.read(), seconds, usage.ru_maxrss / 1024
+
+
+W, H = 64, 48
+INTRINSICS = "60,60,31.5,23.5"
+
+
+def _png(path: Path, depth: bool):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    v, u = np.mgrid[0:H, 0:W]
+    if depth:
+        Image.fromarray((5000 * (1.0 + 0.002 * u + 0.001 * v)).astype(np.uint16)).save(path)
+    else:
+        Image.fromarray(np.stack([u * 4, v * 5, (u + v) % 256], axis=2).astype(np.uint8)).save(path)
+
+
+def _sequence(root: Path, frames=4, gt=None):
+    """A small TUM sequence: frames 0.1 s apart, colour 5 ms after depth, poses at 100 Hz."""
+    root.mkdir(parents=True, exist_ok=True)
+    rgb, depth = ["# colour"], ["# depth"]
+    for k in range(frames):
+        t = 100.0 + 0.1 * k
+        _png(root / "rgb" / f"{k}.png", False)
+        _png(root / "depth" / f"{k}.png", True)
+        rgb.append(f"{t + 0.005:.6f} rgb/{k}.png")
+        depth.append(f"{t:.6f} depth/{k}.png")
+    (root / "rgb.txt").write_text("\n".join(rgb) + "\n")
+    (root / "depth.txt").write_text("\n".join(depth) + "\n")
+    if gt is None:
+        gt = [f"{99.9 + 0.01 * i:.6f} {0.001 * i:.6f} 0 0 0 0 0 1" for i in range(10 * frames + 30)]
+    (root / "groundtruth.txt").write_text("# ground truth\n" + "\n".join(gt) + "\n")
+    return root
+
+
+def _import(root, catalogue, *extra, timeout=120.0, max_gb=6.0):
+    cmd = [tool("mdreg-dataset"), "import-tum", "--catalogue", catalogue, "--root", root]
+    return _measured(cmd + ["--intrinsics", INTRINSICS, "--quiet", *extra], timeout=timeout, max_gb=max_gb)
+
+
+def test_import_tum_sequence_imports(tmp_path):
+    root = _sequence(tmp_path / "seq")
+    rc, _, err, _, _ = _import(root, tmp_path / "c.h5")
+    assert rc == 0, err
+    assert len(mdreg.Catalogue(tmp_path / "c.h5").scenes()) == 3
+
+
+def test_import_tum_8gb_sparse_list_is_refused_at_once(tmp_path):
+    root = _sequence(tmp_path / "seq")
+    os.truncate(root / "rgb.txt", 8 << 30)  # 8 GB of zeros that take no disk space
+    rc, out, err, seconds, rss = _import(root, tmp_path / "c.h5", max_gb=3)
+    assert rc != 0 and f"{root / 'rgb.txt'}: 8589934592 bytes" in err and "larger than the 268435456" in err, err
+    assert seconds < 10 and rss < 200, (seconds, rss)
+    assert not (tmp_path / "c.h5").exists()
+
+
+def test_import_tum_long_line_is_refused_naming_its_line(tmp_path):
+    root = _sequence(tmp_path / "seq")
+    with open(root / "depth.txt", "a") as f:
+        f.write("100.5 depth/" + "x" * (64 << 20))  # a 64 MB line
+    rc, out, err, seconds, rss = _import(root, tmp_path / "c.h5", max_gb=3)
+    assert rc != 0 and f"{root / 'depth.txt'}:6: line longer than 4096 bytes" in err, err[:2000]
+    assert seconds < 10 and rss < 200, (seconds, rss)
+
+
+def test_import_tum_million_lines_are_associated_fast_in_bounded_memory(tmp_path):
+    # 10^6 colour and depth lines 1e-7 s apart (every frame within 0.02 s of 200000 others): the
+    # matching that compared every pair within the window took 3.5 GB even with --max-pairs 1.
+    root = _sequence(tmp_path / "seq", frames=2)
+    n = 1_000_000
+    t = 100.0 + np.arange(n) * 1e-7
+    for name, offset in (("rgb", 5e-8), ("depth", 0.0)):
+        lines = [f"{x:.8f} {name}/{k % 2}.png" for k, x in enumerate(t + offset)]
+        (root / f"{name}.txt").write_text("\n".join(lines) + "\n")
+    rc, out, err, seconds, rss = _import(root, tmp_path / "c.h5", "--max-pairs", "1", timeout=120, max_gb=3)
+    assert rc == 0, err[-2000:]
+    assert seconds < 30 and rss < 400, (seconds, rss)
+    print(f"import-tum of 2 x 10^6 lines: {seconds:.1f} s, peak RSS {rss:.0f} MB")
+    assert mdreg.Catalogue(tmp_path / "c.h5").scenes() == ["seq_00000_00001"]
+
+
+@pytest.mark.parametrize("how", ["dotdot", "absolute", "symlink"])
+def test_import_tum_refuses_pngs_outside_the_root(tmp_path, how):
+    root = _sequence(tmp_path / "seq")
+    outside = tmp_path / "outside.png"
+    _png(outside, False)
+    lines = (root / "rgb.txt").read_text().splitlines()
+    stamp = lines[1].split()[0]
+    if how == "dotdot":
+        lines[1] = f"{stamp} rgb/../../outside.png"
+    elif how == "absolute":
+        lines[1] = f"{stamp} {outside}"
+    else:
+        os.symlink(outside, root / "rgb" / "link.png")
+        lines[1] = f"{stamp} rgb/link.png"
+    (root / "rgb.txt").write_text("\n".join(lines) + "\n")
+    rc, out, err, _, _ = _import(root, tmp_path / "c.h5")
+    assert rc != 0 and f"{root / 'rgb.txt'}:2" in err and "outside the sequence directory" in err, err
+    assert "--allow-outside-root" in err
+    assert not (tmp_path / "c.h5").exists()
+    rc, _, err, _, _ = _import(root, tmp_path / "c.h5", "--allow-outside-root")
+    assert rc == 0, err
+
+
+def test_import_tum_symlink_inside_the_root_is_read(tmp_path):
+    root = _sequence(tmp_path / "seq")
+    os.rename(root / "rgb" / "0.png", root / "rgb" / "real0.png")
+    os.symlink("real0.png", root / "rgb" / "0.png")
+    rc, _, err, _, _ = _import(root, tmp_path / "c.h5")
+    assert rc == 0, err
+
+
+@pytest.mark.parametrize("value", ["1.7e308", "1e7"])
+def test_import_tum_refuses_absurd_ground_truth(tmp_path, value):
+    gt = [f"{99.9 + 0.01 * i:.6f} 0 0 0 0 0 0 1" for i in range(70)]
+    gt[20] = f"{99.9 + 0.01 * 20:.6f} -{value} 0 0 0 0 0 1"
+    gt[40] = f"{99.9 + 0.01 * 40:.6f} {value} 0 0 0 0 0 1"
+    root = _sequence(tmp_path / "seq", gt=gt)
+    rc, out, err, _, _ = _import(root, tmp_path / "c.h5")
+    assert rc != 0, out + err
+    assert f"{root / 'groundtruth.txt'}:22: position x = -{float(value):g} m is beyond +-1e+06 m" in err, err
+    assert not (tmp_path / "c.h5").exists()

@@ -7,7 +7,9 @@
 // and for ETH3D calibration.txt ("fx fy cx cy"). Lines starting with '#' are comments.
 // Association follows TUM's associate.py: colour and depth pair when their timestamps differ by at
 // most max_association_dt_s, closest pairs first, each frame used once; the pose is interpolated
-// at the depth timestamp (translation linear, rotation slerp).
+// at the depth timestamp (translation linear, rotation slerp). The lists are streamed within the
+// limits below (dataset/SCHEMA.md "Input limits"); the files they name must lie inside the
+// sequence directory, links resolved, unless allow_outside_root.
 #pragma once
 #include <atomic>
 #include <cstddef>
@@ -18,6 +20,12 @@
 #include "mdreg/frame.hpp"
 
 namespace mdreg {
+
+// Limits of the lists (dataset/SCHEMA.md "Input limits"), each refused naming the file (and line).
+inline constexpr std::size_t kTumMaxListBytes = std::size_t(256) << 20;  // a list file, bytes
+inline constexpr std::size_t kTumMaxLineBytes = 4096;                    // a list line, bytes
+inline constexpr std::size_t kTumMaxListEntries = 2000000;               // a list's entries
+inline constexpr double kTumMaxPositionM = 1e6;                          // |tx|, |ty|, |tz| of a ground-truth pose (m)
 
 struct TumProgress {
   std::size_t done = 0, total = 0;  // pairs
@@ -35,6 +43,7 @@ struct TumImportOptions {
   double max_association_dt_s = 0.02;  // colour/depth timestamps pair within this (s)
   double max_gt_gap_s = 0.02;          // a frame needs a ground-truth sample this close (s)
   bool replace = false;                // replace scenes of the same names
+  bool allow_outside_root = false;     // read listed files outside root (absolute, "..", links)
   std::string command_line;            // recorded in meta_json
   const std::atomic<bool>* interrupted = nullptr;    // stop (nothing committed) when set
   std::function<void(const TumProgress&)> progress;  // called after each pair
