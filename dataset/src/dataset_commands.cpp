@@ -137,7 +137,9 @@ void ViewConfig::Check() const {
 int RunView(const ViewArgs& args) {
   if (args.threads < 1) throw Error("--threads must be >= 1");
   args.sample.Check();
-  const std::vector<PlannedPose> poses = PlanViewPoses(args.poses);
+  ViewPosesOptions plan = args.poses;
+  plan.interrupted = &g_interrupted;  // drawing many random poses can take a while
+  const std::vector<PlannedPose> poses = PlanViewPoses(plan);
   CatalogueEditor editor(args.catalogue);
   const std::vector<std::string> scenes = args.scene.empty() ? editor.Scenes() : std::vector<std::string>{args.scene};
   if (scenes.empty()) throw Error(args.catalogue + ": no scenes to view (ingest first)");

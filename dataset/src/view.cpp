@@ -116,14 +116,17 @@ std::vector<double> ParseValueList(const std::string& text, const std::string& f
   for (const std::string& item : Split(text, ',')) {
     const std::vector<std::string> range = Split(item, ':');
     if (range.size() == 1) {
+      if (out.size() >= kMaxViewPoses)
+        throw Error(where + ": more than " + std::to_string(kMaxViewPoses) + " values (the most poses a run makes)");
       out.push_back(ParseNumber(item, where));
     } else if (range.size() == 3) {
       const double lo = ParseNumber(range[0], where), hi = ParseNumber(range[1], where),
                    step = ParseNumber(range[2], where);
       if (!(step > 0) || hi < lo) throw Error(where + ": range '" + item + "' needs MIN <= MAX and STEP > 0");
-      const long n = std::lround(std::floor((hi - lo) / step + 1e-9));
-      if (n > 100000) throw Error(where + ": range '" + item + "' has more than 100000 values");
-      for (long i = 0; i <= n; ++i) out.push_back(lo + i * step);
+      const double n = std::floor((hi - lo) / step + 1e-9);
+      if (!(n < static_cast<double>(kMaxViewPoses - out.size())))
+        throw Error(where + ": more than " + std::to_string(kMaxViewPoses) + " values (the most poses a run makes)");
+      for (long i = 0; i <= static_cast<long>(n); ++i) out.push_back(lo + i * step);
     } else {
       throw Error(where + ": item '" + item + "' is neither a number nor MIN:MAX:STEP");
     }
@@ -158,8 +161,25 @@ double MedianDepth(const Frame& f) {
   return z[z.size() / 2];
 }
 
+std::size_t ViewPosesOptions::Count() const {
+  const std::vector<double>* lists[] = {&yaw_deg, &pitch_deg, &roll_deg, &tx_m, &ty_m, &tz_m};
+  std::size_t grid = 0;
+  for (const auto* l : lists) {
+    if (l->empty()) continue;
+    grid = std::max<std::size_t>(grid, 1);
+    if (grid > (kMaxViewPoses + 1) / l->size()) return kMaxViewPoses + 1;  // saturated: no overflow
+    grid *= l->size();
+  }
+  return grid + std::min(poses.size(), kMaxViewPoses + 1) +
+         std::min(static_cast<std::size_t>(std::max(random_count, 0)), kMaxViewPoses + 1);
+}
+
 void ViewPosesOptions::Check() const {
   if (random_count < 0) throw Error("--random must be >= 0");
+  if (Count() > kMaxViewPoses)
+    throw Error("view: more than " + std::to_string(kMaxViewPoses) +
+                " poses asked for (the grid's product, --pose and --random together), the most one run makes; "
+                "split the work into several runs");
   if (random_count > 0) {
     if (!(std::isfinite(max_angle_deg) && max_angle_deg >= 0 && max_angle_deg <= 90))
       throw Error("--max-angle must be within [0, 90] deg");
@@ -169,8 +189,9 @@ void ViewPosesOptions::Check() const {
 }
 
 std::vector<PlannedPose> PlanViewPoses(const ViewPosesOptions& o) {
-  o.Check();
+  o.Check();  // the count first: nothing below allocates more than kMaxViewPoses poses
   std::vector<PlannedPose> out;
+  out.reserve(o.Count());
   std::set<std::string> names;
   auto add = [&](const ViewPose& p, const std::string& source, const std::string& where) {
     CheckViewPose(p, where);
@@ -205,6 +226,7 @@ std::vector<PlannedPose> PlanViewPoses(const ViewPosesOptions& o) {
         trans(-o.max_translation_m, o.max_translation_m);
     int made = 0;
     for (long attempt = 0; made < o.random_count; ++attempt) {
+      if (o.interrupted && *o.interrupted) throw Error("interrupted while drawing random poses: nothing was written");
       if (attempt > 1000L * o.random_count + 1000)
         throw Error("--random " + std::to_string(o.random_count) +
                     ": cannot draw that many distinct poses within --max-angle " + std::to_string(o.max_angle_deg) +

@@ -5,6 +5,7 @@
 #include <H5Cpp.h>
 
 #include <Eigen/Dense>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -304,6 +305,47 @@ TEST(View, NamesAreStableUniqueAndPosesStrict) {
   EXPECT_THROW(ParseValueList("10:0:5", "--yaw"), Error);
   EXPECT_THROW(ParseValueList("0:10:0", "--yaw"), Error);
   EXPECT_THROW(ParseValueList("1e999", "--yaw"), Error);
+}
+
+TEST(View, PoseCountIsCheckedBeforeAnyPoseIsMade) {
+  ViewPosesOptions o;
+  o.random_count = 2000000000;              // issue 23: 3.9 GB, then bad_alloc
+  EXPECT_EQ(o.Count(), kMaxViewPoses + 1);  // saturated
+  EXPECT_THROW(PlanViewPoses(o), Error);
+  o.random_count = 0;
+  o.yaw_deg = o.pitch_deg = o.roll_deg = ParseValueList("-90:90:0.1", "--yaw");  // 1801^3 poses
+  EXPECT_EQ(o.yaw_deg.size(), 1801u);
+  EXPECT_GT(o.Count(), kMaxViewPoses);
+  try {
+    o.Check();
+    ADD_FAILURE() << "a grid of 1801^3 poses was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("more than 100000 poses"), std::string::npos) << e.what();
+  }
+  // Exactly the maximum is planned; a list of more values than that is refused as it is parsed.
+  ViewPosesOptions at_max;
+  at_max.yaw_deg = ParseValueList("-50:49.9:0.1", "--yaw");
+  at_max.tz_m = ParseValueList("0:0.099:0.001", "--tz");
+  EXPECT_EQ(at_max.Count(), 1000u * 100u);
+  EXPECT_EQ(PlanViewPoses(at_max).size(), kMaxViewPoses);
+  std::string many = "0:10:0.1";
+  for (int i = 0; i < 1000; ++i) many += ",0:10:0.1";
+  EXPECT_THROW(ParseValueList(many, "--yaw"), Error);
+}
+
+TEST(View, PlanningStopsWhenInterrupted) {
+  ViewPosesOptions o;
+  o.random_count = 100000;  // 7 distinct poses exist within 0.1 deg and 0 m: 10^8 attempts
+  o.max_angle_deg = 0.1;
+  o.max_translation_m = 0;
+  std::atomic<bool> stop{true};
+  o.interrupted = &stop;
+  try {
+    PlanViewPoses(o);
+    ADD_FAILURE() << "not interrupted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("interrupted"), std::string::npos) << e.what();
+  }
 }
 
 // A plane tilted in depth (1..3.5 m across the image), for the noise measurement.

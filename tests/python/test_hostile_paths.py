@@ -6,6 +6,7 @@ paths; the bombs are held to a time and a peak memory of the child (wait4's ru_m
 import os
 import resource
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -18,7 +19,7 @@ import pytest
 from PIL import Image
 
 import mdreg
-from conftest import tool
+from conftest import run, tool
 
 MILK0 = "milk/rot_+000.00"
 
@@ -199,3 +200,73 @@ def test_import_tum_refuses_absurd_ground_truth(tmp_path, value):
     assert rc != 0, out + err
     assert f"{root / 'groundtruth.txt'}:22: position x = -{float(value):g} m is beyond +-1e+06 m" in err, err
     assert not (tmp_path / "c.h5").exists()
+
+
+# --- 8: view pose counts --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--random", "2000000000"],
+        ["--yaw", "-90:90:0.1", "--pitch", "-90:90:0.1", "--roll", "-90:90:0.1"],
+        ["--yaw", ",".join(["0:10:0.0001"] * 300)],  # 3 x 10^7 values parsed (240 MB) before
+    ],
+    ids=["random_2e9", "grid_1801_cubed", "long_list"],
+)
+def test_view_pose_count_is_checked_before_any_allocation(tmp_path, catalogue, args):
+    cat = _copy(catalogue, tmp_path / "cat.h5")
+    before = cat.read_bytes()
+    cmd = [tool("mdreg-dataset"), "view", "--catalogue", cat, "--quiet", *args]
+    rc, out, err, seconds, rss = _measured(cmd, timeout=120, max_gb=3)
+    assert rc != 0 and "more than 100000" in err, err
+    assert seconds < 10 and rss < 300, (seconds, rss)
+    assert cat.read_bytes() == before
+
+
+def test_view_sigterm_while_drawing_poses_stops_at_once(tmp_path, catalogue):
+    # 7 distinct poses lie within 0.1 deg and 0 m: drawing 100000 would try 10^8 times.
+    cat = _copy(catalogue, tmp_path / "cat.h5")
+    before = cat.read_bytes()
+    cmd = [tool("mdreg-dataset"), "view", "--catalogue", cat, "--quiet", "--random", "100000"]
+    p = subprocess.Popen(
+        [str(c) for c in cmd + ["--max-angle", "0.1", "--max-translation", "0"]],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(1.0)
+    t0 = time.perf_counter()
+    p.send_signal(signal.SIGTERM)
+    try:
+        _, err = p.communicate(timeout=20)
+    finally:
+        p.kill()
+    assert time.perf_counter() - t0 < 5
+    assert p.returncode != 0 and "interrupted" in err, err
+    assert cat.read_bytes() == before
+
+
+def test_view_sigterm_between_samples_keeps_the_finished_ones(tmp_path, catalogue):
+    cat = _copy(catalogue, tmp_path / "cat.h5")
+    cmd = [tool("mdreg-dataset"), "view", "--catalogue", cat, "--scene", "milk", "--threads", "1"]
+    p = subprocess.Popen(
+        [str(c) for c in cmd + ["--random", "200", "--seed", "3", "--noise", "none"]],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    seen = ""
+    while "[  2/" not in seen:  # two samples are done
+        ch = p.stderr.read(1)
+        assert ch, seen
+        seen += ch
+    p.send_signal(signal.SIGTERM)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, seen + err
+    kept = int(err.split("interrupted: the ")[1].split()[0])
+    assert 2 <= kept < 200
+    views = [s for s in mdreg.Catalogue(cat).samples("milk") if s.kind == "view"]
+    assert len(views) == kept
+    run([tool("mdreg-dataset"), "verify", "--catalogue", cat, "--quiet"])

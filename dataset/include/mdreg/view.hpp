@@ -10,6 +10,8 @@
 //    each covered pixel stores the exact moved point and colour of one source pixel.
 #pragma once
 #include <Eigen/Core>
+#include <atomic>
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -35,7 +37,12 @@ std::string ViewSampleName(const ViewPose& pose);
 void CheckViewPose(const ViewPose& pose, const std::string& where);
 // Strict "yaw,pitch,roll,tx,ty,tz" (deg, deg, deg, m, m, m).
 ViewPose ParseViewPose(const std::string& text);
-// Strict list "a,b,c" whose items are numbers or inclusive ranges MIN:MAX:STEP.
+// The most poses one `view` run plans (grid product + explicit + random; dataset/SCHEMA.md "Input
+// limits"): checked before any pose is made, so a huge count costs nothing.
+inline constexpr std::size_t kMaxViewPoses = 100000;
+
+// Strict list "a,b,c" whose items are numbers or inclusive ranges MIN:MAX:STEP; at most
+// kMaxViewPoses values.
 std::vector<double> ParseValueList(const std::string& text, const std::string& flag);
 
 Eigen::Matrix3d ViewRotation(const ViewPose& pose);  // Ry(yaw) Rx(pitch) Rz(roll)
@@ -53,7 +60,11 @@ struct ViewPosesOptions {
   double max_angle_deg = 30;       // random: rotation magnitude of R at most this (deg)
   double max_translation_m = 0.2;  // random: |t| at most this (m)
   std::uint64_t random_seed = 1;   // random: std::mt19937_64 seed
-  void Check() const;
+  // Planning stops (throws mdreg::Error) when set: drawing many random poses can take a while.
+  const std::atomic<bool>* interrupted = nullptr;
+  // The poses asked for: the grid's product (saturated past kMaxViewPoses), --pose and --random.
+  std::size_t Count() const;
+  void Check() const;  // throws naming the bad option; also when Count() > kMaxViewPoses
 };
 struct PlannedPose {
   ViewPose pose;
