@@ -74,7 +74,7 @@ Json TomlToJson(const toml::node& node, int depth, const std::string& path) {
 void Flatten(const Json& j, const std::string& prefix, std::vector<std::pair<std::string, Json>>* out) {
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string key = prefix.empty() ? it.key() : prefix + "." + it.key();
-    if (it->is_object())
+    if (it->is_object() && !it->empty())  // an empty table stays an item: its name is checked too
       Flatten(*it, key, out);
     else
       out->push_back({key, *it});
@@ -152,6 +152,10 @@ Json ReadConfigFile(const std::string& path) {
   } catch (const Json::exception& e) {
     throw Error(path + ": JSON error: " + e.what());
   }
+}
+
+bool IsKnownTable(const std::string& table, const std::vector<std::string>& keys) {
+  return std::any_of(keys.begin(), keys.end(), [&](const std::string& k) { return k.rfind(table + ".", 0) == 0; });
 }
 
 std::vector<std::pair<std::string, Json>> FlattenConfig(const Json& tree) {

@@ -31,9 +31,12 @@ std::string IntrinsicsRepr(const Intrinsics& k) {
 // defaults.
 template <class T>
 T OptionsFromDict(pyb::handle config, const std::string& section, T options) {
-  for (const auto& [key, value] : FlattenConfig(JsonFromPython(config)))
+  const std::vector<std::string> keys = FieldKeys(options, "");
+  for (const auto& [key, value] : FlattenConfig(JsonFromPython(config))) {
+    if (value.is_object() && IsKnownTable(key, keys)) continue;  // an empty section: noise={}
     if (!SetField(options, "", key, value))
       throw Error(section + ": unknown option '" + key + "' (mdreg-dataset " + section + " --dump-config lists them)");
+  }
   options.Check();
   return options;
 }

@@ -270,3 +270,43 @@ def test_view_sigterm_between_samples_keeps_the_finished_ones(tmp_path, catalogu
     views = [s for s in mdreg.Catalogue(cat).samples("milk") if s.kind == "view"]
     assert len(views) == kept
     run([tool("mdreg-dataset"), "verify", "--catalogue", cat, "--quiet"])
+
+
+# --- also seen: empty unknown configuration tables ------------------------------------------------
+
+
+@pytest.mark.parametrize("table", ["bogus", "ingest.bogus", "ingest.noise.bogus"])
+def test_dataset_config_refuses_empty_unknown_tables(tmp_path, table):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[ingest]\nintrinsics = "fit"\n\n[{table}]\n')
+    r = subprocess.run(
+        [tool("mdreg-dataset"), "ingest", "--config", cfg, "--dump-config"], capture_output=True, text=True
+    )
+    assert r.returncode != 0 and f"{cfg}: unknown configuration table [{table}]" in r.stderr, r.stdout + r.stderr
+
+
+def test_dataset_config_takes_empty_known_tables(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[ingest]\n\n[ingest.noise]\n")
+    r = run([tool("mdreg-dataset"), "ingest", "--config", cfg, "--dump-config"])
+    assert "[ingest.noise]" in r.stdout
+
+
+@pytest.mark.parametrize("table", ["bogus", "ransac2d.bogus"])
+def test_eval_config_refuses_empty_unknown_tables(tmp_path, table):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[ransac2d]\nthreshold_px = 3.0\n\n[{table}]\n")
+    r = subprocess.run([tool("mdreg-eval"), "--config", cfg, "--dump-config"], capture_output=True, text=True)
+    assert r.returncode != 0 and f"{cfg}: unknown configuration table [{table}]" in r.stderr, r.stdout + r.stderr
+    cfg.write_text("[ransac2d]\nthreshold_px = 3.0\n\n[vote]\n")
+    r = run([tool("mdreg-eval"), "--config", cfg, "--dump-config"])
+    assert "threshold_px = 3.0" in r.stdout
+
+
+def test_python_options_refuse_an_empty_unknown_section(tmp_path, data, core):
+    milk = data / "kinect" / "milk_cartoon_all_small_clorox.pcd"
+    with pytest.raises(mdreg.Error, match="unknown option 'bogus'"):
+        mdreg.ingest(tmp_path / "c.h5", scene="milk", a=milk, synthesize_b="kinect", bogus={})
+    assert not (tmp_path / "c.h5").exists()
+    r = mdreg.ingest(tmp_path / "c.h5", scene="milk", a=milk, synthesize_b="kinect", noise={})
+    assert r["completed"]

@@ -246,14 +246,22 @@ std::string ToToml(const T& options, const std::string& section) {
 inline constexpr std::size_t kMaxConfigFileBytes = 1 << 20;
 inline constexpr int kMaxConfigFileDepth = 16;
 Json ReadConfigFile(const std::string& path);
-// The leaves of a JSON tree as ("a.b.c", value), in the tree's order.
+// The leaves of a JSON tree as ("a.b.c", value), in the tree's order; an empty table ("[a.b]" with
+// no keys) is a leaf ("a.b", {}), so that an unknown one is refused like an unknown key.
 std::vector<std::pair<std::string, Json>> FlattenConfig(const Json& tree);
+// True when some key of `keys` ("a.b.c") lies in `table` ("a" or "a.b"): an empty table to skip.
+bool IsKnownTable(const std::string& table, const std::vector<std::string>& keys);
 
 // Reads `path` into `options`: every key must be one of `section`'s fields and of its type.
 // Errors name the file and the key; `hint` says where the keys are listed.
 template <class T>
 void ApplyConfigFile(T& options, const std::string& section, const std::string& path, const std::string& hint) {
+  const std::vector<std::string> keys = FieldKeys(options, section);
   for (const auto& [key, value] : FlattenConfig(ReadConfigFile(path))) {
+    if (value.is_object()) {  // an empty table
+      if (IsKnownTable(key, keys)) continue;
+      throw Error(path + ": unknown configuration table [" + key + "] (" + hint + " lists the tables and keys)");
+    }
     bool found = false;
     try {
       found = SetField(options, section, key, value);

@@ -183,7 +183,13 @@ EvalConfig EvalConfig::FromFile(const std::string& path) {
   }
   // The profile first, so that explicit values in the file override it.
   std::stable_partition(items.begin(), items.end(), [](const auto& kv) { return kv.first == "run.profile"; });
+  std::vector<std::string> keys;
+  for (const Field& f : Fields(*config.impl_)) keys.push_back(f.key);
   for (const auto& [key, value] : items) {
+    if (value.is_object()) {  // an empty table
+      if (IsKnownTable(key, keys)) continue;
+      throw Error(path + ": unknown configuration table [" + key + "] (mdreg-eval --dump-config lists them)");
+    }
     try {
       config.SetJson(key, value);
     } catch (const Error& e) {
