@@ -93,21 +93,33 @@ def _problems(path: str, problems: List[str]) -> Error:
     return Error(f"estimates {path}: {len(problems)} problem(s), nothing was written:\n  {text}")
 
 
+def _listed(names: Sequence[str], limit: int = MAX_ERRORS_LISTED) -> str:
+    """At most `limit` names, for a message (a header may have 10^5 columns)."""
+    more = len(names) - limit
+    return ", ".join(names[:limit]) + (f", ... ({more} more)" if more > 0 else "")
+
+
 def _header_kind(path: str, header: List[str]) -> Tuple[str, Dict[str, int]]:
-    """The estimate kind of a header, and each column's index. Raises for line 1's problems."""
+    """The estimate kind of a header, and each column's index. Raises for line 1's problems.
+    Linear in the number of columns (sets and one counting pass, no list searches)."""
     where = f"estimates {path}:1 (header)"
-    dup = sorted({c for c in header if header.count(c) > 1})
+    index: Dict[str, int] = {}
+    dup: Dict[str, None] = {}
+    for i, c in enumerate(header):
+        if c in index:
+            dup.setdefault(c, None)
+        else:
+            index[c] = i
     if dup:
-        raise Error(f"{where}: column(s) {', '.join(dup)} appear more than once")
-    missing = [c for c in KEY_COLUMNS if c not in header]
+        raise Error(f"{where}: column(s) {_listed(sorted(dup))} appear more than once")
+    missing = [c for c in KEY_COLUMNS if c not in index]
     if missing:
-        raise Error(f"{where}: missing column(s) {', '.join(missing)} (found: {', '.join(header)})")
-    present = {k: [c for c in cols if c in header] for k, cols in ESTIMATE_COLUMNS.items()}
+        raise Error(f"{where}: missing column(s) {', '.join(missing)} (found: {_listed(header)})")
+    present = {k: [c for c in cols if c in index] for k, cols in ESTIMATE_COLUMNS.items()}
     kinds = [k for k, cols in present.items() if cols]
     if not kinds:
         raise Error(
-            f"{where}: no estimate columns; expected rotation_deg, or T00..T23, or H00..H22 "
-            f"(found: {', '.join(header)})"
+            f"{where}: no estimate columns; expected rotation_deg, or T00..T23, or H00..H22 (found: {_listed(header)})"
         )
     # A row has one estimate; columns of two kinds would leave it unclear which one is scored.
     if len(kinds) > 1:
@@ -116,7 +128,7 @@ def _header_kind(path: str, header: List[str]) -> Tuple[str, Dict[str, int]]:
             "rotation_deg, or T00..T23, or H00..H22, not a mix (write one file per kind)"
         )
     kind = kinds[0]
-    absent = [c for c in ESTIMATE_COLUMNS[kind] if c not in header]
+    absent = [c for c in ESTIMATE_COLUMNS[kind] if c not in index]
     if absent:
         raise Error(
             f"{where}: missing column(s) {', '.join(absent)} (a {kind} estimate needs "
@@ -126,10 +138,10 @@ def _header_kind(path: str, header: List[str]) -> Tuple[str, Dict[str, int]]:
     unknown = [c for c in header if c not in known]
     if unknown:
         raise Error(
-            f"{where}: unknown column(s) {', '.join(repr(c) for c in unknown)} (expected sample, method "
-            f"and {', '.join(ESTIMATE_COLUMNS[kind])})"
+            f"{where}: {len(unknown)} unknown column(s) {_listed([repr(c) for c in unknown])} (expected sample, "
+            f"method and {', '.join(ESTIMATE_COLUMNS[kind])})"
         )
-    return kind, {c: header.index(c) for c in header}
+    return kind, index
 
 
 def _number(text: str) -> Optional[float]:

@@ -8,6 +8,7 @@ import resource
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -19,7 +20,7 @@ import pytest
 from PIL import Image
 
 import mdreg
-from conftest import run, tool
+from conftest import REPO, run, tool
 
 MILK0 = "milk/rot_+000.00"
 
@@ -310,3 +311,39 @@ def test_python_options_refuse_an_empty_unknown_section(tmp_path, data, core):
     assert not (tmp_path / "c.h5").exists()
     r = mdreg.ingest(tmp_path / "c.h5", scene="milk", a=milk, synthesize_b="kinect", noise={})
     assert r["completed"]
+
+
+# --- 10: score's header in linear time ------------------------------------------------------------
+
+
+def _python(*args):
+    env = dict(os.environ, PYTHONPATH=str(REPO / "python"))
+    return [sys.executable, "-m", "mdreg", *args], env
+
+
+def _score(catalogue, est, out, *extra):
+    cmd, env = _python("score", "--catalogue", catalogue, "--estimates", est, "--out", out, *extra)
+    return _measured(cmd, env=env, timeout=300)
+
+
+def test_score_header_of_1e5_columns_is_refused_at_once(tmp_path, catalogue):
+    columns = ["sample", "method"] + [f"T{r}{c}" for r in range(3) for c in range(4)]
+    columns += [f"X{i}" for i in range(100000)]
+    est = tmp_path / "wide.csv"
+    est.write_text(",".join(columns) + "\n")
+    assert est.stat().st_size > 600_000
+    rc, out, err, seconds, _ = _score(catalogue, est, tmp_path / "o")
+    assert rc != 0 and "100000 unknown column(s) 'X0'" in err, (out + err)[:2000]
+    assert seconds < 20, f"{seconds:.1f} s"
+    assert len(err) < 5000  # the message lists a few, not 10^5
+    assert not (tmp_path / "o").exists()
+
+
+def test_score_header_duplicates_found_in_linear_time():
+    from mdreg.score import _header_kind
+
+    header = ["sample", "method", "rotation_deg"] + [f"X{i}" for i in range(100000)] * 2
+    t0 = time.perf_counter()
+    with pytest.raises(mdreg.Error, match=r"column\(s\) X0, X1, .* appear more than once"):
+        _header_kind("e.csv", header)
+    assert time.perf_counter() - t0 < 2
