@@ -242,6 +242,8 @@ def write_results(
     threads: int = 1,
     command_line: str = "",
     plugins: Optional[List[Dict[str, Any]]] = None,
+    force: bool = False,
+    shared: bool = True,
 ) -> None: ...
 
 # The descriptor registry (eval/include/mdreg/measures.hpp); mdreg.plugins wraps these.

@@ -629,7 +629,10 @@ def score(
     results.csv, summary.csv and results.h5 into ``out`` (with the rows of ``merge_into``).
 
     Nothing is written when any check fails. ``force`` replaces methods already in ``merge_into``
-    and lets ``out`` be a directory that already holds other results. A fresh score stores the
+    and lets ``out`` be a directory that already holds other results (another catalogue's too).
+    ``out`` follows mdreg-eval's rule (eval/RESULTS.md "Writing safely"): a directory holding
+    anything but mdreg's four results files, or the catalogue, is refused even with ``force``; a
+    link stays a link and the directory it names is checked and replaced. A fresh score stores the
     evaluator's default configuration (it does not describe outside rows); a merge keeps the
     merged directory's.
     """
@@ -661,11 +664,10 @@ def score(
     except ValueError as e:  # an infinite number in the details of the results merged into
         raise Error(f"results {merge_into}: a row cannot be carried over ({e})") from None
     results = [core.SampleResult.from_json(t) for t in texts]
-    try:
-        os.makedirs(out, exist_ok=True)
-    except OSError as e:
-        raise Error(f"--out {out}: cannot make the directory ({e.strerror})") from None
     kwargs = {"plugins": base.plugins} if base.plugins is not None and _writer_takes_plugins(core) else {}
+    # mdreg-eval's results directory (eval/RESULTS.md "Writing safely"): new, or holding only the
+    # four results files; never one with other files or the catalogue, --force or not; the
+    # directory a link names is the one replaced, as a unit.
     core.write_results(
         out,
         results,
@@ -674,6 +676,8 @@ def score(
         base.options,
         base.threads,
         base.command_line,
+        force=force,
+        shared=False,
         **kwargs,
     )
     return ScoreReport(out=out, estimates=f, methods=methods, replaced=base.replaced, merged_rows=carried)

@@ -380,10 +380,11 @@ void DefineEval(pyb::module_& m) {
       "write_results",
       [](const std::string& dir, const std::vector<SampleResult>& results, const std::string& catalogue,
          const std::string& catalogue_id, const EvalConfig& options, int threads, const std::string& command_line,
-         pyb::object plugins) {
+         pyb::object plugins, bool force, bool shared) {
         RunInfo info;
         info.catalogue = catalogue;
         info.catalogue_id = catalogue_id;
+        info.force = force;
         info.config = options.ToJson();
         info.config_toml = options.ToToml();  // config.toml with the results, as mdreg-eval writes it
         info.config["threads"] = threads;     // as mdreg-eval records it
@@ -391,13 +392,15 @@ void DefineEval(pyb::module_& m) {
         info.threads = threads;
         info.command_line = command_line;
         pyb::gil_scoped_release release;
-        WriteResults(dir, info, results);
+        WriteResults(dir, info, results, shared);
       },
       arg("dir"), arg("results"), arg("catalogue"), arg("catalogue_id"), arg("options"), arg("threads") = 1,
-      arg("command_line") = "", arg("plugins") = pyb::none(),
+      arg("command_line") = "", arg("plugins") = pyb::none(), arg("force") = false, arg("shared") = true,
       "Writes results.csv, summary.csv, results.h5 and config.toml into dir exactly as mdreg-eval does "
       "(atomically). "
-      "plugins: what the config records of the plugins (default: this process's registered ones).");
+      "plugins: what the config records of the plugins (default: this process's registered ones). "
+      "force: replace another catalogue's results. shared: dir also holds a batch's files (each results "
+      "file renamed into place); otherwise mdreg-eval's rule (a directory of its files only, exchanged whole).");
   m.def(
       "evaluate_sample",
       [](pyb::object catalogue, const std::string& sample_id, pyb::object options, int threads) {

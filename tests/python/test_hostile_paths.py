@@ -347,3 +347,109 @@ def test_score_header_duplicates_found_in_linear_time():
     with pytest.raises(mdreg.Error, match=r"column\(s\) X0, X1, .* appear more than once"):
         _header_kind("e.csv", header)
     assert time.perf_counter() - t0 < 2
+
+
+# --- 11: --force replaces only mdreg's files, never the catalogue ---------------------------------
+
+
+def _tree(path: Path):
+    """Every entry below path (names, sizes and contents of files), to show nothing changed."""
+    out = {}
+    for p in sorted(path.rglob("*")):
+        out[str(p.relative_to(path))] = p.read_bytes() if p.is_file() and not p.is_symlink() else None
+    return out
+
+
+def _eval(catalogue, out, *extra):
+    cmd = [tool("mdreg-eval"), "--catalogue", catalogue, "--out", out, "--measures", "ORB", "--scene", "milk"]
+    return _measured(cmd + ["--rotations", "0", "--quiet", *extra], timeout=300)
+
+
+def test_eval_force_never_deletes_the_input_catalogue(tmp_path, catalogue):
+    c5 = tmp_path / "c5"
+    cat = _copy(catalogue, c5 / "cat.h5")
+    before = _tree(tmp_path)
+    for force in ([], ["--force"]):
+        rc, out, err, seconds, _ = _eval(cat, c5, *force)
+        assert rc != 0 and "holds the catalogue" in err and str(cat) in err, out + err
+        assert seconds < 30  # refused before any work
+    assert _tree(tmp_path) == before  # no lock file either
+    # The catalogue named as a results file, in a directory of results files: refused as well.
+    r = tmp_path / "r"
+    cat2 = _copy(catalogue, r / "results.h5")
+    (r / "summary.csv").write_text("kind\n")
+    before = _tree(tmp_path)
+    rc, out, err, _, _ = _eval(cat2, r, "--force")
+    assert rc != 0 and "holds the catalogue" in err, out + err
+    assert _tree(tmp_path) == before
+
+
+def _home(tmp_path: Path) -> Path:
+    """A directory like a home: someone's files, and their keys."""
+    home = tmp_path / "home"
+    (home / ".ssh").mkdir(parents=True)
+    (home / ".ssh" / "id_rsa").write_text("secret")
+    (home / "thesis.txt").write_text("years of work")
+    return home
+
+
+def test_eval_force_on_a_home_like_out_deletes_nothing(tmp_path, catalogue):
+    home = _home(tmp_path)
+    (home / "results.csv").write_text("an old mdreg file")
+    before = _tree(tmp_path)
+    rc, out, err, _, _ = _eval(catalogue, home, "--force")
+    assert rc != 0, out + err
+    assert "holds files mdreg-eval does not write (.ssh, thesis.txt)" in err and "--force replaces only" in err, err
+    assert _tree(tmp_path) == before
+
+
+def test_eval_force_still_replaces_mdregs_own_results(tmp_path, catalogue, eval_results):
+    out = tmp_path / "r"
+    shutil.copytree(eval_results, out)
+    rc, _, err, _, _ = _eval(catalogue, out, "--force")
+    assert rc == 0, err
+    assert sorted(os.listdir(out)) == ["config.toml", "results.csv", "results.h5", "summary.csv"]
+    assert mdreg.Results(out).measures == ["ORB"]
+
+
+# --- 12: score --out follows mdreg-eval's rule ----------------------------------------------------
+
+
+def _estimates(path: Path) -> Path:
+    path.write_text(f"sample,method,rotation_deg\n{MILK0},m,0.5\n")
+    return path
+
+
+def test_score_out_through_a_link_to_a_foreign_directory_writes_nothing(tmp_path, catalogue):
+    etc = tmp_path / "etc"  # stands for /etc: a directory of someone else's files
+    etc.mkdir()
+    (etc / "passwd").write_text("root:x:0:0")
+    os.symlink(etc, tmp_path / "etclink")
+    est = _estimates(tmp_path / "est.csv")
+    before = _tree(tmp_path)
+    for force in ([], ["--force"]):
+        rc, out, err, _, _ = _score(catalogue, est, tmp_path / "etclink", *force)
+        assert rc != 0 and "holds files mdreg-eval does not write (passwd)" in err, out + err
+    assert _tree(tmp_path) == before  # no results, no lock file beside etc or the link
+    assert (tmp_path / "etclink").is_symlink()
+
+
+def test_score_out_with_other_files_or_the_catalogue_is_refused(tmp_path, catalogue):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("my notes")
+    est = _estimates(tmp_path / "est.csv")
+    cat = _copy(catalogue, tmp_path / "c" / "results.h5")  # the catalogue where a results file goes
+    before = _tree(tmp_path)
+    for force in ([], ["--force"]):
+        rc, out, err, _, _ = _score(catalogue, est, mine, *force)
+        assert rc != 0 and "holds files mdreg-eval does not write (notes.txt)" in err, out + err
+    rc, out, err, _, _ = _score(cat, est, tmp_path / "c", "--force")
+    assert rc != 0 and "holds the catalogue" in err, out + err
+    assert _tree(tmp_path) == before
+    # A new directory through a link: the link stays, its target gets the four files.
+    os.symlink("fresh", tmp_path / "link")
+    rc, _, err, _, _ = _score(catalogue, est, tmp_path / "link")
+    assert rc == 0, err
+    assert (tmp_path / "link").is_symlink()
+    assert sorted(os.listdir(tmp_path / "fresh")) == ["config.toml", "results.csv", "results.h5", "summary.csv"]

@@ -31,7 +31,7 @@ struct RunInfo {
   std::string config_toml;  // written as config.toml with the results ("" = no config.toml)
   int threads = 1;
   std::string command_line;
-  bool force = false;  // replace results of another catalogue, or files mdreg-eval did not write
+  bool force = false;  // replace results of another catalogue (never other files, nor the catalogue)
 };
 
 class FileLock;  // mdreg/files.hpp
@@ -39,15 +39,16 @@ class FileLock;  // mdreg/files.hpp
 // A results directory held for one run (eval/RESULTS.md "Writing safely"). The constructor takes
 // an exclusive lock beside the directory (.<name>.lock; "r/", "./r" and "r" are one directory;
 // links resolved, so the link stays a link),
-// waiting at most lock_timeout_s, and refuses, before any work is done, a directory that holds
-// another catalogue's results or files mdreg-eval does not write, unless force.
+// waiting at most lock_timeout_s, and refuses, before any work is done and before the lock file is
+// made: a directory that holds files mdreg-eval does not write (force or not), another catalogue's
+// results (unless force), or the input `catalogue` (a path; "" = none), force or not.
 class ResultsDir {
  public:
-  // shared: the directory also holds files of others (mdreg.batch's batch.json and parts/): they
-  // are allowed, and each of the files is renamed into place on its own (still all written and
-  // checked before the first rename) instead of exchanging the whole directory.
-  ResultsDir(const std::string& dir, const std::string& catalogue_id, bool force, double lock_timeout_s = 0,
-             bool shared = false);
+  // shared: the directory also holds files of others (mdreg.batch's batch.json and parts/, which
+  // the batch checks): they are allowed, and each of the files is renamed into place on its own
+  // (still all written and checked before the first rename) instead of exchanging the whole directory.
+  ResultsDir(const std::string& dir, const std::string& catalogue, const std::string& catalogue_id, bool force,
+             double lock_timeout_s = 0, bool shared = false);
   ~ResultsDir();
   ResultsDir(const ResultsDir&) = delete;
   ResultsDir& operator=(const ResultsDir&) = delete;
@@ -65,9 +66,10 @@ class ResultsDir {
   std::unique_ptr<FileLock> lock_;
 };
 
-// One-shot, for the Python batch and score writers: ResultsDir(dir, info.catalogue_id, info.force,
-// 0, shared = true).Write(info, results).
-void WriteResults(const std::string& dir, const RunInfo& info, const std::vector<SampleResult>& results);
+// One-shot, for the Python batch (shared) and score (not shared: mdreg-eval's rule) writers:
+// ResultsDir(dir, info.catalogue, info.catalogue_id, info.force, 0, shared).Write(info, results).
+void WriteResults(const std::string& dir, const RunInfo& info, const std::vector<SampleResult>& results,
+                  bool shared = true);
 
 // Human tables: the report's Figure 10 for one sample, and the summary.
 std::string Figure10Table(const SampleResult& r);

@@ -67,7 +67,8 @@ int main(int argc, char** argv) {
   app.add_option("--plugin", plugins, "shared library adding descriptors (repeatable; eval/PLUGINS.md)");
   app.add_flag("--dump-config", dump, "print the effective configuration (TOML) and exit");
   app.add_flag("--quiet", quiet, "only a progress line and the final summary");
-  app.add_flag("--force", force, "replace --out even if it holds another catalogue's results or other files");
+  app.add_flag("--force", force,
+               "replace --out even if it holds another catalogue's results (never other files, nor the catalogue)");
   // Every configuration field is also a flag of its own (--ransac2d.threshold_px 0.1).
   std::map<std::string, std::string> field_flags;
   {
@@ -146,7 +147,7 @@ int main(int argc, char** argv) {
       throw Error(catalogue_path + ": no samples to evaluate (run mdreg-dataset rotate, or check --scene/--rotations)");
     // Locked for the whole run and written as a unit at the end (config.toml with the results):
     // a failed or killed run leaves the previous results as they were.
-    ResultsDir out(out_dir, cat.attributes().value("catalogue_id", ""), force);
+    ResultsDir out(out_dir, catalogue_path, cat.attributes().value("catalogue_id", ""), force);
     const std::string toml = config.ToToml();
     if (!quiet) {
       std::cout << "mdreg-eval " << kVersion << ": " << samples.size() << " sample(s) of " << catalogue_path << ", "

@@ -457,19 +457,25 @@ std::string ResultsTarget(const std::string& dir) {
 
 }  // namespace
 
-ResultsDir::ResultsDir(const std::string& dir, const std::string& catalogue_id, bool force, double lock_timeout_s,
-                       bool shared)
-    : dir_(dir), target_(ResultsTarget(dir)), shared_(shared) {
-  while (dir_.size() > 1 && dir_.back() == '/') dir_.pop_back();  // "r/" is shown as "r": "r/results.csv"
-  const fs::path target(target_);
-  const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::path(".");
+namespace {
+
+// Refuses a target this run may not replace (eval/RESULTS.md "Writing safely"): a directory holding
+// anything but mdreg's results files (unless shared: the caller answers for the rest), another
+// catalogue's results or an unreadable results.h5 (unless force), or the input catalogue (never).
+// --force replaces only what mdreg writes: it never makes other files replaceable.
+void CheckTarget(const std::string& dir, const fs::path& target, const std::string& catalogue,
+                 const std::string& catalogue_id, bool force, bool shared) {
   std::error_code ec;
-  fs::create_directories(parent, ec);
-  if (ec) throw Error(dir + ": cannot create the parent directory " + parent.string() + ": " + ec.message());
-  if (::access(parent.c_str(), W_OK) != 0) throw Error(dir + ": directory " + parent.string() + " is not writable");
-  lock_ = std::make_unique<FileLock>(LockPathFor(target_), lock_timeout_s, "results directory " + dir);
   if (!fs::exists(target)) return;
   if (!fs::is_directory(target)) throw Error(dir + ": exists and is not a directory; expected a results directory");
+  if (!catalogue.empty()) {
+    std::error_code ec_target;
+    const fs::path real = fs::canonical(catalogue, ec), real_target = fs::canonical(target, ec_target);
+    const fs::path rel = real.lexically_relative(real_target);
+    if (!ec && !ec_target && !rel.empty() && *rel.begin() != "..")
+      throw Error(dir + ": holds the catalogue " + catalogue +
+                  " being evaluated; results replace the directory's files, never the input: use another --out");
+  }
   std::vector<std::string> foreign;
   for (const auto& entry : fs::directory_iterator(target)) {
     const std::string name = entry.path().filename().string();
@@ -477,11 +483,13 @@ ResultsDir::ResultsDir(const std::string& dir, const std::string& catalogue_id, 
         name != kOldLockInside)
       foreign.push_back(Printable(name));
   }
-  if (!foreign.empty() && !force && !shared) {
+  if (!foreign.empty() && !shared) {
+    std::sort(foreign.begin(), foreign.end());  // the directory's order is the file system's
     std::string list;
     for (std::size_t i = 0; i < foreign.size() && i < 5; ++i) list += (i ? ", " : "") + foreign[i];
     throw Error(dir + ": holds files mdreg-eval does not write (" + list + (foreign.size() > 5 ? ", ..." : "") +
-                "); expected a results directory: use another --out, or --force to replace the directory");
+                "); expected a results directory: use another --out (--force replaces only mdreg's results "
+                "files, never other files)");
   }
   const fs::path h5 = target / "results.h5";
   if (fs::exists(h5) && !force) {
@@ -494,6 +502,24 @@ ResultsDir::ResultsDir(const std::string& dir, const std::string& catalogue_id, 
       throw Error(dir + ": holds the results of another catalogue (catalogue_id " + Printable(id) + ", this one is " +
                   Printable(catalogue_id) + "); use another --out, or --force to replace them");
   }
+}
+
+}  // namespace
+
+ResultsDir::ResultsDir(const std::string& dir, const std::string& catalogue, const std::string& catalogue_id,
+                       bool force, double lock_timeout_s, bool shared)
+    : dir_(dir), target_(ResultsTarget(dir)), shared_(shared) {
+  while (dir_.size() > 1 && dir_.back() == '/') dir_.pop_back();  // "r/" is shown as "r": "r/results.csv"
+  const fs::path target(target_);
+  // Checked before anything is made: a refused directory gets no lock file beside it.
+  CheckTarget(dir, target, catalogue, catalogue_id, force, shared);
+  const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  std::error_code ec;
+  fs::create_directories(parent, ec);
+  if (ec) throw Error(dir + ": cannot create the parent directory " + parent.string() + ": " + ec.message());
+  if (::access(parent.c_str(), W_OK) != 0) throw Error(dir + ": directory " + parent.string() + " is not writable");
+  lock_ = std::make_unique<FileLock>(LockPathFor(target_), lock_timeout_s, "results directory " + dir);
+  CheckTarget(dir, target, catalogue, catalogue_id, force, shared);  // again, now that no other run can change it
 }
 
 ResultsDir::~ResultsDir() = default;
@@ -549,8 +575,8 @@ void ResultsDir::Write(const RunInfo& info, const std::vector<SampleResult>& res
   FsyncPath(target.has_parent_path() ? target.parent_path().string() : std::string("."));
 }
 
-void WriteResults(const std::string& dir, const RunInfo& info, const std::vector<SampleResult>& results) {
-  ResultsDir(dir, info.catalogue_id, info.force, 0, true).Write(info, results);
+void WriteResults(const std::string& dir, const RunInfo& info, const std::vector<SampleResult>& results, bool shared) {
+  ResultsDir(dir, info.catalogue, info.catalogue_id, info.force, 0, shared).Write(info, results);
 }
 
 namespace {
