@@ -14,6 +14,12 @@ Layout of RESULTS:
     <catalogue stem>/results.*                    one directory per catalogue when several are given
 A rerun skips samples that have a part; the merged files are rewritten (atomically) when every sample
 of a catalogue has one.
+
+Paths stay under RESULTS: the catalogue_id and the scene and sample names that name the parts must
+be plain names (1 to 128 letters, digits, '-', '_', '.', '+'; not '.' or '..'), else the catalogue is
+refused before any work. RESULTS must be new, or hold only what a batch writes (the entries above,
+mdreg's hidden lock and temporary names); a directory with other files, or holding a catalogue
+being evaluated, is refused (mdreg-eval's rule, eval/RESULTS.md "Writing safely").
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import signal
 import socket
 import sys
@@ -31,8 +38,17 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
-from .catalogue import Catalogue
+from .catalogue import Catalogue, _shown
 from .errors import Error
+
+# A name that becomes one path component under RESULTS: a plain name (dataset/src/files.cpp
+# CheckPlainName) or a sample name, which may hold '+' (rot_+030.00).
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_.+-]{1,128}")
+# What a batch writes into RESULTS (besides the directories of several catalogues' results).
+_BATCH_ENTRIES = ("batch.json", "parts", "config.toml", "results.csv", "summary.csv", "results.h5", "..lock")
+_RESULT_FILES = ("config.toml", "results.csv", "summary.csv", "results.h5")
+# mdreg's hidden names: a lock (.NAME.lock) or a temporary file or directory (.NAME.tmp-...).
+_MDREG_HIDDEN = re.compile(r"\..+\.(?:lock|tmp-.*)", re.DOTALL)
 
 # Per worker process: evaluators and C++ catalogues, keyed by what they depend on.
 _WORKER_STATE: Dict[Any, Any] = {}
@@ -126,6 +142,54 @@ def _atomic_json(path: str, data: Any) -> None:
         os.close(dfd)
 
 
+def _check_path_name(name: Any, where: str) -> None:
+    """Refuses a name that is to be one path component under RESULTS unless it is a plain name."""
+    if not isinstance(name, str) or not _PLAIN_NAME.fullmatch(name) or name in (".", ".."):
+        raise Error(
+            f"{where} is {_shown(str(name))[:160]!r}, not a plain name (1 to 128 letters, digits, '-', '_', '.', '+'; "
+            "not '.' or '..'): it names a directory under --out, so the catalogue is refused"
+        )
+
+
+def _foreign_entries(directory: str) -> List[str]:
+    """The entries of a batch's RESULTS that a batch does not write (results directories of several
+    catalogues, which hold results files only, are a batch's)."""
+    foreign = []
+    for entry in sorted(os.listdir(directory)):
+        path = os.path.join(directory, entry)
+        if entry in _BATCH_ENTRIES or _MDREG_HIDDEN.fullmatch(entry):
+            continue
+        if os.path.isdir(path) and not os.path.islink(path):
+            inside = os.listdir(path)
+            if inside and all(n in _RESULT_FILES or _MDREG_HIDDEN.fullmatch(n) for n in inside):
+                continue
+        foreign.append(_shown(entry))
+    return foreign
+
+
+def _check_out(out: str, jobs: Sequence["CatalogueJob"]) -> None:
+    """RESULTS is new or a batch's own (links followed, as mdreg-eval): refused before anything is
+    written when it holds other files, or a catalogue being evaluated."""
+    target = os.path.realpath(out)
+    for job in jobs:
+        if os.path.commonpath([os.path.realpath(job.path), target]) == target:
+            raise Error(
+                f"{out}: holds the catalogue {job.path} being evaluated; use a results directory beside it "
+                "(--out is replaced by results, never the input)"
+            )
+    if not os.path.lexists(target):
+        return
+    if not os.path.isdir(target):
+        raise Error(f"{out}: exists and is not a directory; expected a batch results directory")
+    foreign = _foreign_entries(target)
+    if foreign:
+        listed = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+        raise Error(
+            f"{out}: holds files mdreg batch does not write ({listed}); expected a batch results "
+            "directory: use another --out"
+        )
+
+
 @dataclass
 class CatalogueJob:
     path: str
@@ -190,6 +254,10 @@ def _plan(catalogues: Sequence[str], out: str, sample_filter: Optional[SampleFil
         path = os.path.abspath(path)
         with Catalogue(path) as cat:  # validates the file before any work is sent out
             cid, infos = cat.catalogue_id, sample_filter.select(cat)
+        _check_path_name(cid, f"{path}: attribute catalogue_id of /")  # parts/<catalogue_id>
+        for s in infos:  # parts/<catalogue_id>/<scene>/<sample>.json
+            _check_path_name(s.scene, f"{path}: scene name of /scenes/{_shown(s.scene)}")
+            _check_path_name(s.name, f"{path}: sample name of /scenes/{_shown(s.scene)}/samples/{_shown(s.name)}")
         picked += infos
         ids = [s.id for s in infos][: sample_filter.limit]  # as mdreg-eval: rotation and 6-DoF samples alike
         stem = os.path.splitext(os.path.basename(path))[0]
@@ -219,6 +287,7 @@ def _plan(catalogues: Sequence[str], out: str, sample_filter: Optional[SampleFil
 
 
 def _check_manifest(out: str, config: Dict[str, Any], jobs: List[CatalogueJob]) -> None:
+    _check_out(out, jobs)
     path = os.path.join(out, "batch.json")
     manifest = {"config": config, "catalogues": {j.catalogue_id: j.path for j in jobs}}
     if os.path.exists(path):

@@ -453,3 +453,43 @@ def test_score_out_with_other_files_or_the_catalogue_is_refused(tmp_path, catalo
     assert rc == 0, err
     assert (tmp_path / "link").is_symlink()
     assert sorted(os.listdir(tmp_path / "fresh")) == ["config.toml", "results.csv", "results.h5", "summary.csv"]
+
+
+# --- 4: batch's parts path from catalogue_id and names --------------------------------------------
+
+
+@pytest.mark.parametrize("cid", ["ABSOLUTE", "../../x", ".."])
+def test_batch_catalogue_id_cannot_put_parts_outside_out(tmp_path, catalogue, cid):
+    cat = _copy(catalogue, tmp_path / "in" / "cat.h5")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    value = str(elsewhere) if cid == "ABSOLUTE" else cid
+    with h5py.File(cat, "r+", libver=("earliest", "v110")) as f:
+        f.attrs["catalogue_id"] = value
+    before = _tree(tmp_path)
+    cmd, env = _python("batch", cat, "--out", tmp_path / "work" / "o", "--workers", "1", "--limit", "1")
+    rc, out, err, _, _ = _measured(cmd + ["--no-progress"], env=env, timeout=300)
+    assert rc != 0, out + err
+    assert str(cat) in err and "catalogue_id" in err and "not a plain name" in err, err
+    assert _tree(tmp_path) == before  # not even --out was made
+
+
+def test_batch_scene_name_cannot_climb_out_of_parts(tmp_path, catalogue):
+    cat = _copy(catalogue, tmp_path / "cat.h5")
+    with h5py.File(cat, "r+", libver=("earliest", "v110")) as f:
+        f.move("scenes/milk", "scenes/..")  # HDF5 takes ".." as a link name
+    before = _tree(tmp_path)
+    cmd, env = _python("batch", cat, "--out", tmp_path / "o", "--workers", "1", "--limit", "1", "--no-progress")
+    rc, out, err, _, _ = _measured(cmd, env=env, timeout=300)
+    assert rc != 0, out + err
+    assert str(cat) in err and "/scenes/.." in err, err
+    assert _tree(tmp_path) == before
+
+
+def test_batch_refuses_an_out_holding_other_files(tmp_path, catalogue):
+    home = _home(tmp_path)
+    before = _tree(tmp_path)
+    cmd, env = _python("batch", catalogue, "--out", home, "--workers", "1", "--limit", "1", "--no-progress")
+    rc, out, err, _, _ = _measured(cmd, env=env, timeout=300)
+    assert rc != 0 and "holds files mdreg batch does not write (.ssh, thesis.txt)" in err, out + err
+    assert _tree(tmp_path) == before
