@@ -122,10 +122,10 @@ void ReadList(const std::string& path, std::size_t fields, const std::string& fo
                       " entries, the most a list may have (dataset/SCHEMA.md: Input limits)");
         double t = 0;
         if (!ParseNumber(std::string(tok[0]), &t))
-          throw Error(Where(path, line) + ": timestamp '" + std::string(tok[0]) + "' is not a number");
+          throw Error(Where(path, line) + ": timestamp '" + Printable(std::string(tok[0])) + "' is not a number");
         if (entries > 1 && !(t > last_t))
-          throw Error(Where(path, line) + ": timestamp " + std::string(tok[0]) + " is not after the one on line " +
-                      std::to_string(last_line) + " (timestamps must increase)");
+          throw Error(Where(path, line) + ": timestamp " + Printable(std::string(tok[0])) +
+                      " is not after the one on line " + std::to_string(last_line) + " (timestamps must increase)");
         last_t = t, last_line = line;
         add(line, t, tok);
       }
@@ -179,7 +179,7 @@ std::vector<GtPose> ReadGroundTruth(const std::string& path) {
     double v[7];
     for (int i = 0; i < 7; ++i)
       if (!ParseNumber(std::string(f[i + 1]), &v[i]))
-        throw Error(Where(path, line) + ": field " + std::to_string(i + 2) + " '" + std::string(f[i + 1]) +
+        throw Error(Where(path, line) + ": field " + std::to_string(i + 2) + " '" + Printable(std::string(f[i + 1])) +
                     "' is not a number");
     for (int i = 0; i < 3; ++i)  // a trajectory, not an overflow: T_b_from_a subtracts positions
       if (!(std::abs(v[i]) <= kTumMaxPositionM))
@@ -337,7 +337,7 @@ struct FrameFile {
 struct Sequence {
   std::string rgb_list, depth_list, gt_list, calibration;
   std::vector<GtPose> gt;
-  std::vector<FrameFile> frames;  // usable, by depth timestamp
+  std::vector<FrameFile> frames;  // the usable frames the pairs use, by depth timestamp
 };
 
 // `read`: the file to hash when it is not `path` itself (the resolved name of a listed file).
