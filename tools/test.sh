@@ -12,8 +12,9 @@ echo "== Format (tools/format.sh --check: .clang-format, .ruff.toml)"
 "$ROOT/tools/format.sh" --check || status=1
 echo "== C++ tests (ctest)"
 (cd "$BUILD" && ctest --output-on-failure -j "${MDREG_TEST_JOBS:-2}" --timeout 900) || status=1
-# Two pytest runs: tests/python and tests/bench each have their own conftest and share module names.
-for suite in python bench; do
+# A pytest run per suite: tests/python and tests/bench each have their own conftest and share module
+# names; tests/docs runs the README's tour as written.
+for suite in python bench docs; do
   dir=$ROOT/tests/$suite
   ls "$dir"/test_*.py >/dev/null 2>&1 || continue
   echo "== Python tests: tests/$suite (pytest)"
