@@ -256,3 +256,29 @@ def test_plot_and_report_take_a_batch_of_several_catalogues(tmp_path, catalogue)
         env=env,
     )
     assert p.returncode == 2 and "nor subdirectories holding them" in p.stderr
+
+
+def test_workers_run_one_thread_openmp_regions_inline(tmp_path, catalogue):
+    """batch's workers evaluate through _core, which carries mdreg-eval's GOMP_parallel
+    (eval/src/driver/omp_inline.cpp): PCL's kd-tree queries must bind to it, not to libgomp's, or
+    every neighbour query pays libgomp's team barrier (tools/bench/python/bench_batch.py)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys; sys.path.insert(0, sys.argv[1]); from mdreg import _core as c\n"
+        "ev = c.Evaluator(c.EvalOptions(run_measures='FPFH'), 1)\n"
+        "ev.evaluate_sample(c.NativeCatalogue(sys.argv[2]), 'milk/rot_+030.00')\n"
+    )
+    log = tmp_path / "ld"
+    env = dict(os.environ, LD_DEBUG="bindings", LD_DEBUG_OUTPUT=str(log))
+    python_dir = os.path.join(os.path.dirname(mdreg.__file__), os.pardir)
+    subprocess.run([sys.executable, "-c", script, python_dir, str(catalogue)], env=env, check=True)
+    bindings = [
+        line
+        for f in tmp_path.glob("ld.*")
+        for line in f.read_text().splitlines()
+        if "`GOMP_parallel'" in line and "libpcl_kdtree" in line
+    ]
+    assert bindings, "PCL's kd-tree never called GOMP_parallel: the test no longer sees what it checks"
+    assert all("_core" in line.split(" to ")[1] for line in bindings), bindings

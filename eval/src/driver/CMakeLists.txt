@@ -5,12 +5,19 @@ target_include_directories(mdreg_eval SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(mdreg_eval PUBLIC mdreg_core mdreg_features2d mdreg_features3d mdreg_fusion mdreg_measures
   PRIVATE TBB::tbb PkgConfig::TOMLPP ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
 
-add_executable(mdreg-eval eval_main.cpp omp_inline.cpp)
-target_link_libraries(mdreg-eval PRIVATE mdreg_eval CLI11::CLI11 ${CMAKE_DL_LIBS})
-# omp_inline.cpp's GOMP_parallel must be in the dynamic symbol table to interpose libgomp's.
+# One-thread OpenMP regions inline (omp_inline.cpp), linked into mdreg-eval, its threads bench and
+# mdreg._core (python/CMakeLists.txt); linking the OBJECT library adds its object. An executable
+# must put GOMP_parallel in its dynamic symbol table to interpose libgomp's; a shared module
+# exports it by its visibility attribute.
+add_library(mdreg_omp_inline OBJECT omp_inline.cpp)
+set_target_properties(mdreg_omp_inline PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(mdreg_omp_inline INTERFACE ${CMAKE_DL_LIBS})
+
+add_executable(mdreg-eval eval_main.cpp)
+target_link_libraries(mdreg-eval PRIVATE mdreg_eval mdreg_omp_inline CLI11::CLI11)
 target_link_options(mdreg-eval PRIVATE "LINKER:--export-dynamic-symbol=GOMP_parallel")
 
 # tools/bench/eval/threads.sh builds it: the 1 -> 2 thread speed-up in alternating pairs.
-add_executable(mdreg-eval-threads-bench EXCLUDE_FROM_ALL threads_bench.cpp omp_inline.cpp)
-target_link_libraries(mdreg-eval-threads-bench PRIVATE mdreg_eval CLI11::CLI11 ${CMAKE_DL_LIBS})
+add_executable(mdreg-eval-threads-bench EXCLUDE_FROM_ALL threads_bench.cpp)
+target_link_libraries(mdreg-eval-threads-bench PRIVATE mdreg_eval mdreg_omp_inline CLI11::CLI11)
 target_link_options(mdreg-eval-threads-bench PRIVATE "LINKER:--export-dynamic-symbol=GOMP_parallel")
