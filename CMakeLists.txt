@@ -54,6 +54,15 @@ if(MDREG_BUILD_PYTHON)
   add_subdirectory(python)
 endif()
 
+# What tools/quickstart.sh builds: the tools, the in-tree plugin and mdreg._core, not the tests
+# (tools/test.sh builds everything).
+add_custom_target(mdreg-tools)
+foreach(target mdreg-dataset mdreg-eval mdreg-capture mdreg_akaze _core)
+  if(TARGET ${target})
+    add_dependencies(mdreg-tools ${target})
+  endif()
+endforeach()
+
 if(MDREG_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)

@@ -1,11 +1,23 @@
 #!/usr/bin/env bash
-# Quick start: install what is missing, build, and run the main job on the embedded default (a
-# synthetic Kinect-like scene): make a pair, build a catalogue of rotated samples, evaluate it.
+# Quick start: install what is missing, build the tools and mdreg._core (not the tests: test.sh
+# builds those), and run the main job on the embedded default (a synthetic Kinect-like scene): make
+# a pair, build a catalogue of rotated samples, evaluate it. Prints each step's time at the end.
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 BUILD=${MDREG_BUILD_DIR:-$ROOT/build}
 OUT=${MDREG_QUICKSTART_OUT:-$ROOT/out/quickstart}
-"$ROOT/tools/setup.sh"
+TIMES=$(mktemp)
+trap 'rm -f "$TIMES"' EXIT
+started=$(date +%s%3N)
+step_start=$started
+step_done() {  # step_done NAME: the seconds since the previous step ended
+  local now
+  now=$(date +%s%3N)
+  printf '%s\t%d.%d\n' "$1" $(((now - step_start) / 1000)) $(((now - step_start) % 1000 / 100)) >>"$TIMES"
+  step_start=$now
+}
+MDREG_SETUP_TIMES=$TIMES "$ROOT/tools/setup.sh"
+step_start=$(date +%s%3N)
 BIN=$BUILD/bin
 mkdir -p "$OUT"
 CAT=$OUT/catalogue.h5
@@ -17,9 +29,15 @@ if [ ! -f "$CAT" ]; then
   mv "$CAT.new" "$CAT"
 fi
 "$BIN/mdreg-dataset" verify --catalogue "$CAT"
+step_done "catalogue"
 if [ -x "$BIN/mdreg-eval" ]; then
   "$BIN/mdreg-eval" --catalogue "$CAT" --out "$OUT/results" --threads "$(nproc)" --quiet
+  step_done "evaluation"
   echo
-  echo "results: $OUT/results (results.csv, summary.csv, results.h5)"
+  echo "results: $OUT/results (results.csv, summary.csv, results.h5, config.toml)"
 fi
 echo "catalogue: $CAT"
+now=$(date +%s%3N)
+printf '%s\t%d.%d\n' total $(((now - started) / 1000)) $(((now - started) % 1000 / 100)) >>"$TIMES"
+echo "time per step (s):"
+while IFS=$'\t' read -r name seconds; do printf '  %-34s %7s\n' "$name" "$seconds"; done <"$TIMES"

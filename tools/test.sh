@@ -4,7 +4,7 @@
 set -uo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 BUILD=${MDREG_BUILD_DIR:-$ROOT/build}
-"$ROOT/tools/setup.sh" || exit 1
+"$ROOT/tools/setup.sh" --tests || exit 1
 export MDREG_DATA=${MDREG_DATA:-$ROOT/../shared/data}
 export MDREG_BIN=$BUILD/bin
 status=0
