@@ -41,3 +41,15 @@ if(SKBUILD)
   # Built by scikit-build-core: the wheel's mdreg/_core (install.components in pyproject.toml).
   install(TARGETS _core LIBRARY DESTINATION mdreg COMPONENT python)
 endif()
+# The worker that runs C++ plugins apart (eval/PLUGINS.md): found beside _core, as beside mdreg-eval.
+if(TARGET mdreg-plugin-worker AND TARGET ${MDREG_PYTHON_EVAL_TARGET})
+  add_dependencies(_core mdreg-plugin-worker)
+  if(MDREG_PYTHON_INPLACE)  # gitignored, as _core
+    add_custom_target(mdreg_plugin_worker_inplace ALL
+      COMMAND ${CMAKE_COMMAND} -E copy_if_different $<TARGET_FILE:mdreg-plugin-worker> ${CMAKE_CURRENT_SOURCE_DIR}/mdreg/
+      DEPENDS mdreg-plugin-worker VERBATIM)
+  endif()
+  if(SKBUILD)
+    install(TARGETS mdreg-plugin-worker RUNTIME DESTINATION mdreg COMPONENT python)
+  endif()
+endif()

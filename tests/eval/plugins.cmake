@@ -1,6 +1,6 @@
 # C++ descriptor plugins (eval/PLUGINS.md): the in-tree AKAZE plugin through mdreg-eval, one built
-# against another interface version, which must be refused, and plugin worker processes, with
-# plugins that crash, exit or hang (plugin_host_test).
+# against another interface version, which must be refused, and plugins that crash, exit or hang,
+# which run in worker processes of their own (plugin_host_test, plugin_isolation_test.sh).
 if(TARGET mdreg-eval AND TARGET mdreg_akaze)
   add_library(mdreg_wrong_version_plugin MODULE ${CMAKE_CURRENT_LIST_DIR}/plugin_wrong_version.cpp)
   target_include_directories(mdreg_wrong_version_plugin PRIVATE ${CMAKE_SOURCE_DIR}/eval/include)
@@ -22,6 +22,10 @@ if(TARGET mdreg-eval AND TARGET mdreg_akaze)
     MDREG_TEST_PLUGIN_LIB_DIR="${CMAKE_BINARY_DIR}/lib")
   add_dependencies(plugin_host_test mdreg-plugin-worker mdreg_akaze mdreg_bad_segv_plugin mdreg_bad_abort_plugin
     mdreg_bad_exit0_plugin mdreg_bad_hang_plugin)
+  add_test(NAME mdreg_plugin_isolation COMMAND bash ${CMAKE_CURRENT_LIST_DIR}/plugin_isolation_test.sh)
+  set_tests_properties(mdreg_plugin_isolation PROPERTIES
+    ENVIRONMENT "MDREG_BIN=${CMAKE_BINARY_DIR}/bin;MDREG_LIB=${CMAKE_BINARY_DIR}/lib;MDREG_SOURCE_DIR=${CMAKE_SOURCE_DIR};MDREG_PYTHON=${Python_EXECUTABLE}"
+    TIMEOUT 900)
   add_test(NAME mdreg_plugin_cli COMMAND bash ${CMAKE_CURRENT_LIST_DIR}/plugin_cli_test.sh)
   set_tests_properties(mdreg_plugin_cli PROPERTIES
     ENVIRONMENT "MDREG_BIN=${CMAKE_BINARY_DIR}/bin;MDREG_LIB=${CMAKE_BINARY_DIR}/lib;MDREG_SOURCE_DIR=${CMAKE_SOURCE_DIR};MDREG_PYTHON=${Python_EXECUTABLE}"

@@ -58,12 +58,18 @@ def test_installed_files_are_the_source_trees(tmp_path):
     files = {f for f in info["files"] if f.startswith("mdreg/") and "__pycache__" not in f}
     core = {f for f in files if Path(f).name.startswith("_core.") and f.endswith(".so")}
     assert len(core) == 1, core
+    # The plugin worker is built, as _core (and installed stripped): present, not compared.
+    built = core | {"mdreg/mdreg-plugin-worker"}
+    assert "mdreg/mdreg-plugin-worker" in files, sorted(files)
     tracked = {
         str(p.relative_to(source))
         for p in (source / "mdreg").rglob("*")
-        if p.is_file() and "__pycache__" not in p.parts and not p.name.endswith((".so", ".pyc"))
+        if p.is_file()
+        and "__pycache__" not in p.parts
+        and not p.name.endswith((".so", ".pyc"))
+        and p.name != "mdreg-plugin-worker"
     }
-    assert files - core == tracked
+    assert files - built == tracked
     stale = [f for f in tracked if (site / f).read_bytes() != (source / f).read_bytes()]
     assert not stale, f"installed copies differ from {source}: {stale}; rerun tools/setup.sh"
 

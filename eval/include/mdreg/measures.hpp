@@ -2,6 +2,7 @@
 // and descriptors added at run time (C++ plugins, Python functions) from id 100 in order of
 // registration. One registry per process; an Evaluator takes a snapshot of it when it is made.
 #pragma once
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -54,8 +55,23 @@ int RegisterDescriptor3D(const std::string& name, Descriptor3DFactory factory, J
 
 // Loads a shared library that defines MDREG_DESCRIPTOR_PLUGIN, checks its interface version and
 // registers what it adds. Returns the new ids. Throws mdreg::Error naming the file: not loadable,
-// no registration function, another interface version, a bad or taken name.
+// no registration function, another interface version, a bad or taken name, crashed or timed out
+// while loading. The library is loaded in worker processes (mdreg-plugin-worker), never in this
+// one: a Compute that crashes, exits or hangs fails its own call (eval/PLUGINS.md).
 std::vector<int> LoadDescriptorPlugin(const std::string& path);
+
+// Adds a descriptor measure computed by worker processes started with `command` (argv), which
+// speak eval/src/plugin_host/protocol.hpp and serve this one descriptor (the Python plugins of a
+// batch). Workers start at the first call. As RegisterDescriptor2D/3D otherwise.
+int RegisterIsolatedDescriptor(const std::string& name, Modality modality, std::vector<std::string> command,
+                               Json provenance, int id = -1);
+
+// For a SIGTERM/SIGINT handler (async-signal-safe): plugin calls in progress end within 50 ms,
+// their workers killed, and later calls fail at once, for the rest of the process.
+void InterruptPluginCalls() noexcept;
+// How many plugin calls the interruption ended or refused: a sample during which this grew is
+// incomplete.
+std::uint64_t InterruptedPluginCalls();
 
 // Every measure added at run time, as stored with the results: [{id, name, modality, provenance}].
 Json PluginProvenance();

@@ -17,6 +17,9 @@ namespace mdreg {
 
 void RunOptions::Check() const {
   if (!(refine_max_depth_m > 0)) throw Error("run.refine_max_depth_m must be > 0");
+  if (!(plugin_timeout_s > 0 && plugin_timeout_s <= kMaxPluginTimeoutS))
+    throw Error("run.plugin_timeout_s must be in (0, " + std::to_string(static_cast<int>(kMaxPluginTimeoutS)) +
+                "], got " + std::to_string(plugin_timeout_s));
   // TOML integers are signed 64-bit: a seed above that would not survive --dump-config / --config.
   if (random_seed > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
     throw Error("run.random_seed must be in 0.." + std::to_string(std::numeric_limits<std::int64_t>::max()) + ", got " +

@@ -35,6 +35,8 @@ struct EnumNames<PlusModel2D> {
 
 namespace mdreg {
 
+inline constexpr double kMaxPluginTimeoutS = 86400;  // run.plugin_timeout_s: at most a day
+
 struct RunOptions {
   RunProfile profile = RunProfile::kDefault;
   std::string measures = "all";       // comma list of names or ids, or "all"
@@ -51,6 +53,9 @@ struct RunOptions {
   PlusModel2D mdv_plus_model2d = PlusModel2D::kSimilarity;
   // Measures whose estimates do not vote in MDv and MDv+ (comma list of names or ids; "" none).
   std::string fusion_exclude = "";
+  // The time limit of one plugin Compute call (s); beyond it the worker is killed and that
+  // measure's row fails (eval/PLUGINS.md). Starting a worker may take max(this, 60 s).
+  double plugin_timeout_s = 300;
   void Check() const;
   template <class Self, class Visitor>  // each field once (eval/src/options.hpp)
   static void VisitFields(Self& s, Visitor&& v) {
@@ -61,6 +66,7 @@ struct RunOptions {
     v("refine_max_depth_m", s.refine_max_depth_m);
     v("mdv_plus_model2d", s.mdv_plus_model2d);
     v("fusion_exclude", s.fusion_exclude);
+    v("plugin_timeout_s", s.plugin_timeout_s);
   }
 };
 // MDv+'s 2D model in effect.

@@ -27,7 +27,11 @@ namespace fs = std::filesystem;
 
 namespace {
 std::atomic<bool> g_interrupted{false};
-void OnSignal(int) { g_interrupted = true; }
+// The sample in progress finishes; a plugin call in progress ends at once (its worker killed).
+void OnSignal(int) {
+  g_interrupted = true;
+  mdreg::InterruptPluginCalls();
+}
 using Clock = std::chrono::steady_clock;
 }  // namespace
 
@@ -176,7 +180,13 @@ int main(int argc, char** argv) {
         scenes[info.scene] = cat.LoadScene(info.scene, SceneFrames::kA);  // B is not evaluated against
       }
       const SampleRecord sample = cat.LoadSample(info.scene, info.name);
-      results.push_back(evaluator.Evaluate(scenes[info.scene], sample));
+      const std::uint64_t cut_before = InterruptedPluginCalls();
+      SampleResult result = evaluator.Evaluate(scenes[info.scene], sample);
+      if (InterruptedPluginCalls() != cut_before) {  // a plugin's rows would say "interrupted": not kept
+        interrupted = true;
+        break;
+      }
+      results.push_back(std::move(result));
       const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
       if (quiet) {
         std::fprintf(stderr, "\r[%4zu/%zu] %-28s %.2f samples/s, ETA %.0f s   ", i + 1, samples.size(),

@@ -6,5 +6,5 @@ add_library(mdreg_measures STATIC ${_measure_sources})
 target_include_directories(mdreg_measures PUBLIC ${CMAKE_SOURCE_DIR}/eval/include ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_include_directories(mdreg_measures SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(mdreg_measures PRIVATE ${PCL_DEFINITIONS})
-target_link_libraries(mdreg_measures PUBLIC mdreg_core mdreg_features2d mdreg_features3d mdreg_surf
+target_link_libraries(mdreg_measures PUBLIC mdreg_core mdreg_features2d mdreg_features3d mdreg_surf mdreg_plugin_host
   PRIVATE ${PCL_LIBRARIES} opencv_features2d ${CMAKE_DL_LIBS})

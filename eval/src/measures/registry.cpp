@@ -1,17 +1,18 @@
 // The process-wide registry of measures: the built-ins (builtins.cpp), then descriptors added at
-// run time from id 100. Plugins are shared libraries loaded with dlopen.
-#include <dlfcn.h>
-
+// run time from id 100. C++ plugins are shared libraries, each loaded in worker processes of its
+// own (plugin_host/supervisor.hpp), never in mdreg's.
 #include <algorithm>
 #include <cctype>
 #include <deque>
 #include <filesystem>
 #include <mutex>
 
+#include "driver/config_internal.hpp"
 #include "estimate.hpp"
 #include "measures/builtin.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/files.hpp"
+#include "plugin_host/supervisor.hpp"
 
 namespace mdreg {
 
@@ -74,28 +75,23 @@ int Register(MeasureInfo info, int id = -1) {
   return r.measures.back().id;
 }
 
-// What a plugin's registration function is handed: it collects, and nothing is registered
-// unless the whole registration succeeds.
-class Collector final : public DescriptorRegistrar {
- public:
-  void Add2D(const std::string& name, std::shared_ptr<const Descriptor2D> d) override {
-    if (!d) throw Error("plugin descriptor " + name + " is null");
-    MeasureInfo m;
-    m.name = name;
-    m.modality = Modality::k2D;
-    m.make2d = [d](const EvalConfig&) { return d; };
-    added.push_back(std::move(m));
-  }
-  void Add3D(const std::string& name, std::shared_ptr<const Descriptor3D> d) override {
-    if (!d) throw Error("plugin descriptor " + name + " is null");
-    MeasureInfo m;
-    m.name = name;
-    m.modality = Modality::k3D;
-    m.make3d = [d](const EvalConfig&) { return d; };
-    added.push_back(std::move(m));
-  }
-  std::vector<MeasureInfo> added;
-};
+// A descriptor measure whose Compute runs in `workers`, as their descriptor `index`; the time
+// limit per call is the configuration's run.plugin_timeout_s.
+MeasureInfo RemoteMeasure(const std::string& name, Modality modality, std::shared_ptr<plugin::Workers> workers,
+                          int index) {
+  MeasureInfo m;
+  m.name = name;
+  m.modality = modality;
+  if (modality == Modality::k2D)
+    m.make2d = [workers, index, name](const EvalConfig& c) {
+      return plugin::RemoteDescriptor2D(workers, index, name, c.impl().run.plugin_timeout_s);
+    };
+  else
+    m.make3d = [workers, index, name](const EvalConfig& c) {
+      return plugin::RemoteDescriptor3D(workers, index, name, c.impl().run.plugin_timeout_s);
+    };
+  return m;
+}
 
 }  // namespace
 
@@ -163,34 +159,25 @@ std::vector<int> LoadDescriptorPlugin(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec))
     throw Error(path + ": plugin not found (expected a shared library, e.g. libfoo.so)");
-  // RTLD_LOCAL: two plugins may define the same internal symbols. The handle is never closed:
-  // registered descriptors live in it.
-  void* handle = ::dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
-  if (!handle) throw Error(path + ": cannot load plugin: " + ::dlerror());
-  using VersionFn = int (*)();
-  using RegisterFn = void (*)(DescriptorRegistrar*);
-  auto version = reinterpret_cast<VersionFn>(::dlsym(handle, "mdreg_descriptor_api_version"));
-  auto reg = reinterpret_cast<RegisterFn>(::dlsym(handle, "mdreg_register_descriptors"));
-  if (!version || !reg)
-    throw Error(path +
-                ": not an mdreg descriptor plugin (no mdreg_descriptor_api_version / "
-                "mdreg_register_descriptors: define it with MDREG_DESCRIPTOR_PLUGIN, see eval/PLUGINS.md)");
-  const int v = version();
-  if (v != kDescriptorApiVersion)
-    throw Error(path + ": plugin built against descriptor interface version " + std::to_string(v) +
-                "; this mdreg speaks version " + std::to_string(kDescriptorApiVersion) +
-                " (rebuild the plugin against this mdreg's mdreg/descriptor.hpp)");
-  Collector collector;
+  // The library is loaded, checked and registered in a worker, which says what it registered;
+  // nothing of it runs in this process. Loading has the default time limit per call.
+  auto workers = std::make_shared<plugin::Workers>(std::vector<std::string>{plugin::WorkerExecutable(), path}, path);
+  plugin::Message announced;
   try {
-    reg(&collector);
-  } catch (const std::exception& e) {
-    throw Error(path + ": plugin registration failed: " + e.what());
+    announced = workers->Start(RunOptions{}.plugin_timeout_s);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
   }
-  if (collector.added.empty()) throw Error(path + ": plugin registered no descriptor");
-  const Json provenance = {{"plugin", path}, {"sha256", Sha256File(path)}, {"api_version", v}};
+  const Json provenance = {{"plugin", path}, {"sha256", Sha256File(path)}, {"api_version", kDescriptorApiVersion}};
+  std::vector<MeasureInfo> added;
+  for (std::size_t i = 0; i < announced.size(); ++i) {
+    const std::string name = announced[i].value("name", "");
+    const Modality modality = announced[i].value("modality", "") == "3D" ? Modality::k3D : Modality::k2D;
+    added.push_back(RemoteMeasure(name, modality, workers, static_cast<int>(i)));
+    added.back().provenance = provenance;
+  }
   std::vector<int> ids;
-  for (MeasureInfo& m : collector.added) {
-    m.provenance = provenance;
+  for (MeasureInfo& m : added) {
     try {
       ids.push_back(Register(std::move(m)));
     } catch (const Error& e) {
@@ -199,6 +186,18 @@ std::vector<int> LoadDescriptorPlugin(const std::string& path) {
   }
   return ids;
 }
+
+int RegisterIsolatedDescriptor(const std::string& name, Modality modality, std::vector<std::string> command,
+                               Json provenance, int id) {
+  if (modality == Modality::kFused) throw Error("descriptor " + name + ": modality must be 2D or 3D");
+  MeasureInfo m = RemoteMeasure(name, modality, std::make_shared<plugin::Workers>(std::move(command), name), 0);
+  m.provenance = std::move(provenance);
+  return Register(std::move(m), id);
+}
+
+void InterruptPluginCalls() noexcept { plugin::Interrupt(); }
+
+std::uint64_t InterruptedPluginCalls() { return plugin::InterruptedCalls(); }
 
 Json PluginProvenance() {
   Json out = Json::array();
