@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import statistics
 import sys
+import threading
 from typing import List, Optional, Tuple
 
 from .errors import Error
@@ -31,8 +33,17 @@ def _angles(text: str) -> List[float]:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of angles (deg)") from None
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def _batch(args: argparse.Namespace) -> int:
     from .batch import SampleFilter, run_batch
+
+    # TERM ends a batch as Ctrl-C does: finished samples kept, the cluster closed (and with it every
+    # plugin worker, even one inside a call that never returns), exit 130.
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _interrupt)
 
     settings = list(args.set)
     if args.measures:

@@ -21,7 +21,9 @@ from __future__ import annotations
 import hashlib
 import importlib
 import inspect
+import json
 import os
+import sys
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
@@ -126,31 +128,53 @@ def _import(spec: PluginSpec) -> Callable:
     return obj
 
 
+# How a Python plugin's worker starts: with this process's import path, so that it imports what
+# this process would (mdreg itself included), then mdreg._plugin_worker serves the function.
+_WORKER_BOOT = (
+    "import json, sys; sys.path[:0] = json.loads(sys.argv[1])['sys_path']; "
+    "from mdreg._plugin_worker import main; sys.exit(main(sys.argv[1:]))"
+)
+
+
+def worker_command(spec: PluginSpec) -> List[str]:
+    """The argv of a worker process that serves the Python plugin ``spec`` (resolved: path, sha256)."""
+    data = {k: getattr(spec, k) for k in ("kind", "name", "module", "function", "path", "sha256")}
+    data["sys_path"] = [p or os.getcwd() for p in sys.path]
+    return [sys.executable, "-c", _WORKER_BOOT, json.dumps(data)]
+
+
+def _register_isolated(spec: PluginSpec, id: int = -1) -> int:
+    """Registers a resolved Python plugin as computed in worker processes (eval/PLUGINS.md)."""
+    prov = {k: getattr(spec, k) for k in ("module", "function", "path", "sha256")}
+    return _core().register_isolated_descriptor(spec.name, spec.kind.upper(), worker_command(spec), prov, id)
+
+
 def resolve(specs: Sequence[PluginSpec]) -> List[PluginSpec]:
-    """Imports and registers every spec in this process, in order, recording files, hashes and ids.
-    The client of a batch calls it first; its ids are then imposed on every worker."""
+    """Imports every spec in this process and registers it, in order, recording files, hashes and ids.
+    The client of a batch calls it first; its ids are then imposed on every worker. Python plugins are
+    registered to run in worker processes of their own, as C++ ones always do."""
     out = []
     for spec in specs:
         if spec.kind == "cpp":
             spec.ids = load_plugin(spec.module)
         else:
-            fn = _import(spec)
-            prov = provenance(fn)
+            prov = provenance(_import(spec))
             spec.path, spec.sha256 = prov["path"], prov["sha256"]
-            register = register_descriptor2d if spec.kind == "2d" else register_descriptor3d
-            spec.ids = [register(spec.name, fn)]
+            spec.ids = [_register_isolated(spec)]
         out.append(spec)
     return out
 
 
 def ensure(specs: Sequence[Dict[str, Any]]) -> None:
     """In a worker: registers the specs (as resolved by the client) with the client's ids, refusing a
-    module or library whose file changed since (its sha256 differs)."""
+    module or library whose file changed since (its sha256 differs). No plugin code runs here: each
+    runs in worker processes of its own."""
     for d in specs:
         spec = PluginSpec(**d)
+        if _sha256(spec.path) != spec.sha256:
+            what = spec.path if spec.kind == "cpp" else f"{spec.name}: {spec.path}"
+            raise Error(f"plugin {what} changed since the batch started (sha256 differs)")
         if spec.kind == "cpp":
-            if _sha256(spec.path) != spec.sha256:
-                raise Error(f"plugin {spec.path} changed since the batch started (sha256 differs)")
             ids = load_plugin(spec.path)
             if ids != spec.ids:
                 raise Error(
@@ -158,9 +182,4 @@ def ensure(specs: Sequence[Dict[str, Any]]) -> None:
                     "use a fresh worker process for this batch"
                 )
             continue
-        fn = _import(spec)
-        prov = provenance(fn)
-        if prov["sha256"] != spec.sha256:
-            raise Error(f"plugin {spec.name}: {prov['path']} changed since the batch started (sha256 differs)")
-        register = register_descriptor2d if spec.kind == "2d" else register_descriptor3d
-        register(spec.name, fn, id=spec.ids[0])
+        _register_isolated(spec, spec.ids[0])

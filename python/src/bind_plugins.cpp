@@ -15,6 +15,7 @@
 #include "convert.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/measures.hpp"
+#include "plugin_host/protocol.hpp"
 
 namespace mdreg::py {
 
@@ -228,6 +229,35 @@ void DefinePlugins(pyb::module_& m) {
       },
       arg("name"), arg("fn"), arg("provenance") = pyb::none(), arg("id") = -1,
       "Registers fn(xyz, rgb, keypoints) -> descriptors as a 3D descriptor measure; returns its id.");
+  m.def(
+      "register_isolated_descriptor",
+      [](const std::string& name, const std::string& modality, std::vector<std::string> command, pyb::object provenance,
+         int id) {
+        if (modality != "2D" && modality != "3D")
+          throw Error("register_isolated_descriptor(" + name + "): modality must be '2D' or '3D', got '" + modality +
+                      "'");
+        return RegisterIsolatedDescriptor(name, modality == "2D" ? Modality::k2D : Modality::k3D, std::move(command),
+                                          provenance.is_none() ? Json::object() : JsonFromPython(provenance), id);
+      },
+      arg("name"), arg("modality"), arg("command"), arg("provenance") = pyb::none(), arg("id") = -1,
+      "Registers a descriptor computed in worker processes started with `command` (mdreg._plugin_worker); "
+      "returns its id. A call that crashes, exits or overruns run.plugin_timeout_s fails that row only.");
+  m.def(
+      "_serve_descriptor",
+      [](const std::string& name, const std::string& modality, pyb::object fn) {
+        auto callable = std::make_shared<PyCallable>(fn);
+        plugin::Served served{name, nullptr, nullptr};
+        if (modality == "2D")
+          served.d2 = std::make_shared<PyDescriptor2D>(name, callable);
+        else
+          served.d3 = std::make_shared<PyDescriptor3D>(name, callable);
+        return plugin::Serve(plugin::kWorkerFd, {served});
+      },
+      arg("name"), arg("modality"), arg("fn"),
+      "In a plugin worker process (mdreg._plugin_worker): serves fn on fd 3 until mdreg closes it; the exit code.");
+  m.def(
+      "_serve_error", [](const std::string& message) { return plugin::ServeError(plugin::kWorkerFd, message); },
+      arg("message"), "In a plugin worker process: tells mdreg it cannot serve, and why; the exit code.");
   m.def("load_plugin", &LoadDescriptorPlugin, arg("path"),
         "Loads a C++ descriptor plugin (eval/PLUGINS.md); returns the ids it registered.");
   m.def(

@@ -113,3 +113,11 @@ def eval_results(tmp_path_factory, catalogue) -> Path:
     run([tool("mdreg-eval"), "--catalogue", catalogue, "--out", out, "--threads", "2", "--quiet"])
     print(f"mdreg-eval on {catalogue}: {time.perf_counter() - t0:.1f} s")
     return out
+
+
+def rows_of(results, name):
+    """A measure's rows of mdreg.Results by sample id ("scene/sample"), each a dict of the columns."""
+    return {
+        f"{results.rows['scene'][i]}/{results.rows['sample'][i]}": {k: results.rows[k][i] for k in results.rows}
+        for i in results.select(measure=name)
+    }

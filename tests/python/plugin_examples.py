@@ -5,6 +5,10 @@ rings around the corner); local_shape: a rotation-invariant 3D descriptor (neigh
 eigenvalues of the neighbourhood's scatter at four radii). Neither is meant to be good, only real.
 """
 
+import fcntl
+import os
+import time
+
 import numpy as np
 
 RADII_PX = np.arange(2, 12, dtype=np.float32)  # ring radii (px)
@@ -100,3 +104,39 @@ def nan_keypoints(rgb, mask):
 
 def wrong_rows_3d(xyz, rgb, keypoints):
     return np.zeros((len(keypoints) + 1, 4), np.float32)
+
+
+# Plugins that take their process down or never return (tests/python/test_plugin_isolation.py): each
+# costs only its own rows, as it runs in a worker process of its own.
+def segfaults(rgb, mask):
+    import ctypes
+
+    ctypes.string_at(0)  # reads address 0: SIGSEGV
+
+
+def exits(rgb, mask):
+    os._exit(0)
+
+
+def hangs(rgb, mask):
+    time.sleep(3600)
+
+
+def segfaults_3d(xyz, rgb, keypoints):
+    import ctypes
+
+    ctypes.string_at(0)
+
+
+def hangs_from_third_call(rgb, mask):
+    """harris_rings, but from its third call on (call 1: scene A, 2: the first sample) it hangs; the
+    calls are counted in the file $MDREG_TEST_CALLS."""
+    path = os.environ["MDREG_TEST_CALLS"]
+    with open(path, "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        f.write("x")
+        f.seek(0)
+        calls = len(f.read())
+    if calls >= 3:
+        time.sleep(3600)
+    return harris_rings(rgb, mask)

@@ -275,16 +275,27 @@ def test_interrupted_batch_resumes(cluster, catalogue, eval_results, tmp_path):
 
 # A 2D descriptor whose first two calls in a process must overlap: they can only when the worker
 # evaluates two samples at once. Otherwise the first waits out the barrier's bound and both raise.
+# The first two calls wait for each other (up to 30 s). Across processes: each call runs in a plugin
+# worker process of its own (eval/PLUGINS.md), so the calls are counted in a file beside the module.
 BARRIER_PLUGIN = """
-import threading
+import fcntl, os, time
 from plugin_examples import harris_rings
-first_two, lock, calls = threading.Barrier(2, timeout=30), threading.Lock(), []
+CALLS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "barrier.calls")
+def arrivals(arrive):
+    with open(CALLS, "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        if arrive:
+            f.write("x")
+            f.flush()
+        f.seek(0)
+        return len(f.read())
 def describe(rgb, mask):
-    with lock:
-        calls.append(1)
-        first = len(calls) <= 2
-    if first:
-        first_two.wait()
+    if arrivals(True) <= 2:
+        deadline = time.monotonic() + 30
+        while arrivals(False) < 2:
+            if time.monotonic() > deadline:
+                raise RuntimeError("Barrier: the other call did not come within 30 s")
+            time.sleep(0.01)
     return harris_rings(rgb, mask)
 """
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import mdreg
+from conftest import rows_of
 
 HERE = Path(__file__).resolve().parent
 PLUGINS_2D = [
@@ -43,14 +44,6 @@ def plugin_batch(tmp_path_factory, catalogue, core):
     )
     assert not report.failed, report.failed
     return out, mdreg.Results(str(out))
-
-
-def rows_of(results, name):
-    sel = results.select(measure=name)
-    return {
-        f"{results.rows['scene'][i]}/{results.rows['sample'][i]}": {k: results.rows[k][i] for k in results.rows}
-        for i in sel
-    }
 
 
 def test_plugins_get_ids_from_100_in_order_and_are_recorded(plugin_batch):
