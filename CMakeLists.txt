@@ -57,7 +57,7 @@ endif()
 # What tools/quickstart.sh builds: the tools, the in-tree plugin and mdreg._core, not the tests
 # (tools/test.sh builds everything).
 add_custom_target(mdreg-tools)
-foreach(target mdreg-dataset mdreg-eval mdreg-capture mdreg_akaze _core)
+foreach(target mdreg-dataset mdreg-eval mdreg-plugin-worker mdreg-capture mdreg_akaze _core)
   if(TARGET ${target})
     add_dependencies(mdreg-tools ${target})
   endif()
