@@ -127,8 +127,16 @@ def main() -> int:
     for rep in range(args.repeat):
         c0, t0 = cpu_seconds(), time.perf_counter()
         subprocess.run(
-            [str(bin_dir / "mdreg-eval"), "--catalogue", str(cat), "--out", str(out / f"eval-{rep}"), "--threads", "2",
-             "--quiet"],
+            [
+                str(bin_dir / "mdreg-eval"),
+                "--catalogue",
+                str(cat),
+                "--out",
+                str(out / f"eval-{rep}"),
+                "--threads",
+                "2",
+                "--quiet",
+            ],
             check=True,
             capture_output=True,
         )
@@ -186,7 +194,9 @@ def main() -> int:
         else:
             cells += ["-"] * 4
         print(f"| {way} | " + " | ".join(cells) + " |")
-    (out / "bench.json").write_text(json.dumps(dict(catalogue=str(cat), samples=n, repeat=args.repeat, rows=rows, runs=runs), indent=2))
+    (out / "bench.json").write_text(
+        json.dumps(dict(catalogue=str(cat), samples=n, repeat=args.repeat, rows=rows, runs=runs), indent=2)
+    )
     print(f"\n{out / 'bench.json'}")
     return 0
 
