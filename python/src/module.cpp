@@ -1,4 +1,5 @@
-// mdreg._core: one binding file per C++ module (bind_dataset.cpp, bind_eval.cpp, bind_plugins.cpp).
+// mdreg._core: one binding file per C++ module (bind_dataset.cpp, bind_eval.cpp, bind_plugins.cpp,
+// bind_metrics.cpp).
 #include <pybind11/pybind11.h>
 
 #include <exception>
@@ -13,6 +14,7 @@ void DefineDataset(pyb::module_& m);
 #ifdef MDREG_WITH_EVAL
 void DefineEval(pyb::module_& m);
 void DefinePlugins(pyb::module_& m);
+void DefineMetrics(pyb::module_& m);
 #endif
 }  // namespace mdreg::py
 
@@ -40,5 +42,6 @@ PYBIND11_MODULE(_core, m) {
 #ifdef MDREG_WITH_EVAL
   mdreg::py::DefineEval(m);
   mdreg::py::DefinePlugins(m);
+  mdreg::py::DefineMetrics(m);
 #endif
 }

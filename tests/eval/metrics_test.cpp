@@ -1,13 +1,13 @@
-// The standard metrics on hand-computed cases (eval/METRICS.md).
+// The standard metrics on hand-computed cases (eval/METRICS.md, mdreg/metrics.hpp).
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
 #include <cmath>
 #include <limits>
 
-#include "metrics/metrics.hpp"
+#include "mdreg/metrics.hpp"
 
-namespace mdreg::eval {
+namespace mdreg::metrics {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -51,9 +51,9 @@ TEST(Metrics, RecallAndMaaCountFailuresAsWrongAndThresholdsInclusive) {
   EXPECT_TRUE(std::isnan(RegistrationRecall({}, {}, 1.0, 0.02)));
   EXPECT_DOUBLE_EQ(FractionWithin({0.5, 2.5, 12, kNaN}, 3), 0.5);
   // mAA over 1..10 deg: 1/4 at 1 and 2 deg, 2/4 from 3 to 10 deg -> (0.25 + 0.25 + 8 * 0.5) / 10.
-  EXPECT_DOUBLE_EQ(RotationMaa10Deg({0.5, 2.5, 12, kNaN}), 0.45);
-  EXPECT_DOUBLE_EQ(RotationMaa10Deg({0.0, 0.0}), 1.0);
-  EXPECT_DOUBLE_EQ(RotationMaa10Deg({kNaN}), 0.0);
+  EXPECT_DOUBLE_EQ(RotationAccuracy10Deg({0.5, 2.5, 12, kNaN}), 0.45);
+  EXPECT_DOUBLE_EQ(RotationAccuracy10Deg({0.0, 0.0}), 1.0);
+  EXPECT_DOUBLE_EQ(RotationAccuracy10Deg({kNaN}), 0.0);
 }
 
 TEST(Metrics, RmseRecallIsStrictAs3DMatch) {
@@ -64,4 +64,4 @@ TEST(Metrics, RmseRecallIsStrictAs3DMatch) {
 }
 
 }  // namespace
-}  // namespace mdreg::eval
+}  // namespace mdreg::metrics

@@ -157,7 +157,7 @@ std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results) {
     r.rr_1deg_2cm = poses ? eval::RegistrationRecall(rre_all, rte_all, 1.0, 0.02) : std::nan("");
     r.rr_15deg_30cm = poses ? eval::RegistrationRecall(rre_all, rte_all, 15.0, 0.30) : std::nan("");
     r.rr_rmse_20cm = poses ? eval::FractionBelow(rmse_all, 0.2) : std::nan("");
-    r.maa_rot_10deg = poses ? eval::RotationMaa10Deg(rre_all) : std::nan("");
+    r.maa_rot_10deg = poses ? metrics::RotationAccuracy10Deg(rre_all) : std::nan("");
     const MeasureInfo* info = FindMeasure(key.id);
     const bool is3d = info && info->modality == Modality::k3D;
     const bool is2d = info && info->modality == Modality::k2D;

@@ -1,14 +1,12 @@
-// The standard registration metrics (eval/METRICS.md).
-#include "metrics/metrics.hpp"
-
+// The per-pair errors and fractions every protocol is built on (mdreg/metrics.hpp).
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
-namespace mdreg::eval {
+#include "mdreg/metrics.hpp"
+
+namespace mdreg::metrics {
 
 namespace {
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kPi = 3.14159265358979323846;
 }  // namespace
 
@@ -31,15 +29,6 @@ double PointRmseM(const std::vector<Eigen::Vector3d>& points, const Eigen::Matri
   return std::sqrt(sum / static_cast<double>(points.size()));
 }
 
-double RegistrationRecall(const std::vector<double>& rre_deg, const std::vector<double>& rte_m, double max_rre_deg,
-                          double max_rte_m) {
-  const std::size_t n = std::min(rre_deg.size(), rte_m.size());
-  if (n == 0) return kNaN;
-  std::size_t ok = 0;
-  for (std::size_t i = 0; i < n; ++i) ok += rre_deg[i] <= max_rre_deg && rte_m[i] <= max_rte_m;  // NaN: false
-  return static_cast<double>(ok) / static_cast<double>(n);
-}
-
 double FractionWithin(const std::vector<double>& values, double threshold) {
   if (values.empty()) return kNaN;
   std::size_t ok = 0;
@@ -54,11 +43,13 @@ double FractionBelow(const std::vector<double>& values, double threshold) {
   return static_cast<double>(ok) / static_cast<double>(values.size());
 }
 
-double RotationMaa10Deg(const std::vector<double>& rre_deg) {
-  if (rre_deg.empty()) return kNaN;
-  double sum = 0;
-  for (int t = 1; t <= 10; ++t) sum += FractionWithin(rre_deg, t);
-  return sum / 10.0;
+double RegistrationRecall(const std::vector<double>& rre_deg, const std::vector<double>& rte_m, double max_rre_deg,
+                          double max_rte_m) {
+  const std::size_t n = std::min(rre_deg.size(), rte_m.size());
+  if (n == 0) return kNaN;
+  std::size_t ok = 0;
+  for (std::size_t i = 0; i < n; ++i) ok += rre_deg[i] <= max_rre_deg && rte_m[i] <= max_rte_m;  // NaN: false
+  return static_cast<double>(ok) / static_cast<double>(n);
 }
 
-}  // namespace mdreg::eval
+}  // namespace mdreg::metrics

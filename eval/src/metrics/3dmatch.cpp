@@ -1,0 +1,69 @@
+// The 3dmatch protocol: registration recall from the information-matrix error over ground-truth
+// correspondences (andyzeng/3dmatch-toolbox, commit f6496fd5aaa36c971de36b456843266e6d8a196a:
+// evaluation/geometric-registration/getGtInfoLog.m for the matrix, external/ElasticReconstruction/
+// mrEvaluateRegistration.m for the error and its <= 0.2^2 m^2; prs-eth/OverlapPredator, commit
+// 8c78f125fc58d62ad7d149adf1fed43ed54937e4, lib/benchmark.py computeTransformationErr,
+// evaluate_registration and benchmark for the per-scene recall and the RRE/RTE over the
+// successful pairs, then the mean over scenes). Restated here because no C++ library implements
+// it; tests/eval/protocols_test.cpp holds the references' numbers.
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <cmath>
+
+#include "metrics/protocol_util.hpp"
+
+namespace mdreg::metrics {
+
+namespace {
+constexpr double kMaxRmseM = 0.2;  // Predator's err2 = 0.2 ** 2 (the toolbox writes 0.04)
+}  // namespace
+
+Matrix6d InformationMatrix(const std::vector<Eigen::Vector3d>& correspondences) {
+  Matrix6d info = Matrix6d::Zero();
+  for (const Eigen::Vector3d& q : correspondences) {
+    Eigen::Matrix<double, 3, 6> G;
+    G.leftCols<3>().setIdentity();
+    G.rightCols<3>() << 0, q.z(), -q.y(), -q.z(), 0, q.x(), q.y(), -q.x(), 0;  // -[q]x
+    info += G.transpose() * G;
+  }
+  return info;
+}
+
+double InformationErrorM2(const Eigen::Matrix4d& T_est, const Eigen::Matrix4d& T_gt, const Matrix6d& info) {
+  if (!T_est.allFinite() || !T_gt.allFinite() || !(info(0, 0) > 0)) return kNaN;
+  const Eigen::Matrix4d trans = T_gt.inverse() * T_est;
+  Eigen::Quaterniond q(Eigen::Matrix3d(trans.topLeftCorner<3, 3>()));
+  if (q.w() < 0) q.coeffs() = -q.coeffs();  // nibabel's mat2quat: w >= 0
+  Eigen::Matrix<double, 6, 1> er;
+  er << trans.topRightCorner<3, 1>(), q.x(), q.y(), q.z();
+  return er.dot(info * er) / info(0, 0);
+}
+
+namespace {
+
+bool Registered(const PairRecord& p) { return p.ok && p.pose && p.info_error_m2 <= kMaxRmseM * kMaxRmseM; }
+
+std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
+  bool any_info = false;
+  for (const PairRecord& p : pairs) any_info |= std::isfinite(p.info_error_m2) || !p.ok;
+  std::vector<Column> out;
+  // rr is the success rate per scene, averaged over scenes (evaluate.m's mean(totalRecall)).
+  for (const Column& c : detail::SuccessColumns(pairs, Registered, true))
+    out.push_back({c.name == "success" ? "rr" : c.name, any_info ? c.value : kNaN});
+  return out;
+}
+
+}  // namespace
+
+const Protocol& ThreeDMatchProtocol() {
+  static const Protocol p = detail::MakeProtocol(
+      "3dmatch",
+      "andyzeng/3dmatch-toolbox f6496fd5aaa36c971de36b456843266e6d8a196a evaluation/geometric-registration/"
+      "getGtInfoLog.m, mrEvaluateRegistration.m; prs-eth/OverlapPredator 8c78f125fc58d62ad7d149adf1fed43ed54937e4 "
+      "lib/benchmark.py computeTransformationErr, evaluate_registration, benchmark",
+      {{"max_rmse_m", {kMaxRmseM}}, {"correspondence_distance_m", {0.006}}, {"max_correspondences", {5000}}},
+      Summarize);
+  return p;
+}
+
+}  // namespace mdreg::metrics

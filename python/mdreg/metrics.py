@@ -1,0 +1,29 @@
+"""The registration metrics and the field's evaluation protocols (eval/METRICS.md).
+
+The C++ module ``mdreg/metrics.hpp``, bound: mdreg-eval, ``batch``, ``score`` and the peers
+harness score with the same code. Poses are 4 x 4 ``T_sample_from_a`` arrays, angles in degrees,
+lengths in metres; ``protocols()`` lists each protocol's reference, parameters and columns, and
+``summarize(name, pairs)`` computes a protocol's columns over dicts with PairRecord's fields.
+"""
+
+from ._core import metrics as _metrics
+
+version = _metrics.version
+rotation_error_deg = _metrics.rotation_error_deg
+translation_error_m = _metrics.translation_error_m
+point_rmse_m = _metrics.point_rmse_m
+superglue_pose_error_deg = _metrics.superglue_pose_error_deg
+imc_pose_error_deg = _metrics.imc_pose_error_deg
+information_matrix = _metrics.information_matrix
+information_error_m2 = _metrics.information_error_m2
+pose_auc = _metrics.pose_auc
+imc_accuracy = _metrics.imc_accuracy
+fraction_within = _metrics.fraction_within
+fraction_below = _metrics.fraction_below
+registration_recall = _metrics.registration_recall
+rotation_accuracy_10deg = _metrics.rotation_accuracy_10deg
+match_accuracy = _metrics.match_accuracy
+protocols = _metrics.protocols
+summarize = _metrics.summarize
+
+__all__ = [name for name in dir() if not name.startswith("_")]

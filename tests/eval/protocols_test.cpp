@@ -1,0 +1,406 @@
+// Conformance of the protocols (mdreg/metrics.hpp, eval/METRICS.md) with their reference code.
+// The fixture (poses, failures, covisibility, correspondences) is made here from a seeded
+// splitmix64; tests/eval/reference/fixture.py makes the same fixture with the same generator, and
+// tests/eval/reference/run.sh feeds it to each reference outside the project (its files taken from
+// git mirrors at the commits below; heavy imports the functions used never call, such as torch,
+// cv2 and IMC's COLMAP submodule, replaced by empty modules; numpy 2.4.6, nibabel 5.5.0, GNU
+// Octave 7.3.0). The numbers below are what the references printed:
+//   auc:     magicleap/SuperGluePretrainedNetwork ddcf11f42e7e0732a0c4607648f9448ea8d73590,
+//            models/utils.py compute_pose_error, pose_auc (np.trapz = np.trapezoid, numpy 2's
+//            name); a failure err_t = err_R = inf and max(err_t, err_R) as match_pairs.py does
+//            (run_superglue.py).
+//   imc:     ubc-vision/image-matching-benchmark e3c1cbd6bf5cfea5f272e310e8b70a34ded572d5,
+//            utils/eval_helper.py evaluate_R_t; utils/pack_helper.py compute_qt_auc per scene at
+//            covisibility th 0.1 (its file loaders replaced by the fixture), then
+//            average_stereo_over_scenes; a failure (pi, pi / 2) as eval_essential_matrix (run_imc.py).
+//   3dmatch: andyzeng/3dmatch-toolbox f6496fd5aaa36c971de36b456843266e6d8a196a,
+//            evaluation/geometric-registration/getGtInfoLog.m lines 75-81 (the covMat loop) run by
+//            octave-cli on the fixture's points; prs-eth/OverlapPredator
+//            8c78f125fc58d62ad7d149adf1fed43ed54937e4, lib/benchmark.py computeTransformationErr
+//            and evaluate_registration per scene (a failure: no estimate in the log), then the
+//            mean over scenes (run_predator.py).
+// Command: SG=... IMC=... PRED=... TB=... PYTHON=.venv/bin/python tests/eval/reference/run.sh
+// Each test names the rule changes tried that make it fail (eval/METRICS.md, "Conformance").
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "mdreg/metrics.hpp"
+
+namespace mdreg::metrics {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kTol = 1e-9;
+
+// splitmix64 (Steele, Lea and Flood 2014): a stream that Python reproduces bit for bit.
+class SplitMix64 {
+ public:
+  explicit SplitMix64(std::uint64_t seed) : s_(seed) {}
+  std::uint64_t Next() {
+    std::uint64_t z = (s_ += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
+  double Uniform(double lo, double hi) {
+    return lo + (hi - lo) * (static_cast<double>(Next() >> 11) * (1.0 / 9007199254740992.0));
+  }
+
+ private:
+  std::uint64_t s_;
+};
+
+// Rodrigues' formula as the Python fixture writes it.
+Eigen::Matrix3d Rot(Eigen::Vector3d axis, double deg) {
+  axis /= axis.norm();
+  const double a = deg * M_PI / 180.0;
+  Eigen::Matrix3d K;
+  K << 0, -axis.z(), axis.y(), axis.z(), 0, -axis.x(), -axis.y(), axis.x(), 0;
+  return Eigen::Matrix3d::Identity() + std::sin(a) * K + (1 - std::cos(a)) * K * K;
+}
+Eigen::Matrix4d Pose(const Eigen::Matrix3d& R, const Eigen::Vector3d& t) {
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T.topLeftCorner<3, 3>() = R;
+  T.topRightCorner<3, 1>() = t;
+  return T;
+}
+
+struct FixturePair {
+  std::string scene;
+  Eigen::Matrix4d T_gt, T_est;
+  bool ok;
+};
+// 30 pairs in scenes s0, s1, s2 (14, 10, 6); every 7th from 3 failed. Draws in Python's order.
+std::vector<FixturePair> PosePairs() {
+  SplitMix64 g(24);
+  std::vector<FixturePair> out;
+  auto vec = [&](double lo, double hi) {
+    const double x = g.Uniform(lo, hi), y = g.Uniform(lo, hi), z = g.Uniform(lo, hi);
+    return Eigen::Vector3d(x, y, z);
+  };
+  for (int i = 0; i < 30; ++i) {
+    const std::string scene = i < 14 ? "s0" : (i < 24 ? "s1" : "s2");
+    const Eigen::Vector3d ax = vec(-1, 1);
+    const double ang = g.Uniform(5, 40);
+    const Eigen::Vector3d t = vec(-0.4, 0.4);
+    const Eigen::Matrix4d T_gt = Pose(Rot(ax, ang), t);
+    const Eigen::Vector3d ex = vec(-1, 1);
+    const double u = g.Uniform(0, 1);
+    const double eang = u * u * 12;
+    Eigen::Vector3d et;
+    for (int k = 0; k < 3; ++k) {
+      const double a = g.Uniform(-1, 1);
+      const double b = g.Uniform(0, 0.05);
+      et[k] = a * b;
+    }
+    const Eigen::Matrix4d T_est = Pose(Rot(ex, eang) * T_gt.topLeftCorner<3, 3>(), t + et);
+    out.push_back({scene, T_gt, T_est, i % 7 != 3});
+  }
+  return out;
+}
+std::vector<Eigen::Vector3d> Correspondences(int i, int n = 25) {
+  SplitMix64 g(100 + i);
+  std::vector<Eigen::Vector3d> q;
+  for (int k = 0; k < n; ++k) {
+    const double x = g.Uniform(-2.0, 2.0), y = g.Uniform(-1.5, 1.5), z = g.Uniform(1.0, 5.0);
+    q.emplace_back(x, y, z);
+  }
+  return q;
+}
+// The fixture's pairs as protocol records: scene, ok and pose, RRE and RTE.
+std::vector<PairRecord> Records(const std::vector<FixturePair>& pairs) {
+  std::vector<PairRecord> records;
+  for (const FixturePair& f : pairs) {
+    PairRecord r;
+    r.scene = f.scene;
+    r.ok = r.pose = f.ok;
+    r.rre_deg = RotationErrorDeg(f.T_est.topLeftCorner<3, 3>(), f.T_gt.topLeftCorner<3, 3>());
+    r.rte_m = TranslationErrorM(f.T_est.topRightCorner<3, 1>(), f.T_gt.topRightCorner<3, 1>());
+    records.push_back(r);
+  }
+  return records;
+}
+double ValueOf(const std::vector<Column>& cols, const std::string& name) {
+  for (const auto& c : cols)
+    if (c.name == name) return c.value;
+  ADD_FAILURE() << "no column " << name;
+  return kNaN;
+}
+
+TEST(Protocols, RegistryNamesEachOnceAndRefusesUnknownNames) {
+  std::vector<std::string> names;
+  for (const Protocol& p : Protocols()) names.push_back(p.name);
+  EXPECT_EQ(names, (std::vector<std::string>{"mdreg", "auc", "imc", "3dmatch"}));
+  EXPECT_EQ(FindProtocol("imc").name, "imc");
+  EXPECT_THROW(FindProtocol("kitti"), std::invalid_argument);
+  for (const Protocol& p : Protocols()) EXPECT_EQ(p.columns.size(), p.summarize({}).size()) << p.name;
+}
+
+// Failures as finite, or np.searchsorted's side changed (an error at a threshold), or np.trapz
+// replaced by a step sum: each fails here.
+TEST(Protocols, AucMatchesSuperGlue) {
+  const std::vector<double> ref_errors = {10.298185975816656,
+                                          5.3893237759265915,
+                                          8.978143731671297,
+                                          kInf,
+                                          2.903292284451476,
+                                          1.5475625756934532,
+                                          3.3378178878811346,
+                                          2.8383879431952033,
+                                          9.281526660850082,
+                                          6.069361576766258,
+                                          kInf,
+                                          2.6150344892718165,
+                                          1.0629987766959783,
+                                          1.161199430922503,
+                                          4.830240488749663,
+                                          6.992452478336009,
+                                          1.78476872967558,
+                                          kInf,
+                                          6.084883921384092,
+                                          9.139361195180076,
+                                          2.0209445357216587,
+                                          6.774666552084902,
+                                          3.924163481084521,
+                                          8.27493346802867,
+                                          kInf,
+                                          3.1045934383192324,
+                                          7.670860501676969,
+                                          5.067624304709618,
+                                          4.261933946283148,
+                                          7.483065626457681};
+  const std::vector<FixturePair> pairs = PosePairs();
+  std::vector<double> errors;
+  std::vector<PairRecord> records;
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const double e = pairs[i].ok ? SuperGluePoseErrorDeg(pairs[i].T_est, pairs[i].T_gt) : kInf;
+    if (pairs[i].ok) {
+      EXPECT_NEAR(e, ref_errors[i], kTol) << "pair " << i;
+    } else {
+      EXPECT_EQ(ref_errors[i], kInf);
+    }
+    errors.push_back(e);
+    PairRecord r;
+    r.scene = pairs[i].scene;
+    r.ok = r.pose = pairs[i].ok;
+    r.superglue_error_deg = pairs[i].ok ? e : kNaN;
+    records.push_back(r);
+  }
+  const std::vector<double> ref_auc = {0.21348121490952976, 0.4401387384313581, 0.6537529420184567};
+  const std::vector<double> auc = PoseAuc(errors, {5, 10, 20});
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(auc[k], ref_auc[k], kTol);
+  const std::vector<Column> cols = FindProtocol("auc").summarize(records);
+  EXPECT_NEAR(ValueOf(cols, "auc_5deg"), ref_auc[0], kTol);
+  EXPECT_NEAR(ValueOf(cols, "auc_10deg"), ref_auc[1], kTol);
+  EXPECT_NEAR(ValueOf(cols, "auc_20deg"), ref_auc[2], kTol);
+  // Errors on the thresholds themselves, and an infinite one.
+  const std::vector<double> edge = PoseAuc({5.0, 10.0, 0.5, kInf, 20.0, 7.25, 5.0}, {5, 10, 20});
+  const std::vector<double> ref_edge = {0.1357142857142857, 0.3696428571428571, 0.5517857142857143};
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(edge[k], ref_edge[k], kTol);
+  // A translation nearly reversed: angle_t folded to 180 - a (run_superglue.py "reversed").
+  const Eigen::Matrix4d T_gt = pairs[0].T_gt;
+  const Eigen::Matrix4d reversed = Pose(T_gt.topLeftCorner<3, 3>(), -0.9 * T_gt.topRightCorner<3, 1>());
+  EXPECT_NEAR(SuperGluePoseErrorDeg(reversed, T_gt), 0.0, kTol);
+}
+
+// The eps of evaluate_R_t dropped, the last bin made strict, the bins made inclusive, the
+// covisibility filter dropped, or the mean taken over pairs instead of scenes: each fails here.
+TEST(Protocols, ImcMatchesImageMatchingBenchmark) {
+  const std::vector<double> ref_errors = {10.298185975819429,
+                                          5.3893237759304515,
+                                          8.978143731674313,
+                                          180.0,
+                                          2.903292284457379,
+                                          1.5475625757019327,
+                                          3.3378178878850675,
+                                          2.8383879432005985,
+                                          9.281526660853078,
+                                          6.069361576770469,
+                                          180.0,
+                                          2.61503448928297,
+                                          1.0629987767117512,
+                                          1.1611994309360005,
+                                          4.830240488754799,
+                                          6.992452478339875,
+                                          1.7847687296851793,
+                                          180.0,
+                                          6.084883921388653,
+                                          9.13936119518304,
+                                          2.0209445357319407,
+                                          6.774666552089269,
+                                          3.924163481091213,
+                                          8.27493346803203,
+                                          180.0,
+                                          3.10459343832675,
+                                          7.6708605016806874,
+                                          5.067624304712642,
+                                          4.261933946289823,
+                                          7.483065626460904};
+  const std::vector<FixturePair> pairs = PosePairs();
+  std::vector<PairRecord> records = Records(pairs);
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    records[i].overlap = i % 5 == 2 ? 0.05 : 0.5;  // below IMC's covisibility 0.1: left out
+    if (!pairs[i].ok) continue;
+    records[i].imc_error_deg = ImcPoseErrorDeg(pairs[i].T_est, pairs[i].T_gt);
+    EXPECT_NEAR(records[i].imc_error_deg, ref_errors[i], kTol) << "pair " << i;
+  }
+  const std::vector<Column> cols = FindProtocol("imc").summarize(records);
+  EXPECT_NEAR(ValueOf(cols, "maa_5deg"), 0.20363636363636364, kTol);
+  EXPECT_NEAR(ValueOf(cols, "maa_10deg"), 0.43954545454545463, kTol);
+  // Errors on the bins' edges.
+  const std::vector<double> acc = ImcAccuracy({1.0, 2.0, 10.0, 0.5, 9.0, 3.0}, 10);
+  double maa5 = 0, maa10 = 0;
+  for (int k = 0; k < 10; ++k) (k < 5 ? maa5 : maa10) += acc[k];
+  EXPECT_NEAR(maa5 / 5, 0.4666666666666666, kTol);
+  EXPECT_NEAR((maa5 + maa10) / 10, 0.6, kTol);
+  // A perfect estimate: evaluate_R_t's eps (q / (|q| + eps)) is its error (run_imc.py "perfect").
+  // Here the reference's own precision is one ulp of the quaternions' dot product: 2e-7 deg.
+  EXPECT_NEAR(ImcPoseErrorDeg(pairs[1].T_gt, pairs[1].T_gt), 7.636383641665695e-06, 5e-7);
+}
+
+// G = [I | +[q]x] instead of -[q]x, the quaternion's sign not made w >= 0, inv(T_gt) T_est
+// reversed, <= 0.2^2 made <, or the recall pooled over pairs instead of per scene: each fails here.
+TEST(Protocols, ThreeDMatchMatchesToolboxAndPredator) {
+  const std::vector<double> ref_info0 = {25.0,
+                                         0.0,
+                                         0.0,
+                                         0.0,
+                                         73.280822037985,
+                                         4.964782174067877,
+                                         0.0,
+                                         25.0,
+                                         0.0,
+                                         -73.280822037985,
+                                         0.0,
+                                         1.0212609830213513,
+                                         0.0,
+                                         0.0,
+                                         25.0,
+                                         -4.964782174067877,
+                                         -1.0212609830213513,
+                                         0.0,
+                                         0.0,
+                                         -73.280822037985,
+                                         -4.964782174067877,
+                                         268.7786073387845,
+                                         -3.2209737225738126,
+                                         -8.921967745225045,
+                                         73.280822037985,
+                                         0.0,
+                                         -1.0212609830213513,
+                                         -3.2209737225738126,
+                                         282.69052044128006,
+                                         13.846464156947917,
+                                         4.964782174067877,
+                                         1.0212609830213513,
+                                         0.0,
+                                         -8.921967745225045,
+                                         13.846464156947917,
+                                         50.91972379021479};
+  const std::vector<double> ref_info3 = {25.0,
+                                         0.0,
+                                         0.0,
+                                         0.0,
+                                         72.22648875797947,
+                                         -4.802507691801052,
+                                         0.0,
+                                         25.0,
+                                         0.0,
+                                         -72.22648875797947,
+                                         0.0,
+                                         2.5949647334072794,
+                                         0.0,
+                                         0.0,
+                                         25.0,
+                                         4.802507691801052,
+                                         -2.5949647334072794,
+                                         0.0,
+                                         0.0,
+                                         -72.22648875797947,
+                                         4.802507691801052,
+                                         269.21205311151033,
+                                         0.7345825295054687,
+                                         -3.2720459013056304,
+                                         72.22648875797947,
+                                         0.0,
+                                         -2.5949647334072794,
+                                         0.7345825295054687,
+                                         275.6303047377719,
+                                         -15.487728440838238,
+                                         -4.802507691801052,
+                                         2.5949647334072794,
+                                         0.0,
+                                         -3.2720459013056304,
+                                         -15.487728440838238,
+                                         50.18131880262112};
+  const Matrix6d info0 = InformationMatrix(Correspondences(0)), info3 = InformationMatrix(Correspondences(3));
+  for (int k = 0; k < 36; ++k) {
+    EXPECT_NEAR(info0(k / 6, k % 6), ref_info0[k], kTol * 100) << k;  // Octave's sum, values ~300
+    EXPECT_NEAR(info3(k / 6, k % 6), ref_info3[k], kTol * 100) << k;
+  }
+  const std::vector<double> ref_p = {0.033291891495621034,
+                                     0.011096794866331267,
+                                     0.0676415097558314,
+                                     kNaN,
+                                     0.000791976247744088,
+                                     0.00018329928292062437,
+                                     0.0009348964195366323,
+                                     0.001356665939807184,
+                                     0.03080411042512602,
+                                     0.02801561335605417,
+                                     kNaN,
+                                     0.00012079262244189987,
+                                     0.00020592057593576174,
+                                     0.00015622299341209474,
+                                     0.005311843753416191,
+                                     0.035841719283331054,
+                                     0.0007169789183906401,
+                                     kNaN,
+                                     0.014160692651215669,
+                                     0.030487185682688822,
+                                     0.00021905892662203673,
+                                     0.0031454681771808874,
+                                     0.012814836662022594,
+                                     0.02365093703429509,
+                                     kNaN,
+                                     0.0069229357473368424,
+                                     0.03781461191477503,
+                                     0.0016616926718120012,
+                                     0.012278293458127651,
+                                     0.012517130894584765};
+  const std::vector<FixturePair> pairs = PosePairs();
+  std::vector<PairRecord> records = Records(pairs);
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    if (!pairs[i].ok) continue;
+    const Matrix6d info = InformationMatrix(Correspondences(static_cast<int>(i)));
+    records[i].info_error_m2 = InformationErrorM2(pairs[i].T_est, pairs[i].T_gt, info);
+    EXPECT_NEAR(records[i].info_error_m2, ref_p[i], kTol) << "pair " << i;
+  }
+  EXPECT_NEAR(ValueOf(FindProtocol("3dmatch").summarize(records), "rr"), 0.8396825396825397, kTol);
+  // A rotation error of 150 deg and a translation error: the quaternion taken with w >= 0 (run_predator.py "turned").
+  const Eigen::Matrix4d turned = Pose(Rot({0.3, -0.5, 0.8}, 150) * pairs[2].T_gt.topLeftCorner<3, 3>(),
+                                      pairs[2].T_gt.topRightCorner<3, 1>() + Eigen::Vector3d(0.1, -0.05, 0.2));
+  const Eigen::Matrix4d turned_back = Pose(Rot({-0.3, 0.5, -0.8}, 150) * pairs[2].T_gt.topLeftCorner<3, 3>(),
+                                           pairs[2].T_gt.topRightCorner<3, 1>() + Eigen::Vector3d(0.1, -0.05, 0.2));
+  const Matrix6d info2 = InformationMatrix(Correspondences(2));
+  EXPECT_NEAR(InformationErrorM2(turned, pairs[2].T_gt, info2), 6.690237319207078, kTol);
+  EXPECT_NEAR(InformationErrorM2(turned_back, pairs[2].T_gt, info2), 7.2861088751106875, kTol);
+  // The boundary: one correspondence, the estimate 0.2 m off: p == 0.2^2 and it is registered.
+  Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
+  off(0, 3) = 0.2;
+  PairRecord edge;
+  edge.scene = "e";
+  edge.ok = edge.pose = true;
+  edge.info_error_m2 = InformationErrorM2(off, Eigen::Matrix4d::Identity(), InformationMatrix(Correspondences(98, 1)));
+  EXPECT_EQ(edge.info_error_m2, 0.04000000000000001);
+  EXPECT_EQ(ValueOf(FindProtocol("3dmatch").summarize({edge}), "rr"), 1.0);  // Predator's recall: 1.0
+}
+
+}  // namespace
+}  // namespace mdreg::metrics

@@ -1,0 +1,68 @@
+"""Fixtures shared by the reference runs: seeded poses, the same as tests/eval/protocols_test.cpp builds."""
+
+import numpy as np
+
+
+def rot(axis, deg):
+    axis = np.asarray(axis, float)
+    axis = axis / np.linalg.norm(axis)
+    a = np.deg2rad(deg)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+
+
+def T(R, t):
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return M
+
+
+MASK = (1 << 64) - 1
+
+
+class SplitMix64:
+    """splitmix64 (Steele et al. 2014): the same stream in Python and in tests/eval/protocols_test.cpp."""
+
+    def __init__(self, seed):
+        self.s = seed & MASK
+
+    def next(self):
+        self.s = (self.s + 0x9E3779B97F4A7C15) & MASK
+        z = self.s
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
+        return z ^ (z >> 31)
+
+    def uniform(self, lo, hi):
+        return lo + (hi - lo) * ((self.next() >> 11) * (1.0 / 9007199254740992.0))
+
+
+def pose_pairs(seed=24, n=30):
+    """(scene, T_gt, T_est or None): scenes s0..s2 of 14, 10 and 6 pairs; every 7th pair failed."""
+    g = SplitMix64(seed)
+    out = []
+    for i in range(n):
+        scene = "s0" if i < 14 else ("s1" if i < 24 else "s2")
+        ax = [g.uniform(-1, 1) for _ in range(3)]
+        ang = g.uniform(5, 40)
+        t = [g.uniform(-0.4, 0.4) for _ in range(3)]
+        Tg = T(rot(ax, ang), t)
+        ex = [g.uniform(-1, 1) for _ in range(3)]
+        eang = g.uniform(0, 1) ** 2 * 12
+        et = [g.uniform(-1, 1) * g.uniform(0, 0.05) for _ in range(3)]
+        Te = T(rot(ex, eang) @ Tg[:3, :3], Tg[:3, 3] + np.array(et))
+        out.append((scene, Tg, None if i % 7 == 3 else Te))
+    return out
+
+
+def correspondences(i, n=25):
+    """Ground-truth correspondences of pair i (target frame, metres): n points from seed 100 + i."""
+    g = SplitMix64(100 + i)
+    pts = []
+    for _ in range(n):
+        x = g.uniform(-2.0, 2.0)
+        y = g.uniform(-1.5, 1.5)
+        z = g.uniform(1.0, 5.0)
+        pts.append([x, y, z])
+    return np.array(pts)
