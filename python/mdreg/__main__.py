@@ -55,6 +55,7 @@ def _batch(args: argparse.Namespace) -> int:
         plugins3d=args.plugin3d,
         plugins=args.plugin,
         sample_filter=SampleFilter(scene=args.scene, kind=args.kind, rotations=tuple(args.rotations), limit=args.limit),
+        protocols=args.protocol,
     )
     rate = report.evaluated / report.seconds if report.seconds > 0 else 0.0
     print(
@@ -128,6 +129,7 @@ def _score(args: argparse.Namespace) -> int:
         merge_into=args.merge_into,
         force=args.force,
         command_line=" ".join(["mdreg"] + sys.argv[1:]),
+        protocols=args.protocol,
     )
     f = r.estimates
     print(f"mdreg score: {len(f.estimates)} {f.kind} estimate(s) of {len(f.methods)} method(s) from {f.path}")
@@ -143,10 +145,10 @@ def _score(args: argparse.Namespace) -> int:
                     f", abs error mean {summary['mean_abs_error_deg'][i]:.4f} deg, median "
                     f"{summary['median_abs_error_deg'][i]:.4f}, max {summary['max_abs_error_deg'][i]:.4f}"
                 )
-            if "mean_rre_deg" in summary and np.isfinite(summary["mean_rre_deg"][i]):
+            if "mdreg.mean_rre_all_deg" in summary and np.isfinite(summary["mdreg.mean_rre_all_deg"][i]):
                 line += (
-                    f", rre mean {summary['mean_rre_deg'][i]:.4f} deg, rte mean {summary['mean_rte_m'][i]:.4f} m, "
-                    f"rr_1deg_2cm {summary['rr_1deg_2cm'][i]:.3f}"
+                    f", rre mean {summary['mdreg.mean_rre_all_deg'][i]:.4f} deg, rte mean "
+                    f"{summary['mdreg.mean_rte_all_m'][i]:.4f} m, rr_1deg_2cm {summary['mdreg.rr_1deg_2cm'][i]:.3f}"
                 )
             print(line)
     if args.merge_into:
@@ -154,6 +156,16 @@ def _score(args: argparse.Namespace) -> int:
     out = shown_dir(r.out)
     print(f"  results: {out}/results.csv, {out}/summary.csv, {out}/results.h5, {out}/config.toml")
     return 0
+
+
+def _protocol_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--protocol",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="metrics protocol of the summary (repeatable): mdreg, auc, imc or 3dmatch (eval/METRICS.md); default all",
+    )
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -229,6 +241,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         help="at most N samples of each catalogue (catalogue order, after the other filters)",
     )
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _protocol_argument(b)
     b.set_defaults(func=_batch)
 
     s = sub.add_parser(
@@ -249,6 +262,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     s.add_argument(
         "--force", action="store_true", help="replace methods already in --merge-into, and results already in --out"
     )
+    _protocol_argument(s)
     s.set_defaults(func=_score)
 
     for name, func, what in (

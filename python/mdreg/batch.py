@@ -303,7 +303,14 @@ def _check_manifest(out: str, config: Dict[str, Any], jobs: List[CatalogueJob]) 
     _atomic_json(path, manifest)
 
 
-def _merge(job: CatalogueJob, options: Any, threads: int, command_line: str, plugins: Sequence[Dict[str, Any]]) -> str:
+def _merge(
+    job: CatalogueJob,
+    options: Any,
+    threads: int,
+    command_line: str,
+    plugins: Sequence[Dict[str, Any]],
+    protocols: Sequence[str] = (),
+) -> str:
     core = _core()
     results = []
     for sid in job.sample_ids:  # catalogue order, as mdreg-eval
@@ -311,7 +318,15 @@ def _merge(job: CatalogueJob, options: Any, threads: int, command_line: str, plu
             results.append(core.SampleResult.from_json(json.dumps(json.load(f)["result"])))
     os.makedirs(job.out_dir, exist_ok=True)
     core.write_results(
-        job.out_dir, results, job.path, job.catalogue_id, options, threads, command_line, core_plugins(plugins)
+        job.out_dir,
+        results,
+        job.path,
+        job.catalogue_id,
+        options,
+        threads,
+        command_line,
+        core_plugins(plugins),
+        protocols=list(protocols),
     )
     return job.out_dir
 
@@ -388,6 +403,7 @@ def run_batch(
     plugins3d: Sequence[str] = (),
     plugins: Sequence[str] = (),
     sample_filter: Optional[SampleFilter] = None,
+    protocols: Sequence[str] = (),
 ) -> BatchReport:
     """Evaluates every sample of ``catalogues`` into ``out`` (see the module doc). Returns a BatchReport.
 
@@ -395,6 +411,7 @@ def run_batch(
     (see mdreg.plugins). They are registered here first (ids from 100: libraries, then 2D, then 3D, each
     in the order given) and in every worker with the same ids; the module must be importable there.
     sample_filter: which samples (SampleFilter: scene, kind, rotations, limit); default all.
+    protocols: the metrics protocols of the summary (eval/METRICS.md: mdreg, auc, imc, 3dmatch); default all.
 
     scheduler: address of an existing Dask scheduler (``tcp://host:port``); otherwise a LocalCluster of
     ``workers`` processes (default: one per core) with one task at a time each. threads: evaluator
@@ -402,6 +419,9 @@ def run_batch(
     every part as it is saved (tests use it).
     """
     _core()  # fail early, before a cluster starts, when the native module is missing
+    from .metrics import check_protocols
+
+    protocols = check_protocols(protocols)  # an unknown name is refused before any work
     from dask.distributed import Client, LocalCluster, as_completed
 
     t_start = time.perf_counter()
@@ -493,6 +513,6 @@ def run_batch(
 
     for job in jobs:
         if all(os.path.exists(job.part_path(sid)) for sid in job.sample_ids):
-            report.outputs.append(_merge(job, options, per_task_threads, command_line, plugin_list))
+            report.outputs.append(_merge(job, options, per_task_threads, command_line, plugin_list, protocols))
     report.seconds = time.perf_counter() - t_start
     return report

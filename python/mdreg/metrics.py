@@ -6,7 +6,10 @@ lengths in metres; ``protocols()`` lists each protocol's reference, parameters a
 ``summarize(name, pairs)`` computes a protocol's columns over dicts with PairRecord's fields.
 """
 
+from typing import List, Sequence
+
 from ._core import metrics as _metrics
+from .errors import Error
 
 version = _metrics.version
 rotation_error_deg = _metrics.rotation_error_deg
@@ -25,5 +28,17 @@ rotation_accuracy_10deg = _metrics.rotation_accuracy_10deg
 match_accuracy = _metrics.match_accuracy
 protocols = _metrics.protocols
 summarize = _metrics.summarize
+
+
+def check_protocols(names: Sequence[str]) -> List[str]:
+    """``names`` as given, each a known protocol and none twice (empty: all); else mdreg.Error naming them."""
+    known = [p["name"] for p in protocols()]
+    for i, n in enumerate(names):
+        if n not in known:
+            raise Error(f"--protocol: unknown metrics protocol '{n}' (expected one of: {', '.join(known)})")
+        if n in names[:i]:
+            raise Error(f"--protocol: '{n}' given twice")
+    return list(names) or known
+
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -54,14 +54,23 @@ def outside_sources(results: Results) -> List[tuple]:
     return [seen[k] for k in sorted(seen)]
 
 
+# Each protocol's headline columns under the protocol's name (eval/METRICS.md); a version-1
+# summary has the mdreg ones under their new names too (mdreg.results.with_v2_names).
 _METRIC_COLUMNS = (
-    ("mean_rre_deg", "mean RRE (deg)", 4),
-    ("mean_rte_m", "mean RTE (m)", 4),
-    ("rr_1deg_2cm", "RR 1deg/2cm", 3),
-    ("rr_rmse_20cm", "RR RMSE<0.2m", 3),
-    ("maa_rot_10deg", "mAA rot 10deg", 3),
-    ("fmr", "FMR", 3),
-    ("mma_3px", "MMA 3px", 3),
+    ("mdreg.mean_rre_all_deg", "mdreg mean RRE, all (deg)", 4),
+    ("mdreg.mean_rte_all_m", "mdreg mean RTE, all (m)", 4),
+    ("mdreg.rr_1deg_2cm", "mdreg RR 1deg/2cm", 3),
+    ("mdreg.rr_exact_rmse_20cm", "mdreg RR exact RMSE<0.2m", 3),
+    ("mdreg.rot_acc_10deg", "mdreg rot. acc. 10deg", 3),
+    ("mdreg.fmr_bestk", "mdreg FMR best-K", 3),
+    ("mdreg.mma_bestk_3px", "mdreg MMA best-K 3px", 3),
+    ("auc.auc_5deg", "auc AUC@5", 3),
+    ("auc.auc_10deg", "auc AUC@10", 3),
+    ("auc.auc_20deg", "auc AUC@20", 3),
+    ("imc.maa_10deg", "imc mAA@10", 3),
+    ("3dmatch.rr", "3dmatch RR", 3),
+    ("3dmatch.median_rre_deg", "3dmatch median RRE (deg)", 4),
+    ("3dmatch.median_rte_m", "3dmatch median RTE (m)", 4),
 )
 
 

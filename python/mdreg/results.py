@@ -1,4 +1,4 @@
-"""Results of mdreg-eval and ``mdreg batch`` (schema: eval/RESULTS.md, version 1).
+"""Results of mdreg-eval and ``mdreg batch`` (schema: eval/RESULTS.md, version 1; metrics_version 1 or 2).
 
 ``Results(path)`` reads a results directory (``results.h5``, else ``results.csv``) or one of its files.
 Writing is left to the C++ writer (``mdreg-eval``, and ``mdreg._core.write_results`` for batch), so
@@ -61,6 +61,33 @@ SUMMARY_COLUMNS = (
     ("mean_inlier_rate", float),
     ("median_seconds", float),
 )
+# metrics_version 1's summary columns and their metrics_version 2 names (eval/METRICS.md "Renamed
+# columns"): a version-1 summary gets the new names beside its own, so readers use the new ones.
+V1_SUMMARY_RENAMES = {
+    "mean_rre_deg": "mdreg.mean_rre_all_deg",
+    "median_rre_deg": "mdreg.median_rre_all_deg",
+    "max_rre_deg": "mdreg.max_rre_all_deg",
+    "mean_rte_m": "mdreg.mean_rte_all_m",
+    "rr_1deg_2cm": "mdreg.rr_1deg_2cm",
+    "rr_15deg_30cm": "mdreg.rr_15deg_30cm",
+    "rr_rmse_20cm": "mdreg.rr_exact_rmse_20cm",
+    "maa_rot_10deg": "mdreg.rot_acc_10deg",
+    "fmr": "mdreg.fmr_bestk",
+    "mma_1px": "mdreg.mma_bestk_1px",
+    "mma_3px": "mdreg.mma_bestk_3px",
+    "mma_5px": "mdreg.mma_bestk_5px",
+    "mma_10px": "mdreg.mma_bestk_10px",
+}
+
+
+def with_v2_names(summary: Dict[str, np.ndarray]) -> Dict[str, np.ndarray]:
+    """A summary of metrics_version 1 with its renamed columns also under their version-2 names."""
+    for old, new in V1_SUMMARY_RENAMES.items():
+        if old in summary and new not in summary:
+            summary[new] = summary[old]
+    return summary
+
+
 # Extra per-row datasets of results.h5 (not in the CSV).
 MATRIX_COLUMNS = (("T_sample_from_a", (4, 4)), ("H_sample_from_a", (3, 3)))
 
@@ -108,7 +135,9 @@ class Results:
         if path.endswith(".csv"):
             self.rows = read_csv(path, ROW_COLUMNS)
             summary = os.path.join(os.path.dirname(path), "summary.csv")
-            self.summary = read_csv(summary, SUMMARY_COLUMNS) if os.path.exists(summary) else summarize(self.rows)
+            self.summary = with_v2_names(
+                read_csv(summary, SUMMARY_COLUMNS) if os.path.exists(summary) else summarize(self.rows)
+            )
         else:
             self._read_h5(path)
         self._check_measure_names()
@@ -181,7 +210,9 @@ class Results:
                 self.details = [self._json(_text(t), f"/rows/details_json[{i}]") for i, t in enumerate(texts)]
             else:
                 self.details = [{} for _ in range(n)]
-            self.summary = self._read_group(f, "summary", SUMMARY_COLUMNS) if "summary" in f else summarize(self.rows)
+            self.summary = with_v2_names(
+                self._read_group(f, "summary", SUMMARY_COLUMNS) if "summary" in f else summarize(self.rows)
+            )
 
     def _read_group(self, f: h5py.File, group: str, columns: Sequence) -> Dict[str, np.ndarray]:
         if group not in f:

@@ -317,28 +317,6 @@ def _matrix_json(m: np.ndarray) -> List[Optional[float]]:
     return [_json_number(float(v)) for v in np.asarray(m, dtype=np.float64).ravel()]
 
 
-def rotation_error_deg(R_est: np.ndarray, R_gt: np.ndarray) -> float:
-    """eval/src/metrics/metrics.cpp RotationErrorDeg, summed in its order: the angle of R_est^T R_gt."""
-    trace = 0.0
-    for i in range(3):
-        trace += (
-            float(R_est[0, i]) * float(R_gt[0, i])
-            + float(R_est[1, i]) * float(R_gt[1, i])
-            + float(R_est[2, i]) * float(R_gt[2, i])
-        )
-    if not math.isfinite(trace):
-        return math.nan
-    return math.acos(min(1.0, max(-1.0, (trace - 1.0) / 2.0))) * 180.0 / math.pi
-
-
-def point_rmse_m(points: np.ndarray, T_est: np.ndarray, T_gt: np.ndarray) -> float:
-    """eval/src/metrics/metrics.cpp PointRmseM: sqrt(mean |T_est p - T_gt p|^2) over points (N, 3), m."""
-    if len(points) == 0:
-        return math.nan
-    d = points @ (T_est[:3, :3] - T_gt[:3, :3]).T + (T_est[:3, 3] - T_gt[:3, 3])
-    return math.sqrt(float(np.einsum("ij,ij->", d, d)) / len(points))
-
-
 def rotation_magnitude_deg(T: np.ndarray) -> float:
     """The angle of T's rotation (dataset/src/geometry.cpp RotationMagnitudeDeg), degrees."""
     R = T[:3, :3]
@@ -355,6 +333,8 @@ class _Truth:
 
 
 def _outside_measure(est: Estimate, f: EstimatesFile, measure_id: int, info: SampleInfo, truth: Optional[_Truth]):
+    from . import metrics as mm
+
     computed = estimate_angle_deg(f.kind, est.values)
     error = wrap_deg(computed - info.reference_angle_deg)  # NaN on a 6-DoF sample: no reference angle
     T = np.full((4, 4), np.nan)
@@ -365,9 +345,13 @@ def _outside_measure(est: Estimate, f: EstimatesFile, measure_id: int, info: Sam
         T[:3, :] = np.array(est.values).reshape(3, 4)
         if truth is not None and np.isfinite(truth.T_sample_from_a).all():
             T_gt = truth.T_sample_from_a
-            metrics["rre_deg"] = _json_number(rotation_error_deg(T[:3, :3], T_gt[:3, :3]))
-            metrics["rte_m"] = _json_number(float(np.linalg.norm(T[:3, 3] - T_gt[:3, 3])))
-            metrics["rmse_m"] = _json_number(point_rmse_m(truth.points_a, T, T_gt))
+            # Scored by the evaluator's own code (mdreg.metrics); 3dmatch's information-matrix error
+            # needs the sample's cloud and is left empty here.
+            metrics["rre_deg"] = _json_number(mm.rotation_error_deg(T[:3, :3], T_gt[:3, :3]))
+            metrics["rte_m"] = _json_number(mm.translation_error_m(T[:3, 3], T_gt[:3, 3]))
+            metrics["rmse_m"] = _json_number(mm.point_rmse_m(truth.points_a, T, T_gt))
+            metrics["superglue_error_deg"] = _json_number(mm.superglue_pose_error_deg(T, T_gt))
+            metrics["imc_error_deg"] = _json_number(mm.imc_pose_error_deg(T, T_gt))
     elif f.kind == "H":
         H = np.array(est.values).reshape(3, 3)
     return {
@@ -415,7 +399,7 @@ def _sample_json(info: SampleInfo, truth: Optional[_Truth]) -> Dict[str, Any]:
 
 
 _SAMPLE_METRICS = ("overlap", "view_angle_deg", "gt_translation_m")
-_ROW_METRICS = ("rre_deg", "rte_m", "rmse_m", "ir_gt")
+_ROW_METRICS = ("rre_deg", "rte_m", "rmse_m", "ir_gt", "superglue_error_deg", "imc_error_deg", "info_error_m2")
 
 
 def _truths(catalogue_path: str, f: EstimatesFile, infos: Dict[str, SampleInfo]) -> Dict[str, _Truth]:
@@ -434,6 +418,29 @@ def _truths(catalogue_path: str, f: EstimatesFile, infos: Dict[str, SampleInfo])
                 points_a=points.get(info.scene, np.zeros((0, 3))),
             )
     return out
+
+
+def _rescore_v1_rows(catalogue_path: str, samples: List[Dict[str, Any]], infos: Dict[str, SampleInfo]) -> None:
+    """Rows carried from metrics_version 1 results have no protocol errors: the auc and imc ones are
+    computed here from their T and the catalogue's ground truth (mdreg.metrics); 3dmatch's needs the
+    sample's cloud and stays empty (its columns then say nothing rather than count a failure)."""
+    from . import metrics as mm
+
+    todo = [s for s in samples if any("superglue_error_deg" not in m for m in s["measures"])]
+    if not todo:
+        return
+    with Catalogue(catalogue_path) as cat:
+        for s in todo:
+            sid = f"{s['scene']}/{s['sample']}"
+            T_gt = np.asarray(cat.load_sample(sid).T_sample_from_a, dtype=np.float64) if sid in infos else None
+            for m in s["measures"]:
+                if "superglue_error_deg" in m:
+                    continue
+                T = np.array([np.nan if v is None else v for v in m["T_sample_from_a"]], dtype=np.float64).reshape(4, 4)
+                finite = T_gt is not None and np.isfinite(T_gt).all() and np.isfinite(T).all()
+                m["superglue_error_deg"] = _json_number(mm.superglue_pose_error_deg(T, T_gt)) if finite else None
+                m["imc_error_deg"] = _json_number(mm.imc_pose_error_deg(T, T_gt)) if finite else None
+                m["info_error_m2"] = None
 
 
 def results_to_json(results: Results) -> List[Dict[str, Any]]:
@@ -479,7 +486,7 @@ def results_to_json(results: Results) -> List[Dict[str, Any]]:
                 "T_sample_from_a": _matrix_json(results.T_sample_from_a[i]),
                 "H_sample_from_a": _matrix_json(results.H_sample_from_a[i]),
                 "details": results.details[i],
-                **({k: _json_number(float(rows[k][i])) for k in _ROW_METRICS} if "rre_deg" in rows else {}),
+                **{k: _json_number(float(rows[k][i])) for k in _ROW_METRICS if k in rows},
             }
         )
     return list(out.values())
@@ -503,6 +510,7 @@ def _merged_options(core: Any, results: Results) -> Tuple[Any, int, Any]:
     config = dict(results.config)
     threads = config.pop("threads", 1)
     plugins = config.pop("plugins", None)
+    config.pop("metrics", None)  # the protocols of that summary (metrics_version 2): this score's are its own
     try:
         options = core.EvalOptions.from_dict(config)
     except Exception as e:
@@ -624,6 +632,7 @@ def score(
     merge_into: Optional[str] = None,
     force: bool = False,
     command_line: str = "",
+    protocols: Sequence[str] = (),
 ) -> ScoreReport:
     """Validates an estimates file, scores it against the catalogue's ground truth and writes
     results.csv, summary.csv and results.h5 into ``out`` (with the rows of ``merge_into``).
@@ -634,9 +643,12 @@ def score(
     anything but mdreg's four results files, or the catalogue, is refused even with ``force``; a
     link stays a link and the directory it names is checked and replaced. A fresh score stores the
     evaluator's default configuration (it does not describe outside rows); a merge keeps the
-    merged directory's.
+    merged directory's. ``protocols``: the metrics protocols of the summary (eval/METRICS.md); default all.
     """
     core = _core_module()
+    from .metrics import check_protocols
+
+    protocols = check_protocols(protocols)  # before any work
     with Catalogue(catalogue_path) as cat:
         infos = {s.id: s for s in cat.samples()}
         catalogue_id = cat.catalogue_id
@@ -658,6 +670,7 @@ def score(
     if os.path.exists(out) and not os.path.isdir(out):
         raise Error(f"--out {out}: exists and is not a directory")
     carried = sum(len(s["measures"]) for s in base.samples)
+    _rescore_v1_rows(catalogue_path, base.samples, infos)
     methods = _add_outside_rows(base, f, infos, _truths(catalogue_path, f, infos))
     try:
         texts = [json.dumps(s, allow_nan=False) for s in base.samples]
@@ -678,6 +691,7 @@ def score(
         base.command_line,
         force=force,
         shared=False,
+        protocols=list(protocols),
         **kwargs,
     )
     return ScoreReport(out=out, estimates=f, methods=methods, replaced=base.replaced, merged_rows=carried)

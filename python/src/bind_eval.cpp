@@ -186,7 +186,10 @@ Json ResultToJson(const SampleResult& r) {
                         {"rre_deg", Number(m.rre_deg)},
                         {"rte_m", Number(m.rte_m)},
                         {"rmse_m", Number(m.rmse_m)},
-                        {"ir_gt", Number(m.ir_gt)}});
+                        {"ir_gt", Number(m.ir_gt)},
+                        {"superglue_error_deg", Number(m.superglue_error_deg)},
+                        {"imc_error_deg", Number(m.imc_error_deg)},
+                        {"info_error_m2", Number(m.info_error_m2)}});
   }
   j["measures"] = measures;
   return j;
@@ -235,6 +238,12 @@ SampleResult ResultFromJson(const Json& j) {
         m.rte_m = Number(mj.at("rte_m"));
         m.rmse_m = Number(mj.at("rmse_m"));
         m.ir_gt = Number(mj.at("ir_gt"));
+      }
+      // Written before metrics_version 2 (an older batch's part files): no protocol errors.
+      if (mj.contains("superglue_error_deg")) {
+        m.superglue_error_deg = Number(mj.at("superglue_error_deg"));
+        m.imc_error_deg = Number(mj.at("imc_error_deg"));
+        m.info_error_m2 = Number(mj.at("info_error_m2"));
       }
       r.measures.push_back(std::move(m));
     }
@@ -310,6 +319,9 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("rmse_m", &MeasureResult::rmse_m, "true RMSE of A's valid points under the estimate (m)")
       .def_readonly("ir_gt", &MeasureResult::ir_gt,
                     "fraction of the measure's correspondences right under the ground truth")
+      .def_readonly("superglue_error_deg", &MeasureResult::superglue_error_deg, "auc protocol's pose error (deg)")
+      .def_readonly("imc_error_deg", &MeasureResult::imc_error_deg, "imc protocol's pose error (deg)")
+      .def_readonly("info_error_m2", &MeasureResult::info_error_m2, "3dmatch protocol's information-matrix error (m^2)")
       .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })
       .def_property_readonly("H_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.H_sample_from_a); })
       .def_property_readonly(
@@ -380,8 +392,9 @@ void DefineEval(pyb::module_& m) {
       "write_results",
       [](const std::string& dir, const std::vector<SampleResult>& results, const std::string& catalogue,
          const std::string& catalogue_id, const EvalConfig& options, int threads, const std::string& command_line,
-         pyb::object plugins, bool force, bool shared) {
+         pyb::object plugins, bool force, bool shared, const std::vector<std::string>& protocols) {
         RunInfo info;
+        info.protocols = SelectProtocols(protocols);
         info.catalogue = catalogue;
         info.catalogue_id = catalogue_id;
         info.force = force;
@@ -396,11 +409,13 @@ void DefineEval(pyb::module_& m) {
       },
       arg("dir"), arg("results"), arg("catalogue"), arg("catalogue_id"), arg("options"), arg("threads") = 1,
       arg("command_line") = "", arg("plugins") = pyb::none(), arg("force") = false, arg("shared") = true,
+      arg("protocols") = std::vector<std::string>{},
       "Writes results.csv, summary.csv, results.h5 and config.toml into dir exactly as mdreg-eval does "
       "(atomically). "
       "plugins: what the config records of the plugins (default: this process's registered ones). "
       "force: replace another catalogue's results. shared: dir also holds a batch's files (each results "
-      "file renamed into place); otherwise mdreg-eval's rule (a directory of its files only, exchanged whole).");
+      "file renamed into place); otherwise mdreg-eval's rule (a directory of its files only, exchanged whole). "
+      "protocols: the metrics protocols of the summary (eval/METRICS.md; empty: all).");
   m.def(
       "evaluate_sample",
       [](pyb::object catalogue, const std::string& sample_id, pyb::object options, int threads) {

@@ -13,6 +13,13 @@ namespace {
 
 Eigen::Matrix4d Pose(pyb::handle T, const char* what) { return MatrixFromNumpy(T, 4, 4, what); }
 
+Eigen::Vector3d Vector3(pyb::handle v, const char* what) {
+  pyb::buffer_info info;
+  const pyb::object keep = ContiguousArray(v, "float64", {3}, what, &info);
+  const double* p = static_cast<const double*>(info.ptr);
+  return Eigen::Vector3d(p[0], p[1], p[2]);
+}
+
 std::vector<Eigen::Vector3d> Points(pyb::handle obj, const char* what) {
   pyb::buffer_info info;
   const pyb::object keep = ContiguousArray(obj, "float64", {-1, 3}, what, &info);
@@ -80,7 +87,7 @@ void DefineMetrics(pyb::module_& parent) {
   m.def(
       "translation_error_m",
       [](pyb::handle t_est, pyb::handle t_gt) {
-        return metrics::TranslationErrorM(MatrixFromNumpy(t_est, 3, 1, "t_est"), MatrixFromNumpy(t_gt, 3, 1, "t_gt"));
+        return metrics::TranslationErrorM(Vector3(t_est, "t_est"), Vector3(t_gt, "t_gt"));
       },
       pyb::arg("t_est"), pyb::arg("t_gt"));
   m.def(

@@ -2,16 +2,26 @@
 numbers through Python (tests/eval/protocols_test.cpp holds them all, with how they were made), and
 strict input checks."""
 
+import csv
+import json
+import math
+import os
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
+from conftest import run, tool
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "eval" / "reference"))
 import fixture  # noqa: E402  the conformance fixture, made the same way as in protocols_test.cpp
 
+import mdreg  # noqa: E402
 import mdreg.metrics as metrics  # noqa: E402
+import mdreg.results  # noqa: E402
 
 
 def test_protocols_are_listed_with_their_reference_and_columns():
@@ -65,5 +75,152 @@ def test_bad_inputs_are_refused_naming_what_is_wrong():
         metrics.summarize("mdreg", [{"modality": "4d"}])
     with pytest.raises(Exception, match="T_est"):
         metrics.imc_pose_error_deg(np.eye(3), np.eye(4))
+    assert metrics.translation_error_m([1, 2, 2], [0, 0, 0]) == 3.0
+    with pytest.raises(Exception, match="t_gt"):
+        metrics.translation_error_m([1, 2, 2], [0, 0])
     with pytest.raises(Exception, match="correspondences"):
         metrics.information_matrix(np.zeros((4, 2)))
+
+
+VIEW_POSE = "10,-5,0,0,0,0.1"
+# python -m mdreg runs the working tree's package, as test_score.py does.
+ENV = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2] / "python"))
+
+
+@pytest.fixture(scope="module")
+def view_catalogue(tmp_path_factory, catalogue):
+    d = tmp_path_factory.mktemp("protocols")
+    cat = d / "cat.h5"
+    shutil.copy(catalogue, cat)
+    run([tool("mdreg-dataset"), "view", "--catalogue", cat, "--scene", "milk", "--pose", VIEW_POSE])
+    return cat
+
+
+def _eval(cat, out, *extra):
+    return run(
+        [tool("mdreg-eval"), "--catalogue", cat, "--out", out, "--kind", "view", "--measures", "SIFT,FPFH,MDv+"]
+        + ["--threads", "2", "--quiet", *extra]
+    )
+
+
+def test_protocol_selects_the_summary_columns_and_is_recorded(view_catalogue, tmp_path):
+    out = tmp_path / "r"
+    p = _eval(view_catalogue, out, "--protocol", "3dmatch", "--protocol", "auc")
+    with open(out / "summary.csv") as f:
+        header = next(csv.reader(f))
+    metric = [c for c in header if "." in c]
+    assert metric[0] == "3dmatch.rr" and {c.split(".")[0] for c in metric} == {"3dmatch", "auc"}
+    assert "protocol 3dmatch" in p.stdout and "protocol auc" in p.stdout and "protocol imc" not in p.stdout
+    with h5py.File(out / "results.h5") as f:
+        config = json.loads(f["config_json"][()])
+        assert [q["name"] for q in config["metrics"]["protocols"]] == ["3dmatch", "auc"]
+        assert "3dmatch.rr" in f["summary"] and "imc.maa_10deg" not in f["summary"]
+    s = mdreg.Results(out).summary
+    mdv = list(s["measure"]).index("MDv+")
+    assert s["3dmatch.rr"][mdv] == 1.0 and s["auc.auc_20deg"][mdv] > 0.9
+
+
+@pytest.mark.parametrize("bad, why", [("kitti", "unknown metrics protocol 'kitti'"), ("auc", "given twice")])
+def test_an_unknown_or_repeated_protocol_is_refused_before_any_work(view_catalogue, tmp_path, bad, why):
+    out = tmp_path / "r"
+    for cmd in (
+        [tool("mdreg-eval"), "--catalogue", view_catalogue, "--out", out],
+        [sys.executable, "-m", "mdreg", "batch", view_catalogue, "--out", out, "--no-progress"],
+    ):
+        p = subprocess.run(
+            [str(c) for c in cmd] + ["--protocol", "auc", "--protocol", bad], capture_output=True, text=True, env=ENV
+        )
+        assert p.returncode != 0 and why in p.stderr and not out.exists(), p.stderr
+
+
+def test_batch_and_score_write_the_protocols_asked_for(view_catalogue, tmp_path):
+    out = tmp_path / "b"
+    run(
+        [
+            sys.executable,
+            "-m",
+            "mdreg",
+            "batch",
+            view_catalogue,
+            "--out",
+            out,
+            "--kind",
+            "view",
+            "--measures",
+            "FPFH",
+            "--workers",
+            "1",
+            "--threads",
+            "1",
+            "--no-progress",
+            "--protocol",
+            "imc",
+        ],
+        env=ENV,
+    )
+    (sub,) = [d for d in out.iterdir() if d.is_dir() and d.name != "parts"] or [out]
+    s = mdreg.Results(sub).summary
+    assert "imc.maa_10deg" in s and "auc.auc_5deg" not in s and "mdreg.rr_1deg_2cm" not in s
+    est = tmp_path / "est.csv"
+    r = mdreg.Results(sub)
+    with open(est, "w") as f:
+        f.write("sample,method," + ",".join(f"T{i}{j}" for i in range(3) for j in range(4)) + "\n")
+        for i in range(len(r)):
+            T = r.T_sample_from_a[i]
+            f.write(
+                f"{r.rows['scene'][i]}/{r.rows['sample'][i]},copy,"
+                + ",".join(repr(float(v)) for v in T[:3].ravel())
+                + "\n"
+            )
+    sc = tmp_path / "s"
+    run(
+        [
+            sys.executable,
+            "-m",
+            "mdreg",
+            "score",
+            "--catalogue",
+            view_catalogue,
+            "--estimates",
+            est,
+            "--out",
+            sc,
+            "--protocol",
+            "auc",
+        ],
+        env=ENV,
+    )
+    s = mdreg.Results(sc).summary
+    assert "auc.auc_5deg" in s and "imc.maa_10deg" not in s and math.isfinite(s["auc.auc_5deg"][0])
+
+
+def test_metrics_version_1_summaries_read_under_the_new_names(view_catalogue, tmp_path):
+    out = tmp_path / "r"
+    _eval(view_catalogue, out, "--protocol", "mdreg")
+    # A version-1 summary.csv: the base columns and the renamed ones under their old names.
+    old = {v: k for k, v in mdreg.results.V1_SUMMARY_RENAMES.items()}
+    with open(out / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    v1 = tmp_path / "v1"
+    v1.mkdir()
+    shutil.copy(out / "results.csv", v1 / "results.csv")
+    fields = [c for c in rows[0] if "." not in c] + list(old.values())
+    with open(v1 / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for row in rows:
+            w.writerow(
+                {
+                    **{c: row[c] for c in fields if c in row},
+                    **{o: row[n] for n, o in old.items()},
+                    "metrics_version": "1",
+                }
+            )
+    s = mdreg.Results(v1 / "results.csv").summary
+    new = mdreg.Results(out / "results.csv").summary  # the CSV's digits on both sides
+    assert (s["metrics_version"] == 1).all() and "maa_rot_10deg" in s
+    for name in V1_CHECKED:
+        np.testing.assert_allclose(s[name], new[name], rtol=1e-12, equal_nan=True)
+
+
+V1_CHECKED = ("mdreg.rr_1deg_2cm", "mdreg.mean_rre_all_deg", "mdreg.fmr_bestk", "mdreg.rot_acc_10deg")

@@ -659,7 +659,12 @@ def test_t_rows_on_a_view_sample_match_the_evaluator(viewed_eval, tmp_path):
             assert x["kind"] == "view" and x["view_angle_deg"] and x["overlap"] == mine["overlap"]
     # The summary's 6-DoF metrics are filled from the T rows.
     s = got.summary
-    assert all(math.isfinite(v) for v in s["mean_rre_deg"]) and all(math.isfinite(v) for v in s["rr_1deg_2cm"])
+    assert all(math.isfinite(v) for v in s["mdreg.mean_rre_all_deg"]) and all(
+        math.isfinite(v) for v in s["mdreg.rr_1deg_2cm"]
+    )
+    # auc and imc from the T rows by mdreg.metrics; 3dmatch needs the clouds: empty, not a failure.
+    assert all(math.isfinite(v) for v in s["auc.auc_10deg"]) and all(math.isfinite(v) for v in s["imc.maa_10deg"])
+    assert all(math.isnan(v) for v in s["3dmatch.rr"])
 
 
 def test_t_rows_merge_into_view_results(viewed_eval, tmp_path):
@@ -684,7 +689,7 @@ def test_t_rows_on_rotation_samples_get_the_6dof_metrics(perfect, truth):
         else:  # an angle or a homography has no pose
             assert math.isnan(r.rows["rre_deg"][i]) and math.isnan(r.rows["rmse_m"][i])
     s = r.summary
-    for m, rr in zip(s["measure"], s["rr_1deg_2cm"]):
+    for m, rr in zip(s["measure"], s["mdreg.rr_1deg_2cm"]):
         assert (rr == 1.0) if m == "PerfectT" else math.isnan(rr)
 
 

@@ -378,13 +378,23 @@ def test_view_rows_carry_the_metrics_and_rotation_rows_keep_the_angle(view_resul
     assert (rows["rre_deg"][mdv_plus] < 0.1).all() and (rows["rte_m"][mdv_plus] < 0.005).all()
     s = res.summary
     k = np.flatnonzero((s["kind"] == "view") & (s["measure"] == "MDv+"))
-    assert len(k) == 1 and s["rr_1deg_2cm"][k[0]] == 1.0 and s["metrics_version"][k[0]] == 1
+    assert len(k) == 1 and s["mdreg.rr_1deg_2cm"][k[0]] == 1.0 and s["metrics_version"][k[0]] == 2
     fpfh = np.flatnonzero((s["kind"] == "view") & (s["measure"] == "FPFH"))[0]
     sift = np.flatnonzero((s["kind"] == "view") & (s["measure"] == "SIFT"))[0]
-    assert 0 < s["fmr"][fpfh] <= 1 and np.isnan(s["mma_3px"][fpfh])
-    assert 0 < s["mma_3px"][sift] <= 1 and np.isnan(s["fmr"][sift])
+    assert 0 < s["mdreg.fmr_bestk"][fpfh] <= 1 and np.isnan(s["mdreg.mma_bestk_3px"][fpfh])
+    assert 0 < s["mdreg.mma_bestk_3px"][sift] <= 1 and np.isnan(s["mdreg.fmr_bestk"][sift])
+    # Every protocol's columns under its name (eval/METRICS.md); MDv+ registers under each.
+    for col in ("auc.auc_5deg", "imc.maa_10deg", "3dmatch.rr"):
+        assert 0 < s[col][k[0]] <= 1, col
+    assert s["3dmatch.rr"][k[0]] == 1.0 and s["3dmatch.median_rre_deg"][k[0]] < 0.1
     with h5py.File(out / "results.h5") as f:
-        assert f.attrs["metrics_version"] == 1
+        assert f.attrs["metrics_version"] == 2
+        config = json.loads(f["config_json"][()])
+        protocols = config["metrics"]["protocols"]
+        assert [p["name"] for p in protocols] == ["mdreg", "auc", "imc", "3dmatch"]
+        assert protocols[3]["parameters"]["max_rmse_m"] == [0.2] and "OverlapPredator" in protocols[3]["reference"]
+    # The 3dmatch correspondences are drawn with a seed of their own, recorded in every row.
+    assert all(d["gt_correspondences"]["count"] > 0 for d, v in zip(res.details, view) if v)
     # Keypoints a 3D descriptor could not describe are counted per row (PCL's warnings are silenced
     # under --quiet): never more than the keypoints.
     for i in np.flatnonzero(np.isin(rows["measure"], ["FPFH", "SHOT352", "SHOT1344"])):

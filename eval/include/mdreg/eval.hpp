@@ -64,6 +64,10 @@ struct MeasureResult {
   double rte_m = std::numeric_limits<double>::quiet_NaN();    // translation error
   double rmse_m = std::numeric_limits<double>::quiet_NaN();   // true RMSE of A's valid points
   double ir_gt = std::numeric_limits<double>::quiet_NaN();    // ground-truth inlier ratio
+  // The protocols' own per-pair errors (mdreg/metrics.hpp), NaN without a pose.
+  double superglue_error_deg = std::numeric_limits<double>::quiet_NaN();  // auc
+  double imc_error_deg = std::numeric_limits<double>::quiet_NaN();        // imc
+  double info_error_m2 = std::numeric_limits<double>::quiet_NaN();        // 3dmatch
   Json details = Json::object();
 };
 

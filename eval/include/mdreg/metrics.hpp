@@ -35,6 +35,11 @@ double ImcPoseErrorDeg(const Eigen::Matrix4d& T_est, const Eigen::Matrix4d& T_gt
 // 3dmatch: the information matrix of a set of ground-truth correspondences q (target frame):
 // sum over q of G^T G, G = [I | -[q]x] (the toolbox's getGtInfoLog.m).
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
+// How the toolbox forms its correspondences (getGtInfoLog.m): both clouds averaged on a 1 cm grid,
+// source points within 6 mm of the target kept, at most 5000 drawn at random.
+inline constexpr double kInfoGridM = 0.01;
+inline constexpr double kInfoCorrespondenceM = 0.006;
+inline constexpr std::size_t kInfoMaxCorrespondences = 5000;
 Matrix6d InformationMatrix(const std::vector<Eigen::Vector3d>& correspondences);
 // The toolbox's transformation error (an approximate squared RMSE of the correspondences, m^2):
 // e = [t; q_xyz] of inv(T_gt) T_est (q with w >= 0), e^T info e / info(0, 0). NaN without a pose.

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "mdreg/eval.hpp"
+#include "mdreg/metrics.hpp"
 
 namespace mdreg {
 
@@ -15,15 +16,23 @@ struct SummaryRow {
   std::size_t samples = 0, failures = 0;
   // In-plane angle errors (rotation samples; NaN for view samples).
   double mean_abs = 0, median_abs = 0, p90_abs = 0, max_abs = 0, mean_inlier_rate = 0, median_seconds = 0;
-  // The standard metrics (eval/METRICS.md, metrics_version kResultsMetricsVersion); NaN where undefined.
-  double mean_rre_deg = 0, median_rre_deg = 0, max_rre_deg = 0, mean_rte_m = 0;
-  double rr_1deg_2cm = 0, rr_15deg_30cm = 0, rr_rmse_20cm = 0, maa_rot_10deg = 0;
-  double fmr = 0;                                              // 3D measures
-  double mma_1px = 0, mma_3px = 0, mma_5px = 0, mma_10px = 0;  // 2D measures
+  // Each selected protocol's columns (eval/METRICS.md), named "<protocol>.<column>"; NaN where undefined.
+  std::vector<metrics::Column> metrics;
+  double Metric(const std::string& name) const;  // NaN when absent
 };
-inline constexpr int kResultsMetricsVersion = 1;  // eval/METRICS.md
+inline constexpr int kResultsMetricsVersion = metrics::kVersion;  // eval/METRICS.md
 
-std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results);
+// The protocols a run scores with: `names` checked (each known, none twice; empty = all, in the
+// registry's order). Throws mdreg::Error naming an unknown or repeated one and the known ones.
+std::vector<std::string> SelectProtocols(const std::vector<std::string>& names);
+// {"version": kResultsMetricsVersion, "protocols": [{"name", "reference", "parameters"}]}: stored in
+// the results' configuration (config_json "metrics").
+Json ProtocolsJson(const std::vector<std::string>& names);
+// The summary "<protocol>.<column>" names of the protocols, in order.
+std::vector<std::string> ProtocolColumns(const std::vector<std::string>& names);
+
+std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results,
+                                  const std::vector<std::string>& protocols = {});
 
 struct RunInfo {
   std::string catalogue, catalogue_id;
@@ -31,7 +40,8 @@ struct RunInfo {
   std::string config_toml;  // written as config.toml with the results ("" = no config.toml)
   int threads = 1;
   std::string command_line;
-  bool force = false;  // replace results of another catalogue (never other files, nor the catalogue)
+  bool force = false;                  // replace results of another catalogue (never other files, nor the catalogue)
+  std::vector<std::string> protocols;  // the metrics protocols of the summary (empty = all)
 };
 
 class FileLock;  // mdreg/files.hpp

@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
   std::string catalogue_path, out_dir, config_path, scene, measures, profile;
   std::vector<double> rotations;
   std::string kind = "all";
-  std::vector<std::string> sets, plugins;
+  std::vector<std::string> sets, plugins, protocols;
   int threads = 2;
   std::uint64_t seed = 0;
   bool dump = false, quiet = false, force = false;
@@ -65,6 +65,9 @@ int main(int argc, char** argv) {
   app.add_option("--profile", profile, "default | report (the 2014 run's fixed parameters)");
   app.add_option("--set", sets, "KEY=VALUE for any configuration key (repeatable), e.g. ransac2d.model=similarity");
   app.add_option("--plugin", plugins, "shared library adding descriptors (repeatable; eval/PLUGINS.md)");
+  app.add_option("--protocol", protocols,
+                 "metrics protocol of the summary (repeatable): mdreg | auc | imc | 3dmatch (eval/METRICS.md); "
+                 "default all");
   app.add_flag("--dump-config", dump, "print the effective configuration (TOML) and exit");
   app.add_flag("--quiet", quiet, "only a progress line and the final summary");
   app.add_flag("--force", force,
@@ -101,6 +104,7 @@ int main(int argc, char** argv) {
     if (app.count("--seed")) config.Set("run.random_seed", std::to_string(seed));
     if (!measures.empty()) config.Set("run.measures", measures);
     config.Check();
+    protocols = SelectProtocols(protocols);  // an unknown name is refused before any work
     if (dump) {
       std::cout << config.ToToml();
       return 0;
@@ -197,8 +201,9 @@ int main(int argc, char** argv) {
     run.threads = threads;
     run.command_line = command_line;
     run.config_toml = toml;
+    run.protocols = protocols;
     out.Write(run, results);
-    std::cout << "\n" << SummaryTable(Summarize(results));
+    std::cout << "\n" << SummaryTable(Summarize(results, protocols));
     const std::string& shown = out.shown();
     std::cout << "\nresults: " << shown << "/results.csv, " << shown << "/summary.csv, " << shown << "/results.h5, "
               << shown << "/config.toml\n";

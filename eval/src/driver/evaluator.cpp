@@ -18,6 +18,7 @@
 #include "measures/builtin.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/geometry.hpp"
+#include "features3d/ground_truth.hpp"
 #include "metrics/metrics.hpp"
 
 namespace mdreg {
@@ -627,6 +628,11 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
           rmse[k] = eval::PointRmseM(model_points, est.at(selected[k]).T_sample_from_a, T_gt);
       });
     });
+  // The 3dmatch protocol's information matrix: the toolbox's ground-truth correspondences, sampled
+  // with a seed of their own (recorded in each row's details).
+  const std::uint64_t gt_seed = DeriveSeed(c.run.random_seed, id, -1);
+  const std::vector<Eigen::Vector3d> gt_corr = GroundTruthCorrespondences(scene.a, sample.frame, T_gt, gt_seed);
+  const metrics::Matrix6d info = metrics::InformationMatrix(gt_corr);
   for (std::size_t k = 0; k < selected.size(); ++k) {
     const int mid = selected[k];
     const eval::Estimate& e = est.at(mid);
@@ -652,6 +658,9 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       r.rre_deg = eval::RotationErrorDeg(r.T_sample_from_a.topLeftCorner<3, 3>(), T_gt.topLeftCorner<3, 3>());
       r.rte_m = eval::TranslationErrorM(r.T_sample_from_a.topRightCorner<3, 1>(), T_gt.topRightCorner<3, 1>());
       r.rmse_m = rmse[k];
+      r.superglue_error_deg = metrics::SuperGluePoseErrorDeg(r.T_sample_from_a, T_gt);
+      r.imc_error_deg = metrics::ImcPoseErrorDeg(r.T_sample_from_a, T_gt);
+      r.info_error_m2 = metrics::InformationErrorM2(r.T_sample_from_a, T_gt, info);
     }
     if (e.details.contains("ir_gt") && e.details["ir_gt"].is_number()) r.ir_gt = e.details["ir_gt"].get<double>();
     r.details = e.details;
@@ -660,6 +669,7 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
     r.details["residual_rms"] = std::isfinite(e.residual_rms) ? Json(e.residual_rms) : Json(nullptr);
     r.details["inlier_spread"] = std::isfinite(e.inlier_spread) ? Json(e.inlier_spread) : Json(nullptr);
     r.details["random_seed"] = DeriveSeed(c.run.random_seed, id, mid);
+    r.details["gt_correspondences"] = {{"count", gt_corr.size()}, {"random_seed", gt_seed}};
     out.measures.push_back(std::move(r));
   }
   out.seconds = Since(t0);

@@ -95,15 +95,96 @@ void SetAttr(H5::H5Object& o, const std::string& name, const std::string& value)
 
 }  // namespace
 
-std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results) {
+double SummaryRow::Metric(const std::string& name) const {
+  for (const metrics::Column& c : metrics)
+    if (c.name == name) return c.value;
+  return std::nan("");
+}
+
+std::vector<std::string> SelectProtocols(const std::vector<std::string>& names) {
+  std::vector<std::string> out;
+  if (names.empty()) {
+    for (const metrics::Protocol& p : metrics::Protocols()) out.push_back(p.name);
+    return out;
+  }
+  for (const std::string& n : names) {
+    try {
+      metrics::FindProtocol(n);
+    } catch (const std::invalid_argument& e) {
+      throw Error(std::string("--protocol: ") + e.what());
+    }
+    if (std::find(out.begin(), out.end(), n) != out.end()) throw Error("--protocol: '" + n + "' given twice");
+    out.push_back(n);
+  }
+  return out;
+}
+
+Json ProtocolsJson(const std::vector<std::string>& names) {
+  Json protocols = Json::array();  // in the run's order
+  for (const std::string& n : SelectProtocols(names)) {
+    const metrics::Protocol& p = metrics::FindProtocol(n);
+    Json params = Json::object();
+    for (const metrics::Parameter& q : p.parameters) params[q.name] = q.values;
+    protocols.push_back({{"name", n}, {"reference", p.reference}, {"parameters", params}});
+  }
+  return {{"version", kResultsMetricsVersion}, {"protocols", protocols}};
+}
+
+std::vector<std::string> ProtocolColumns(const std::vector<std::string>& names) {
+  std::vector<std::string> out;
+  for (const std::string& n : SelectProtocols(names))
+    for (const std::string& c : metrics::FindProtocol(n).columns) out.push_back(n + "." + c);
+  return out;
+}
+
+namespace {
+
+// What the protocols see of one row: its errors and, for mdreg's best-K columns, its details.
+metrics::PairRecord Pair(const SampleResult& s, const MeasureResult& m) {
+  metrics::PairRecord p;
+  p.scene = s.scene;
+  const MeasureInfo* info = FindMeasure(m.measure_id);
+  p.modality = !info                             ? metrics::Modality::kOther
+               : info->modality == Modality::k2D ? metrics::Modality::k2D
+               : info->modality == Modality::k3D ? metrics::Modality::k3D
+                                                 : metrics::Modality::kOther;
+  p.ok = m.ok;
+  p.pose = m.ok && m.T_sample_from_a.allFinite();
+  p.overlap = s.overlap;
+  p.rre_deg = m.rre_deg;
+  p.rte_m = m.rte_m;
+  p.rmse_m = m.rmse_m;
+  p.superglue_error_deg = m.superglue_error_deg;
+  p.imc_error_deg = m.imc_error_deg;
+  p.info_error_m2 = m.info_error_m2;
+  p.ir_gt = m.ir_gt;
+  const Json* f = m.details.contains("gt_match_fraction_px") ? &m.details["gt_match_fraction_px"] : nullptr;
+  if (f)
+    for (const char* t : {"1", "3", "5", "10"})
+      p.bestk_fraction_px.push_back(f->contains(t) && (*f)[t].is_number() ? (*f)[t].get<double>() : 0.0);
+  return p;
+}
+
+}  // namespace
+
+std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results, const std::vector<std::string>& protocols) {
+  const std::vector<std::string> selected = SelectProtocols(protocols);
   struct Key {
     std::string kind, gt;
     int id;
     bool operator<(const Key& o) const { return std::tie(kind, gt, id) < std::tie(o.kind, o.gt, o.id); }
   };
-  std::map<Key, std::vector<const MeasureResult*>> groups;
+  struct Group {
+    std::vector<const MeasureResult*> rows;
+    std::vector<metrics::PairRecord> pairs;
+  };
+  std::map<Key, Group> groups;
   for (const auto& s : results)
-    for (const auto& m : s.measures) groups[{ToString(s.kind), ToString(s.gt), m.measure_id}].push_back(&m);
+    for (const auto& m : s.measures) {
+      Group& g = groups[{ToString(s.kind), ToString(s.gt), m.measure_id}];
+      g.rows.push_back(&m);
+      g.pairs.push_back(Pair(s, m));
+    }
   auto mean = [](const std::vector<double>& v) {
     if (v.empty()) return std::nan("");
     double sum = 0;
@@ -111,35 +192,22 @@ std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results) {
     return sum / v.size();
   };
   std::vector<SummaryRow> rows;
-  for (const auto& [key, list] : groups) {
+  for (const auto& [key, group] : groups) {
     SummaryRow r;
     r.kind = key.kind;
     r.gt = key.gt;
     r.measure_id = key.id;
-    r.measure = list.front()->measure;
-    r.samples = list.size();
-    std::vector<double> abs, rates, secs, rre_ok, rte_ok, rre_all, rte_all, rmse_all, ir_all;
-    std::map<std::string, std::vector<double>> mma;
-    for (const MeasureResult* m : list) {
+    r.measure = group.rows.front()->measure;
+    r.samples = group.rows.size();
+    std::vector<double> abs, rates, secs;
+    for (const MeasureResult* m : group.rows) {
       secs.push_back(m->seconds);
-      // Every pair counts in the recalls (a failure as NaN: wrong at every threshold).
-      rre_all.push_back(m->rre_deg);
-      rte_all.push_back(m->rte_m);
-      rmse_all.push_back(m->rmse_m);
-      ir_all.push_back(m->ir_gt);
-      const Json* f = m->details.contains("gt_match_fraction_px") ? &m->details["gt_match_fraction_px"] : nullptr;
-      for (const char* t : {"1", "3", "5", "10"}) {
-        const bool have = f && f->contains(t) && (*f)[t].is_number();
-        mma[t].push_back(have ? (*f)[t].get<double>() : 0.0);  // no correspondence: no accurate one
-      }
       if (!m->ok) {
         ++r.failures;
         continue;
       }
       if (std::isfinite(m->abs_error_deg)) abs.push_back(m->abs_error_deg);
       rates.push_back(m->inlier_rate);
-      if (std::isfinite(m->rre_deg)) rre_ok.push_back(m->rre_deg);
-      if (std::isfinite(m->rte_m)) rte_ok.push_back(m->rte_m);
     }
     r.mean_abs = mean(abs);
     r.median_abs = Quantile(abs, 0.5);
@@ -147,30 +215,9 @@ std::vector<SummaryRow> Summarize(const std::vector<SampleResult>& results) {
     r.max_abs = abs.empty() ? std::nan("") : *std::max_element(abs.begin(), abs.end());
     r.mean_inlier_rate = mean(rates);
     r.median_seconds = Quantile(secs, 0.5);
-    r.mean_rre_deg = mean(rre_ok);
-    r.median_rre_deg = Quantile(rre_ok, 0.5);
-    r.max_rre_deg = rre_ok.empty() ? std::nan("") : *std::max_element(rre_ok.begin(), rre_ok.end());
-    r.mean_rte_m = mean(rte_ok);
-    // A measure whose ok rows carry no pose at all (an outside angle or homography) has no recall,
-    // rather than a recall of 0; a failure still counts as not registered.
-    const bool poses = !rre_ok.empty() || r.failures == r.samples;
-    r.rr_1deg_2cm = poses ? eval::RegistrationRecall(rre_all, rte_all, 1.0, 0.02) : std::nan("");
-    r.rr_15deg_30cm = poses ? eval::RegistrationRecall(rre_all, rte_all, 15.0, 0.30) : std::nan("");
-    r.rr_rmse_20cm = poses ? eval::FractionBelow(rmse_all, 0.2) : std::nan("");
-    r.maa_rot_10deg = poses ? metrics::RotationAccuracy10Deg(rre_all) : std::nan("");
-    const MeasureInfo* info = FindMeasure(key.id);
-    const bool is3d = info && info->modality == Modality::k3D;
-    const bool is2d = info && info->modality == Modality::k2D;
-    r.fmr = std::nan("");
-    if (is3d) {
-      std::vector<double> recalled;
-      for (double ir : ir_all) recalled.push_back(ir > 0.05 ? 1.0 : 0.0);  // NaN (no correspondence): not recalled
-      r.fmr = mean(recalled);
-    }
-    r.mma_1px = is2d ? mean(mma["1"]) : std::nan("");
-    r.mma_3px = is2d ? mean(mma["3"]) : std::nan("");
-    r.mma_5px = is2d ? mean(mma["5"]) : std::nan("");
-    r.mma_10px = is2d ? mean(mma["10"]) : std::nan("");
+    for (const std::string& name : selected)
+      for (const metrics::Column& c : metrics::FindProtocol(name).summarize(group.pairs))
+        r.metrics.push_back({name + "." + c.name, c.value});
     rows.push_back(r);
   }
   std::sort(rows.begin(), rows.end(), [](const SummaryRow& a, const SummaryRow& b) {
@@ -193,7 +240,8 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
   std::ostringstream csv;
   csv << "scene,sample,gt,rotation_deg,reference_angle_deg,measure_id,measure,computed_rotation_deg,error_deg,"
          "abs_error_deg,correspondences,inliers,inlier_rate,iterations,seconds,status,reason,sample_seconds,"
-         "kind,overlap,view_angle_deg,gt_translation_m,rre_deg,rte_m,rmse_m,ir_gt\n";
+         "kind,overlap,view_angle_deg,gt_translation_m,rre_deg,rte_m,rmse_m,ir_gt,superglue_error_deg,imc_error_deg,"
+         "info_error_m2\n";
   for (const Row& r : rows) {
     const MeasureResult& m = *r.m;
     csv << Csv(r.s->scene) << "," << Csv(r.s->sample) << "," << ToString(r.s->gt) << "," << Num(r.s->rotation_deg, 4)
@@ -203,24 +251,25 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         << Num(m.seconds, 4) << "," << (m.ok ? "ok" : "failed") << "," << Csv(m.reason) << "," << Num(r.s->seconds, 4)
         << "," << ToString(r.s->kind) << "," << Num(r.s->overlap, 6) << "," << Num(r.s->view_angle_deg, 6) << ","
         << Num(r.s->gt_translation_m, 6) << "," << Num(m.rre_deg, 8) << "," << Num(m.rte_m, 8) << ","
-        << Num(m.rmse_m, 8) << "," << Num(m.ir_gt, 6) << "\n";
+        << Num(m.rmse_m, 8) << "," << Num(m.ir_gt, 6) << "," << Num(m.superglue_error_deg, 8) << ","
+        << Num(m.imc_error_deg, 8) << "," << Num(m.info_error_m2, 10) << "\n";
   }
   WriteFileChecked(dir + "/results.csv", csv.str(), shown + "/results.csv");
   // summary.csv
-  const std::vector<SummaryRow> summary = Summarize(results);
+  const std::vector<SummaryRow> summary = Summarize(results, info.protocols);
+  const std::vector<std::string> metric_columns = ProtocolColumns(info.protocols);
   std::ostringstream sum;
   sum << "gt,measure_id,measure,samples,failures,mean_abs_error_deg,median_abs_error_deg,p90_abs_error_deg,"
-         "max_abs_error_deg,mean_inlier_rate,median_seconds,kind,mean_rre_deg,median_rre_deg,max_rre_deg,mean_rte_m,"
-         "rr_1deg_2cm,rr_15deg_30cm,rr_rmse_20cm,maa_rot_10deg,fmr,mma_1px,mma_3px,mma_5px,mma_10px,metrics_version\n";
-  for (const SummaryRow& r : summary)
+         "max_abs_error_deg,mean_inlier_rate,median_seconds,kind";
+  for (const std::string& c : metric_columns) sum << "," << c;
+  sum << ",metrics_version\n";
+  for (const SummaryRow& r : summary) {
     sum << r.gt << "," << r.measure_id << "," << r.measure << "," << r.samples << "," << r.failures << ","
         << Num(r.mean_abs) << "," << Num(r.median_abs) << "," << Num(r.p90_abs) << "," << Num(r.max_abs) << ","
-        << Num(r.mean_inlier_rate, 4) << "," << Num(r.median_seconds, 4) << "," << r.kind << ","
-        << Num(r.mean_rre_deg, 8) << "," << Num(r.median_rre_deg, 8) << "," << Num(r.max_rre_deg, 8) << ","
-        << Num(r.mean_rte_m, 8) << "," << Num(r.rr_1deg_2cm, 4) << "," << Num(r.rr_15deg_30cm, 4) << ","
-        << Num(r.rr_rmse_20cm, 4) << "," << Num(r.maa_rot_10deg, 4) << "," << Num(r.fmr, 4) << "," << Num(r.mma_1px, 4)
-        << "," << Num(r.mma_3px, 4) << "," << Num(r.mma_5px, 4) << "," << Num(r.mma_10px, 4) << ","
-        << kResultsMetricsVersion << "\n";
+        << Num(r.mean_inlier_rate, 4) << "," << Num(r.median_seconds, 4) << "," << r.kind;
+    for (const std::string& c : metric_columns) sum << "," << Num(r.Metric(c), 8);
+    sum << "," << kResultsMetricsVersion << "\n";
+  }
   WriteFileChecked(dir + "/summary.csv", sum.str(), shown + "/summary.csv");
   // results.h5
   {
@@ -255,12 +304,14 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       SetAttr(root, "command_line", info.command_line);
       {
         H5::DataSet d = f.createDataSet("config_json", VarString(), H5::DataSpace(H5S_SCALAR));
-        d.write(info.config.dump(), VarString());
+        Json config = info.config;
+        config["metrics"] = ProtocolsJson(info.protocols);
+        d.write(config.dump(), VarString());
       }
       H5::Group g = f.createGroup("rows");
       std::vector<std::string> scene, sample, gt, measure, status, reason, details;
       std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H, overlap, view_angle, gt_t, rre, rte,
-          rmse, ir;
+          rmse, ir, sg_err, imc_err, info_err;
       std::vector<std::string> kind;
       std::vector<long long> mid, corr, inl, iters;
       for (const Row& r : rows) {
@@ -288,6 +339,9 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         rte.push_back(m.rte_m);
         rmse.push_back(m.rmse_m);
         ir.push_back(m.ir_gt);
+        sg_err.push_back(m.superglue_error_deg);
+        imc_err.push_back(m.imc_error_deg);
+        info_err.push_back(m.info_error_m2);
         mid.push_back(m.measure_id);
         corr.push_back(static_cast<long long>(m.correspondences));
         inl.push_back(static_cast<long long>(m.inliers));
@@ -324,6 +378,9 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       WriteNumbers(g, "rte_m", rte);
       WriteNumbers(g, "rmse_m", rmse);
       WriteNumbers(g, "ir_gt", ir);
+      WriteNumbers(g, "superglue_error_deg", sg_err);
+      WriteNumbers(g, "imc_error_deg", imc_err);
+      WriteNumbers(g, "info_error_m2", info_err);
       hsize_t n = rows.size();
       hsize_t dt[3] = {n, 4, 4}, dh[3] = {n, 3, 3};
       H5::DataSet dT = g.createDataSet("T_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dt));
@@ -333,10 +390,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       H5::Group sg = f.createGroup("summary");
       std::vector<std::string> sgt, smeasure, skind;
       std::map<std::string, std::vector<double>> smetric;  // every name present even with no row
-      for (const char* name :
-           {"mean_rre_deg", "median_rre_deg", "max_rre_deg", "mean_rte_m", "rr_1deg_2cm", "rr_15deg_30cm",
-            "rr_rmse_20cm", "maa_rot_10deg", "fmr", "mma_1px", "mma_3px", "mma_5px", "mma_10px"})
-        smetric[name];
+      for (const std::string& name : metric_columns) smetric[name];
       std::vector<long long> sid, ssamples, sfail;
       std::vector<double> smean, smed, sp90, smax, srate, ssec;
       for (const SummaryRow& r : summary) {
@@ -352,20 +406,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         srate.push_back(r.mean_inlier_rate);
         ssec.push_back(r.median_seconds);
         skind.push_back(r.kind);
-        for (const auto& [name, value] : {std::pair<const char*, double>{"mean_rre_deg", r.mean_rre_deg},
-                                          {"median_rre_deg", r.median_rre_deg},
-                                          {"max_rre_deg", r.max_rre_deg},
-                                          {"mean_rte_m", r.mean_rte_m},
-                                          {"rr_1deg_2cm", r.rr_1deg_2cm},
-                                          {"rr_15deg_30cm", r.rr_15deg_30cm},
-                                          {"rr_rmse_20cm", r.rr_rmse_20cm},
-                                          {"maa_rot_10deg", r.maa_rot_10deg},
-                                          {"fmr", r.fmr},
-                                          {"mma_1px", r.mma_1px},
-                                          {"mma_3px", r.mma_3px},
-                                          {"mma_5px", r.mma_5px},
-                                          {"mma_10px", r.mma_10px}})
-          smetric[name].push_back(value);
+        for (const std::string& name : metric_columns) smetric[name].push_back(r.Metric(name));
       }
       WriteStrings(sg, "gt", sgt);
       WriteNumbers(sg, "measure_id", sid);
@@ -665,17 +706,41 @@ std::string Figure10Table(const SampleResult& r) {
 std::string SummaryTable(const std::vector<SummaryRow>& rows) {
   std::ostringstream s;
   char line[256];
-  std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s %9s %9s %7s\n", "kind", "gt",
-                "measure", "samples", "fail", "mean|err|", "median", "p90", "max", "inliers", "median_s", "mean_rre",
-                "mean_rte", "rr_1/2");
+  std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s\n", "kind", "gt", "measure",
+                "samples", "fail", "mean|err|", "median", "p90", "max", "inliers", "median_s");
   s << line;
   for (const SummaryRow& r : rows) {
-    std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f %9s %9s %7s\n", r.kind.c_str(),
+    std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f\n", r.kind.c_str(),
                   r.gt.c_str(), r.measure.c_str(), r.samples, r.failures, Num(r.mean_abs, 4).c_str(),
                   Num(r.median_abs, 4).c_str(), Num(r.p90_abs, 4).c_str(), Num(r.max_abs, 4).c_str(),
-                  Num(r.mean_inlier_rate, 3).c_str(), r.median_seconds, Num(r.mean_rre_deg, 4).c_str(),
-                  Num(r.mean_rte_m, 4).c_str(), Num(r.rr_1deg_2cm, 3).c_str());
+                  Num(r.mean_inlier_rate, 3).c_str(), r.median_seconds);
     s << line;
+  }
+  if (rows.empty()) return s.str();
+  // Then one table per protocol, its columns under its name (a column per value, 4 decimals).
+  std::vector<std::string> protocols;
+  for (const metrics::Column& c : rows.front().metrics) {
+    const std::string p = c.name.substr(0, c.name.find('.'));
+    if (std::find(protocols.begin(), protocols.end(), p) == protocols.end()) protocols.push_back(p);
+  }
+  for (const std::string& p : protocols) {
+    s << "\nprotocol " << p << " (eval/METRICS.md)\n";
+    std::snprintf(line, sizeof line, "%-9s %-9s %-9s", "kind", "gt", "measure");
+    s << line;
+    for (const metrics::Column& c : rows.front().metrics)
+      if (c.name.compare(0, p.size() + 1, p + ".") == 0) s << " " << std::string(c.name, p.size() + 1);
+    s << "\n";
+    for (const SummaryRow& r : rows) {
+      std::snprintf(line, sizeof line, "%-9s %-9s %-9s", r.kind.c_str(), r.gt.c_str(), r.measure.c_str());
+      s << line;
+      for (const metrics::Column& c : r.metrics)
+        if (c.name.compare(0, p.size() + 1, p + ".") == 0) {
+          const std::string name(c.name, p.size() + 1);
+          std::snprintf(line, sizeof line, " %*s", static_cast<int>(name.size()), Num(c.value, 4).c_str());
+          s << line;
+        }
+      s << "\n";
+    }
   }
   return s.str();
 }

@@ -44,8 +44,11 @@ namespace {
 bool Registered(const PairRecord& p) { return p.ok && p.pose && p.info_error_m2 <= kMaxRmseM * kMaxRmseM; }
 
 std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
-  bool any_info = false;
-  for (const PairRecord& p : pairs) any_info |= std::isfinite(p.info_error_m2) || !p.ok;
+  // Defined when every estimate is a pose with its error: a pose without one (an outside method's,
+  // or a row of metrics_version 1) or an angle-only estimate makes the columns empty, never a failure.
+  bool any_info = !pairs.empty();
+  for (const PairRecord& p : pairs)
+    if (p.ok && !(p.pose && std::isfinite(p.info_error_m2))) any_info = false;
   std::vector<Column> out;
   // rr is the success rate per scene, averaged over scenes (evaluate.m's mean(totalRecall)).
   for (const Column& c : detail::SuccessColumns(pairs, Registered, true))
@@ -61,7 +64,10 @@ const Protocol& ThreeDMatchProtocol() {
       "andyzeng/3dmatch-toolbox f6496fd5aaa36c971de36b456843266e6d8a196a evaluation/geometric-registration/"
       "getGtInfoLog.m, mrEvaluateRegistration.m; prs-eth/OverlapPredator 8c78f125fc58d62ad7d149adf1fed43ed54937e4 "
       "lib/benchmark.py computeTransformationErr, evaluate_registration, benchmark",
-      {{"max_rmse_m", {kMaxRmseM}}, {"correspondence_distance_m", {0.006}}, {"max_correspondences", {5000}}},
+      {{"max_rmse_m", {kMaxRmseM}},
+       {"grid_m", {kInfoGridM}},
+       {"correspondence_distance_m", {kInfoCorrespondenceM}},
+       {"max_correspondences", {static_cast<double>(kInfoMaxCorrespondences)}}},
       Summarize);
   return p;
 }
