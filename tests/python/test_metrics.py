@@ -96,6 +96,21 @@ def view_catalogue(tmp_path_factory, catalogue):
     return cat
 
 
+def _t_estimates(path, r, method, rows):
+    """An estimates file of T rows: the given rows' estimates of Results r, as method."""
+    with open(path, "w") as f:
+        f.write("sample,method," + ",".join(f"T{i}{j}" for i in range(3) for j in range(4)) + "\n")
+        for i in rows:
+            values = ",".join(repr(float(v)) for v in r.T_sample_from_a[i][:3].ravel())
+            f.write(f"{r.rows['scene'][i]}/{r.rows['sample'][i]},{method},{values}\n")
+    return path
+
+
+def _score(cat, est, out, *extra):
+    cmd = [sys.executable, "-m", "mdreg", "score", "--catalogue", cat, "--estimates", est, "--out", out, *extra]
+    return run(cmd, env=ENV)
+
+
 def _eval(cat, out, *extra):
     return run(
         [tool("mdreg-eval"), "--catalogue", cat, "--out", out, "--kind", "view", "--measures", "SIFT,FPFH,MDv+"]
@@ -161,35 +176,10 @@ def test_batch_and_score_write_the_protocols_asked_for(view_catalogue, tmp_path)
     (sub,) = [d for d in out.iterdir() if d.is_dir() and d.name != "parts"] or [out]
     s = mdreg.Results(sub).summary
     assert "imc.maa_10deg" in s and "auc.auc_5deg" not in s and "mdreg.rr_1deg_2cm" not in s
-    est = tmp_path / "est.csv"
     r = mdreg.Results(sub)
-    with open(est, "w") as f:
-        f.write("sample,method," + ",".join(f"T{i}{j}" for i in range(3) for j in range(4)) + "\n")
-        for i in range(len(r)):
-            T = r.T_sample_from_a[i]
-            f.write(
-                f"{r.rows['scene'][i]}/{r.rows['sample'][i]},copy,"
-                + ",".join(repr(float(v)) for v in T[:3].ravel())
-                + "\n"
-            )
+    est = _t_estimates(tmp_path / "est.csv", r, "copy", range(len(r)))
     sc = tmp_path / "s"
-    run(
-        [
-            sys.executable,
-            "-m",
-            "mdreg",
-            "score",
-            "--catalogue",
-            view_catalogue,
-            "--estimates",
-            est,
-            "--out",
-            sc,
-            "--protocol",
-            "auc",
-        ],
-        env=ENV,
-    )
+    _score(view_catalogue, est, sc, "--protocol", "auc")
     s = mdreg.Results(sc).summary
     assert "auc.auc_5deg" in s and "imc.maa_10deg" not in s and math.isfinite(s["auc.auc_5deg"][0])
 
@@ -224,3 +214,35 @@ def test_metrics_version_1_summaries_read_under_the_new_names(view_catalogue, tm
 
 
 V1_CHECKED = ("mdreg.rr_1deg_2cm", "mdreg.mean_rre_all_deg", "mdreg.fmr_bestk", "mdreg.rot_acc_10deg")
+
+
+def test_score_rescores_the_rows_of_version_1_results_it_merges(view_catalogue, tmp_path):
+    """Rows of metrics_version 1 carry no protocol errors: score computes auc's and imc's from their T
+    and the ground truth (the evaluator's own numbers); 3dmatch's columns stay empty, not failures."""
+    v2 = tmp_path / "v2"
+    _eval(view_catalogue, v2)
+    v1 = tmp_path / "v1"
+    shutil.copytree(v2, v1)
+    with h5py.File(v1 / "results.h5", "a") as f:
+        for name in ("superglue_error_deg", "imc_error_deg", "info_error_m2"):
+            del f["rows"][name]
+        f.attrs["metrics_version"] = 1
+    r = mdreg.Results(v2)
+    est = _t_estimates(tmp_path / "est.csv", r, "outside", [0])
+    out = tmp_path / "merged"
+    _score(view_catalogue, est, out, "--merge-into", v1)
+    got = mdreg.Results(out)
+    for i in range(len(r)):
+        j = [
+            k
+            for k in range(len(got))
+            if got.rows["measure"][k] == r.rows["measure"][i] and got.rows["sample"][k] == r.rows["sample"][i]
+        ][0]
+        for name in ("superglue_error_deg", "imc_error_deg"):
+            assert got.rows[name][j] == pytest.approx(r.rows[name][i], abs=1e-9, nan_ok=True), name
+        assert math.isnan(got.rows["info_error_m2"][j])
+    s, s2 = got.summary, r.summary
+    for m in ("SIFT", "FPFH", "MDv+"):
+        a, b = list(s["measure"]).index(m), list(s2["measure"]).index(m)
+        assert s["auc.auc_10deg"][a] == pytest.approx(s2["auc.auc_10deg"][b], abs=1e-12)
+        assert math.isnan(s["3dmatch.rr"][a])
