@@ -26,6 +26,7 @@ fraction_below = _metrics.fraction_below
 registration_recall = _metrics.registration_recall
 rotation_accuracy_10deg = _metrics.rotation_accuracy_10deg
 match_accuracy = _metrics.match_accuracy
+inlier_ratio = _metrics.inlier_ratio
 protocols = _metrics.protocols
 summarize = _metrics.summarize
 

@@ -399,7 +399,16 @@ def _sample_json(info: SampleInfo, truth: Optional[_Truth]) -> Dict[str, Any]:
 
 
 _SAMPLE_METRICS = ("overlap", "view_angle_deg", "gt_translation_m")
-_ROW_METRICS = ("rre_deg", "rte_m", "rmse_m", "ir_gt", "superglue_error_deg", "imc_error_deg", "info_error_m2")
+_ROW_METRICS = (
+    "rre_deg",
+    "rte_m",
+    "rmse_m",
+    "ir_gt",
+    "superglue_error_deg",
+    "imc_error_deg",
+    "info_error_m2",
+    "ir_mutual",
+)
 
 
 def _truths(catalogue_path: str, f: EstimatesFile, infos: Dict[str, SampleInfo]) -> Dict[str, _Truth]:

@@ -189,7 +189,8 @@ Json ResultToJson(const SampleResult& r) {
                         {"ir_gt", Number(m.ir_gt)},
                         {"superglue_error_deg", Number(m.superglue_error_deg)},
                         {"imc_error_deg", Number(m.imc_error_deg)},
-                        {"info_error_m2", Number(m.info_error_m2)}});
+                        {"info_error_m2", Number(m.info_error_m2)},
+                        {"ir_mutual", Number(m.ir_mutual)}});
   }
   j["measures"] = measures;
   return j;
@@ -245,6 +246,7 @@ SampleResult ResultFromJson(const Json& j) {
         m.imc_error_deg = Number(mj.at("imc_error_deg"));
         m.info_error_m2 = Number(mj.at("info_error_m2"));
       }
+      if (mj.contains("ir_mutual")) m.ir_mutual = Number(mj.at("ir_mutual"));
       r.measures.push_back(std::move(m));
     }
     return r;
@@ -322,6 +324,7 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("superglue_error_deg", &MeasureResult::superglue_error_deg, "auc protocol's pose error (deg)")
       .def_readonly("imc_error_deg", &MeasureResult::imc_error_deg, "imc protocol's pose error (deg)")
       .def_readonly("info_error_m2", &MeasureResult::info_error_m2, "3dmatch protocol's information-matrix error (m^2)")
+      .def_readonly("ir_mutual", &MeasureResult::ir_mutual, "3dmatch protocol's IR over all mutual matches (3D)")
       .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })
       .def_property_readonly("H_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.H_sample_from_a); })
       .def_property_readonly(

@@ -63,6 +63,8 @@ metrics::PairRecord PairFromDict(const pyb::dict& d, std::size_t index) {
       r.info_error_m2 = number();
     else if (k == "ir_gt")
       r.ir_gt = number();
+    else if (k == "ir_mutual")
+      r.ir_mutual = number();
     else if (k == "bestk_fraction_px")
       r.bestk_fraction_px = value.cast<std::vector<double>>();
     else
@@ -129,6 +131,7 @@ void DefineMetrics(pyb::module_& parent) {
   m.def("registration_recall", &metrics::RegistrationRecall, pyb::arg("rre_deg"), pyb::arg("rte_m"),
         pyb::arg("max_rre_deg"), pyb::arg("max_rte_m"));
   m.def("rotation_accuracy_10deg", &metrics::RotationAccuracy10Deg, pyb::arg("rre_deg"));
+  m.def("inlier_ratio", &metrics::InlierRatio, pyb::arg("distances_m"), pyb::arg("tau1_m") = metrics::kInlierDistanceM);
   m.def("match_accuracy", &metrics::MatchAccuracy, pyb::arg("errors_px"), pyb::arg("thresholds_px"));
   m.def(
       "protocols",

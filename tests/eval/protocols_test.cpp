@@ -18,7 +18,8 @@
 //            octave-cli on the fixture's points; prs-eth/OverlapPredator
 //            8c78f125fc58d62ad7d149adf1fed43ed54937e4, lib/benchmark.py computeTransformationErr
 //            and evaluate_registration per scene (a failure: no estimate in the log), then the
-//            mean over scenes (run_predator.py).
+//            mean over scenes (run_predator.py); lib/benchmark_utils.py fmr_wrt_inlier_ratio and
+//            scripts/evaluate_predator.py lines 110-113 for IR and FMR (run_predator_fmr.py).
 // Command: SG=... IMC=... PRED=... TB=... PYTHON=.venv/bin/python tests/eval/reference/run.sh
 // Each test names the rule changes tried that make it fail (eval/METRICS.md, "Conformance").
 #include <gtest/gtest.h>
@@ -113,6 +114,16 @@ std::vector<Eigen::Vector3d> Correspondences(int i, int n = 25) {
   }
   return q;
 }
+// |T_gt a - b| of pair i's mutual matches (m): 40 draws from seed 200 + i; pair 5 has none.
+std::vector<double> MatchDistances(int i, int n = 40) {
+  if (i == 5) return {};
+  SplitMix64 g(200 + i);
+  const double scale = g.Uniform(0.1, 1.5);
+  std::vector<double> d;
+  for (int k = 0; k < n; ++k) d.push_back(g.Uniform(0.0, 1.0) * scale);
+  return d;
+}
+
 // The fixture's pairs as protocol records: scene, ok and pose, RRE and RTE.
 std::vector<PairRecord> Records(const std::vector<FixturePair>& pairs) {
   std::vector<PairRecord> records;
@@ -400,6 +411,32 @@ TEST(Protocols, ThreeDMatchMatchesToolboxAndPredator) {
   edge.info_error_m2 = InformationErrorM2(off, Eigen::Matrix4d::Identity(), InformationMatrix(Correspondences(98, 1)));
   EXPECT_EQ(edge.info_error_m2, 0.04000000000000001);
   EXPECT_EQ(ValueOf(FindProtocol("3dmatch").summarize({edge}), "rr"), 1.0);  // Predator's recall: 1.0
+}
+
+// IR and FMR over all mutual matches, per scene then averaged (run_predator_fmr.py: Predator's
+// lib/benchmark_utils.py fmr_wrt_inlier_ratio and the IR lines of scripts/evaluate_predator.py).
+// IR's < 0.1 made <=, FMR's > 0.05 made >=, or pooling over pairs: each fails here.
+TEST(Protocols, ThreeDMatchInlierRatioAndFmrMatchPredator) {
+  std::vector<PairRecord> records;
+  for (const FixturePair& f : PosePairs()) {
+    PairRecord r;
+    r.scene = f.scene;
+    r.modality = Modality::k3D;
+    r.ok = r.pose = true;  // every pair has its matches scored, as in the reference
+    r.info_error_m2 = 0;
+    const std::vector<double> d = MatchDistances(static_cast<int>(records.size()));
+    r.ir_mutual = d.empty() ? 0.0 : InlierRatio(d);  // the evaluator's rule for no match
+    records.push_back(r);
+  }
+  const std::vector<Column> cols = FindProtocol("3dmatch").summarize(records);
+  EXPECT_NEAR(ValueOf(cols, "ir"), 0.1870238095238095, kTol);
+  EXPECT_NEAR(ValueOf(cols, "fmr"), 0.861904761904762, kTol);
+  // get_inlier_ratio: (dist < 0.1).mean(), strict.
+  EXPECT_DOUBLE_EQ(InlierRatio({0.1, 0.05, 0.2}), 1.0 / 3.0);
+  EXPECT_TRUE(std::isnan(InlierRatio({})));
+  // A 2D measure has no 3D IR: the columns are empty.
+  for (PairRecord& r : records) r.modality = Modality::k2D;
+  EXPECT_TRUE(std::isnan(ValueOf(FindProtocol("3dmatch").summarize(records), "fmr")));
 }
 
 }  // namespace

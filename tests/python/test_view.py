@@ -387,6 +387,11 @@ def test_view_rows_carry_the_metrics_and_rotation_rows_keep_the_angle(view_resul
     for col in ("auc.auc_5deg", "imc.maa_10deg", "3dmatch.rr"):
         assert 0 < s[col][k[0]] <= 1, col
     assert s["3dmatch.rr"][k[0]] == 1.0 and s["3dmatch.median_rre_deg"][k[0]] < 0.1
+    # IR and FMR over all mutual matches: 3D measures only.
+    assert 0 < s["3dmatch.fmr"][fpfh] <= 1 and 0 < s["3dmatch.ir"][fpfh] <= 1 and np.isnan(s["3dmatch.fmr"][sift])
+    f3d = view & (rows["measure"] == "FPFH")
+    assert ((rows["ir_mutual"][f3d] >= 0) & (rows["ir_mutual"][f3d] <= 1)).all()
+    assert np.isnan(rows["ir_mutual"][view & (rows["measure"] == "SIFT")]).all()
     with h5py.File(out / "results.h5") as f:
         assert f.attrs["metrics_version"] == 2
         config = json.loads(f["config_json"][()])

@@ -68,6 +68,7 @@ struct MeasureResult {
   double superglue_error_deg = std::numeric_limits<double>::quiet_NaN();  // auc
   double imc_error_deg = std::numeric_limits<double>::quiet_NaN();        // imc
   double info_error_m2 = std::numeric_limits<double>::quiet_NaN();        // 3dmatch
+  double ir_mutual = std::numeric_limits<double>::quiet_NaN();            // 3dmatch: IR over all mutual matches (3D)
   Json details = Json::object();
 };
 

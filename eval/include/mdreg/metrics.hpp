@@ -44,6 +44,11 @@ Matrix6d InformationMatrix(const std::vector<Eigen::Vector3d>& correspondences);
 // The toolbox's transformation error (an approximate squared RMSE of the correspondences, m^2):
 // e = [t; q_xyz] of inv(T_gt) T_est (q with w >= 0), e^T info e / info(0, 0). NaN without a pose.
 double InformationErrorM2(const Eigen::Matrix4d& T_est, const Eigen::Matrix4d& T_gt, const Matrix6d& info);
+// 3dmatch: the inlier ratio of a pair's matches, the fraction of distances |T_gt a - b| below
+// tau1_m (strict, as Predator's (dist < 0.1).mean()). NaN for no match.
+inline constexpr double kInlierDistanceM = 0.1;  // tau1
+inline constexpr double kFmrInlierRatio = 0.05;  // tau2: FMR counts IR > tau2
+double InlierRatio(const std::vector<double>& distances_m, double tau1_m = kInlierDistanceM);
 
 // ---- Aggregates ----------------------------------------------------------------------------------
 
@@ -82,6 +87,7 @@ struct PairRecord {
   double superglue_error_deg = kNaN;  // SuperGluePoseErrorDeg
   double imc_error_deg = kNaN;        // ImcPoseErrorDeg
   double info_error_m2 = kNaN;        // InformationErrorM2
+  double ir_mutual = kNaN;            // InlierRatio over all mutual matches (3D measures)
   // mdreg's ground-truth checks of the measure's best-K correspondences (eval/METRICS.md):
   double ir_gt = kNaN;
   std::vector<double> bestk_fraction_px;  // within 1, 3, 5, 10 px (2D; empty: no correspondence)

@@ -461,6 +461,19 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
             r.seconds = Since(tm);  // the fit (matching ran above, for all of them at once)
             if (evidence) r.evidence = Evidence3D(keypoints_a, keypoints_b, m3.at(mid));
             ScoreMatches3D(&r, keypoints_a, keypoints_b, m3.at(mid), T_gt);
+            // The 3dmatch protocol's IR: over every mutual match of the keypoints, before any cut.
+            if (T_gt.allFinite()) {
+              eval::Match3DOptions all = c.match3d;
+              all.lowe_ratio = 0;
+              all.best_k = 0;
+              all.reciprocal = true;
+              std::vector<double> d;
+              for (const eval::Correspondence& m : eval::MatchFeatures3D(*model3, *p3, mid, all))
+                d.push_back((T_gt.topLeftCorner<3, 3>() * keypoints_a.at(m.a).cast<double>() +
+                             T_gt.topRightCorner<3, 1>() - keypoints_b.at(m.b).cast<double>())
+                                .norm());
+              r.details["ir_mutual"] = {{"matches", d.size()}, {"ir", d.empty() ? 0.0 : metrics::InlierRatio(d)}};
+            }
             return r;
           });
           if (info.seconds.contains(name) && info.seconds[name].is_number())
@@ -663,6 +676,8 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       r.info_error_m2 = metrics::InformationErrorM2(r.T_sample_from_a, T_gt, info);
     }
     if (e.details.contains("ir_gt") && e.details["ir_gt"].is_number()) r.ir_gt = e.details["ir_gt"].get<double>();
+    if (e.details.contains("ir_mutual") && e.details["ir_mutual"]["ir"].is_number())
+      r.ir_mutual = e.details["ir_mutual"]["ir"].get<double>();
     r.details = e.details;
     r.details["keypoints_a"] = e.keypoints_a;
     r.details["keypoints_b"] = e.keypoints_b;

@@ -157,6 +157,7 @@ metrics::PairRecord Pair(const SampleResult& s, const MeasureResult& m) {
   p.superglue_error_deg = m.superglue_error_deg;
   p.imc_error_deg = m.imc_error_deg;
   p.info_error_m2 = m.info_error_m2;
+  p.ir_mutual = m.ir_mutual;
   p.ir_gt = m.ir_gt;
   const Json* f = m.details.contains("gt_match_fraction_px") ? &m.details["gt_match_fraction_px"] : nullptr;
   if (f)
@@ -241,7 +242,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
   csv << "scene,sample,gt,rotation_deg,reference_angle_deg,measure_id,measure,computed_rotation_deg,error_deg,"
          "abs_error_deg,correspondences,inliers,inlier_rate,iterations,seconds,status,reason,sample_seconds,"
          "kind,overlap,view_angle_deg,gt_translation_m,rre_deg,rte_m,rmse_m,ir_gt,superglue_error_deg,imc_error_deg,"
-         "info_error_m2\n";
+         "info_error_m2,ir_mutual\n";
   for (const Row& r : rows) {
     const MeasureResult& m = *r.m;
     csv << Csv(r.s->scene) << "," << Csv(r.s->sample) << "," << ToString(r.s->gt) << "," << Num(r.s->rotation_deg, 4)
@@ -252,7 +253,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         << "," << ToString(r.s->kind) << "," << Num(r.s->overlap, 6) << "," << Num(r.s->view_angle_deg, 6) << ","
         << Num(r.s->gt_translation_m, 6) << "," << Num(m.rre_deg, 8) << "," << Num(m.rte_m, 8) << ","
         << Num(m.rmse_m, 8) << "," << Num(m.ir_gt, 6) << "," << Num(m.superglue_error_deg, 8) << ","
-        << Num(m.imc_error_deg, 8) << "," << Num(m.info_error_m2, 10) << "\n";
+        << Num(m.imc_error_deg, 8) << "," << Num(m.info_error_m2, 10) << "," << Num(m.ir_mutual, 6) << "\n";
   }
   WriteFileChecked(dir + "/results.csv", csv.str(), shown + "/results.csv");
   // summary.csv
@@ -311,7 +312,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       H5::Group g = f.createGroup("rows");
       std::vector<std::string> scene, sample, gt, measure, status, reason, details;
       std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H, overlap, view_angle, gt_t, rre, rte,
-          rmse, ir, sg_err, imc_err, info_err;
+          rmse, ir, sg_err, imc_err, info_err, ir_mutual;
       std::vector<std::string> kind;
       std::vector<long long> mid, corr, inl, iters;
       for (const Row& r : rows) {
@@ -342,6 +343,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
         sg_err.push_back(m.superglue_error_deg);
         imc_err.push_back(m.imc_error_deg);
         info_err.push_back(m.info_error_m2);
+        ir_mutual.push_back(m.ir_mutual);
         mid.push_back(m.measure_id);
         corr.push_back(static_cast<long long>(m.correspondences));
         inl.push_back(static_cast<long long>(m.inliers));
@@ -381,6 +383,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       WriteNumbers(g, "superglue_error_deg", sg_err);
       WriteNumbers(g, "imc_error_deg", imc_err);
       WriteNumbers(g, "info_error_m2", info_err);
+      WriteNumbers(g, "ir_mutual", ir_mutual);
       hsize_t n = rows.size();
       hsize_t dt[3] = {n, 4, 4}, dh[3] = {n, 3, 3};
       H5::DataSet dT = g.createDataSet("T_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dt));

@@ -39,6 +39,11 @@ double InformationErrorM2(const Eigen::Matrix4d& T_est, const Eigen::Matrix4d& T
   return er.dot(info * er) / info(0, 0);
 }
 
+double InlierRatio(const std::vector<double>& distances_m, double tau1_m) {
+  if (distances_m.empty()) return kNaN;
+  return FractionBelow(distances_m, tau1_m);
+}
+
 namespace {
 
 bool Registered(const PairRecord& p) { return p.ok && p.pose && p.info_error_m2 <= kMaxRmseM * kMaxRmseM; }
@@ -53,6 +58,26 @@ std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
   // rr is the success rate per scene, averaged over scenes (evaluate.m's mean(totalRecall)).
   for (const Column& c : detail::SuccessColumns(pairs, Registered, true))
     out.push_back({c.name == "success" ? "rr" : c.name, any_info ? c.value : kNaN});
+  // IR and FMR over all mutual matches (3D measures), per scene then the mean over scenes
+  // (Predator's evaluate_predator.py); a failed pair has IR 0.
+  // Defined for 3D measures whose every estimate has its IR (a failure counts IR 0; rows without one,
+  // of metrics_version 1 or outside methods, make the columns empty).
+  bool is3d = !pairs.empty() && pairs.front().modality == Modality::k3D;
+  for (const PairRecord& p : pairs)
+    if (p.ok && !std::isfinite(p.ir_mutual)) is3d = false;
+  std::vector<double> ir, fmr;
+  for (const auto& [scene, group] : detail::ByScene(pairs)) {
+    std::vector<double> irs, recalled;
+    for (const PairRecord* p : group) {
+      const double v = std::isfinite(p->ir_mutual) ? p->ir_mutual : 0.0;
+      irs.push_back(v);
+      recalled.push_back(v > kFmrInlierRatio ? 1.0 : 0.0);
+    }
+    ir.push_back(detail::Mean(irs));
+    fmr.push_back(detail::Mean(recalled));
+  }
+  out.push_back({"ir", is3d ? detail::Mean(ir) : kNaN});
+  out.push_back({"fmr", is3d ? detail::Mean(fmr) : kNaN});
   return out;
 }
 
@@ -67,7 +92,9 @@ const Protocol& ThreeDMatchProtocol() {
       {{"max_rmse_m", {kMaxRmseM}},
        {"grid_m", {kInfoGridM}},
        {"correspondence_distance_m", {kInfoCorrespondenceM}},
-       {"max_correspondences", {static_cast<double>(kInfoMaxCorrespondences)}}},
+       {"max_correspondences", {static_cast<double>(kInfoMaxCorrespondences)}},
+       {"ir_tau1_m", {kInlierDistanceM}},
+       {"fmr_tau2", {kFmrInlierRatio}}},
       Summarize);
   return p;
 }

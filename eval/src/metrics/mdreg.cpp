@@ -20,7 +20,7 @@ namespace {
 constexpr double kMaxRreDeg = 1.0, kMaxRteM = 0.02;       // rr_1deg_2cm, and the success of this protocol
 constexpr double kLooseRreDeg = 15.0, kLooseRteM = 0.30;  // rr_15deg_30cm
 constexpr double kMaxRmseM = 0.2;                         // rr_exact_rmse_20cm (strict)
-constexpr double kFmrInlierRatio = 0.05;                  // fmr_bestk: ir_gt > 0.05
+constexpr double kFmrBestkInlierRatio = 0.05;             // fmr_bestk: ir_gt > 0.05
 
 bool Registered(const PairRecord& p) { return p.rre_deg <= kMaxRreDeg && p.rte_m <= kMaxRteM; }
 
@@ -32,8 +32,8 @@ std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
     rre_all.push_back(p.rre_deg);
     rte_all.push_back(p.rte_m);
     rmse_all.push_back(p.rmse_m);
-    recalled.push_back(p.ir_gt > kFmrInlierRatio ? 1.0 : 0.0);  // NaN (no correspondence): not recalled
-    for (std::size_t t = 0; t < 4; ++t)                         // no correspondence: no accurate one
+    recalled.push_back(p.ir_gt > kFmrBestkInlierRatio ? 1.0 : 0.0);  // NaN (no correspondence): not recalled
+    for (std::size_t t = 0; t < 4; ++t)                              // no correspondence: no accurate one
       mma[t].push_back(t < p.bestk_fraction_px.size() && std::isfinite(p.bestk_fraction_px[t]) ? p.bestk_fraction_px[t]
                                                                                                : 0.0);
     if (!p.ok) {
@@ -76,7 +76,7 @@ const Protocol& MdregProtocol() {
                            {{"rr_deg_m", {kMaxRreDeg, kMaxRteM, kLooseRreDeg, kLooseRteM}},
                             {"max_exact_rmse_m", {kMaxRmseM}},
                             {"rot_acc_thresholds_deg", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10}},
-                            {"fmr_bestk_min_inlier_ratio", {kFmrInlierRatio}},
+                            {"fmr_bestk_min_inlier_ratio", {kFmrBestkInlierRatio}},
                             {"mma_bestk_thresholds_px", {1, 3, 5, 10}},
                             {"success_max_rre_deg_rte_m", {kMaxRreDeg, kMaxRteM}}},
                            Summarize);

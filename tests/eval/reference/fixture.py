@@ -66,3 +66,12 @@ def correspondences(i, n=25):
         z = g.uniform(1.0, 5.0)
         pts.append([x, y, z])
     return np.array(pts)
+
+
+def match_distances(i, n=40):
+    """|T_gt a - b| of pair i's mutual matches (metres): n draws from seed 200 + i, pair 5 without a match."""
+    if i == 5:
+        return np.zeros(0)
+    g = SplitMix64(200 + i)
+    scale = g.uniform(0.1, 1.5)
+    return np.array([g.uniform(0.0, 1.0) * scale for _ in range(n)])

@@ -15,6 +15,9 @@ mkdir -p "$REF"/superglue/models "$REF"/predator/lib
 git --git-dir="$SG" show HEAD:models/utils.py >"$REF"/superglue/models/utils.py
 touch "$REF"/superglue/models/__init__.py "$REF"/predator/lib/__init__.py
 git --git-dir="$PRED" show HEAD:lib/benchmark.py >"$REF"/predator/lib/benchmark.py
+git --git-dir="$PRED" show HEAD:lib/benchmark_utils.py >"$REF"/predator/lib/benchmark_utils.py
+# evaluate_predator.py's IR and FMR loop over the scenes (lines 110-113), run as it stands.
+git --git-dir="$PRED" show HEAD:scripts/evaluate_predator.py | sed -n 110,113p | sed 's/^        //' >"$REF"/predator_evaluate_lines.py
 rm -rf "$REF"/imc && mkdir -p "$REF"/imc && git --git-dir="$IMC" archive HEAD utils third_party/utils | tar -x -C "$REF"/imc
 [ -d "$REF"/site/nibabel ] || "$PY" -m pip install -q --target "$REF"/site nibabel
 cp "$HERE"/fixture.py "$HERE"/stubs.py "$REF"/
@@ -31,4 +34,4 @@ with open('points.txt', 'w') as f:
   echo '  fprintf(out, "%.17g ", covMat'"'"'); fprintf(out, "\n");'
   echo 'end'; echo 'fclose(out);'; } >"$REF"/toolbox_info.m
 (cd "$REF" && octave-cli --no-gui -q toolbox_info.m)
-for r in superglue imc predator; do (cd "$REF" && "$PY" "$HERE/run_$r.py"); done
+for r in superglue imc predator predator_fmr; do (cd "$REF" && "$PY" "$HERE/run_$r.py"); done
