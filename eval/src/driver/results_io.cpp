@@ -709,14 +709,19 @@ std::string Figure10Table(const SampleResult& r) {
 std::string SummaryTable(const std::vector<SummaryRow>& rows) {
   std::ostringstream s;
   char line[256];
-  std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s\n", "kind", "gt", "measure",
-                "samples", "fail", "mean|err|", "median", "p90", "max", "inliers", "median_s");
+  // The mdreg protocol's headline at the end, as before metrics_version 2 (empty without it):
+  // mean_rre and mean_rte over every pair with an estimate, rr_1/2 = mdreg.rr_1deg_2cm.
+  std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7s %5s %9s %9s %9s %9s %8s %9s %9s %9s %7s\n", "kind", "gt",
+                "measure", "samples", "fail", "mean|err|", "median", "p90", "max", "inliers", "median_s", "mean_rre",
+                "mean_rte", "rr_1/2");
   s << line;
   for (const SummaryRow& r : rows) {
-    std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f\n", r.kind.c_str(),
+    std::snprintf(line, sizeof line, "%-9s %-9s %-9s %7zu %5zu %9s %9s %9s %9s %8s %9.3f %9s %9s %7s\n", r.kind.c_str(),
                   r.gt.c_str(), r.measure.c_str(), r.samples, r.failures, Num(r.mean_abs, 4).c_str(),
                   Num(r.median_abs, 4).c_str(), Num(r.p90_abs, 4).c_str(), Num(r.max_abs, 4).c_str(),
-                  Num(r.mean_inlier_rate, 3).c_str(), r.median_seconds);
+                  Num(r.mean_inlier_rate, 3).c_str(), r.median_seconds,
+                  Num(r.Metric("mdreg.mean_rre_all_deg"), 4).c_str(), Num(r.Metric("mdreg.mean_rte_all_m"), 4).c_str(),
+                  Num(r.Metric("mdreg.rr_1deg_2cm"), 3).c_str());
     s << line;
   }
   if (rows.empty()) return s.str();
