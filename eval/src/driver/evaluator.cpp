@@ -18,6 +18,7 @@
 #include "measures/builtin.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/geometry.hpp"
+#include "features3d/ground_truth.hpp"
 #include "metrics/metrics.hpp"
 
 namespace mdreg {
@@ -460,6 +461,19 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
             r.seconds = Since(tm);  // the fit (matching ran above, for all of them at once)
             if (evidence) r.evidence = Evidence3D(keypoints_a, keypoints_b, m3.at(mid));
             ScoreMatches3D(&r, keypoints_a, keypoints_b, m3.at(mid), T_gt);
+            // The 3dmatch protocol's IR: over every mutual match of the keypoints, before any cut.
+            if (T_gt.allFinite()) {
+              eval::Match3DOptions all = c.match3d;
+              all.lowe_ratio = 0;
+              all.best_k = 0;
+              all.reciprocal = true;
+              std::vector<double> d;
+              for (const eval::Correspondence& m : eval::MatchFeatures3D(*model3, *p3, mid, all))
+                d.push_back((T_gt.topLeftCorner<3, 3>() * keypoints_a.at(m.a).cast<double>() +
+                             T_gt.topRightCorner<3, 1>() - keypoints_b.at(m.b).cast<double>())
+                                .norm());
+              r.details["ir_mutual"] = {{"matches", d.size()}, {"ir", d.empty() ? 0.0 : metrics::InlierRatio(d)}};
+            }
             return r;
           });
           if (info.seconds.contains(name) && info.seconds[name].is_number())
@@ -627,6 +641,11 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
           rmse[k] = eval::PointRmseM(model_points, est.at(selected[k]).T_sample_from_a, T_gt);
       });
     });
+  // The 3dmatch protocol's information matrix: the toolbox's ground-truth correspondences, sampled
+  // with a seed of their own (recorded in each row's details).
+  const std::uint64_t gt_seed = DeriveSeed(c.run.random_seed, id, -1);
+  const std::vector<Eigen::Vector3d> gt_corr = GroundTruthCorrespondences(scene.a, sample.frame, T_gt, gt_seed);
+  const metrics::Matrix6d info = metrics::InformationMatrix(gt_corr);
   for (std::size_t k = 0; k < selected.size(); ++k) {
     const int mid = selected[k];
     const eval::Estimate& e = est.at(mid);
@@ -652,14 +671,20 @@ SampleResult Evaluator::Impl::Evaluate(const SceneRecord& scene, const SampleRec
       r.rre_deg = eval::RotationErrorDeg(r.T_sample_from_a.topLeftCorner<3, 3>(), T_gt.topLeftCorner<3, 3>());
       r.rte_m = eval::TranslationErrorM(r.T_sample_from_a.topRightCorner<3, 1>(), T_gt.topRightCorner<3, 1>());
       r.rmse_m = rmse[k];
+      r.superglue_error_deg = metrics::SuperGluePoseErrorDeg(r.T_sample_from_a, T_gt);
+      r.imc_error_deg = metrics::ImcPoseErrorDeg(r.T_sample_from_a, T_gt);
+      r.info_error_m2 = metrics::InformationErrorM2(r.T_sample_from_a, T_gt, info);
     }
     if (e.details.contains("ir_gt") && e.details["ir_gt"].is_number()) r.ir_gt = e.details["ir_gt"].get<double>();
+    if (e.details.contains("ir_mutual") && e.details["ir_mutual"]["ir"].is_number())
+      r.ir_mutual = e.details["ir_mutual"]["ir"].get<double>();
     r.details = e.details;
     r.details["keypoints_a"] = e.keypoints_a;
     r.details["keypoints_b"] = e.keypoints_b;
     r.details["residual_rms"] = std::isfinite(e.residual_rms) ? Json(e.residual_rms) : Json(nullptr);
     r.details["inlier_spread"] = std::isfinite(e.inlier_spread) ? Json(e.inlier_spread) : Json(nullptr);
     r.details["random_seed"] = DeriveSeed(c.run.random_seed, id, mid);
+    r.details["gt_correspondences"] = {{"count", gt_corr.size()}, {"random_seed", gt_seed}};
     out.measures.push_back(std::move(r));
   }
   out.seconds = Since(t0);
