@@ -102,10 +102,18 @@ def evaluate_task(
                 f"{catalogue_path} on worker {socket.gethostname()} is catalogue {found}, not the client's "
                 f"{catalogue_id}: every worker must see the client's catalogue file at the same path"
             )
-        for k in [k for k in _WORKER_STATE if k[:2] == ("catalogue", catalogue_path)]:
+        for k in [k for k in _WORKER_STATE if k[0] in ("catalogue", "scene") and k[1] == catalogue_path]:
             del _WORKER_STATE[k]
         _WORKER_STATE[cat_key] = catalogue
-    result = evaluator.evaluate_sample(catalogue, sample_id)
+    # One scene's frames held at a time, as mdreg-eval holds them: tasks come scene by scene, and
+    # reading A again for every sample cost 3-5 % of a sample's time.
+    scene_name = sample_id.split("/", 1)[0]
+    scene_key = ("scene", catalogue_path, catalogue_id)
+    held = _WORKER_STATE.get(scene_key)
+    if held is None or held[0] != scene_name:
+        _WORKER_STATE.pop(scene_key, None)  # the old frames go before the new ones are read
+        held = _WORKER_STATE[scene_key] = (scene_name, catalogue.load_scene(scene_name))
+    result = evaluator.evaluate(held[1], catalogue.load_sample(sample_id))
     return dict(
         sample_id=sample_id,
         catalogue_id=catalogue_id,
