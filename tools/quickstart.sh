@@ -8,14 +8,10 @@ BUILD=${MDREG_BUILD_DIR:-$ROOT/build}
 OUT=${MDREG_QUICKSTART_OUT:-$ROOT/out/quickstart}
 TIMES=$(mktemp)
 trap 'rm -f "$TIMES"' EXIT
-started=$(date +%s%3N)
-step_start=$started
-step_done() {  # step_done NAME: the seconds since the previous step ended
-  local now
-  now=$(date +%s%3N)
-  printf '%s\t%d.%d\n' "$1" $(((now - step_start) / 1000)) $(((now - step_start) % 1000 / 100)) >>"$TIMES"
-  step_start=$now
-}
+STEP_TIMES=$TIMES
+# shellcheck source=tools/steps.sh
+. "$ROOT/tools/steps.sh"
+started=$step_start
 MDREG_SETUP_TIMES=$TIMES "$ROOT/tools/setup.sh"
 step_start=$(date +%s%3N)
 BIN=$BUILD/bin
@@ -37,7 +33,6 @@ if [ -x "$BIN/mdreg-eval" ]; then
   echo "results: $OUT/results (results.csv, summary.csv, results.h5, config.toml)"
 fi
 echo "catalogue: $CAT"
-now=$(date +%s%3N)
-printf '%s\t%d.%d\n' total $(((now - started) / 1000)) $(((now - started) % 1000 / 100)) >>"$TIMES"
+step_line total "$started"
 echo "time per step (s):"
 while IFS=$'\t' read -r name seconds; do printf '  %-34s %7s\n' "$name" "$seconds"; done <"$TIMES"

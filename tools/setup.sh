@@ -26,14 +26,9 @@ APT_PACKAGES=(
 [ $TESTS = 0 ] || APT_PACKAGES+=(libgtest-dev chromium clang-format)
 
 log() { printf '[setup] %s\n' "$*" >&2; }
-step_start=$(date +%s%3N)
-step_done() {  # step_done NAME: the seconds since the previous step ended, to MDREG_SETUP_TIMES
-  local now
-  now=$(date +%s%3N)
-  [ -z "${MDREG_SETUP_TIMES:-}" ] || printf '%s\t%d.%d\n' "$1" $(((now - step_start) / 1000)) \
-    $(((now - step_start) % 1000 / 100)) >>"$MDREG_SETUP_TIMES"
-  step_start=$now
-}
+STEP_TIMES=${MDREG_SETUP_TIMES:-}
+# shellcheck source=tools/steps.sh
+. "$ROOT/tools/steps.sh"
 
 missing=()
 for p in "${APT_PACKAGES[@]}"; do

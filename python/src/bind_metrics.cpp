@@ -3,6 +3,8 @@
 #include <pybind11/stl.h>
 
 #include <cmath>
+#include <map>
+#include <string>
 
 #include "convert.hpp"
 #include "mdreg/metrics.hpp"
@@ -29,12 +31,24 @@ std::vector<Eigen::Vector3d> Points(pyb::handle obj, const char* what) {
   return out;
 }
 
+// PairRecord's number fields by name (None reads as NaN).
+const std::map<std::string, double metrics::PairRecord::*> kNumberFields = {
+    {"overlap", &metrics::PairRecord::overlap},
+    {"rre_deg", &metrics::PairRecord::rre_deg},
+    {"rte_m", &metrics::PairRecord::rte_m},
+    {"rmse_m", &metrics::PairRecord::rmse_m},
+    {"superglue_error_deg", &metrics::PairRecord::superglue_error_deg},
+    {"imc_error_deg", &metrics::PairRecord::imc_error_deg},
+    {"info_error_m2", &metrics::PairRecord::info_error_m2},
+    {"ir_gt", &metrics::PairRecord::ir_gt},
+    {"ir_mutual", &metrics::PairRecord::ir_mutual},
+};
+
 // One pair from a dict with PairRecord's field names; an unknown key is an error naming it.
 metrics::PairRecord PairFromDict(const pyb::dict& d, std::size_t index) {
   metrics::PairRecord r;
   for (const auto& [key, value] : d) {
     const std::string k = pyb::str(key);
-    auto number = [&] { return value.is_none() ? metrics::kNaN : value.cast<double>(); };
     if (k == "scene")
       r.scene = value.cast<std::string>();
     else if (k == "modality") {
@@ -47,24 +61,8 @@ metrics::PairRecord PairFromDict(const pyb::dict& d, std::size_t index) {
       r.ok = value.cast<bool>();
     else if (k == "pose")
       r.pose = value.cast<bool>();
-    else if (k == "overlap")
-      r.overlap = number();
-    else if (k == "rre_deg")
-      r.rre_deg = number();
-    else if (k == "rte_m")
-      r.rte_m = number();
-    else if (k == "rmse_m")
-      r.rmse_m = number();
-    else if (k == "superglue_error_deg")
-      r.superglue_error_deg = number();
-    else if (k == "imc_error_deg")
-      r.imc_error_deg = number();
-    else if (k == "info_error_m2")
-      r.info_error_m2 = number();
-    else if (k == "ir_gt")
-      r.ir_gt = number();
-    else if (k == "ir_mutual")
-      r.ir_mutual = number();
+    else if (const auto field = kNumberFields.find(k); field != kNumberFields.end())
+      r.*(field->second) = value.is_none() ? metrics::kNaN : value.cast<double>();
     else if (k == "bestk_fraction_px")
       r.bestk_fraction_px = value.cast<std::vector<double>>();
     else

@@ -61,19 +61,13 @@ bool Succeeded(const PairRecord& p) { return p.superglue_error_deg <= kSuccessMa
 
 std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
   std::vector<double> errors;
-  bool any_pose = false;
-  for (const PairRecord& p : pairs) {
-    errors.push_back(p.ok && p.pose ? p.superglue_error_deg : kInf);  // a failure: infinite
-    any_pose |= p.pose;
-  }
-  const bool undefined =
-      pairs.empty() || (!any_pose && std::any_of(pairs.begin(), pairs.end(), [](const PairRecord& p) { return p.ok; }));
+  for (const PairRecord& p : pairs) errors.push_back(p.ok && p.pose ? p.superglue_error_deg : kInf);  // failure: inf
   std::vector<double> aucs = PoseAuc(errors, kThresholdsDeg);
   std::vector<Column> out;
   for (std::size_t i = 0; i < kThresholdsDeg.size(); ++i)
-    out.push_back({"auc_" + std::to_string(static_cast<int>(kThresholdsDeg[i])) + "deg", undefined ? kNaN : aucs[i]});
-  for (Column c : detail::SuccessColumns(pairs, Succeeded, false)) out.push_back({c.name, undefined ? kNaN : c.value});
-  return out;
+    out.push_back({"auc_" + std::to_string(static_cast<int>(kThresholdsDeg[i])) + "deg", aucs[i]});
+  for (const Column& c : detail::SuccessColumns(pairs, Succeeded, false)) out.push_back(c);
+  return detail::PosesUndefined(pairs) ? detail::NanColumns(out) : out;
 }
 
 }  // namespace

@@ -58,12 +58,9 @@ bool Covisible(const PairRecord& p) { return !std::isfinite(p.overlap) || p.over
 std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
   std::vector<double> maa5, maa10;
   std::vector<PairRecord> kept;
-  bool any_pose = false, any_ok = false;
   for (const auto& [scene, group] : detail::ByScene(pairs)) {
     std::vector<double> errors;
     for (const PairRecord* p : group) {
-      any_pose |= p->pose;
-      any_ok |= p->ok;
       if (!Covisible(*p)) continue;
       kept.push_back(*p);
       // A failure: IMC's err_q = pi, err_t = pi / 2, 180 deg, beyond every threshold.
@@ -73,12 +70,9 @@ std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
     maa5.push_back(detail::Mean(std::vector<double>(acc.begin(), acc.begin() + 5)));
     maa10.push_back(detail::Mean(acc));
   }
-  const bool undefined = pairs.empty() || (!any_pose && any_ok);
-  std::vector<Column> out = {{"maa_5deg", undefined ? kNaN : detail::Mean(maa5)},
-                             {"maa_10deg", undefined ? kNaN : detail::Mean(maa10)}};
-  for (const Column& c : detail::SuccessColumns(kept, Succeeded, true))
-    out.push_back({c.name, undefined ? kNaN : c.value});
-  return out;
+  std::vector<Column> out = {{"maa_5deg", detail::Mean(maa5)}, {"maa_10deg", detail::Mean(maa10)}};
+  for (const Column& c : detail::SuccessColumns(kept, Succeeded, true)) out.push_back(c);
+  return detail::PosesUndefined(pairs) ? detail::NanColumns(out) : out;
 }
 
 }  // namespace

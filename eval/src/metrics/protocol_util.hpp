@@ -18,6 +18,12 @@ std::map<std::string, std::vector<const PairRecord*>> ByScene(const std::vector<
 std::vector<Column> SuccessColumns(const std::vector<PairRecord>& pairs, bool (*success)(const PairRecord&),
                                    bool per_scene);
 
+// True when the pairs give the pose columns nothing to score: there are none, or some were
+// estimated and none of them has a pose; each such column is then NaN (NanColumns).
+bool PosesUndefined(const std::vector<PairRecord>& pairs);
+// The same columns, every value NaN.
+std::vector<Column> NanColumns(std::vector<Column> columns);
+
 // A protocol with its columns taken from what summarize returns for no pair.
 Protocol MakeProtocol(std::string name, std::string reference, std::vector<Parameter> parameters,
                       std::vector<Column> (*summarize)(const std::vector<PairRecord>&));

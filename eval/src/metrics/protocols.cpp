@@ -107,5 +107,17 @@ std::vector<Column> SuccessColumns(const std::vector<PairRecord>& pairs, bool (*
           {"median_rte_m", MeanFinite(median_rte)}};
 }
 
+bool PosesUndefined(const std::vector<PairRecord>& pairs) {
+  const auto any = [&](bool PairRecord::*flag) {
+    return std::any_of(pairs.begin(), pairs.end(), [&](const PairRecord& p) { return p.*flag; });
+  };
+  return pairs.empty() || (!any(&PairRecord::pose) && any(&PairRecord::ok));
+}
+
+std::vector<Column> NanColumns(std::vector<Column> columns) {
+  for (Column& c : columns) c.value = kNaN;
+  return columns;
+}
+
 }  // namespace detail
 }  // namespace mdreg::metrics
