@@ -9,6 +9,7 @@ Pure-Python parts (numpy and h5py only):
 With the native module ``mdreg._core`` (``mdreg.has_core()``):
     ingest, rotate, verify   what ``mdreg-dataset ingest|rotate|verify`` does, with progress
     load_pcd, save_pcd       organized PCD files as mdreg.Frame
+    register, Registrar      register two RGB-D frames, no catalogue needed (mdreg.register)
 ``mdreg._core`` (internal) also holds NativeFrame, NativeCatalogue, NativeIntrinsics and
 NativeSampleInfo, the C++ twins the evaluator uses; the public names are ``mdreg.Frame``,
 ``mdreg.Catalogue``, ``mdreg.Intrinsics`` and ``mdreg.SampleInfo``.
@@ -22,6 +23,7 @@ from .errors import Error
 from .catalogue import Catalogue, Frame, Intrinsics, Sample, SampleInfo, Scene
 from .results import Results, MEASURES
 from .plugins import load_plugin, measures, register_descriptor2d, register_descriptor3d
+from .register import Registrar, frame_from_arrays, register, register_sample
 
 __all__ = [
     "Catalogue",
@@ -29,15 +31,19 @@ __all__ = [
     "Frame",
     "Intrinsics",
     "MEASURES",
+    "Registrar",
     "Results",
     "Sample",
     "SampleInfo",
     "Scene",
+    "frame_from_arrays",
     "has_core",
     "ingest",
     "load_pcd",
     "load_plugin",
     "measures",
+    "register",
+    "register_sample",
     "register_descriptor2d",
     "register_descriptor3d",
     "rotate",

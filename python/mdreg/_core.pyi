@@ -224,7 +224,62 @@ class SampleResult:
 class Evaluator:
     def __init__(self, options: Optional[EvalOptions] = None, threads: int = 1) -> None: ...
     def evaluate(self, scene: SceneRecord, sample: SampleRecord) -> SampleResult: ...
-    def evaluate_sample(self, catalogue: NativeCatalogue, sample_id: str) -> SampleResult: ...
+    class MeasureEstimate:
+    measure_id: int
+    measure: str
+    modality: str
+    ok: bool
+    reason: str
+    has_pose: bool
+    T_b_from_a: np.ndarray
+    H_b_from_a: np.ndarray
+    rotation_deg: float
+    keypoints_a: int
+    keypoints_b: int
+    correspondences: int
+    inliers: int
+    inlier_rate: float
+    iterations: int
+    seconds: float
+    residual_rms: float
+    inlier_spread: float
+    random_seed: int
+    matches_px: Tuple[np.ndarray, np.ndarray]
+    matches_m: Tuple[np.ndarray, np.ndarray]
+    details: Dict[str, Any]
+
+class Registration:
+    ok: bool
+    reason: str
+    pose_from: str
+    T_b_from_a: np.ndarray
+    measures: Dict[str, MeasureEstimate]
+    seed_key: str
+    random_seed: int
+    motion: str
+    provenance: Dict[str, Any]
+    seconds: float
+    def to_json(self) -> str: ...
+    def __getitem__(self, name: str) -> MeasureEstimate: ...
+
+class PreparedModel:
+    frame: NativeFrame
+    seconds: float
+
+class Registrar:
+    measures: List[str]
+    def __init__(self, options: EvalOptions, threads: int = 1, pose_from: str = "") -> None: ...
+    def prepare(self, a: NativeFrame) -> PreparedModel: ...
+    def register(
+        self,
+        model: PreparedModel,
+        b: NativeFrame,
+        seed_key: str = "register",
+        motion: str = "6dof",
+        image_mask: Optional[np.ndarray] = None,
+    ) -> Registration: ...
+
+def evaluate_sample(self, catalogue: NativeCatalogue, sample_id: str) -> SampleResult: ...
     def clear_cache(self) -> None: ...
 
 def evaluate_sample(

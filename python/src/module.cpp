@@ -1,5 +1,5 @@
 // mdreg._core: one binding file per C++ module (bind_dataset.cpp, bind_eval.cpp, bind_plugins.cpp,
-// bind_metrics.cpp).
+// bind_metrics.cpp, bind_register.cpp).
 #include <pybind11/pybind11.h>
 
 #include <exception>
@@ -15,6 +15,7 @@ void DefineDataset(pyb::module_& m);
 void DefineEval(pyb::module_& m);
 void DefinePlugins(pyb::module_& m);
 void DefineMetrics(pyb::module_& m);
+void DefineRegister(pyb::module_& m);
 #endif
 }  // namespace mdreg::py
 
@@ -43,5 +44,6 @@ PYBIND11_MODULE(_core, m) {
   mdreg::py::DefineEval(m);
   mdreg::py::DefinePlugins(m);
   mdreg::py::DefineMetrics(m);
+  mdreg::py::DefineRegister(m);
 #endif
 }

@@ -342,7 +342,8 @@ def test_the_readme_tour_runs_as_written(tmp_path):
             (scratch / "est.csv").write_text(block.text)
     # Every tool the tour presents ran: the blocks were found where this test looks for them.
     ran = "".join(b.text for b in blocks if b.line in outputs)
-    for tool in ("mdreg-dataset", "mdreg-eval", "import-tum", "mdreg batch", "mdreg score", "mdreg-capture"):
+    tools = ("mdreg-dataset", "mdreg-eval", "import-tum", "mdreg batch", "mdreg score", "mdreg-capture")
+    for tool in (*tools, "mdreg.register", "mdreg-eval register"):
         assert tool in ran, f"no block of the tour ran {tool}"
     check_quoted_figures(blocks, outputs)
     shutil.rmtree(scratch)  # over a GB (catalogues, an .oni, recordings); a failed run keeps it

@@ -14,6 +14,8 @@
 #include "mdreg/geometry.hpp"
 #include "mdreg/noise.hpp"
 #include "mdreg/pcd_io.hpp"
+#include "mdreg/register.hpp"
+#include "mdreg/score.hpp"
 #include "mdreg/synth.hpp"
 #include "mdreg/view.hpp"
 #include "test_data.hpp"
@@ -269,6 +271,125 @@ TEST(Evaluator, FarRoomSceneStaysBoundedAndAccurate) {
   ASSERT_TRUE(plus.ok) << plus.reason;
   // Measured 0.002-0.010 deg on this room at 0/20/45 deg; 2D votes carry it where 3D is coarse.
   EXPECT_LT(plus.abs_error_deg, 0.05);
+}
+
+// ---- Register (mdreg/register.hpp): two frames in, no ground truth; Score is its own step ----
+
+// Equal element by element, NaN equal to NaN.
+bool SameBits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  if (a.rows() != b.rows() || a.cols() != b.cols()) return false;
+  for (Eigen::Index i = 0; i < a.size(); ++i)
+    if (!(a(i) == b(i) || (std::isnan(a(i)) && std::isnan(b(i))))) return false;
+  return true;
+}
+
+// Details without their timings (every key naming seconds, and prepare3d's stage times).
+Json Untimed(const Json& j) {
+  if (j.is_object()) {
+    Json out = Json::object();
+    for (const auto& [k, v] : j.items())
+      if (k.find("seconds") == std::string::npos && k != "prepare3d") out[k] = Untimed(v);
+    return out;
+  }
+  if (j.is_array()) {
+    Json out = Json::array();
+    for (const Json& v : j) out.push_back(Untimed(v));
+    return out;
+  }
+  return j;
+}
+
+RegisterOptions Only(const std::string& measures, int threads = 1) {
+  RegisterOptions o;
+  o.config.Set("run.measures", measures);
+  o.threads = threads;
+  return o;
+}
+
+TEST(Register, TwoFramesGiveTheViewsPoseWithoutItsGroundTruth) {
+  const Fixture f = MakeView(15, -10, 0.1);
+  const Registration r = Register(f.scene.a, f.sample.frame, Only("SIFT,FPFH,MD2dR,MDv+", 2));
+  ASSERT_TRUE(r.ok) << r.reason;
+  EXPECT_EQ(r.pose_from, "MDv+");
+  EXPECT_LT(Geodesic(r.T_b_from_a, f.sample.T_sample_from_a), 0.1);
+  EXPECT_LT((r.T_b_from_a.topRightCorner<3, 1>() - f.sample.T_sample_from_a.topRightCorner<3, 1>()).norm(), 0.005);
+  ASSERT_EQ(r.measures.size(), 4u);
+  for (const MeasureEstimate& m : r.measures) {
+    EXPECT_TRUE(m.ok && m.has_pose) << m.measure << ": " << m.reason;
+    EXPECT_GT(m.inliers, 0u) << m.measure;
+    EXPECT_LE(m.inliers, m.correspondences) << m.measure;
+  }
+  EXPECT_FALSE(r.Find("SIFT")->match_px_a.empty());
+  EXPECT_FALSE(r.Find("FPFH")->match_m_a.empty());
+  const Json j = ToJson(r);
+  EXPECT_EQ(j["measures"].size(), 4u);
+  EXPECT_TRUE(j["measures"][0]["H_b_from_a"][0][0].is_null()) << "NaN is null";
+  EXPECT_EQ(j["provenance"]["seed_key"], "register");
+  // Results do not depend on the thread count.
+  const Registration one = Register(f.scene.a, f.sample.frame, Only("SIFT,FPFH,MD2dR,MDv+", 1));
+  EXPECT_TRUE(SameBits(one.T_b_from_a, r.T_b_from_a));
+}
+
+TEST(Register, APreparedModelServesManyFramesAndOnlyItsOwnRegistrar) {
+  const Fixture view = MakeView(-20, 5, -0.1);
+  const Fixture rotated = Make(30);
+  const RegisterOptions o = Only("ORB,SHOT352,MDv+");
+  const Registrar reg(o);
+  const PreparedModel model = reg.PrepareModel(view.scene.a);
+  for (const Frame* b : {&view.sample.frame, &rotated.sample.frame}) {
+    const Registration once = reg.Register(model, *b);
+    const Registration alone = Register(view.scene.a, *b, o);
+    EXPECT_EQ(once.ok, alone.ok);
+    EXPECT_TRUE(SameBits(once.T_b_from_a, alone.T_b_from_a));
+    for (std::size_t k = 0; k < once.measures.size(); ++k)
+      EXPECT_EQ(once.measures[k].inliers, alone.measures[k].inliers) << once.measures[k].measure;
+  }
+  const Registrar other(o);
+  EXPECT_THROW(
+      {
+        try {
+          other.Register(model, view.sample.frame);
+        } catch (const Error& e) {
+          EXPECT_NE(std::string(e.what()).find("another Registrar"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      Error);
+  PairOptions bad_mask;
+  bad_mask.image_mask.assign(10, 1);
+  EXPECT_THROW(reg.Register(model, view.sample.frame, bad_mask), Error);
+  RegisterOptions pose_from = o;
+  pose_from.pose_from = "SIFT";  // not selected
+  EXPECT_THROW(Registrar{pose_from}, Error);
+}
+
+TEST(Register, EvaluateIsRegisterThenScore) {
+  for (const Fixture& f : {Make(30), MakeView(15, -10, 0.1)}) {
+    Evaluator ev(EvalConfig::Defaults(), 2);
+    const SampleResult evaluated = ev.Evaluate(f.scene, f.sample);
+    RegisterOptions o;
+    o.threads = 1;
+    const Registrar reg(o);
+    const SampleResult scored =
+        Score(f.scene, f.sample, reg.Register(reg.PrepareModel(f.scene.a), f.sample.frame, PairOptionsFor(f.sample)));
+    ASSERT_EQ(evaluated.measures.size(), scored.measures.size());
+    for (std::size_t k = 0; k < scored.measures.size(); ++k) {
+      const MeasureResult& a = evaluated.measures[k];
+      const MeasureResult& b = scored.measures[k];
+      EXPECT_EQ(a.ok, b.ok) << b.measure;
+      EXPECT_TRUE(SameBits(a.T_sample_from_a, b.T_sample_from_a)) << b.measure;
+      EXPECT_TRUE(SameBits(a.H_sample_from_a, b.H_sample_from_a)) << b.measure;
+      const Eigen::Vector4d ea(a.rre_deg, a.rte_m, a.ir_gt, a.error_deg), eb(b.rre_deg, b.rte_m, b.ir_gt, b.error_deg);
+      EXPECT_TRUE(SameBits(ea, eb)) << b.measure;
+      EXPECT_EQ(Untimed(a.details).dump(), Untimed(b.details).dump()) << b.measure;
+    }
+    // A registration made for another motion model is not scored against this sample.
+    PairOptions wrong = PairOptionsFor(f.sample);
+    wrong.motion = wrong.motion == MotionModel::kSixDof ? MotionModel::kInPlane : MotionModel::kSixDof;
+    RegisterOptions sift = Only("SIFT");
+    const Registrar r2(sift);
+    EXPECT_THROW(Score(f.scene, f.sample, r2.Register(r2.PrepareModel(f.scene.a), f.sample.frame, wrong)), Error);
+  }
 }
 
 }  // namespace

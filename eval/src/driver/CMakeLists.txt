@@ -1,5 +1,5 @@
 # The evaluator library (configuration, orchestration, results) and mdreg-eval.
-add_library(mdreg_eval STATIC config.cpp evaluator.cpp results_io.cpp)
+add_library(mdreg_eval STATIC config.cpp register.cpp score.cpp evaluator.cpp results_io.cpp)
 target_include_directories(mdreg_eval PUBLIC ${CMAKE_SOURCE_DIR}/eval/include ${CMAKE_SOURCE_DIR}/eval/src)
 target_include_directories(mdreg_eval SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(mdreg_eval PUBLIC mdreg_core mdreg_features2d mdreg_features3d mdreg_fusion mdreg_measures
@@ -13,7 +13,7 @@ add_library(mdreg_omp_inline OBJECT omp_inline.cpp)
 set_target_properties(mdreg_omp_inline PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_link_libraries(mdreg_omp_inline INTERFACE ${CMAKE_DL_LIBS})
 
-add_executable(mdreg-eval eval_main.cpp)
+add_executable(mdreg-eval eval_main.cpp register_cli.cpp)
 target_link_libraries(mdreg-eval PRIVATE mdreg_eval mdreg_omp_inline CLI11::CLI11)
 target_link_options(mdreg-eval PRIVATE "LINKER:--export-dynamic-symbol=GOMP_parallel")
 

@@ -21,6 +21,7 @@
 #include "mdreg/h5_checked.hpp"
 #include "mdreg/measures.hpp"
 #include "mdreg/version.hpp"
+#include "register_cli.hpp"
 #include "results_io.hpp"
 
 namespace fs = std::filesystem;
@@ -86,10 +87,20 @@ int main(int argc, char** argv) {
       app.add_option("--" + f.key, *target, "config " + f.key)->group("Configuration fields (see --dump-config)");
     }
   }
+  RegisterCommand register_command;
+  AddRegisterCommand(app, &register_command);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  }
+  if (register_command.app->parsed()) {
+    try {
+      return RunRegister(register_command);
+    } catch (const std::exception& e) {
+      std::cerr << "mdreg-eval register: error: " << e.what() << "\n";
+      return ExitCode(1);
+    }
   }
   std::string command_line;
   for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
