@@ -206,3 +206,28 @@ def test_register_releases_the_gil(exported):
     during = [x for x in ticks if t0 < x < t1]
     # With the GIL held for the whole call the other thread could not tick at all inside it.
     assert len(during) >= 0.3 * (t1 - t0) / 0.005 * 0.5, (len(during), t1 - t0)
+
+
+def test_an_open3d_rgbd_image_registers_where_open3d_is_importable(exported):
+    """Open3D is optional (not in the project's venv): this runs where it is importable, e.g. a venv
+    with `pip install open3d` and the working tree on sys.path (checked with Open3D 0.20)."""
+    o3d = pytest.importorskip("open3d")
+    _, a_pcd, b_pcd, gt = exported
+
+    def rgbd(f, intensity=False):
+        z = np.nan_to_num(f.xyz[..., 2] * 1000, nan=0).round().astype(np.uint16)
+        return o3d.geometry.RGBDImage.create_from_color_and_depth(
+            o3d.geometry.Image(np.ascontiguousarray(f.rgb)),
+            o3d.geometry.Image(z),
+            depth_scale=1000.0,
+            depth_trunc=10.0,
+            convert_rgb_to_intensity=intensity,
+        )
+
+    a, b = mdreg.load_pcd(a_pcd), mdreg.load_pcd(b_pcd)
+    k = o3d.camera.PinholeCameraIntrinsic(640, 480, a.intrinsics.fx, a.intrinsics.fy, a.intrinsics.cx, a.intrinsics.cy)
+    r = mdreg.register(rgbd(a), rgbd(b), intrinsics=k, measures="SIFT,FPFH,MDv+")
+    assert r.ok, r.reason
+    assert rre_deg(r.T_b_from_a, gt) < 0.1
+    with pytest.raises(mdreg.Error, match="convert_rgb_to_intensity=False"):
+        mdreg.register(rgbd(a, intensity=True), rgbd(b), intrinsics=k)
