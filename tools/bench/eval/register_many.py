@@ -31,7 +31,7 @@ def main() -> int:
     if args.count < 1:
         p.error("--count must be at least 1")
     cat = mdreg.Catalogue(args.catalogue)
-    scenes = [s.name for s in cat.scenes()][: args.count]
+    scenes = cat.scenes()[: args.count]
     if len(scenes) < args.count:
         p.error(f"{args.catalogue} has {len(scenes)} scenes, fewer than --count {args.count}")
     a = cat.load_scene(scenes[0]).a
@@ -51,7 +51,9 @@ def main() -> int:
     for i, b in enumerate(bs):
         separate.append(mdreg.register(a, b, measures=args.measures, threads=args.threads, seed=args.seed))
         done = time.perf_counter() - t0
-        print(f"\r  separate calls: {i + 1}/{len(bs)}, {(i + 1) / done:.2f} pairs/s", end="", file=sys.stderr, flush=True)
+        print(
+            f"\r  separate calls: {i + 1}/{len(bs)}, {(i + 1) / done:.2f} pairs/s", end="", file=sys.stderr, flush=True
+        )
     print("", file=sys.stderr)
     t_separate = time.perf_counter() - t0
     same = all(np.array_equal(x.T_b_from_a, y.T_b_from_a, equal_nan=True) for x, y in zip(prepared, separate))
@@ -60,8 +62,10 @@ def main() -> int:
     print("|---|---|---|")
     print(f"| A prepared once (Registrar) | {t_prepared:.2f} | {t_prepared / len(bs):.3f} |")
     print(f"| separate mdreg.register calls | {t_separate:.2f} | {t_separate / len(bs):.3f} |")
-    print(f"speed-up {t_separate / t_prepared:.2f}x; A's preparation {model.seconds:.3f} s; {ok}/{len(bs)} registered; "
-          f"poses {'bit-identical' if same else 'DIFFER'}")
+    print(
+        f"speed-up {t_separate / t_prepared:.2f}x; A's preparation {model.seconds:.3f} s; {ok}/{len(bs)} registered; "
+        f"poses {'bit-identical' if same else 'DIFFER'}"
+    )
     return 0 if same else 1
 
 
