@@ -96,10 +96,12 @@ void DefineRegister(pyb::module_& m) {
       .def_readonly("inlier_spread", &MeasureEstimate::inlier_spread)
       .def_readonly("random_seed", &MeasureEstimate::random_seed)
       .def_property_readonly(
-          "matches_px", [](const MeasureEstimate& e) { return pyb::make_tuple(Points(e.match_px_a), Points(e.match_px_b)); },
+          "matches_px",
+          [](const MeasureEstimate& e) { return pyb::make_tuple(Points(e.match_px_a), Points(e.match_px_b)); },
           "2D measures: the matched pixels in A and B, two (N, 2) float32 arrays")
       .def_property_readonly(
-          "matches_m", [](const MeasureEstimate& e) { return pyb::make_tuple(Points(e.match_m_a), Points(e.match_m_b)); },
+          "matches_m",
+          [](const MeasureEstimate& e) { return pyb::make_tuple(Points(e.match_m_a), Points(e.match_m_b)); },
           "3D measures: the matched keypoints' positions in A and B (m), two (N, 3) float32 arrays")
       .def_property_readonly("details", [](const MeasureEstimate& e) { return JsonToPython(e.details); })
       .def("__repr__", [](const MeasureEstimate& e) {
@@ -173,8 +175,7 @@ void DefineRegister(pyb::module_& m) {
             pyb::gil_scoped_release release;
             return r.Register(model, b, pair);
           },
-          arg("model"), arg("b"), arg("seed_key") = "register", arg("motion") = "6dof",
-          arg("image_mask") = pyb::none())
+          arg("model"), arg("b"), arg("seed_key") = "register", arg("motion") = "6dof", arg("image_mask") = pyb::none())
       .def_property_readonly("measures", &Registrar::Measures);
 }
 

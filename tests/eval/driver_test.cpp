@@ -16,11 +16,15 @@
 #include "mdreg/pcd_io.hpp"
 #include "mdreg/register.hpp"
 #include "mdreg/score.hpp"
+#include "measures/vote.hpp"
 #include "mdreg/synth.hpp"
 #include "mdreg/view.hpp"
 #include "test_data.hpp"
 
 namespace mdreg {
+namespace test {
+eval::Estimate Median2D(const eval::VoteInput& in);  // median_vote.cpp
+}  // namespace test
 namespace {
 
 struct Fixture {
@@ -389,6 +393,38 @@ TEST(Register, EvaluateIsRegisterThenScore) {
     RegisterOptions sift = Only("SIFT");
     const Registrar r2(sift);
     EXPECT_THROW(Score(f.scene, f.sample, r2.Register(r2.PrepareModel(f.scene.a), f.sample.frame, wrong)), Error);
+  }
+}
+
+TEST(Register, AVoteIsOneFileAndOneRegistrationLine) {
+  const int id = eval::RegisterVote("Median2D", test::Median2D);  // the registration line
+  EXPECT_GE(id, kFirstPluginMeasureId);
+  for (const Fixture& f : {MakeView(15, -10, 0.1), Make(30)}) {
+    EvalConfig c = EvalConfig::Defaults();
+    c.Set("run.measures", "SIFT,SURF,ORB,BRISK,Median2D");
+    Evaluator ev(c, 2);
+    const SampleResult r = ev.Evaluate(f.scene, f.sample);
+    ASSERT_EQ(r.measures.size(), 5u);
+    const MeasureResult& m = Find(r, "Median2D");
+    ASSERT_TRUE(m.ok) << m.reason;
+    EXPECT_EQ(m.measure_id, id);
+    EXPECT_EQ(m.inliers, 5u) << "the four 2D descriptors' estimates and MD2dR's";
+    if (IsInPlane(f.sample.kind)) {
+      EXPECT_LT(m.abs_error_deg, 0.5) << "scored on the angle";
+    } else {
+      EXPECT_LT(m.rre_deg, 0.5) << "scored in SE(3)";
+      EXPECT_LT(m.rte_m, 0.01);
+    }
+    if (!IsInPlane(f.sample.kind)) continue;
+    // It is the median: between the smallest and the largest 2D estimate of the angle.
+    double lo = 1e9, hi = -1e9;
+    for (const MeasureResult& x : r.measures)
+      if (x.measure != "Median2D") {
+        lo = std::min(lo, x.computed_rotation_deg);
+        hi = std::max(hi, x.computed_rotation_deg);
+      }
+    EXPECT_GE(m.computed_rotation_deg, lo - 1e-9);
+    EXPECT_LE(m.computed_rotation_deg, hi + 1e-9);
   }
 }
 

@@ -14,6 +14,7 @@
 namespace mdreg {
 
 class EvalConfig;
+struct VoteBehaviour;  // a vote's function (eval/src/measures/vote.hpp), opaque here
 
 enum class Modality { k2D, k3D, kFused };
 const char* ToString(Modality modality);  // "2D", "3D", "fused"
@@ -35,8 +36,9 @@ struct MeasureInfo {
   bool builtin = true;
   // Where a plugin came from (path, sha256, function, ...), stored with the results.
   Json provenance = Json::object();
-  Descriptor2DFactory make2d;  // descriptors of modality 2D
-  Descriptor3DFactory make3d;  // descriptors of modality 3D
+  Descriptor2DFactory make2d;                 // descriptors of modality 2D
+  Descriptor3DFactory make3d;                 // descriptors of modality 3D
+  std::shared_ptr<const VoteBehaviour> vote;  // votes (kind fusion) the evaluator runs as entries
 };
 
 // Every registered measure, in id order.

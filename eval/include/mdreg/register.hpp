@@ -45,7 +45,8 @@ struct PairOptions {
 
 struct RegisterOptions {
   EvalConfig config = EvalConfig::Defaults();  // run.measures selects the measures
-  int threads = 1;  // worker threads (1..kMaxThreads); the result does not depend on it
+  // Worker threads (1..kMaxThreads); the result does not depend on it.
+  int threads = 1;
   // Whose estimate is the registration's pose: a selected measure's name; empty: MDv+ when it is
   // selected, otherwise the last selected measure.
   std::string pose_from;

@@ -20,6 +20,7 @@
 #include "mdreg/error.hpp"
 #include "mdreg/geometry.hpp"
 #include "mdreg/register.hpp"
+#include "measures/vote.hpp"
 #include "metrics/metrics.hpp"
 
 namespace mdreg {
@@ -71,9 +72,9 @@ void SetPoints(const std::vector<Eigen::Vector3f>& ka, const std::vector<Eigen::
 }  // namespace
 
 struct PreparedModel::Impl {
-  const void* owner = nullptr;          // the Registrar::Impl that made it
-  Frame frame;                          // A
-  std::map<int, Side2D> f2d;            // by measure id, every wanted 2D descriptor
+  const void* owner = nullptr;  // the Registrar::Impl that made it
+  Frame frame;                  // A
+  std::map<int, Side2D> f2d;    // by measure id, every wanted 2D descriptor
   eval::Derived3D derived;
   eval::MdvPlusOptions mdv_plus;  // with the refinement's ICP scaled to the scene's depth
   std::shared_ptr<const eval::Prepared3D> p3;
@@ -170,7 +171,10 @@ struct Registrar::Impl {
 };
 
 Registrar::Impl::Impl(const RegisterOptions& options)
-    : config(options.config), c(config.impl()), arena(options.threads), measures(RegisteredMeasures()),
+    : config(options.config),
+      c(config.impl()),
+      arena(options.threads),
+      measures(RegisteredMeasures()),
       pair(options.pair) {
   selected = SelectedMeasures(c.run);
   if (options.pose_from.empty()) {
@@ -192,7 +196,9 @@ Registrar::Impl::Impl(const RegisterOptions& options)
   // built-in, as the report; a plugin when it is selected, so that registering one elsewhere in
   // the process changes no vote), MD2dR the built-in 2D descriptors, MD3dR and MD3dUR the 3D ones.
   wanted.insert(selected.begin(), selected.end());
-  if (Contains(wanted, eval::kMdv) || Contains(wanted, eval::kMdvPlus))
+  bool any_vote = false;
+  for (int id : selected) any_vote |= Info(id).kind == MeasureKind::kFusion;
+  if (any_vote)
     for (const MeasureInfo& m : measures)
       if (m.builtin && m.kind != MeasureKind::kFusion && !Contains(excluded, m.id)) wanted.insert(m.id);
   if (Contains(wanted, eval::kMd2dR)) wanted.insert(std::begin(kBuiltin2D), std::end(kBuiltin2D));
@@ -303,8 +309,7 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
     // it rides along the homography (T_sample_from_a, has_pose, details.pose).
     auto with_pose = [&](int mid, eval::Estimate e, const std::vector<cv::Point2f>& pa,
                          const std::vector<cv::Point2f>& pb) {
-      eval::Estimate p =
-          eval::EstimatePose2D(pa, pb, a, b, pose2d(mid), model->derived.ransac_threshold_m);
+      eval::Estimate p = eval::EstimatePose2D(pa, pb, a, b, pose2d(mid), model->derived.ransac_threshold_m);
       Json pose = {{"ok", p.ok},
                    {"reason", p.reason},
                    {"correspondences", p.correspondences},
@@ -570,19 +575,17 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
       }
       g.wait();
     }
-    if (Contains(wanted, eval::kMdv))
-      g.run([&] {
-        const auto tm = Clock::now();
-        eval::Estimate& e = est.at(eval::kMdv);
-        try {
-          e = six_dof ? eval::MultiDescriptorVote6D(votes, c.vote).estimate
-                      : eval::MultiDescriptorVote(votes, c.vote).estimate;
-        } catch (const std::exception& ex) {
-          e = Failed(eval::kMdv, ex.what());
-        }
-        e.measure_id = eval::kMdv;
-        e.seconds = Since(tm);
-      });
+    // Every vote that is a registry entry (measures/vote.hpp), MDv among them.
+    for (const MeasureInfo& m : measures)
+      if (m.vote && Contains(wanted, m.id))
+        g.run([&, mid = m.id, vote = m.vote] {
+          const auto tm = Clock::now();
+          eval::Estimate& e = est.at(mid);
+          e = Guarded(mid, [&] {
+            return vote->fn(eval::VoteInput{votes, a, b, six_dof, config, DeriveSeed(c.run.random_seed, id, mid)});
+          });
+          e.seconds = Since(tm);
+        });
     if (Contains(wanted, eval::kMdvPlus))
       g.run([&] {
         const auto tm = Clock::now();
@@ -603,8 +606,9 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
         e.seconds = Since(tm) + icp_target_seconds;
       });
     g.wait();
-    for (int mid : {eval::kMdv, eval::kMdvPlus})
-      if (Contains(wanted, mid) && !excluded.empty()) {
+    for (const MeasureInfo& m : measures)
+      if (m.kind == MeasureKind::kFusion && Contains(wanted, m.id) && !excluded.empty()) {
+        const int mid = m.id;
         Json names = Json::array();
         for (int x : excluded) names.push_back(Info(x).name);
         est.at(mid).details["excluded_from_votes"] = names;
@@ -666,12 +670,9 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
     }
     out.measures.push_back(std::move(r));
   }
-  out.provenance = {{"config", config.ToJson()},
-                    {"plugins", PluginProvenance()},
-                    {"seed_key", id},
-                    {"random_seed", c.run.random_seed},
-                    {"motion", ToString(pair.motion)},
-                    {"pose_from", out.pose_from}};
+  out.provenance = {
+      {"config", config.ToJson()},        {"plugins", PluginProvenance()},   {"seed_key", id},
+      {"random_seed", c.run.random_seed}, {"motion", ToString(pair.motion)}, {"pose_from", out.pose_from}};
   out.seconds = Since(t0);
   return out;
 }

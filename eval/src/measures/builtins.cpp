@@ -1,7 +1,8 @@
 // The built-in measures, one line each: ids and names as in the 2014 report's tables (0..10),
-// plus MDv+ (11). A built-in descriptor is its own file (eval/src/measures/NAME.cpp, built by the
-// directory's glob) and two lines here: its factory's declaration and its entry.
+// plus MDv+ (11). A built-in descriptor or vote is its own file (eval/src/measures/NAME.cpp, built
+// by the directory's glob) and two lines here: its function's declaration and its entry.
 #include "measures/builtin.hpp"
+#include "measures/vote.hpp"
 
 #include "driver/config_internal.hpp"
 #include "mdreg/error.hpp"
@@ -16,6 +17,8 @@ std::shared_ptr<const Descriptor2D> MakeBrisk(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeFpfh(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeShot352(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeShot1344(const EvalConfig& config);
+// The votes, each defined in its own file.
+Estimate MdvVote(const VoteInput& input);
 
 namespace {
 
@@ -37,6 +40,11 @@ MeasureInfo Descriptor3DEntry(int id, const char* name, Descriptor3DFactory make
   m.make3d = std::move(make);
   return m;
 }
+MeasureInfo VoteEntry(int id, const char* name, VoteFn vote) {
+  MeasureInfo m = Entry(id, name, Modality::kFused, MeasureKind::kFusion);
+  m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote)});
+  return m;
+}
 
 }  // namespace
 
@@ -52,7 +60,7 @@ const std::vector<MeasureInfo>& BuiltinMeasures() {
       Entry(kMd2dR, "MD2dR", Modality::k2D, MeasureKind::kCombination),
       Entry(kMd3dR, "MD3dR", Modality::k3D, MeasureKind::kCombination),
       Entry(kMd3dUR, "MD3dUR", Modality::k3D, MeasureKind::kCombination),
-      Entry(kMdv, "MDv", Modality::kFused, MeasureKind::kFusion),
+      VoteEntry(kMdv, "MDv", MdvVote),
       Entry(kMdvPlus, "MDv+", Modality::kFused, MeasureKind::kFusion),
   };
   return table;

@@ -10,6 +10,7 @@
 #include "driver/config_internal.hpp"
 #include "estimate.hpp"
 #include "measures/builtin.hpp"
+#include "measures/vote.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/files.hpp"
 #include "plugin_host/supervisor.hpp"
@@ -60,6 +61,7 @@ int Register(MeasureInfo info, int id = -1) {
         (id == -1 || id == m.id)) {
       m.make2d = std::move(info.make2d);
       m.make3d = std::move(info.make3d);
+      m.vote = std::move(info.vote);
       return m.id;
     }
     throw Error("measure name '" + info.name + "' is taken by " + (m.builtin ? "a built-in measure" : "a plugin") +
@@ -70,7 +72,7 @@ int Register(MeasureInfo info, int id = -1) {
   info.id = id == -1 ? r.next_id : id;
   r.next_id = std::max(r.next_id, info.id + 1);
   info.builtin = false;
-  info.kind = MeasureKind::kDescriptor;
+  info.kind = info.vote ? MeasureKind::kFusion : MeasureKind::kDescriptor;
   r.measures.push_back(std::move(info));
   return r.measures.back().id;
 }
@@ -153,6 +155,16 @@ int RegisterDescriptor2D(const std::string& name, Descriptor2DFactory factory, J
 
 int RegisterDescriptor3D(const std::string& name, Descriptor3DFactory factory, Json provenance, int id) {
   return RegisterDescriptor(name, Modality::k3D, std::move(factory), &MeasureInfo::make3d, std::move(provenance), id);
+}
+
+int eval::RegisterVote(const std::string& name, VoteFn vote, Json provenance, int id) {
+  if (!vote) throw Error("vote " + name + ": no function");
+  MeasureInfo m;
+  m.name = name;
+  m.modality = Modality::kFused;
+  m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote)});
+  m.provenance = std::move(provenance);
+  return Register(std::move(m), id);
 }
 
 std::vector<int> LoadDescriptorPlugin(const std::string& path) {

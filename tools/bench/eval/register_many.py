@@ -4,7 +4,7 @@ calls, on the same pairs; prints both times and checks that the poses are the sa
 
     tools/bench/eval/register_many.py CATALOGUE [--count 20] [--measures all] [--threads 2]
 
-A is the first scene's A; the Bs are the B frames of the first COUNT scenes in catalogue order
+Both ways run pair by pair, interleaved. A is the first scene's A; the Bs are the B frames of the first COUNT scenes in catalogue order
 (on an import-tum catalogue with --pairs-gap 1: A = frame 0 against frames 1..COUNT, a keyframe
 against the sequence that follows it).
 """
@@ -41,21 +41,30 @@ def main() -> int:
         f"measures {args.measures}, {args.threads} thread(s), seed {args.seed}",
         flush=True,
     )
+    # Interleaved, pair by pair, so that a change of the machine's load hits both ways alike.
     t0 = time.perf_counter()
     reg = mdreg.Registrar(measures=args.measures, threads=args.threads, seed=args.seed)
     model = reg.prepare(a)
-    prepared = [reg.register(model, b) for b in bs]
     t_prepared = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    separate = []
+    t_separate = 0.0
+    prepared, separate = [], []
     for i, b in enumerate(bs):
+        t0 = time.perf_counter()
+        prepared.append(reg.register(model, b))
+        t1 = time.perf_counter()
         separate.append(mdreg.register(a, b, measures=args.measures, threads=args.threads, seed=args.seed))
-        done = time.perf_counter() - t0
+        t2 = time.perf_counter()
+        t_prepared += t1 - t0
+        t_separate += t2 - t1
+        rate = (i + 1) / (t_prepared + t_separate)
+        eta = (len(bs) - i - 1) / rate
         print(
-            f"\r  separate calls: {i + 1}/{len(bs)}, {(i + 1) / done:.2f} pairs/s", end="", file=sys.stderr, flush=True
+            f"\r  {i + 1}/{len(bs)} pairs, {rate:.2f} pairs/s both ways, ETA {eta:.0f} s",
+            end="",
+            file=sys.stderr,
+            flush=True,
         )
     print("", file=sys.stderr)
-    t_separate = time.perf_counter() - t0
     same = all(np.array_equal(x.T_b_from_a, y.T_b_from_a, equal_nan=True) for x, y in zip(prepared, separate))
     ok = sum(r.ok for r in prepared)
     print(f"| {len(bs)} pairs | total s | s per pair |")
