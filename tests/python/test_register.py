@@ -174,6 +174,9 @@ def test_the_cli_refuses_bad_input_by_name(exported, tmp_path):
         (["--b", str(a_pcd), "--intrinsics", "525,525,320"], "--intrinsics"),
         (["--b", str(a_pcd), "--intrinsics", "525,-1,320,240"], "fy"),
         (["--b", str(a_pcd), "--set", "ransac2d.threshold_px=nan"], "ransac2d.threshold_px"),
+        (["--b", str(a_pcd), "--seed", "-1"], "got -1"),  # was read as 2^64 - 1 and refused under that name
+        (["--b", str(a_pcd), "--seed", "18446744073709551616"], "'18446744073709551616' is not an integer"),
+        (["--b", str(a_pcd), "--threads", "999"], "--threads must be in 1..256, got 999"),
     ]:
         p = subprocess.run(
             [str(tool("mdreg-eval")), "register", "--a", str(a_pcd), *args, "--quiet"], capture_output=True, text=True
@@ -181,6 +184,9 @@ def test_the_cli_refuses_bad_input_by_name(exported, tmp_path):
         assert p.returncode != 0 and p.returncode != 3, (args, p.stderr)
         assert message in p.stderr, (args, p.stderr)
         assert p.stdout == "", args
+    # mdreg-eval's own --seed is read the same way.
+    p = subprocess.run([str(tool("mdreg-eval")), "--dump-config", "--seed", "-1"], capture_output=True, text=True)
+    assert p.returncode == 1 and "got -1" in p.stderr, p.stderr
 
 
 def test_register_releases_the_gil(exported):

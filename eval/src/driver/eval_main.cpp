@@ -52,7 +52,7 @@ int main(int argc, char** argv) {
   std::string kind = "all";
   std::vector<std::string> sets, plugins, protocols;
   int threads = 2;
-  std::uint64_t seed = 0;
+  std::string seed;  // as text: run.random_seed's own parser refuses -1 and overflow by name
   bool dump = false, quiet = false, force = false;
   app.add_option("--catalogue", catalogue_path, "catalogue (HDF5) written by mdreg-dataset");
   app.add_option("--out", out_dir, "output directory: results.csv, summary.csv, results.h5, config.toml");
@@ -116,7 +116,7 @@ int main(int argc, char** argv) {
       if (eq == std::string::npos) throw Error("--set '" + kv + "' is not KEY=VALUE");
       config.Set(kv.substr(0, eq), kv.substr(eq + 1));
     }
-    if (app.count("--seed")) config.Set("run.random_seed", std::to_string(seed));
+    if (app.count("--seed")) config.Set("run.random_seed", seed);
     if (!measures.empty()) config.Set("run.measures", measures);
     config.Check();
     protocols = SelectProtocols(protocols);  // an unknown name is refused before any work

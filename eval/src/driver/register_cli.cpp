@@ -61,6 +61,8 @@ Frame Load(const std::string& path, const RegisterCommand& cmd, const char* whic
 }  // namespace
 
 int RunRegister(const RegisterCommand& cmd) {
+  if (cmd.threads < 1 || cmd.threads > kMaxThreads)
+    throw Error("--threads must be in 1.." + std::to_string(kMaxThreads) + ", got " + std::to_string(cmd.threads));
   if (cmd.fit_intrinsics && !cmd.intrinsics.empty()) throw Error("give --intrinsics or --fit-intrinsics, not both");
   for (const std::string& p : cmd.plugins) LoadDescriptorPlugin(p);
   RegisterOptions options;
@@ -70,7 +72,7 @@ int RunRegister(const RegisterCommand& cmd) {
     if (eq == std::string::npos) throw Error("--set '" + kv + "' is not KEY=VALUE");
     options.config.Set(kv.substr(0, eq), kv.substr(eq + 1));
   }
-  if (cmd.app->count("--seed")) options.config.Set("run.random_seed", std::to_string(cmd.seed));
+  if (cmd.app->count("--seed")) options.config.Set("run.random_seed", cmd.seed);
   if (!cmd.measures.empty()) options.config.Set("run.measures", cmd.measures);
   options.config.Check();
   options.threads = cmd.threads;

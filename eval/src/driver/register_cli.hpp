@@ -14,7 +14,7 @@ struct RegisterCommand {
   std::vector<double> intrinsics;
   bool fit_intrinsics = false, json = false, quiet = false;
   std::vector<std::string> sets, plugins;
-  std::uint64_t seed = 0;
+  std::string seed;  // as text: run.random_seed's own parser refuses -1 and overflow by name
   int threads = 2;
 };
 
