@@ -14,7 +14,8 @@
 namespace mdreg {
 
 class EvalConfig;
-struct VoteBehaviour;  // a vote's function (eval/src/measures/vote.hpp), opaque here
+struct VoteBehaviour;         // a vote's function (eval/src/measures/vote.hpp), opaque here
+struct CombinationBehaviour;  // a combination's inputs and function (eval/src/measures/combination.hpp)
 
 enum class Modality { k2D, k3D, kFused };
 const char* ToString(Modality modality);  // "2D", "3D", "fused"
@@ -36,9 +37,10 @@ struct MeasureInfo {
   bool builtin = true;
   // Where a plugin came from (path, sha256, function, ...), stored with the results.
   Json provenance = Json::object();
-  Descriptor2DFactory make2d;                 // descriptors of modality 2D
-  Descriptor3DFactory make3d;                 // descriptors of modality 3D
-  std::shared_ptr<const VoteBehaviour> vote;  // votes (kind fusion) the evaluator runs as entries
+  Descriptor2DFactory make2d;                               // descriptors of modality 2D
+  Descriptor3DFactory make3d;                               // descriptors of modality 3D
+  std::shared_ptr<const VoteBehaviour> vote;                // votes (kind fusion) the evaluator runs as entries
+  std::shared_ptr<const CombinationBehaviour> combination;  // 3D combinations run as entries
 };
 
 // Every registered measure, in id order.

@@ -20,6 +20,7 @@
 #include "mdreg/error.hpp"
 #include "mdreg/geometry.hpp"
 #include "mdreg/register.hpp"
+#include "measures/combination.hpp"
 #include "measures/vote.hpp"
 #include "metrics/metrics.hpp"
 
@@ -202,8 +203,9 @@ Registrar::Impl::Impl(const RegisterOptions& options)
     for (const MeasureInfo& m : measures)
       if (m.builtin && m.kind != MeasureKind::kFusion && !Contains(excluded, m.id)) wanted.insert(m.id);
   if (Contains(wanted, eval::kMd2dR)) wanted.insert(std::begin(kBuiltin2D), std::end(kBuiltin2D));
-  if (Contains(wanted, eval::kMd3dR) || Contains(wanted, eval::kMd3dUR))
-    wanted.insert(std::begin(kBuiltin3D), std::end(kBuiltin3D));
+  for (const MeasureInfo& m : measures)
+    if (m.combination && Contains(wanted, m.id))
+      wanted.insert(m.combination->inputs.begin(), m.combination->inputs.end());
   bool need3d = false;
   for (int id : wanted) need3d |= Info(id).modality == Modality::k3D;
   // The three built-in 3D descriptors are computed together whenever any 3D measure is (the
@@ -518,8 +520,9 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
       });
     g.wait();
     if (p3) {
-      auto combine = [&](int mid, std::vector<eval::Correspondence> input) {
+      auto combine = [&](int mid, const eval::Combine3DFn& select) {
         return Guarded(mid, [&] {
+          const std::vector<eval::Correspondence> input = select(eval::Combination3DInput{m3, config});
           const auto tm = Clock::now();
           eval::Estimate e = eval::EstimateRigid3D(*model3, *p3, input, ransac3d(mid), model->derived);
           e.seconds = Since(tm);
@@ -528,21 +531,14 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
           return e;
         });
       };
-      if (Contains(wanted, eval::kMd3dR))
-        g.run([&] {
-          est.at(eval::kMd3dR) = combine(
-              eval::kMd3dR, eval::Interleave3D({m3.at(eval::kFpfh), m3.at(eval::kShot352), m3.at(eval::kShot1344)}));
-        });
-      if (Contains(wanted, eval::kMd3dUR))
-        g.run([&] {
-          auto input = eval::Intersect3D(m3.at(eval::kFpfh), m3.at(eval::kShot352));
-          if (c.run.md3dur_with_shot1344) input = eval::Intersect3D(input, m3.at(eval::kShot1344));
-          est.at(eval::kMd3dUR) = combine(eval::kMd3dUR, std::move(input));
-        });
+      // Every 3D combination that is a registry entry (measures/combination.hpp).
+      for (const MeasureInfo& m : measures)
+        if (m.combination && Contains(wanted, m.id))
+          g.run([&, mid = m.id, select = m.combination->combine3d] { est.at(mid) = combine(mid, select); });
       g.wait();
     } else {
-      for (int mid : {eval::kMd3dR, eval::kMd3dUR})
-        if (Contains(wanted, mid)) est.at(mid) = Failed(mid, "sample 3D features: " + p3_error);
+      for (const MeasureInfo& m : measures)
+        if (m.combination && Contains(wanted, m.id)) est.at(m.id) = Failed(m.id, "sample 3D features: " + p3_error);
     }
     // The votes: every computed descriptor and combination in id order, less the excluded ones.
     std::vector<eval::Estimate> votes;

@@ -2,6 +2,7 @@
 // plus MDv+ (11). A built-in descriptor or vote is its own file (eval/src/measures/NAME.cpp, built
 // by the directory's glob) and two lines here: its function's declaration and its entry.
 #include "measures/builtin.hpp"
+#include "measures/combination.hpp"
 #include "measures/vote.hpp"
 
 #include "driver/config_internal.hpp"
@@ -17,7 +18,9 @@ std::shared_ptr<const Descriptor2D> MakeBrisk(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeFpfh(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeShot352(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeShot1344(const EvalConfig& config);
-// The votes, each defined in its own file.
+// The 3D combinations and the votes, each defined in its own file.
+std::vector<Correspondence> Md3dR(const Combination3DInput& input);
+std::vector<Correspondence> Md3dUR(const Combination3DInput& input);
 Estimate MdvVote(const VoteInput& input);
 
 namespace {
@@ -40,6 +43,12 @@ MeasureInfo Descriptor3DEntry(int id, const char* name, Descriptor3DFactory make
   m.make3d = std::move(make);
   return m;
 }
+MeasureInfo Combination3DEntry(int id, const char* name, std::vector<int> inputs, Combine3DFn combine) {
+  MeasureInfo m = Entry(id, name, Modality::k3D, MeasureKind::kCombination);
+  m.combination =
+      std::make_shared<const CombinationBehaviour>(CombinationBehaviour{std::move(inputs), std::move(combine)});
+  return m;
+}
 MeasureInfo VoteEntry(int id, const char* name, VoteFn vote) {
   MeasureInfo m = Entry(id, name, Modality::kFused, MeasureKind::kFusion);
   m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote)});
@@ -58,8 +67,8 @@ const std::vector<MeasureInfo>& BuiltinMeasures() {
       Descriptor3DEntry(kShot352, "SHOT352", MakeShot352),
       Descriptor3DEntry(kShot1344, "SHOT1344", MakeShot1344),
       Entry(kMd2dR, "MD2dR", Modality::k2D, MeasureKind::kCombination),
-      Entry(kMd3dR, "MD3dR", Modality::k3D, MeasureKind::kCombination),
-      Entry(kMd3dUR, "MD3dUR", Modality::k3D, MeasureKind::kCombination),
+      Combination3DEntry(kMd3dR, "MD3dR", {kFpfh, kShot352, kShot1344}, Md3dR),
+      Combination3DEntry(kMd3dUR, "MD3dUR", {kFpfh, kShot352, kShot1344}, Md3dUR),
       VoteEntry(kMdv, "MDv", MdvVote),
       Entry(kMdvPlus, "MDv+", Modality::kFused, MeasureKind::kFusion),
   };
