@@ -453,7 +453,7 @@ def _rescore_v1_rows(catalogue_path: str, samples: List[Dict[str, Any]], infos: 
 
 
 def results_to_json(results: Results) -> List[Dict[str, Any]]:
-    """SampleResult JSON (python/src/bind_eval.cpp ResultToJson) of every row of a results.h5, one
+    """SampleResult JSON (eval/src/driver/result_json.cpp SampleResultToJson) of every row of a results.h5, one
     entry per sample in the order of the rows."""
     if results.T_sample_from_a is None or results.H_sample_from_a is None:
         raise Error(f"results {results.path}: no estimates (T_sample_from_a, H_sample_from_a) to carry over")

@@ -135,126 +135,6 @@ SampleResult EvaluateFromCatalogue(Evaluator& evaluator, const Catalogue& catalo
   return EvaluateWithoutGil(evaluator, scene, sample);
 }
 
-// Lossless JSON of a SampleResult (batch part files, pickling): doubles keep round-trip precision,
-// NaN is written as null and read back as NaN.
-Json Number(double v) { return std::isnan(v) ? Json(nullptr) : Json(v); }
-double Number(const Json& j) { return j.is_null() ? std::nan("") : j.get<double>(); }
-
-template <int R, int C>
-Json MatrixJson(const Eigen::Matrix<double, R, C>& m) {
-  Json a = Json::array();
-  for (int r = 0; r < R; ++r)
-    for (int c = 0; c < C; ++c) a.push_back(Number(m(r, c)));
-  return a;
-}
-template <int R, int C>
-Eigen::Matrix<double, R, C> MatrixFromJson(const Json& a) {
-  Eigen::Matrix<double, R, C> m;
-  for (int r = 0; r < R; ++r)
-    for (int c = 0; c < C; ++c) m(r, c) = Number(a.at(r * C + c));
-  return m;
-}
-
-Json ResultToJson(const SampleResult& r) {
-  Json j = {{"scene", r.scene},
-            {"sample", r.sample},
-            {"gt", ToString(r.gt)},
-            {"rotation_deg", Number(r.rotation_deg)},
-            {"reference_angle_deg", Number(r.reference_angle_deg)},
-            {"seconds", Number(r.seconds)},
-            {"kind", ToString(r.kind)},
-            {"overlap", Number(r.overlap)},
-            {"view_angle_deg", Number(r.view_angle_deg)},
-            {"gt_translation_m", Number(r.gt_translation_m)}};
-  Json measures = Json::array();
-  for (const auto& m : r.measures) {
-    measures.push_back({{"measure_id", m.measure_id},
-                        {"measure", m.measure},
-                        {"ok", m.ok},
-                        {"reason", m.reason},
-                        {"computed_rotation_deg", Number(m.computed_rotation_deg)},
-                        {"error_deg", Number(m.error_deg)},
-                        {"abs_error_deg", Number(m.abs_error_deg)},
-                        {"correspondences", m.correspondences},
-                        {"inliers", m.inliers},
-                        {"inlier_rate", Number(m.inlier_rate)},
-                        {"iterations", m.iterations},
-                        {"seconds", Number(m.seconds)},
-                        {"T_sample_from_a", MatrixJson(m.T_sample_from_a)},
-                        {"H_sample_from_a", MatrixJson(m.H_sample_from_a)},
-                        {"details", m.details},
-                        {"rre_deg", Number(m.rre_deg)},
-                        {"rte_m", Number(m.rte_m)},
-                        {"rmse_m", Number(m.rmse_m)},
-                        {"ir_gt", Number(m.ir_gt)},
-                        {"superglue_error_deg", Number(m.superglue_error_deg)},
-                        {"imc_error_deg", Number(m.imc_error_deg)},
-                        {"info_error_m2", Number(m.info_error_m2)},
-                        {"ir_mutual", Number(m.ir_mutual)}});
-  }
-  j["measures"] = measures;
-  return j;
-}
-
-SampleResult ResultFromJson(const Json& j) {
-  try {
-    SampleResult r;
-    r.scene = j.at("scene").get<std::string>();
-    r.sample = j.at("sample").get<std::string>();
-    r.gt = ParseGroundTruth(j.at("gt").get<std::string>());
-    r.rotation_deg = Number(j.at("rotation_deg"));
-    r.reference_angle_deg = Number(j.at("reference_angle_deg"));
-    r.seconds = Number(j.at("seconds"));
-    // Written before the 6-DoF metrics (an older batch's part files): a rotation sample without them.
-    if (j.contains("kind")) {
-      const std::string kind = j.at("kind").get<std::string>();
-      try {
-        r.kind = ParseSampleKind(kind);
-      } catch (const Error& e) {
-        throw Error(std::string("not a SampleResult JSON: ") + e.what());
-      }
-      r.overlap = Number(j.at("overlap"));
-      r.view_angle_deg = Number(j.at("view_angle_deg"));
-      r.gt_translation_m = Number(j.at("gt_translation_m"));
-    }
-    for (const auto& mj : j.at("measures")) {
-      MeasureResult m;
-      m.measure_id = mj.at("measure_id").get<int>();
-      m.measure = mj.at("measure").get<std::string>();
-      m.ok = mj.at("ok").get<bool>();
-      m.reason = mj.at("reason").get<std::string>();
-      m.computed_rotation_deg = Number(mj.at("computed_rotation_deg"));
-      m.error_deg = Number(mj.at("error_deg"));
-      m.abs_error_deg = Number(mj.at("abs_error_deg"));
-      m.correspondences = mj.at("correspondences").get<std::size_t>();
-      m.inliers = mj.at("inliers").get<std::size_t>();
-      m.inlier_rate = Number(mj.at("inlier_rate"));
-      m.iterations = mj.at("iterations").get<int>();
-      m.seconds = Number(mj.at("seconds"));
-      m.T_sample_from_a = MatrixFromJson<4, 4>(mj.at("T_sample_from_a"));
-      m.H_sample_from_a = MatrixFromJson<3, 3>(mj.at("H_sample_from_a"));
-      m.details = mj.at("details");
-      if (mj.contains("rre_deg")) {
-        m.rre_deg = Number(mj.at("rre_deg"));
-        m.rte_m = Number(mj.at("rte_m"));
-        m.rmse_m = Number(mj.at("rmse_m"));
-        m.ir_gt = Number(mj.at("ir_gt"));
-      }
-      // Written before metrics_version 2 (an older batch's part files): no protocol errors.
-      if (mj.contains("superglue_error_deg")) {
-        m.superglue_error_deg = Number(mj.at("superglue_error_deg"));
-        m.imc_error_deg = Number(mj.at("imc_error_deg"));
-        m.info_error_m2 = Number(mj.at("info_error_m2"));
-      }
-      if (mj.contains("ir_mutual")) m.ir_mutual = Number(mj.at("ir_mutual"));
-      r.measures.push_back(std::move(m));
-    }
-    return r;
-  } catch (const Json::exception& e) {
-    throw Error(std::string("not a SampleResult JSON: ") + e.what());
-  }
-}
-
 }  // namespace
 
 void DefineEval(pyb::module_& m) {
@@ -325,6 +205,8 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("imc_error_deg", &MeasureResult::imc_error_deg, "imc protocol's pose error (deg)")
       .def_readonly("info_error_m2", &MeasureResult::info_error_m2, "3dmatch protocol's information-matrix error (m^2)")
       .def_readonly("ir_mutual", &MeasureResult::ir_mutual, "3dmatch protocol's IR over all mutual matches (3D)")
+      .def_readonly("bestk_fraction_px", &MeasureResult::bestk_fraction_px,
+                    "2D: fraction of the best-K matches within 1, 3, 5, 10 px of the ground truth")
       .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })
       .def_property_readonly("H_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.H_sample_from_a); })
       .def_property_readonly(
@@ -366,12 +248,12 @@ void DefineEval(pyb::module_& m) {
           },
           "MDv's vote clusters (from its details), or None when MDv was not evaluated.")
       .def(
-          "to_json", [](const SampleResult& r) { return ResultToJson(r).dump(); },
+          "to_json", [](const SampleResult& r) { return SampleResultToJson(r).dump(); },
           "Lossless JSON (NaN as null); SampleResult.from_json reads it back.")
       .def_static(
-          "from_json", [](const std::string& text) { return ResultFromJson(Json::parse(text)); }, arg("text"))
-      .def(pyb::pickle([](const SampleResult& r) { return ResultToJson(r).dump(); },
-                       [](const std::string& text) { return ResultFromJson(Json::parse(text)); }))
+          "from_json", [](const std::string& text) { return SampleResultFromJson(Json::parse(text)); }, arg("text"))
+      .def(pyb::pickle([](const SampleResult& r) { return SampleResultToJson(r).dump(); },
+                       [](const std::string& text) { return SampleResultFromJson(Json::parse(text)); }))
       .def("__repr__", [](const SampleResult& r) {
         return "SampleResult('" + r.scene + "/" + r.sample + "', " + std::to_string(r.measures.size()) + " measures, " +
                std::to_string(r.seconds) + " s)";

@@ -82,6 +82,25 @@ def test_evaluate_sample_matches_mdreg_eval(core, catalogue, eval_results):
     assert r2.measure("SIFT").computed_rotation_deg == result.measure("SIFT").computed_rotation_deg
 
 
+def test_the_best_k_match_fractions_are_a_typed_field_that_survives_json(core, catalogue):
+    """What the summary's mdreg.mma_bestk_* read back is a typed field of the row (issue 26), carried
+    by the batch part JSON; a part written before the field (the fractions only in the details) reads
+    the same."""
+    import json
+
+    result = core.evaluate_sample(str(catalogue), "milk/rot_+030.00", core.EvalOptions(run_measures="SIFT,FPFH"))
+    sift, fpfh = result.measure("SIFT"), result.measure("FPFH")
+    details = sift.details["gt_match_fraction_px"]
+    assert sift.bestk_fraction_px == [details[k] for k in ("1", "3", "5", "10")]
+    assert 0 < sift.bestk_fraction_px[-1] <= 1 and fpfh.bestk_fraction_px == []
+    back = core.SampleResult.from_json(result.to_json())
+    assert back.measure("SIFT").bestk_fraction_px == sift.bestk_fraction_px
+    old = json.loads(result.to_json())
+    for m in old["measures"]:
+        del m["bestk_fraction_px"]
+    assert core.SampleResult.from_json(json.dumps(old)).measure("SIFT").bestk_fraction_px == sift.bestk_fraction_px
+
+
 def test_evaluate_errors(core, catalogue):
     with pytest.raises(mdreg.Error, match="rot_\\+099.00"):
         core.evaluate_sample(str(catalogue), "milk/rot_+099.00")

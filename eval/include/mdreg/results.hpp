@@ -81,6 +81,13 @@ class ResultsDir {
 void WriteResults(const std::string& dir, const RunInfo& info, const std::vector<SampleResult>& results,
                   bool shared = true);
 
+// The batch part format (batch's part files, pickling in Python): a SampleResult as lossless JSON.
+// Doubles keep round-trip precision; NaN is written as null and read back as NaN. The reader takes
+// what earlier writers wrote (no 6-DoF fields, no protocol errors) and throws mdreg::Error
+// "not a SampleResult JSON: ..." for anything else.
+Json SampleResultToJson(const SampleResult& r);
+SampleResult SampleResultFromJson(const Json& j);
+
 // Human tables: the report's Figure 10 for one sample, and the summary.
 std::string Figure10Table(const SampleResult& r);
 std::string SummaryTable(const std::vector<SummaryRow>& rows);

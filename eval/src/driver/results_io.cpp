@@ -159,10 +159,7 @@ metrics::PairRecord Pair(const SampleResult& s, const MeasureResult& m) {
   p.info_error_m2 = m.info_error_m2;
   p.ir_mutual = m.ir_mutual;
   p.ir_gt = m.ir_gt;
-  const Json* f = m.details.contains("gt_match_fraction_px") ? &m.details["gt_match_fraction_px"] : nullptr;
-  if (f)
-    for (const char* t : {"1", "3", "5", "10"})
-      p.bestk_fraction_px.push_back(f->contains(t) && (*f)[t].is_number() ? (*f)[t].get<double>() : 0.0);
+  p.bestk_fraction_px = m.bestk_fraction_px;
   return p;
 }
 

@@ -60,7 +60,10 @@ void ScoreMatches(const MeasureEstimate& e, const Frame& a, const Frame& b, cons
   if (!e.match_px_a.empty()) {
     const std::vector<double> err = GtErrors2D(e, a, b.intrinsics, T_gt);
     Json mma = Json::object();
-    for (double t : kMmaThresholdsPx) mma[std::to_string(static_cast<int>(t))] = metrics::FractionWithin(err, t);
+    for (double t : kMmaThresholdsPx) {
+      r->bestk_fraction_px.push_back(metrics::FractionWithin(err, t));
+      mma[std::to_string(static_cast<int>(t))] = r->bestk_fraction_px.back();
+    }
     r->details["gt_match_fraction_px"] = mma;
     r->ir_gt = metrics::FractionWithin(err, kIrThreshold2DPx);
     r->details["ir_gt"] = r->ir_gt;
