@@ -269,7 +269,7 @@ class PreparedModel:
     frame: NativeFrame
     seconds: float
 
-class Registrar:
+class NativeRegistrar:
     measures: List[str]
     def __init__(self, options: EvalOptions, threads: int = 1, pose_from: str = "") -> None: ...
     def prepare(self, a: NativeFrame) -> PreparedModel: ...

@@ -197,7 +197,7 @@ class Registrar:
         pose_from: Optional[str] = None,
     ):
         self.options = _options(measures, config, seed)
-        self._native = _core().Registrar(self.options, threads, pose_from or "")
+        self._native = _core().NativeRegistrar(self.options, threads, pose_from or "")
 
     @property
     def measures(self):

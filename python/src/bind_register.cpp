@@ -149,7 +149,9 @@ void DefineRegister(pyb::module_& m) {
       .def_property_readonly("frame", &PreparedModel::frame)
       .def_property_readonly("seconds", &PreparedModel::seconds);
 
-  pyb::class_<Registrar>(m, "Registrar", "Registers frames with one configuration; prepare A once, register many Bs.")
+  pyb::class_<Registrar>(m, "NativeRegistrar",
+                         "Native twin of mdreg.Registrar: registers frames with one configuration; prepare A once, "
+                         "register many Bs.")
       .def(pyb::init([](const EvalConfig& options, int threads, const std::string& pose_from) {
              RegisterOptions o;
              o.config = options;

@@ -13,6 +13,9 @@ import mdreg
 from conftest import run, tool
 
 VIEW = "view_y+15.0_p-10.0_r+00.0_tx+0.000_ty+0.000_tz+0.100"
+# The built-in measures: "all" would also run what other tests registered in this process (plugins,
+# a hanging one among them), while the command line, a process of its own, has the built-ins.
+BUILTIN = ",".join(mdreg.MEASURES)
 
 
 @pytest.fixture(scope="module")
@@ -38,10 +41,10 @@ def rre_deg(T, gt):
 
 def test_pcds_arrays_and_the_cli_give_one_pose_near_the_truth(exported, core, tmp_path):
     _, a_pcd, b_pcd, gt = exported
-    from_pcd = mdreg.register(a_pcd, b_pcd)
+    from_pcd = mdreg.register(a_pcd, b_pcd, measures=BUILTIN)
     a, b = mdreg.load_pcd(a_pcd), mdreg.load_pcd(b_pcd)
-    from_arrays = mdreg.register((a.rgb, a.xyz), (b.rgb, b.xyz))
-    from_frames = mdreg.register(a, b, threads=2)
+    from_arrays = mdreg.register((a.rgb, a.xyz), (b.rgb, b.xyz), measures=BUILTIN)
+    from_frames = mdreg.register(a, b, threads=2, measures=BUILTIN)
     cli = run([tool("mdreg-eval"), "register", "--a", a_pcd, "--b", b_pcd, "--json", "--quiet"])
     from_cli = json.loads(cli.stdout)
     assert from_pcd.ok and from_pcd.pose_from == "MDv+" and from_pcd.reason == ""
@@ -83,8 +86,8 @@ def test_depth_images_with_intrinsics_register_too(exported):
 def test_a_catalogue_sample_registers_as_mdreg_eval_estimates_it(exported, core):
     cat = exported[0]
     for sid in (f"milk/{VIEW}", "milk/rot_+030.00"):
-        r = mdreg.register_sample(cat, sid, threads=2)
-        scored = core.evaluate_sample(str(cat), sid, None, 1)
+        r = mdreg.register_sample(cat, sid, threads=2, measures=BUILTIN)
+        scored = core.evaluate_sample(str(cat), sid, core.EvalOptions(run_measures=BUILTIN), 1)
         assert [m.measure for m in scored.measures] == list(r.measures)
         for m in scored.measures:
             e = r.measures[m.measure]
@@ -116,7 +119,7 @@ def test_a_pair_that_cannot_be_registered_fails_with_a_reason(exported, tmp_path
     _, a_pcd, b_pcd, _ = exported
     a = mdreg.load_pcd(a_pcd)
     no_depth = (a.rgb, np.full(a.xyz.shape, np.nan, dtype=np.float32))
-    r = mdreg.register(a, no_depth)
+    r = mdreg.register(a, no_depth, measures=BUILTIN)
     assert not r.ok and r.reason and np.isnan(r.T_b_from_a).all()
     assert "failed" in repr(r)
     for name, e in r.measures.items():
