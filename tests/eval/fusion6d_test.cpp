@@ -320,6 +320,68 @@ TEST(FeatureRefine, RayNoiseModelKeepsTheBearingsOfFarPoints) {
   EXPECT_LT(rre_ray, 4 * ray.sigma_deg);
 }
 
+// Near-duplicates across descriptors (dedup_px), on a real frame's geometry (grabber 1, its own
+// depth): one descriptor (SURF-like) finds 150 details over the whole image with independent
+// errors; three others (SIFT-, ORB-, BRISK-like) find the same 120 details of one textured patch
+// (the left third), each within 0.3 px of the others, and so share that patch's error: one draw
+// of noise per detail and a 1.5 cm depth bias along the rays. Counted as 360 observations they
+// pull the fit toward the patch's bias; counted as the 120 they are, they do not.
+TEST(FeatureRefine, NearDuplicatesOfSeveralDescriptorsCountOnceOnARealFrame) {
+  const Frame a = LoadPcd(test::GrabberPcd(1));
+  const Intrinsics& k = a.intrinsics;
+  const Eigen::Matrix4d T = Truth();
+  const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t = T.topRightCorner<3, 1>();
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n01(0, 1);
+  std::uniform_int_distribution<int> col(0, a.width - 1), row(0, a.height - 1), left(0, a.width / 3 - 1);
+  auto valid_point = [&](auto& pick_u) {
+    for (;;) {
+      const int u = pick_u(rng), v = row(rng);
+      const float* p = a.Point(u, v);
+      if (std::isfinite(p[2]) && p[2] > 0.3) return Eigen::Vector3d(p[0], p[1], p[2]);
+    }
+  };
+  auto noise = [&](double s) { return Eigen::Vector3d(s * n01(rng), s * n01(rng), s * n01(rng)); };
+  auto add = [&](FeatureEvidence* e, const Eigen::Vector3d& x_a, const Eigen::Vector3d& x_b) {
+    e->a_m.push_back(x_a);
+    e->b_m.push_back(x_b);
+    e->b_px.emplace_back(k.fx * x_b.x() / x_b.z() + k.cx, k.fy * x_b.y() / x_b.z() + k.cy);
+  };
+  FeatureEvidence surf, sift, orb, brisk;
+  for (int i = 0; i < 150; ++i) {
+    const Eigen::Vector3d x = valid_point(col);
+    add(&surf, x, R * x + t + noise(0.003));
+  }
+  for (int i = 0; i < 120; ++i) {
+    const Eigen::Vector3d x = valid_point(left);
+    const Eigen::Vector3d q = R * x + t;
+    const Eigen::Vector3d shared = q + 0.015 * q.normalized() + noise(0.003);  // the patch's error
+    for (FeatureEvidence* e : {&sift, &orb, &brisk}) {
+      // Each descriptor places the detail within 0.3 px (at this depth) of the others.
+      const Eigen::Vector3d jitter_a = noise(0.3 * x.z() / k.fx), jitter_b = noise(0.3 * q.z() / k.fx);
+      add(e, x + jitter_a, shared + jitter_b);
+    }
+  }
+  const Eigen::Matrix4d start = Perturb(T, 0.05, kY, {0.001, 0, 0});
+  FeatureRefineOptions o;
+  o.inlier_m = 0.05;  // every pair takes part: the rules differ in weights, not in selection
+  const std::vector<const FeatureEvidence*> evidence = {&surf, &sift, &orb, &brisk};
+  const FeatureRefineResult plain = RefineOnFeatures(evidence, k, start, o);
+  o.dedup_px = 3;
+  const FeatureRefineResult dedup = RefineOnFeatures(evidence, k, start, o);
+  ASSERT_TRUE(plain.ok) << plain.reason;
+  ASSERT_TRUE(dedup.ok) << dedup.reason;
+  EXPECT_DOUBLE_EQ(plain.dedup_ratio, 1.0);
+  EXPECT_NEAR(dedup.dedup_ratio, (150.0 + 120.0) / (150.0 + 360.0), 0.02);  // the copies weigh 1/3 each
+  const double rre_plain = Rre(plain.T_sample_from_a, T), rre_dedup = Rre(dedup.T_sample_from_a, T);
+  const double rte_plain = Rte(plain.T_sample_from_a, T), rte_dedup = Rte(dedup.T_sample_from_a, T);
+  std::printf("near-duplicates: counted %.4f deg %.5f m, merged %.4f deg %.5f m\n", rre_plain, rte_plain, rre_dedup,
+              rte_dedup);
+  EXPECT_LT(rre_dedup, 0.75 * rre_plain);
+  EXPECT_LT(rte_dedup, 0.75 * rte_plain);
+}
+
 // The failure the real-motion benchmark found (issue 22): the votes agree closely, ICP on a real
 // pair converges 0.4 deg away from them, and the old absolute bound (0.5 deg) accepted it. The
 // bound now comes from the votes' own agreement, so that move is rejected and the fused pose

@@ -84,6 +84,57 @@ void AddRayGroup(const std::vector<PointPair>& pairs, const std::vector<double>&
   }
 }
 
+// A pair's two ends as pixels: A's point and the sample's point (u_a, v_a, u_b, v_b).
+using Ends = std::array<double, 4>;
+
+Eigen::Vector2d Project(const Intrinsics& k, const Eigen::Vector3d& x) {
+  if (!(x.z() > 0)) return Eigen::Vector2d(std::nan(""), std::nan(""));
+  return Eigen::Vector2d(k.fx * x.x() / x.z() + k.cx, k.fy * x.y() / x.z() + k.cy);
+}
+
+// Near-duplicates across groups (FeatureRefineOptions::dedup_px): divides weight[g][i] by the
+// number of groups (its own included) holding a pair within r of pair i of group g at both ends.
+// Returns the total weight after, over the number of pairs. A grid of r-sized cells in A keeps it
+// linear in the pairs for any spread of them.
+double Deduplicate(const std::vector<std::vector<Ends>>& ends, double r,
+                   const std::vector<std::vector<double>*>& weight) {
+  using Cell = std::pair<long, long>;
+  auto cell_of = [r](double u, double v) {
+    return Cell(std::lround(std::floor(u / r)), std::lround(std::floor(v / r)));
+  };
+  std::map<Cell, std::vector<std::pair<std::size_t, std::size_t>>> grid;
+  for (std::size_t g = 0; g < ends.size(); ++g)
+    for (std::size_t i = 0; i < ends[g].size(); ++i)
+      if (std::isfinite(ends[g][i][0]) && std::isfinite(ends[g][i][1]))
+        grid[cell_of(ends[g][i][0], ends[g][i][1])].emplace_back(g, i);
+  double total = 0;
+  std::size_t n = 0;
+  for (std::size_t g = 0; g < ends.size(); ++g)
+    for (std::size_t i = 0; i < ends[g].size(); ++i) {
+      const Ends& e = ends[g][i];
+      ++n;
+      if (!std::isfinite(e[0]) || !std::isfinite(e[1])) {
+        total += (*weight[g])[i];
+        continue;
+      }
+      std::set<std::size_t> finders = {g};
+      const Cell c = cell_of(e[0], e[1]);
+      for (long du = -1; du <= 1; ++du)
+        for (long dv = -1; dv <= 1; ++dv) {
+          const auto it = grid.find(Cell(c.first + du, c.second + dv));
+          if (it == grid.end()) continue;
+          for (const auto& [h, j] : it->second) {
+            if (h == g || finders.count(h)) continue;
+            const Ends& f = ends[h][j];
+            if (std::hypot(e[0] - f[0], e[1] - f[1]) <= r && std::hypot(e[2] - f[2], e[3] - f[3]) <= r)
+              finders.insert(h);
+          }
+        }
+      (*weight[g])[i] /= static_cast<double>(finders.size());
+      total += (*weight[g])[i];
+    }
+  return n ? total / static_cast<double>(n) : 1.0;
+}
 }  // namespace
 
 Json FeatureRefineResult::ToJson() const {
@@ -96,6 +147,7 @@ Json FeatureRefineResult::ToJson() const {
             {"scale_m", scale_m},
             {"scale_ray_px", scale_ray_px},
             {"scale_ray_z", scale_ray_z},
+            {"dedup_ratio", dedup_ratio},
             {"sigma_deg", sigma_deg},
             {"sigma_m", sigma_m},
             {"iterations", iterations},
@@ -193,6 +245,20 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
       g.cell_weight.assign(g.in.size(), 1.0);
       if (o.bucket_px > 0)
         for (std::size_t i = 0; i < g.in.size(); ++i) g.cell_weight[i] = 1.0 / count[cell(g.in[i].first)];
+    }
+    if (o.dedup_px > 0) {
+      std::vector<std::vector<Ends>> ends(groups.size());
+      std::vector<std::vector<double>*> weights;
+      for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+        const Group& g = groups[gi];
+        for (const auto& [a, b] : g.in) {
+          const Eigen::Vector2d pa = Project(k, a);
+          ends[gi].push_back(
+              {pa.x(), pa.y(), g.pixels ? b.x() : Project(k, b).x(), g.pixels ? b.y() : Project(k, b).y()});
+        }
+        weights.push_back(&groups[gi].cell_weight);
+      }
+      out.dedup_ratio = Deduplicate(ends, o.dedup_px, weights);
     }
     return changed;
   };

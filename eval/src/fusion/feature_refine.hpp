@@ -42,6 +42,13 @@ struct FeatureRefineOptions {
   // one textured patch share that patch's errors (blur, depth bias, a rolling shutter's skew), so
   // n of them are not n independent observations. As visual odometry buckets its features.
   double bucket_px = 0;
+  // Near-duplicates across descriptors (px; 0: off): a pair whose two ends both lie within this of
+  // a pair of another measure (A's point and the sample's point, in their images) observes the
+  // same image detail; its errors (that detail's blur, depth bias, a rolling shutter's skew) are
+  // shared, so the k measures that found it count as one observation: each of their pairs weighs
+  // 1 / k. Unlike bucket_px this merges only what the descriptors found twice, and keeps the
+  // geometry of a patch's distinct details.
+  double dedup_px = 0;
 };
 
 struct FeatureRefineResult {
@@ -56,6 +63,8 @@ struct FeatureRefineResult {
   // Standard deviations of the fit (from the inverse of the weighted normal matrix, residuals at
   // their own scales): rotation (geodesic, deg) and translation (m).
   double sigma_deg = 0, sigma_m = 0;
+  // With dedup_px: the pairs' total weight after de-duplication, over their number (1: none merged).
+  double dedup_ratio = 1;
   int iterations = 0;
   double seconds = 0;
   Json ToJson() const;

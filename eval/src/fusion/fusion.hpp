@@ -110,6 +110,8 @@ struct MdvPlusOptions {
       FeatureRefineOptions{}.ray_noise_2d;  // lifted 2D pairs precise across their rays, noisy along them
   double feature_bucket_px =
       FeatureRefineOptions{}.bucket_px;  // cells of A's image of equal total weight in the fit (px; 0: off)
+  double feature_dedup_px =
+      FeatureRefineOptions{}.dedup_px;  // pairs of k measures within this at both ends weigh 1/k (px; 0: off)
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>
@@ -138,6 +140,7 @@ struct MdvPlusOptions {
     v("feature_scale_per_measure", s.feature_scale_per_measure);
     v("feature_ray_noise", s.feature_ray_noise);
     v("feature_bucket_px", s.feature_bucket_px);
+    v("feature_dedup_px", s.feature_dedup_px);
     v("icp", s.icp);
   }
 };

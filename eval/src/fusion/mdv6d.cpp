@@ -395,6 +395,7 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
     fo.scale_per_measure = options.feature_scale_per_measure;
     fo.ray_noise_2d = options.feature_ray_noise;
     fo.bucket_px = options.feature_bucket_px;
+    fo.dedup_px = options.feature_dedup_px;
     Json fj = {{"status", "off"}, {"reason", "no vote in the mode carries its matches"}};
     if (!evidence.empty()) {
       const FeatureRefineResult fr = RefineOnFeatures(evidence, sample.intrinsics, fused, fo);

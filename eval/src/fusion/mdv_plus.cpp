@@ -170,6 +170,8 @@ void MdvPlusOptions::Check() const {
     Fail("feature_inlier_m", feature_inlier_m, "must be >= 0 (0: the scene's 3D RANSAC threshold)");
   if (!(std::isfinite(feature_bucket_px) && feature_bucket_px >= 0 && feature_bucket_px <= 10000))
     Fail("feature_bucket_px", feature_bucket_px, "must be in 0..10000 (px; 0: no bucketing)");
+  if (!(std::isfinite(feature_dedup_px) && feature_dedup_px >= 0 && feature_dedup_px <= 10000))
+    Fail("feature_dedup_px", feature_dedup_px, "must be in 0..10000 (px; 0: no de-duplication)");
   if (!(min_refinement_fitness >= 0 && min_refinement_fitness <= 1))
     Fail("min_refinement_fitness", min_refinement_fitness, "must be in [0, 1]");
   try {
