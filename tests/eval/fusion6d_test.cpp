@@ -382,6 +382,56 @@ TEST(FeatureRefine, NearDuplicatesOfSeveralDescriptorsCountOnceOnARealFrame) {
   EXPECT_LT(rte_dedup, 0.75 * rte_plain);
 }
 
+// The depth slope (depth_slope), on a real frame's depth (grabber 1): 300 keypoints, each found
+// 1 px from its true pixel, so its lifted point takes the depth one pixel over; on a depth edge
+// that is centimetres off along the ray, on a smooth surface a millimetre. The sample is A moved
+// by 0.5 deg and 5 mm (its depth is A's within a pixel there, so A serves as the sample frame for
+// the slopes). Weighed by their slope, the edge keypoints no longer pull the fit.
+TEST(FeatureRefine, DepthSlopeDiscountsKeypointsOnDepthEdgesOfARealFrame) {
+  const Frame a = LoadPcd(test::GrabberPcd(1));
+  const Intrinsics& k = a.intrinsics;
+  const Eigen::Matrix4d T = Perturb(Eigen::Matrix4d::Identity(), 0.5, Eigen::Vector3d(1, 2, 0), {0.005, 0, 0.002});
+  const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t = T.topRightCorner<3, 1>();
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> col(2, a.width - 3), row(2, a.height - 3);
+  std::normal_distribution<double> n01(0, 1);
+  auto lift = [&](int u, int v) {
+    const float* p = a.Point(u, v);
+    return Eigen::Vector3d(p[0], p[1], p[2]);
+  };
+  auto valid = [&](int u, int v) { return std::isfinite(a.Point(u, v)[2]) && a.Point(u, v)[2] > 0.3; };
+  FeatureEvidence orb;
+  int edges = 0;
+  while (orb.a_m.size() < 300) {
+    const int u = col(rng), v = row(rng), du = (rng() % 2) ? 1 : -1;
+    if (!valid(u, v) || !valid(u + du, v)) continue;
+    const bool edge = std::abs(a.Point(u + du, v)[2] - a.Point(u, v)[2]) > 0.03;
+    if (!edge && edges < 60 && orb.a_m.size() >= 240) continue;  // a fifth of them on edges
+    edges += edge;
+    const Eigen::Vector3d q = R * lift(u, v) + t;
+    orb.a_m.push_back(lift(u + du, v));  // the keypoint 1 px off: the depth one pixel over
+    orb.b_m.push_back(q + 0.001 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
+    orb.b_px.emplace_back(k.fx * q.x() / q.z() + k.cx + n01(rng), k.fy * q.y() / q.z() + k.cy + n01(rng));
+  }
+  ASSERT_GE(edges, 40);
+  FeatureRefineOptions o;
+  o.inlier_m = 0.5;  // every pair takes part: the rules differ in weights, not in selection
+  o.huber_k = 1e9;   // and no robust loss, so that only the slope model can discount the edges
+  const FeatureRefineResult plain = RefineOnFeatures({&orb}, k, T, o, &a, &a);
+  o.depth_slope = true;
+  const FeatureRefineResult slope = RefineOnFeatures({&orb}, k, T, o, &a, &a);
+  ASSERT_TRUE(plain.ok) << plain.reason;
+  ASSERT_TRUE(slope.ok) << slope.reason;
+  EXPECT_GT(slope.slope_delta_px, 0.5);  // the keypoints' pixel error, read off their reprojections
+  const double rre_plain = Rre(plain.T_sample_from_a, T), rre_slope = Rre(slope.T_sample_from_a, T);
+  const double rte_plain = Rte(plain.T_sample_from_a, T), rte_slope = Rte(slope.T_sample_from_a, T);
+  std::printf("depth slope (%d of 300 on edges): plain %.4f deg %.5f m, slope-weighted %.4f deg %.5f m\n", edges,
+              rre_plain, rte_plain, rre_slope, rte_slope);
+  EXPECT_LT(rre_slope, 0.5 * rre_plain);
+  EXPECT_LT(rte_slope, 0.5 * rte_plain);
+}
+
 // The failure the real-motion benchmark found (issue 22): the votes agree closely, ICP on a real
 // pair converges 0.4 deg away from them, and the old absolute bound (0.5 deg) accepted it. The
 // bound now comes from the votes' own agreement, so that move is rejected and the fused pose

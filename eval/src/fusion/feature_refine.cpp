@@ -135,6 +135,27 @@ double Deduplicate(const std::vector<std::vector<Ends>>& ends, double r,
     }
   return n ? total / static_cast<double>(n) : 1.0;
 }
+
+// The depth map's local slope at the pixel nearest x's projection (FeatureRefineOptions::depth_slope):
+// the largest depth step to a valid 4-neighbour (m per px); 0 when x does not project into the
+// frame or no neighbour is valid.
+double DepthSlope(const Frame& f, const Eigen::Vector3d& x) {
+  if (!(x.z() > 0)) return 0;
+  const Intrinsics& k = f.intrinsics;
+  const long u = std::lround(k.fx * x.x() / x.z() + k.cx), v = std::lround(k.fy * x.y() / x.z() + k.cy);
+  if (u < 0 || v < 0 || u >= f.width || v >= f.height) return 0;
+  const double z0 = f.Point(static_cast<int>(u), static_cast<int>(v))[2];
+  if (!(std::isfinite(z0) && z0 > 0)) return 0;
+  double slope = 0;
+  const long du[4] = {1, -1, 0, 0}, dv[4] = {0, 0, 1, -1};
+  for (int i = 0; i < 4; ++i) {
+    const long un = u + du[i], vn = v + dv[i];
+    if (un < 0 || vn < 0 || un >= f.width || vn >= f.height) continue;
+    const double z = f.Point(static_cast<int>(un), static_cast<int>(vn))[2];
+    if (std::isfinite(z) && z > 0) slope = std::max(slope, std::abs(z - z0));
+  }
+  return slope;
+}
 }  // namespace
 
 Json FeatureRefineResult::ToJson() const {
@@ -148,6 +169,8 @@ Json FeatureRefineResult::ToJson() const {
             {"scale_ray_px", scale_ray_px},
             {"scale_ray_z", scale_ray_z},
             {"dedup_ratio", dedup_ratio},
+            {"slope_delta_px", slope_delta_px},
+            {"slope_median_m", slope_median_m},
             {"sigma_deg", sigma_deg},
             {"sigma_m", sigma_m},
             {"iterations", iterations},
@@ -157,7 +180,8 @@ Json FeatureRefineResult::ToJson() const {
 }
 
 FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& evidence, const Intrinsics& k,
-                                     const Eigen::Matrix4d& initial, const FeatureRefineOptions& o) {
+                                     const Eigen::Matrix4d& initial, const FeatureRefineOptions& o,
+                                     const Frame* frame_a, const Frame* frame_b) {
   const auto t0 = std::chrono::steady_clock::now();
   FeatureRefineResult out;
   out.T_sample_from_a = initial;
@@ -175,7 +199,9 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
     bool is3d = false;    // a 3D measure's keypoint pairs
     bool ray = false;     // lifted 2D pairs with ray-shaped noise (ray_noise_2d)
     std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> all, in;
-    std::vector<double> cell_weight;  // per pair of `in`: 1 / its cell's count (bucket_px), else 1
+    std::vector<double> cell_weight;           // per pair of `in`: 1 / its cell's count (bucket_px), else 1
+    std::vector<std::array<double, 2>> slope;  // per pair of `in`: A's and the sample's depth slope (m/px)
+    bool slopes = false;                       // depth_slope applies: lifted 2D pairs, both frames given
     double scale = 0;
     double scale_lat_px = 0, scale_ax = 0;  // ray: across the ray (px), along it (m at 1 m depth)
   };
@@ -207,7 +233,10 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
       g.all.emplace_back(e->a_m[i], b);
     }
   }
-  for (const Group& g : groups) (g.is3d ? out.given_3d : out.given_2d) += g.all.size();
+  for (Group& g : groups) {
+    (g.is3d ? out.given_3d : out.given_2d) += g.all.size();
+    g.slopes = o.depth_slope && frame_a && frame_b && !g.pixels && !g.is3d && !g.ray;
+  }
   if (!initial.allFinite()) return finish("the initial pose is not finite");
 
   Eigen::Matrix3d R = initial.topLeftCorner<3, 3>();
@@ -245,6 +274,11 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
       g.cell_weight.assign(g.in.size(), 1.0);
       if (o.bucket_px > 0)
         for (std::size_t i = 0; i < g.in.size(); ++i) g.cell_weight[i] = 1.0 / count[cell(g.in[i].first)];
+    }
+    for (Group& g : groups) {
+      g.slope.clear();
+      if (g.slopes)
+        for (const auto& [a, b] : g.in) g.slope.push_back({DepthSlope(*frame_a, a), DepthSlope(*frame_b, b)});
     }
     if (o.dedup_px > 0) {
       std::vector<std::vector<Ends>> ends(groups.size());
@@ -291,8 +325,35 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
         for (const auto& p : g.in) norms.push_back(residual(g, p, &q).norm());
         g.scale = g.pixels ? std::max(Median(norms) / kMedianNorm2D, kMinScalePx)
                            : std::max(Median(norms) / kMedianNorm3D, kMinScaleM);
+        // depth_slope: the group's keypoint error (px, per axis), from its reprojections.
+        double delta = 0;
+        if (g.slopes) {
+          std::vector<double> px;
+          for (const auto& [a, b] : g.in) {
+            const Eigen::Vector2d pa = Project(k, R * a + t), pb = Project(k, b);
+            if (pa.allFinite() && pb.allFinite()) px.push_back((pa - pb).norm());
+          }
+          delta = Median(px) / kMedianNorm2D;
+          out.slope_delta_px = std::max(out.slope_delta_px, delta);
+        }
         for (std::size_t i = 0; i < g.in.size(); ++i) {
           const Eigen::Vector3d r = residual(g, g.in[i], &q);
+          if (g.slopes) {
+            // Covariance of r: the group's isotropic scale plus each end's slope term along its ray.
+            const Eigen::Vector3d ua = R * g.in[i].first.normalized(), ub = g.in[i].second.normalized();
+            const double va = std::pow(delta * g.slope[i][0], 2), vb = std::pow(delta * g.slope[i][1], 2);
+            const Eigen::Matrix3d C =
+                g.scale * g.scale * Eigen::Matrix3d::Identity() + va * ua * ua.transpose() + vb * ub * ub.transpose();
+            const Eigen::Matrix3d W = C.inverse();
+            const double m = std::sqrt(std::max(0.0, r.dot(W * r)));
+            const double w = g.cell_weight[i] * huber(m);
+            Eigen::Matrix<double, 3, 6> J;
+            J.leftCols<3>() = -Skew(q);
+            J.rightCols<3>() = Eigen::Matrix3d::Identity();
+            H += w * J.transpose() * W * J;
+            g6 += w * J.transpose() * W * r;
+            continue;
+          }
           const double w = g.cell_weight[i] * huber(norms[i] / g.scale) / (g.scale * g.scale);
           if (g.pixels) {
             if (!(q.z() > 0)) continue;
@@ -336,6 +397,12 @@ FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& 
       out.scale_px = std::max(out.scale_px, g.scale);
     else
       out.scale_m = std::max(out.scale_m, g.scale);
+  }
+  if (o.depth_slope) {
+    std::vector<double> terms;
+    for (const Group& g : groups)
+      for (const auto& sl : g.slope) terms.push_back(out.slope_delta_px * std::hypot(sl[0], sl[1]));
+    out.slope_median_m = Median(terms);
   }
   // Re-orthonormalise against rounding over the steps.
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);

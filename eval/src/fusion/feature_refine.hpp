@@ -49,6 +49,14 @@ struct FeatureRefineOptions {
   // 1 / k. Unlike bucket_px this merges only what the descriptors found twice, and keeps the
   // geometry of a patch's distinct details.
   double dedup_px = 0;
+  // Depth slope (needs the frames): a lifted 2D pair takes its point's depth at the keypoint's
+  // pixel, so the keypoint's own pixel error moves that depth by the depth map's local slope
+  // there (first-order propagation): on a depth edge, where corners cluster, by centimetres. Each
+  // lifted end then carries, along its viewing ray, the variance (delta * slope)^2 on top of the
+  // group's isotropic scale, delta being the group's keypoint error (its median reprojection
+  // residual in the sample image, per axis) and slope the largest depth step to a valid 4-neighbour
+  // (m per px). Measured per pair from the frames; nothing set per data set.
+  bool depth_slope = false;
 };
 
 struct FeatureRefineResult {
@@ -65,6 +73,8 @@ struct FeatureRefineResult {
   double sigma_deg = 0, sigma_m = 0;
   // With dedup_px: the pairs' total weight after de-duplication, over their number (1: none merged).
   double dedup_ratio = 1;
+  // With depth_slope: the largest group keypoint error (px) and the pairs' median slope term (m).
+  double slope_delta_px = 0, slope_median_m = 0;
   int iterations = 0;
   double seconds = 0;
   Json ToJson() const;
@@ -72,7 +82,9 @@ struct FeatureRefineResult {
 
 // Fits T_sample_from_a from `initial` to the pairs of `evidence` (duplicates merged), with the
 // sample's intrinsics `k` for the reprojections. Never throws for bad data: ok = false, a reason.
+// `a` and `sample` (the frames the pairs came from) are read only for depth_slope, which needs both.
 FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& evidence, const Intrinsics& k,
-                                     const Eigen::Matrix4d& initial, const FeatureRefineOptions& options);
+                                     const Eigen::Matrix4d& initial, const FeatureRefineOptions& options,
+                                     const Frame* a = nullptr, const Frame* sample = nullptr);
 
 }  // namespace mdreg::eval

@@ -112,6 +112,8 @@ struct MdvPlusOptions {
       FeatureRefineOptions{}.bucket_px;  // cells of A's image of equal total weight in the fit (px; 0: off)
   double feature_dedup_px =
       FeatureRefineOptions{}.dedup_px;  // pairs of k measures within this at both ends weigh 1/k (px; 0: off)
+  bool feature_depth_slope =
+      FeatureRefineOptions{}.depth_slope;  // lifted ends noisy along their rays by keypoint error x depth slope
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>
@@ -141,6 +143,7 @@ struct MdvPlusOptions {
     v("feature_ray_noise", s.feature_ray_noise);
     v("feature_bucket_px", s.feature_bucket_px);
     v("feature_dedup_px", s.feature_dedup_px);
+    v("feature_depth_slope", s.feature_depth_slope);
     v("icp", s.icp);
   }
 };

@@ -396,9 +396,10 @@ FusionResult MdvPlus6D(const std::vector<Estimate>& estimates, const Frame& mode
     fo.ray_noise_2d = options.feature_ray_noise;
     fo.bucket_px = options.feature_bucket_px;
     fo.dedup_px = options.feature_dedup_px;
+    fo.depth_slope = options.feature_depth_slope;
     Json fj = {{"status", "off"}, {"reason", "no vote in the mode carries its matches"}};
     if (!evidence.empty()) {
-      const FeatureRefineResult fr = RefineOnFeatures(evidence, sample.intrinsics, fused, fo);
+      const FeatureRefineResult fr = RefineOnFeatures(evidence, sample.intrinsics, fused, fo, &model, &sample);
       fj = fr.ToJson();
       fj["measures"] = evidence.size();
       double sd = 0, sm = 0;
