@@ -42,6 +42,21 @@ struct FeatureRefineOptions {
   // one textured patch share that patch's errors (blur, depth bias, a rolling shutter's skew), so
   // n of them are not n independent observations. As visual odometry buckets its features.
   double bucket_px = 0;
+  // Near-duplicates across descriptors (px; 0: off): a pair whose two ends both lie within this of
+  // a pair of another measure (A's point and the sample's point, in their images) observes the
+  // same image detail; its errors (that detail's blur, depth bias, a rolling shutter's skew) are
+  // shared, so the k measures that found it count as one observation: each of their pairs weighs
+  // 1 / k. Unlike bucket_px this merges only what the descriptors found twice, and keeps the
+  // geometry of a patch's distinct details.
+  double dedup_px = 0;
+  // Depth slope (needs the frames): a lifted 2D pair takes its point's depth at the keypoint's
+  // pixel, so the keypoint's own pixel error moves that depth by the depth map's local slope
+  // there (first-order propagation): on a depth edge, where corners cluster, by centimetres. Each
+  // lifted end then carries, along its viewing ray, the variance (delta * slope)^2 on top of the
+  // group's isotropic scale, delta being the group's keypoint error (its median reprojection
+  // residual in the sample image, per axis) and slope the largest depth step to a valid 4-neighbour
+  // (m per px). Measured per pair from the frames; nothing set per data set.
+  bool depth_slope = false;
 };
 
 struct FeatureRefineResult {
@@ -56,6 +71,10 @@ struct FeatureRefineResult {
   // Standard deviations of the fit (from the inverse of the weighted normal matrix, residuals at
   // their own scales): rotation (geodesic, deg) and translation (m).
   double sigma_deg = 0, sigma_m = 0;
+  // With dedup_px: the pairs' total weight after de-duplication, over their number (1: none merged).
+  double dedup_ratio = 1;
+  // With depth_slope: the largest group keypoint error (px) and the pairs' median slope term (m).
+  double slope_delta_px = 0, slope_median_m = 0;
   int iterations = 0;
   double seconds = 0;
   Json ToJson() const;
@@ -63,7 +82,9 @@ struct FeatureRefineResult {
 
 // Fits T_sample_from_a from `initial` to the pairs of `evidence` (duplicates merged), with the
 // sample's intrinsics `k` for the reprojections. Never throws for bad data: ok = false, a reason.
+// `a` and `sample` (the frames the pairs came from) are read only for depth_slope, which needs both.
 FeatureRefineResult RefineOnFeatures(const std::vector<const FeatureEvidence*>& evidence, const Intrinsics& k,
-                                     const Eigen::Matrix4d& initial, const FeatureRefineOptions& options);
+                                     const Eigen::Matrix4d& initial, const FeatureRefineOptions& options,
+                                     const Frame* a = nullptr, const Frame* sample = nullptr);
 
 }  // namespace mdreg::eval

@@ -110,6 +110,10 @@ struct MdvPlusOptions {
       FeatureRefineOptions{}.ray_noise_2d;  // lifted 2D pairs precise across their rays, noisy along them
   double feature_bucket_px =
       FeatureRefineOptions{}.bucket_px;  // cells of A's image of equal total weight in the fit (px; 0: off)
+  double feature_dedup_px =
+      FeatureRefineOptions{}.dedup_px;  // pairs of k measures within this at both ends weigh 1/k (px; 0: off)
+  bool feature_depth_slope =
+      FeatureRefineOptions{}.depth_slope;  // lifted ends noisy along their rays by keypoint error x depth slope
   void Check() const;
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>
@@ -138,6 +142,8 @@ struct MdvPlusOptions {
     v("feature_scale_per_measure", s.feature_scale_per_measure);
     v("feature_ray_noise", s.feature_ray_noise);
     v("feature_bucket_px", s.feature_bucket_px);
+    v("feature_dedup_px", s.feature_dedup_px);
+    v("feature_depth_slope", s.feature_depth_slope);
     v("icp", s.icp);
   }
 };
