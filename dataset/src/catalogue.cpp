@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <limits>
 #include <random>
+#include <string_view>
 
 #include "catalogue_validate.hpp"
 #include "mdreg/error.hpp"
@@ -153,19 +154,25 @@ std::vector<std::string> Children(const H5::Group& g) {
   return names;
 }
 
-// Chunks of 120 rows, more when rows are so narrow that a chunk would fall below the schema's
-// min_chunk_bytes (readers refuse smaller chunks: a file of tiny chunks is a memory bomb).
+// Pixel arrays (H x W or H x W x 3) in chunks of 120 rows and one channel, more rows when a row is
+// so narrow that a chunk would fall below the schema's min_chunk_bytes (readers refuse smaller
+// chunks: a file of tiny chunks is a memory bomb). Deflate without shuffle: measured on real TUM
+// frames (tools/bench/dataset/encoding.py, SCHEMA.md "Frame encoding") one channel a chunk stores
+// xyz in 0.71 MB instead of 1.91 MB (interleaved, shuffled, level 1) and rgb in 0.59 MB instead of
+// 0.70; shuffle made float32 xyz larger. Level 4 for float data (0.82 MB at level 1), 1 for bytes.
 H5::DSetCreatPropList Compressed(const std::vector<hsize_t>& dims, std::size_t element_bytes) {
   H5::DSetCreatPropList p;
   std::vector<hsize_t> chunk = dims;
-  hsize_t row_bytes = element_bytes;
-  for (std::size_t i = 1; i < dims.size(); ++i) row_bytes *= dims[i];
+  if (chunk.size() == 3) chunk[2] = 1;
+  const hsize_t row_bytes = element_bytes * (dims.size() > 1 ? dims[1] : 1);
   const hsize_t min_bytes = CatalogueSchemaTable()["min_chunk_bytes"].get<hsize_t>();
   const hsize_t min_rows = (min_bytes + row_bytes - 1) / std::max<hsize_t>(row_bytes, 1);
   chunk[0] = std::min<hsize_t>(dims[0], std::max<hsize_t>(120, min_rows));
+  hsize_t chunk_bytes = element_bytes, all_bytes = element_bytes;
+  for (std::size_t i = 0; i < dims.size(); ++i) chunk_bytes *= chunk[i], all_bytes *= dims[i];
+  if (chunk_bytes < std::min(min_bytes, all_bytes)) chunk = dims;  // a small frame: one chunk
   p.setChunk(static_cast<int>(chunk.size()), chunk.data());
-  p.setShuffle();
-  p.setDeflate(1);
+  p.setDeflate(element_bytes > 1 ? 4 : 1);
   return p;
 }
 
@@ -221,6 +228,42 @@ void WriteFrame(H5::Group& parent, const std::string& name, const Frame& f) {
   SetAttr(xyz, "unit", "m");
   SetAttr(xyz, "frame", "camera: x right, y down, z forward");
   SetAttr(xyz, "invalid", "NaN");
+}
+
+constexpr char kFramesGroup[] = "frames";
+
+// A (B) of a scene as hard links to /frames/<key>/rgb and xyz (SCHEMA.md "Frames").
+void LinkFrame(const H5::H5File& file, H5::Group& scene, const std::string& name, const std::string& key) {
+  H5::Group g = scene.createGroup(name);
+  for (const char* d : {"rgb", "xyz"}) {
+    const std::string from = std::string("/") + kFramesGroup + "/" + key + "/" + d;
+    if (H5Lcreate_hard(file.getId(), from.c_str(), g.getId(), d, H5P_DEFAULT, H5P_DEFAULT) < 0)
+      throw Error("cannot link " + name + "/" + d + " to " + from);
+  }
+}
+
+// Stores `f` as /frames/<key> unless it is there (then its size must be the scene's), and links
+// the scene's `name` (A or B) to it.
+void StoreSharedFrame(H5::H5File& file, H5::Group& scene, const std::string& name, const std::string& key,
+                      const Frame& f, const std::string& where) {
+  CheckPlainName(key, "frame key");
+  H5::Group root = file.openGroup("/");
+  H5::Group frames = HasChild(root, kFramesGroup) ? root.openGroup(kFramesGroup) : root.createGroup(kFramesGroup);
+  if (HasChild(frames, key)) {
+    H5::Group g = frames.openGroup(key);
+    const long long w = static_cast<long long>(GetAttrDouble(g, "width"));
+    const long long h = static_cast<long long>(GetAttrDouble(g, "height"));
+    if (w != f.width || h != f.height)
+      throw Error(where + ": stored frame /frames/" + key + " is " + std::to_string(w) + "x" + std::to_string(h) +
+                  ", the scene " + std::to_string(f.width) + "x" + std::to_string(f.height));
+  } else {
+    f.Check(where);
+    WriteFrame(frames, key, f);
+    H5::Group g = frames.openGroup(key);
+    SetAttrInt(g, "width", f.width);
+    SetAttrInt(g, "height", f.height);
+  }
+  LinkFrame(file, scene, name, key);
 }
 
 Frame ReadFrame(const H5::Group& parent, const std::string& name, const Intrinsics& k) {
@@ -511,6 +554,23 @@ SceneRecord Catalogue::LoadScene(const std::string& name, SceneFrames frames) co
 std::vector<SampleInfo> Catalogue::Samples(const std::string& scene) const {
   return Guard(impl_->path, [&] { return ListSamples(impl_->file, scene); });
 }
+namespace {
+herr_t CountRgb(hid_t, const char* name, const H5O_info_t* info, void* count) {
+  const std::string_view n(name);
+  if (info->type == H5O_TYPE_DATASET && (n == "rgb" || (n.size() > 4 && n.substr(n.size() - 4) == "/rgb")))
+    ++*static_cast<std::size_t*>(count);
+  return 0;
+}
+}  // namespace
+
+std::size_t Catalogue::StoredFrames() const {
+  return Guard(impl_->path, [&] {
+    std::size_t count = 0;  // H5Ovisit reports every object once, under one of its names
+    if (H5Ovisit2(impl_->file.getId(), H5_INDEX_NAME, H5_ITER_INC, CountRgb, &count, H5O_INFO_BASIC) < 0)
+      throw Error("cannot walk the file's objects");
+    return count;
+  });
+}
 SampleRecord Catalogue::LoadSample(const std::string& scene, const std::string& name) const {
   return Guard(impl_->path, [&] { return ReadSample(impl_->file, scene, name); });
 }
@@ -644,8 +704,8 @@ void CatalogueEditor::RemoveScene(const std::string& name) {
 
 void CatalogueEditor::AddScene(const SceneRecord& s) {
   CheckPlainName(s.name, "scene name");
-  s.a.Check("scene " + s.name + " A");
-  s.b.Check("scene " + s.name + " B");
+  if (s.a_frame_key.empty()) s.a.Check("scene " + s.name + " A");
+  if (s.b_frame_key.empty()) s.b.Check("scene " + s.name + " B");
   if (s.a.width != s.b.width || s.a.height != s.b.height)
     throw Error("scene " + s.name + ": A and B have different sizes");
   Guard(impl_->path, [&] {
@@ -667,10 +727,27 @@ void CatalogueEditor::AddScene(const SceneRecord& s) {
     WriteMatrix(g, "K", k.K(), "px");
     WriteMatrix(g, "T_b_from_a", s.T_b_from_a, "m (rotation part unitless)");
     WriteText(g, "meta_json", s.meta.dump());
-    WriteFrame(g, "A", s.a);
-    WriteFrame(g, "B", s.b);
+    auto store = [&](const char* part, const Frame& frame, const std::string& key) {
+      if (key.empty())
+        WriteFrame(g, part, frame);
+      else
+        StoreSharedFrame(impl_->File(), g, part, key, frame, "scene " + s.name + " " + part);
+    };
+    store("A", s.a, s.a_frame_key);
+    store("B", s.b, s.b_frame_key);
     g.createGroup("samples");
     return 0;
+  });
+}
+
+bool CatalogueEditor::HasFrame(const std::string& key, int* width, int* height) const {
+  return Guard(impl_->path, [&] {
+    H5::Group root = impl_->File().openGroup("/");
+    if (!HasChild(root, kFramesGroup) || !HasChild(root.openGroup(kFramesGroup), key)) return false;
+    H5::Group g = root.openGroup(kFramesGroup).openGroup(key);
+    if (width) *width = static_cast<int>(GetAttrDouble(g, "width"));
+    if (height) *height = static_cast<int>(GetAttrDouble(g, "height"));
+    return true;
   });
 }
 

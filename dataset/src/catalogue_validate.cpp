@@ -566,6 +566,29 @@ struct Checker {
     return kind;
   }
 
+  void FrameSize(const std::string& where, long long w, long long h) const {
+    const long long max_w = static_cast<long long>(kMaxFrameWidth), max_h = static_cast<long long>(kMaxFrameHeight);
+    if (w < 1 || w > max_w || h < 1 || h > max_h)
+      Fail(where, "claims a " + std::to_string(w) + " x " + std::to_string(h) + " frame",
+           "width 1.." + std::to_string(max_w) + " and height 1.." + std::to_string(max_h) + " (SCHEMA.md)");
+  }
+
+  // The stored frames of recorded sequences (/frames/<key>, SCHEMA.md "Frames"), if any.
+  void Frames(hid_t root) const {
+    if (H5Lexists(root, "frames", H5P_DEFAULT) <= 0) return;
+    Id frames(H5Gopen2(root, "frames", H5P_DEFAULT));
+    const Json& spec = table["frame"];
+    for (const std::string& name : Children(frames.id)) {
+      const std::string where = "/frames/" + name;
+      if (ObjType(frames.id, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
+      Id frame(H5Gopen2(frames.id, name.c_str(), H5P_DEFAULT));
+      const Json v = Attrs(frame.id, where, spec);
+      const long long w = v["width"], h = v["height"];
+      FrameSize(where, w, h);
+      Datasets(frame.id, where, spec, h, w);
+    }
+  }
+
   void Run(hid_t file) const {
     {
       // The stored form of a variable-length string (its length and a heap address), to measure it.
@@ -599,8 +622,10 @@ struct Checker {
     RootAttributes(root.id);
     SelfContained(root.id);
     for (const auto& g : rspec["groups"]) Group(root.id, "", g.get<std::string>());
+    for (const auto& g : rspec["optional_groups"])
+      if (H5Lexists(root.id, g.get<std::string>().c_str(), H5P_DEFAULT) > 0) Group(root.id, "", g.get<std::string>());
+    Frames(root.id);
     Id scenes(H5Gopen2(file, "/scenes", H5P_DEFAULT));
-    const long long max_w = static_cast<long long>(kMaxFrameWidth), max_h = static_cast<long long>(kMaxFrameHeight);
     for (const std::string& name : Children(scenes.id)) {
       const std::string where = "/scenes/" + name;
       if (ObjType(scenes.id, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a scene group");
@@ -608,9 +633,7 @@ struct Checker {
       const Json& sspec = table["scene"];
       const Json v = Attrs(scene.id, where, sspec);
       const long long w = v["width"], h = v["height"];
-      if (w < 1 || w > max_w || h < 1 || h > max_h)
-        Fail(where, "claims a " + std::to_string(w) + " x " + std::to_string(h) + " frame",
-             "width 1.." + std::to_string(max_w) + " and height 1.." + std::to_string(max_h) + " (SCHEMA.md)");
+      FrameSize(where, w, h);
       Datasets(scene.id, where, sspec, h, w);
       for (const auto& g : sspec["groups"]) Group(scene.id, where, g.get<std::string>());
       Id samples(H5Gopen2(scene.id, "samples", H5P_DEFAULT));

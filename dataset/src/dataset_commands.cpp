@@ -262,13 +262,10 @@ int RunInfo(const std::string& path, bool json) {
             << kCatalogueSchema << " v" << out["attributes"]["schema_version"] << ", written by mdreg "
             << Printable(out["attributes"].value("tool_version", "?")) << ")\n";
   std::cout << out["scenes"].size() << " scene(s), " << samples.size() << " sample(s)";
-  // Pair samples are B itself (hard links), not a frame of their own.
-  const auto pair_samples =
-      std::count_if(samples.begin(), samples.end(), [](const SampleInfo& s) { return s.kind == SampleKind::kPair; });
-  if (!samples.empty())
-    std::cout << ", about "
-              << out["bytes"].get<double>() / 1e6 / (samples.size() - pair_samples + 2.0 * out["scenes"].size())
-              << " MB per frame stored";
+  // Pair samples are B itself and scenes of a sequence share frames (hard links): counted once.
+  const std::size_t frames = cat.StoredFrames();
+  if (frames)
+    std::cout << ", " << frames << " frames stored, about " << out["bytes"].get<double>() / 1e6 / frames << " MB each";
   std::cout << "\n";
   for (const auto& s : out["scenes"]) {
     std::cout << "  " << text(s["name"]) << ": " << s["width"] << "x" << s["height"] << ", B " << text(s["b_origin"])

@@ -47,7 +47,8 @@ void PrintTumReport(const mdreg::TumImportOptions& o, const mdreg::TumImportResu
             << "  skipped " << r.skipped_outside_gt << " frames outside the ground truth's time range and "
             << r.skipped_gt_gap << " with no pose within " << o.max_gt_gap_s << " s; " << r.usable_frames << " usable\n"
             << "catalogue " << o.catalogue << ": " << r.scenes.size() << " scene(s) added (gt mocap, frames "
-            << o.pairs_gap << " apart) in " << r.seconds << " s\n";
+            << o.pairs_gap << " apart) in " << r.seconds << " s; " << r.frames_stored
+            << " frame(s) stored, the others were in the catalogue already\n";
 }
 }  // namespace
 

@@ -113,16 +113,13 @@ std::string ReadText(const std::string& path) {
   return s.str();
 }
 
-std::string Sha256File(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot read for hashing");
+namespace {
+// SHA-256 (OpenSSL) of what `feed` hands to its callback, as hex.
+template <class Feed>
+std::string Sha256Of(Feed&& feed) {
   EVP_MD_CTX* ctx = EVP_MD_CTX_new();
   EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
-  std::vector<char> buf(1 << 16);
-  while (in) {
-    in.read(buf.data(), buf.size());
-    EVP_DigestUpdate(ctx, buf.data(), static_cast<std::size_t>(in.gcount()));
-  }
+  feed([&](const char* data, std::size_t n) { EVP_DigestUpdate(ctx, data, n); });
   unsigned char md[EVP_MAX_MD_SIZE];
   unsigned int len = 0;
   EVP_DigestFinal_ex(ctx, md, &len);
@@ -134,6 +131,23 @@ std::string Sha256File(const std::string& path) {
     out += hex[md[i] & 15];
   }
   return out;
+}
+}  // namespace
+
+std::string Sha256File(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot read for hashing");
+  return Sha256Of([&](auto&& update) {
+    std::vector<char> buf(1 << 16);
+    while (in) {
+      in.read(buf.data(), buf.size());
+      update(buf.data(), static_cast<std::size_t>(in.gcount()));
+    }
+  });
+}
+
+std::string Sha256Text(const std::string& text) {
+  return Sha256Of([&](auto&& update) { update(text.data(), text.size()); });
 }
 
 std::string LockPathFor(const std::string& target) {

@@ -430,6 +430,18 @@ Json FrameJson(const FrameFile& f, const Sequence& seq) {
                 {"bracket_s", g1.t - g0.t}}}};
 }
 
+// A frame's name under /frames: what its stored pixels are made of, hashed (SCHEMA.md "Frames"),
+// so the same PNGs with the same depth factor and intrinsics are stored once, whichever import,
+// gap or copy of the sequence names them.
+std::string FrameKey(const Json& frame_json, double depth_factor, const Intrinsics& k) {
+  char numbers[160];
+  std::snprintf(numbers, sizeof numbers, " depth_factor=%.17g intrinsics=%.17g,%.17g,%.17g,%.17g", depth_factor, k.fx,
+                k.fy, k.cx, k.cy);
+  const std::string identity = "mdreg.frame/1 rgb_sha256=" + frame_json.at("rgb").at("sha256").get<std::string>() +
+                               " depth_sha256=" + frame_json.at("depth").at("sha256").get<std::string>() + numbers;
+  return "tum_" + Sha256Text(identity).substr(0, 32);
+}
+
 // The file `path` names, links resolved; refused unless it is inside real_root (or allow_outside).
 std::string ResolvedInside(const fs::path& real_root, const std::string& path, const std::string& where,
                            bool allow_outside) {
@@ -635,14 +647,31 @@ TumImportResult ImportTum(const TumImportOptions& o) {
     if (editor.HasScene(name) && !o.replace)
       throw Error("scene '" + name + "' already exists in " + o.catalogue + " (use --replace)");
   // Frames i .. i + gap stay loaded so that each is decoded once; past kMaxCachedGap (about 4.6 MB
-  // a 640x480 frame) memory matters more than decoding a frame twice.
+  // a 640x480 frame) memory matters more than decoding a frame twice. A frame the catalogue holds
+  // already (an earlier import of the sequence, another gap) is linked, not decoded.
   constexpr std::size_t kMaxCachedGap = 16;
-  std::map<std::size_t, Frame> cache;
-  auto frame = [&](std::size_t i) -> const Frame& {
+  struct Described {
+    Json json;        // FrameJson, its files hashed once
+    std::string key;  // its name under /frames (SCHEMA.md "Frames")
+    Frame frame;      // pixels unless stored already (then only the size)
+  };
+  std::map<std::size_t, Described> cache;
+  auto frame = [&](std::size_t i) -> const Described& {
     auto it = cache.find(i);
-    if (it == cache.end())
-      it = cache.emplace(i, LoadFrame(seq.frames[i], seq, o, result.intrinsics, &result.width, &result.height)).first;
-    return it->second;
+    if (it != cache.end()) return it->second;
+    Described d;
+    d.json = FrameJson(seq.frames[i], seq);
+    d.key = FrameKey(d.json, o.depth_factor, result.intrinsics);
+    d.json["frame"] = std::string("/frames/") + d.key;
+    int w = 0, h = 0;
+    if (editor.HasFrame(d.key, &w, &h)) {
+      d.frame.width = w, d.frame.height = h, d.frame.intrinsics = result.intrinsics;
+      if (result.width == 0) result.width = w, result.height = h;
+    } else {
+      d.frame = LoadFrame(seq.frames[i], seq, o, result.intrinsics, &result.width, &result.height);
+      ++result.frames_stored;
+    }
+    return cache.emplace(i, std::move(d)).first->second;
   };
   const auto pairs_t0 = Clock::now();
   for (std::size_t i = 0; i < count; ++i) {
@@ -651,14 +680,18 @@ TumImportResult ImportTum(const TumImportOptions& o) {
     const FrameFile &fa = seq.frames[i], &fb = seq.frames[i + gap];
     SceneRecord scene;
     scene.name = names[i];
-    scene.a = frame(i);
-    scene.b = frame(i + gap);
+    const Described& da = frame(i);
+    const Described& db = frame(i + gap);
+    scene.a = da.frame;
+    scene.b = db.frame;
+    scene.a_frame_key = da.key;
+    scene.b_frame_key = db.key;
     scene.b_origin = "captured";
     scene.gt = GroundTruth::kMocap;
     scene.is_static = false;
     scene.T_b_from_a = fb.pose.T_world_from_camera.inverse() * fa.pose.T_world_from_camera;
     const Eigen::Matrix4d& t = scene.T_b_from_a;
-    Json a = FrameJson(fa, seq), b = FrameJson(fb, seq);
+    const Json &a = da.json, &b = db.json;
     scene.meta = Json{{"tool", {{"name", "mdreg-dataset"}, {"version", kVersion}, {"command", o.command_line}}},
                       {"source_a", a["depth"]},
                       {"source_b", b["depth"]},

@@ -410,6 +410,10 @@ class Catalogue:
         self._check_self_contained()
         for g in table["root"]["groups"]:
             self._need_group(root, g)
+        for g in table["root"].get("optional_groups", []):
+            if g in root:
+                self._need_group(root, g)
+        self._check_frames(table)
         for name, scene in self._file["scenes"].items():
             if not isinstance(scene, h5py.Group):
                 self._fail(f"{_shown(scene.name)} is not a group; expected a scene group")
@@ -542,15 +546,29 @@ class Catalogue:
             shape = tuple(h if d == "H" else w if d == "W" else int(d) for d in want["shape"])
             self._need(group, name, want["dtype"], shape)
 
+    def _check_size(self, group: h5py.Group, w: int, h: int, table: Dict[str, Any]) -> None:
+        if not (1 <= w <= table["max_width"] and 1 <= h <= table["max_height"]):
+            self._fail(
+                f"{_shown(group.name)} claims a {w} x {h} frame, expected width 1..{table['max_width']} "
+                f"and height 1..{table['max_height']} (SCHEMA.md)"
+            )
+
+    def _check_frames(self, table: Dict[str, Any]) -> None:
+        """The stored frames of recorded sequences (/frames/<key>, SCHEMA.md "Frames"), if any."""
+        if "frames" not in self._file:
+            return
+        for frame in self._file["frames"].values():
+            if not isinstance(frame, h5py.Group):
+                self._fail(f"{_shown(frame.name)} is not a group; expected a frame group")
+            v = self._check_attrs(frame, table["frame"])
+            self._check_size(frame, v["width"], v["height"], table)
+            self._check_datasets(frame, table["frame"], v["height"], v["width"])
+
     def _check_scene(self, scene: h5py.Group, table: Dict[str, Any]) -> None:
         spec = table["scene"]
         v = self._check_attrs(scene, spec)
         w, h = v["width"], v["height"]
-        if not (1 <= w <= table["max_width"] and 1 <= h <= table["max_height"]):
-            self._fail(
-                f"{_shown(scene.name)} claims a {w} x {h} frame, expected width 1..{table['max_width']} "
-                f"and height 1..{table['max_height']} (SCHEMA.md)"
-            )
+        self._check_size(scene, w, h, table)
         self._check_datasets(scene, spec, h, w)
         for g in spec["groups"]:
             self._need_group(scene, g)

@@ -165,6 +165,41 @@ done
 timeout 60 $DS rotate --catalogue "$CAT" --scene m3 --rotations 5 --lock-timeout 5 --quiet 2>/dev/null \
   && pass "a killed writer does not block the next" || fail "writer after kill -9 blocked"
 
+# --- import-tum, whose frames are stored once (SCHEMA.md "Frames"): a full disk and kill -9 leave
+# the catalogue as it was or complete, and a later import links the frames an earlier one stored
+PY=${MDREG_PYTHON:-$SRC/.venv/bin/python}
+PCDS=("$DATA"/kinect/grabber_sequences/pcd/*.pcd "$MILK" "${MOSD[0]}")
+SEQ=$TMP/seq
+PYTHONPATH=$SRC/python:$SRC/tests/python "$PY" "$SRC/tests/python/tum_sequence.py" "$SEQ" "${PCDS[@]:0:5}" \
+  || fail "making a TUM sequence from ${PCDS[0]} ..."
+size_kb=$(( $(stat -c %s "$CAT") / 1024 ))
+for limit in $((size_kb / 2)) $((size_kb + 1000)) $((size_kb + 4000)); do
+  before=$(hash "$CAT")
+  (trap '' XFSZ; ulimit -f $limit; exec $DS import-tum --catalogue "$CAT" --root "$SEQ") >"$TMP/full.log" 2>&1
+  rc=$?
+  [ $rc != 0 ] && [ $rc -lt 128 ] && [ "$(hash "$CAT")" = "$before" ] && no_temp "$TMP" \
+    && pass "import-tum at limit ${limit}K fails cleanly, catalogue intact" \
+    || fail "import-tum at limit ${limit}K: exit $rc, $(tail -2 "$TMP/full.log")"
+done
+for delay in 0.2 0.7 1.5; do
+  before=$(hash "$CAT")
+  $DS import-tum --catalogue "$CAT" --root "$SEQ" --replace 2>/dev/null &
+  pid=$!
+  sleep $delay
+  kill -9 $pid 2>/dev/null
+  wait $pid 2>/dev/null
+  [ "$(hash "$CAT")" = "$before" ] || [[ " $(scenes "$CAT") " == *" seq_00003_00004 "* ]] \
+    || fail "kill -9 of import-tum at ${delay}s: neither old nor new"
+  $DS verify --catalogue "$CAT" --quiet && pass "kill -9 of import-tum after ${delay}s: catalogue valid" \
+    || fail "verify after import-tum kill at ${delay}s"
+  rm -f "$TMP"/.cat.h5.tmp-*
+done
+$DS import-tum --catalogue "$CAT" --root "$SEQ" --replace 2>"$TMP/tum.log" && grep -q "4 scene(s) added" "$TMP/tum.log" \
+  || fail "import-tum after the kills: $(tail -2 "$TMP/tum.log")"
+$DS import-tum --catalogue "$CAT" --root "$SEQ" --pairs-gap 2 2>"$TMP/tum.log" \
+  && grep -q "3 scene(s) added .* 0 frame(s) stored" "$TMP/tum.log" && $DS verify --catalogue "$CAT" --quiet \
+  && pass "import-tum --pairs-gap 2 links the 5 frames gap 1 stored" || fail "second gap: $(tail -1 "$TMP/tum.log")"
+
 # --- the one checked PCD writer, through mdreg-capture: ascii onto a size-limited write is an error
 # and leaves no scene, so no meta.json with the hash of a truncated file (before: exit 0, 3 MB PCDs)
 CAP=$BIN/mdreg-capture

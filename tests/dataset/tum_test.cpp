@@ -112,7 +112,9 @@ std::string Full(double x) {
 
 // The sequence: frames 0, 1 and the last two lie outside the ground truth; kGapFrame falls in a
 // 0.1 s dropout; kBeyondFrame has no colour partner.
-std::string MakeSequence(const std::string& tag) {
+// distinct: every frame's colour differs (pixel (0, 0) holds the frame number), so no two frames
+// are the same PNGs (the four sources repeat; identical frames are stored once, SCHEMA.md "Frames").
+std::string MakeSequence(const std::string& tag, bool distinct = false) {
   const std::string root = test::TempDir(tag) + "/rgbd_dataset_test";
   fs::create_directories(root + "/rgb");
   fs::create_directories(root + "/depth");
@@ -124,7 +126,9 @@ std::string MakeSequence(const std::string& tag) {
   }
   for (int k = 0; k < kFrames; ++k) {
     const std::string cname = "rgb/" + Fixed(RgbTime(k)) + ".png", dname = "depth/" + Fixed(DepthTime(k)) + ".png";
-    WritePng(root + "/" + cname, ColourPng(SourceOf(k)));
+    cv::Mat colour = ColourPng(SourceOf(k));
+    if (distinct) colour.at<cv::Vec3b>(0, 0) = cv::Vec3b(k, k, k);
+    WritePng(root + "/" + cname, colour);
     WritePng(root + "/" + dname, DepthPng(SourceOf(k)));
     rgb << Fixed(RgbTime(k)) << " " << cname << "\n";
     depth << Fixed(DepthTime(k)) << " " << dname << "\n";
@@ -289,6 +293,79 @@ TEST(TumImport, KnownPosesDepthAndColourAndSkippedFrames) {
       EXPECT_EQ(bad, 0u) << expected[n] << " frame " << k;
     }
   }
+}
+
+// The same scenes written as before frames were shared: A and B stored in each scene.
+std::uintmax_t UnsharedBytes(const std::string& from, const std::string& to) {
+  Catalogue c = Catalogue::Open(from);
+  CatalogueEditor e(to);
+  for (const std::string& name : c.Scenes()) {
+    e.AddScene(c.LoadScene(name));  // LoadScene leaves the frame keys empty
+    e.AddPairSample(name);
+  }
+  e.Commit();
+  return fs::file_size(to);
+}
+
+TEST(TumImport, GapOneStoresEachFrameOnce) {
+  const std::string root = MakeSequence("tum-once", /*distinct=*/true);
+  const RemoveAtEnd cleanup{fs::path(root).parent_path().string()};
+  TumImportOptions o;
+  o.catalogue = cleanup.dir + "/c.h5";
+  o.root = root;
+  const TumImportResult r = ImportTum(o);
+  const std::size_t frames = UsableFrames().size(), pairs = frames - 1;
+  ASSERT_EQ(r.scenes.size(), pairs);
+  EXPECT_EQ(r.frames_stored, frames);
+  EXPECT_EQ(Catalogue::Open(o.catalogue).StoredFrames(), frames);
+  // Before: two frames a pair. Now one frame a pair (plus one): the file is 8/14 of that, plus
+  // what every scene has besides its frames.
+  const std::uintmax_t shared = fs::file_size(o.catalogue);
+  const std::uintmax_t unshared = UnsharedBytes(o.catalogue, cleanup.dir + "/unshared.h5");
+  EXPECT_EQ(Catalogue::Open(cleanup.dir + "/unshared.h5").StoredFrames(), 2 * pairs);
+  EXPECT_LT(shared, 0.62 * unshared) << shared << " bytes shared, " << unshared << " unshared";
+  EXPECT_GT(shared, 0.5 * unshared) << "fewer bytes than one frame a pair";
+  // Scene (i, i+1)'s B is scene (i+1, i+2)'s A, pixel for pixel, and both read as imported.
+  Catalogue c = Catalogue::Open(o.catalogue);
+  for (std::size_t n = 0; n + 1 < pairs; ++n) {
+    const SceneRecord s = c.LoadScene(r.scenes[n]), next = c.LoadScene(r.scenes[n + 1]);
+    EXPECT_EQ(s.b.rgb, next.a.rgb);
+    EXPECT_EQ(0, std::memcmp(s.b.xyz.data(), next.a.xyz.data(), s.b.xyz.size() * sizeof(float)));
+    EXPECT_EQ(s.meta.at("tum").at("b").at("frame"), next.meta.at("tum").at("a").at("frame"));
+  }
+}
+
+TEST(TumImport, AnotherGapReusesTheStoredFrames) {
+  const std::string root = MakeSequence("tum-gaps", /*distinct=*/true);
+  const RemoveAtEnd cleanup{fs::path(root).parent_path().string()};
+  TumImportOptions o;
+  o.catalogue = cleanup.dir + "/c.h5";
+  o.root = root;
+  ImportTum(o);
+  const std::uintmax_t one_gap = fs::file_size(o.catalogue);
+  const std::size_t frames = UsableFrames().size();
+  o.pairs_gap = 3;
+  const TumImportResult r = ImportTum(o);
+  EXPECT_EQ(r.scenes.size(), frames - 3);
+  EXPECT_EQ(r.frames_stored, 0u);
+  Catalogue c = Catalogue::Open(o.catalogue);
+  EXPECT_EQ(c.StoredFrames(), frames);
+  // The new scenes cost their own small datasets, not a frame (one frame is one_gap / frames).
+  EXPECT_LT(fs::file_size(o.catalogue) - one_gap, one_gap / frames) << "bytes added by the second gap";
+  // Another depth factor makes other points: new frames, and the old ones read as before.
+  o.pairs_gap = 1;
+  o.depth_factor = 4000;
+  o.scene_prefix = "factor4000";
+  o.max_pairs = 1;
+  EXPECT_EQ(ImportTum(o).frames_stored, 2u);
+  Catalogue d = Catalogue::Open(o.catalogue);
+  EXPECT_EQ(d.StoredFrames(), frames + 2);
+  const SceneRecord a = d.LoadScene(r.scenes[0]),
+                    b = d.LoadScene(Name("factor4000", UsableFrames()[0], UsableFrames()[1]));
+  EXPECT_EQ(a.a.rgb, b.a.rgb);
+  const std::size_t z = 3 * (240 * 640 + 320) + 2;
+  ASSERT_TRUE(std::isfinite(a.a.xyz[z]));
+  EXPECT_NEAR(b.a.xyz[z], a.a.xyz[z] * 5000 / 4000, 1e-6);
 }
 
 // Runs the import and expects a refusal whose message holds every one of `needles`, with the

@@ -50,6 +50,11 @@ struct SceneRecord {
   // Measured residual motion B <- A (identity for synthesized B).
   Eigen::Matrix4d T_b_from_a = Eigen::Matrix4d::Identity();
   Json meta = Json::object();  // provenance, capture metadata, noise model, residual, seeds
+  // Frames of a recorded sequence are stored once, in /frames/<key> (SCHEMA.md "Frames"): a
+  // non-empty key makes A (B) hard links to that frame, written from `a` (`b`) unless the
+  // catalogue holds it already (then `a` (`b`) needs only its width and height). Empty: A (B) is
+  // stored in the scene itself. Not read back (LoadScene leaves them empty).
+  std::string a_frame_key, b_frame_key;
 };
 
 struct SampleRecord {
@@ -105,6 +110,9 @@ class Catalogue {
   // Per scene: rotation (and pair_rotation) samples by rotation_deg, then view samples by name,
   // then the pair sample.
   std::vector<SampleInfo> Samples(const std::string& scene = "") const;
+  // The frames the file stores: distinct rgb datasets (one linked from several places, as a shared
+  // frame or a pair sample is, counts once).
+  std::size_t StoredFrames() const;
   SampleRecord LoadSample(const std::string& scene, const std::string& name) const;
   SampleRecord LoadSample(const std::string& id) const;  // "scene/name"
 
@@ -137,6 +145,9 @@ class CatalogueEditor {
   SceneRecord LoadScene(const std::string& name, bool with_frames = true) const;
   void RemoveScene(const std::string& name);
   void AddScene(const SceneRecord& scene);  // throws if it exists
+  // Whether /frames/<key> exists (SceneRecord::a_frame_key): then its pixels need not be loaded;
+  // width and height (if given) receive its size.
+  bool HasFrame(const std::string& key, int* width = nullptr, int* height = nullptr) const;
   bool HasSample(const std::string& scene, const std::string& name) const;
   // Throws if a sample of that name exists, unless replace is true.
   void AddSample(const SampleRecord& sample, bool replace = false);

@@ -25,6 +25,7 @@ void WriteFileChecked(const std::string& path, const std::string& bytes, const s
 
 std::string ReadText(const std::string& path);    // throws mdreg::Error naming the file
 std::string Sha256File(const std::string& path);  // hex digest
+std::string Sha256Text(const std::string& text);  // hex digest of the bytes
 void FsyncPath(const std::string& path);
 
 // An exclusive advisory lock (flock) on `lock_path`, created if missing and never removed (removing

@@ -62,6 +62,7 @@ struct TumImportResult {
   std::string intrinsics_source;  // calibration.txt | fr1 | fr2 | fr3 | ros | flag
   int width = 0, height = 0;
   std::vector<std::string> scenes;  // written, in order
+  std::size_t frames_stored = 0;    // frames written to /frames (the others were there already)
   double seconds = 0;
 };
 
