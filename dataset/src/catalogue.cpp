@@ -147,9 +147,9 @@ bool HasChild(const H5::Group& g, const std::string& name) {
   return H5Lexists(g.getId(), name.c_str(), H5P_DEFAULT) > 0;
 }
 
+// The group's link names, sorted, in one pass.
 std::vector<std::string> Children(const H5::Group& g) {
-  std::vector<std::string> names;
-  for (hsize_t i = 0; i < g.getNumObjs(); ++i) names.push_back(g.getObjnameByIdx(i));
+  std::vector<std::string> names = LinkNames(g.getId());
   std::sort(names.begin(), names.end());
   return names;
 }
@@ -397,8 +397,10 @@ std::vector<SampleInfo> ListSamples(const H5::H5File& file, const std::string& o
   std::vector<SampleInfo> out;
   const int version = FileVersion(file);
   H5::Group scenes = file.openGroup("/scenes");
-  for (const std::string& scene : Children(scenes)) {
-    if (!only.empty() && scene != only) continue;
+  // One scene's samples without listing every scene (verify asks for each scene in turn).
+  const std::vector<std::string> names =
+      only.empty() ? Children(scenes) : std::vector<std::string>(HasChild(scenes, only) ? 1 : 0, only);
+  for (const std::string& scene : names) {
     H5::Group g = scenes.openGroup(scene);
     if (!HasChild(g, "samples")) continue;
     H5::Group samples = g.openGroup("samples");

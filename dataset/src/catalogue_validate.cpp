@@ -529,20 +529,7 @@ struct Checker {
     }
   }
 
-  static std::vector<std::string> Children(hid_t group) {
-    std::vector<std::string> names;
-    H5G_info_t info;
-    if (H5Gget_info(group, &info) < 0) return names;
-    for (hsize_t i = 0; i < info.nlinks; ++i) {
-      const ssize_t n = H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
-      if (n < 0) continue;
-      std::string name(static_cast<std::size_t>(n) + 1, '\0');
-      H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), H5P_DEFAULT);
-      name.resize(static_cast<std::size_t>(n));
-      names.push_back(name);
-    }
-    return names;
-  }
+  static std::vector<std::string> Children(hid_t group) { return LinkNames(group); }
 
   // The sample's kind (the table's sample.kind): required from its version on, else the default.
   std::string Kind(hid_t sample, const std::string& where, long long version) const {
@@ -650,6 +637,25 @@ struct Checker {
 };
 
 }  // namespace
+
+namespace {
+herr_t CollectName(hid_t, const char* name, const H5L_info_t*, void* names) {
+  try {
+    static_cast<std::vector<std::string>*>(names)->emplace_back(name);
+    return 0;
+  } catch (...) {
+    return -1;  // nothing may unwind through HDF5's C frames
+  }
+}
+}  // namespace
+
+std::vector<std::string> LinkNames(hid_t group) {
+  std::vector<std::string> names;
+  hsize_t at = 0;
+  if (H5Literate(group, H5_INDEX_NAME, H5_ITER_INC, &at, CollectName, &names) < 0)
+    throw Error("cannot list the members of an HDF5 group");
+  return names;
+}
 
 void ValidateCatalogue(hid_t file, const std::string& path) {
   DisableHdf5Plugins();
