@@ -529,20 +529,7 @@ struct Checker {
     }
   }
 
-  static std::vector<std::string> Children(hid_t group) {
-    std::vector<std::string> names;
-    H5G_info_t info;
-    if (H5Gget_info(group, &info) < 0) return names;
-    for (hsize_t i = 0; i < info.nlinks; ++i) {
-      const ssize_t n = H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
-      if (n < 0) continue;
-      std::string name(static_cast<std::size_t>(n) + 1, '\0');
-      H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), H5P_DEFAULT);
-      name.resize(static_cast<std::size_t>(n));
-      names.push_back(name);
-    }
-    return names;
-  }
+  static std::vector<std::string> Children(hid_t group) { return LinkNames(group); }
 
   // The sample's kind (the table's sample.kind): required from its version on, else the default.
   std::string Kind(hid_t sample, const std::string& where, long long version) const {
@@ -564,6 +551,29 @@ struct Checker {
     const std::string kind = ReadString(attr.id, type.id, object);
     if (!spec["kinds"].contains(kind)) Fail(object, "is '" + Printable(kind) + "'", kinds);
     return kind;
+  }
+
+  void FrameSize(const std::string& where, long long w, long long h) const {
+    const long long max_w = static_cast<long long>(kMaxFrameWidth), max_h = static_cast<long long>(kMaxFrameHeight);
+    if (w < 1 || w > max_w || h < 1 || h > max_h)
+      Fail(where, "claims a " + std::to_string(w) + " x " + std::to_string(h) + " frame",
+           "width 1.." + std::to_string(max_w) + " and height 1.." + std::to_string(max_h) + " (SCHEMA.md)");
+  }
+
+  // The stored frames of recorded sequences (/frames/<key>, SCHEMA.md "Frames"), if any.
+  void Frames(hid_t root) const {
+    if (H5Lexists(root, "frames", H5P_DEFAULT) <= 0) return;
+    Id frames(H5Gopen2(root, "frames", H5P_DEFAULT));
+    const Json& spec = table["frame"];
+    for (const std::string& name : Children(frames.id)) {
+      const std::string where = "/frames/" + name;
+      if (ObjType(frames.id, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
+      Id frame(H5Gopen2(frames.id, name.c_str(), H5P_DEFAULT));
+      const Json v = Attrs(frame.id, where, spec);
+      const long long w = v["width"], h = v["height"];
+      FrameSize(where, w, h);
+      Datasets(frame.id, where, spec, h, w);
+    }
   }
 
   void Run(hid_t file) const {
@@ -599,8 +609,10 @@ struct Checker {
     RootAttributes(root.id);
     SelfContained(root.id);
     for (const auto& g : rspec["groups"]) Group(root.id, "", g.get<std::string>());
+    for (const auto& g : rspec["optional_groups"])
+      if (H5Lexists(root.id, g.get<std::string>().c_str(), H5P_DEFAULT) > 0) Group(root.id, "", g.get<std::string>());
+    Frames(root.id);
     Id scenes(H5Gopen2(file, "/scenes", H5P_DEFAULT));
-    const long long max_w = static_cast<long long>(kMaxFrameWidth), max_h = static_cast<long long>(kMaxFrameHeight);
     for (const std::string& name : Children(scenes.id)) {
       const std::string where = "/scenes/" + name;
       if (ObjType(scenes.id, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a scene group");
@@ -608,9 +620,7 @@ struct Checker {
       const Json& sspec = table["scene"];
       const Json v = Attrs(scene.id, where, sspec);
       const long long w = v["width"], h = v["height"];
-      if (w < 1 || w > max_w || h < 1 || h > max_h)
-        Fail(where, "claims a " + std::to_string(w) + " x " + std::to_string(h) + " frame",
-             "width 1.." + std::to_string(max_w) + " and height 1.." + std::to_string(max_h) + " (SCHEMA.md)");
+      FrameSize(where, w, h);
       Datasets(scene.id, where, sspec, h, w);
       for (const auto& g : sspec["groups"]) Group(scene.id, where, g.get<std::string>());
       Id samples(H5Gopen2(scene.id, "samples", H5P_DEFAULT));
@@ -627,6 +637,25 @@ struct Checker {
 };
 
 }  // namespace
+
+namespace {
+herr_t CollectName(hid_t, const char* name, const H5L_info_t*, void* names) {
+  try {
+    static_cast<std::vector<std::string>*>(names)->emplace_back(name);
+    return 0;
+  } catch (...) {
+    return -1;  // nothing may unwind through HDF5's C frames
+  }
+}
+}  // namespace
+
+std::vector<std::string> LinkNames(hid_t group) {
+  std::vector<std::string> names;
+  hsize_t at = 0;
+  if (H5Literate(group, H5_INDEX_NAME, H5_ITER_INC, &at, CollectName, &names) < 0)
+    throw Error("cannot list the members of an HDF5 group");
+  return names;
+}
 
 void ValidateCatalogue(hid_t file, const std::string& path) {
   DisableHdf5Plugins();
