@@ -21,9 +21,10 @@ APT_PACKAGES=(
   libhdf5-dev libeigen3-dev pybind11-dev libgtest-dev nlohmann-json3-dev libcli11-dev
   libtomlplusplus-dev libtbb-dev libssl-dev python3-dev python3-venv
 )
-# What only the tests need: GoogleTest, the report render test's browser (headless) and
-# tools/format.sh's C++ formatter (the house format, checked by tools/test.sh).
-[ $TESTS = 0 ] || APT_PACKAGES+=(libgtest-dev chromium clang-format)
+# What only the tests need: GoogleTest, the report render test's browser (headless),
+# tools/format.sh's C++ formatter (the house format, checked by tools/test.sh) and GNU time (the
+# hostile-input tests' peak memory of a command alone).
+[ $TESTS = 0 ] || APT_PACKAGES+=(libgtest-dev chromium clang-format time)
 
 log() { printf '[setup] %s\n' "$*" >&2; }
 STEP_TIMES=${MDREG_SETUP_TIMES:-}

@@ -61,26 +61,38 @@ def test_verify_refuses_a_rotation_sample_with_nan_h(tmp_path, catalogue):
 
 def _measured(cmd, *, timeout=120.0, max_gb=6.0, env=None):
     """Runs cmd with its address space capped at max_gb (a bomb fails instead of taking the machine)
-    and returns (exit code, stdout, stderr, seconds, peak RSS MB of the child, from wait4); killed
-    after timeout (exit -9)."""
+    and returns (exit code, stdout, stderr, seconds, peak RSS MB of cmd); killed with its process
+    group after timeout (exit -9). The peak is GNU time's report of cmd: a child forked from this
+    process (the pytest process, some 200 MB by now) would count this process's resident pages in
+    its own peak (the kernel takes the old memory's high-water mark at exec)."""
     limit = int(max_gb * (1 << 30))
 
     def cap():
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
-    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+    with (
+        tempfile.TemporaryFile("w+") as out,
+        tempfile.TemporaryFile("w+") as err,
+        tempfile.NamedTemporaryFile("r") as peak,
+    ):
         t0 = time.perf_counter()
-        p = subprocess.Popen([str(c) for c in cmd], stdout=out, stderr=err, preexec_fn=cap, env=env)
-        killer = threading.Timer(timeout, p.kill)
+        wrapped = [TIME, "-q", "-f", "%M", "-o", peak.name, *(str(c) for c in cmd)]
+        p = subprocess.Popen(wrapped, stdout=out, stderr=err, preexec_fn=cap, env=env, start_new_session=True)
+        killer = threading.Timer(timeout, lambda: os.killpg(p.pid, signal.SIGKILL))
         killer.start()
         try:
-            _, status, usage = os.wait4(p.pid, 0)
+            p.wait()
         finally:
             killer.cancel()
         seconds = time.perf_counter() - t0
-        p.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0), err.seek(0)
-        return p.returncode, out.read(), err.read(), seconds, usage.ru_maxrss / 1024
+        lines = [line for line in peak.read().splitlines() if line.strip().isdigit()]
+        rss_mb = int(lines[-1]) / 1024 if lines else float("nan")
+        return p.returncode, out.read(), err.read(), seconds, rss_mb
+
+
+# GNU time (tools/setup.sh --tests installs it): the peak RSS of a command alone.
+TIME = "/usr/bin/time"
 
 
 W, H = 64, 48
