@@ -43,7 +43,17 @@ def _default_intrinsics() -> Intrinsics:
 
 
 def _intrinsics(k: Optional[IntrinsicsLike], what: str) -> Optional[Intrinsics]:
-    """Intrinsics from mdreg.Intrinsics, (fx, fy, cx, cy), a 3x3 K, or open3d's PinholeCameraIntrinsic."""
+    """Intrinsics from mdreg.Intrinsics, (fx, fy, cx, cy), a 3x3 K, or open3d's PinholeCameraIntrinsic:
+    finite, with fx and fy > 0, or mdreg.Error naming `what`."""
+    out = _intrinsics_of(k, what)
+    if out is not None:
+        values = (out.fx, out.fy, out.cx, out.cy)
+        if not all(np.isfinite(values)) or not (out.fx > 0 and out.fy > 0):
+            raise Error(f"{what}: intrinsics must be finite, with fx and fy > 0 (px), got {values}")
+    return out
+
+
+def _intrinsics_of(k: Optional[IntrinsicsLike], what: str) -> Optional[Intrinsics]:
     if k is None or isinstance(k, Intrinsics):
         return k
     if hasattr(k, "intrinsic_matrix"):  # open3d.camera.PinholeCameraIntrinsic
@@ -118,6 +128,8 @@ def _frame(f: Any, intrinsics: Optional[IntrinsicsLike], what: str):
     core = _core()
     k = _intrinsics(intrinsics, f"{what} intrinsics")
     if isinstance(f, core.NativeFrame):
+        if k is not None:
+            raise Error(f"{what}: a NativeFrame carries its own intrinsics; set its .intrinsics instead of intrinsics=")
         return f
     if isinstance(f, (str, os.PathLike)):
         from . import load_pcd
@@ -221,11 +233,10 @@ class Registrar:
         motion: "6dof", or "in-plane" when b is a's image turned about the optical axis (homography
         and 1-D votes, as for rotation samples); image_mask: (H, W), non-zero where b has data."""
         core = _core()
+        nb = _frame(b, intrinsics, "b")  # checked before A's side is computed
         if not isinstance(model, core.PreparedModel):
             model = self.prepare(model, intrinsics)
-        return self._native.register(
-            model, _frame(b, intrinsics, "b"), seed_key=seed_key, motion=motion, image_mask=image_mask
-        )
+        return self._native.register(model, nb, seed_key=seed_key, motion=motion, image_mask=image_mask)
 
     def __repr__(self) -> str:
         return f"Registrar(measures={','.join(self.measures)})"
@@ -249,8 +260,10 @@ def register(
     {"section.field": value} dict; seed: run.random_seed; seed_key: the key every seed derives from
     (mdreg-eval uses the sample id). intrinsics apply to both frames where given. Raises mdreg.Error for
     bad input; a pair that cannot be registered gives ok = False with the reason."""
+    # Both frames are read and checked before any work: bad input is refused at once.
+    na, nb = _frame(a, intrinsics, "a"), _frame(b, intrinsics, "b")
     r = Registrar(measures=measures, config=config, seed=seed, threads=threads, pose_from=pose_from)
-    return r.register(r.prepare(a, intrinsics), b, intrinsics=intrinsics, seed_key=seed_key)
+    return r.register(r.prepare(na), nb, seed_key=seed_key)
 
 
 def register_sample(
@@ -276,6 +289,6 @@ def register_sample(
         r.prepare(scene.a),
         sample.frame,
         seed_key=sample.id,
-        motion="in-plane" if sample.kind == "rotation" else "6dof",
+        motion=_core().sample_motion(sample.kind),
         image_mask=sample.image_mask,
     )

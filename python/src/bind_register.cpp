@@ -10,6 +10,7 @@
 #include "convert.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/register.hpp"
+#include "mdreg/score.hpp"
 
 namespace mdreg::py {
 
@@ -46,6 +47,10 @@ PairOptions Pair(const std::string& seed_key, const std::string& motion, pyb::ob
   else
     throw Error("motion: '" + motion + "' is not 6dof or in-plane");
   if (!image_mask.is_none()) {
+    // Only bool or uint8: a cast from another dtype would wrap 256 to 0 or truncate 0.5 to 0.
+    const std::string dtype = pyb::str(pyb::getattr(image_mask, "dtype", pyb::str("?")));
+    if (dtype != "bool" && dtype != "uint8")
+      throw Error("image_mask: expected a bool or uint8 (H, W) array, got dtype " + dtype);
     pyb::buffer_info info;
     pyb::object arr = ContiguousArray(image_mask, "uint8", {b.height, b.width}, "image_mask", &info);
     const auto* d = static_cast<const std::uint8_t*>(info.ptr);
@@ -179,6 +184,10 @@ void DefineRegister(pyb::module_& m) {
           },
           arg("model"), arg("b"), arg("seed_key") = "register", arg("motion") = "6dof", arg("image_mask") = pyb::none())
       .def_property_readonly("measures", &Registrar::Measures);
+
+  m.def(
+      "sample_motion", [](const std::string& kind) { return ToString(SampleMotion(ParseSampleKind(kind))); },
+      arg("kind"), "The motion model a sample kind calls for: '6dof' or 'in-plane' (dataset/SCHEMA.md).");
 }
 
 }  // namespace mdreg::py

@@ -359,6 +359,14 @@ TEST(Register, APreparedModelServesManyFramesAndOnlyItsOwnRegistrar) {
         }
       },
       Error);
+  // A registrar made after the first is gone, perhaps at its address: the model is still not its.
+  PreparedModel stale;
+  {
+    const Registrar first(Only("SIFT"));
+    stale = first.PrepareModel(view.scene.a);
+  }
+  const Registrar second(Only("ORB"));
+  EXPECT_THROW(second.Register(stale, view.sample.frame), Error);
   PairOptions bad_mask;
   bad_mask.image_mask.assign(10, 1);
   EXPECT_THROW(reg.Register(model, view.sample.frame, bad_mask), Error);
@@ -367,7 +375,9 @@ TEST(Register, APreparedModelServesManyFramesAndOnlyItsOwnRegistrar) {
   EXPECT_THROW(Registrar{pose_from}, Error);
 }
 
-TEST(Register, EvaluateIsRegisterThenScore) {
+// Evaluator caches the model per scene and runs at 2 threads; a fresh registrar at 1 thread, with
+// the sample's pair options, then Score, gives the same row to the bit.
+TEST(Register, TheEvaluatorsCachedModelGivesWhatAFreshRegistrarAndScoreGive) {
   for (const Fixture& f : {Make(30), MakeView(15, -10, 0.1)}) {
     Evaluator ev(EvalConfig::Defaults(), 2);
     const SampleResult evaluated = ev.Evaluate(f.scene, f.sample);
@@ -383,8 +393,14 @@ TEST(Register, EvaluateIsRegisterThenScore) {
       EXPECT_EQ(a.ok, b.ok) << b.measure;
       EXPECT_TRUE(SameBits(a.T_sample_from_a, b.T_sample_from_a)) << b.measure;
       EXPECT_TRUE(SameBits(a.H_sample_from_a, b.H_sample_from_a)) << b.measure;
-      const Eigen::Vector4d ea(a.rre_deg, a.rte_m, a.ir_gt, a.error_deg), eb(b.rre_deg, b.rte_m, b.ir_gt, b.error_deg);
+      Eigen::VectorXd ea(10), eb(10);
+      ea << a.rre_deg, a.rte_m, a.ir_gt, a.error_deg, a.rmse_m, a.ir_mutual, a.info_error_m2, a.superglue_error_deg,
+          a.imc_error_deg, a.computed_rotation_deg;
+      eb << b.rre_deg, b.rte_m, b.ir_gt, b.error_deg, b.rmse_m, b.ir_mutual, b.info_error_m2, b.superglue_error_deg,
+          b.imc_error_deg, b.computed_rotation_deg;
       EXPECT_TRUE(SameBits(ea, eb)) << b.measure;
+      EXPECT_EQ(a.reason, b.reason) << b.measure;
+      EXPECT_EQ(a.bestk_fraction_px, b.bestk_fraction_px) << b.measure;
       EXPECT_EQ(Untimed(a.details).dump(), Untimed(b.details).dump()) << b.measure;
     }
     // A registration made for another motion model is not scored against this sample.

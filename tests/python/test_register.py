@@ -154,6 +154,16 @@ def test_a_pair_that_cannot_be_registered_fails_with_a_reason(exported, tmp_path
         (lambda a: mdreg.register(a, 42), "expected an mdreg.Frame, a PCD path"),
         (lambda a: mdreg.register(a, a, intrinsics=(1, 2, 3)), "intrinsics must be"),
         (lambda a: mdreg.register(a, a, threads=0), "threads must be in 1.."),
+        (lambda a: mdreg.register(a, a, intrinsics=(0, 525, 320, 240)), "fx and fy > 0"),
+        (lambda a: mdreg.register(a, a, intrinsics=(525, 525, float("nan"), 240)), "must be finite"),
+        # Points that are the exact back-projection of another camera than the one given.
+        (lambda a: mdreg.register(a, a, intrinsics=(500, 500, 320, 240)), "exact back-projection of intrinsics"),
+        (
+            lambda a: mdreg.Registrar(measures="SIFT").register(
+                mdreg.Registrar(measures="SIFT").prepare(a), a, image_mask=np.ones((480, 640), np.float32)
+            ),
+            "image_mask: expected a bool or uint8",
+        ),
     ],
 )
 def test_bad_input_is_refused_by_name(exported, call, message):
@@ -190,6 +200,53 @@ def test_the_cli_refuses_bad_input_by_name(exported, tmp_path):
     # mdreg-eval's own --seed is read the same way.
     p = subprocess.run([str(tool("mdreg-eval")), "--dump-config", "--seed", "-1"], capture_output=True, text=True)
     assert p.returncode == 1 and "got -1" in p.stderr, p.stderr
+
+
+def test_a_grabber_frame_needs_its_camera(data):
+    """The grabber recordings are exact back-projections of (525, 525, 320, 240): read with the
+    Kinect default (cx 319.5, cy 239.5) they are refused by name, with their own they register."""
+    import subprocess
+
+    d = data / "kinect" / "grabber_sequences" / "pcd"
+    a, b = d / "frame_20121214T142255.814212.pcd", d / "frame_20121214T142256.068683.pcd"
+    with pytest.raises(mdreg.Error, match="exact back-projection of intrinsics"):
+        mdreg.register(a, b, measures="SIFT")
+    assert mdreg.register(a, b, measures="SIFT", intrinsics=(525, 525, 320, 240)).ok
+    p = subprocess.run(
+        [str(tool("mdreg-eval")), "register", "--a", str(a), "--b", str(b), "--quiet"], capture_output=True, text=True
+    )
+    assert p.returncode == 1 and "frame A: its points are the exact back-projection" in p.stderr, p.stderr
+    p = subprocess.run(
+        [str(tool("mdreg-eval")), "register", "--a", str(a), "--b", str(b), "--fit-intrinsics", "--measures", "SIFT"],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 0 and "fitted intrinsics" in p.stderr, p.stderr
+    # The evaluation's own options do not silently pass to register.
+    p = subprocess.run(
+        [str(tool("mdreg-eval")), "--threads", "1", "register", "--a", str(a), "--b", str(b)],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 1 and "--threads is an option of the evaluation" in p.stderr, p.stderr
+
+
+def test_a_sample_result_json_is_read_strictly(exported, core):
+    import json
+
+    cat = exported[0]
+    text = core.evaluate_sample(str(cat), "milk/rot_+030.00", core.EvalOptions(run_measures="SIFT")).to_json()
+    for field, value, message in [
+        ("correspondences", -1, "a count (an integer >= 0)"),  # was read as 2^64 - 1
+        ("iterations", 3.7, "an integer"),  # was truncated to 3
+        ("rre_deg", True, "a number or null"),  # was read as 1.0
+        ("T_sample_from_a", [1.0] * 15, "a 4x4 matrix"),  # was read with one entry missing... or thrown past
+    ]:
+        j = json.loads(text)
+        j["measures"][0][field] = value
+        with pytest.raises(mdreg.Error, match="not a SampleResult JSON") as e:
+            core.SampleResult.from_json(json.dumps(j))
+        assert message in str(e.value), (field, str(e.value))
 
 
 def test_register_releases_the_gil(exported):

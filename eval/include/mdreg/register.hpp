@@ -39,7 +39,8 @@ struct PairOptions {
   // B's pixels that hold data (non-zero), height x width; empty: every pixel.
   std::vector<std::uint8_t> image_mask;
   // Also keep every mutual 3D match of each 3D descriptor (no ratio test, no best-K), which the
-  // 3dmatch protocol's inlier ratio is computed over; it costs a second 3D matching.
+  // 3dmatch protocol's inlier ratio is computed over; it costs a second 3D matching, and should
+  // that matching fail, the measure fails with its reason (as mdreg-eval's rows always have).
   bool mutual_matches_3d = false;
 };
 
@@ -51,6 +52,10 @@ struct RegisterOptions {
   // selected, otherwise the last selected measure.
   std::string pose_from;
   PairOptions pair;
+  // Refuse a frame whose points are the exact back-projection (fit residual < 0.05 px) of other
+  // intrinsics than its own (more than 0.25 px apart): a PCD read with the Kinect default instead of
+  // its camera's, say. mdreg-eval turns it off: a catalogue's intrinsics are checked at ingest.
+  bool check_intrinsics = true;
 };
 
 constexpr double kNoValue = std::numeric_limits<double>::quiet_NaN();

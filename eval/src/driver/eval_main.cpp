@@ -96,6 +96,12 @@ int main(int argc, char** argv) {
   }
   if (register_command.app->parsed()) {
     try {
+      // The evaluation's own options mean nothing to `register`, which has its own.
+      for (const CLI::Option* opt : app.get_options())
+        if (opt->count() > 0 && opt->get_name() != "--help" && opt->get_name() != "--version")
+          throw Error(opt->get_name() +
+                      " is an option of the evaluation, not of `register` (put it after `register` "
+                      "if register has it: mdreg-eval register --help)");
       return RunRegister(register_command);
     } catch (const std::exception& e) {
       std::cerr << "mdreg-eval register: error: " << e.what() << "\n";

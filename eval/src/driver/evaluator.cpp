@@ -19,6 +19,7 @@ struct Evaluator::Impl {
     RegisterOptions o;
     o.config = config;
     o.threads = threads;
+    o.check_intrinsics = false;  // a catalogue's are checked at ingest; results stay as they were
     return o;
   }
   Impl(const EvalConfig& config, int threads) : registrar(Options(config, threads)) {}

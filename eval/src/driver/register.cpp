@@ -3,7 +3,6 @@
 // parallel tasks on an arena of `threads`), the combinations, and the votes. Every task is
 // deterministic and seeded from (base seed, seed key, measure id), so results are bit-identical
 // for any thread count. No ground truth comes in: scoring is score.cpp.
-#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
@@ -11,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <algorithm>
+#include <atomic>
 #include <map>
 #include <mutex>
 #include <set>
@@ -22,7 +22,6 @@
 #include "mdreg/register.hpp"
 #include "measures/combination.hpp"
 #include "measures/vote.hpp"
-#include "metrics/metrics.hpp"
 
 namespace mdreg {
 
@@ -31,7 +30,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-// The combinations' inputs, as the report defines them: the built-in descriptors of a modality.
+// The built-in descriptors of a modality: MD2dR's inputs, and the 3D set the uniqueness filter
+// looks across.
 constexpr int kBuiltin2D[] = {eval::kSift, eval::kSurf, eval::kOrb, eval::kBrisk};
 constexpr int kBuiltin3D[] = {eval::kFpfh, eval::kShot352, eval::kShot1344};
 
@@ -70,12 +70,28 @@ void SetPoints(const std::vector<Eigen::Vector3f>& ka, const std::vector<Eigen::
   }
 }
 
+// A frame whose points are the exact back-projection of other intrinsics than its own would be
+// registered with the wrong camera (2D pose fits project with them): refused, naming both.
+void CheckIntrinsics(const Frame& f, const char* which) {
+  constexpr double kExactFitPx = 0.05, kMaxOffPx = 0.25;
+  Intrinsics fit;
+  double rms = 0;
+  if (!FitIntrinsics(f, &fit, &rms) || !(rms < kExactFitPx)) return;  // not an exact back-projection
+  const Intrinsics& k = f.intrinsics;
+  const double off =
+      std::max({std::abs(fit.fx - k.fx), std::abs(fit.fy - k.fy), std::abs(fit.cx - k.cx), std::abs(fit.cy - k.cy)});
+  if (off > kMaxOffPx)
+    throw Error(std::string("frame ") + which + ": its points are the exact back-projection of intrinsics " +
+                fit.ToString() + " (fit residual " + std::to_string(rms) +
+                " px), not of the intrinsics it came with, " + k.ToString() + "; give its camera's intrinsics");
+}
+
 }  // namespace
 
 struct PreparedModel::Impl {
-  const void* owner = nullptr;  // the Registrar::Impl that made it
-  Frame frame;                  // A
-  std::map<int, Side2D> f2d;    // by measure id, every wanted 2D descriptor
+  std::uint64_t owner = 0;    // the serial of the Registrar that made it
+  Frame frame;                // A
+  std::map<int, Side2D> f2d;  // by measure id, every wanted 2D descriptor
   eval::Derived3D derived;
   eval::MdvPlusOptions mdv_plus;  // with the refinement's ICP scaled to the scene's depth
   std::shared_ptr<const eval::Prepared3D> p3;
@@ -152,14 +168,23 @@ struct Registrar::Impl {
   EvalConfig config;
   const EvalConfig::Impl& c;
   tbb::task_arena arena;
-  std::vector<MeasureInfo> measures;       // the registry when this evaluator was made
+  std::vector<MeasureInfo> measures;       // the registry when this registrar was made
   std::vector<Slot2D> d2;                  // wanted 2D descriptors, id order
   std::vector<eval::Descriptor3DSlot> d3;  // wanted 3D descriptors, id order
   std::vector<int> selected;               // reported, id order
   std::set<int> wanted;                    // computed: selected plus what they need
   std::set<int> excluded;                  // from the votes (run.fusion_exclude)
+  Json plugins = Json::array();            // the snapshot's run-time measures, as PluginProvenance()
   int pose_from = -1;                      // the registration's pose: this measure's
-  PairOptions pair;                        // the default
+  // Unique in the process (an address could be reused by a later Registrar): a model is checked
+  // against it before use.
+  const std::uint64_t serial = NextSerial();
+  static std::uint64_t NextSerial() {
+    static std::atomic<std::uint64_t> next{1};
+    return next++;
+  }
+  PairOptions pair;  // the default
+  bool check_intrinsics = true;
 
   Impl(const RegisterOptions& options);
   std::shared_ptr<const PreparedModel::Impl> Prepare(const Frame& a);
@@ -176,8 +201,13 @@ Registrar::Impl::Impl(const RegisterOptions& options)
       c(config.impl()),
       arena(options.threads),
       measures(RegisteredMeasures()),
-      pair(options.pair) {
+      pair(options.pair),
+      check_intrinsics(options.check_intrinsics) {
   selected = SelectedMeasures(c.run);
+  for (const MeasureInfo& m : measures)
+    if (!m.builtin)
+      plugins.push_back(
+          {{"id", m.id}, {"name", m.name}, {"modality", ToString(m.modality)}, {"provenance", m.provenance}});
   if (options.pose_from.empty()) {
     pose_from = selected.back();  // SelectedMeasures never returns an empty list
     if (Contains(std::set<int>(selected.begin(), selected.end()), eval::kMdvPlus)) pose_from = eval::kMdvPlus;
@@ -222,9 +252,10 @@ Registrar::Impl::Impl(const RegisterOptions& options)
 
 std::shared_ptr<const PreparedModel::Impl> Registrar::Impl::Prepare(const Frame& a) {
   a.Check("frame A");
+  if (check_intrinsics) CheckIntrinsics(a, "A");
   auto m = std::make_shared<PreparedModel::Impl>();
   const auto t0 = Clock::now();
-  m->owner = this;
+  m->owner = serial;
   m->frame = a;
   m->mdv_plus = c.mdv_plus;
   m->mdv_plus.icp = IcpOptionsForDepth(a, c.mdv_plus.icp);
@@ -259,8 +290,9 @@ std::shared_ptr<const PreparedModel::Impl> Registrar::Impl::Prepare(const Frame&
 
 Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, const Frame& b, const PairOptions& pair) {
   const auto t0 = Clock::now();
-  if (prepared.owner != this) throw Error("Register: the prepared model was made by another Registrar");
+  if (prepared.owner != serial) throw Error("Register: the prepared model was made by another Registrar");
   b.Check("frame B");
+  if (check_intrinsics) CheckIntrinsics(b, "B");
   if (!pair.image_mask.empty() && pair.image_mask.size() != b.Pixels())
     throw Error("Register: image_mask has " + std::to_string(pair.image_mask.size()) + " values, frame B " +
                 std::to_string(b.Pixels()) + " pixels");
@@ -666,9 +698,12 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
     }
     out.measures.push_back(std::move(r));
   }
-  out.provenance = {
-      {"config", config.ToJson()},        {"plugins", PluginProvenance()},   {"seed_key", id},
-      {"random_seed", c.run.random_seed}, {"motion", ToString(pair.motion)}, {"pose_from", out.pose_from}};
+  out.provenance = {{"config", config.ToJson()},
+                    {"plugins", plugins},
+                    {"seed_key", id},
+                    {"random_seed", c.run.random_seed},
+                    {"motion", ToString(pair.motion)},
+                    {"pose_from", out.pose_from}};
   out.seconds = Since(t0);
   return out;
 }

@@ -54,6 +54,16 @@ Frame Load(const std::string& path, const RegisterCommand& cmd, const char* whic
     double rms = 0;
     if (!FitIntrinsics(f, &f.intrinsics, &rms))
       throw Error(path + ": --fit-intrinsics: too few valid points to fit frame " + which + "'s intrinsics");
+    // An organized cloud that is the back-projection of its depth fits to a small fraction of a
+    // pixel; beyond a pixel its points are no pinhole image and the fit says nothing.
+    constexpr double kMaxFitRmsPx = 1.0;
+    if (!(rms <= kMaxFitRmsPx))
+      throw Error(path + ": --fit-intrinsics: frame " + which +
+                  "'s points are no pinhole back-projection (fit residual " + std::to_string(rms) + " px > " +
+                  std::to_string(kMaxFitRmsPx) + " px); give --intrinsics");
+    if (!cmd.quiet)
+      std::cerr << "frame " << which << ": fitted intrinsics " << f.intrinsics.ToString() << " (residual " << rms
+                << " px)\n";
   }
   return f;
 }

@@ -1,5 +1,7 @@
 // The batch part format: a SampleResult as lossless JSON (mdreg/results.hpp).
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <string>
 
 #include "mdreg/error.hpp"
@@ -10,7 +12,26 @@ namespace mdreg {
 namespace {
 
 Json Number(double v) { return std::isnan(v) ? Json(nullptr) : Json(v); }
-double Number(const Json& j) { return j.is_null() ? std::nan("") : j.get<double>(); }
+// Read strictly: a number (or null for NaN), never a boolean or a string; counts are integers >= 0,
+// never a negative or fractional number wrapped or truncated.
+[[noreturn]] void Bad(const std::string& what, const Json& j) {
+  throw Error("not a SampleResult JSON: expected " + what + ", got " + j.dump());
+}
+double Number(const Json& j) {
+  if (j.is_null()) return std::nan("");
+  if (!j.is_number()) Bad("a number or null", j);
+  return j.get<double>();
+}
+std::size_t Count(const Json& j) {
+  if (!j.is_number_unsigned()) Bad("a count (an integer >= 0)", j);
+  return j.get<std::size_t>();
+}
+int Int(const Json& j) {
+  if (!j.is_number_integer()) Bad("an integer", j);
+  const std::int64_t v = j.get<std::int64_t>();
+  if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max()) Bad("an int", j);
+  return static_cast<int>(v);
+}
 
 Json Numbers(const std::vector<double>& v) {
   Json a = Json::array();
@@ -27,6 +48,8 @@ Json MatrixJson(const Eigen::Matrix<double, R, C>& m) {
 }
 template <int R, int C>
 Eigen::Matrix<double, R, C> MatrixFromJson(const Json& a) {
+  if (!a.is_array() || a.size() != static_cast<std::size_t>(R * C))
+    Bad("a " + std::to_string(R) + "x" + std::to_string(C) + " matrix as " + std::to_string(R * C) + " numbers", a);
   Eigen::Matrix<double, R, C> m;
   for (int r = 0; r < R; ++r)
     for (int c = 0; c < C; ++c) m(r, c) = Number(a.at(r * C + c));
@@ -98,19 +121,20 @@ SampleResult SampleResultFromJson(const Json& j) {
       r.view_angle_deg = Number(j.at("view_angle_deg"));
       r.gt_translation_m = Number(j.at("gt_translation_m"));
     }
+    if (!j.at("measures").is_array()) Bad("measures as an array", j.at("measures"));
     for (const auto& mj : j.at("measures")) {
       MeasureResult m;
-      m.measure_id = mj.at("measure_id").get<int>();
+      m.measure_id = Int(mj.at("measure_id"));
       m.measure = mj.at("measure").get<std::string>();
       m.ok = mj.at("ok").get<bool>();
       m.reason = mj.at("reason").get<std::string>();
       m.computed_rotation_deg = Number(mj.at("computed_rotation_deg"));
       m.error_deg = Number(mj.at("error_deg"));
       m.abs_error_deg = Number(mj.at("abs_error_deg"));
-      m.correspondences = mj.at("correspondences").get<std::size_t>();
-      m.inliers = mj.at("inliers").get<std::size_t>();
+      m.correspondences = Count(mj.at("correspondences"));
+      m.inliers = Count(mj.at("inliers"));
       m.inlier_rate = Number(mj.at("inlier_rate"));
-      m.iterations = mj.at("iterations").get<int>();
+      m.iterations = Int(mj.at("iterations"));
       m.seconds = Number(mj.at("seconds"));
       m.T_sample_from_a = MatrixFromJson<4, 4>(mj.at("T_sample_from_a"));
       m.H_sample_from_a = MatrixFromJson<3, 3>(mj.at("H_sample_from_a"));
@@ -129,6 +153,7 @@ SampleResult SampleResultFromJson(const Json& j) {
       }
       if (mj.contains("ir_mutual")) m.ir_mutual = Number(mj.at("ir_mutual"));
       if (mj.contains("bestk_fraction_px")) {
+        if (!mj.at("bestk_fraction_px").is_array()) Bad("bestk_fraction_px as an array", mj.at("bestk_fraction_px"));
         for (const Json& v : mj.at("bestk_fraction_px")) m.bestk_fraction_px.push_back(Number(v));
       } else if (m.details.contains("gt_match_fraction_px")) {
         // Written before the typed field (an older batch's part files, or rows rebuilt from a
@@ -144,6 +169,5 @@ SampleResult SampleResultFromJson(const Json& j) {
     throw Error(std::string("not a SampleResult JSON: ") + e.what());
   }
 }
-
 
 }  // namespace mdreg

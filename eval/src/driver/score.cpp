@@ -115,8 +115,8 @@ SampleResult Score(const SceneRecord& scene, const SampleRecord& sample, const R
     for (std::size_t i = 0; i < a.Pixels(); ++i)
       if (a.IsValid(i)) points.emplace_back(a.xyz[3 * i], a.xyz[3 * i + 1], a.xyz[3 * i + 2]);
   // The 3dmatch protocol's information matrix: the toolbox's ground-truth correspondences, sampled
-  // with a seed of their own (recorded in each row's details).
-  const std::uint64_t gt_seed = DeriveSeed(registration.random_seed, registration.seed_key, -1);
+  // with a seed of their own (recorded in each row's details), a property of the sample.
+  const std::uint64_t gt_seed = DeriveSeed(registration.random_seed, sample.Id(), -1);
   const std::vector<Eigen::Vector3d> gt_corr = GroundTruthCorrespondences(a, sample.frame, T_gt, gt_seed);
   const metrics::Matrix6d info = metrics::InformationMatrix(gt_corr);
   for (const MeasureEstimate& e : registration.measures) {

@@ -1,5 +1,5 @@
 // A vote: a measure that fuses the pair's other estimates into one (MDv; a toy median in
-// tests/eval/driver_test.cpp). Adding one is a file with its function and one registration line:
+// tests/eval/median_vote.cpp). Adding one is a file with its function and one registration line:
 // a built-in's entry in builtins.cpp, or RegisterVote at run time. The evaluator runs every
 // selected vote once the descriptors and combinations are done, and knows none by id (MDv+, whose
 // refinement needs the model side's ICP set-up, is the one vote it runs itself). Internal to eval.
@@ -28,7 +28,8 @@ struct VoteInput {
 };
 
 // One estimate from the votes: ok with its pose (six_dof) or its rotation_deg (in-plane), or failed
-// with a reason. Called concurrently for different pairs; must be deterministic.
+// with a reason. T_sample_from_a is the vote's pose on either motion model and must be set when ok
+// (an Estimate starts as the identity). Called concurrently for different pairs; deterministic.
 using VoteFn = std::function<Estimate(const VoteInput&)>;
 
 // Adds a vote measure (kind fusion, modality fused) and returns its id; names and ids as
