@@ -59,6 +59,14 @@ std::vector<int> ParseMeasureList(const std::string& list, const std::string& ke
   return ids;
 }
 
+void ApplySets(EvalConfig* config, const std::vector<std::string>& sets) {
+  for (const std::string& kv : sets) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos) throw Error("--set '" + kv + "' is not KEY=VALUE");
+    config->Set(kv.substr(0, eq), kv.substr(eq + 1));
+  }
+}
+
 std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int measure_id) {
   // FNV-1a over the id, mixed with the base and the measure (splitmix64 finaliser).
   std::uint64_t h = 1469598103934665603ull;

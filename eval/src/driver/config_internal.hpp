@@ -104,6 +104,9 @@ std::vector<int> SelectedMeasures(const RunOptions& run);
 // registered measure. Throws mdreg::Error naming `key` for an unknown or repeated entry, and for
 // an empty list unless allow_empty.
 std::vector<int> ParseMeasureList(const std::string& list, const std::string& key, bool allow_empty);
+// The command lines' --set KEY=VALUE items (mdreg-eval and `mdreg-eval register`), applied in
+// order; throws mdreg::Error for an item without '=' or a bad key or value.
+void ApplySets(EvalConfig* config, const std::vector<std::string>& sets);
 // Per-sample, per-measure seed, independent of thread count and evaluation order.
 std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int measure_id);
 

@@ -117,11 +117,7 @@ int main(int argc, char** argv) {
     if (!profile.empty()) config.Set("run.profile", profile);
     for (const auto& [key, value] : field_flags)
       if (!value.empty()) config.Set(key, value);
-    for (const std::string& kv : sets) {
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos) throw Error("--set '" + kv + "' is not KEY=VALUE");
-      config.Set(kv.substr(0, eq), kv.substr(eq + 1));
-    }
+    ApplySets(&config, sets);
     if (app.count("--seed")) config.Set("run.random_seed", seed);
     if (!measures.empty()) config.Set("run.measures", measures);
     config.Check();

@@ -77,11 +77,7 @@ int RunRegister(const RegisterCommand& cmd) {
   for (const std::string& p : cmd.plugins) LoadDescriptorPlugin(p);
   RegisterOptions options;
   options.config = cmd.config_path.empty() ? EvalConfig::Defaults() : EvalConfig::FromFile(cmd.config_path);
-  for (const std::string& kv : cmd.sets) {
-    const auto eq = kv.find('=');
-    if (eq == std::string::npos) throw Error("--set '" + kv + "' is not KEY=VALUE");
-    options.config.Set(kv.substr(0, eq), kv.substr(eq + 1));
-  }
+  ApplySets(&options.config, cmd.sets);
   if (cmd.app->count("--seed")) options.config.Set("run.random_seed", cmd.seed);
   if (!cmd.measures.empty()) options.config.Set("run.measures", cmd.measures);
   options.config.Check();
