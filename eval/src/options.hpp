@@ -4,8 +4,11 @@
 // options are enums with their names listed once in an EnumNames specialisation, strings only at
 // the configuration boundary.
 #pragma once
+#include <sstream>
+#include <string>
 #include <type_traits>
 
+#include "mdreg/error.hpp"
 #include "mdreg/fields.hpp"
 
 namespace mdreg::eval {
@@ -17,6 +20,15 @@ struct EnumNames;
 template <class E, class = decltype(EnumNames<E>::kNames)>  // only for enums that have names
 const char* ToString(E value) {
   return EnumNames<E>::kNames[static_cast<std::size_t>(value)];
+}
+
+// An options struct's Check: throws mdreg::Error "KEY = VALUE: RULE" unless ok.
+template <class T>
+void RequireOption(bool ok, const std::string& key, const T& value, const char* rule) {
+  if (ok) return;
+  std::ostringstream msg;
+  msg << key << " = " << value << ": " << rule;
+  throw Error(msg.str());
 }
 
 using mdreg::EnumChoices;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -230,6 +231,9 @@ TEST(EvalConfig, FileRoundTripAndClearErrors) {
   expect_error("[match2d\nbest_k = 1\n", "TOML error");
   expect_error("[run]\nmeasures = \"SIFT,NOPE\"\n", "NOPE");
   EXPECT_THROW(c.Set("nope.field", "1"), Error);
+  // A key that moved into its descriptor's section is refused, naming where it went.
+  expect_error("[features2d]\norb_levels = 4\n", "features2d.orb.levels");
+  expect_error("[features2d.orb]\nlevels = 0\n", "features2d.orb.levels = 0: must be >= 1");
   // The report profile sets the 2014 run's values; an explicit value after it wins.
   EvalConfig r = EvalConfig::Defaults();
   r.Set("run.profile", "report");
@@ -410,6 +414,78 @@ TEST(Register, TheEvaluatorsCachedModelGivesWhatAFreshRegistrarAndScoreGive) {
     const Registrar r2(sift);
     EXPECT_THROW(Score(f.scene, f.sample, r2.Register(r2.PrepareModel(f.scene.a), f.sample.frame, wrong)), Error);
   }
+}
+
+// Each descriptor owns its options section (features2d.sift, .orb, ...; eval/src/measures/NAME.cpp):
+// its keys are the configuration's, copied with it, and reach the descriptor that declared them.
+TEST(EvalConfig, EachDescriptorOwnsItsSection) {
+  EvalConfig c = EvalConfig::Defaults();
+  EXPECT_EQ(c.ToJson()["features2d"]["orb"]["features"], 500);
+  EXPECT_EQ(c.ToJson()["features2d"]["sift"]["octave_layers"], 3);
+  EXPECT_EQ(c.ToJson()["features2d"]["surf"]["octaves"], 4);
+  EXPECT_FALSE(c.ToJson()["features2d"].contains("orb_features")) << "no longer in the shared 2D options";
+  try {
+    c.Set("features2d.sift_features", "10");
+    ADD_FAILURE() << "the old key was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("features2d.sift.features"), std::string::npos) << e.what();
+  }
+  c.Set("features2d.orb.features", "40");
+  const EvalConfig copy = c;  // deep: a later change to c leaves it
+  c.Set("features2d.orb.features", "500");
+  EXPECT_EQ(copy.ToJson()["features2d"]["orb"]["features"], 40);
+  const Fixture f = Make(30);
+  RegisterOptions few = Only("ORB");
+  few.config = copy;
+  few.config.Set("run.measures", "ORB");
+  const Registration r = Register(f.scene.a, f.sample.frame, few);
+  const Registration d = Register(f.scene.a, f.sample.frame, Only("ORB"));
+  EXPECT_LE(r.measures.at(0).keypoints_a, 40u);
+  EXPECT_GT(d.measures.at(0).keypoints_a, 100u);
+}
+
+// A vote that needs more than the estimates declares hooks; the evaluator runs them by the entry,
+// knowing the vote by no id: prepare_model once per model, prepare_pair once per pair, and the
+// vote sees both states.
+TEST(Register, AVotesHooksRunOncePerModelAndOncePerPair) {
+  struct Counts {
+    std::atomic<int> model{0}, pair{0}, vote{0}, saw_both{0};
+  };
+  static Counts counts;
+  eval::VoteHooks hooks;
+  hooks.prepare_model = [](const eval::VoteModelInput& in) -> eval::VoteState {
+    ++counts.model;
+    return std::make_shared<const int>(static_cast<int>(in.a.Pixels()));
+  };
+  hooks.prepare_pair = [](const eval::VotePairInput& in) -> eval::VoteState {
+    ++counts.pair;
+    if (!in.model_state) return nullptr;
+    return std::make_shared<const int>(*static_cast<const int*>(in.model_state) + 1);
+  };
+  const int id = eval::RegisterVote(
+      "HookedMedian",
+      [](const eval::VoteInput& in) {
+        ++counts.vote;
+        if (in.model_state && in.pair_state &&
+            *static_cast<const int*>(in.pair_state) == *static_cast<const int*>(in.model_state) + 1)
+          ++counts.saw_both;
+        return test::Median2D(in);
+      },
+      hooks);
+  EXPECT_GE(id, kFirstPluginMeasureId);
+  const Fixture view = MakeView(15, -10, 0.1);
+  const Registrar reg(Only("SIFT,ORB,HookedMedian", 2));
+  const PreparedModel model = reg.PrepareModel(view.scene.a);
+  EXPECT_EQ(counts.model.load(), 1);
+  for (int k = 0; k < 3; ++k) {
+    const Registration r = reg.Register(model, view.sample.frame);
+    ASSERT_TRUE(r.ok) << r.reason;
+    EXPECT_EQ(r.pose_from, "HookedMedian") << "the last selected, not declared default";
+  }
+  EXPECT_EQ(counts.model.load(), 1);
+  EXPECT_EQ(counts.pair.load(), 3);
+  EXPECT_EQ(counts.vote.load(), 3);
+  EXPECT_EQ(counts.saw_both.load(), 3);
 }
 
 TEST(Register, AVoteIsOneFileAndOneRegistrationLine) {

@@ -315,8 +315,8 @@ TEST(Features2D, OptionsCheckNamesTheField) {
     return std::string();
   };
   Features2DOptions f;
-  f.orb_levels = 0;
-  EXPECT_NE(message([&] { f.Check(); }).find("orb_levels"), std::string::npos);
+  f.mask_erode_px = 101;
+  EXPECT_NE(message([&] { f.Check(); }).find("mask_erode_px"), std::string::npos);
   Ransac2DOptions r;
   r.method = Method2D::kMagsac;
   r.model = Model2D::kSimilarity;

@@ -35,7 +35,7 @@ class EvalConfig {
   EvalConfig(const EvalConfig&);
   EvalConfig& operator=(const EvalConfig&);
 
-  struct Impl;  // eval/src/driver/config_internal.hpp
+  struct Impl;  // eval/src/eval_config.hpp
   const Impl& impl() const { return *impl_; }
   Impl& impl() { return *impl_; }
 

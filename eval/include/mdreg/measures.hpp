@@ -16,6 +16,7 @@ namespace mdreg {
 class EvalConfig;
 struct VoteBehaviour;         // a vote's function (eval/src/measures/vote.hpp), opaque here
 struct CombinationBehaviour;  // a combination's inputs and function (eval/src/measures/combination.hpp)
+class OptionsSection;         // a measure's options section (eval/src/eval_config.hpp)
 
 enum class Modality { k2D, k3D, kFused };
 const char* ToString(Modality modality);  // "2D", "3D", "fused"
@@ -40,7 +41,9 @@ struct MeasureInfo {
   Descriptor2DFactory make2d;                               // descriptors of modality 2D
   Descriptor3DFactory make3d;                               // descriptors of modality 3D
   std::shared_ptr<const VoteBehaviour> vote;                // votes (kind fusion) the evaluator runs as entries
-  std::shared_ptr<const CombinationBehaviour> combination;  // 3D combinations run as entries
+  std::shared_ptr<const CombinationBehaviour> combination;  // combinations run as entries
+  // A built-in's own options section and its defaults (features2d.sift, ...), or null.
+  std::shared_ptr<const OptionsSection> options;
 };
 
 // Every registered measure, in id order.

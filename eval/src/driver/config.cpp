@@ -77,40 +77,11 @@ std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int m
   return z ^ (z >> 31);
 }
 
-eval::Model2D PlusModel(const RunOptions& run, eval::Model2D model2d) {
-  switch (run.mdv_plus_model2d) {
-    case PlusModel2D::kSame:
-      return model2d;
-    case PlusModel2D::kHomography:
-      return eval::Model2D::kHomography;
-    case PlusModel2D::kSimilarity:
-      return eval::Model2D::kSimilarity;
-    case PlusModel2D::kAffine:
-      return eval::Model2D::kAffine;
-  }
-  return model2d;
-}
-
-namespace {
-
-// The fields of one options struct under `prefix`; a nested options struct is a sub-section.
-template <class T>
-void AddFields(std::vector<Field>& out, const std::string& prefix, T& options) {
-  T::VisitFields(options, [&](const char* name, auto& value) {
-    using V = std::decay_t<decltype(value)>;
-    if constexpr (eval::HasFields<V>::value)
-      AddFields(out, prefix + name + ".", value);
-    else
-      out.push_back({prefix + name, FieldPtr(&value)});
-  });
-}
-
-}  // namespace
-
 std::vector<Field> Fields(EvalConfig::Impl& c) {
   std::vector<Field> f;
   AddFields(f, "run.", c.run);
   AddFields(f, "features2d.", c.features2d);
+  for (const auto& section : c.sections.all()) section->AddFields(&f);
   AddFields(f, "match2d.", c.match2d);
   AddFields(f, "ransac2d.", c.ransac2d);
   AddFields(f, "pose2d.", c.pose2d);
@@ -166,6 +137,37 @@ void ApplyProfile(EvalConfig::Impl& c) {
 
 EvalConfig EvalConfig::Defaults() { return EvalConfig(); }
 
+namespace {
+
+// Keys that moved into a descriptor's own section (2026-12): refused, naming the new key.
+std::string Renamed(const std::string& key) {
+  static const std::pair<const char*, const char*> kRenamed[] = {
+      {"features2d.sift_features", "features2d.sift.features"},
+      {"features2d.sift_octave_layers", "features2d.sift.octave_layers"},
+      {"features2d.sift_contrast_threshold", "features2d.sift.contrast_threshold"},
+      {"features2d.sift_edge_threshold", "features2d.sift.edge_threshold"},
+      {"features2d.sift_sigma", "features2d.sift.sigma"},
+      {"features2d.orb_features", "features2d.orb.features"},
+      {"features2d.orb_scale_factor", "features2d.orb.scale_factor"},
+      {"features2d.orb_levels", "features2d.orb.levels"},
+      {"features2d.orb_fast_threshold", "features2d.orb.fast_threshold"},
+      {"features2d.brisk_threshold", "features2d.brisk.threshold"},
+      {"features2d.brisk_octaves", "features2d.brisk.octaves"},
+  };
+  for (const auto& [from, to] : kRenamed)
+    if (key == from) return to;
+  return "";
+}
+
+[[noreturn]] void UnknownKey(const std::string& key) {
+  const std::string to = Renamed(key);
+  if (!to.empty())
+    throw Error("configuration key '" + key + "' is now '" + to + "' (each descriptor has its own section)");
+  throw Error("unknown configuration key '" + key + "' (mdreg-eval --dump-config lists them)");
+}
+
+}  // namespace
+
 void EvalConfig::SetJson(const std::string& key, const Json& value) {
   for (const Field& f : Fields(*impl_)) {
     if (f.key != key) continue;
@@ -173,13 +175,13 @@ void EvalConfig::SetJson(const std::string& key, const Json& value) {
     if (key == "run.profile") ApplyProfile(*impl_);
     return;
   }
-  throw Error("unknown configuration key '" + key + "' (mdreg-eval --dump-config lists them)");
+  UnknownKey(key);
 }
 
 void EvalConfig::Set(const std::string& key, const std::string& value) {
   for (const Field& f : Fields(*impl_))
     if (f.key == key) return SetJson(key, ParseText(f.ptr, key, value));
-  throw Error("unknown configuration key '" + key + "' (mdreg-eval --dump-config lists them)");
+  UnknownKey(key);
 }
 
 EvalConfig EvalConfig::FromFile(const std::string& path) {
@@ -245,6 +247,7 @@ void SetLibraryThreads(int threads) { eval::SetOpenCvThreads(threads); }
 void EvalConfig::Check() const {
   impl_->run.Check();
   impl_->features2d.Check();
+  for (const auto& section : impl_->sections.all()) section->Check();
   impl_->match2d.Check();
   impl_->ransac2d.Check();
   impl_->pose2d.Check();

@@ -30,10 +30,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-// The built-in descriptors of a modality: MD2dR's inputs, and the 3D set the uniqueness filter
-// looks across.
-constexpr int kBuiltin2D[] = {eval::kSift, eval::kSurf, eval::kOrb, eval::kBrisk};
-constexpr int kBuiltin3D[] = {eval::kFpfh, eval::kShot352, eval::kShot1344};
 
 struct Slot2D {
   int id = -1;
@@ -93,7 +89,7 @@ struct PreparedModel::Impl {
   Frame frame;                // A
   std::map<int, Side2D> f2d;  // by measure id, every wanted 2D descriptor
   eval::Derived3D derived;
-  eval::MdvPlusOptions mdv_plus;  // with the refinement's ICP scaled to the scene's depth
+  std::map<int, eval::VoteState> vote_state;  // by measure id, what the votes' prepare_model made
   std::shared_ptr<const eval::Prepared3D> p3;
   std::string p3_error;
   // When a sample falls back to uniform keypoints (no texture), the model side is prepared the
@@ -174,6 +170,7 @@ struct Registrar::Impl {
   std::vector<int> selected;               // reported, id order
   std::set<int> wanted;                    // computed: selected plus what they need
   std::set<int> excluded;                  // from the votes (run.fusion_exclude)
+  std::vector<int> builtin3d;              // the built-in 3D descriptors, id order (uniqueness filter)
   Json plugins = Json::array();            // the snapshot's run-time measures, as PluginProvenance()
   int pose_from = -1;                      // the registration's pose: this measure's
   // Unique in the process (an address could be reused by a later Registrar): a model is checked
@@ -209,8 +206,11 @@ Registrar::Impl::Impl(const RegisterOptions& options)
       plugins.push_back(
           {{"id", m.id}, {"name", m.name}, {"modality", ToString(m.modality)}, {"provenance", m.provenance}});
   if (options.pose_from.empty()) {
-    pose_from = selected.back();  // SelectedMeasures never returns an empty list
-    if (Contains(std::set<int>(selected.begin(), selected.end()), eval::kMdvPlus)) pose_from = eval::kMdvPlus;
+    // A selected vote that declares itself the default (MDv+), else the last selected measure
+    // (SelectedMeasures never returns an empty list).
+    pose_from = selected.back();
+    for (int id : selected)
+      if (Info(id).vote && Info(id).vote->hooks.default_pose) pose_from = id;
   } else {
     const MeasureInfo* m = FindMeasure(options.pose_from);
     if (!m) throw Error("pose_from: no measure '" + options.pose_from + "'");
@@ -225,14 +225,13 @@ Registrar::Impl::Impl(const RegisterOptions& options)
       throw Error("run.fusion_exclude: " + Info(id).name + " does not vote (only descriptors and combinations do)");
   // Only what the selected measures need: fused measures need every voting estimate (every
   // built-in, as the report; a plugin when it is selected, so that registering one elsewhere in
-  // the process changes no vote), MD2dR the built-in 2D descriptors, MD3dR and MD3dUR the 3D ones.
+  // the process changes no vote), a combination the descriptors it declares.
   wanted.insert(selected.begin(), selected.end());
   bool any_vote = false;
   for (int id : selected) any_vote |= Info(id).kind == MeasureKind::kFusion;
   if (any_vote)
     for (const MeasureInfo& m : measures)
       if (m.builtin && m.kind != MeasureKind::kFusion && !Contains(excluded, m.id)) wanted.insert(m.id);
-  if (Contains(wanted, eval::kMd2dR)) wanted.insert(std::begin(kBuiltin2D), std::end(kBuiltin2D));
   for (const MeasureInfo& m : measures)
     if (m.combination && Contains(wanted, m.id))
       wanted.insert(m.combination->inputs.begin(), m.combination->inputs.end());
@@ -240,7 +239,9 @@ Registrar::Impl::Impl(const RegisterOptions& options)
   for (int id : wanted) need3d |= Info(id).modality == Modality::k3D;
   // The three built-in 3D descriptors are computed together whenever any 3D measure is (the
   // uniqueness filter looks across them); a plugin only when it is wanted.
-  if (need3d) wanted.insert(std::begin(kBuiltin3D), std::end(kBuiltin3D));
+  for (const MeasureInfo& m : measures)
+    if (m.builtin && m.kind == MeasureKind::kDescriptor && m.modality == Modality::k3D) builtin3d.push_back(m.id);
+  if (need3d) wanted.insert(builtin3d.begin(), builtin3d.end());
   for (const MeasureInfo& m : measures) {
     if (m.kind != MeasureKind::kDescriptor || !Contains(wanted, m.id)) continue;
     if (m.modality == Modality::k2D)
@@ -257,8 +258,6 @@ std::shared_ptr<const PreparedModel::Impl> Registrar::Impl::Prepare(const Frame&
   const auto t0 = Clock::now();
   m->owner = serial;
   m->frame = a;
-  m->mdv_plus = c.mdv_plus;
-  m->mdv_plus.icp = IcpOptionsForDepth(a, c.mdv_plus.icp);
   const cv::Mat rgb = eval::RgbMat(a);
   for (const Slot2D& s : d2) m->f2d[s.id];  // every entry exists before the tasks write them
   arena.execute([&] {
@@ -275,7 +274,6 @@ std::shared_ptr<const PreparedModel::Impl> Registrar::Impl::Prepare(const Frame&
     g.run([&] {
       try {
         m->derived = eval::DeriveParameters3D(a, c.features3d, c.ransac3d);
-        if (m->derived.median_depth_m > c.run.refine_max_depth_m) m->mdv_plus.refine = false;
         if (!d3.empty()) m->p3 = eval::Prepare3D(a, c.features3d, m->derived, d3);
       } catch (const std::exception& e) {
         m->p3_error = e.what();
@@ -283,7 +281,10 @@ std::shared_ptr<const PreparedModel::Impl> Registrar::Impl::Prepare(const Frame&
     });
     g.wait();
   });
-  if (m->mdv_plus.feature_inlier_m == 0) m->mdv_plus.feature_inlier_m = m->derived.ransac_threshold_m;
+  // What the wanted votes keep of A (after its 3D parameters, which they may read).
+  for (const MeasureInfo& v : measures)
+    if (v.vote && v.vote->hooks.prepare_model && Contains(wanted, v.id))
+      m->vote_state[v.id] = v.vote->hooks.prepare_model(eval::VoteModelInput{a, m->derived, config});
   m->seconds = Since(t0);
   return m;
 }
@@ -301,8 +302,11 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
   // A 6-DoF motion: every measure's estimate is its pose, and the votes run on SE(3). In-plane
   // motions keep the report's homography headline and its 1-D votes.
   const bool six_dof = pair.motion == MotionModel::kSixDof;
-  // The matches as geometry, only for MDv+'s feature refinement (mdv_plus.refine_features).
-  const bool evidence = six_dof && c.mdv_plus.refine_features && Contains(wanted, eval::kMdvPlus);
+  // The matches as geometry, only for a vote that wants them (MDv+'s mdv_plus.refine_features).
+  bool evidence = false;
+  for (const MeasureInfo& v : measures)
+    if (six_dof && v.vote && v.vote->hooks.wants_evidence && Contains(wanted, v.id))
+      evidence |= v.vote->hooks.wants_evidence(config);
   const std::string& id = pair.seed_key;
   // One estimate per registered measure, "not run" until its task writes it; what Score reads
   // back beside it.
@@ -419,22 +423,29 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
           e.seconds += fb.features.seconds + match_seconds;
         }
       });
-    // MDv+'s ICP target (the sample frame) depends on nothing the measures compute: prepared here,
-    // beside the features, rather than after the votes. Should it fail, MDv+ prepares it itself
-    // and reports why.
-    // Its time counts in MDv+'s seconds.
-    std::shared_ptr<const IcpTarget> icp_target;
-    double icp_target_seconds = 0;
-    if (Contains(wanted, eval::kMdvPlus) && model->mdv_plus.refine)
-      g.run([&] {
-        const auto tp = Clock::now();
-        try {
-          icp_target = PrepareIcpTarget(b, model->mdv_plus.icp);
-        } catch (const std::exception&) {
-          icp_target.reset();
-        }
-        icp_target_seconds = Since(tp);
-      });
+    // What the votes prepare from frame B alone (MDv+'s ICP target) runs here, beside the
+    // features, rather than after the votes; its time counts in the vote's seconds. Should it
+    // fail, the vote gets no state (MDv+ then prepares its target itself and reports why).
+    std::map<int, eval::VoteState> pair_state;
+    std::map<int, double> pair_state_seconds;
+    for (const MeasureInfo& v : measures)
+      if (v.vote && v.vote->hooks.prepare_pair && Contains(wanted, v.id)) {
+        pair_state[v.id];
+        pair_state_seconds[v.id] = 0;
+      }
+    for (const MeasureInfo& v : measures)
+      if (pair_state.count(v.id))
+        g.run([&, mid = v.id, hook = v.vote->hooks.prepare_pair] {
+          const auto tp = Clock::now();
+          const auto it = model->vote_state.find(mid);
+          try {
+            pair_state.at(mid) =
+                hook(eval::VotePairInput{b, it == model->vote_state.end() ? nullptr : it->second.get(), config});
+          } catch (const std::exception&) {
+            pair_state.at(mid).reset();
+          }
+          pair_state_seconds.at(mid) = Since(tp);
+        });
     // 3D: one prepared cloud (shared keypoints, every wanted descriptor), then the rigid fits.
     if (!d3.empty())
       g.run([&] {
@@ -481,9 +492,9 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
       g.wait();
       if (c.match3d.uniqueness) {
         std::vector<std::vector<eval::Correspondence>> sets;
-        for (int mid : kBuiltin3D) sets.push_back(m3.at(mid));
+        for (int mid : builtin3d) sets.push_back(m3.at(mid));
         eval::UniquenessFilter3D(&sets);
-        for (std::size_t i = 0; i < sets.size(); ++i) m3.at(kBuiltin3D[i]) = std::move(sets[i]);
+        for (std::size_t i = 0; i < sets.size(); ++i) m3.at(builtin3d[i]) = std::move(sets[i]);
       }
       for (const auto& s : d3)
         g.run([&, mid = s.measure_id, name = s.name] {
@@ -517,39 +528,52 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
     } else {
       for (const auto& s : d3) est.at(s.measure_id) = Failed(s.measure_id, "sample 3D features: " + p3_error);
     }
-    // MD2dR over the built-in 2D descriptors whose features and matches exist.
-    std::vector<const eval::Features2D*> md2dr_a, md2dr_b;
-    std::vector<std::vector<eval::Correspondence>> md2dr_matches;
-    for (int mid : kBuiltin2D)
-      if (Contains(wanted, mid) && usable2d(mid)) {
-        md2dr_a.push_back(&model->f2d.at(mid).features);
-        md2dr_b.push_back(&f2d.at(mid).features);
-        md2dr_matches.push_back(m2.at(mid));
+    // Every 2D combination that is a registry entry (measures/combination.hpp), over its declared
+    // descriptors whose features and matches exist.
+    struct Inputs2D {
+      std::vector<const eval::Features2D*> a, b;
+      std::vector<std::vector<eval::Correspondence>> matches;
+    };
+    std::map<int, Inputs2D> inputs2d;
+    for (const MeasureInfo& m : measures)
+      if (m.combination && m.combination->fit2d && Contains(wanted, m.id)) {
+        Inputs2D& in = inputs2d[m.id];
+        for (int mid : m.combination->inputs)
+          if (Contains(wanted, mid) && usable2d(mid)) {
+            in.a.push_back(&model->f2d.at(mid).features);
+            in.b.push_back(&f2d.at(mid).features);
+            in.matches.push_back(m2.at(mid));
+          }
       }
-    if (Contains(wanted, eval::kMd2dR))
-      g.run([&] {
-        if (md2dr_a.empty()) {
-          est.at(eval::kMd2dR) = Failed(eval::kMd2dR, "no 2D descriptor has features");
-          return;
-        }
-        std::vector<cv::Point2f> pa, pb;
-        for (const eval::PointPair2D& p : eval::Md2dRInput(md2dr_a, md2dr_b, md2dr_matches)) {
-          pa.push_back(p.a);
-          pb.push_back(p.b);
-        }
-        eval::Estimate& e = est.at(eval::kMd2dR);
-        e = Guarded(eval::kMd2dR, [&] {
-          eval::Estimate fit =
-              six_dof ? eval::Estimate{} : eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, ransac2d(eval::kMd2dR));
-          if (six_dof)
-            for (std::size_t d = 0; d < md2dr_a.size(); ++d) {
-              fit.keypoints_a += md2dr_a[d]->keypoints.size();
-              fit.keypoints_b += md2dr_b[d]->keypoints.size();
-            }
-          return with_pose(eval::kMd2dR, fit, pa, pb);
+    auto input2d = [&](int mid) {
+      const Inputs2D& in = inputs2d.at(mid);
+      return eval::Combination2DInput{in.a, in.b, in.matches, config};
+    };
+    for (const MeasureInfo& m : measures)
+      if (inputs2d.count(m.id))
+        g.run([&, mid = m.id, combination = m.combination] {
+          const Inputs2D& in = inputs2d.at(mid);
+          if (in.a.empty()) {
+            est.at(mid) = Failed(mid, "no 2D descriptor has features");
+            return;
+          }
+          std::vector<cv::Point2f> pa, pb;
+          for (const eval::PointPair2D& p : combination->pairs2d(input2d(mid))) {
+            pa.push_back(p.a);
+            pb.push_back(p.b);
+          }
+          eval::Estimate& e = est.at(mid);
+          e = Guarded(mid, [&] {
+            eval::Estimate fit = six_dof ? eval::Estimate{} : combination->fit2d(input2d(mid), ransac2d(mid));
+            if (six_dof)
+              for (std::size_t d = 0; d < in.a.size(); ++d) {
+                fit.keypoints_a += in.a[d]->keypoints.size();
+                fit.keypoints_b += in.b[d]->keypoints.size();
+              }
+            return with_pose(mid, fit, pa, pb);
+          });
+          SetPixels(&geometry.at(mid), pa, pb);
         });
-        SetPixels(&geometry.at(eval::kMd2dR), pa, pb);
-      });
     g.wait();
     if (p3) {
       auto combine = [&](int mid, const eval::Combine3DFn& select) {
@@ -565,74 +589,71 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
       };
       // Every 3D combination that is a registry entry (measures/combination.hpp).
       for (const MeasureInfo& m : measures)
-        if (m.combination && Contains(wanted, m.id))
+        if (m.combination && m.combination->combine3d && Contains(wanted, m.id))
           g.run([&, mid = m.id, select = m.combination->combine3d] { est.at(mid) = combine(mid, select); });
       g.wait();
     } else {
       for (const MeasureInfo& m : measures)
-        if (m.combination && Contains(wanted, m.id)) est.at(m.id) = Failed(m.id, "sample 3D features: " + p3_error);
+        if (m.combination && m.combination->combine3d && Contains(wanted, m.id))
+          est.at(m.id) = Failed(m.id, "sample 3D features: " + p3_error);
     }
     // The votes: every computed descriptor and combination in id order, less the excluded ones.
     std::vector<eval::Estimate> votes;
     for (const MeasureInfo& m : measures)
       if (m.kind != MeasureKind::kFusion && Contains(wanted, m.id) && !Contains(excluded, m.id))
         votes.push_back(est.at(m.id));
-    // MDv+'s 2D votes: the same matches fitted with its own 2D model (see run.mdv_plus_model2d).
-    std::vector<eval::Estimate> votes_plus = votes;
-    const eval::Model2D model2d_plus = PlusModel(c.run, c.ransac2d.model);
-    if (Contains(wanted, eval::kMdvPlus) && model2d_plus != c.ransac2d.model && !six_dof) {
-      auto plus_options = [&](int measure) {
-        eval::Ransac2DOptions o = ransac2d(measure);
-        o.model = model2d_plus;
-        o.method = eval::MethodFor(o.model, o.method);
-        return o;
-      };
-      for (eval::Estimate& v : votes_plus) {
-        const int mid = v.measure_id;
-        if (mid == eval::kMd2dR) {
-          if (!md2dr_a.empty())
-            v = Guarded(mid, [&] { return eval::FitMd2dR(md2dr_a, md2dr_b, md2dr_matches, plus_options(mid)); });
-        } else if (Info(mid).modality == Modality::k2D && f2d.count(mid) && usable2d(mid)) {
-          g.run([&, mid] {
-            v = Guarded(mid, [&] {
-              return eval::FitDescriptor2D(mid, model->f2d.at(mid).features, f2d.at(mid).features, m2.at(mid),
-                                           plus_options(mid));
+    // A vote's 2D votes refitted with its own 2D model on in-plane motions (MDv+:
+    // run.mdv_plus_model2d), on the same matches; one set per model.
+    std::map<eval::Model2D, std::vector<eval::Estimate>> refitted;
+    std::map<int, const std::vector<eval::Estimate>*> votes_of;
+    for (const MeasureInfo& m : measures) {
+      if (!m.vote || !Contains(wanted, m.id)) continue;
+      votes_of[m.id] = &votes;
+      if (six_dof || !m.vote->hooks.refit_model2d) continue;
+      const eval::Model2D model2d = m.vote->hooks.refit_model2d(config);
+      if (model2d == c.ransac2d.model) continue;
+      if (!refitted.count(model2d)) {
+        std::vector<eval::Estimate>& out = refitted[model2d] = votes;
+        auto refit_options = [&](int measure) {
+          eval::Ransac2DOptions o = ransac2d(measure);
+          o.model = model2d;
+          o.method = eval::MethodFor(o.model, o.method);
+          return o;
+        };
+        for (eval::Estimate& v : out) {
+          const int vid = v.measure_id;
+          if (inputs2d.count(vid)) {
+            if (!inputs2d.at(vid).a.empty())
+              v = Guarded(vid, [&] { return Info(vid).combination->fit2d(input2d(vid), refit_options(vid)); });
+          } else if (Info(vid).modality == Modality::k2D && f2d.count(vid) && usable2d(vid)) {
+            g.run([&, vid] {
+              v = Guarded(vid, [&] {
+                return eval::FitDescriptor2D(vid, model->f2d.at(vid).features, f2d.at(vid).features, m2.at(vid),
+                                             refit_options(vid));
+              });
             });
-          });
+          }
         }
+        g.wait();
       }
-      g.wait();
+      votes_of[m.id] = &refitted.at(model2d);
     }
-    // Every vote that is a registry entry (measures/vote.hpp), MDv among them.
+    // Every vote that is a registry entry (measures/vote.hpp), with what its hooks prepared.
     for (const MeasureInfo& m : measures)
       if (m.vote && Contains(wanted, m.id))
         g.run([&, mid = m.id, vote = m.vote] {
           const auto tm = Clock::now();
+          const auto ms = model->vote_state.find(mid);
+          const auto ps = pair_state.find(mid);
           eval::Estimate& e = est.at(mid);
           e = Guarded(mid, [&] {
-            return vote->fn(eval::VoteInput{votes, a, b, six_dof, config, DeriveSeed(c.run.random_seed, id, mid)});
+            return vote->fn(eval::VoteInput{*votes_of.at(mid), a, b, six_dof, config,
+                                            DeriveSeed(c.run.random_seed, id, mid),
+                                            ms == model->vote_state.end() ? nullptr : ms->second.get(),
+                                            ps == pair_state.end() ? nullptr : ps->second.get()});
           });
-          e.seconds = Since(tm);
+          e.seconds = Since(tm) + (ps == pair_state.end() ? 0.0 : pair_state_seconds.at(mid));
         });
-    if (Contains(wanted, eval::kMdvPlus))
-      g.run([&] {
-        const auto tm = Clock::now();
-        eval::Estimate& e = est.at(eval::kMdvPlus);
-        try {
-          e = six_dof ? eval::MdvPlus6D(votes_plus, a, b, model->mdv_plus, icp_target.get()).estimate
-                      : eval::MdvPlus(votes_plus, a, b, model->mdv_plus, icp_target.get()).estimate;
-          e.details["model2d_votes"] =
-              six_dof ? std::string("pose2d ") + eval::ToString(c.pose2d.method) : eval::ToString(model2d_plus);
-          if (!model->mdv_plus.refine && c.mdv_plus.refine)
-            e.details["refinement"]["reason"] = "skipped: median depth " +
-                                                std::to_string(model->derived.median_depth_m) +
-                                                " m > run.refine_max_depth_m";
-        } catch (const std::exception& ex) {
-          e = Failed(eval::kMdvPlus, ex.what());
-        }
-        e.measure_id = eval::kMdvPlus;
-        e.seconds = Since(tm) + icp_target_seconds;
-      });
     g.wait();
     for (const MeasureInfo& m : measures)
       if (m.kind == MeasureKind::kFusion && Contains(wanted, m.id) && !excluded.empty()) {
@@ -645,12 +666,15 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
     // here rather than printed per keypoint by PCL (quiet runs silence it).
     for (std::size_t k = 0; k < d3.size() && k < info.valid_descriptors.size(); ++k)
       est.at(d3[k].measure_id).details["keypoints_without_descriptor"] = info.keypoints - info.valid_descriptors[k];
-    eval::Estimate& fpfh = est.at(eval::kFpfh);
-    if (p3) {
-      fpfh.details["prepare3d"] = info.seconds;
-      fpfh.details["keypoint_detector"] = info.keypoint_detector;
+    // The shared 3D preparation rides on the first 3D descriptor's row.
+    if (!d3.empty()) {
+      eval::Estimate& first = est.at(d3.front().measure_id);
+      if (p3) {
+        first.details["prepare3d"] = info.seconds;
+        first.details["keypoint_detector"] = info.keypoint_detector;
+      }
+      first.details["derived3d"] = model->derived.ToJson();
     }
-    fpfh.details["derived3d"] = model->derived.ToJson();
   });
 
   Registration out;

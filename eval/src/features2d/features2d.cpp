@@ -70,25 +70,7 @@ cv::Mat ErodedMask(const cv::Mat& mask, int erode_px) {
 }  // namespace
 
 void Features2DOptions::Check() const {
-  Require(sift_features >= 0, "sift_features", sift_features, "must be >= 0 (0: all)");
-  Require(sift_octave_layers >= 1, "sift_octave_layers", sift_octave_layers, "must be >= 1");
-  Require(sift_contrast_threshold > 0 && std::isfinite(sift_contrast_threshold), "sift_contrast_threshold",
-          sift_contrast_threshold, "must be > 0");
-  Require(sift_edge_threshold > 0 && std::isfinite(sift_edge_threshold), "sift_edge_threshold", sift_edge_threshold,
-          "must be > 0");
-  Require(sift_sigma > 0 && std::isfinite(sift_sigma), "sift_sigma", sift_sigma, "must be > 0");
-  Require(orb_features >= 1, "orb_features", orb_features, "must be >= 1");
-  Require(orb_scale_factor > 1.0f && std::isfinite(orb_scale_factor), "orb_scale_factor", orb_scale_factor,
-          "must be > 1");
-  Require(orb_levels >= 1, "orb_levels", orb_levels, "must be >= 1");
-  Require(orb_fast_threshold >= 1 && orb_fast_threshold <= 255, "orb_fast_threshold", orb_fast_threshold,
-          "must be in 1..255");
-  Require(brisk_threshold >= 1 && brisk_threshold <= 255, "brisk_threshold", brisk_threshold, "must be in 1..255");
-  Require(brisk_octaves >= 0, "brisk_octaves", brisk_octaves, "must be >= 0");
   Require(mask_erode_px >= 0 && mask_erode_px <= 100, "mask_erode_px", mask_erode_px, "must be in 0..100");
-#ifdef MDREG_HAVE_SURF
-  surf.Check();
-#endif
 }
 
 Features2D ComputeFeatures2D(const Descriptor2D& descriptor, const cv::Mat& rgb, const cv::Mat& mask,

@@ -17,7 +17,6 @@
 #include "mdreg/frame.hpp"
 #include "mdreg/metadata.hpp"
 #include "options.hpp"
-#include "surf/surf.hpp"
 
 namespace mdreg::eval {
 
@@ -46,37 +45,15 @@ bool Model2DSupports(Model2D model, Method2D method);
 Method2D MethodFor(Model2D model, Method2D method);
 
 // Detector/descriptor parameters per type (OpenCV's defaults, which the 2014 code used).
+// What every 2D descriptor shares; each descriptor's own options are its section
+// (features2d.sift, features2d.orb, ..., declared in its file under eval/src/measures/).
 struct Features2DOptions {
-  int sift_features = 0;  // 0: all
-  int sift_octave_layers = 3;
-  double sift_contrast_threshold = 0.04;
-  double sift_edge_threshold = 10;
-  double sift_sigma = 1.6;
-  int orb_features = 500;
-  float orb_scale_factor = 1.2f;
-  int orb_levels = 8;
-  int orb_fast_threshold = 20;
-  int brisk_threshold = 30;  // FAST/AGAST score
-  int brisk_octaves = 3;
-  SurfOptions surf;
   int mask_erode_px = 4;  // keypoints this close to the invalid area are dropped
   void Check() const;     // throws mdreg::Error naming the bad field
   Json ToJson() const { return FieldsToJson(*this); }
   template <class Self, class Visitor>  // each field once (options.hpp)
   static void VisitFields(Self& s, Visitor&& v) {
-    v("sift_features", s.sift_features);
-    v("sift_octave_layers", s.sift_octave_layers);
-    v("sift_contrast_threshold", s.sift_contrast_threshold);
-    v("sift_edge_threshold", s.sift_edge_threshold);
-    v("sift_sigma", s.sift_sigma);
-    v("orb_features", s.orb_features);
-    v("orb_scale_factor", s.orb_scale_factor);
-    v("orb_levels", s.orb_levels);
-    v("orb_fast_threshold", s.orb_fast_threshold);
-    v("brisk_threshold", s.brisk_threshold);
-    v("brisk_octaves", s.brisk_octaves);
     v("mask_erode_px", s.mask_erode_px);
-    v("surf", s.surf);
   }
 };
 

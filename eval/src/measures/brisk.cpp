@@ -1,17 +1,34 @@
-// BRISK (Leutenegger et al. 2011): OpenCV's, with the features2d.brisk_* options; Hamming-matched.
+// BRISK (Leutenegger et al. 2011): OpenCV's, with its options section features2d.brisk;
+// Hamming-matched.
 #include <opencv2/features2d.hpp>
 
-#include "driver/config_internal.hpp"
+#include "eval_config.hpp"
 #include "measures/builtin.hpp"
 
 namespace mdreg::eval {
+
+// features2d.brisk: cv::BRISK::create's parameters.
+struct BriskOptions {
+  int threshold = 30;  // FAST/AGAST score
+  int octaves = 3;
+  void Check() const {
+    RequireOption(threshold >= 1 && threshold <= 255, "features2d.brisk.threshold", threshold, "must be in 1..255");
+    RequireOption(octaves >= 0, "features2d.brisk.octaves", octaves, "must be >= 0");
+  }
+  template <class Self, class Visitor>  // each field once (options.hpp)
+  static void VisitFields(Self& s, Visitor&& v) {
+    v("threshold", s.threshold);
+    v("octaves", s.octaves);
+  }
+};
+
 namespace {
 
 class Brisk final : public Descriptor2D {
  public:
-  explicit Brisk(const Features2DOptions& o) : o_(o) {}
+  explicit Brisk(const BriskOptions& o) : o_(o) {}
   Features2DOut Compute(const Image2D& image) const override {
-    auto brisk = cv::BRISK::create(o_.brisk_threshold, o_.brisk_octaves);
+    auto brisk = cv::BRISK::create(o_.threshold, o_.octaves);
     std::vector<cv::KeyPoint> keypoints;
     cv::Mat descriptors;
     brisk->detectAndCompute(GrayOf(image), MaskView(image), keypoints, descriptors);
@@ -19,13 +36,15 @@ class Brisk final : public Descriptor2D {
   }
 
  private:
-  Features2DOptions o_;
+  BriskOptions o_;
 };
 
 }  // namespace
 
+std::shared_ptr<const OptionsSection> BriskSection() { return OptionsSection::Of<BriskOptions>("features2d.brisk"); }
+
 std::shared_ptr<const Descriptor2D> MakeBrisk(const EvalConfig& config) {
-  return std::make_shared<Brisk>(config.impl().features2d);
+  return std::make_shared<Brisk>(config.impl().sections.at("features2d.brisk").As<BriskOptions>());
 }
 
 }  // namespace mdreg::eval

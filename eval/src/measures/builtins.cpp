@@ -1,27 +1,39 @@
 // The built-in measures, one line each: ids and names as in the 2014 report's tables (0..10),
-// plus MDv+ (11). A built-in descriptor or vote is its own file (eval/src/measures/NAME.cpp, built
-// by the directory's glob) and two lines here: its function's declaration and its entry.
+// plus MDv+ (11). A built-in descriptor, combination or vote is its own file
+// (eval/src/measures/NAME.cpp, built by the directory's glob) and its lines here: its functions'
+// declarations and its entry.
 #include "measures/builtin.hpp"
 #include "measures/combination.hpp"
 #include "measures/vote.hpp"
 
-#include "driver/config_internal.hpp"
+#include "eval_config.hpp"
 #include "mdreg/error.hpp"
 
 namespace mdreg::eval {
 
-// The descriptor factories, each defined in its own file.
+// The descriptor factories and the 2D descriptors' options sections, each defined in its own file.
 std::shared_ptr<const Descriptor2D> MakeSift(const EvalConfig& config);
 std::shared_ptr<const Descriptor2D> MakeSurf(const EvalConfig& config);
 std::shared_ptr<const Descriptor2D> MakeOrb(const EvalConfig& config);
 std::shared_ptr<const Descriptor2D> MakeBrisk(const EvalConfig& config);
+std::shared_ptr<const OptionsSection> SiftSection();
+std::shared_ptr<const OptionsSection> SurfSection();
+std::shared_ptr<const OptionsSection> OrbSection();
+std::shared_ptr<const OptionsSection> BriskSection();
 std::shared_ptr<const Descriptor3D> MakeFpfh(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeShot352(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeShot1344(const EvalConfig& config);
 // The 3D combinations and the votes, each defined in its own file.
 std::vector<Correspondence> Md3dR(const Combination3DInput& input);
 std::vector<Correspondence> Md3dUR(const Combination3DInput& input);
+std::vector<PointPair2D> Md2dRPairs(const Combination2DInput& input);
+Estimate Md2dRFit(const Combination2DInput& input, const Ransac2DOptions& options);
 Estimate MdvVote(const VoteInput& input);
+Estimate MdvPlusVote(const VoteInput& input);
+VoteState MdvPlusPrepareModel(const VoteModelInput& input);
+VoteState MdvPlusPreparePair(const VotePairInput& input);
+Model2D MdvPlusRefitModel2D(const EvalConfig& config);
+bool MdvPlusWantsEvidence(const EvalConfig& config);
 
 namespace {
 
@@ -33,9 +45,11 @@ MeasureInfo Entry(int id, const char* name, Modality modality, MeasureKind kind)
   m.kind = kind;
   return m;
 }
-MeasureInfo Descriptor2DEntry(int id, const char* name, Descriptor2DFactory make) {
+MeasureInfo Descriptor2DEntry(int id, const char* name, Descriptor2DFactory make,
+                              std::shared_ptr<const OptionsSection> options) {
   MeasureInfo m = Entry(id, name, Modality::k2D, MeasureKind::kDescriptor);
   m.make2d = std::move(make);
+  m.options = std::move(options);
   return m;
 }
 MeasureInfo Descriptor3DEntry(int id, const char* name, Descriptor3DFactory make) {
@@ -45,13 +59,19 @@ MeasureInfo Descriptor3DEntry(int id, const char* name, Descriptor3DFactory make
 }
 MeasureInfo Combination3DEntry(int id, const char* name, std::vector<int> inputs, Combine3DFn combine) {
   MeasureInfo m = Entry(id, name, Modality::k3D, MeasureKind::kCombination);
-  m.combination =
-      std::make_shared<const CombinationBehaviour>(CombinationBehaviour{std::move(inputs), std::move(combine)});
+  m.combination = std::make_shared<const CombinationBehaviour>(
+      CombinationBehaviour{std::move(inputs), std::move(combine), nullptr, nullptr});
   return m;
 }
-MeasureInfo VoteEntry(int id, const char* name, VoteFn vote) {
+MeasureInfo Combination2DEntry(int id, const char* name, std::vector<int> inputs, Pairs2DFn pairs, Fit2DFn fit) {
+  MeasureInfo m = Entry(id, name, Modality::k2D, MeasureKind::kCombination);
+  m.combination = std::make_shared<const CombinationBehaviour>(
+      CombinationBehaviour{std::move(inputs), nullptr, std::move(pairs), std::move(fit)});
+  return m;
+}
+MeasureInfo VoteEntry(int id, const char* name, VoteFn vote, VoteHooks hooks = {}) {
   MeasureInfo m = Entry(id, name, Modality::kFused, MeasureKind::kFusion);
-  m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote)});
+  m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote), std::move(hooks)});
   return m;
 }
 
@@ -59,18 +79,20 @@ MeasureInfo VoteEntry(int id, const char* name, VoteFn vote) {
 
 const std::vector<MeasureInfo>& BuiltinMeasures() {
   static const std::vector<MeasureInfo> table = {
-      Descriptor2DEntry(kSift, "SIFT", MakeSift),
-      Descriptor2DEntry(kSurf, "SURF", MakeSurf),
-      Descriptor2DEntry(kOrb, "ORB", MakeOrb),
-      Descriptor2DEntry(kBrisk, "BRISK", MakeBrisk),
+      Descriptor2DEntry(kSift, "SIFT", MakeSift, SiftSection()),
+      Descriptor2DEntry(kSurf, "SURF", MakeSurf, SurfSection()),
+      Descriptor2DEntry(kOrb, "ORB", MakeOrb, OrbSection()),
+      Descriptor2DEntry(kBrisk, "BRISK", MakeBrisk, BriskSection()),
       Descriptor3DEntry(kFpfh, "FPFH", MakeFpfh),
       Descriptor3DEntry(kShot352, "SHOT352", MakeShot352),
       Descriptor3DEntry(kShot1344, "SHOT1344", MakeShot1344),
-      Entry(kMd2dR, "MD2dR", Modality::k2D, MeasureKind::kCombination),
+      Combination2DEntry(kMd2dR, "MD2dR", {kSift, kSurf, kOrb, kBrisk}, Md2dRPairs, Md2dRFit),
       Combination3DEntry(kMd3dR, "MD3dR", {kFpfh, kShot352, kShot1344}, Md3dR),
       Combination3DEntry(kMd3dUR, "MD3dUR", {kFpfh, kShot352, kShot1344}, Md3dUR),
       VoteEntry(kMdv, "MDv", MdvVote),
-      Entry(kMdvPlus, "MDv+", Modality::kFused, MeasureKind::kFusion),
+      VoteEntry(kMdvPlus, "MDv+", MdvPlusVote,
+                VoteHooks{MdvPlusPrepareModel, MdvPlusPreparePair, MdvPlusRefitModel2D, MdvPlusWantsEvidence,
+                          /*default_pose=*/true}),
   };
   return table;
 }

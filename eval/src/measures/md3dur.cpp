@@ -1,6 +1,6 @@
 // MD3dUR (the 2014 report): the correspondences FPFH and SHOT352 agree on (and SHOT1344 with
 // run.md3dur_with_shot1344), one fit over them.
-#include "driver/config_internal.hpp"
+#include "eval_config.hpp"
 #include "features3d/features3d.hpp"
 #include "measures/combination.hpp"
 

@@ -1,6 +1,6 @@
 // MDv, the 2014 report's multi-descriptor vote (eval/src/fusion/mdv.cpp, mdv6d.cpp): the largest
 // cluster of agreeing estimates, on the in-plane angle or on SE(3).
-#include "driver/config_internal.hpp"
+#include "eval_config.hpp"
 #include "fusion/fusion.hpp"
 #include "measures/vote.hpp"
 

@@ -1,19 +1,45 @@
-// ORB (Rublee et al. 2011): OpenCV's, with the features2d.orb_* options; Hamming-matched.
+// ORB (Rublee et al. 2011): OpenCV's, with its options section features2d.orb; Hamming-matched.
+#include <cmath>
+
 #include <opencv2/features2d.hpp>
 
-#include "driver/config_internal.hpp"
+#include "eval_config.hpp"
 #include "measures/builtin.hpp"
 
 namespace mdreg::eval {
+
+// features2d.orb: cv::ORB::create's parameters (edge threshold and patch size stay at OpenCV's
+// 31 px; the 2014 code used the defaults).
+struct OrbOptions {
+  int features = 500;
+  float scale_factor = 1.2f;
+  int levels = 8;
+  int fast_threshold = 20;
+  void Check() const {
+    RequireOption(features >= 1, "features2d.orb.features", features, "must be >= 1");
+    RequireOption(scale_factor > 1.0f && std::isfinite(scale_factor), "features2d.orb.scale_factor", scale_factor,
+                  "must be > 1");
+    RequireOption(levels >= 1, "features2d.orb.levels", levels, "must be >= 1");
+    RequireOption(fast_threshold >= 1 && fast_threshold <= 255, "features2d.orb.fast_threshold", fast_threshold,
+                  "must be in 1..255");
+  }
+  template <class Self, class Visitor>  // each field once (options.hpp)
+  static void VisitFields(Self& s, Visitor&& v) {
+    v("features", s.features);
+    v("scale_factor", s.scale_factor);
+    v("levels", s.levels);
+    v("fast_threshold", s.fast_threshold);
+  }
+};
+
 namespace {
 
 class Orb final : public Descriptor2D {
  public:
-  explicit Orb(const Features2DOptions& o) : o_(o) {}
+  explicit Orb(const OrbOptions& o) : o_(o) {}
   Features2DOut Compute(const Image2D& image) const override {
-    // Edge threshold and patch size stay at OpenCV's 31 px; the 2014 code used the defaults.
-    auto orb = cv::ORB::create(o_.orb_features, o_.orb_scale_factor, o_.orb_levels, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31,
-                               o_.orb_fast_threshold);
+    auto orb = cv::ORB::create(o_.features, o_.scale_factor, o_.levels, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31,
+                               o_.fast_threshold);
     std::vector<cv::KeyPoint> keypoints;
     cv::Mat descriptors;
     orb->detectAndCompute(GrayOf(image), MaskView(image), keypoints, descriptors);
@@ -21,13 +47,15 @@ class Orb final : public Descriptor2D {
   }
 
  private:
-  Features2DOptions o_;
+  OrbOptions o_;
 };
 
 }  // namespace
 
+std::shared_ptr<const OptionsSection> OrbSection() { return OptionsSection::Of<OrbOptions>("features2d.orb"); }
+
 std::shared_ptr<const Descriptor2D> MakeOrb(const EvalConfig& config) {
-  return std::make_shared<Orb>(config.impl().features2d);
+  return std::make_shared<Orb>(config.impl().sections.at("features2d.orb").As<OrbOptions>());
 }
 
 }  // namespace mdreg::eval

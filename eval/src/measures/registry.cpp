@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <mutex>
 
-#include "driver/config_internal.hpp"
+#include "eval_config.hpp"
 #include "estimate.hpp"
 #include "measures/builtin.hpp"
 #include "measures/vote.hpp"
@@ -158,11 +158,15 @@ int RegisterDescriptor3D(const std::string& name, Descriptor3DFactory factory, J
 }
 
 int eval::RegisterVote(const std::string& name, VoteFn vote, Json provenance, int id) {
+  return RegisterVote(name, std::move(vote), VoteHooks{}, std::move(provenance), id);
+}
+
+int eval::RegisterVote(const std::string& name, VoteFn vote, VoteHooks hooks, Json provenance, int id) {
   if (!vote) throw Error("vote " + name + ": no function");
   MeasureInfo m;
   m.name = name;
   m.modality = Modality::kFused;
-  m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote)});
+  m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote), std::move(hooks)});
   m.provenance = std::move(provenance);
   return Register(std::move(m), id);
 }

@@ -1,6 +1,6 @@
 // SURF (Bay et al. 2008): our own implementation (eval/src/surf; Debian's OpenCV has no
-// xfeatures2d) with the features2d.surf.* options.
-#include "driver/config_internal.hpp"
+// xfeatures2d), with its options section features2d.surf (SurfOptions, beside the extractor).
+#include "eval_config.hpp"
 #include "measures/builtin.hpp"
 #include "surf/surf.hpp"
 
@@ -23,8 +23,10 @@ class Surf final : public Descriptor2D {
 
 }  // namespace
 
+std::shared_ptr<const OptionsSection> SurfSection() { return OptionsSection::Of<SurfOptions>("features2d.surf"); }
+
 std::shared_ptr<const Descriptor2D> MakeSurf(const EvalConfig& config) {
-  return std::make_shared<Surf>(config.impl().features2d.surf);
+  return std::make_shared<Surf>(config.impl().sections.at("features2d.surf").As<SurfOptions>());
 }
 
 }  // namespace mdreg::eval
