@@ -12,6 +12,7 @@ add_library(mdreg_core STATIC
   src/icp.cpp
   src/synth.cpp
   src/view.cpp
+  src/view_command.cpp
   src/catalogue.cpp
   src/catalogue_validate.cpp
   src/h5_checked.cpp

@@ -1,6 +1,5 @@
 #include "mdreg/commands.hpp"
 
-#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include <algorithm>
@@ -13,6 +12,7 @@
 #include <optional>
 #include <sstream>
 
+#include "in_order.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/files.hpp"
 #include "mdreg/geometry.hpp"
@@ -344,16 +344,12 @@ RotateResult Rotate(const std::string& catalogue, const std::vector<std::string>
   for (const std::string& name : scenes) {
     const SceneRecord scene = editor.LoadScene(name);
     const Intrinsics& k = scene.a.intrinsics;
-    // Compute a batch in parallel, write it serially (HDF5 here is not thread-safe); progress
-    // is called from this thread only.
-    const std::size_t batch = static_cast<std::size_t>(options.threads) * 2;
-    for (std::size_t first = 0; first < rotations.size() && result.completed; first += batch) {
-      const std::size_t count = std::min(batch, rotations.size() - first);
-      std::vector<SampleRecord> samples(count);
-      arena.execute([&] {
-        tbb::parallel_for(std::size_t(0), count, [&](std::size_t j) {
-          const double r = rotations[first + j];
-          SampleRecord& s = samples[j];
+    // Progress is called from this thread only.
+    result.completed = ParallelInOrder(
+        arena, rotations.size(), static_cast<std::size_t>(options.threads) * 2,
+        [&](std::size_t i) {
+          const double r = rotations[i];
+          SampleRecord s;
           s.scene = name;
           s.name = SampleName(r);
           s.rotation_deg = r;
@@ -363,17 +359,13 @@ RotateResult Rotate(const std::string& catalogue, const std::vector<std::string>
           s.H_sample_from_a = HomographyFromRigid(k, s.T_sample_from_a);
           s.reference_angle_deg = AngleFromRigidDeg(s.T_sample_from_a);
           s.frame = RotateFrame(scene.b, r, &s.image_mask);
+          return s;
+        },
+        [&](SampleRecord&& s) {
+          editor.AddSample(s, options.replace);
+          result.samples.push_back(s.Id());
+          return !progress || progress(result.samples.size(), result.planned);
         });
-      });
-      for (const SampleRecord& s : samples) {
-        editor.AddSample(s, options.replace);
-        result.samples.push_back(s.Id());
-        if (progress && !progress(result.samples.size(), result.planned)) {
-          result.completed = false;
-          break;
-        }
-      }
-    }
     if (!result.completed) break;
   }
   editor.Commit();  // also when stopped: the completed samples are kept

@@ -3,23 +3,16 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <chrono>
-#include <cmath>
-#include <functional>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
-#include <map>
-#include <sstream>
 
 #include "mdreg/catalogue.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/files.hpp"
-#include "mdreg/geometry.hpp"
-#include "mdreg/icp.hpp"
 #include "mdreg/metadata.hpp"
 #include "mdreg/pcd_io.hpp"
 #include "mdreg/version.hpp"
@@ -36,11 +29,14 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-// A progress line on stderr: "[done/total] rate unit/s, ETA".
+bool g_line_open = false;  // a progress line waits for its newline
+
+// A progress line on stderr: "[done/total] rate unit/s, ETA" (nothing before the first item).
 Progress ProgressLine(bool quiet, const char* unit) {
   const auto t0 = Clock::now();
   return [quiet, unit, t0](std::size_t done, std::size_t total) {
-    if (!quiet) {
+    if (!quiet && done > 0) {
+      g_line_open = done < total;
       const double rate = done / std::max(1e-9, Since(t0));
       std::fprintf(stderr, "\r[%3zu/%zu] %.1f %s/s, ETA %.0f s   ", done, total, rate, unit, (total - done) / rate);
       if (done == total) std::fprintf(stderr, "\n");
@@ -51,6 +47,8 @@ Progress ProgressLine(bool quiet, const char* unit) {
 }
 
 }  // namespace
+
+bool ProgressLineOpen() { return g_line_open; }
 
 int RunIngest(const IngestArgs& args) {
   if (args.catalogue.empty()) throw Error("ingest: --catalogue is required");
@@ -108,102 +106,36 @@ int RunPairSamples(const std::string& catalogue, const std::string& scene, const
   return 0;
 }
 
-void ViewConfig::Apply(ViewArgs* args) const {
-  const std::pair<const std::string*, std::vector<double>*> lists[] = {
-      {&yaw, &args->poses.yaw_deg}, {&pitch, &args->poses.pitch_deg}, {&roll, &args->poses.roll_deg},
-      {&tx, &args->poses.tx_m},     {&ty, &args->poses.ty_m},         {&tz, &args->poses.tz_m}};
-  const char* flags[] = {"--yaw (view.yaw)", "--pitch (view.pitch)", "--roll (view.roll)",
-                         "--tx (view.tx)",   "--ty (view.ty)",       "--tz (view.tz)"};
-  for (int i = 0; i < 6; ++i)
-    if (!lists[i].first->empty()) *lists[i].second = ParseValueList(*lists[i].first, flags[i]);
-  args->poses.poses.clear();
-  for (const std::string& p : poses) args->poses.poses.push_back(ParseViewPose(p));
-  args->poses.random_count = random;
-  args->poses.max_angle_deg = max_angle_deg;
-  args->poses.max_translation_m = max_translation_m;
-  args->poses.random_seed = random_seed;
-  args->sample.add_noise = noise == ViewNoise::kKinect;
-  args->sample.noise.random_seed = noise_seed;
-  args->sample.render = render;
-}
-
-void ViewConfig::Check() const {
-  ViewArgs args;
-  Apply(&args);
-  args.poses.Check();
-  args.sample.Check();
-}
-
 int RunView(const ViewArgs& args) {
-  if (args.threads < 1) throw Error("--threads must be >= 1");
-  args.sample.Check();
-  ViewPosesOptions plan = args.poses;
-  plan.interrupted = &g_interrupted;  // drawing many random poses can take a while
-  const std::vector<PlannedPose> poses = PlanViewPoses(plan);
-  CatalogueEditor editor(args.catalogue);
-  const std::vector<std::string> scenes = args.scene.empty() ? editor.Scenes() : std::vector<std::string>{args.scene};
-  if (scenes.empty()) throw Error(args.catalogue + ": no scenes to view (ingest first)");
-  // Refuse before rendering anything: a missing scene, or a sample that exists without --replace.
-  for (const std::string& name : scenes) {
-    if (!editor.HasScene(name)) throw Error("no scene '" + name + "' in " + args.catalogue);
-    if (args.replace) continue;
-    for (const PlannedPose& p : poses)
-      if (editor.HasSample(name, ViewSampleName(p.pose)))
-        throw Error(args.catalogue + ": sample " + name + "/" + ViewSampleName(p.pose) +
-                    " already exists (use --replace to overwrite it)");
-  }
-  const std::size_t total = scenes.size() * poses.size();
-  std::size_t done = 0;
-  double overlap_sum = 0, render_seconds = 0;
-  const auto t0 = Clock::now();
-  tbb::task_arena arena(args.threads);
-  bool stopped = false;
-  for (const std::string& name : scenes) {
-    const SceneRecord scene = editor.LoadScene(name);
-    if (scene.a.CountValid() == 0) throw Error("scene " + name + ": A has no valid point to view");
-    const double pivot = MedianDepth(scene.a);
-    std::cerr << "scene " << name << ": " << poses.size() << " view(s) about the pivot at z = " << pivot << " m, "
-              << (scene.b_origin == "synthesized"
-                      ? (args.sample.add_noise ? "A rendered, Kinect noise synthesised" : "A rendered without noise")
-                      : "captured B rendered (its own sensor noise)")
-              << "\n";
-    // Render a batch in parallel (each sample is deterministic), write it serially.
-    const std::size_t batch = static_cast<std::size_t>(args.threads) * 2;
-    for (std::size_t first = 0; first < poses.size() && !stopped; first += batch) {
-      const std::size_t count = std::min(batch, poses.size() - first);
-      std::vector<SampleRecord> samples(count);
-      std::vector<double> seconds(count);
-      arena.execute([&] {
-        tbb::parallel_for(std::size_t(0), count, [&](std::size_t j) {
-          const auto ts = Clock::now();
-          samples[j] = MakeViewSample(scene, poses[first + j], pivot, args.sample);
-          seconds[j] = Since(ts);
-        });
-      });
-      for (std::size_t j = 0; j < count; ++j) {
-        editor.AddSample(samples[j], args.replace);
-        ++done;
-        overlap_sum += samples[j].overlap;
-        render_seconds += seconds[j];
-        if (!args.quiet) {
-          const double rate = done / std::max(1e-9, Since(t0));
-          std::fprintf(stderr, "\r[%3zu/%zu] %s/%s  overlap %.3f  %.1f samples/s, ETA %.0f s   ", done, total,
-                       name.c_str(), samples[j].name.c_str(), samples[j].overlap, rate, (total - done) / rate);
-          std::fflush(stderr);
-        }
-      }
-      if (g_interrupted) stopped = true;
+  if (args.catalogue.empty()) throw Error("view: --catalogue is required");
+  const std::vector<std::string> scenes =
+      args.scene.empty() ? std::vector<std::string>{} : std::vector<std::string>{args.scene};
+  const ViewResult r = View(args.catalogue, scenes, args.options, ProgressLine(args.quiet, "samples"));
+  if (!r.completed && r.planned == 0) throw Error("interrupted while drawing random poses: nothing was written");
+  if (!args.quiet && !r.completed) std::fprintf(stderr, "\n");
+  const std::size_t poses = r.planned / std::max<std::size_t>(1, r.scenes.size());
+  double overlap_sum = 0;
+  for (std::size_t i = 0, first = 0; i < r.scenes.size(); first += r.scenes[i++].samples) {
+    const ViewedScene& s = r.scenes[i];
+    std::cerr << "scene " << s.name << ": " << s.samples << " of " << poses
+              << " view(s) about the pivot at z = " << s.pivot_z_m << " m, "
+              << (s.b_origin == "synthesized"
+                      ? (s.noise_added ? "A rendered, Kinect noise synthesised" : "A rendered without noise")
+                      : "captured B rendered (its own sensor noise)");
+    if (s.samples) {
+      const auto begin = r.overlaps.begin() + first, end = begin + s.samples;
+      std::cerr << ", overlap " << *std::min_element(begin, end) << " .. " << *std::max_element(begin, end);
     }
-    if (stopped) break;
+    std::cerr << "\n";
   }
-  if (!args.quiet) std::fprintf(stderr, "\n");
-  editor.Commit();
-  std::cerr << "catalogue " << args.catalogue << ": " << done << " view sample(s) written in " << Since(t0) << " s";
+  for (double o : r.overlaps) overlap_sum += o;
+  const std::size_t done = r.samples.size();
+  std::cerr << "catalogue " << args.catalogue << ": " << done << " view sample(s) written in " << r.seconds << " s";
   if (done)
-    std::cerr << " (" << render_seconds / done << " s per sample to render and add noise, mean overlap "
+    std::cerr << " (" << r.render_seconds / done << " s per sample to render and add noise, mean overlap "
               << overlap_sum / done << ")";
   std::cerr << "\n";
-  if (stopped) {
+  if (!r.completed) {
     std::cerr << "interrupted: the " << done << " completed sample(s) were kept, the rest not written\n";
     return 130;
   }
@@ -222,6 +154,22 @@ int RunSynth(const SynthArgs& args) {
   std::cerr << "synthetic pair written to " << args.out << " (A.pcd, B.pcd, meta.json; " << pair.a.CountValid()
             << " valid points, depth " << args.synth.min_depth_m << ".." << args.synth.max_depth_m << " m) in "
             << Since(t0) << " s\n";
+  return 0;
+}
+
+int RunImportTum(const TumImportOptions& o, bool quiet) {
+  const TumImportResult r = ImportTum(o, ProgressLine(quiet, "pairs"));
+  if (!r.completed) throw Error("interrupted: nothing was written to " + o.catalogue);
+  std::cerr << "import-tum " << o.root << ": " << r.rgb_frames << " colour, " << r.depth_frames << " depth frames, "
+            << r.gt_poses << " ground-truth poses; intrinsics " << r.intrinsics.ToString() << " ("
+            << r.intrinsics_source << "), depth factor " << o.depth_factor << ", " << r.width << "x" << r.height << "\n"
+            << "  associated " << r.associated << " colour/depth pairs within " << o.max_association_dt_s << " s ("
+            << r.unmatched_rgb << " colour and " << r.unmatched_depth << " depth frames unmatched)\n"
+            << "  skipped " << r.skipped_outside_gt << " frames outside the ground truth's time range and "
+            << r.skipped_gt_gap << " with no pose within " << o.max_gt_gap_s << " s; " << r.usable_frames << " usable\n"
+            << "catalogue " << o.catalogue << ": " << r.scenes.size() << " scene(s) added (gt mocap, frames "
+            << o.pairs_gap << " apart) in " << r.seconds << " s; " << r.frames_stored
+            << " frame(s) stored, the others were in the catalogue already\n";
   return 0;
 }
 

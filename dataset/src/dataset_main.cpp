@@ -27,29 +27,6 @@ void ParseDepthRange(const std::string& text, mdreg::SynthOptions* o) {
     throw mdreg::Error("--depth-range '" + text + "' is not MIN:MAX in metres");
   }
 }
-bool g_progress_open = false;  // a progress line waits for its newline
-
-void PrintTumProgress(const mdreg::TumProgress& p) {
-  g_progress_open = p.done < p.total;
-  const double rate = p.done / std::max(1e-9, p.seconds);
-  std::fprintf(stderr, "\r[%zu/%zu pairs] %.1f pairs/s, ETA %.0f s   ", p.done, p.total, rate,
-               (p.total - p.done) / std::max(1e-9, rate));
-  if (p.done == p.total) std::fprintf(stderr, "\n");
-  std::fflush(stderr);
-}
-
-void PrintTumReport(const mdreg::TumImportOptions& o, const mdreg::TumImportResult& r) {
-  std::cerr << "import-tum " << o.root << ": " << r.rgb_frames << " colour, " << r.depth_frames << " depth frames, "
-            << r.gt_poses << " ground-truth poses; intrinsics " << r.intrinsics.ToString() << " ("
-            << r.intrinsics_source << "), depth factor " << o.depth_factor << ", " << r.width << "x" << r.height << "\n"
-            << "  associated " << r.associated << " colour/depth pairs within " << o.max_association_dt_s << " s ("
-            << r.unmatched_rgb << " colour and " << r.unmatched_depth << " depth frames unmatched)\n"
-            << "  skipped " << r.skipped_outside_gt << " frames outside the ground truth's time range and "
-            << r.skipped_gt_gap << " with no pose within " << o.max_gt_gap_s << " s; " << r.usable_frames << " usable\n"
-            << "catalogue " << o.catalogue << ": " << r.scenes.size() << " scene(s) added (gt mocap, frames "
-            << o.pairs_gap << " apart) in " << r.seconds << " s; " << r.frames_stored
-            << " frame(s) stored, the others were in the catalogue already\n";
-}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -155,9 +132,13 @@ int main(int argc, char** argv) {
       "--max-triangle-px", "view.render.max_triangle_px",
       "longer mesh triangles in the view are not drawn (px); a pixel's point projects within this / sqrt(3)");
   vw_config.AddFieldFlags();
-  vw->add_flag("--replace", view.replace, "overwrite samples of the same name (refused otherwise)");
-  vw->add_option("--threads", view.threads, "worker threads")->capture_default_str();
+  vw->add_flag("--replace", view.options.replace, "overwrite samples of the same name (refused otherwise)");
+  vw->add_option("--threads", view.options.threads, "worker threads")->capture_default_str();
   vw->add_flag("--quiet", view.quiet, "no progress line");
+  vw->add_option("--lock-timeout", view.options.lock_timeout_s,
+                 "wait this long for another writer of the catalogue (s)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e6));
 
   mdreg::SynthArgs synth;
   std::string depth_range;
@@ -173,7 +154,6 @@ int main(int argc, char** argv) {
 
   mdreg::TumImportOptions tum;
   tum.command_line = command_line;
-  tum.interrupted = &mdreg::g_interrupted;
   bool tum_quiet = false;
   auto* it = app.add_subcommand("import-tum",
                                 "add a TUM RGB-D or ETH3D SLAM sequence: frame pairs (i, i+N) "
@@ -201,6 +181,9 @@ int main(int argc, char** argv) {
   it->add_flag("--allow-outside-root", tum.allow_outside_root,
                "read listed PNGs outside --root (absolute names, '..', links that lead out)");
   it->add_flag("--quiet", tum_quiet, "no progress line");
+  it->add_option("--lock-timeout", tum.lock_timeout_s, "wait this long for another writer of the catalogue (s)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e6));
 
   std::string catalogue, sample, out;
   bool json = false, quiet = false;
@@ -235,7 +218,7 @@ int main(int argc, char** argv) {
           }))
         return 0;
       if (view.catalogue.empty()) throw mdreg::Error("view: --catalogue is required");
-      view_config.Apply(&view);
+      view_config.Apply(&view.options);
       return mdreg::ExitCode(mdreg::RunView(view));
     }
     if (*sy) {
@@ -248,17 +231,13 @@ int main(int argc, char** argv) {
       return mdreg::RunSynth(synth);
     }
     if (*it) {
-      if (it_config.Resolve()) return 0;
-      if (!tum_quiet) tum.progress = PrintTumProgress;
-      const mdreg::TumImportResult r = mdreg::ImportTum(tum);
-      PrintTumReport(tum, r);
-      return 0;
+      return it_config.Resolve() ? 0 : mdreg::RunImportTum(tum, tum_quiet);
     }
     if (*info) return mdreg::RunInfo(catalogue, json);
     if (*verify) return mdreg::RunVerify(catalogue, quiet);
     if (*exp) return mdreg::RunExport(catalogue, sample, out);
   } catch (const std::exception& e) {
-    if (g_progress_open) std::cerr << "\n";
+    if (mdreg::ProgressLineOpen()) std::cerr << "\n";
     std::cerr << "mdreg-dataset: error: " << e.what() << "\n";
     return mdreg::ExitCode(1);
   }

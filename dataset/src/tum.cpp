@@ -473,6 +473,8 @@ void TumImportOptions::Check() const {
                 Num(depth_factor));
   if (!(max_association_dt_s >= 0) || !(max_gt_gap_s >= 0))
     throw Error("import-tum: the association tolerances must be >= 0 s");
+  if (!(lock_timeout_s >= 0 && lock_timeout_s <= 1e6))
+    throw Error("import-tum: --lock-timeout must be within [0, 1e6] s, got " + Num(lock_timeout_s));
 }
 
 std::vector<std::pair<std::size_t, std::size_t>> AssociateTimestamps(const std::vector<double>& a,
@@ -609,7 +611,7 @@ Sequence ReadSequence(const TumImportOptions& o, TumImportResult* out) {
 
 }  // namespace
 
-TumImportResult ImportTum(const TumImportOptions& o) {
+TumImportResult ImportTum(const TumImportOptions& o, const Progress& progress) {
   o.Check();
   const auto t0 = Clock::now();
   TumImportResult result;
@@ -642,7 +644,7 @@ TumImportResult ImportTum(const TumImportOptions& o) {
              {"groundtruth", FileJson(seq.gt_list, "", 0)}};
   if (!seq.calibration.empty()) lists["calibration"] = FileJson(seq.calibration, "", 0);
 
-  CatalogueEditor editor(o.catalogue);
+  CatalogueEditor editor(o.catalogue, o.lock_timeout_s);
   for (const std::string& name : names)
     if (editor.HasScene(name) && !o.replace)
       throw Error("scene '" + name + "' already exists in " + o.catalogue + " (use --replace)");
@@ -673,9 +675,7 @@ TumImportResult ImportTum(const TumImportOptions& o) {
     }
     return cache.emplace(i, std::move(d)).first->second;
   };
-  const auto pairs_t0 = Clock::now();
   for (std::size_t i = 0; i < count; ++i) {
-    if (o.interrupted && *o.interrupted) throw Error("interrupted: nothing was written to " + o.catalogue);
     cache.erase(cache.begin(), gap <= kMaxCachedGap ? cache.lower_bound(i) : cache.end());
     const FrameFile &fa = seq.frames[i], &fb = seq.frames[i + gap];
     SceneRecord scene;
@@ -717,9 +717,12 @@ TumImportResult ImportTum(const TumImportOptions& o) {
     editor.AddScene(scene);
     editor.AddPairSample(scene.name, /*replace=*/true);  // scored as captured, in SE(3)
     result.scenes.push_back(scene.name);
-    if (o.progress) o.progress({i + 1, count, std::chrono::duration<double>(Clock::now() - pairs_t0).count()});
+    if (progress && !progress(i + 1, count)) {
+      result.completed = false;  // all or nothing: the editor's destructor discards the changes
+      result.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+      return result;
+    }
   }
-  if (o.interrupted && *o.interrupted) throw Error("interrupted: nothing was written to " + o.catalogue);
   editor.Commit();
   result.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return result;

@@ -226,7 +226,7 @@ std::vector<PlannedPose> PlanViewPoses(const ViewPosesOptions& o) {
         trans(-o.max_translation_m, o.max_translation_m);
     int made = 0;
     for (long attempt = 0; made < o.random_count; ++attempt) {
-      if (o.interrupted && *o.interrupted) throw Error("interrupted while drawing random poses: nothing was written");
+      if (attempt > 0 && attempt % kViewPlanPollAttempts == 0 && o.keep_going && !o.keep_going()) return {};
       if (attempt > 1000L * o.random_count + 1000)
         throw Error("--random " + std::to_string(o.random_count) +
                     ": cannot draw that many distinct poses within --max-angle " + std::to_string(o.max_angle_deg) +

@@ -8,7 +8,6 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -21,6 +20,7 @@
 #include <sstream>
 #include <tuple>
 
+#include "catalogue_compare.hpp"
 #include "mdreg/catalogue.hpp"
 #include "mdreg/error.hpp"
 #include "mdreg/files.hpp"
@@ -521,17 +521,20 @@ TEST_F(TumBadInput, NoGroundTruthNearTheFrames) {
   ExpectRefused(o_, {"only 0 of 13"});
 }
 
-TEST_F(TumBadInput, InterruptedImportWritesNothing) {
-  std::atomic<bool> stop{false};
-  std::size_t calls = 0;
-  o_.interrupted = &stop;
-  o_.progress = [&](const TumProgress& p) {
-    ++calls;
-    EXPECT_EQ(p.total, UsableFrames().size() - 1);
-    if (p.done == 2) stop = true;
-  };
-  ExpectRefused(o_, {"interrupted: nothing was written to " + cat_});
-  EXPECT_EQ(calls, 2u);
+TEST_F(TumBadInput, StoppedImportWritesNothing) {
+  const std::string before = ReadText(cat_);
+  std::vector<std::size_t> seen;
+  const TumImportResult r = ImportTum(o_, [&](std::size_t done, std::size_t total) {
+    EXPECT_EQ(total, UsableFrames().size() - 1);
+    seen.push_back(done);
+    return done < 2;
+  });
+  EXPECT_FALSE(r.completed);
+  EXPECT_EQ(r.scenes.size(), 2u);  // made, then discarded
+  EXPECT_EQ(seen, (std::vector<std::size_t>{1, 2}));
+  EXPECT_TRUE(ReadText(cat_) == before) << "catalogue changed";
+  for (const auto& entry : fs::directory_iterator(dir_))
+    EXPECT_EQ(entry.path().filename().string().find(".tmp-"), std::string::npos) << "left " << entry.path();
 }
 
 TEST_F(TumBadInput, Eth3dCalibrationFile) {
@@ -616,6 +619,42 @@ TEST_F(TumBadInput, GroundTruthBeyondItsBoundIsRefused) {
     Rewrite(gt, [&](std::string) { return ReplaceLine(original, 8, stamp + " 0 " + x + " 0 0 0 0 1"); });
     ExpectRefused(o_, {gt + ":8:", "position y", "beyond +-1e+06 m"});
   }
+}
+
+// The library call writes what the command line writes: the same scenes, frames, pair samples and
+// metadata (the command line the library is given is the one the tool records), with progress per
+// pair.
+TEST(TumCli, LibraryWritesWhatTheCommandLineWrites) {
+  const std::string root = MakeSequence("tum-same");
+  const RemoveAtEnd cleanup{fs::path(root).parent_path().string()};
+  const std::string cat = cleanup.dir + "/c.h5", cli = cleanup.dir + "/cli.h5", empty = cleanup.dir + "/empty.h5";
+  {
+    CatalogueEditor editor(empty);  // one catalogue (its id and creation time) for both
+    editor.Commit();
+  }
+  fs::copy_file(empty, cat);
+  const std::string command = test::BinDir() + "/mdreg-dataset import-tum --catalogue " + cat + " --root " + root +
+                              " --scene-prefix tum --max-pairs 3 --intrinsics fr1 --quiet";
+  ASSERT_EQ(std::system((command + " >" + cleanup.dir + "/log 2>&1").c_str()), 0) << ReadText(cleanup.dir + "/log");
+  fs::rename(cat, cli);  // the library writes the same path, so that the recorded command is the same
+  fs::copy_file(empty, cat);
+  TumImportOptions o;
+  o.catalogue = cat;
+  o.root = root;
+  o.scene_prefix = "tum";
+  o.max_pairs = 3;
+  o.intrinsics = "fr1";
+  o.command_line = command;
+  std::vector<std::size_t> seen;
+  const TumImportResult r = ImportTum(o, [&](std::size_t done, std::size_t total) {
+    EXPECT_EQ(total, 3u);
+    seen.push_back(done);
+    return true;
+  });
+  EXPECT_TRUE(r.completed);
+  EXPECT_EQ(seen, (std::vector<std::size_t>{1, 2, 3}));
+  EXPECT_EQ(r.scenes.size(), 3u);
+  test::ExpectSameCatalogue(cat, cli);
 }
 
 // The command line end to end: import, rotate on top of the measured motion, verify, evaluate;

@@ -5,7 +5,6 @@
 #include <H5Cpp.h>
 
 #include <Eigen/Dense>
-#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -338,14 +337,10 @@ TEST(View, PlanningStopsWhenInterrupted) {
   o.random_count = 100000;  // 7 distinct poses exist within 0.1 deg and 0 m: 10^8 attempts
   o.max_angle_deg = 0.1;
   o.max_translation_m = 0;
-  std::atomic<bool> stop{true};
-  o.interrupted = &stop;
-  try {
-    PlanViewPoses(o);
-    ADD_FAILURE() << "not interrupted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("interrupted"), std::string::npos) << e.what();
-  }
+  int asked = 0;
+  o.keep_going = [&] { return ++asked < 3; };
+  EXPECT_TRUE(PlanViewPoses(o).empty());
+  EXPECT_EQ(asked, 3);
 }
 
 // A plane tilted in depth (1..3.5 m across the image), for the noise measurement.

@@ -1,10 +1,11 @@
 // What mdreg-dataset does, as library functions: ingest (with the static-pair and ground-truth
-// decision), rotate (rotation samples) and verify. The CLI (dataset_main.cpp) and Python
-// (mdreg.ingest / rotate / verify) are thin layers over these. Each throws mdreg::Error on bad
-// input, names the file or field, and prints nothing.
+// decision), rotate (rotation samples), view (view samples) and verify; import-tum is ImportTum
+// (mdreg/tum.hpp, its own library for the PNG decoding). The CLI (dataset_main.cpp) and Python
+// (mdreg.ingest / rotate / view / import_tum / verify) are thin layers over these. Each throws
+// mdreg::Error on bad input, names the file or field, and prints nothing.
 #pragma once
 #include <cstddef>
-#include <functional>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -12,12 +13,10 @@
 #include "mdreg/fields.hpp"
 #include "mdreg/frame.hpp"
 #include "mdreg/noise.hpp"
+#include "mdreg/progress.hpp"
+#include "mdreg/view.hpp"
 
 namespace mdreg {
-
-// Called after each finished item (scene, sample) with how many of how many are done; returning
-// false stops the work after that item (what each function keeps then is said below).
-using Progress = std::function<bool(std::size_t done, std::size_t total)>;
 
 // The Kinect noise model's fields, in configuration order (its header is shared; the fields are
 // listed here, once).
@@ -156,6 +155,94 @@ std::vector<double> RotationSweep(double max_deg, double res_deg);
 // (`scenes` empty: all). progress: per sample.
 RotateResult Rotate(const std::string& catalogue, const std::vector<std::string>& scenes, const RotateOptions& options,
                     const Progress& progress = {});
+
+// ---- view ----
+
+// View samples of each scene (schema: dataset/SCHEMA.md "View samples"; poses and rendering:
+// mdreg/view.hpp).
+struct ViewOptions {
+  ViewPosesOptions poses;    // which poses (its keep_going is View's: progress)
+  ViewSampleOptions sample;  // rendering and noise; sample.noise.random_seed: the noise's base seed
+  // Not configuration: how this run writes.
+  int threads = 2;       // 1..kMaxThreads; results do not depend on it
+  bool replace = false;  // replace samples that exist (else: an error, nothing written)
+  double lock_timeout_s = kDefaultLockTimeoutS;
+  void Check() const;
+};
+
+struct ViewedScene {
+  std::string name;
+  std::string b_origin;      // captured (B rendered, its own noise) | synthesized (A rendered)
+  bool noise_added = false;  // synthesized: Kinect noise synthesised in the view
+  double pivot_z_m = 0;      // the poses turn about (0, 0, pivot_z_m): A's median depth (m)
+  std::size_t samples = 0;   // written
+};
+
+struct ViewResult {
+  std::vector<ViewedScene> scenes;   // begun, in order
+  std::vector<std::string> samples;  // ids written, scene/name, in order
+  std::vector<double> overlaps;      // of each sample written
+  std::size_t planned = 0;           // scenes x poses; 0 when stopped while drawing the poses
+  bool completed = true;             // false: stopped by progress; the written ones were kept
+  double seconds = 0;
+  double render_seconds = 0;  // summed over the samples: rendering and noise (s)
+};
+
+// Adds a view sample per pose to each scene (`scenes` empty: all), refusing before any work a
+// missing scene or a sample that exists without replace. progress: per sample; it is also asked
+// (done 0, total the poses) while many random poses are drawn, and returning false there stops
+// with nothing written and planned 0.
+ViewResult View(const std::string& catalogue, const std::vector<std::string>& scenes, const ViewOptions& options,
+                const Progress& progress = {});
+
+// The configuration of `view` as mdreg-dataset --config / --dump-config and mdreg.view(**config)
+// give it: the pose lists as text (a,b,c and/or MIN:MAX:STEP), explicit poses, random poses, noise
+// and renderer; Apply parses it into ViewOptions.
+enum class ViewNoise { kKinect, kNone };
+template <>
+struct EnumNames<ViewNoise> {
+  static constexpr const char* kNames[] = {"kinect", "none"};
+};
+template <>
+struct FieldList<RenderViewOptions> {
+  template <class Self, class Visitor>
+  static void Visit(Self& s, Visitor&& v) {
+    v("max_edge_jump", s.max_edge_jump);
+    v("max_triangle_px", s.max_triangle_px);
+    v("near_m", s.near_m);
+  }
+};
+struct ViewConfig {
+  std::string yaw, pitch, roll;                  // deg
+  std::string tx, ty, tz;                        // m
+  std::vector<std::string> poses;                // "yaw,pitch,roll,tx,ty,tz" (deg, deg, deg, m, m, m)
+  int random = ViewPosesOptions{}.random_count;  // seeded random poses
+  double max_angle_deg = ViewPosesOptions{}.max_angle_deg;
+  double max_translation_m = ViewPosesOptions{}.max_translation_m;
+  std::uint64_t random_seed = ViewPosesOptions{}.random_seed;
+  ViewNoise noise = ViewSampleOptions{}.add_noise ? ViewNoise::kKinect : ViewNoise::kNone;
+  std::uint64_t noise_seed = ViewSampleOptions{}.noise.random_seed;
+  RenderViewOptions render;
+  void Apply(ViewOptions* options) const;  // the poses and the sample options; throws naming the flag
+  void Check() const;
+  template <class Self, class Visitor>
+  static void VisitFields(Self& s, Visitor&& v) {
+    v("yaw", s.yaw);
+    v("pitch", s.pitch);
+    v("roll", s.roll);
+    v("tx", s.tx);
+    v("ty", s.ty);
+    v("tz", s.tz);
+    v("poses", s.poses);
+    v("random", s.random);
+    v("max_angle_deg", s.max_angle_deg);
+    v("max_translation_m", s.max_translation_m);
+    v("random_seed", s.random_seed);
+    v("noise", s.noise);
+    v("noise_seed", s.noise_seed);
+    v("render", s.render);
+  }
+};
 
 // ---- pair samples ----
 

@@ -11,13 +11,14 @@
 // limits below (dataset/SCHEMA.md "Input limits"); the files they name must lie inside the
 // sequence directory, links resolved, unless allow_outside_root.
 #pragma once
-#include <atomic>
 #include <cstddef>
-#include <functional>
 #include <string>
 #include <vector>
 
+#include "mdreg/catalogue.hpp"
+#include "mdreg/fields.hpp"
 #include "mdreg/frame.hpp"
+#include "mdreg/progress.hpp"
 
 namespace mdreg {
 
@@ -26,11 +27,6 @@ inline constexpr std::size_t kTumMaxListBytes = std::size_t(256) << 20;  // a li
 inline constexpr std::size_t kTumMaxLineBytes = 4096;                    // a list line, bytes
 inline constexpr std::size_t kTumMaxListEntries = 2000000;               // a list's entries
 inline constexpr double kTumMaxPositionM = 1e6;                          // |tx|, |ty|, |tz| of a ground-truth pose (m)
-
-struct TumProgress {
-  std::size_t done = 0, total = 0;  // pairs
-  double seconds = 0;               // since the pairs started
-};
 
 struct TumImportOptions {
   std::string catalogue;               // catalogue file, created if missing
@@ -42,12 +38,27 @@ struct TumImportOptions {
   double depth_factor = 5000;          // stored depth units per metre
   double max_association_dt_s = 0.02;  // colour/depth timestamps pair within this (s)
   double max_gt_gap_s = 0.02;          // a frame needs a ground-truth sample this close (s)
-  bool replace = false;                // replace scenes of the same names
-  bool allow_outside_root = false;     // read listed files outside root (absolute, "..", links)
-  std::string command_line;            // recorded in meta_json
-  const std::atomic<bool>* interrupted = nullptr;    // stop (nothing committed) when set
-  std::function<void(const TumProgress&)> progress;  // called after each pair
-  void Check() const;                                // throws mdreg::Error naming the bad field
+  // Not configuration: what this run reads and how it writes.
+  bool replace = false;                          // replace scenes of the same names
+  bool allow_outside_root = false;               // read listed files outside root (absolute, "..", links)
+  double lock_timeout_s = kDefaultLockTimeoutS;  // wait for another writer of the catalogue (s)
+  std::string command_line;                      // recorded in meta_json
+  void Check() const;                            // throws mdreg::Error naming the bad field
+};
+
+// import-tum's parameters (not its paths, names or run switches), as --config / --dump-config
+// and mdreg.import_tum(**config) give them.
+template <>
+struct FieldList<TumImportOptions> {
+  template <class Self, class Visitor>
+  static void Visit(Self& s, Visitor&& v) {
+    v("pairs_gap", s.pairs_gap);
+    v("max_pairs", s.max_pairs);
+    v("intrinsics", s.intrinsics);
+    v("depth_factor", s.depth_factor);
+    v("max_association_dt_s", s.max_association_dt_s);
+    v("max_gt_gap_s", s.max_gt_gap_s);
+  }
 };
 
 // Why frames did not become part of a pair, and what was written.
@@ -63,14 +74,15 @@ struct TumImportResult {
   int width = 0, height = 0;
   std::vector<std::string> scenes;  // written, in order
   std::size_t frames_stored = 0;    // frames written to /frames (the others were there already)
+  bool completed = true;            // false: stopped by progress; then nothing was committed
   double seconds = 0;
 };
 
 // Reads, checks and associates the whole sequence first, then writes one catalogue edit that is
-// committed only when every pair succeeded. Throws mdreg::Error naming the file and line on bad
-// input (missing list, malformed line, non-increasing timestamps, wrong PNG bit depth or size, no
-// pair); the catalogue is then unchanged.
-TumImportResult ImportTum(const TumImportOptions& options);
+// committed only when every pair succeeded (all or nothing). Throws mdreg::Error naming the file
+// and line on bad input (missing list, malformed line, non-increasing timestamps, wrong PNG bit
+// depth or size, no pair); the catalogue is then unchanged. progress: per pair.
+TumImportResult ImportTum(const TumImportOptions& options, const Progress& progress = {});
 
 // TUM's association rule on increasing timestamps: (index in a, index in b) with |a - b| <= max_dt,
 // closest first, each index used once; returned in increasing a.

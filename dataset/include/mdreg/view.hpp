@@ -10,9 +10,9 @@
 //    each covered pixel stores the exact moved point and colour of one source pixel.
 #pragma once
 #include <Eigen/Core>
-#include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -60,19 +60,21 @@ struct ViewPosesOptions {
   double max_angle_deg = 30;       // random: rotation magnitude of R at most this (deg)
   double max_translation_m = 0.2;  // random: |t| at most this (m)
   std::uint64_t random_seed = 1;   // random: std::mt19937_64 seed
-  // Planning stops (throws mdreg::Error) when set: drawing many random poses can take a while.
-  const std::atomic<bool>* interrupted = nullptr;
+  // Drawing many random poses can take a while: asked every kViewPlanPollAttempts draws whether
+  // to go on; false stops the planning, which then returns no pose.
+  std::function<bool()> keep_going;
   // The poses asked for: the grid's product (saturated past kMaxViewPoses), --pose and --random.
   std::size_t Count() const;
   void Check() const;  // throws naming the bad option; also when Count() > kMaxViewPoses
 };
+inline constexpr long kViewPlanPollAttempts = 4096;
 struct PlannedPose {
   ViewPose pose;
   std::string source;             // "grid" | "pose" | "random"
   std::uint64_t random_seed = 0;  // the --seed of a random pose
 };
 // Grid first (yaw outermost, tz innermost), then explicit poses, then random ones. Throws if there
-// is no pose or a pose repeats.
+// is no pose or a pose repeats; empty only when keep_going said stop.
 std::vector<PlannedPose> PlanViewPoses(const ViewPosesOptions& options);
 
 struct RenderViewOptions {
