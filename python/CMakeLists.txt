@@ -26,7 +26,7 @@ if(TARGET ${MDREG_PYTHON_EVAL_TARGET})
   list(APPEND _core_sources src/bind_eval.cpp src/bind_plugins.cpp src/bind_metrics.cpp src/bind_register.cpp)
 endif()
 pybind11_add_module(_core MODULE ${_core_sources})
-target_link_libraries(_core PRIVATE mdreg_core)
+target_link_libraries(_core PRIVATE mdreg_core mdreg_tum)
 if(TARGET ${MDREG_PYTHON_EVAL_TARGET})
   target_link_libraries(_core PRIVATE ${MDREG_PYTHON_EVAL_TARGET} mdreg_metrics)
   # batch's workers evaluate through _core: one-thread OpenMP regions inline, as in mdreg-eval.

@@ -114,9 +114,9 @@ class NativeCatalogue:
     @overload
     def load_sample(self, scene: str, name: str) -> SampleRecord: ...
 
-# The library functions behind mdreg-dataset (dataset/include/mdreg/commands.hpp). `config` holds
-# the keys of `mdreg-dataset ingest|rotate --dump-config` without the section; progress(done,
-# total) returns False to stop; the GIL is released while they work.
+# The library functions behind mdreg-dataset (dataset/include/mdreg/commands.hpp, tum.hpp). `config`
+# holds the keys of `mdreg-dataset ingest|rotate|view|import-tum --dump-config` without the
+# section; progress(done, total) returns False to stop; the GIL is released while they work.
 ProgressFn = Optional[Callable[[int, int], Optional[bool]]]
 DEFAULT_LOCK_TIMEOUT_S: float
 DEFAULT_THREADS: int
@@ -139,6 +139,26 @@ def rotate(
     threads: int,
     replace: bool,
     lock_timeout_s: float,
+    progress: ProgressFn,
+) -> Dict[str, Any]: ...
+def view(
+    catalogue: str,
+    scenes: List[str],
+    config: Dict[str, Any],
+    threads: int,
+    replace: bool,
+    lock_timeout_s: float,
+    progress: ProgressFn,
+) -> Dict[str, Any]: ...
+def import_tum(
+    catalogue: str,
+    root: str,
+    scene_prefix: str,
+    config: Dict[str, Any],
+    replace: bool,
+    allow_outside_root: bool,
+    lock_timeout_s: float,
+    command_line: str,
     progress: ProgressFn,
 ) -> Dict[str, Any]: ...
 def verify(catalogue: str, progress: ProgressFn) -> Dict[str, Any]: ...

@@ -15,6 +15,7 @@
 #include "mdreg/error.hpp"
 #include "mdreg/frame.hpp"
 #include "mdreg/pcd_io.hpp"
+#include "mdreg/tum.hpp"
 
 namespace mdreg::py {
 
@@ -66,6 +67,21 @@ class PyProgress {
         return Stash();
       }
     };
+  }
+  // Runs work(progress) without the GIL and returns what it returns; then, with the GIL, raises
+  // the Python error that stopped it, if any (also when the work threw after it).
+  template <class Work>
+  auto Run(Work&& work) {
+    decltype(work(Progress{})) result;
+    try {
+      pyb::gil_scoped_release release;
+      result = work(Callback());
+    } catch (...) {
+      RaiseIfStopped();
+      throw;
+    }
+    RaiseIfStopped();
+    return result;
   }
   // With the GIL: raises the stashed error, if any.
   void RaiseIfStopped() {
@@ -275,8 +291,8 @@ void DefineDataset(pyb::module_& m) {
            arg("scene"), arg("name"))
       .def("__repr__", [](const Catalogue& c) { return "Catalogue('" + c.path() + "')"; });
 
-  // The library functions behind mdreg-dataset (mdreg/commands.hpp); mdreg.ingest, mdreg.rotate
-  // and mdreg.verify (python/mdreg/__init__.py) are the public face.
+  // The library functions behind mdreg-dataset (mdreg/commands.hpp, mdreg/tum.hpp); mdreg.ingest,
+  // rotate, view, import_tum and verify (python/mdreg/__init__.py) are the public face.
   m.def(
       "capture_sources",
       [](const std::string& dir) {
@@ -290,7 +306,9 @@ void DefineDataset(pyb::module_& m) {
       [](const std::string& command) {
         if (command == "ingest") return ToToml(IngestOptions{}, "ingest");
         if (command == "rotate") return ToToml(RotateOptions{}, "rotate");
-        throw Error("default_config: no configuration for '" + command + "' (ingest, rotate)");
+        if (command == "view") return ToToml(ViewConfig{}, "view");
+        if (command == "import-tum") return ToToml(TumImportOptions{}, "import-tum");
+        throw Error("default_config: no configuration for '" + command + "' (ingest, rotate, view, import-tum)");
       },
       arg("command"), "The defaults as mdreg-dataset COMMAND --dump-config prints them.");
   m.def(
@@ -303,13 +321,8 @@ void DefineDataset(pyb::module_& m) {
         options.Check();
         std::vector<IngestSource> sources;
         for (const auto& [scene, a, b, meta] : rows) sources.push_back({scene, a, b, meta});
-        PyProgress stop(progress);
-        IngestResult r;
-        {
-          pyb::gil_scoped_release release;
-          r = Ingest(catalogue, sources, options, stop.Callback());
-        }
-        stop.RaiseIfStopped();
+        const IngestResult r =
+            PyProgress(progress).Run([&](const Progress& p) { return Ingest(catalogue, sources, options, p); });
         pyb::dict d;
         pyb::list scenes;
         for (const IngestedScene& s : r.scenes) scenes.append(IngestedSceneDict(s));
@@ -326,13 +339,8 @@ void DefineDataset(pyb::module_& m) {
         RotateOptions options = OptionsFromDict(config, "rotate", RotateOptions{});
         options.threads = threads, options.replace = replace, options.lock_timeout_s = lock_timeout_s;
         options.Check();
-        PyProgress stop(progress);
-        RotateResult r;
-        {
-          pyb::gil_scoped_release release;
-          r = Rotate(catalogue, scenes, options, stop.Callback());
-        }
-        stop.RaiseIfStopped();
+        const RotateResult r =
+            PyProgress(progress).Run([&](const Progress& p) { return Rotate(catalogue, scenes, options, p); });
         pyb::dict d;
         d["samples"] = r.samples, d["planned"] = r.planned, d["completed"] = r.completed, d["seconds"] = r.seconds;
         d["config"] = JsonToPython(FieldsToJson(options));
@@ -341,15 +349,58 @@ void DefineDataset(pyb::module_& m) {
       arg("catalogue"), arg("scenes"), arg("config"), arg("threads"), arg("replace"), arg("lock_timeout_s"),
       arg("progress"));
   m.def(
+      "view",
+      [](const std::string& catalogue, const std::vector<std::string>& scenes, pyb::dict config, int threads,
+         bool replace, double lock_timeout_s, pyb::object progress) {
+        const ViewConfig c = OptionsFromDict(config, "view", ViewConfig{});
+        ViewOptions options;
+        c.Apply(&options);
+        options.threads = threads, options.replace = replace, options.lock_timeout_s = lock_timeout_s;
+        options.Check();
+        const ViewResult r =
+            PyProgress(progress).Run([&](const Progress& p) { return View(catalogue, scenes, options, p); });
+        pyb::list viewed;
+        for (const ViewedScene& v : r.scenes) {
+          pyb::dict d;
+          d["name"] = v.name, d["b_origin"] = v.b_origin, d["noise_added"] = v.noise_added;
+          d["pivot_z_m"] = v.pivot_z_m, d["samples"] = v.samples;
+          viewed.append(d);
+        }
+        pyb::dict d;
+        d["scenes"] = viewed, d["samples"] = r.samples, d["overlaps"] = r.overlaps, d["planned"] = r.planned;
+        d["completed"] = r.completed, d["seconds"] = r.seconds, d["render_seconds"] = r.render_seconds;
+        d["config"] = JsonToPython(FieldsToJson(c));
+        return d;
+      },
+      arg("catalogue"), arg("scenes"), arg("config"), arg("threads"), arg("replace"), arg("lock_timeout_s"),
+      arg("progress"));
+  m.def(
+      "import_tum",
+      [](const std::string& catalogue, const std::string& root, const std::string& scene_prefix, pyb::dict config,
+         bool replace, bool allow_outside_root, double lock_timeout_s, const std::string& command_line,
+         pyb::object progress) {
+        TumImportOptions o;
+        o.catalogue = catalogue, o.root = root, o.scene_prefix = scene_prefix, o.replace = replace;
+        o.allow_outside_root = allow_outside_root, o.lock_timeout_s = lock_timeout_s, o.command_line = command_line;
+        o = OptionsFromDict(config, "import-tum", o);
+        const TumImportResult r = PyProgress(progress).Run([&](const Progress& p) { return ImportTum(o, p); });
+        pyb::dict d;
+        d["scenes"] = r.scenes, d["completed"] = r.completed, d["seconds"] = r.seconds;
+        d["rgb_frames"] = r.rgb_frames, d["depth_frames"] = r.depth_frames, d["gt_poses"] = r.gt_poses;
+        d["associated"] = r.associated, d["unmatched_rgb"] = r.unmatched_rgb, d["unmatched_depth"] = r.unmatched_depth;
+        d["skipped_outside_gt"] = r.skipped_outside_gt, d["skipped_gt_gap"] = r.skipped_gt_gap;
+        d["usable_frames"] = r.usable_frames, d["frames_stored"] = r.frames_stored;
+        d["intrinsics"] = r.intrinsics, d["intrinsics_source"] = r.intrinsics_source;
+        d["width"] = r.width, d["height"] = r.height;
+        d["config"] = JsonToPython(FieldsToJson(o));
+        return d;
+      },
+      arg("catalogue"), arg("root"), arg("scene_prefix"), arg("config"), arg("replace"), arg("allow_outside_root"),
+      arg("lock_timeout_s"), arg("command_line"), arg("progress"));
+  m.def(
       "verify",
       [](const std::string& catalogue, pyb::object progress) {
-        PyProgress stop(progress);
-        VerifyResult r;
-        {
-          pyb::gil_scoped_release release;
-          r = Verify(catalogue, stop.Callback());
-        }
-        stop.RaiseIfStopped();
+        const VerifyResult r = PyProgress(progress).Run([&](const Progress& p) { return Verify(catalogue, p); });
         pyb::dict d;
         d["scenes"] = r.scenes, d["samples"] = r.samples, d["problems"] = r.problems, d["completed"] = r.completed;
         d["ok"] = r.ok();
