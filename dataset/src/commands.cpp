@@ -328,7 +328,8 @@ RotateResult Rotate(const std::string& catalogue, const std::vector<std::string>
   CatalogueEditor editor(catalogue, options.lock_timeout_s);
   const std::vector<std::string> scenes = scene_names.empty() ? editor.Scenes() : scene_names;
   if (scenes.empty()) throw Error(catalogue + ": no scenes to rotate (ingest first)");
-  // Refuse before any work: an existing sample is replaced only when asked.
+  // Refuse before any work: a repeated scene; an existing sample is replaced only when asked.
+  RefuseRepeatedScenes(scenes);
   for (const std::string& name : scenes) {
     if (!editor.HasScene(name)) throw Error("no scene '" + name + "' in " + catalogue);
     if (options.replace) continue;

@@ -113,7 +113,7 @@ int RunView(const ViewArgs& args) {
   const ViewResult r = View(args.catalogue, scenes, args.options, ProgressLine(args.quiet, "samples"));
   if (!r.completed && r.planned == 0) throw Error("interrupted while drawing random poses: nothing was written");
   if (!args.quiet && !r.completed) std::fprintf(stderr, "\n");
-  const std::size_t poses = r.planned / std::max<std::size_t>(1, r.scenes.size());
+  const std::size_t poses = r.poses;
   double overlap_sum = 0;
   for (std::size_t i = 0, first = 0; i < r.scenes.size(); first += r.scenes[i++].samples) {
     const ViewedScene& s = r.scenes[i];

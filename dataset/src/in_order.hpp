@@ -6,10 +6,22 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <string>
 #include <utility>
 #include <vector>
 
+#include "mdreg/error.hpp"
+
 namespace mdreg {
+
+// A scene named twice would be written twice (the second write refused after all the work):
+// refused before any.
+inline void RefuseRepeatedScenes(const std::vector<std::string>& scenes) {
+  for (std::size_t k = 0; k < scenes.size(); ++k)
+    if (std::find(scenes.begin(), scenes.begin() + static_cast<std::ptrdiff_t>(k), scenes[k]) !=
+        scenes.begin() + static_cast<std::ptrdiff_t>(k))
+      throw Error("scene '" + scenes[k] + "' is named twice; name each scene once");
+}
 
 // make(i) for i in [0, count) in batches of `batch` on `arena`; write(item) for each, in order,
 // from the calling thread. Stops when write returns false; returns whether every item was written.

@@ -719,6 +719,8 @@ TumImportResult ImportTum(const TumImportOptions& o, const Progress& progress) {
     result.scenes.push_back(scene.name);
     if (progress && !progress(i + 1, count)) {
       result.completed = false;  // all or nothing: the editor's destructor discards the changes
+      result.scenes.clear();     // none was written
+      result.frames_stored = 0;
       result.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
       return result;
     }

@@ -70,7 +70,9 @@ ViewResult View(const std::string& catalogue, const std::vector<std::string>& sc
   CatalogueEditor editor(catalogue, options.lock_timeout_s);
   const std::vector<std::string> scenes = scene_names.empty() ? editor.Scenes() : scene_names;
   if (scenes.empty()) throw Error(catalogue + ": no scenes to view (ingest first)");
-  // Refuse before rendering anything: a missing scene, or a sample that exists without replace.
+  // Refuse before rendering anything: a missing or repeated scene, or a sample that exists
+  // without replace.
+  RefuseRepeatedScenes(scenes);
   for (const std::string& name : scenes) {
     if (!editor.HasScene(name)) throw Error("no scene '" + name + "' in " + catalogue);
     if (options.replace) continue;
@@ -80,6 +82,7 @@ ViewResult View(const std::string& catalogue, const std::vector<std::string>& sc
                     " already exists (use --replace to overwrite it)");
   }
   result.planned = scenes.size() * poses.size();
+  result.poses = poses.size();
   tbb::task_arena arena(options.threads);
   for (const std::string& name : scenes) {
     const SceneRecord scene = editor.LoadScene(name);

@@ -18,6 +18,7 @@ NativeSampleInfo, the C++ twins the evaluator uses; the public names are ``mdreg
 Command line: ``python -m mdreg {batch,score,plot,report} --help``.
 """
 
+import numbers
 import os
 from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
@@ -268,35 +269,57 @@ def _on_scenes(fn, catalogue, scenes, config, threads, replace, lock_timeout_s, 
 
 
 def _path(value: Any, fn: str, name: str) -> str:
-    if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)):
-        raise Error(f"{fn}: {name} must be a path (str or os.PathLike), got {type(value).__name__}")
-    return os.fspath(value)
+    if isinstance(value, bytes):
+        value = os.fsdecode(value)  # a bytes path, as os functions take it
+    if not isinstance(value, (str, os.PathLike)):
+        raise Error(f"{fn}: {name} must be a path (str, bytes or os.PathLike), got {type(value).__name__}")
+    path = os.fspath(value)
+    return os.fsdecode(path) if isinstance(path, bytes) else path
 
 
 def _scene_list(scenes: Any, fn: str) -> List[str]:
+    """The scenes named, each once; None: every scene. A generator is read once, as a list."""
     if scenes is None:
         return []
-    if isinstance(scenes, str) or not all(isinstance(s, str) for s in scenes):
-        raise Error(f"{fn}: scenes must be a list of scene names, e.g. scenes=['milk'], got {scenes!r}")
-    return list(scenes)
+    bad = Error(f"{fn}: scenes must be a list of scene names, each once, e.g. scenes=['milk'], got {scenes!r}")
+    if isinstance(scenes, (str, bytes)):
+        raise bad
+    try:
+        names = list(scenes)
+    except TypeError:
+        raise bad from None
+    if not names or not all(isinstance(n, str) for n in names) or len(set(names)) != len(names):
+        raise bad  # an empty list would mean every scene to the library: say None for that
+    return names
 
 
 def _flag(value: Any, fn: str, name: str) -> bool:
+    if _is_numpy_bool(value):
+        value = bool(value)
     if not isinstance(value, bool):
         raise Error(f"{fn}: {name} must be True or False, got {value!r}")
     return value
 
 
+def _is_numpy_bool(v: Any) -> bool:
+    return type(v).__module__ == "numpy" and type(v).__name__ in ("bool", "bool_")
+
+
 def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and not _is_numpy_bool(v)
+
+
+MAX_THREADS = 256  # the library's bound (mdreg/commands.hpp)
 
 
 def _threads(threads: Any, fn: str, core: Any) -> int:
     if threads is None:
         return core.DEFAULT_THREADS
-    if not isinstance(threads, int) or isinstance(threads, bool):
-        raise Error(f"{fn}: threads must be an integer (worker threads, >= 1), got {threads!r}")
-    return threads
+    if not isinstance(threads, numbers.Integral) or isinstance(threads, bool) or _is_numpy_bool(threads):
+        raise Error(f"{fn}: threads must be an integer (worker threads, 1..{MAX_THREADS}), got {threads!r}")
+    if not 1 <= int(threads) <= MAX_THREADS:
+        raise Error(f"{fn}: threads must be in 1..{MAX_THREADS}, got {threads!r}")
+    return int(threads)
 
 
 def _lock_timeout(seconds: Any, fn: str, core: Any) -> float:
@@ -304,7 +327,11 @@ def _lock_timeout(seconds: Any, fn: str, core: Any) -> float:
         return core.DEFAULT_LOCK_TIMEOUT_S
     if not _is_number(seconds):
         raise Error(f"{fn}: lock_timeout_s must be a number of seconds, got {seconds!r}")
-    return float(seconds)
+    try:
+        value = float(seconds)
+    except OverflowError:
+        raise Error(f"{fn}: lock_timeout_s must be a finite number of seconds >= 0, got {seconds!r}") from None
+    return value
 
 
 def _progress_fn(progress: Any, fn: str) -> Optional[ProgressFn]:

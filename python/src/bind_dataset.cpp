@@ -61,7 +61,10 @@ class PyProgress {
       if (fn_.is_none()) return true;
       try {
         pyb::object keep_going = fn_(done, total);
-        return keep_going.is_none() || keep_going.cast<bool>();
+        if (keep_going.is_none()) return true;
+        const int truth = PyObject_IsTrue(keep_going.ptr());  // any object's truth, as `if` reads it
+        if (truth < 0) return Stash();                        // its __bool__ raised: stopped, the error re-raised after
+        return truth == 1;
       } catch (pyb::error_already_set& e) {
         e.restore();
         return Stash();

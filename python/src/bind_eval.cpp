@@ -59,6 +59,13 @@ std::string ResolveKey(const std::string& name) {
   }
   if (hits.size() == 1) return hits[0];
   if (hits.size() > 1) throw Error("option '" + name + "' is ambiguous: write it with a dot, e.g. '" + hits[0] + "'");
+  // A key that moved (into a descriptor's own section) gets the configuration's message naming
+  // where it went.
+  try {
+    EvalConfig::Defaults().SetJson(name, Json());
+  } catch (const Error& e) {
+    if (std::string(e.what()).find("' is now '") != std::string::npos) throw;
+  }
   std::string known;
   for (const auto& kv : flat) known += (known.empty() ? "" : ", ") + kv.first;
   throw Error("unknown evaluator option '" + name + "' (known: " + known + ")");

@@ -530,7 +530,8 @@ TEST_F(TumBadInput, StoppedImportWritesNothing) {
     return done < 2;
   });
   EXPECT_FALSE(r.completed);
-  EXPECT_EQ(r.scenes.size(), 2u);  // made, then discarded
+  EXPECT_TRUE(r.scenes.empty()) << "two were made, then discarded: none is reported as written";
+  EXPECT_EQ(r.frames_stored, 0u);
   EXPECT_EQ(seen, (std::vector<std::size_t>{1, 2}));
   EXPECT_TRUE(ReadText(cat_) == before) << "catalogue changed";
   for (const auto& entry : fs::directory_iterator(dir_))

@@ -155,7 +155,7 @@ def test_stopped_import_tum_leaves_the_catalogue_byte_identical(catalogue, seque
     path = copy(catalogue, tmp_path, "cat")
     before = path.read_bytes()
     r = mdreg.import_tum(path, sequence, progress=lambda d, t: d < 1)
-    assert not r["completed"] and r["scenes"] == ["seq_00000_00001"]
+    assert not r["completed"] and r["scenes"] == [] and r["frames_stored"] == 0, "nothing was written"
     assert path.read_bytes() == before
     assert not [p for p in os.listdir(tmp_path) if ".tmp-" in p]
 
@@ -204,9 +204,14 @@ def test_ctrl_c_stops_view_after_the_current_sample(catalogue, tmp_path):
         (dict(yw="10"), r"view: unknown option 'yw'"),
         (dict(poses=[(1, 2, 3)]), r"view: each of poses must be 'yaw,pitch,roll,tx,ty,tz' or 6 numbers"),
         (dict(poses="1,2,3,0,0,0"), r"view: poses must be a list"),
-        (dict(yaw="10", scenes="milk"), r"view: scenes must be a list of scene names, e.g. scenes=\['milk'\]"),
+        (dict(yaw="10", scenes="milk"), r"view: scenes must be a list of scene names, each once"),
+        (dict(yaw="10", scenes=["milk", "milk"]), r"view: scenes must be a list of scene names, each once"),
+        (dict(yaw="10", scenes=[]), r"view: scenes must be a list of scene names"),
+        (dict(yaw="10", scenes=3), r"view: scenes must be a list of scene names"),
+        (dict(yaw="10", threads=2**40), r"view: threads must be in 1..256"),
+        (dict(yaw="10", lock_timeout_s=10**400), r"view: lock_timeout_s must be a finite number"),
         (dict(yaw="10", threads=1.5), r"view: threads must be an integer"),
-        (dict(yaw="10", threads=0), r"--threads must be >= 1"),
+        (dict(yaw="10", threads=0), r"view: threads must be in 1..256"),
         (dict(yaw="10", replace="yes"), r"view: replace must be True or False"),
         (dict(yaw="10", progress=3), r"view: progress must be a callable"),
         (dict(yaw="10", lock_timeout_s="1"), r"view: lock_timeout_s must be a number of seconds"),
@@ -253,6 +258,29 @@ def test_import_tum_refuses_bad_arguments(imported, sequence, tmp_path, kw, mess
     with pytest.raises(mdreg.Error, match=message):
         mdreg.import_tum(path, root, **kw)
     assert path.read_bytes() == before
+
+
+def test_scenes_from_a_generator_are_those_scenes_only(catalogue, tmp_path):
+    """A generator of names is read once as the list it yields, not taken for "every scene"."""
+    path = copy(catalogue, tmp_path, "cat")
+    scenes = sorted({s.scene for s in mdreg.Catalogue(path).samples()})
+    assert "milk" in scenes and len(scenes) > 1
+    r = mdreg.view(path, scenes=(n for n in ["milk"]), yaw=[5], threads=np.int64(1), replace=np.bool_(False))
+    assert r["samples"] == [f"milk/view_y+05.0_p+00.0_r+00.0_tx+0.000_ty+0.000_tz+0.000"]
+
+
+def test_a_progress_whose_truth_raises_stops_and_keeps_what_was_written(catalogue, tmp_path):
+    path = copy(catalogue, tmp_path, "cat")
+    before = len(mdreg.Catalogue(path))
+
+    class Bad:
+        def __bool__(self):
+            raise ValueError("no truth here")
+
+    with pytest.raises(ValueError, match="no truth here"):
+        mdreg.view(path, scenes=["milk"], yaw=[-5, 5], threads=1, progress=lambda d, t: Bad())
+    assert len(mdreg.Catalogue(path)) == before + 1, "the first sample, written before the callback, is kept"
+    assert mdreg.verify(path)["ok"]
 
 
 def test_the_dataset_functions_are_public():

@@ -42,6 +42,11 @@ def test_options_kwargs_repr_errors(core):
     assert o["ransac2d.threshold_px"] == 2.5
     with pytest.raises(mdreg.Error, match="unknown evaluator option 'ransac2d_treshold_px'"):
         core.EvalOptions(ransac2d_treshold_px=1.0)
+    # A key that moved into its descriptor's section says where it went, however it is written.
+    for kw in ({"features2d": {"sift_features": 3}}, {"features2d.orb_levels": 4}):
+        with pytest.raises(mdreg.Error, match="is now 'features2d.(sift.features|orb.levels)'"):
+            core.EvalOptions(**kw)
+    assert core.EvalOptions(features2d_sift_features=3)["features2d.sift.features"] == 3
     with pytest.raises(mdreg.Error, match="threshold_px = -1"):
         core.EvalOptions(ransac2d_threshold_px=-1.0)  # the C++ Check() names the field
     with pytest.raises(mdreg.Error, match="run.measures"):

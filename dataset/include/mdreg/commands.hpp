@@ -183,6 +183,7 @@ struct ViewResult {
   std::vector<std::string> samples;  // ids written, scene/name, in order
   std::vector<double> overlaps;      // of each sample written
   std::size_t planned = 0;           // scenes x poses; 0 when stopped while drawing the poses
+  std::size_t poses = 0;             // per scene
   bool completed = true;             // false: stopped by progress; the written ones were kept
   double seconds = 0;
   double render_seconds = 0;  // summed over the samples: rendering and noise (s)

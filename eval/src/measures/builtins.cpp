@@ -64,6 +64,7 @@ MeasureInfo Combination3DEntry(int id, const char* name, std::vector<int> inputs
   return m;
 }
 MeasureInfo Combination2DEntry(int id, const char* name, std::vector<int> inputs, Pairs2DFn pairs, Fit2DFn fit) {
+  if (!pairs || !fit) throw Error(std::string("combination ") + name + ": needs both its point pairs and its fit");
   MeasureInfo m = Entry(id, name, Modality::k2D, MeasureKind::kCombination);
   m.combination = std::make_shared<const CombinationBehaviour>(
       CombinationBehaviour{std::move(inputs), nullptr, std::move(pairs), std::move(fit)});

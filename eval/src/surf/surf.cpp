@@ -26,7 +26,7 @@ std::string Str(const T& value) {
 }
 
 void Fail(const std::string& field, const std::string& value, const std::string& why) {
-  throw Error("SurfOptions." + field + " = " + value + ": " + why);
+  throw Error("features2d.surf." + field + " = " + value + ": " + why);  // SURF's options section
 }
 
 // Sums over axis-aligned boxes in O(1). Doubles hold every sum of an 8-bit image exactly.
