@@ -419,7 +419,7 @@ def run_batch(
     (see mdreg.plugins). They are registered here first (ids from 100: libraries, then 2D, then 3D, each
     in the order given) and in every worker with the same ids; the module must be importable there.
     sample_filter: which samples (SampleFilter: scene, kind, rotations, limit); default all.
-    protocols: the metrics protocols of the summary (eval/METRICS.md: mdreg, auc, imc, 3dmatch); default all.
+    protocols: the metrics protocols of the summary (eval/METRICS.md: mdreg, auc, imc, 3dmatch, hpatches); default all.
 
     scheduler: address of an existing Dask scheduler (``tcp://host:port``); otherwise a LocalCluster of
     ``workers`` processes (default: one per core) with one task at a time each. threads: evaluator

@@ -89,7 +89,7 @@ def with_v2_names(summary: Dict[str, np.ndarray]) -> Dict[str, np.ndarray]:
 
 
 # Extra per-row datasets of results.h5 (not in the CSV).
-MATRIX_COLUMNS = (("T_sample_from_a", (4, 4)), ("H_sample_from_a", (3, 3)))
+MATRIX_COLUMNS = (("T_sample_from_a", (4, 4)), ("H_sample_from_a", (3, 3)), ("mma_mutual_px", (10,)))
 
 
 def _text(value: Any) -> str:
@@ -110,7 +110,7 @@ class Results:
     Attributes: ``path`` (the file read), ``rows`` and ``summary`` (dicts of 1-D numpy columns),
     ``config`` (dict), ``catalogue_id``, ``catalogue_path``, ``tool_version``, ``created_utc``,
     ``measure_names`` ({id: name}, from the rows' ``measure`` column); from results.h5 also ``command_line``,
-    ``T_sample_from_a`` (N, 4, 4), ``H_sample_from_a`` (N, 3, 3) and
+    ``T_sample_from_a`` (N, 4, 4), ``H_sample_from_a`` (N, 3, 3), ``mma_mutual_px`` (N, 10) and
     ``details`` (list of dicts). ``catalogue`` (a path or a ``mdreg.Catalogue``) makes the reader
     refuse results computed from another catalogue.
     """
@@ -132,6 +132,7 @@ class Results:
         self.details: List[Dict[str, Any]] = []
         self.T_sample_from_a: Optional[np.ndarray] = None
         self.H_sample_from_a: Optional[np.ndarray] = None
+        self.mma_mutual_px: Optional[np.ndarray] = None  # hpatches: (N, 10), NaN where a row has none
         if path.endswith(".csv"):
             self.rows = read_csv(path, ROW_COLUMNS)
             summary = os.path.join(os.path.dirname(path), "summary.csv")

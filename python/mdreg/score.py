@@ -452,6 +452,14 @@ def _rescore_v1_rows(catalogue_path: str, samples: List[Dict[str, Any]], infos: 
                 m["info_error_m2"] = None
 
 
+def _mma(results: Results, i: int) -> List[float]:
+    """A row's hpatches curve, or [] (results written before it, or a row without one)."""
+    m = results.mma_mutual_px
+    if m is None or not np.isfinite(m[i]).all():
+        return []
+    return [float(v) for v in m[i]]
+
+
 def results_to_json(results: Results) -> List[Dict[str, Any]]:
     """SampleResult JSON (eval/src/driver/result_json.cpp SampleResultToJson) of every row of a results.h5, one
     entry per sample in the order of the rows."""
@@ -496,6 +504,7 @@ def results_to_json(results: Results) -> List[Dict[str, Any]]:
                 "H_sample_from_a": _matrix_json(results.H_sample_from_a[i]),
                 "details": results.details[i],
                 **{k: _json_number(float(rows[k][i])) for k in _ROW_METRICS if k in rows},
+                "mma_mutual_px": _mma(results, i),
             }
         )
     return list(out.values())

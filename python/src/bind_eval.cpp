@@ -212,6 +212,8 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("imc_error_deg", &MeasureResult::imc_error_deg, "imc protocol's pose error (deg)")
       .def_readonly("info_error_m2", &MeasureResult::info_error_m2, "3dmatch protocol's information-matrix error (m^2)")
       .def_readonly("ir_mutual", &MeasureResult::ir_mutual, "3dmatch protocol's IR over all mutual matches (3D)")
+      .def_readonly("mma_mutual_px", &MeasureResult::mma_mutual_px,
+                    "hpatches protocol: the fraction of all mutual nearest neighbours within 1..10 px (2D descriptors)")
       .def_readonly("bestk_fraction_px", &MeasureResult::bestk_fraction_px,
                     "2D: fraction of the best-K matches within 1, 3, 5, 10 px of the ground truth")
       .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })

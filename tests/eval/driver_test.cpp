@@ -488,6 +488,28 @@ TEST(Register, AVotesHooksRunOncePerModelAndOncePerPair) {
   EXPECT_EQ(counts.saw_both.load(), 3);
 }
 
+// The hpatches protocol's curve: every 2D descriptor's mutual nearest neighbours of all keypoints,
+// scored at 1..10 px against the ground truth; MD2dR and the 3D measures have none.
+TEST(Evaluator, TwoDDescriptorsCarryTheHpatchesCurve) {
+  for (const Fixture& f : {Make(30), MakeView(15, -10, 0.1)}) {
+    EvalConfig c = EvalConfig::Defaults();
+    c.Set("run.measures", "SIFT,ORB,MD2dR,FPFH");
+    Evaluator ev(c, 2);
+    const SampleResult r = ev.Evaluate(f.scene, f.sample);
+    for (const char* name : {"SIFT", "ORB"}) {
+      const MeasureResult& m = Find(r, name);
+      ASSERT_EQ(m.mma_mutual_px.size(), 10u) << name;
+      for (std::size_t k = 1; k < 10; ++k) EXPECT_GE(m.mma_mutual_px[k], m.mma_mutual_px[k - 1]) << name;
+      // Most mutual matches of a real frame against itself, moved, are right within 10 px, but
+      // not all (the ratio test and best-K that the measure's own matches pass are not applied).
+      EXPECT_GT(m.mma_mutual_px[9], 0.5) << name;
+      EXPECT_LT(m.mma_mutual_px[0], 1.0) << name;
+    }
+    EXPECT_TRUE(Find(r, "MD2dR").mma_mutual_px.empty());
+    EXPECT_TRUE(Find(r, "FPFH").mma_mutual_px.empty());
+  }
+}
+
 TEST(Register, AVoteIsOneFileAndOneRegistrationLine) {
   const int id = eval::RegisterVote("Median2D", test::Median2D);  // the registration line
   EXPECT_GE(id, kFirstPluginMeasureId);

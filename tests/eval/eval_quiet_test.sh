@@ -21,11 +21,11 @@ import csv, re, sys
 # name, a header, a row per measure), and where the results are.
 out = [line for line in open(sys.argv[1]).read().splitlines() if line.strip()]
 err = [r for r in re.split(r"[\r\n]", open(sys.argv[2]).read()) if r.strip()]
-ok = len(out) == 1 + 12 + 4 * (2 + 12) + 1 and out[0].split()[:3] == ["kind", "gt", "measure"]
+ok = len(out) == 1 + 12 + 5 * (2 + 12) + 1 and out[0].split()[:3] == ["kind", "gt", "measure"]
 ok &= [line for line in out if line.startswith("protocol ")] == [
-    f"protocol {p} (eval/METRICS.md)" for p in ("mdreg", "auc", "imc", "3dmatch")]
+    f"protocol {p} (eval/METRICS.md)" for p in ("mdreg", "auc", "imc", "3dmatch", "hpatches")]
 rows_out = [line for line in out[1:-1] if not line.startswith(("protocol ", "kind "))]
-ok &= len(rows_out) == 5 * 12 and all(line.split()[0] == "rotation" for line in rows_out)
+ok &= len(rows_out) == 6 * 12 and all(line.split()[0] == "rotation" for line in rows_out)
 ok &= out[-1].startswith("results: ")
 ok &= bool(err) and re.match(r"mdreg-eval: 3 sample\(s\), 2 thread\(s\); configuration goes to ", err[0]) is not None
 progress = re.compile(r"\[\s*\d+/3\] room/rot_[-+]\d{3}\.\d\d +\d+\.\d+ samples/s, ETA \d+ s\s*$")

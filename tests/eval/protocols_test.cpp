@@ -20,7 +20,11 @@
 //            and evaluate_registration per scene (a failure: no estimate in the log), then the
 //            mean over scenes (run_predator.py); lib/benchmark_utils.py fmr_wrt_inlier_ratio and
 //            scripts/evaluate_predator.py lines 110-113 for IR and FMR (run_predator_fmr.py).
-// Command: SG=... IMC=... PRED=... TB=... PYTHON=.venv/bin/python tests/eval/reference/run.sh
+//   hpatches: mihaidusmanu/d2-net 0a3356c6991c634ef4cce3ea6e07115202fb99a1,
+//            hpatches_sequences/HPatches-Sequences-Matching-Benchmark.ipynb mnn_matcher and the
+//            per-pair lines of benchmark_features, executed as they stand on the fixture's pairs,
+//            torch's four operations done by numpy (run_hpatches.py).
+// Command: SG=... IMC=... PRED=... TB=... D2=... PYTHON=.venv/bin/python tests/eval/reference/run.sh
 // Each test names the rule changes tried that make it fail (eval/METRICS.md, "Conformance").
 #include <gtest/gtest.h>
 
@@ -31,6 +35,7 @@
 #include <string>
 #include <vector>
 
+#include "features2d/features2d.hpp"
 #include "mdreg/metrics.hpp"
 
 namespace mdreg::metrics {
@@ -147,7 +152,7 @@ double ValueOf(const std::vector<Column>& cols, const std::string& name) {
 TEST(Protocols, RegistryNamesEachOnceAndRefusesUnknownNames) {
   std::vector<std::string> names;
   for (const Protocol& p : Protocols()) names.push_back(p.name);
-  EXPECT_EQ(names, (std::vector<std::string>{"mdreg", "auc", "imc", "3dmatch"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"mdreg", "auc", "imc", "3dmatch", "hpatches"}));
   EXPECT_EQ(FindProtocol("imc").name, "imc");
   EXPECT_THROW(FindProtocol("kitti"), std::invalid_argument);
   for (const Protocol& p : Protocols()) EXPECT_EQ(p.columns.size(), p.summarize({}).size()) << p.name;
@@ -437,6 +442,122 @@ TEST(Protocols, ThreeDMatchInlierRatioAndFmrMatchPredator) {
   // A 2D measure has no 3D IR: the columns are empty.
   for (PairRecord& r : records) r.modality = Modality::k2D;
   EXPECT_TRUE(std::isnan(ValueOf(FindProtocol("3dmatch").summarize(records), "fmr")));
+}
+
+// The hpatches fixture's pair i (tests/eval/reference/fixture.py hpatches_pair, seed 300 + i):
+// A's and B's keypoints and unit descriptors, and H_b_from_a; pair 7 has no keypoint in B.
+struct HpatchesPair {
+  eval::Features2D a, b;
+  Eigen::Matrix3d H;
+};
+HpatchesPair MakeHpatchesPair(int i, int n = 30, int dim = 8) {
+  SplitMix64 g(300 + i);
+  HpatchesPair p;
+  p.H(0, 0) = 1 + g.Uniform(-0.05, 0.05);
+  p.H(0, 1) = g.Uniform(-0.05, 0.05);
+  p.H(0, 2) = g.Uniform(-20, 20);
+  p.H(1, 0) = g.Uniform(-0.05, 0.05);
+  p.H(1, 1) = 1 + g.Uniform(-0.05, 0.05);
+  p.H(1, 2) = g.Uniform(-20, 20);
+  p.H(2, 0) = g.Uniform(-1e-4, 1e-4);
+  p.H(2, 1) = g.Uniform(-1e-4, 1e-4);
+  p.H(2, 2) = 1.0;
+  std::vector<cv::Point2f> ka;
+  for (int k = 0; k < n; ++k) {
+    const double x = g.Uniform(0, 640), y = g.Uniform(0, 480);
+    ka.emplace_back(static_cast<float>(x), static_cast<float>(y));
+  }
+  std::vector<std::vector<double>> da(n, std::vector<double>(dim)), db = da;
+  for (auto& row : da)
+    for (double& v : row) v = g.Uniform(0, 1);
+  std::vector<cv::Point2f> kb;
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d q = p.H * Eigen::Vector3d(ka[k].x, ka[k].y, 1.0);
+    const double x = q.x() / q.z() + g.Uniform(-8, 8);
+    const double y = q.y() / q.z() + g.Uniform(-8, 8);
+    kb.emplace_back(static_cast<float>(x), static_cast<float>(y));
+    for (int c = 0; c < dim; ++c) db[k][c] = da[k][c] + g.Uniform(-0.3, 0.3);
+  }
+  // np.linalg.norm(axis=1) of 8 values: numpy's 8-accumulator sum, ((r0 + r1) + (r2 + r3)) + ...
+  auto unit = [&](const std::vector<std::vector<double>>& d) {
+    cv::Mat m(static_cast<int>(d.size()), dim, CV_32F);
+    for (std::size_t k = 0; k < d.size(); ++k) {
+      double r[8];
+      for (int c = 0; c < 8; ++c) r[c] = d[k][c] * d[k][c];
+      const double norm = std::sqrt(((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7])));
+      for (int c = 0; c < dim; ++c) m.at<float>(static_cast<int>(k), c) = static_cast<float>(d[k][c] / norm);
+    }
+    return m;
+  };
+  auto features = [](const std::vector<cv::Point2f>& pts, cv::Mat desc) {
+    eval::Features2D f;
+    for (const cv::Point2f& q : pts) f.keypoints.emplace_back(q, 1.0f);
+    f.descriptors = desc;
+    f.norm_type = cv::NORM_L2;
+    return f;
+  };
+  p.a = features(ka, unit(da));
+  p.b = i == 7 ? features({}, cv::Mat(0, dim, CV_32F)) : features(kb, unit(db));
+  return p;
+}
+
+// MMA at 1..10 px over the mutual nearest neighbours of all keypoints, the mean over pairs
+// (run_hpatches.py: D2-Net's mnn_matcher and benchmark_features). The matches are
+// MatchFeatures2D's (the evaluator's), the error the notebook's homography distance. `<=` made
+// `<` (the edge pair) or a pair without a match left out of the mean instead of counted 0: each
+// fails here.
+TEST(Protocols, HpatchesMatchesD2NetsNotebook) {
+  std::vector<PairRecord> records;
+  std::vector<std::size_t> matches;
+  for (int i = 0; i < 8; ++i) {
+    const HpatchesPair p = MakeHpatchesPair(i);
+    std::vector<eval::Correspondence> mutual;
+    eval::MatchFeatures2D(p.a, p.b, eval::Match2DOptions{}, &mutual);
+    matches.push_back(mutual.size());
+    std::vector<double> err;
+    for (const eval::Correspondence& m : mutual) {
+      const cv::Point2f& x = p.a.keypoints[m.a].pt;
+      const Eigen::Vector3d q = p.H * Eigen::Vector3d(x.x, x.y, 1.0);
+      const cv::Point2f& y = p.b.keypoints[m.b].pt;
+      err.push_back(std::hypot(y.x - q.x() / q.z(), y.y - q.y() / q.z()));
+    }
+    PairRecord r;
+    r.scene = "s0";
+    r.modality = Modality::k2D;
+    r.ok = true;
+    r.mma_mutual_px = MatchAccuracy(err, kHpatchesThresholdsPx);
+    if (i == 0) {
+      const std::vector<double> pair0 = {0.0,
+                                         0.043478260869565216,
+                                         0.08695652173913043,
+                                         0.08695652173913043,
+                                         0.2608695652173913,
+                                         0.391304347826087,
+                                         0.6086956521739131,
+                                         0.7391304347826086,
+                                         0.8695652173913043,
+                                         0.9130434782608695};
+      for (std::size_t k = 0; k < pair0.size(); ++k) EXPECT_NEAR(r.mma_mutual_px[k], pair0[k], kTol) << k;
+    }
+    records.push_back(r);
+  }
+  EXPECT_EQ(matches, (std::vector<std::size_t>{23, 26, 26, 27, 24, 26, 23, 0})) << "the notebook's mnn_matcher";
+  const std::vector<double> mma = {0.019853988603988605, 0.04514663074445684, 0.1001350953796606, 0.16033189334819772,
+                                   0.2599366716214543,   0.35927048494983277, 0.5003754799950452, 0.6598131890251455,
+                                   0.7495761334076552,   0.7991298154341633};
+  const std::vector<Column> cols = FindProtocol("hpatches").summarize(records);
+  ASSERT_EQ(cols.size(), mma.size());
+  for (std::size_t k = 0; k < mma.size(); ++k) {
+    EXPECT_EQ(cols[k].name, "mma_" + std::to_string(k + 1) + "px");
+    EXPECT_NEAR(cols[k].value, mma[k], kTol) << cols[k].name;
+  }
+  // The edge pair: errors exactly 1, 2 and 3 px (run_hpatches.py "edge"), where `<=` and `<` part.
+  const std::vector<double> edge = {1.0 / 3, 2.0 / 3, 1, 1, 1, 1, 1, 1, 1, 1};
+  const std::vector<double> got = MatchAccuracy({1.0, 2.0, 3.0}, kHpatchesThresholdsPx);
+  for (std::size_t k = 0; k < edge.size(); ++k) EXPECT_NEAR(got[k], edge[k], kTol) << k;
+  // A measure without the curve (MD2dR, 3D, fused) has empty columns, not zeros.
+  for (PairRecord& r : records) r.mma_mutual_px.clear();
+  for (const Column& c : FindProtocol("hpatches").summarize(records)) EXPECT_TRUE(std::isnan(c.value)) << c.name;
 }
 
 }  // namespace

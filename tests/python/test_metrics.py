@@ -26,7 +26,7 @@ import mdreg.results  # noqa: E402
 
 def test_protocols_are_listed_with_their_reference_and_columns():
     by = {p["name"]: p for p in metrics.protocols()}
-    assert list(by) == ["mdreg", "auc", "imc", "3dmatch"] and metrics.version == 2
+    assert list(by) == ["mdreg", "auc", "imc", "3dmatch", "hpatches"] and metrics.version == 2
     assert "ddcf11f42e7e0732a0c4607648f9448ea8d73590" in by["auc"]["reference"]
     assert by["auc"]["parameters"]["thresholds_deg"] == [5.0, 10.0, 20.0]
     assert by["3dmatch"]["columns"][0] == "rr" and "maa_10deg" in by["imc"]["columns"]
@@ -67,7 +67,7 @@ def test_imc_and_3dmatch_match_the_reference():
 
 
 def test_bad_inputs_are_refused_naming_what_is_wrong():
-    with pytest.raises(ValueError, match="unknown metrics protocol 'kitti'.*mdreg, auc, imc, 3dmatch"):
+    with pytest.raises(ValueError, match="unknown metrics protocol 'kitti'.*mdreg, auc, imc, 3dmatch, hpatches"):
         metrics.summarize("kitti", [])
     with pytest.raises(ValueError, match=r"pairs\[0\]: unknown key 'rre'"):
         metrics.summarize("mdreg", [{"rre": 1.0}])

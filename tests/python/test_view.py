@@ -396,7 +396,7 @@ def test_view_rows_carry_the_metrics_and_rotation_rows_keep_the_angle(view_resul
         assert f.attrs["metrics_version"] == 2
         config = json.loads(f["config_json"][()])
         protocols = config["metrics"]["protocols"]
-        assert [p["name"] for p in protocols] == ["mdreg", "auc", "imc", "3dmatch"]
+        assert [p["name"] for p in protocols] == ["mdreg", "auc", "imc", "3dmatch", "hpatches"]
         assert protocols[3]["parameters"]["max_rmse_m"] == [0.2] and "OverlapPredator" in protocols[3]["reference"]
     # The 3dmatch correspondences are drawn with a seed of their own, recorded in every row.
     assert all(d["gt_correspondences"]["count"] > 0 for d, v in zip(res.details, view) if v)

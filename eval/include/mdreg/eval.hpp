@@ -72,6 +72,10 @@ struct MeasureResult {
   // mdreg's ground-truth check of a 2D measure's best-K matches: the fraction within 1, 3, 5 and
   // 10 px (eval/METRICS.md); empty without matches or ground truth.
   std::vector<double> bestk_fraction_px;
+  // hpatches (D2-Net): the fraction of ALL mutual nearest neighbours within 1, 2, ..., 10 px of the
+  // ground truth; 2D descriptors on samples with a ground truth (zeros when the descriptor failed),
+  // empty otherwise.
+  std::vector<double> mma_mutual_px;
   Json details = Json::object();
 };
 

@@ -71,6 +71,8 @@ double RotationAccuracy10Deg(const std::vector<double>& rre_deg);
 // hpatches (D2-Net): the fraction of one pair's matches within each threshold (<=); a pair with no
 // match counts as 0 at every threshold (the notebook's dist = [inf]).
 std::vector<double> MatchAccuracy(const std::vector<double>& errors_px, const std::vector<double>& thresholds_px);
+// The notebook's thresholds: 1, 2, ..., 10 px.
+inline const std::vector<double> kHpatchesThresholdsPx = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
 
 // ---- Protocols -----------------------------------------------------------------------------------
 
@@ -91,6 +93,9 @@ struct PairRecord {
   // mdreg's ground-truth checks of the measure's best-K correspondences (eval/METRICS.md):
   double ir_gt = kNaN;
   std::vector<double> bestk_fraction_px;  // within 1, 3, 5, 10 px (2D; empty: no correspondence)
+  // hpatches: the pair's MatchAccuracy over all mutual nearest neighbours at kHpatchesThresholdsPx
+  // (2D descriptors; empty: the measure has no such matches, as MD2dR and the 3D measures).
+  std::vector<double> mma_mutual_px;
 };
 
 struct Parameter {
@@ -106,7 +111,7 @@ struct Column {
 // One evaluation protocol: its name, its reference and parameters (stored with the results) and
 // the summary of a group of pairs (one sample kind, gt kind and measure) as its columns.
 struct Protocol {
-  std::string name;       // mdreg, auc, imc, 3dmatch
+  std::string name;       // mdreg, auc, imc, 3dmatch, hpatches
   std::string reference;  // repository, commit, file and function (eval/METRICS.md)
   std::vector<Parameter> parameters;
   std::vector<std::string> columns;  // the names Summarize returns, in order

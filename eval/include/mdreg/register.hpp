@@ -42,6 +42,9 @@ struct PairOptions {
   // 3dmatch protocol's inlier ratio is computed over; it costs a second 3D matching, and should
   // that matching fail, the measure fails with its reason (as mdreg-eval's rows always have).
   bool mutual_matches_3d = false;
+  // Also keep every mutual nearest neighbour of all keypoints of each 2D descriptor (the hpatches
+  // protocol's matches); found in the same pass as the measure's own matches.
+  bool mutual_matches_2d = false;
 };
 
 struct RegisterOptions {
@@ -89,6 +92,9 @@ struct MeasureEstimate {
   // 3D descriptors with PairOptions::mutual_matches_3d: every mutual match (has_mutual_matches).
   bool has_mutual_matches = false;
   std::vector<Eigen::Vector3f> mutual_m_a, mutual_m_b;
+  // 2D descriptors with PairOptions::mutual_matches_2d: every mutual nearest neighbour's pixels.
+  bool has_mutual_matches_2d = false;
+  std::vector<Eigen::Vector2f> mutual_px_a, mutual_px_b;
   Json details = Json::object();  // provenance: derived parameters, clusters, weights, timings
 };
 

@@ -48,6 +48,8 @@ struct Geometry {
   std::vector<Eigen::Vector3f> m_a, m_b;
   bool has_mutual = false;
   std::vector<Eigen::Vector3f> mutual_a, mutual_b;
+  bool has_mutual_2d = false;
+  std::vector<Eigen::Vector2f> mutual_px_a, mutual_px_b;
 };
 void SetPixels(Geometry* g, const std::vector<cv::Point2f>& pa, const std::vector<cv::Point2f>& pb) {
   for (std::size_t i = 0; i < pa.size(); ++i) {
@@ -389,11 +391,16 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
         const Side2D& fa = model->f2d.at(mid);
         Side2D& fb = f2d.at(mid);
         double match_seconds = 0;
+        std::vector<eval::Correspondence> mutual;
+        // A descriptor that fails has no mutual match: its hpatches curve is zero, as D2-Net counts
+        // a pair without matches.
+        geometry.at(mid).has_mutual_2d = pair.mutual_matches_2d;
         try {
           fb.features = eval::ComputeFeatures2D(*s.descriptor, rgb, mask, c.features2d);
           if (fa.error.empty()) {
             const auto tm = Clock::now();
-            m2.at(mid) = eval::MatchFeatures2D(fa.features, fb.features, c.match2d);
+            m2.at(mid) =
+                eval::MatchFeatures2D(fa.features, fb.features, c.match2d, pair.mutual_matches_2d ? &mutual : nullptr);
             match_seconds = Since(tm);
           }
         } catch (const std::exception& e) {
@@ -419,6 +426,13 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
             return with_pose(mid, fit, pa, pb);
           });
           SetPixels(&geometry.at(mid), pa, pb);
+          if (pair.mutual_matches_2d) {
+            Geometry& geo = geometry.at(mid);
+            for (const eval::Correspondence& m : mutual) {
+              geo.mutual_px_a.emplace_back(fa.features.keypoints[m.a].pt.x, fa.features.keypoints[m.a].pt.y);
+              geo.mutual_px_b.emplace_back(fb.features.keypoints[m.b].pt.x, fb.features.keypoints[m.b].pt.y);
+            }
+          }
           e.details["match_seconds"] = match_seconds;
           e.seconds += fb.features.seconds + match_seconds;
         }
@@ -558,12 +572,12 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
             return;
           }
           std::vector<cv::Point2f> pa, pb;
-          for (const eval::PointPair2D& p : combination->pairs2d(input2d(mid))) {
-            pa.push_back(p.a);
-            pb.push_back(p.b);
-          }
           eval::Estimate& e = est.at(mid);
           e = Guarded(mid, [&] {
+            for (const eval::PointPair2D& p : combination->pairs2d(input2d(mid))) {
+              pa.push_back(p.a);
+              pb.push_back(p.b);
+            }
             eval::Estimate fit = six_dof ? eval::Estimate{} : combination->fit2d(input2d(mid), ransac2d(mid));
             if (six_dof)
               for (std::size_t d = 0; d < in.a.size(); ++d) {
@@ -714,6 +728,9 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
     r.has_mutual_matches = geo.has_mutual;
     r.mutual_m_a = std::move(geo.mutual_a);
     r.mutual_m_b = std::move(geo.mutual_b);
+    r.has_mutual_matches_2d = geo.has_mutual_2d;
+    r.mutual_px_a = std::move(geo.mutual_px_a);
+    r.mutual_px_b = std::move(geo.mutual_px_b);
     r.details = e.details;
     if (mid == pose_from) {
       out.ok = r.ok && r.has_pose;

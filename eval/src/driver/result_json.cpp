@@ -5,6 +5,7 @@
 #include <string>
 
 #include "mdreg/error.hpp"
+#include "mdreg/metrics.hpp"
 #include "mdreg/results.hpp"
 
 namespace mdreg {
@@ -94,7 +95,8 @@ Json SampleResultToJson(const SampleResult& r) {
                         {"imc_error_deg", Number(m.imc_error_deg)},
                         {"info_error_m2", Number(m.info_error_m2)},
                         {"ir_mutual", Number(m.ir_mutual)},
-                        {"bestk_fraction_px", Numbers(m.bestk_fraction_px)}});
+                        {"bestk_fraction_px", Numbers(m.bestk_fraction_px)},
+                        {"mma_mutual_px", Numbers(m.mma_mutual_px)}});
   }
   j["measures"] = measures;
   return j;
@@ -161,6 +163,14 @@ SampleResult SampleResultFromJson(const Json& j) {
         const Json& f = m.details["gt_match_fraction_px"];
         for (const char* t : {"1", "3", "5", "10"})
           m.bestk_fraction_px.push_back(f.contains(t) && f[t].is_number() ? f[t].get<double>() : 0.0);
+      }
+      if (mj.contains("mma_mutual_px")) {  // written before the hpatches protocol: none
+        const Json& v = mj.at("mma_mutual_px");
+        if (!v.is_array() || !(v.empty() || v.size() == metrics::kHpatchesThresholdsPx.size()))
+          Bad("mma_mutual_px as an array of " + std::to_string(metrics::kHpatchesThresholdsPx.size()) +
+                  " numbers or none",
+              v);
+        for (const Json& x : v) m.mma_mutual_px.push_back(Number(x));
       }
       r.measures.push_back(std::move(m));
     }

@@ -160,6 +160,7 @@ metrics::PairRecord Pair(const SampleResult& s, const MeasureResult& m) {
   p.ir_mutual = m.ir_mutual;
   p.ir_gt = m.ir_gt;
   p.bestk_fraction_px = m.bestk_fraction_px;
+  p.mma_mutual_px = m.mma_mutual_px;
   return p;
 }
 
@@ -309,7 +310,8 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       H5::Group g = f.createGroup("rows");
       std::vector<std::string> scene, sample, gt, measure, status, reason, details;
       std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H, overlap, view_angle, gt_t, rre, rte,
-          rmse, ir, sg_err, imc_err, info_err, ir_mutual;
+          rmse, ir, sg_err, imc_err, info_err, ir_mutual, mma_mutual;
+      const std::size_t n_mma = metrics::kHpatchesThresholdsPx.size();
       std::vector<std::string> kind;
       std::vector<long long> mid, corr, inl, iters;
       for (const Row& r : rows) {
@@ -349,6 +351,8 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
           for (int j = 0; j < 4; ++j) T.push_back(m.T_sample_from_a(i, j));
         for (int i = 0; i < 3; ++i)
           for (int j = 0; j < 3; ++j) H.push_back(m.H_sample_from_a(i, j));
+        for (std::size_t k = 0; k < n_mma; ++k)
+          mma_mutual.push_back(k < m.mma_mutual_px.size() ? m.mma_mutual_px[k] : std::nan(""));
       }
       WriteStrings(g, "scene", scene);
       WriteStrings(g, "sample", sample);
@@ -387,6 +391,10 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       if (n) dT.write(T.data(), H5::PredType::NATIVE_DOUBLE);
       H5::DataSet dH = g.createDataSet("H_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dh));
       if (n) dH.write(H.data(), H5::PredType::NATIVE_DOUBLE);
+      // hpatches: each row's MMA at 1..10 px over all mutual nearest neighbours, NaN without.
+      hsize_t dm[2] = {n, n_mma};
+      H5::DataSet dM = g.createDataSet("mma_mutual_px", H5::PredType::IEEE_F64LE, H5::DataSpace(2, dm));
+      if (n) dM.write(mma_mutual.data(), H5::PredType::NATIVE_DOUBLE);
       H5::Group sg = f.createGroup("summary");
       std::vector<std::string> sgt, smeasure, skind;
       std::map<std::string, std::vector<double>> smetric;  // every name present even with no row

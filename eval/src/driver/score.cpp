@@ -72,6 +72,13 @@ void ScoreMatches(const MeasureEstimate& e, const Frame& a, const Frame& b, cons
     r->ir_gt = metrics::FractionWithin(GtErrors3D(e.match_m_a, e.match_m_b, T_gt), kIrThreshold3DM);
     r->details["ir_gt"] = r->ir_gt;
   }
+  if (e.has_mutual_matches_2d) {
+    MeasureEstimate mutual;  // GtErrors2D reads the match_px_* fields
+    mutual.match_px_a = e.mutual_px_a;
+    mutual.match_px_b = e.mutual_px_b;
+    r->mma_mutual_px =
+        metrics::MatchAccuracy(GtErrors2D(mutual, a, b.intrinsics, T_gt), metrics::kHpatchesThresholdsPx);
+  }
   if (e.has_mutual_matches) {
     const std::vector<double> d = GtErrors3D(e.mutual_m_a, e.mutual_m_b, T_gt);
     r->ir_mutual = d.empty() ? 0.0 : metrics::InlierRatio(d);
@@ -89,6 +96,7 @@ PairOptions PairOptionsFor(const SampleRecord& sample) {
   p.motion = SampleMotion(sample.kind);
   p.image_mask = sample.image_mask;
   p.mutual_matches_3d = sample.T_sample_from_a.allFinite();
+  p.mutual_matches_2d = sample.T_sample_from_a.allFinite();
   return p;
 }
 

@@ -99,7 +99,10 @@ struct Match2DOptions {
 // Brute force, L2 or Hamming by norm_type; sorted by ascending distance (ties by a, then b),
 // the best K kept. Correspondence.a indexes a.keypoints, .b indexes b.keypoints. Throws
 // mdreg::Error if the two sides' descriptors are incompatible.
-std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b, const Match2DOptions& options);
+// mutual_all: when given, also every mutual nearest neighbour of all keypoints (no ratio test, no
+// best-K; the hpatches protocol's matches), in A's keypoint order, from the same distances.
+std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b, const Match2DOptions& options,
+                                            std::vector<Correspondence>* mutual_all = nullptr);
 
 struct Ransac2DOptions {
   Model2D model = Model2D::kHomography;

@@ -20,7 +20,9 @@ void Match2DOptions::Check() const {
   }
 }
 
-std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b, const Match2DOptions& options) {
+std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2D& b, const Match2DOptions& options,
+                                            std::vector<Correspondence>* mutual_all) {
+  if (mutual_all) mutual_all->clear();
   options.Check();
   if (a.norm_type != b.norm_type) {
     throw Error("MatchFeatures2D: the two sides use different norms (" + std::to_string(a.norm_type) + " vs " +
@@ -69,6 +71,7 @@ std::vector<Correspondence> MatchFeatures2D(const Features2D& a, const Features2
   for (int i = 0; i < na; ++i) {
     const int j = best_ab[i];
     if (j < 0) continue;
+    if (mutual_all && best_ba[j] == i) mutual_all->push_back({i, j, d1_ab[i]});
     if (options.cross_check && best_ba[j] != i) continue;
     if (options.lowe_ratio > 0 && !(d1_ab[i] < options.lowe_ratio * d2_ab[i])) continue;
     out.push_back({i, j, d1_ab[i]});

@@ -13,9 +13,11 @@ const Protocol& MdregProtocol();
 const Protocol& AucProtocol();
 const Protocol& ImcProtocol();
 const Protocol& ThreeDMatchProtocol();
+const Protocol& HpatchesProtocol();
 
 const std::vector<Protocol>& Protocols() {
-  static const std::vector<Protocol> all = {MdregProtocol(), AucProtocol(), ImcProtocol(), ThreeDMatchProtocol()};
+  static const std::vector<Protocol> all = {MdregProtocol(), AucProtocol(), ImcProtocol(), ThreeDMatchProtocol(),
+                                            HpatchesProtocol()};
   return all;
 }
 

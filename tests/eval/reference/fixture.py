@@ -75,3 +75,34 @@ def match_distances(i, n=40):
     g = SplitMix64(200 + i)
     scale = g.uniform(0.1, 1.5)
     return np.array([g.uniform(0.0, 1.0) * scale for _ in range(n)])
+
+
+def hpatches_pair(i, n=30, dim=8):
+    """Pair i of the hpatches fixture (seed 300 + i): A's and B's keypoints (float32 pixels), unit
+    float32 descriptors and the homography H_b_from_a. B's keypoint k is A's k moved by H plus up to
+    8 px of noise per axis, its descriptor A's plus up to 0.3 per component, so that some nearest
+    neighbours are wrong and some not mutual. Pair 7 has no keypoint in B (no match)."""
+    g = SplitMix64(300 + i)
+    H = np.array(
+        [
+            [1 + g.uniform(-0.05, 0.05), g.uniform(-0.05, 0.05), g.uniform(-20, 20)],
+            [g.uniform(-0.05, 0.05), 1 + g.uniform(-0.05, 0.05), g.uniform(-20, 20)],
+            [g.uniform(-1e-4, 1e-4), g.uniform(-1e-4, 1e-4), 1.0],
+        ]
+    )
+    ka = np.array([[g.uniform(0, 640), g.uniform(0, 480)] for _ in range(n)], dtype=np.float32)
+    da = np.array([[g.uniform(0, 1) for _ in range(dim)] for _ in range(n)])
+    kb, db = [], []
+    for k in range(n):
+        p = H @ np.array([float(ka[k, 0]), float(ka[k, 1]), 1.0])
+        x = p[0] / p[2] + g.uniform(-8, 8)
+        y = p[1] / p[2] + g.uniform(-8, 8)
+        kb.append([x, y])
+        db.append([da[k, c] + g.uniform(-0.3, 0.3) for c in range(dim)])
+    da = da / np.linalg.norm(da, axis=1, keepdims=True)
+    db = np.array(db)
+    db = db / np.linalg.norm(db, axis=1, keepdims=True)
+    kb = np.array(kb, dtype=np.float32)
+    if i == 7:
+        kb, db = kb[:0], db[:0]
+    return ka, da.astype(np.float32), kb, db.astype(np.float32), H

@@ -4,7 +4,8 @@
 # names) into $MDREG_REF (default /tmp/ref), and run there on the fixture (fixture.py). Nothing of
 # the references is kept in this repository.
 #   SG=<mirror of magicleap/SuperGluePretrainedNetwork> IMC=<ubc-vision/image-matching-benchmark>
-#   PRED=<prs-eth/OverlapPredator> TB=<andyzeng/3dmatch-toolbox> tests/eval/reference/run.sh
+#   PRED=<prs-eth/OverlapPredator> TB=<andyzeng/3dmatch-toolbox> D2=<mihaidusmanu/d2-net>
+#   tests/eval/reference/run.sh
 # Needs: python with numpy (the project's .venv), pip (nibabel into $MDREG_REF/site), octave-cli.
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
@@ -21,6 +22,7 @@ git --git-dir="$PRED" show HEAD:scripts/evaluate_predator.py | sed -n 110,113p |
 rm -rf "$REF"/imc && mkdir -p "$REF"/imc && git --git-dir="$IMC" archive HEAD utils third_party/utils | tar -x -C "$REF"/imc
 [ -d "$REF"/site/nibabel ] || "$PY" -m pip install -q --target "$REF"/site nibabel
 cp "$HERE"/fixture.py "$HERE"/stubs.py "$REF"/
+git --git-dir="$D2" show HEAD:hpatches_sequences/HPatches-Sequences-Matching-Benchmark.ipynb >"$REF"/d2net_hpatches.ipynb
 # The toolbox's covMat loop (getGtInfoLog.m lines 75-81) on the fixture's correspondences.
 (cd "$REF" && "$PY" -c "
 import fixture
@@ -34,4 +36,4 @@ with open('points.txt', 'w') as f:
   echo '  fprintf(out, "%.17g ", covMat'"'"'); fprintf(out, "\n");'
   echo 'end'; echo 'fclose(out);'; } >"$REF"/toolbox_info.m
 (cd "$REF" && octave-cli --no-gui -q toolbox_info.m)
-for r in superglue imc predator predator_fmr; do (cd "$REF" && "$PY" "$HERE/run_$r.py"); done
+for r in superglue imc predator predator_fmr hpatches; do (cd "$REF" && "$PY" "$HERE/run_$r.py"); done

@@ -58,7 +58,9 @@ class torch:
 
 nb = json.load(open(os.path.join(REF, "d2net_hpatches.ipynb")))
 cells = ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"]
-exec(next(c for c in cells if "def mnn_matcher" in c))
+_ns = {"torch": torch}
+exec(next(c for c in cells if "def mnn_matcher" in c), _ns)
+mnn_matcher = _ns["mnn_matcher"]
 bench = next(c for c in cells if "def benchmark_features" in c).splitlines()
 start = next(k for k, l in enumerate(bench) if l.strip().startswith("pos_a = "))
 end = next(k for k, l in enumerate(bench) if l.strip().startswith("v_err[thr] +="))
