@@ -19,7 +19,10 @@
 //            8c78f125fc58d62ad7d149adf1fed43ed54937e4, lib/benchmark.py computeTransformationErr
 //            and evaluate_registration per scene (a failure: no estimate in the log), then the
 //            mean over scenes (run_predator.py); lib/benchmark_utils.py fmr_wrt_inlier_ratio and
-//            scripts/evaluate_predator.py lines 110-113 for IR and FMR (run_predator_fmr.py).
+//            scripts/evaluate_predator.py lines 110-113 for IR and FMR (run_predator_fmr.py); the
+//            split by overlap (fixture.py splits_3dmatch: 3DMatch >= 0.3, as getGtInfoLog.m keeps
+//            pairs, 3DLoMatch 0.1 <= overlap < 0.3, as Predator's configs/indoor/3DLoMatch.pkl holds
+//            them) by the same functions on each split's pairs (run_predator.py, run_predator_fmr.py).
 // Command: SG=... IMC=... PRED=... TB=... PYTHON=.venv/bin/python tests/eval/reference/run.sh
 // Each test names the rule changes tried that make it fail (eval/METRICS.md, "Conformance").
 #include <gtest/gtest.h>
@@ -122,6 +125,15 @@ std::vector<double> MatchDistances(int i, int n = 40) {
   std::vector<double> d;
   for (int k = 0; k < n; ++k) d.push_back(g.Uniform(0.0, 1.0) * scale);
   return d;
+}
+
+// Pair i's overlap for 3dmatch's split (fixture.py overlap_3dmatch): the boundaries 0.3 and 0.1 on
+// every 6th pair, else a draw in [0, 0.9) from seed 300 + i.
+double Overlap3DMatch(int i) {
+  if (i % 6 == 0) return 0.3;
+  if (i % 6 == 1) return 0.1;
+  SplitMix64 g(300 + i);
+  return g.Uniform(0.0, 0.9);
 }
 
 // The fixture's pairs as protocol records: scene, ok and pose, RRE and RTE.
@@ -431,12 +443,64 @@ TEST(Protocols, ThreeDMatchInlierRatioAndFmrMatchPredator) {
   const std::vector<Column> cols = FindProtocol("3dmatch").summarize(records);
   EXPECT_NEAR(ValueOf(cols, "ir"), 0.1870238095238095, kTol);
   EXPECT_NEAR(ValueOf(cols, "fmr"), 0.861904761904762, kTol);
+  // FMR over tau2 = 1/100 .. 20/100: fmr_wrt_inlier_ratio (its /8 over 3DMatch's 8 scenes rescaled
+  // to our 3). The IRs are multiples of 1/40, so four of them sit on a threshold.
+  const std::vector<double> ref_grid = {
+      0.9761904761904764, 0.9761904761904764, 0.942857142857143,   0.942857142857143,   0.8619047619047621,
+      0.8619047619047621, 0.8619047619047621, 0.7809523809523811,  0.7809523809523811,  0.6920634920634922,
+      0.6920634920634922, 0.6920634920634922, 0.43492063492063493, 0.43492063492063493, 0.3396825396825397,
+      0.3396825396825397, 0.3396825396825397, 0.3063492063492063,  0.3063492063492063,  0.3063492063492063};
+  for (int k = 1; k <= 20; ++k)
+    EXPECT_NEAR(ValueOf(cols, "fmr_tau2_" + std::to_string(k) + "pct"), ref_grid[k - 1], kTol) << k;
+  EXPECT_EQ(ValueOf(cols, "fmr_tau2_5pct"), ValueOf(cols, "fmr"));
   // get_inlier_ratio: (dist < 0.1).mean(), strict.
   EXPECT_DOUBLE_EQ(InlierRatio({0.1, 0.05, 0.2}), 1.0 / 3.0);
   EXPECT_TRUE(std::isnan(InlierRatio({})));
   // A 2D measure has no 3D IR: the columns are empty.
   for (PairRecord& r : records) r.modality = Modality::k2D;
   EXPECT_TRUE(std::isnan(ValueOf(FindProtocol("3dmatch").summarize(records), "fmr")));
+}
+
+// The split by overlap: 3DMatch (overlap >= 0.3) and 3DLoMatch (0.1 <= overlap < 0.3), each scored
+// as the whole is (run_predator.py's recall and run_predator_fmr.py's IR and FMR on each split's
+// pairs). Made to fail by: 0.3 counted as 3DLoMatch (> for >=), 0.1 left out (> for >=), the pairs
+// below 0.1 kept in 3DLoMatch, pooling a split over pairs instead of scenes.
+TEST(Protocols, ThreeDMatchLowOverlapSplitMatchesPredator) {
+  const std::vector<FixturePair> pairs = PosePairs();
+  std::vector<PairRecord> records = Records(pairs);
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const int n = static_cast<int>(i);
+    records[i].modality = Modality::k3D;
+    records[i].overlap = Overlap3DMatch(n);
+    const std::vector<double> d = MatchDistances(n);
+    records[i].ir_mutual = d.empty() ? 0.0 : InlierRatio(d);
+    if (pairs[i].ok)
+      records[i].info_error_m2 =
+          InformationErrorM2(pairs[i].T_est, pairs[i].T_gt, InformationMatrix(Correspondences(n)));
+  }
+  const std::vector<Column> cols = FindProtocol("3dmatch").summarize(records);
+  EXPECT_EQ(ValueOf(cols, "3dmatch_pairs"), 15);
+  EXPECT_EQ(ValueOf(cols, "3dlomatch_pairs"), 13);  // and 2 pairs below 0.1 in neither
+  EXPECT_NEAR(ValueOf(cols, "3dmatch_rr"), 0.8857142857142858, kTol);
+  EXPECT_NEAR(ValueOf(cols, "3dlomatch_rr"), 0.9047619047619048, kTol);
+  EXPECT_NEAR(ValueOf(cols, "3dmatch_ir"), 0.21349206349206348, kTol);
+  EXPECT_NEAR(ValueOf(cols, "3dmatch_fmr"), 0.9523809523809524, kTol);
+  EXPECT_NEAR(ValueOf(cols, "3dlomatch_ir"), 0.11333333333333334, kTol);
+  EXPECT_NEAR(ValueOf(cols, "3dlomatch_fmr"), 0.7714285714285714, kTol);
+  EXPECT_NEAR(ValueOf(cols, "rr"), 0.8396825396825397, kTol);  // the whole is unchanged by the split
+  // A split's RRE and RTE columns are the whole's computed on its pairs alone.
+  std::vector<PairRecord> lo;
+  for (const PairRecord& r : records)
+    if (r.overlap >= 0.1 && r.overlap < 0.3) lo.push_back(r);
+  const std::vector<Column> lo_cols = FindProtocol("3dmatch").summarize(lo);
+  for (const char* c : {"mean_rre_deg", "median_rre_deg", "mean_rte_m", "median_rte_m"})
+    EXPECT_EQ(ValueOf(cols, std::string("3dlomatch_") + c), ValueOf(lo_cols, c)) << c;
+  // No overlap (an outside method's sample, a pair sample): in neither split, whose columns are empty.
+  for (PairRecord& r : records) r.overlap = kNaN;
+  const std::vector<Column> none = FindProtocol("3dmatch").summarize(records);
+  EXPECT_EQ(ValueOf(none, "3dmatch_pairs"), 0);
+  EXPECT_TRUE(std::isnan(ValueOf(none, "3dlomatch_rr")));
+  EXPECT_NEAR(ValueOf(none, "rr"), 0.8396825396825397, kTol);
 }
 
 }  // namespace

@@ -4,11 +4,14 @@
 // mrEvaluateRegistration.m for the error and its <= 0.2^2 m^2; prs-eth/OverlapPredator, commit
 // 8c78f125fc58d62ad7d149adf1fed43ed54937e4, lib/benchmark.py computeTransformationErr,
 // evaluate_registration and benchmark for the per-scene recall and the RRE/RTE over the
-// successful pairs, then the mean over scenes). Restated here because no C++ library implements
-// it; tests/eval/protocols_test.cpp holds the references' numbers.
+// successful pairs, then the mean over scenes; lib/benchmark_utils.py fmr_wrt_inlier_ratio for the
+// FMR over tau2; the toolbox's 30 % overlap and Predator's 3DLoMatch for the split by overlap).
+// Restated here because no C++ library implements it; tests/eval/protocols_test.cpp holds the
+// references' numbers.
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <cmath>
+#include <string>
 
 #include "metrics/protocol_util.hpp"
 
@@ -46,18 +49,30 @@ double InlierRatio(const std::vector<double>& distances_m, double tau1_m) {
 
 namespace {
 
+// FMR over a grid of tau2 (Predator's lib/benchmark_utils.py fmr_wrt_inlier_ratio: tau2 = k / 100.0
+// for k = 1 .. 20, the same doubles as its division, so that an IR of exactly k / 100 is not above
+// its threshold).
+constexpr int kFmrGridPercent = 20;
+double FmrGridTau2(int percent) { return percent / 100.0; }
+// The split by overlap: the 3DMatch toolbox keeps the pairs whose overlap reaches 0.3
+// (getGtInfoLog.m: `if alignedRatio < 0.3` skips); 3DLoMatch (Predator) holds those with 10-30 %
+// (configs/indoor/3DLoMatch.pkl: overlaps 0.1001 .. 0.2997), here 0.1 <= overlap < 0.3. A pair with
+// less, or without an overlap, is in neither.
+constexpr double kLoMatchMinOverlap = 0.1, kMatchMinOverlap = 0.3;
+
 bool Registered(const PairRecord& p) { return p.ok && p.pose && p.info_error_m2 <= kMaxRmseM * kMaxRmseM; }
 
-std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
+// rr, mean/median RRE and RTE over the registered pairs, ir, fmr and fmr over the tau2 grid of a
+// group of pairs, named with `prefix` (the split's name, or none); `grid` adds the FMR grid.
+void Columns(const std::vector<PairRecord>& pairs, const std::string& prefix, bool grid, std::vector<Column>* out) {
   // Defined when every estimate is a pose with its error: a pose without one (an outside method's,
   // or a row of metrics_version 1) or an angle-only estimate makes the columns empty, never a failure.
   bool any_info = !pairs.empty();
   for (const PairRecord& p : pairs)
     if (p.ok && !(p.pose && std::isfinite(p.info_error_m2))) any_info = false;
-  std::vector<Column> out;
   // rr is the success rate per scene, averaged over scenes (evaluate.m's mean(totalRecall)).
   for (const Column& c : detail::SuccessColumns(pairs, Registered, true))
-    out.push_back({c.name == "success" ? "rr" : c.name, any_info ? c.value : kNaN});
+    out->push_back({prefix + (c.name == "success" ? "rr" : c.name), any_info ? c.value : kNaN});
   // IR and FMR over all mutual matches (3D measures), per scene then the mean over scenes
   // (Predator's evaluate_predator.py); a failed pair has IR 0.
   // Defined for 3D measures whose every estimate has its IR (a failure counts IR 0; rows without one,
@@ -66,18 +81,42 @@ std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
   for (const PairRecord& p : pairs)
     if (p.ok && !std::isfinite(p.ir_mutual)) is3d = false;
   std::vector<double> ir, fmr;
+  std::vector<std::vector<double>> fmr_grid(kFmrGridPercent);
   for (const auto& [scene, group] : detail::ByScene(pairs)) {
     std::vector<double> irs, recalled;
+    std::vector<std::vector<double>> recalled_grid(kFmrGridPercent);
     for (const PairRecord* p : group) {
       const double v = std::isfinite(p->ir_mutual) ? p->ir_mutual : 0.0;
       irs.push_back(v);
       recalled.push_back(v > kFmrInlierRatio ? 1.0 : 0.0);
+      for (int k = 1; k <= kFmrGridPercent; ++k) recalled_grid[k - 1].push_back(v > FmrGridTau2(k) ? 1.0 : 0.0);
     }
     ir.push_back(detail::Mean(irs));
     fmr.push_back(detail::Mean(recalled));
+    for (int k = 0; k < kFmrGridPercent; ++k) fmr_grid[k].push_back(detail::Mean(recalled_grid[k]));
   }
-  out.push_back({"ir", is3d ? detail::Mean(ir) : kNaN});
-  out.push_back({"fmr", is3d ? detail::Mean(fmr) : kNaN});
+  out->push_back({prefix + "ir", is3d ? detail::Mean(ir) : kNaN});
+  out->push_back({prefix + "fmr", is3d ? detail::Mean(fmr) : kNaN});
+  if (grid)
+    for (int k = 1; k <= kFmrGridPercent; ++k)
+      out->push_back({prefix + "fmr_tau2_" + std::to_string(k) + "pct", is3d ? detail::Mean(fmr_grid[k - 1]) : kNaN});
+}
+
+std::vector<Column> Summarize(const std::vector<PairRecord>& pairs) {
+  std::vector<Column> out;
+  Columns(pairs, "", true, &out);
+  // The splits by overlap, each summarised as the whole (per scene, then the mean over scenes).
+  std::vector<PairRecord> lo, hi;
+  for (const PairRecord& p : pairs) {
+    if (p.overlap >= kMatchMinOverlap)
+      hi.push_back(p);
+    else if (p.overlap >= kLoMatchMinOverlap)
+      lo.push_back(p);
+  }
+  out.push_back({"3dmatch_pairs", static_cast<double>(hi.size())});
+  Columns(hi, "3dmatch_", false, &out);
+  out.push_back({"3dlomatch_pairs", static_cast<double>(lo.size())});
+  Columns(lo, "3dlomatch_", false, &out);
   return out;
 }
 
@@ -94,7 +133,14 @@ const Protocol& ThreeDMatchProtocol() {
        {"correspondence_distance_m", {kInfoCorrespondenceM}},
        {"max_correspondences", {static_cast<double>(kInfoMaxCorrespondences)}},
        {"ir_tau1_m", {kInlierDistanceM}},
-       {"fmr_tau2", {kFmrInlierRatio}}},
+       {"fmr_tau2", {kFmrInlierRatio}},
+       {"fmr_tau2_grid",
+        [] {
+          std::vector<double> v;
+          for (int k = 1; k <= kFmrGridPercent; ++k) v.push_back(FmrGridTau2(k));
+          return v;
+        }()},
+       {"split_min_overlap_3dlomatch_3dmatch", {kLoMatchMinOverlap, kMatchMinOverlap}}},
       Summarize);
   return p;
 }

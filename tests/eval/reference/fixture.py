@@ -75,3 +75,23 @@ def match_distances(i, n=40):
     g = SplitMix64(200 + i)
     scale = g.uniform(0.1, 1.5)
     return np.array([g.uniform(0.0, 1.0) * scale for _ in range(n)])
+
+
+def overlap_3dmatch(i):
+    """Pair i's overlap for 3dmatch's split: the boundaries on every 6th pair (0.3, a 3DMatch pair, and
+    0.1, a 3DLoMatch pair), else a draw in [0, 0.9) from seed 300 + i."""
+    if i % 6 == 0:
+        return 0.3
+    if i % 6 == 1:
+        return 0.1
+    return SplitMix64(300 + i).uniform(0.0, 0.9)
+
+
+def splits_3dmatch(n=30):
+    """{split: pair indices}: 3DMatch the pairs with overlap >= 0.3 (the toolbox's getGtInfoLog.m),
+    3DLoMatch those with 0.1 <= overlap < 0.3 (Predator's configs/indoor/3DLoMatch.pkl: 10-30 %)."""
+    ov = [overlap_3dmatch(i) for i in range(n)]
+    return {
+        "3dmatch": [i for i in range(n) if ov[i] >= 0.3],
+        "3dlomatch": [i for i in range(n) if 0.1 <= ov[i] < 0.3],
+    }

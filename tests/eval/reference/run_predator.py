@@ -17,22 +17,30 @@ p_all = []
 for i, (scene, Tg, Te) in enumerate(pairs):
     p_all.append(float("nan") if Te is None else computeTransformationErr(np.linalg.inv(Tg) @ Te, infos[i]))
 print("info_error_m2", repr(p_all))
-recalls = {}
-for scene in sorted(set(p[0] for p in pairs)):
-    idx = [i for i, p in enumerate(pairs) if p[0] == scene]
-    n = 2 * len(idx) + 2
-    gt_pairs = np.array([[2 * k, 2 * k + 2, n] for k in range(len(idx))])  # non-consecutive, as the protocol tests
-    gt = np.stack([pairs[i][1] for i in idx])
-    info = np.stack([infos[i] for i in idx])
-    # evaluate_registration uses gt_mask > 0 as "tested": its index 0 is never tested, so a dummy first pair.
-    gt_pairs = np.vstack([[0, 1, n], gt_pairs])
-    gt = np.concatenate([np.eye(4)[None], gt])
-    info = np.concatenate([np.eye(6)[None], info])
-    res_idx = [k for k, i in enumerate(idx) if pairs[i][2] is not None]  # a failure: no estimate in the log
-    result = np.stack([pairs[idx[k]][2] for k in res_idx])
-    result_pairs = gt_pairs[1:][res_idx]
-    prec, rec, flags = evaluate_registration(n, result, result_pairs, gt_pairs, gt, info)
-    recalls[scene] = rec
+
+
+def recall_per_scene(selected):
+    """evaluate_registration per scene over the selected pairs (scenes in name order)."""
+    recalls = {}
+    for scene in sorted(set(pairs[i][0] for i in selected)):
+        idx = [i for i in selected if pairs[i][0] == scene]
+        n = 2 * len(idx) + 2
+        gt_pairs = np.array([[2 * k, 2 * k + 2, n] for k in range(len(idx))])  # non-consecutive, as the protocol tests
+        gt = np.stack([pairs[i][1] for i in idx])
+        info = np.stack([infos[i] for i in idx])
+        # evaluate_registration uses gt_mask > 0 as "tested": its index 0 is never tested, so a dummy first pair.
+        gt_pairs = np.vstack([[0, 1, n], gt_pairs])
+        gt = np.concatenate([np.eye(4)[None], gt])
+        info = np.concatenate([np.eye(6)[None], info])
+        res_idx = [k for k, i in enumerate(idx) if pairs[i][2] is not None]  # a failure: no estimate in the log
+        result = np.stack([pairs[idx[k]][2] for k in res_idx])
+        result_pairs = gt_pairs[1:][res_idx]
+        prec, rec, flags = evaluate_registration(n, result, result_pairs, gt_pairs, gt, info)
+        recalls[scene] = rec
+    return recalls
+
+
+recalls = recall_per_scene(range(len(pairs)))
 print("recall per scene", recalls, "mean", float(np.mean(list(recalls.values()))))
 # The boundary: T_gt = I, the estimate 0.2 m off along x, over 40 points: p == 0.2 ** 2 exactly?
 q = fixture.correspondences(99, 40)
@@ -65,3 +73,7 @@ Te = fixture.T(fixture.rot([0.3, -0.5, 0.8], 150) @ Tg[:3, :3], Tg[:3, 3] + np.a
 print("turned", repr(computeTransformationErr(np.linalg.inv(Tg) @ Te, infos[2])))
 Te2 = fixture.T(fixture.rot([-0.3, 0.5, -0.8], 150) @ Tg[:3, :3], Tg[:3, 3] + np.array([0.1, -0.05, 0.2]))
 print("turned_back", repr(computeTransformationErr(np.linalg.inv(Tg) @ Te2, infos[2])))
+# The split by overlap (fixture.splits_3dmatch): the same recall over each split's pairs alone.
+for name, selected in fixture.splits_3dmatch(len(pairs)).items():
+    r = recall_per_scene(selected)
+    print("split", name, "pairs", len(selected), "recall per scene", r, "mean", repr(float(np.mean(list(r.values())))))

@@ -26,6 +26,7 @@ for i in range(len(pairs)):
 split = [[0, 14], [14, 24], [24, 30]]
 fmr = [v * 8 / 3 / 100 for v in fmr_wrt_inlier_ratio(data, split, distance_threshold=0.1)]
 print("fmr_tau2_0.05", repr(fmr[4]))
+print("fmr_tau2_grid", repr(fmr))
 results = {
     "w_mutual": {"inlier_ratios": [float((data[i] < 0.1).mean()) for i in range(len(pairs))]},
     "wo_mutual": {"inlier_ratios": []},
@@ -36,3 +37,12 @@ key = "w_mutual"
 inliers, fmrs = [], []
 exec(lines)  # the loop over split of evaluate_predator.py (lines 109-113)
 print("ir", repr(float(np.mean(inliers))), "fmr", repr(float(np.mean(fmrs))))
+# The split by overlap (fixture.splits_3dmatch): the same IR and FMR lines over each split's pairs,
+# its scenes the runs of consecutive pairs of one scene (the fixture's pairs are in scene order).
+for name, selected in fixture.splits_3dmatch(len(pairs)).items():
+    results["w_mutual"]["inlier_ratios"] = [float((data[i] < 0.1).mean()) for i in selected]
+    scenes = [pairs[i][0] for i in selected]
+    split = [[scenes.index(s), len(scenes) - scenes[::-1].index(s)] for s in sorted(set(scenes))]
+    inliers, fmrs = [], []
+    exec(lines)
+    print("split", name, "ir", repr(float(np.mean(inliers))), "fmr", repr(float(np.mean(fmrs))))
