@@ -23,7 +23,8 @@ set(MDREG_PYTHON_EVAL_TARGET mdreg_eval CACHE STRING "The evaluator library bind
 
 set(_core_sources src/module.cpp src/convert.cpp src/bind_dataset.cpp)
 if(TARGET ${MDREG_PYTHON_EVAL_TARGET})
-  list(APPEND _core_sources src/bind_eval.cpp src/bind_plugins.cpp src/bind_metrics.cpp src/bind_register.cpp)
+  list(APPEND _core_sources src/bind_eval.cpp src/bind_plugins.cpp src/bind_metrics.cpp src/bind_register.cpp
+       src/bind_score.cpp)
 endif()
 pybind11_add_module(_core MODULE ${_core_sources})
 target_link_libraries(_core PRIVATE mdreg_core)

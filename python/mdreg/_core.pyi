@@ -299,7 +299,9 @@ def write_results(
     plugins: Optional[List[Dict[str, Any]]] = None,
     force: bool = False,
     shared: bool = True,
+    protocols: List[str] = ...,
 ) -> None: ...
+def summarize_results(results: List[SampleResult], protocols: List[str] = ...) -> Dict[str, List[Any]]: ...
 
 # The descriptor registry (eval/include/mdreg/measures.hpp); mdreg.plugins wraps these.
 descriptor_api_version: int
@@ -341,5 +343,9 @@ class _MetricsModule:
     def inlier_ratio(self, distances_m: List[float], tau1_m: float = 0.1) -> float: ...
     def protocols(self) -> List[Dict[str, Any]]: ...
     def summarize(self, protocol: str, pairs: List[Dict[str, Any]]) -> Dict[str, float]: ...
+    # bind_score.cpp: outside estimates scored by mdreg::Score
+    def score_estimates(
+        self, scene: SceneRecord, sample: SampleRecord, estimates: List[Dict[str, Any]], random_seed: int
+    ) -> SampleResult: ...
 
 metrics: _MetricsModule

@@ -1,5 +1,5 @@
 // mdreg._core: one binding file per C++ module (bind_dataset.cpp, bind_eval.cpp, bind_plugins.cpp,
-// bind_metrics.cpp, bind_register.cpp).
+// bind_metrics.cpp, bind_register.cpp, bind_score.cpp).
 #include <pybind11/pybind11.h>
 
 #include <exception>
@@ -16,6 +16,7 @@ void DefineEval(pyb::module_& m);
 void DefinePlugins(pyb::module_& m);
 void DefineMetrics(pyb::module_& m);
 void DefineRegister(pyb::module_& m);
+void DefineScore(pyb::module_& m);  // after DefineMetrics: into mdreg._core.metrics
 #endif
 }  // namespace mdreg::py
 
@@ -45,5 +46,6 @@ PYBIND11_MODULE(_core, m) {
   mdreg::py::DefinePlugins(m);
   mdreg::py::DefineMetrics(m);
   mdreg::py::DefineRegister(m);
+  mdreg::py::DefineScore(m);
 #endif
 }

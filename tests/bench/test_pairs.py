@@ -68,18 +68,14 @@ def test_a_moving_scenes_rotation_sample_reads_as_pair_rotation(catalogue):
 
 def test_the_worker_scores_a_pair_sample_in_se3(catalogue):
     ref = cat.list_samples(catalogue, kinds=["pair"])[0]
-    est = T_GT.copy()
-    est[1, 3] += 0.02  # 2 cm off in y, rotation exact
-    result = peer_result(est, computed_rotation_deg=0.3)  # an in-plane reading must not be what is scored
-    pts = np.array([[0.0, 0.0, 1.0], [0.1, 0.2, 1.5]])
-    K = np.array([[525.0, 0, 320.0], [0, 525.0, 240.0], [0, 0, 1]])
-    r = worker.make_sample_row(ref, "o3d-FPFH-RANSAC+ICP", 1, result, 1, T_GT, pts, K)
+    result = peer_result(T_GT, computed_rotation_deg=0.3)  # an in-plane reading must not be what is scored
+    r = worker.make_sample_row(ref, "o3d-FPFH-RANSAC+ICP", 1, result, 1, {"rre_deg": 0.0, "rte_m": 0.02})
     assert r["sample_kind"] == "pair" and r["status"] == "ok"
-    assert r["rre_deg"] == pytest.approx(0.0, abs=1e-9) and r["rte_m"] == pytest.approx(0.02)
+    assert r["rre_deg"] == 0.0 and r["rte_m"] == 0.02
     assert r["view_angle_deg"] == pytest.approx(4.0) and math.isnan(r["error_deg"])
     assert report.is_six_dof(r)
     rot = cat.list_samples(catalogue)[1]
-    r = worker.make_sample_row(rot, "cv-SIFT-RANSAC", 1, dict(result, computed_rotation_deg=5.25), 1, None, None, None)
+    r = worker.make_sample_row(rot, "cv-SIFT-RANSAC", 1, dict(result, computed_rotation_deg=5.25), 1)
     assert r["sample_kind"] == "rotation" and r["error_deg"] == pytest.approx(0.25) and "rre_deg" not in r
 
 
@@ -130,7 +126,8 @@ def test_pair_report_is_a_six_dof_table_without_an_overlap_table(tmp_path, catal
     ss = report.view_summarise(rows, 1, [1])
     md = report.view_markdown(ss, [1], kind="pair")
     assert "#### pair samples (6-DoF), mocap ground truth" in md
-    assert "| **mdreg-MDv+** | 1 | 0 | 0.360 | 0.360 | 0.360 | 4.0 |" in md
+    assert "| **mdreg-MDv+** | 1 | 0 | 0.200 |" in md  # n, failures, mean best-K IR
+    assert "| **mdreg-MDv+** | 0.360 | 0.360 | 0.360 | 4.0 |" in md  # the mdreg protocol, RTE in mm
     assert report.binned_markdown(rows, 1, "overlap", report.OVERLAP_BINS, "overlap") == ""
     by_angle = report.binned_markdown(rows, 1, "view_angle_deg", report.ANGLE_BINS_DEG, "angle", kind="pair")
     assert "#### pair samples, mocap ground truth" in by_angle and "[0, 5) (n=1)" in by_angle
@@ -154,8 +151,8 @@ def test_kinds_pair_runs_peers_and_mdreg_on_the_pair_samples(tmp_path, catalogue
     def fake_worker(path, threads, out_path, scenes, rotations, methods, seed, kinds=("rotation",)):
         calls.append((scenes, rotations, tuple(kinds)))
         result = peer_result(T_GT)
-        pts = np.array([[0.0, 0.0, 1.0]])
-        rows = [worker.make_sample_row(r, "cv-SIFT-PnP-MAGSAC", threads, result, 1, T_GT, pts, None) for r in refs]
+        scores = {"rre_deg": 0.0, "rte_m": 0.0, "rmse_m": 0.0}  # as mdreg scores an exact estimate
+        rows = [worker.make_sample_row(r, "cv-SIFT-PnP-MAGSAC", threads, result, 1, scores) for r in refs]
         return {}, json.loads(json.dumps(rows)), {"wall_seconds": 1.0}
 
     monkeypatch.setattr(cli, "run_worker", fake_worker)
@@ -166,7 +163,7 @@ def test_kinds_pair_runs_peers_and_mdreg_on_the_pair_samples(tmp_path, catalogue
     assert calls == [([SCENE], None, ("pair",))]
     md = (out / "summary.md").read_text()
     assert "#### pair samples (6-DoF), mocap ground truth" in md
-    assert "| cv-SIFT-PnP-MAGSAC | 1 | 0 | 0.000 |" in md and "| **mdreg-MDv+** | 1 | 0 | 0.360 |" in md
+    assert "| cv-SIFT-PnP-MAGSAC | 0.000 |" in md and "| **mdreg-MDv+** | 0.360 |" in md
     assert "by overlap" not in md and "view samples" not in md
     assert os.path.exists(out / "pair_summary.csv") and os.path.exists(out / "error_vs_pair.png")
     assert cli.eval_kind_args(["pair"]) == ["--kind=pair"] and cli.eval_kind_args(["rotation", "view"]) == []

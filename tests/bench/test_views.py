@@ -171,39 +171,31 @@ def _T(yaw, tz):
     return T
 
 
-def test_peer_view_row_scores_the_estimate_and_keeps_a_failure_a_failure(catalogue):
+def test_peer_view_row_carries_its_scores_and_keeps_a_failure_a_failure(catalogue):
+    """make_view_row takes the errors mdreg scored (test_scoring.py scores real estimates) and the
+    sample's identity from the catalogue; a failure keeps its reason."""
     ref = cat.list_samples(catalogue, kinds=["view"])[0]
     assert ref.sample == VIEW
-    K = np.array([[525.0, 0, 320.0], [0, 525.0, 240.0], [0, 0, 1]])
-    pts = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0]])
-    T_gt = _T(30.0, 0.2)
-    est = T_gt.copy()
-    est[0, 3] += 0.01  # 1 cm off in x, rotation exact
-    result = peer_result(est, correspondences_3d2d=(pts, np.array([[320.0, 240.0], [0.0, 0.0]])))
-    r = make_view_row(ref, "cv-SIFT-PnP-MAGSAC", 1, result, 4, T_gt, pts, K)
-    assert r["sample_kind"] == "view" and r["status"] == "ok"
-    assert r["rre_deg"] == pytest.approx(0.0, abs=1e-9)
-    assert r["rte_m"] == pytest.approx(0.01) and r["rmse_m"] == pytest.approx(0.01)
+    result = peer_result(_T(30.0, 0.2))
+    scores = {"rre_deg": 0.0, "rte_m": 0.01, "rmse_m": 0.01, "ir_gt": 0.25, "bestk_fraction_px": [0.1, 0.25, 0.3, 0.4]}
+    r = make_view_row(ref, "cv-SIFT-PnP-MAGSAC", 1, result, 4, scores)
+    assert r["sample_kind"] == "view" and r["status"] == "ok" and r["modality"] == "2d"
+    assert (r["rte_m"], r["ir_gt"], r["bestk_fraction_px"]) == (0.01, 0.25, [0.1, 0.25, 0.3, 0.4])
     assert r["seconds"] == pytest.approx(2.0) and r["view_angle_deg"] == pytest.approx(30.0)
     assert r["pose"]["yaw_deg"] == 30.0 and r["pose"]["tz_m"] == 0.2
-    # T_gt projects (0, 0, 1) to u = 320 + 525 * 0.5 / 1.066 (not 320) and (0.1, 0, 1) nowhere
-    # near (0, 0): no correspondence is right
-    assert r["ir_gt"] == 0.0
     failed = make_view_row(
         ref,
         "o3d-FPFH-RANSAC",
         1,
-        dict(result, status="failed", T=None, reason="RANSAC found no model", correspondences_3d2d=None),
+        dict(result, status="failed", T=None, reason="RANSAC found no model"),
         4,
-        T_gt,
-        pts,
-        K,
+        {"rre_deg": math.nan, "ir_gt": 0.5},
     )
     assert failed["status"] == "failed" and failed["reason"] == "RANSAC found no model"
-    assert math.isnan(failed["rre_deg"]) and math.isnan(failed["ir_gt"])
-    assert failed["family"] == "open3d"
+    assert math.isnan(failed["rre_deg"]) and failed["ir_gt"] == 0.5  # its matches keep their ratio
+    assert failed["family"] == "open3d" and failed["modality"] == "3d"
     # an "ok" without a finite estimate is a failure, never a made-up motion
-    nan_T = make_view_row(ref, "cv-SIFT-PnP-MAGSAC", 1, dict(result, T=np.full((4, 4), np.nan)), 4, T_gt, pts, K)
+    nan_T = make_view_row(ref, "cv-SIFT-PnP-MAGSAC", 1, dict(result, T=np.full((4, 4), np.nan)), 4, {})
     assert nan_T["status"] == "failed" and nan_T["reason"] == "no finite 4x4 estimate"
 
 
@@ -244,15 +236,22 @@ def test_view_summary_tables_and_bins():
     ss = report.view_summarise(rows, 1, [1, 2], {1: {"s/v2.0-0.95": 3.0}})
     by = {s["method"]: s for s in ss}
     sift = by["cv-SIFT-PnP-MAGSAC"]
-    assert sift["pairs"] == 3 and sift["failures"] == 1
-    assert sift["mean_rre_deg"] == pytest.approx(1.25) and sift["rr_1deg_2cm"] == pytest.approx(1 / 3)
+    assert sift["samples"] == 3 and sift["failures"] == 1 and sift["metrics_version"] == 2
+    # every protocol's columns, as mdreg.metrics computes them over the 1-thread rows
+    assert sift["mdreg.mean_rre_all_deg"] == pytest.approx(1.25) and sift["mdreg.rr_1deg_2cm"] == pytest.approx(1 / 3)
+    assert sift["mdreg.mma_bestk_1px"] == 0.0  # 2D rows without best-K fractions: no accurate match
+    assert {k.split(".")[0] for k in sift if "." in k} == {"mdreg", "auc", "imc", "3dmatch"}
+    assert math.isnan(sift["3dmatch.rr"])  # no info_error_m2: empty, never a failure
     assert sift["median_seconds_1"] == 1.0 and sift["median_seconds_2"] == 0.5
-    assert sift["failure_reasons"] == "no model (1)"
-    assert by["mdreg-MDv+"]["rr_1deg_2cm"] == 1.0
+    assert sift["failure_reasons"] == "no model (1)" and sift["mean_ir_gt"] == 0.5
+    assert by["mdreg-MDv+"]["mdreg.rr_1deg_2cm"] == 1.0
     assert by[report.PIPELINE]["median_seconds_1"] == 3.0
     md = report.view_markdown(ss, [1, 2], "note")
-    assert "| cv-SIFT-PnP-MAGSAC | 3 | 1 | 1.250 | 1.250 | 2.000 | 30.0 | 0.333 |" in md
+    assert "| cv-SIFT-PnP-MAGSAC | 3 | 1 | 0.500 | 1.000 | 0.500 | no model (1) |" in md
     assert "| **mdreg-MDv+** | 3 | 0 |" in md and "note" in md
+    assert "#### view samples, exact ground truth, protocol mdreg (eval/METRICS.md, metrics_version 2)" in md
+    assert "| cv-SIFT-PnP-MAGSAC | 1.250 | 1.250 | 2.000 | 30.0 | 0.333 |" in md  # RTE in mm
+    assert "protocol 3dmatch: FMR over tau2" in md and "protocol 3dmatch: 3DMatch (overlap >= 0.3)" in md
     by_angle = report.binned_markdown(rows, 1, "view_angle_deg", report.ANGLE_BINS_DEG, "angle")
     assert "[0, 5) (n=1)" in by_angle and "[35, 180] (n=1)" in by_angle and "[5, 15)" not in by_angle
     assert "| cv-SIFT-PnP-MAGSAC | 0.500 / 1.00 | 2.000 / 0.00 |  / 0.00 (1 fail) |" in by_angle

@@ -246,3 +246,103 @@ def test_score_rescores_the_rows_of_version_1_results_it_merges(view_catalogue, 
         a, b = list(s["measure"]).index(m), list(s2["measure"]).index(m)
         assert s["auc.auc_10deg"][a] == pytest.approx(s2["auc.auc_10deg"][b], abs=1e-12)
         assert math.isnan(s["3dmatch.rr"][a])
+
+
+SCORED = ("rre_deg", "rte_m", "rmse_m", "superglue_error_deg", "imc_error_deg", "info_error_m2", "ir_gt")
+
+
+def _outside(e, modality):
+    """A measure's estimate given back as an outside estimate: its pose and the matches it was fitted from."""
+    est = {"measure": f"outside-{e.measure}", "modality": modality, "ok": e.ok, "reason": e.reason}
+    est["T_sample_from_a"] = np.asarray(e.T_b_from_a) if e.ok else None
+    key, (a, b) = ("match_px", e.matches_px) if modality == "2d" else ("match_m", e.matches_m)
+    est[f"{key}_a"], est[f"{key}_b"] = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return est
+
+
+def test_outside_estimates_are_scored_as_mdreg_scores_its_own(view_catalogue, core):
+    """score_estimates is mdreg::Score: SIFT's and FPFH's estimates and matches, given back as outside
+    estimates (as the peers harness gives OpenCV's and Open3D's), score to the bit as the evaluator
+    scored them, the 3dmatch ground-truth correspondences drawn from the same run seed."""
+    cat = core.NativeCatalogue(str(view_catalogue))
+    (sid,) = [s.id for s in cat.samples("milk") if s.kind == "view"]
+    scene, sample = cat.load_scene("milk"), cat.load_sample(sid)
+    options = core.EvalOptions(run_measures="SIFT,FPFH")
+    seed = int(options["run.random_seed"])
+    own = {m.measure: m for m in core.evaluate_sample(cat, sid, options).measures}
+    reg = mdreg.register_sample(str(view_catalogue), sid, measures=["SIFT", "FPFH"])
+    sift, fpfh = reg["SIFT"], reg["FPFH"]
+    assert sift.ok and fpfh.ok and len(sift.matches_px[0]) > 20 and len(fpfh.matches_m[0]) > 20
+    scored = metrics.score_estimates(scene, sample, [_outside(sift, "2d"), _outside(fpfh, "3d")], seed)
+    got = {m.measure: m for m in scored.measures}
+    for name in ("SIFT", "FPFH"):
+        for k in SCORED:
+            assert getattr(got[f"outside-{name}"], k) == getattr(own[name], k), (name, k)
+        assert got[f"outside-{name}"].details["gt_correspondences"] == own[name].details["gt_correspondences"]
+    assert got["outside-SIFT"].bestk_fraction_px == own["SIFT"].bestk_fraction_px
+    assert 0 < own["SIFT"].ir_gt < 1 and 0 < own["FPFH"].info_error_m2 < 0.04
+    # Without mutual matches there is no ir_mutual; with them, Predator's (dist < 0.1).mean().
+    assert math.isnan(got["outside-FPFH"].ir_mutual)
+    a, b = (np.asarray(x, np.float64) for x in fpfh.matches_m)
+    mutual = dict(_outside(fpfh, "3d"), mutual_m_a=a, mutual_m_b=b)
+    (m,) = metrics.score_estimates(scene, sample, [mutual], seed).measures
+    T = np.asarray(sample.T_sample_from_a)
+    d = np.linalg.norm(a.astype(np.float32).astype(np.float64) @ T[:3, :3].T + T[:3, 3] - b.astype(np.float32), axis=1)
+    assert m.ir_mutual == pytest.approx(metrics.inlier_ratio(list(d)), abs=1e-6) and m.ir_gt == own["FPFH"].ir_gt
+
+
+def test_an_outside_match_without_depth_counts_wrong_as_mdreg_counts_its_own(view_catalogue, core):
+    """A 2D match whose A pixel has no depth has no checkable error: ir_gt and the best-K fractions
+    count it wrong (the peers harness used to drop it, scoring OpenCV more kindly than mdreg)."""
+    cat = core.NativeCatalogue(str(view_catalogue))
+    (sid,) = [s.id for s in cat.samples("milk") if s.kind == "view"]
+    scene, sample = cat.load_scene("milk"), cat.load_sample(sid)
+    seed = int(core.EvalOptions()["run.random_seed"])
+    sift = mdreg.register_sample(str(view_catalogue), sid, measures=["SIFT"])["SIFT"]
+    est = _outside(sift, "2d")
+    (base,) = metrics.score_estimates(scene, sample, [est], seed).measures
+    with mdreg.Catalogue(view_catalogue) as c:
+        xyz = c.load_scene("milk").a.xyz
+    v, u = np.argwhere(~(xyz[..., 2] > 0))[0]  # a pixel of A without depth
+    n = len(est["match_px_a"])
+    holed = dict(
+        est,
+        match_px_a=np.vstack([est["match_px_a"], [[u, v]]]),
+        match_px_b=np.vstack([est["match_px_b"], [[u, v]]]),
+    )
+    (m,) = metrics.score_estimates(scene, sample, [holed], seed).measures
+    right = round(base.ir_gt * n)
+    assert 0 < right < n and m.ir_gt == pytest.approx(right / (n + 1), abs=1e-12)
+    assert m.bestk_fraction_px == pytest.approx([f * n / (n + 1) for f in base.bestk_fraction_px], abs=1e-12)
+    assert m.rre_deg == base.rre_deg  # the pose is scored alike
+
+
+def test_score_estimates_refuses_bad_estimates_naming_them(view_catalogue, core):
+    cat = core.NativeCatalogue(str(view_catalogue))
+    (sid,) = [s.id for s in cat.samples("milk") if s.kind == "view"]
+    scene, sample = cat.load_scene("milk"), cat.load_sample(sid)
+    ok = {"measure": "x", "modality": "2d", "ok": True, "T_sample_from_a": np.eye(4)}
+    with pytest.raises(mdreg.Error, match=r"estimates\[0\]: unknown key 'T'"):
+        metrics.score_estimates(scene, sample, [{"measure": "x", "T": np.eye(4)}], 1)
+    with pytest.raises(mdreg.Error, match=r"estimates\[1\]: 2 match_px_a rows against 1 match_px_b rows"):
+        metrics.score_estimates(
+            scene, sample, [ok, dict(ok, match_px_a=np.zeros((2, 2)), match_px_b=np.zeros((1, 2)))], 1
+        )
+    with pytest.raises(mdreg.Error, match=r"estimates\[0\]: ok without a finite 4 x 4"):
+        metrics.score_estimates(scene, sample, [dict(ok, T_sample_from_a=np.full((4, 4), np.nan))], 1)
+    with pytest.raises(mdreg.Error, match="mutual_m_a and mutual_m_b go together"):
+        metrics.score_estimates(scene, sample, [dict(ok, modality="3d", mutual_m_a=np.zeros((1, 3)))], 1)
+    with pytest.raises(Exception, match=r"match_m_a"):
+        metrics.score_estimates(scene, sample, [dict(ok, match_m_a=np.zeros((2, 2)), match_m_b=np.zeros((2, 2)))], 1)
+    rotation = cat.load_sample([s.id for s in cat.samples("milk") if s.kind == "rotation"][0])
+    with pytest.raises(mdreg.Error, match="is a rotation sample; only 6-DoF"):
+        metrics.score_estimates(scene, rotation, [ok], 1)
+
+
+def test_pair_record_reads_rows_strictly():
+    rec = metrics.pair_record({"status": "ok", "rre_deg": "0.5", "ir_gt": None}, "s", "2d")
+    assert rec["ok"] and rec["pose"] and rec["rre_deg"] == 0.5 and math.isnan(rec["ir_gt"])
+    assert metrics.summarize("mdreg", [rec])["rr_1deg_2cm"] == 0.0  # no rte_m: not registered
+    assert not metrics.pair_record({"ok": True, "has_pose": False}, "s", "other")["pose"]
+    with pytest.raises(mdreg.Error, match="modality '4d'"):
+        metrics.pair_record({"ok": True}, "s", "4d")

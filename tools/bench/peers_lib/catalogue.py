@@ -1,4 +1,5 @@
-"""Reads an mdreg catalogue (dataset/SCHEMA.md, versions 1 and 2) with h5py alone.
+"""Reads an mdreg catalogue (dataset/SCHEMA.md, versions 1 and 2) with h5py (and mdreg.metrics for
+the viewpoint angle).
 
 Sample kinds (schema 2, dataset/schema/catalogue.json "kinds"): only "rotation" (and every sample
 of version 1) is in-plane; "view" (a synthesised viewpoint), "pair" (a real sequence's B as
@@ -13,8 +14,9 @@ import json
 import h5py
 import numpy as np
 
+import mdreg.metrics
+
 from .kinds import KINDS, ROTATED_KINDS, is_six_dof  # noqa: F401 (is_six_dof: part of this interface)
-from .metrics import view_angle_deg
 
 SCHEMA = "mdreg.catalogue"
 READ_VERSIONS = (1, 2)
@@ -23,6 +25,16 @@ POSE_ATTRS = ("yaw_deg", "pitch_deg", "roll_deg", "tx_m", "ty_m", "tz_m")
 
 class CatalogueError(Exception):
     pass
+
+
+def view_angle_deg(T):
+    """The viewpoint angle of a sample: the geodesic angle of T_sample_from_a's rotation
+    (mdreg.metrics.rotation_error_deg against the identity). ValueError for a non-finite or
+    non-4x4 T."""
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError("not a finite 4x4 transform")
+    return mdreg.metrics.rotation_error_deg(T[:3, :3], np.eye(3))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,7 +18,9 @@ import subprocess
 import sys
 import time
 
-from . import build, catalogue as cat, mdreg_results, metrics, report
+import mdreg.metrics as metrics
+
+from . import build, catalogue as cat, mdreg_results, report
 from .kinds import ROTATED_KINDS, is_six_dof
 from .angles import angle_from_h_deg, angle_from_t_deg, signed_error_deg
 
@@ -548,8 +550,9 @@ def main(argv=None):
         k_summaries = report.view_summarise(k_rows, error_threads, thread_list, per_sample)
         vnote = (
             f"{n_kind} {kind} samples, metrics from the {error_threads}-thread run "
-            f"(eval/METRICS.md, metrics_version {metrics.METRICS_VERSION}; pairs averaged, "
-            "failures count as wrong in every recall and in the mAA; RTE in mm). "
+            f"(eval/METRICS.md, metrics_version {metrics.version}: every protocol of mdreg.metrics, "
+            "peers and mdreg scored by mdreg's own code, mdreg.metrics.score_estimates for the peers, "
+            "on the matches each fitted its pose from; lengths in mm). "
             f"{mline}."
         )
         tables += ("\n" if tables else "") + report.view_markdown(k_summaries, thread_list, vnote, kind)

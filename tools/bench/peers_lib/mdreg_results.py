@@ -1,5 +1,7 @@
 """mdreg's side: runs build/bin/mdreg-eval and reads its results.csv (eval/RESULTS.md, version 1)
 into the benchmark's rows, with the error recomputed by the one definition used for every method.
+The 2D measures' best-K match fractions (the mdreg protocol's mma_bestk columns) come from the
+results.h5 beside it.
 
 6-DoF samples (every kind but rotation: view, pair, pair_rotation) are scored by the per-row
 metric columns of eval/METRICS.md (POSE_COLUMNS), which mdreg-eval computes itself; a results.csv
@@ -32,6 +34,8 @@ REQUIRED_COLUMNS = (
 )
 POSE_COLUMNS = ("rre_deg", "rte_m", "rmse_m")  # needed for 6-DoF rows (METRICS.md, per pair)
 OPTIONAL_COLUMNS = ("ir_gt", "kind", "overlap", "view_angle_deg")
+# metrics_version 2's per-row errors of the protocols (eval/METRICS.md); NaN when the file has none
+PROTOCOL_COLUMNS = ("superglue_error_deg", "imc_error_deg", "info_error_m2", "ir_mutual")
 PREFIX = "mdreg-"
 OUTSIDE_PREFIX = "outside-"  # methods scored by `mdreg score` (measure ids from 1000): not mdreg's
 FIRST_OUTSIDE_ID = 1000
@@ -157,8 +161,43 @@ def read_results(csv_path, samples, threads, notes=None):
             f"{len(skipped_views)} 6-DoF sample(s) are left out (an mdreg-eval that writes "
             "the per-row metrics of eval/METRICS.md gives them)"
         )
+    bestk = bestk_fractions(os.path.join(os.path.dirname(csv_path), "results.h5"))
+    for row in rows:
+        if is_six_dof(row["sample_kind"]):
+            row["bestk_fraction_px"] = bestk.get((row["scene"], row["sample"], row["details"]["measure_id"]), [])
     missing = sorted(set(by_id) - seen - skipped_views)
     return rows, missing, per_sample
+
+
+BESTK_THRESHOLDS_PX = ("1", "3", "5", "10")  # details_json gt_match_fraction_px (eval/METRICS.md)
+
+
+def bestk_fractions(results_h5):
+    """{(scene, sample, measure_id): [fraction of the best-K matches within 1, 3, 5, 10 px]} of the
+    2D measures of a results.h5 (the mdreg protocol's mma_bestk columns; results.csv does not carry
+    them); empty without the file."""
+    if not os.path.exists(results_h5):
+        return {}
+    import json
+
+    import h5py
+
+    out = {}
+    with h5py.File(results_h5, "r") as f:
+        if "rows/details_json" not in f:
+            return {}
+        cols = [f[f"rows/{c}"][()] for c in ("scene", "sample", "measure_id", "details_json")]
+        if len({len(c) for c in cols}) != 1:
+            raise ResultsError(f"{results_h5}: /rows datasets of different lengths")
+        text = lambda v: v.decode() if isinstance(v, bytes) else str(v)  # noqa: E731
+        for scene, sample, mid, details in zip(*cols):
+            try:
+                fractions = json.loads(text(details)).get("gt_match_fraction_px")
+            except json.JSONDecodeError as e:
+                raise ResultsError(f"{results_h5}: /rows/details_json is not JSON ({e})") from None
+            if isinstance(fractions, dict):
+                out[(text(scene), text(sample), int(mid))] = [float(fractions.get(t, 0.0)) for t in BESTK_THRESHOLDS_PX]
+    return out
 
 
 def _rotation_fields(rec, ref, where):
@@ -214,6 +253,7 @@ def _view_fields(rec, ref, where):
         "rte_m": rte if ok else nan,
         "rmse_m": rmse if ok else nan,
         "ir_gt": _float(rec.get("ir_gt", "")),
+        **{c: _float(rec.get(c, "")) for c in PROTOCOL_COLUMNS},
     }
 
 

@@ -74,7 +74,13 @@ class Open3dPeer:
         self.options.check()
         self.model = _prepare(xyz_a, self.options)
 
-    def run(self, xyz):
+    def run(self, xyz, matches=False):
+        """Both methods on one sample. matches: also the FPFH matches, for scoring (untimed):
+        match_m, the correspondences RANSAC is given (Open3D's correspondences_from_features with the
+        mutual filter, as registration_ransac_based_on_feature_matching forms them: mutual nearest
+        neighbours, or every nearest neighbour when fewer than its 10 % are mutual), and mutual_m,
+        every mutual nearest neighbour (consistency ratio 0: never the fallback), as (A's, the
+        sample's) positions of the downsampled points."""
         o = self.options
         sample = _prepare(xyz, o)
         dist = o.voxel_m * o.ransac_distance_voxels
@@ -107,7 +113,7 @@ class Open3dPeer:
         out[METHODS[0]] = self._row(ok, "RANSAC found no model", ransac, sample.time + ransac_t, base)
         if not ok:
             out[METHODS[1]] = self._row(False, "RANSAC found no model", ransac, sample.time + ransac_t, base)
-            return out
+            return self._with_matches(out, sample) if matches else out
         watch = Stopwatch()
         icp = reg.registration_icp(
             self.model.cloud,
@@ -126,6 +132,20 @@ class Open3dPeer:
             sample.time + ransac_t + icp_t,
             dict(base, icp_seconds=icp_t.wall_s, icp_iterations_max=self.options.icp_max_iterations),
         )
+        return self._with_matches(out, sample) if matches else out
+
+    def _with_matches(self, out, sample):
+        a = np.asarray(self.model.cloud.points)
+        b = np.asarray(sample.cloud.points)
+
+        def positions(pairs):
+            ij = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+            return a[ij[:, 0]], b[ij[:, 1]]
+
+        given = positions(reg.correspondences_from_features(self.model.fpfh, sample.fpfh, True))
+        mutual = positions(reg.correspondences_from_features(self.model.fpfh, sample.fpfh, True, 0.0))
+        for m in METHODS:  # ICP refines RANSAC's pose: both rows were fitted from the same matches
+            out[m] = dict(out[m], match_m=given, mutual_m=mutual)
         return out
 
     def _row(self, ok, reason, result, lap, details):

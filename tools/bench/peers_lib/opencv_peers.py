@@ -186,8 +186,8 @@ class OpenCvPeer:
 
     def run_view(self, rgb, image_mask):
         """View samples: the 6-DoF pose by PnP. Returns {method: dict(status, reason, T (4 x 4 or
-        None), time, model_time, details, correspondences_3d2d (object points, image points: the
-        lifted matches given to PnP, for ir_gt))}."""
+        None), time, model_time, details, match_px (A's and the sample's pixels of every best-K
+        match, those without depth included, for scoring))}."""
         if self.lifted is None:
             raise ValueError("run_view needs the OpenCvPeer made with xyz_a and K")
         o = self.options
@@ -195,7 +195,9 @@ class OpenCvPeer:
         for d, sample, model, matches, match_t in self._matched(rgb, image_mask):
             watch = Stopwatch()
             obj = np.array([self.lifted[d][m.queryIdx] for m in matches], np.float64).reshape(-1, 3)
+            px_a = np.array([model.points[m.queryIdx] for m in matches], np.float64).reshape(-1, 2)
             img = np.array([sample.points[m.trainIdx] for m in matches], np.float64).reshape(-1, 2)
+            all_img = img
             keep = np.all(np.isfinite(obj), axis=1)
             obj, img = obj[keep], img[keep]
             details = {
@@ -237,6 +239,8 @@ class OpenCvPeer:
                 "time": match_t + est_t,
                 "model_time": model.time,
                 "details": details,
-                "correspondences_3d2d": (obj, img),
+                # every best-K match, with depth or not, for scoring (ir_gt counts one without
+                # depth wrong, as mdreg counts its own)
+                "match_px": (px_a, all_img),
             }
         return out

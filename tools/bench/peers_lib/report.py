@@ -1,5 +1,6 @@
-"""Summaries, tables, CSV files and the plot of a benchmark run. Needs numpy (and matplotlib for
-the plot only)."""
+"""Summaries, tables, CSV files and the plot of a benchmark run. Needs numpy and mdreg (python/, with
+its native module: 6-DoF rows are summarised by mdreg.metrics, the protocols of eval/METRICS.md),
+and matplotlib for the plots only."""
 
 import csv
 import json
@@ -7,8 +8,10 @@ import math
 
 import numpy as np
 
+import mdreg.metrics as metrics
+from mdreg.results import MEASURES_2D, MEASURES_3D
+
 from . import kinds as sample_kinds
-from . import metrics
 
 GROSS_DEG = 5.0  # an estimate off by more than this found the wrong motion
 HEADLINE = "mdreg-MDv+"  # the ratios are mdreg's headline measure against each peer
@@ -36,10 +39,9 @@ ROW_COLUMNS = (
     "sample_kind",
     "overlap",
     "view_angle_deg",
-    "rre_deg",
-    "rte_m",
-    "rmse_m",
-    "ir_gt",
+    "modality",
+    *metrics.PAIR_NUMBER_FIELDS[1:],
+    "bestk_fraction_px",
 )
 
 
@@ -260,16 +262,41 @@ def is_six_dof(row):
     return sample_kinds.is_six_dof(row.get("sample_kind", "rotation"))
 
 
-VIEW_METRICS = (
-    "mean_rre_deg",
-    "median_rre_deg",
-    "max_rre_deg",
-    "mean_rte_m",
-    "rr_1deg_2cm",
-    "rr_15deg_30cm",
-    "rr_rmse_20cm",
-    "maa_rot_10deg",
-)
+def row_modality(row):
+    """The modality of a row's matches, as mdreg's protocols see it: the row's own (peers), else by
+    method (OpenCV 2D, Open3D 3D, mdreg's measures by their kind; MDv, MDv+, plugins and outside
+    methods 'other')."""
+    if row.get("modality") in metrics.MODALITIES:
+        return row["modality"]
+    m = row["method"]
+    name = m[len("mdreg-") :] if m.startswith("mdreg-") else None
+    if m.startswith("cv-") or name in MEASURES_2D:
+        return "2d"
+    if m.startswith("o3d-") or name in MEASURES_3D:
+        return "3d"
+    return "other"
+
+
+def pair_records(rows):
+    """The rows as mdreg.metrics PairRecord dicts (one scene per catalogue scene)."""
+    return [metrics.pair_record(r, r["scene"], row_modality(r)) for r in rows]
+
+
+def protocol_names():
+    return [p["name"] for p in metrics.protocols()]
+
+
+def protocol_summary(rows):
+    """{'<protocol>.<column>': value} of every protocol of mdreg.metrics over one group of 6-DoF rows
+    (one sample kind, gt kind and method): the same code as mdreg-eval's summary.csv."""
+    pairs = pair_records(rows)
+    out = {}
+    for name in protocol_names():
+        for column, value in metrics.summarize(name, pairs).items():
+            out[f"{name}.{column}"] = value
+    return out
+
+
 ANGLE_BINS_DEG = (0.0, 5.0, 15.0, 25.0, 35.0, 180.0)  # viewpoint angle (geodesic, of T_gt); edges
 # fall between the grid's angles (0, 10, 14.1, 20, 22.3, 28.2, 30, 31.6, 35.9, 42.2 deg)
 OVERLAP_BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 1.0)  # the last bin includes 1
@@ -300,8 +327,16 @@ def view_summarise(rows, error_threads, time_threads, pipeline_seconds=None):
         for m in method_order((r["method"] for r in gt_rows), measure_ids(gt_rows)):
             m_rows = [r for r in gt_rows if r["method"] == m]
             err_rows = [r for r in m_rows if r["threads"] == error_threads]
-            s = {"gt": gt, "method": m, "family": m_rows[0]["family"], "samples": len(err_rows)}
-            s.update(metrics.pose_summary(err_rows))
+            s = {
+                "gt": gt,
+                "method": m,
+                "family": m_rows[0]["family"],
+                "modality": row_modality(m_rows[0]),
+                "samples": len(err_rows),
+                "failures": sum(r["status"] != "ok" for r in err_rows),
+                "metrics_version": metrics.version,
+            }
+            s.update(protocol_summary(err_rows))
             ir = _finite([r.get("ir_gt") for r in err_rows])
             s["mean_ir_gt"] = float(np.mean(ir)) if ir else math.nan
             for t in time_threads:
@@ -328,60 +363,77 @@ def _fmt_mm(v):
     return "" if v is None or not math.isfinite(v) else f"{v * 1000:.1f}"
 
 
+# The 3dmatch columns shown in their own tables (summary.csv has every column).
+FMR_GRID_PREFIX = "fmr_tau2_"
+SPLIT_PREFIXES = ("3dmatch_", "3dlomatch_")
+
+
+def _protocol_tables(name):
+    """[(title, columns)] of one protocol's markdown tables: its headline columns, and for 3dmatch
+    also the FMR over tau2 and the split by overlap."""
+    (p,) = [p for p in metrics.protocols() if p["name"] == name]
+    cols = p["columns"]
+    grid = [c for c in cols if c.startswith(FMR_GRID_PREFIX)]
+    split = [c for c in cols if c.startswith(SPLIT_PREFIXES)]
+    head = [c for c in cols if c not in grid and c not in split]
+    out = [(f"protocol {name}", head)]
+    if grid:
+        out.append((f"protocol {name}: FMR over tau2 (IR > tau2, tau1 = 0.1 m)", grid))
+    if split:
+        out.append((f"protocol {name}: 3DMatch (overlap >= 0.3) and 3DLoMatch (0.1-0.3) splits", split))
+    return out
+
+
+def _metric_cell(column, v):
+    if column.endswith("_pairs"):
+        return "" if v is None or not math.isfinite(v) else f"{v:.0f}"
+    return _fmt_mm(v) if column.endswith("_m") else _fmt(v)
+
+
+def _metric_header(column):
+    return column[:-2] + "_mm" if column.endswith("_m") else column
+
+
 def view_markdown(summaries, time_threads, note=None, kind="view"):
-    """One table per gt kind of the 6-DoF summaries of one sample kind (RRE deg, RTE mm, recalls,
-    seconds, failures)."""
-    cols = (
-        [
-            "method",
-            "n",
-            "fail",
-            "mean RRE",
-            "median RRE",
-            "max RRE",
-            "mean RTE (mm)",
-            "RR 1deg/2cm",
-            "RR 15deg/30cm",
-            "RR RMSE<20cm",
-            "mAA rot 10deg",
-            "mean IR gt",
-        ]
-        + [f"med s ({t} thr)" for t in time_threads]
-        + ["failures"]
-    )
+    """The 6-DoF summaries of one sample kind, per gt kind: a table of failures, best-K IR and
+    seconds, then one table per protocol of mdreg.metrics with its columns (lengths in mm)."""
+    base = ["method", "n", "fail", "mean IR gt (best-K)"] + [f"med s ({t} thr)" for t in time_threads] + ["failures"]
     parts = []
     for gt in GT_KINDS:
         ss = [s for s in summaries if s["gt"] == gt]
         if not ss:
             continue
         lines = [
-            f"#### {kind} samples (6-DoF), {gt} ground truth: RRE (deg), RTE, registration "
-            "recall and rotation mAA (eval/METRICS.md), seconds per sample",
+            f"#### {kind} samples (6-DoF), {gt} ground truth: failures, seconds per sample",
             "",
-            "| " + " | ".join(cols) + " |",
-            "|" + "---|" * len(cols),
+            "| " + " | ".join(base) + " |",
+            "|" + "---|" * len(base),
         ]
         for s in ss:
             name = f"**{s['method']}**" if s["method"] in HIGHLIGHT else s["method"]
             vals = [name, _fmt(s.get("samples"))]
-            if s["method"] == PIPELINE:
-                vals += [""] * 10
-            else:
-                vals += [
-                    _fmt(s["failures"]),
-                    _fmt(s["mean_rre_deg"]),
-                    _fmt(s["median_rre_deg"]),
-                    _fmt(s["max_rre_deg"]),
-                    _fmt_mm(s["mean_rte_m"]),
-                    _fmt(s["rr_1deg_2cm"]),
-                    _fmt(s["rr_15deg_30cm"]),
-                    _fmt(s["rr_rmse_20cm"]),
-                    _fmt(s["maa_rot_10deg"]),
-                    _fmt(s["mean_ir_gt"]),
-                ]
+            vals += ["", ""] if s["method"] == PIPELINE else [_fmt(s["failures"]), _fmt(s["mean_ir_gt"])]
             vals += [_fmt(s.get(f"median_seconds_{t}")) for t in time_threads]
             vals.append(s.get("failure_reasons", ""))
             lines.append("| " + " | ".join(vals) + " |")
+        scored = [s for s in ss if s["method"] != PIPELINE]
+        for protocol in protocol_names():
+            for title, cols in _protocol_tables(protocol):
+                counts = [s.get(f"{protocol}.{c}") for s in scored for c in cols if c.endswith("_pairs")]
+                if counts and not any(v and math.isfinite(v) for v in counts):
+                    continue  # a split table without a pair in any split (pair samples have no overlap)
+                lines += [
+                    "",
+                    f"#### {kind} samples, {gt} ground truth, {title} (eval/METRICS.md, metrics_version "
+                    f"{metrics.version})",
+                    "",
+                    "| method | " + " | ".join(_metric_header(c) for c in cols) + " |",
+                    "|---|" + "---|" * len(cols),
+                ]
+                for s in scored:
+                    name = f"**{s['method']}**" if s["method"] in HIGHLIGHT else s["method"]
+                    cells = [_metric_cell(c, s.get(f"{protocol}.{c}")) for c in cols]
+                    lines.append(f"| {name} | " + " | ".join(cells) + " |")
         if note:
             lines += ["", note]
         parts.append("\n".join(lines))
@@ -392,8 +444,20 @@ def _bin_label(lo, hi, last, fmt):
     return f"[{fmt(lo)}, {fmt(hi)}{']' if last else ')'}"
 
 
+def bin_summary(rows):
+    """pairs, failures, and the mdreg protocol's median RRE (over every estimate) and rr_1deg_2cm
+    (mdreg.metrics) of a bin's rows."""
+    m = metrics.summarize("mdreg", pair_records(rows))
+    return {
+        "pairs": len(rows),
+        "failures": sum(r["status"] != "ok" for r in rows),
+        "median_rre_deg": m["median_rre_all_deg"],
+        "rr_1deg_2cm": m["rr_1deg_2cm"],
+    }
+
+
 def binned(rows, threads, key, edges):
-    """{(gt, method): [(bin label, pose_summary of the rows in the bin)]}: rows of one run binned by
+    """{(gt, method): [(bin index, bin_summary of the rows in the bin)]}: rows of one run binned by
     row[key] (lo <= x < hi; the last bin includes its upper edge)."""
     out = {}
     sel = [r for r in rows if is_six_dof(r) and r["threads"] == threads]
@@ -405,7 +469,7 @@ def binned(rows, threads, key, edges):
             for i in range(len(edges) - 1):
                 lo, hi, last = edges[i], edges[i + 1], i == len(edges) - 2
                 b = [r for r in m_rows if lo <= r[key] < hi or (last and r[key] == hi)]
-                cells.append((i, metrics.pose_summary(b)))
+                cells.append((i, bin_summary(b)))
             out[(gt, m)] = cells
     return out
 
@@ -485,12 +549,20 @@ def plot_view(path, rows, threads, title, dpi=90):
     return True
 
 
+JSON_COLUMNS = ("details", "bestk_fraction_px")
+
+
 def write_rows_csv(path, rows):
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(ROW_COLUMNS)
         for r in rows:
-            w.writerow([json.dumps(r.get(c, {})) if c == "details" else _csv_value(r.get(c)) for c in ROW_COLUMNS])
+            w.writerow(
+                [
+                    json.dumps(r.get(c, {} if c == "details" else [])) if c in JSON_COLUMNS else _csv_value(r.get(c))
+                    for c in ROW_COLUMNS
+                ]
+            )
 
 
 def _csv_value(v):

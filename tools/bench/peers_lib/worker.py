@@ -5,6 +5,10 @@ count is pinned before OpenCV and Open3D are imported (OMP_NUM_THREADS and frien
 cv2.setNumThreads and open3d.utility.set_max_threads (Open3D 0.20 ignores OMP_NUM_THREADS).
 Writes JSON lines: one {"kind": "info"} line, one {"kind": "row"} per sample and method (flushed
 as it goes, so a long run shows progress and keeps what it did), one {"kind": "end"} line.
+
+A 6-DoF sample's estimates are scored by mdreg.metrics.score_estimates: mdreg's own scoring code
+(mdreg/score.hpp), on the matches each peer fitted its pose from, with the 3dmatch ground-truth
+correspondences drawn as mdreg-eval draws them (its run.random_seed, --gt-seed).
 """
 
 import argparse
@@ -17,8 +21,9 @@ import time
 
 import numpy as np
 
+import mdreg.metrics as metrics
+
 from . import catalogue as cat
-from . import metrics
 from .angles import signed_error_deg
 
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TBB_NUM_THREADS")
@@ -76,18 +81,55 @@ def make_row(ref, method, threads, result, scene_samples):
     }
 
 
-def make_view_row(ref, method, threads, result, scene_samples, T_gt, points_a, K):
-    """A 6-DoF sample's row (any kind but rotation: view, pair, pair_rotation): the metrics of
-    eval/METRICS.md of the estimate result["T"] against T_gt; a failure keeps its reason and has
-    no metric (NaN), never a made-up motion."""
-    lap, model = result["time"], result["model_time"]
+def estimate_ok(result):
+    """A peer's result has an estimate: status ok and a finite 4 x 4 T (never a made-up motion)."""
     T = result.get("T")
-    ok = result["status"] == "ok" and T is not None and np.shape(T) == (4, 4) and bool(np.all(np.isfinite(T)))
+    return result["status"] == "ok" and T is not None and np.shape(T) == (4, 4) and bool(np.all(np.isfinite(T)))
+
+
+def modality_of(method):
+    """The modality of a peer's matches: OpenCV's are 2D keypoints, Open3D's 3D points."""
+    return "2d" if method.startswith("cv-") else "3d"
+
+
+def estimate_for_scoring(method, result):
+    """The dict mdreg.metrics.score_estimates takes for a peer's 6-DoF result: its pose and the
+    matches it was fitted from (OpenCV: every best-K match, with or without depth, as pixels;
+    Open3D: the FPFH correspondences its RANSAC was given, and every mutual match)."""
+    ok = estimate_ok(result)
+    est = {
+        "measure": method,
+        "modality": modality_of(method),
+        "ok": ok,
+        "reason": "" if ok else (result["reason"] or "no finite 4x4 estimate"),
+        "T_sample_from_a": np.asarray(result["T"], dtype=np.float64) if ok else None,
+    }
+    for key in ("match_px", "match_m", "mutual_m"):
+        pair = result.get(key)
+        if pair is not None:
+            est[f"{key}_a"], est[f"{key}_b"] = (np.asarray(x, dtype=np.float64) for x in pair)
+    return est
+
+
+SCORE_FIELDS = metrics.PAIR_NUMBER_FIELDS[1:]  # all but overlap (the sample's, from the catalogue)
+
+
+def scores_of(measure_result):
+    """The per-pair errors of one scored estimate (a mdreg MeasureResult), as a row's fields."""
+    out = {k: float(getattr(measure_result, k)) for k in SCORE_FIELDS}
+    out["bestk_fraction_px"] = [float(v) for v in measure_result.bestk_fraction_px]
+    return out
+
+
+def make_view_row(ref, method, threads, result, scene_samples, scores):
+    """A 6-DoF sample's row (any kind but rotation: view, pair, pair_rotation): the per-pair errors
+    of eval/METRICS.md (scores: scores_of the estimate scored by mdreg.metrics.score_estimates); a
+    failure keeps its reason and has no error (NaN), never a made-up motion."""
+    lap, model = result["time"], result["model_time"]
+    ok = estimate_ok(result)
     nan = float("nan")
     reason = "" if ok else (result["reason"] or "no finite 4x4 estimate")
-    corr = result.get("correspondences_3d2d")
-    ir = metrics.ir_gt_2d(corr[0], corr[1], T_gt, K) if corr is not None else nan
-    return {
+    row = {
         "kind": "row",
         "sample_kind": ref.kind,
         "scene": ref.scene,
@@ -100,29 +142,35 @@ def make_view_row(ref, method, threads, result, scene_samples, T_gt, points_a, K
         "pose": dict(zip(cat.POSE_ATTRS, ref.pose)),
         "method": method,
         "family": _family(method),
+        "modality": modality_of(method),
         "threads": threads,
         "status": "ok" if ok else "failed",
         "reason": reason,
         "computed_rotation_deg": nan,
         "error_deg": nan,
         "abs_error_deg": nan,
-        "rre_deg": metrics.rre_deg(T, T_gt) if ok else nan,
-        "rte_m": metrics.rte_m(T, T_gt) if ok else nan,
-        "rmse_m": metrics.rmse_m(points_a, T, T_gt) if ok else nan,
-        "ir_gt": ir,
         "seconds": lap.wall_s + model.wall_s / scene_samples,
         "cpu_seconds": lap.cpu_s + model.cpu_s / scene_samples,
         "sample_seconds": lap.wall_s,
         "model_seconds": model.wall_s,
         "details": result["details"],
     }
+    row.update(scores)  # a failure has no pose error (NaN); its matches keep their ratios, as mdreg's
+    return row
 
 
-def make_sample_row(ref, method, threads, result, scene_samples, T_gt, points_a, K):
-    """The row of any sample: scored in SE(3) for a 6-DoF kind (make_view_row), by the in-plane
-    angle for a rotation sample (make_row; T_gt, points_a and K unused)."""
+def score_sample(native_scene, native_sample, methods, results, gt_seed):
+    """{method: scores_of(...)} of the peers' estimates on one 6-DoF sample, scored by mdreg."""
+    estimates = [estimate_for_scoring(m, results[m]) for m in methods]
+    scored = metrics.score_estimates(native_scene, native_sample, estimates, gt_seed)
+    return {m: scores_of(r) for m, r in zip(methods, scored.measures)}
+
+
+def make_sample_row(ref, method, threads, result, scene_samples, scores=None):
+    """The row of any sample: scored in SE(3) for a 6-DoF kind (make_view_row, with the scores of
+    score_sample), by the in-plane angle for a rotation sample (make_row; scores unused)."""
     if cat.is_six_dof(ref.kind):
-        return make_view_row(ref, method, threads, result, scene_samples, T_gt, points_a, K)
+        return make_view_row(ref, method, threads, result, scene_samples, scores)
     return make_row(ref, method, threads, result, scene_samples)
 
 
@@ -144,6 +192,7 @@ def run(
     random_seed=1,
     progress=True,
     kinds=("rotation",),
+    gt_seed=None,
 ):
     pin_thread_env(os.environ, threads)
     import cv2  # noqa: E402 (after the thread environment is pinned)
@@ -160,6 +209,8 @@ def run(
     methods_for = {False: [m for m in chosen if m in rot_methods], True: [m for m in chosen if m in six_dof_methods]}
     want_cv = any(m.startswith("cv-") for m in chosen)
     want_o3d = any(m.startswith("o3d-") for m in chosen)
+    gt_seed = default_gt_seed() if gt_seed is None else gt_seed
+    native = mdreg_core().NativeCatalogue(catalogue_path)
     refs = cat.list_samples(catalogue_path, scenes, rotations, kinds)
     if not refs:
         raise ValueError(f"{catalogue_path}: no samples selected")
@@ -182,6 +233,8 @@ def run(
             "methods": chosen,
             "samples": len(refs),
             "random_seed": random_seed,
+            "gt_seed": gt_seed,
+            "metrics_version": metrics.version,
             "opencv_options": vars(opencv_peers.OpenCvOptions(random_seed=random_seed)),
             "open3d_options": vars(open3d_peers.Open3dOptions(random_seed=random_seed)),
         }
@@ -190,7 +243,7 @@ def run(
         for scene_name, scene_refs in by_scene.items():
             scene = cat.load_scene(catalogue_path, scene_name)
             six_dof = any(cat.is_six_dof(r.kind) for r in scene_refs)
-            points_a = cat.valid_points(scene.xyz_a) if six_dof else None
+            native_scene = native.load_scene(scene_name) if six_dof else None
             cv_peer = (
                 opencv_peers.OpenCvPeer(
                     scene.rgb_a,
@@ -217,11 +270,14 @@ def run(
                         else cv_peer.run(sample.rgb, sample.image_mask)
                     )
                 if o3d_peer is not None:
-                    results.update(o3d_peer.run(sample.xyz))
+                    results.update(o3d_peer.run(sample.xyz, matches=pose))
+                scores = (
+                    score_sample(native_scene, native.load_sample(ref.sample_id), methods_for[pose], results, gt_seed)
+                    if pose
+                    else {}
+                )
                 for m in methods_for[pose]:
-                    row = make_sample_row(
-                        ref, m, threads, results[m], len(scene_refs), sample.T_sample_from_a, points_a, scene.K
-                    )
+                    row = make_sample_row(ref, m, threads, results[m], len(scene_refs), scores.get(m))
                     out.write(json.dumps(row) + "\n")
                 out.flush()
                 done += 1
@@ -240,6 +296,18 @@ def run(
         print(file=sys.stderr)
 
 
+def mdreg_core():
+    """mdreg's native module (python/ on PYTHONPATH, built: tools/setup.sh)."""
+    from mdreg import _core
+
+    return _core
+
+
+def default_gt_seed():
+    """mdreg-eval's default run.random_seed: the seed of its 3dmatch ground-truth correspondences."""
+    return int(mdreg_core().EvalOptions()["run.random_seed"])
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="peers_lib.worker", description=__doc__)
     p.add_argument("--catalogue", required=True)
@@ -250,6 +318,12 @@ def main(argv=None):
     p.add_argument("--methods", default="", help="comma list of names or prefixes (default: all)")
     p.add_argument("--kinds", default="rotation", help="sample kinds, comma list (catalogue.KINDS)")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--gt-seed",
+        type=int,
+        default=None,
+        help="run.random_seed of the mdreg-eval run compared (default: its default)",
+    )
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
     if a.threads < 1:
@@ -266,6 +340,7 @@ def main(argv=None):
         a.seed,
         progress=not a.quiet,
         kinds=split(a.kinds) or ("rotation",),
+        gt_seed=a.gt_seed,
     )
     return 0
 
