@@ -136,7 +136,7 @@ class Results:
             self.rows = read_csv(path, ROW_COLUMNS)
             summary = os.path.join(os.path.dirname(path), "summary.csv")
             self.summary = with_v2_names(
-                read_csv(summary, SUMMARY_COLUMNS) if os.path.exists(summary) else summarize(self.rows)
+                read_csv(summary, SUMMARY_COLUMNS) if os.path.exists(summary) else summary_of_rows(self)
             )
         else:
             self._read_h5(path)
@@ -210,9 +210,11 @@ class Results:
                 self.details = [self._json(_text(t), f"/rows/details_json[{i}]") for i, t in enumerate(texts)]
             else:
                 self.details = [{} for _ in range(n)]
-            self.summary = with_v2_names(
-                self._read_group(f, "summary", SUMMARY_COLUMNS) if "summary" in f else summarize(self.rows)
-            )
+            has_summary = "summary" in f
+            if has_summary:
+                self.summary = with_v2_names(self._read_group(f, "summary", SUMMARY_COLUMNS))
+        if not has_summary:  # the file is closed: the rows are summarised by mdreg-eval's own code
+            self.summary = with_v2_names(summary_of_rows(self))
 
     def _read_group(self, f: h5py.File, group: str, columns: Sequence) -> Dict[str, np.ndarray]:
         if group not in f:
@@ -318,47 +320,40 @@ def read_csv(path: str, columns: Sequence) -> Dict[str, np.ndarray]:
     return out
 
 
-def summarize(rows: Mapping[str, np.ndarray]) -> Dict[str, np.ndarray]:
-    """summary.csv's rows (for a results.csv without its summary.csv): as the C++ Summarize does."""
-    out: Dict[str, List[Any]] = {name: [] for name, _ in SUMMARY_COLUMNS}
-    # Rows with a sample kind (results with the 6-DoF metrics) are grouped by it too, never pooled.
-    kinds = rows["kind"] if "kind" in rows else np.full(len(rows["gt"]), "", dtype=object)
-    if "kind" in rows:
-        out["kind"] = []
-    for kind in sorted(set(kinds)):  # the C++ Summarize order: kind, gt, then measure id
-        of_kind = kinds == kind
-        for gt in sorted(set(rows["gt"][of_kind])):
-            in_gt = of_kind & (rows["gt"] == gt)
-            for mid in sorted(set(int(i) for i in rows["measure_id"][in_gt])):
-                sel = in_gt & (rows["measure_id"] == mid)
-                _summary_row(out, rows, sel, kind if "kind" in rows else None, gt, mid)
-    columns = {name: _column_array(out[name], kind) for name, kind in SUMMARY_COLUMNS}
-    if "kind" in out:
-        columns["kind"] = _column_array(out["kind"], str)
-    return columns
+class _Estimates:
+    """What ``score.results_to_json`` reads of Results, with NaN matrices and empty details where the
+    file has none (a results.csv)."""
+
+    def __init__(self, r: "Results"):
+        n = len(r)
+        self.path, self.rows = r.path, r.rows
+        self.T_sample_from_a = r.T_sample_from_a if r.T_sample_from_a is not None else np.full((n, 4, 4), np.nan)
+        self.H_sample_from_a = r.H_sample_from_a if r.H_sample_from_a is not None else np.full((n, 3, 3), np.nan)
+        self.details = r.details if len(r.details) == n else [{} for _ in range(n)]
+
+    def __len__(self) -> int:
+        return len(self.rows["measure"])
 
 
-def _summary_row(out: Dict[str, List[Any]], rows: Mapping[str, np.ndarray], sel: np.ndarray, kind, gt, mid) -> None:
-    """One summary row (a group of rows: sample kind, ground-truth kind, measure id) appended to out."""
-    ok = sel & (rows["status"] == "ok")
-    err = rows["abs_error_deg"][ok]
-    err = err[np.isfinite(err)]
-    rates = rows["inlier_rate"][ok]
-    secs = rows["seconds"][sel]
+def summary_of_rows(results: "Results") -> Dict[str, np.ndarray]:
+    """summary.csv's columns for results read without their summary (a results.csv without its
+    summary.csv, a results.h5 without /summary), computed by mdreg-eval's own Summarize through the
+    native module (``mdreg._core.summarize_results``, the protocols of ``mdreg.metrics``; those stored
+    in the results' configuration, else all). A results.csv has no estimates' matrices: its rows have
+    no pose, so the protocol columns that need one are empty."""
+    try:
+        from . import _core
+    except ImportError as e:
+        raise Error(
+            f"results {results.path}: no summary beside it, and summarising its rows needs the native "
+            f"module mdreg._core ({e}); build it (tools/setup.sh) or keep the summary with the rows"
+        ) from None
+    from .score import results_to_json
 
-    def stat(fn, v):
-        return float(fn(v)) if len(v) else float("nan")
-
-    out["gt"].append(gt)
-    out["measure_id"].append(mid)
-    out["measure"].append(str(rows["measure"][sel][0]))
-    out["samples"].append(int(sel.sum()))
-    out["failures"].append(int(sel.sum() - ok.sum()))
-    out["mean_abs_error_deg"].append(stat(np.mean, err))
-    out["median_abs_error_deg"].append(stat(np.median, err))
-    out["p90_abs_error_deg"].append(stat(lambda v: np.percentile(v, 90), err))
-    out["max_abs_error_deg"].append(stat(np.max, err))
-    out["mean_inlier_rate"].append(stat(np.mean, rates[np.isfinite(rates)]))
-    out["median_seconds"].append(stat(np.median, secs))
-    if kind is not None:
-        out["kind"].append(kind)
+    stored = results.config.get("metrics", {}) if isinstance(results.config, dict) else {}
+    protocols = [p["name"] for p in stored.get("protocols", []) if isinstance(p, dict) and "name" in p]
+    samples = [_core.SampleResult.from_json(json.dumps(s)) for s in results_to_json(_Estimates(results))]
+    columns = _core.summarize_results(samples, protocols)
+    columns["metrics_version"] = [_core.metrics.version] * len(columns["measure"])  # as the writer stores it
+    kinds = dict(SUMMARY_COLUMNS, kind=str, metrics_version=int)
+    return {name: _column_array(values, kinds.get(name, float)) for name, values in columns.items()}

@@ -302,6 +302,47 @@ void DefineEval(pyb::module_& m) {
       "file renamed into place); otherwise mdreg-eval's rule (a directory of its files only, exchanged whole). "
       "protocols: the metrics protocols of the summary (eval/METRICS.md; empty: all).");
   m.def(
+      "summarize_results",
+      [](const std::vector<SampleResult>& results, const std::vector<std::string>& protocols) {
+        const std::vector<SummaryRow> rows = Summarize(results, protocols);  // SelectProtocols checks the names
+        pyb::list gt, measure_id, measure, samples, failures, mean_abs, median_abs, p90_abs, max_abs, rate, secs, kind;
+        std::map<std::string, pyb::list> metric;
+        for (const std::string& c : ProtocolColumns(protocols)) metric[c] = pyb::list();
+        for (const SummaryRow& r : rows) {
+          gt.append(r.gt);
+          measure_id.append(r.measure_id);
+          measure.append(r.measure);
+          samples.append(r.samples);
+          failures.append(r.failures);
+          mean_abs.append(r.mean_abs);
+          median_abs.append(r.median_abs);
+          p90_abs.append(r.p90_abs);
+          max_abs.append(r.max_abs);
+          rate.append(r.mean_inlier_rate);
+          secs.append(r.median_seconds);
+          kind.append(r.kind);
+          for (auto& [name, column] : metric) column.append(r.Metric(name));
+        }
+        pyb::dict out;
+        out["gt"] = gt;
+        out["measure_id"] = measure_id;
+        out["measure"] = measure;
+        out["samples"] = samples;
+        out["failures"] = failures;
+        out["mean_abs_error_deg"] = mean_abs;
+        out["median_abs_error_deg"] = median_abs;
+        out["p90_abs_error_deg"] = p90_abs;
+        out["max_abs_error_deg"] = max_abs;
+        out["mean_inlier_rate"] = rate;
+        out["median_seconds"] = secs;
+        out["kind"] = kind;
+        for (const std::string& c : ProtocolColumns(protocols)) out[c.c_str()] = metric[c];
+        return out;
+      },
+      arg("results"), arg("protocols") = std::vector<std::string>{},
+      "summary.csv's columns ({name: list}, in its row order) of SampleResults, computed by mdreg-eval's own "
+      "Summarize with the protocols given (eval/METRICS.md; empty: all).");
+  m.def(
       "evaluate_sample",
       [](pyb::object catalogue, const std::string& sample_id, pyb::object options, int threads) {
         EvalConfig config = options.is_none() ? EvalConfig::Defaults() : options.cast<EvalConfig>();

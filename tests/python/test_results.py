@@ -1,7 +1,9 @@
 """mdreg.Results reads mdreg-eval's files: the HDF5 and CSV views agree, typed as documented."""
 
 import json
+import shutil
 
+import h5py
 import numpy as np
 
 import mdreg
@@ -55,14 +57,6 @@ def test_contents(eval_results, catalogue):
     mdv = r.select(measure="MDv")
     assert len(mdv) == len(r.sample_ids)
     assert any("clusters" in r.details[i] for i in mdv)
-    # The summary recomputed in Python matches the C++ one (same quantile rule).
-    from mdreg.results import summarize
-
-    mine = summarize(r.rows)
-    for name in ("kind", "gt", "measure", "samples", "failures"):  # grouped by sample kind too, as in C++
-        assert list(mine[name]) == list(r.summary[name]), name
-    for name in ("mean_abs_error_deg", "median_abs_error_deg", "p90_abs_error_deg", "max_abs_error_deg"):
-        assert np.allclose(mine[name], r.summary[name], equal_nan=True), name
     df = r.to_pandas()
     assert df.shape[0] == len(r) and "abs_error_deg" in df.columns
     json.dumps(r.config)
@@ -88,3 +82,34 @@ def test_pair_sample_is_scored_in_se3(eval_results, catalogue):
     # The consensus lands on the captured motion (eval/METRICS.md: RR at 15 deg / 30 cm).
     (mdv,) = [i for i in rows if r.rows["measure"][i] == "MDv+"]
     assert r.rows["status"][mdv] == "ok" and r.rows["rre_deg"][mdv] < 15 and r.rows["rte_m"][mdv] < 0.3
+
+
+def test_results_without_their_summary_are_summarised_by_mdreg_evals_own_code(eval_results, tmp_path):
+    """A results.h5 without /summary, or a results.csv without summary.csv, reads with the summary
+    mdreg-eval's Summarize computes (mdreg._core.summarize_results, mdreg.metrics's protocols): the
+    same as the file's own, to the bit from results.h5; from results.csv, whose rows have no estimates'
+    matrices, the columns that need no pose."""
+    own = mdreg.Results(eval_results)
+    h5 = tmp_path / "h5"
+    h5.mkdir()
+    shutil.copy(eval_results / "results.h5", h5 / "results.h5")
+    with h5py.File(h5 / "results.h5", "a") as f:
+        del f["summary"]
+    again = mdreg.Results(h5).summary
+    assert set(again) == set(own.summary)
+    for name, column in own.summary.items():
+        if column.dtype.kind == "f":
+            assert np.array_equal(column, again[name], equal_nan=True), name
+        else:
+            assert list(column) == list(again[name]), name
+    csv_only = tmp_path / "csv"
+    csv_only.mkdir()
+    shutil.copy(eval_results / "results.csv", csv_only / "results.csv")
+    from_csv = mdreg.Results(csv_only).summary
+    for name in ("kind", "gt", "measure", "samples", "failures"):
+        assert list(from_csv[name]) == list(own.summary[name]), name
+    for name in ("mean_abs_error_deg", "median_abs_error_deg", "p90_abs_error_deg", "max_abs_error_deg"):
+        assert np.allclose(from_csv[name], own.summary[name], equal_nan=True, rtol=0, atol=1e-6), name
+    pair = [i for i, k in enumerate(own.summary["kind"]) if k == "pair"]
+    assert pair and all(np.isfinite(own.summary["mdreg.rr_1deg_2cm"][i]) for i in pair)
+    assert all(np.isnan(from_csv["auc.auc_5deg"][i]) for i in pair)  # no pose in a results.csv
