@@ -196,12 +196,20 @@ class Results:
             for name, shape in MATRIX_COLUMNS:
                 if f"rows/{name}" in f:
                     ds = f[f"rows/{name}"]
-                    if not isinstance(ds, h5py.Dataset) or ds.shape != (n,) + shape or ds.dtype.kind != "f":
+                    if not isinstance(ds, h5py.Dataset) or ds.shape != (n,) + shape or ds.dtype != np.float64:
                         self._fail(
                             f"/rows/{name} is {getattr(ds, 'dtype', 'a group')} {getattr(ds, 'shape', '')}, "
                             f"expected float64 {(n,) + shape}"
                         )
                     setattr(self, name, ds[()])
+                    if name == "mma_mutual_px":  # a row's curve: none (all NaN) or ten fractions
+                        m = self.mma_mutual_px
+                        bad = ~(np.isnan(m).all(axis=1) | (np.isfinite(m) & (m >= 0) & (m <= 1)).all(axis=1))
+                        if bad.any():
+                            self._fail(
+                                f"/rows/mma_mutual_px row {int(np.argmax(bad))}: expected all NaN or ten values "
+                                "in [0, 1]"
+                            )
                 else:
                     setattr(self, name, np.full((n,) + shape, np.nan))
             if "rows/details_json" in f:
@@ -331,6 +339,7 @@ class _Estimates:
         self.T_sample_from_a = r.T_sample_from_a if r.T_sample_from_a is not None else np.full((n, 4, 4), np.nan)
         self.H_sample_from_a = r.H_sample_from_a if r.H_sample_from_a is not None else np.full((n, 3, 3), np.nan)
         self.details = r.details if len(r.details) == n else [{} for _ in range(n)]
+        self.mma_mutual_px = r.mma_mutual_px if r.mma_mutual_px is not None else np.full((n, 10), np.nan)
 
     def __len__(self) -> int:
         return len(self.rows["measure"])

@@ -455,8 +455,10 @@ def _rescore_v1_rows(catalogue_path: str, samples: List[Dict[str, Any]], infos: 
 def _mma(results: Results, i: int) -> List[float]:
     """A row's hpatches curve, or [] (results written before it, or a row without one)."""
     m = results.mma_mutual_px
-    if m is None or not np.isfinite(m[i]).all():
+    if m is None or np.isnan(m[i]).all():
         return []
+    if not np.isfinite(m[i]).all():  # Results refuses such a file; a caller's own array may not
+        raise Error(f"results {results.path}: row {i}'s mma_mutual_px mixes NaN and values")
     return [float(v) for v in m[i]]
 
 

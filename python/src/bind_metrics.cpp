@@ -65,7 +65,14 @@ metrics::PairRecord PairFromDict(const pyb::dict& d, std::size_t index) {
       r.*(field->second) = value.is_none() ? metrics::kNaN : value.cast<double>();
     else if (k == "bestk_fraction_px")
       r.bestk_fraction_px = value.cast<std::vector<double>>();
-    else
+    else if (k == "mma_mutual_px") {  // hpatches: none, or a fraction at each threshold
+      r.mma_mutual_px = value.cast<std::vector<double>>();
+      bool fractions = true;
+      for (double v : r.mma_mutual_px) fractions &= v >= 0 && v <= 1;
+      if (!(r.mma_mutual_px.empty() || r.mma_mutual_px.size() == metrics::kHpatchesThresholdsPx.size()) || !fractions)
+        throw pyb::value_error("pairs[" + std::to_string(index) +
+                               "]['mma_mutual_px']: expected [] or 10 fractions in [0, 1] (1..10 px)");
+    } else
       throw pyb::value_error("pairs[" + std::to_string(index) + "]: unknown key '" + k +
                              "' (expected the fields of mdreg::metrics::PairRecord)");
   }

@@ -5,6 +5,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -29,8 +30,15 @@ std::vector<Eigen::Matrix<float, D, 1>> Rows(pyb::handle obj, const std::string&
     throw Error(what + ": " + std::to_string(info.shape[0]) + " rows, at most " + std::to_string(kMaxMatches));
   const double* p = static_cast<const double*>(info.ptr);
   std::vector<Eigen::Matrix<float, D, 1>> out(static_cast<std::size_t>(info.shape[0]));
+  constexpr double kMaxCoordinate = 1e9;  // px or m: beyond, not a match (and no float would hold it)
   for (std::size_t i = 0; i < out.size(); ++i)
-    for (int k = 0; k < D; ++k) out[i][k] = static_cast<float>(p[D * i + k]);
+    for (int k = 0; k < D; ++k) {
+      const double v = p[D * i + k];
+      if (!(std::abs(v) <= kMaxCoordinate))
+        throw Error(what + ": row " + std::to_string(i) + " holds " + std::to_string(v) +
+                    ", expected finite coordinates (|x| <= 1e9)");
+      out[i][k] = static_cast<float>(v);
+    }
   return out;
 }
 
@@ -105,6 +113,8 @@ void DefineScore(pyb::module_& parent) {
         if (r.motion != MotionModel::kSixDof)
           throw Error("score_estimates: " + sample.Id() + " is a " + ToString(sample.kind) +
                       " sample; only 6-DoF samples are scored from a pose");
+        if (sample.scene != scene.name)
+          throw Error("score_estimates: sample " + sample.Id() + " is not of scene '" + scene.name + "'");
         r.seed_key = sample.Id();
         r.random_seed = random_seed;
         for (std::size_t i = 0; i < estimates.size(); ++i)

@@ -240,7 +240,7 @@ def test_view_summary_tables_and_bins():
     # every protocol's columns, as mdreg.metrics computes them over the 1-thread rows
     assert sift["mdreg.mean_rre_all_deg"] == pytest.approx(1.25) and sift["mdreg.rr_1deg_2cm"] == pytest.approx(1 / 3)
     assert sift["mdreg.mma_bestk_1px"] == 0.0  # 2D rows without best-K fractions: no accurate match
-    assert {k.split(".")[0] for k in sift if "." in k} == {"mdreg", "auc", "imc", "3dmatch"}
+    assert {k.split(".")[0] for k in sift if "." in k} == {"mdreg", "auc", "imc", "3dmatch", "hpatches"}
     assert math.isnan(sift["3dmatch.rr"])  # no info_error_m2: empty, never a failure
     assert sift["median_seconds_1"] == 1.0 and sift["median_seconds_2"] == 0.5
     assert sift["failure_reasons"] == "no model (1)" and sift["mean_ir_gt"] == 0.5

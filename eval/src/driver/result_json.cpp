@@ -170,7 +170,11 @@ SampleResult SampleResultFromJson(const Json& j) {
           Bad("mma_mutual_px as an array of " + std::to_string(metrics::kHpatchesThresholdsPx.size()) +
                   " numbers or none",
               v);
-        for (const Json& x : v) m.mma_mutual_px.push_back(Number(x));
+        for (const Json& x : v) {
+          m.mma_mutual_px.push_back(Number(x));
+          if (!(m.mma_mutual_px.back() >= 0 && m.mma_mutual_px.back() <= 1))
+            Bad("mma_mutual_px of fractions in [0, 1]", v);
+        }
       }
       r.measures.push_back(std::move(m));
     }

@@ -422,6 +422,12 @@ def view_markdown(summaries, time_threads, note=None, kind="view"):
                 counts = [s.get(f"{protocol}.{c}") for s in scored for c in cols if c.endswith("_pairs")]
                 if counts and not any(v and math.isfinite(v) for v in counts):
                     continue  # a split table without a pair in any split (pair samples have no overlap)
+                values = [s.get(f"{protocol}.{c}") for s in scored for c in cols]
+                if not any(isinstance(v, float) and math.isfinite(v) for v in values):
+                    # hpatches: its curve (every mutual nearest neighbour of all keypoints) is in
+                    # mdreg-eval's results.h5 and summary.csv, not in the rows this report reads.
+                    lines += ["", f"{title}: no method here has a value (eval/METRICS.md says what it needs)."]
+                    continue
                 lines += [
                     "",
                     f"#### {kind} samples, {gt} ground truth, {title} (eval/METRICS.md, metrics_version "
