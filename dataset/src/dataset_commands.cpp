@@ -127,6 +127,10 @@ int RunView(const ViewArgs& args) {
       std::cerr << ", overlap " << *std::min_element(begin, end) << " .. " << *std::max_element(begin, end);
     }
     std::cerr << "\n";
+    // Each sample by its id, as a user names it next (mdreg-eval --sample, export).
+    if (!args.quiet)
+      for (std::size_t k = first; k < first + s.samples; ++k)
+        std::fprintf(stderr, "  %s  overlap %.3f\n", r.samples[k].c_str(), r.overlaps[k]);
   }
   for (double o : r.overlaps) overlap_sum += o;
   const std::size_t done = r.samples.size();

@@ -26,19 +26,18 @@ constexpr double kIrThreshold2DPx = 3.0;
 constexpr double kIrThreshold3DM = 0.1;
 constexpr double kMmaThresholdsPx[] = {1, 3, 5, 10};
 
-std::vector<double> GtErrors2D(const MeasureEstimate& e, const Frame& a, const Intrinsics& kb,
-                               const Eigen::Matrix4d& T_gt) {
+std::vector<double> GtErrors2D(const std::vector<Eigen::Vector2f>& px_a, const std::vector<Eigen::Vector2f>& px_b,
+                               const Frame& a, const Intrinsics& kb, const Eigen::Matrix4d& T_gt) {
   std::vector<double> err;
-  err.reserve(e.match_px_a.size());
-  for (std::size_t i = 0; i < e.match_px_a.size(); ++i) {
-    const Eigen::Vector3d x = eval::LiftPixel(a, cv::Point2f(e.match_px_a[i].x(), e.match_px_a[i].y()));
+  err.reserve(px_a.size());
+  for (std::size_t i = 0; i < px_a.size(); ++i) {
+    const Eigen::Vector3d x = eval::LiftPixel(a, cv::Point2f(px_a[i].x(), px_a[i].y()));
     const Eigen::Vector3d q = T_gt.topLeftCorner<3, 3>() * x + T_gt.topRightCorner<3, 1>();
     if (!q.allFinite() || !(q.z() > 0)) {
       err.push_back(std::numeric_limits<double>::infinity());
       continue;
     }
-    err.push_back(std::hypot(kb.fx * q.x() / q.z() + kb.cx - e.match_px_b[i].x(),
-                             kb.fy * q.y() / q.z() + kb.cy - e.match_px_b[i].y()));
+    err.push_back(std::hypot(kb.fx * q.x() / q.z() + kb.cx - px_b[i].x(), kb.fy * q.y() / q.z() + kb.cy - px_b[i].y()));
   }
   return err;
 }
@@ -58,7 +57,7 @@ void ScoreMatches(const MeasureEstimate& e, const Frame& a, const Frame& b, cons
                   MeasureResult* r) {
   if (!T_gt.allFinite()) return;
   if (!e.match_px_a.empty()) {
-    const std::vector<double> err = GtErrors2D(e, a, b.intrinsics, T_gt);
+    const std::vector<double> err = GtErrors2D(e.match_px_a, e.match_px_b, a, b.intrinsics, T_gt);
     Json mma = Json::object();
     for (double t : kMmaThresholdsPx) {
       r->bestk_fraction_px.push_back(metrics::FractionWithin(err, t));
@@ -73,11 +72,8 @@ void ScoreMatches(const MeasureEstimate& e, const Frame& a, const Frame& b, cons
     r->details["ir_gt"] = r->ir_gt;
   }
   if (e.has_mutual_matches_2d) {
-    MeasureEstimate mutual;  // GtErrors2D reads the match_px_* fields
-    mutual.match_px_a = e.mutual_px_a;
-    mutual.match_px_b = e.mutual_px_b;
-    r->mma_mutual_px =
-        metrics::MatchAccuracy(GtErrors2D(mutual, a, b.intrinsics, T_gt), metrics::kHpatchesThresholdsPx);
+    r->mma_mutual_px = metrics::MatchAccuracy(GtErrors2D(e.mutual_px_a, e.mutual_px_b, a, b.intrinsics, T_gt),
+                                              metrics::kHpatchesThresholdsPx);
   }
   if (e.has_mutual_matches) {
     const std::vector<double> d = GtErrors3D(e.mutual_m_a, e.mutual_m_b, T_gt);
