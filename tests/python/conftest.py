@@ -7,6 +7,7 @@ Missing binaries, data or the native module fail the tests that need them (never
 
 import os
 import subprocess
+import tempfile
 import sys
 import time
 from pathlib import Path
@@ -33,6 +34,21 @@ def tool(name: str) -> Path:
     if not path.exists():
         pytest.fail(f"{path} not found: build it (cmake --build build --target {name}) or set MDREG_BIN")
     return path
+
+
+def run_with_peak_rss(cmd, env=None) -> tuple:
+    """Runs cmd and returns (exit code, stderr, peak RSS MB of cmd) as GNU time reports it. A child
+    forked from the pytest process itself (hundreds of MB by the end of the suite) would count
+    that process's resident pages in its own peak: the kernel keeps the high-water mark across exec."""
+    with tempfile.NamedTemporaryFile("r") as peak:
+        p = subprocess.run(
+            ["/usr/bin/time", "-q", "-f", "%M", "-o", peak.name, *map(str, cmd)],
+            env=env,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        kb = peak.read().strip().splitlines()
+    return p.returncode, p.stderr, int(kb[-1]) / 1024 if kb else float("nan")
 
 
 def run(cmd, **kw) -> subprocess.CompletedProcess:

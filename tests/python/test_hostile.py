@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import mdreg
-from conftest import run, tool
+from conftest import run, run_with_peak_rss, tool
 from h5_catalogue import H, W, write_catalogue
 
 S = "scenes/plane"
@@ -196,12 +196,7 @@ def test_good_catalogues_are_read_by_every_reader(tmp_path, core, catalogue):
 def _peak_rss_mb(code: str, path) -> tuple:
     """Runs code in a child Python (with this test's sys.path) and returns (exit code, stderr, peak RSS MB)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    p = subprocess.Popen([sys.executable, "-c", code, str(path)], env=env, stderr=subprocess.PIPE, text=True)
-    _, status, usage = os.wait4(p.pid, 0)
-    err = p.stderr.read()
-    p.stderr.close()
-    p.returncode = os.waitstatus_to_exitcode(status)
-    return p.returncode, err, usage.ru_maxrss / 1024
+    return run_with_peak_rss([sys.executable, "-c", code, str(path)], env=env)
 
 
 @pytest.mark.parametrize("reader", ["python", "c++"])
