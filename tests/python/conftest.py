@@ -36,19 +36,28 @@ def tool(name: str) -> Path:
     return path
 
 
+# GNU time (tools/setup.sh --tests installs it): the peak RSS of a command alone. A child forked from
+# the pytest process itself (hundreds of MB by the end of the suite) would count that process's
+# resident pages in its own peak: the kernel keeps the high-water mark across exec.
+TIME = "/usr/bin/time"
+
+
+def with_peak_rss(cmd, peak_path) -> list:
+    """cmd run under GNU time, which writes its peak RSS (KB) to peak_path."""
+    return [TIME, "-q", "-f", "%M", "-o", str(peak_path), *map(str, cmd)]
+
+
+def peak_rss_mb(peak_file) -> float:
+    """The peak GNU time wrote (with_peak_rss), MB; NaN if it wrote none."""
+    lines = [line for line in peak_file.read().splitlines() if line.strip().isdigit()]
+    return int(lines[-1]) / 1024 if lines else float("nan")
+
+
 def run_with_peak_rss(cmd, env=None) -> tuple:
-    """Runs cmd and returns (exit code, stderr, peak RSS MB of cmd) as GNU time reports it. A child
-    forked from the pytest process itself (hundreds of MB by the end of the suite) would count
-    that process's resident pages in its own peak: the kernel keeps the high-water mark across exec."""
+    """Runs cmd and returns (exit code, stderr, peak RSS MB of cmd)."""
     with tempfile.NamedTemporaryFile("r") as peak:
-        p = subprocess.run(
-            ["/usr/bin/time", "-q", "-f", "%M", "-o", peak.name, *map(str, cmd)],
-            env=env,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        kb = peak.read().strip().splitlines()
-    return p.returncode, p.stderr, int(kb[-1]) / 1024 if kb else float("nan")
+        p = subprocess.run(with_peak_rss(cmd, peak.name), env=env, stderr=subprocess.PIPE, text=True)
+        return p.returncode, p.stderr, peak_rss_mb(peak)
 
 
 def run(cmd, **kw) -> subprocess.CompletedProcess:

@@ -20,7 +20,7 @@ import pytest
 from PIL import Image
 
 import mdreg
-from conftest import REPO, run, tool
+from conftest import REPO, peak_rss_mb, run, tool, with_peak_rss
 
 MILK0 = "milk/rot_+000.00"
 
@@ -76,8 +76,9 @@ def _measured(cmd, *, timeout=120.0, max_gb=6.0, env=None):
         tempfile.NamedTemporaryFile("r") as peak,
     ):
         t0 = time.perf_counter()
-        wrapped = [TIME, "-q", "-f", "%M", "-o", peak.name, *(str(c) for c in cmd)]
-        p = subprocess.Popen(wrapped, stdout=out, stderr=err, preexec_fn=cap, env=env, start_new_session=True)
+        p = subprocess.Popen(
+            with_peak_rss(cmd, peak.name), stdout=out, stderr=err, preexec_fn=cap, env=env, start_new_session=True
+        )
         killer = threading.Timer(timeout, lambda: os.killpg(p.pid, signal.SIGKILL))
         killer.start()
         try:
@@ -86,13 +87,7 @@ def _measured(cmd, *, timeout=120.0, max_gb=6.0, env=None):
             killer.cancel()
         seconds = time.perf_counter() - t0
         out.seek(0), err.seek(0)
-        lines = [line for line in peak.read().splitlines() if line.strip().isdigit()]
-        rss_mb = int(lines[-1]) / 1024 if lines else float("nan")
-        return p.returncode, out.read(), err.read(), seconds, rss_mb
-
-
-# GNU time (tools/setup.sh --tests installs it): the peak RSS of a command alone.
-TIME = "/usr/bin/time"
+        return p.returncode, out.read(), err.read(), seconds, peak_rss_mb(peak)
 
 
 W, H = 64, 48
