@@ -126,6 +126,13 @@ Features2D ComputeFeatures2D(const Descriptor2D& descriptor, const cv::Mat& rgb,
   return out;
 }
 
+Features2DOut DetectAndCompute(cv::Feature2D& detector, const Image2D& image, DescriptorNorm norm) {
+  std::vector<cv::KeyPoint> keypoints;
+  cv::Mat descriptors;
+  detector.detectAndCompute(GrayOf(image), MaskView(image), keypoints, descriptors);
+  return ToFeatures2DOut(keypoints, descriptors, norm);
+}
+
 Features2DOut ToFeatures2DOut(const std::vector<cv::KeyPoint>& keypoints, const cv::Mat& descriptors,
                               DescriptorNorm norm) {
   if (!descriptors.empty() && descriptors.rows != static_cast<int>(keypoints.size()))

@@ -81,6 +81,8 @@ Features2DOut ToFeatures2DOut(const std::vector<cv::KeyPoint>& keypoints, const 
 cv::Mat RgbView(const Image2D& image);
 cv::Mat MaskView(const Image2D& image);
 cv::Mat GrayOf(const Image2D& image);
+// An OpenCV detector-descriptor on the interface's image (gray, masked), as ToFeatures2DOut returns it.
+Features2DOut DetectAndCompute(cv::Feature2D& detector, const Image2D& image, DescriptorNorm norm);
 
 struct Match2DOptions {
   bool cross_check = true;   // keep (i, j) only if each is the other's nearest neighbour

@@ -29,10 +29,7 @@ class Brisk final : public Descriptor2D {
   explicit Brisk(const BriskOptions& o) : o_(o) {}
   Features2DOut Compute(const Image2D& image) const override {
     auto brisk = cv::BRISK::create(o_.threshold, o_.octaves);
-    std::vector<cv::KeyPoint> keypoints;
-    cv::Mat descriptors;
-    brisk->detectAndCompute(GrayOf(image), MaskView(image), keypoints, descriptors);
-    return ToFeatures2DOut(keypoints, descriptors, DescriptorNorm::kHamming);
+    return DetectAndCompute(*brisk, image, DescriptorNorm::kHamming);
   }
 
  private:

@@ -40,10 +40,7 @@ class Orb final : public Descriptor2D {
   Features2DOut Compute(const Image2D& image) const override {
     auto orb = cv::ORB::create(o_.features, o_.scale_factor, o_.levels, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31,
                                o_.fast_threshold);
-    std::vector<cv::KeyPoint> keypoints;
-    cv::Mat descriptors;
-    orb->detectAndCompute(GrayOf(image), MaskView(image), keypoints, descriptors);
-    return ToFeatures2DOut(keypoints, descriptors, DescriptorNorm::kHamming);
+    return DetectAndCompute(*orb, image, DescriptorNorm::kHamming);
   }
 
  private:

@@ -41,10 +41,7 @@ class Sift final : public Descriptor2D {
   explicit Sift(const SiftOptions& o) : o_(o) {}
   Features2DOut Compute(const Image2D& image) const override {
     auto sift = cv::SIFT::create(o_.features, o_.octave_layers, o_.contrast_threshold, o_.edge_threshold, o_.sigma);
-    std::vector<cv::KeyPoint> keypoints;
-    cv::Mat descriptors;
-    sift->detectAndCompute(GrayOf(image), MaskView(image), keypoints, descriptors);
-    return ToFeatures2DOut(keypoints, descriptors, DescriptorNorm::kL2);
+    return DetectAndCompute(*sift, image, DescriptorNorm::kL2);
   }
 
  private:
