@@ -57,8 +57,8 @@ def _number(v: Any) -> float:
 def pair_record(row: Mapping[str, Any], scene: str, modality: str) -> Dict[str, Any]:
     """The PairRecord dict of one scored pair: ``row`` holds ``ok`` (or ``status == "ok"``),
     ``has_pose`` (missing: an ok row's estimate is a pose, as on every 6-DoF sample),
-    PAIR_NUMBER_FIELDS (missing: NaN), ``bestk_fraction_px`` and ``mma_mutual_px`` (missing or all
-    NaN: none)."""
+    PAIR_NUMBER_FIELDS (missing: NaN), ``bestk_fraction_px``, and the curves ``mma_mutual_px`` and
+    ``ir_mutual_tau1`` (missing or all NaN: none)."""
     if modality not in MODALITIES:
         raise Error(f"pair_record: modality '{modality}', expected one of {', '.join(MODALITIES)}")
     ok = bool(row["ok"]) if "ok" in row else row.get("status") == "ok"
@@ -71,9 +71,10 @@ def pair_record(row: Mapping[str, Any], scene: str, modality: str) -> Dict[str, 
     for k in PAIR_NUMBER_FIELDS:
         rec[k] = _number(row.get(k))
     rec["bestk_fraction_px"] = [float(v) for v in (row.get("bestk_fraction_px") or [])]
-    curve = row.get("mma_mutual_px")
-    curve = [] if curve is None else [float(v) for v in curve]
-    rec["mma_mutual_px"] = [] if all(math.isnan(v) for v in curve) else curve  # all NaN: none
+    for name in ("mma_mutual_px", "ir_mutual_tau1"):
+        curve = row.get(name)
+        curve = [] if curve is None else [float(v) for v in curve]
+        rec[name] = [] if all(math.isnan(v) for v in curve) else curve  # all NaN: none
     return rec
 
 

@@ -89,7 +89,15 @@ def with_v2_names(summary: Dict[str, np.ndarray]) -> Dict[str, np.ndarray]:
 
 
 # Extra per-row datasets of results.h5 (not in the CSV).
-MATRIX_COLUMNS = (("T_sample_from_a", (4, 4)), ("H_sample_from_a", (3, 3)), ("mma_mutual_px", (10,)))
+MATRIX_COLUMNS = (
+    ("T_sample_from_a", (4, 4)),
+    ("H_sample_from_a", (3, 3)),
+    ("mma_mutual_px", (10,)),
+    ("ir_mutual_tau1", (20,)),
+    ("bestk_fraction_px", (4,)),
+)
+# The per-row curves among them: a row has none (all NaN) or a fraction in [0, 1] at every point.
+CURVE_COLUMNS = ("mma_mutual_px", "ir_mutual_tau1", "bestk_fraction_px")
 
 
 def _text(value: Any) -> str:
@@ -110,8 +118,8 @@ class Results:
     Attributes: ``path`` (the file read), ``rows`` and ``summary`` (dicts of 1-D numpy columns),
     ``config`` (dict), ``catalogue_id``, ``catalogue_path``, ``tool_version``, ``created_utc``,
     ``measure_names`` ({id: name}, from the rows' ``measure`` column); from results.h5 also ``command_line``,
-    ``T_sample_from_a`` (N, 4, 4), ``H_sample_from_a`` (N, 3, 3), ``mma_mutual_px`` (N, 10) and
-    ``details`` (list of dicts). ``catalogue`` (a path or a ``mdreg.Catalogue``) makes the reader
+    ``T_sample_from_a`` (N, 4, 4), ``H_sample_from_a`` (N, 3, 3), ``mma_mutual_px`` (N, 10),
+    ``ir_mutual_tau1`` (N, 20), ``bestk_fraction_px`` (N, 4) and ``details`` (list of dicts). ``catalogue`` (a path or a ``mdreg.Catalogue``) makes the reader
     refuse results computed from another catalogue.
     """
 
@@ -133,6 +141,8 @@ class Results:
         self.T_sample_from_a: Optional[np.ndarray] = None
         self.H_sample_from_a: Optional[np.ndarray] = None
         self.mma_mutual_px: Optional[np.ndarray] = None  # hpatches: (N, 10), NaN where a row has none
+        self.ir_mutual_tau1: Optional[np.ndarray] = None  # 3dmatch: (N, 20), NaN where a row has none
+        self.bestk_fraction_px: Optional[np.ndarray] = None  # mdreg: (N, 4), NaN where a row has none
         if path.endswith(".csv"):
             self.rows = read_csv(path, ROW_COLUMNS)
             summary = os.path.join(os.path.dirname(path), "summary.csv")
@@ -202,12 +212,12 @@ class Results:
                             f"expected float64 {(n,) + shape}"
                         )
                     setattr(self, name, ds[()])
-                    if name == "mma_mutual_px":  # a row's curve: none (all NaN) or ten fractions
-                        m = self.mma_mutual_px
+                    if name in CURVE_COLUMNS:
+                        m = getattr(self, name)
                         bad = ~(np.isnan(m).all(axis=1) | (np.isfinite(m) & (m >= 0) & (m <= 1)).all(axis=1))
                         if bad.any():
                             self._fail(
-                                f"/rows/mma_mutual_px row {int(np.argmax(bad))}: expected all NaN or ten values "
+                                f"/rows/{name} row {int(np.argmax(bad))}: expected all NaN or {shape[0]} values "
                                 "in [0, 1]"
                             )
                 else:
@@ -329,22 +339,6 @@ def read_csv(path: str, columns: Sequence) -> Dict[str, np.ndarray]:
     return out
 
 
-class _Estimates:
-    """What ``score.results_to_json`` reads of Results, with NaN matrices and empty details where the
-    file has none (a results.csv)."""
-
-    def __init__(self, r: "Results"):
-        n = len(r)
-        self.path, self.rows = r.path, r.rows
-        self.T_sample_from_a = r.T_sample_from_a if r.T_sample_from_a is not None else np.full((n, 4, 4), np.nan)
-        self.H_sample_from_a = r.H_sample_from_a if r.H_sample_from_a is not None else np.full((n, 3, 3), np.nan)
-        self.details = r.details if len(r.details) == n else [{} for _ in range(n)]
-        self.mma_mutual_px = r.mma_mutual_px if r.mma_mutual_px is not None else np.full((n, 10), np.nan)
-
-    def __len__(self) -> int:
-        return len(self.rows["measure"])
-
-
 def summary_of_rows(results: "Results") -> Dict[str, np.ndarray]:
     """summary.csv's columns for results read without their summary (a results.csv without its
     summary.csv, a results.h5 without /summary), computed by mdreg-eval's own Summarize through the
@@ -358,11 +352,11 @@ def summary_of_rows(results: "Results") -> Dict[str, np.ndarray]:
             f"results {results.path}: no summary beside it, and summarising its rows needs the native "
             f"module mdreg._core ({e}); build it (tools/setup.sh) or keep the summary with the rows"
         ) from None
-    from .score import results_to_json
+    from .score import sample_results
 
     stored = results.config.get("metrics", {}) if isinstance(results.config, dict) else {}
     protocols = [p["name"] for p in stored.get("protocols", []) if isinstance(p, dict) and "name" in p]
-    samples = [_core.SampleResult.from_json(json.dumps(s)) for s in results_to_json(_Estimates(results))]
+    samples = sample_results(_core, results)
     columns = _core.summarize_results(samples, protocols)
     columns["metrics_version"] = [_core.metrics.version] * len(columns["measure"])  # as the writer stores it
     kinds = dict(SUMMARY_COLUMNS, kind=str, metrics_version=int)

@@ -23,7 +23,6 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
-import json
 import math
 import os
 import re
@@ -32,7 +31,7 @@ from typing import Any, Dict, List, Optional, Sequence, Set, Tuple
 
 import numpy as np
 
-from .catalogue import Catalogue, SampleInfo
+from .catalogue import Catalogue
 from .errors import Error
 from .results import MEASURES, Results
 
@@ -284,16 +283,6 @@ def read_estimates(path: str, sample_ids: Set[str], six_dof_ids: Set[str] = froz
     return EstimatesFile(path=path, sha256=sha256, kind=kind, estimates=estimates, methods=list(methods))
 
 
-def wrap_deg(angle_deg: float) -> float:
-    """To (-180, 180], as dataset/include/mdreg/geometry.hpp WrapDeg."""
-    a = math.fmod(angle_deg, 360.0)
-    if a <= -180.0:
-        a += 360.0
-    if a > 180.0:
-        a -= 360.0
-    return a
-
-
 def _deg(rad: float) -> float:
     return rad * 180.0 / math.pi  # the C++ Deg(): the same rounding as the evaluator's angles
 
@@ -308,208 +297,76 @@ def estimate_angle_deg(kind: str, values: Sequence[float]) -> float:
     return _deg(math.atan2(values[3] / h22, values[0] / h22))  # atan2(H10, H00) of H / H22
 
 
-def _json_number(v: float) -> Optional[float]:
-    v = float(v)
-    return v if math.isfinite(v) else None  # SampleResult JSON writes NaN as null; JSON has no inf
-
-
-def _matrix_json(m: np.ndarray) -> List[Optional[float]]:
-    return [_json_number(float(v)) for v in np.asarray(m, dtype=np.float64).ravel()]
-
-
-def rotation_magnitude_deg(T: np.ndarray) -> float:
-    """The angle of T's rotation (dataset/src/geometry.cpp RotationMagnitudeDeg), degrees."""
-    R = T[:3, :3]
-    s = math.hypot(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]) / 2.0
-    return math.degrees(math.atan2(s, (float(np.trace(R)) - 1.0) / 2.0))
-
-
-@dataclass
-class _Truth:
-    """What a T row is scored against: the sample's T_sample_from_a and its scene's A points."""
-
-    T_sample_from_a: np.ndarray  # (4, 4)
-    points_a: np.ndarray  # (N, 3) float64, A's valid points in A's camera frame
-
-
-def _outside_measure(est: Estimate, f: EstimatesFile, measure_id: int, info: SampleInfo, truth: Optional[_Truth]):
-    from . import metrics as mm
-
-    computed = estimate_angle_deg(f.kind, est.values)
-    error = wrap_deg(computed - info.reference_angle_deg)  # NaN on a 6-DoF sample: no reference angle
-    T = np.full((4, 4), np.nan)
-    H = np.full((3, 3), np.nan)
-    metrics = {k: None for k in _ROW_METRICS}
-    if f.kind == "T":
-        T = np.eye(4)
-        T[:3, :] = np.array(est.values).reshape(3, 4)
-        if truth is not None and np.isfinite(truth.T_sample_from_a).all():
-            T_gt = truth.T_sample_from_a
-            # Scored by the evaluator's own code (mdreg.metrics); 3dmatch's information-matrix error
-            # needs the sample's cloud and is left empty here.
-            metrics["rre_deg"] = _json_number(mm.rotation_error_deg(T[:3, :3], T_gt[:3, :3]))
-            metrics["rte_m"] = _json_number(mm.translation_error_m(T[:3, 3], T_gt[:3, 3]))
-            metrics["rmse_m"] = _json_number(mm.point_rmse_m(truth.points_a, T, T_gt))
-            metrics["superglue_error_deg"] = _json_number(mm.superglue_pose_error_deg(T, T_gt))
-            metrics["imc_error_deg"] = _json_number(mm.imc_pose_error_deg(T, T_gt))
-    elif f.kind == "H":
-        H = np.array(est.values).reshape(3, 3)
-    return {
-        "measure_id": measure_id,
+def _outside_estimate(est: Estimate, f: EstimatesFile, measure_id: int) -> Dict[str, Any]:
+    """One estimate as mdreg.metrics.score_estimates takes it: scored by mdreg::Score, the code that
+    scores mdreg-eval's own measures (the angle, its error against the sample's reference angle, and
+    for a T row every pose error of eval/METRICS.md, 3dmatch's information-matrix error included)."""
+    est_dict: Dict[str, Any] = {
         "measure": est.method,
+        "measure_id": measure_id,
+        "modality": "other",  # no matches: nothing of one descriptor's modality to score
         "ok": True,
-        "reason": "",
-        "computed_rotation_deg": _json_number(computed),
-        "error_deg": _json_number(error),
-        "abs_error_deg": _json_number(abs(error)),
-        "correspondences": 0,
-        "inliers": 0,
-        "inlier_rate": None,
-        "iterations": 0,
-        "seconds": None,
-        "T_sample_from_a": _matrix_json(T),
-        "H_sample_from_a": _matrix_json(H),
+        "rotation_deg": estimate_angle_deg(f.kind, est.values),
         "details": {
             "source": "outside",
             "estimates_file": os.path.abspath(f.path),
             "sha256": f.sha256,
             "line": est.line,
         },
-        **metrics,
     }
+    if f.kind == "T":
+        T = np.eye(4)
+        T[:3, :] = np.array(est.values).reshape(3, 4)
+        est_dict["T_sample_from_a"] = T
+    elif f.kind == "H":
+        est_dict["H_sample_from_a"] = np.array(est.values, dtype=np.float64).reshape(3, 3)
+    return est_dict
 
 
-def _sample_json(info: SampleInfo, truth: Optional[_Truth]) -> Dict[str, Any]:
-    """A sample new to the results, described as the evaluator describes it: no evaluator time."""
-    T_gt = truth.T_sample_from_a if truth is not None else np.full((4, 4), np.nan)
-    finite = bool(np.isfinite(T_gt).all())
-    return {
-        "scene": info.scene,
-        "sample": info.name,
-        "gt": info.gt,
-        "rotation_deg": _json_number(info.rotation_deg),
-        "reference_angle_deg": _json_number(info.reference_angle_deg),
-        "seconds": None,
-        "kind": info.kind,
-        "overlap": _json_number(info.overlap),
-        "view_angle_deg": _json_number(rotation_magnitude_deg(T_gt)) if finite else None,
-        "gt_translation_m": _json_number(float(np.linalg.norm(T_gt[:3, 3]))) if finite else None,
-        "measures": [],
-    }
+# The per-row curves of results.h5 the native rows carry (mdreg.Results reads each as (N, K)).
+_CURVES = ("mma_mutual_px", "ir_mutual_tau1", "bestk_fraction_px")
 
 
-_SAMPLE_METRICS = ("overlap", "view_angle_deg", "gt_translation_m")
-_ROW_METRICS = (
-    "rre_deg",
-    "rte_m",
-    "rmse_m",
-    "ir_gt",
-    "superglue_error_deg",
-    "imc_error_deg",
-    "info_error_m2",
-    "ir_mutual",
-)
-
-
-def _truths(catalogue_path: str, f: EstimatesFile, infos: Dict[str, SampleInfo]) -> Dict[str, _Truth]:
-    """The ground truth of every sample the estimates name (and A's points for T rows)."""
-    wanted = list(dict.fromkeys(e.sample for e in f.estimates))
-    out: Dict[str, _Truth] = {}
-    points: Dict[str, np.ndarray] = {}
-    with Catalogue(catalogue_path) as cat:
-        for sid in wanted:
-            info = infos[sid]
-            if f.kind == "T" and info.scene not in points:
-                a = cat.load_scene(info.scene).a
-                points[info.scene] = a.xyz[a.valid()].astype(np.float64)  # the evaluator's A points, in order
-            out[sid] = _Truth(
-                T_sample_from_a=np.asarray(cat.load_sample(sid).T_sample_from_a, dtype=np.float64),
-                points_a=points.get(info.scene, np.zeros((0, 3))),
-            )
-    return out
-
-
-def _rescore_v1_rows(catalogue_path: str, samples: List[Dict[str, Any]], infos: Dict[str, SampleInfo]) -> None:
-    """Rows carried from metrics_version 1 results have no protocol errors: the auc and imc ones are
-    computed here from their T and the catalogue's ground truth (mdreg.metrics); 3dmatch's needs the
-    sample's cloud and stays empty (its columns then say nothing rather than count a failure)."""
+def _rescore_v1_columns(catalogue_path: str, results: Results, rows: Dict[str, np.ndarray]) -> None:
+    """Results of metrics_version 1 have no protocol errors: the auc and imc ones are computed here
+    from each row's T and the catalogue's ground truth (mdreg.metrics); 3dmatch's needs the sample's
+    cloud and stays empty (its columns then say nothing rather than count a failure)."""
     from . import metrics as mm
 
-    todo = [s for s in samples if any("superglue_error_deg" not in m for m in s["measures"])]
-    if not todo:
+    if "superglue_error_deg" in rows:
         return
+    n = len(results)
+    sg, imc = np.full(n, np.nan), np.full(n, np.nan)
+    truths: Dict[str, Optional[np.ndarray]] = {}
     with Catalogue(catalogue_path) as cat:
-        for s in todo:
-            sid = f"{s['scene']}/{s['sample']}"
-            T_gt = np.asarray(cat.load_sample(sid).T_sample_from_a, dtype=np.float64) if sid in infos else None
-            for m in s["measures"]:
-                if "superglue_error_deg" in m:
-                    continue
-                T = np.array([np.nan if v is None else v for v in m["T_sample_from_a"]], dtype=np.float64).reshape(4, 4)
-                finite = T_gt is not None and np.isfinite(T_gt).all() and np.isfinite(T).all()
-                m["superglue_error_deg"] = _json_number(mm.superglue_pose_error_deg(T, T_gt)) if finite else None
-                m["imc_error_deg"] = _json_number(mm.imc_pose_error_deg(T, T_gt)) if finite else None
-                m["info_error_m2"] = None
+        ids = {s.id for s in cat.samples()}
+        for i in range(n):
+            sid = f"{rows['scene'][i]}/{rows['sample'][i]}"
+            if sid not in truths:
+                truths[sid] = np.asarray(cat.load_sample(sid).T_sample_from_a, dtype=np.float64) if sid in ids else None
+            T_gt, T = truths[sid], results.T_sample_from_a[i]
+            if T_gt is not None and np.isfinite(T_gt).all() and np.isfinite(T).all():
+                sg[i] = mm.superglue_pose_error_deg(T, T_gt)
+                imc[i] = mm.imc_pose_error_deg(T, T_gt)
+    rows.update(superglue_error_deg=sg, imc_error_deg=imc, info_error_m2=np.full(n, np.nan))
 
 
-def _mma(results: Results, i: int) -> List[float]:
-    """A row's hpatches curve, or [] (results written before it, or a row without one)."""
-    m = results.mma_mutual_px
-    if m is None or np.isnan(m[i]).all():
-        return []
-    if not np.isfinite(m[i]).all():  # Results refuses such a file; a caller's own array may not
-        raise Error(f"results {results.path}: row {i}'s mma_mutual_px mixes NaN and values")
-    return [float(v) for v in m[i]]
-
-
-def results_to_json(results: Results) -> List[Dict[str, Any]]:
-    """SampleResult JSON (eval/src/driver/result_json.cpp SampleResultToJson) of every row of a results.h5, one
-    entry per sample in the order of the rows."""
-    if results.T_sample_from_a is None or results.H_sample_from_a is None:
-        raise Error(f"results {results.path}: no estimates (T_sample_from_a, H_sample_from_a) to carry over")
-    rows = results.rows
-    sample_seconds = rows.get("sample_seconds")
-    out: Dict[Tuple[str, str], Dict[str, Any]] = {}
-    for i in range(len(results)):
-        key = (rows["scene"][i], rows["sample"][i])
-        head = {
-            "scene": key[0],
-            "sample": key[1],
-            "gt": rows["gt"][i],
-            "rotation_deg": _json_number(float(rows["rotation_deg"][i])),
-            "reference_angle_deg": _json_number(float(rows["reference_angle_deg"][i])),
-            "seconds": None if sample_seconds is None else _json_number(float(sample_seconds[i])),
-        }
-        if "kind" in rows:  # results with the 6-DoF metrics (eval/METRICS.md) carry them over
-            head.update({"kind": rows["kind"][i], **{k: _json_number(float(rows[k][i])) for k in _SAMPLE_METRICS}})
-        s = out.setdefault(key, dict(head, measures=[]))
-        if any(s[k] != head[k] for k in head):
-            raise Error(
-                f"results {results.path}: row {i} of sample {key[0]}/{key[1]} disagrees with the "
-                "sample's earlier rows on gt, rotation_deg, reference_angle_deg or sample_seconds"
-            )
-        s["measures"].append(
-            {
-                "measure_id": int(rows["measure_id"][i]),
-                "measure": rows["measure"][i],
-                "ok": rows["status"][i] == "ok",
-                "reason": rows["reason"][i],
-                "computed_rotation_deg": _json_number(float(rows["computed_rotation_deg"][i])),
-                "error_deg": _json_number(float(rows["error_deg"][i])),
-                "abs_error_deg": _json_number(float(rows["abs_error_deg"][i])),
-                "correspondences": int(rows["correspondences"][i]),
-                "inliers": int(rows["inliers"][i]),
-                "inlier_rate": _json_number(float(rows["inlier_rate"][i])),
-                "iterations": int(rows["iterations"][i]),
-                "seconds": _json_number(float(rows["seconds"][i])),
-                "T_sample_from_a": _matrix_json(results.T_sample_from_a[i]),
-                "H_sample_from_a": _matrix_json(results.H_sample_from_a[i]),
-                "details": results.details[i],
-                **{k: _json_number(float(rows[k][i])) for k in _ROW_METRICS if k in rows},
-                "mma_mutual_px": _mma(results, i),
-            }
+def sample_results(core: Any, results: Results, catalogue_path: Optional[str] = None) -> List[Any]:
+    """The rows of a results directory as mdreg._core.SampleResults, typed by the native reader of
+    the writer's columns (one per sample, in the order of the rows; eval/RESULTS.md). A results.csv
+    has no matrices, curves or details: they are NaN and empty. With ``catalogue_path``, rows of
+    metrics_version 1 get their auc and imc errors from the catalogue's ground truth."""
+    rows = {k: v for k, v in results.rows.items()}
+    if catalogue_path is not None and results.T_sample_from_a is not None:
+        _rescore_v1_columns(catalogue_path, results, rows)
+    curves = {name: getattr(results, name) for name in _CURVES if getattr(results, name, None) is not None}
+    details = results.details if len(results.details) == len(results) else None
+    try:
+        return core.sample_results_from_rows(
+            results.path, rows, results.T_sample_from_a, results.H_sample_from_a, curves, details
         )
-    return list(out.values())
+    except ValueError as e:  # a value of the wrong kind (mdreg.Error is raised as it is)
+        raise Error(f"results {results.path}: {e}") from None
 
 
 def _core_module():
@@ -559,7 +416,7 @@ def _same_dir(a: str, b: str) -> bool:
 class _Base:
     """What the outside rows are added to: nothing, or the results of --merge-into."""
 
-    samples: List[Dict[str, Any]]  # SampleResult JSON, in row order
+    samples: List[Any]  # mdreg._core.SampleResult, in row order
     ids: Dict[str, int]  # outside methods present -> their measure ids
     replaced: List[str]
     options: Any  # mdreg._core.EvalOptions
@@ -604,11 +461,12 @@ def _merge_base(
     options, threads, plugins = _merged_options(core, existing)
     if plugins and not _writer_takes_plugins(core):
         raise Error(f"results {existing.path}: records plugins, which this build's writer cannot carry over")
-    samples = results_to_json(existing)
-    for s in samples:  # --force: every row of a replaced method goes, wherever the new file has it or not
-        s["measures"] = [m for m in s["measures"] if m["measure"] not in replaced]
+    if existing.T_sample_from_a is None or existing.H_sample_from_a is None:
+        raise Error(f"results {existing.path}: no estimates (T_sample_from_a, H_sample_from_a) to carry over")
+    # --force: every row of a replaced method goes, wherever the new file has it or not
+    samples = core.merge_sample_results(sample_results(core, existing, catalogue_path), [], replaced)
     return _Base(
-        samples=[s for s in samples if s["measures"]],
+        samples=samples,
         ids={name: mid for name, mid in by_name.items() if mid >= FIRST_OUTSIDE_ID},
         replaced=replaced,
         options=options,
@@ -618,30 +476,34 @@ def _merge_base(
     )
 
 
-def _add_outside_rows(
-    base: _Base, f: EstimatesFile, infos: Dict[str, SampleInfo], truths: Dict[str, _Truth]
-) -> Dict[str, Tuple[int, int]]:
-    """Adds a row per estimate to base.samples; returns {method: (measure id, rows)}."""
+def _add_outside_rows(core: Any, catalogue_path: str, base: _Base, f: EstimatesFile) -> Dict[str, Tuple[int, int]]:
+    """Scores every estimate with mdreg::Score (mdreg.metrics.score_estimates, against the sample's
+    ground truth and its scene's A, the 3dmatch correspondences drawn from the configuration's
+    run.random_seed as mdreg-eval draws them) and joins the rows to base.samples; returns {method:
+    (measure id, rows)}."""
+    from . import metrics as mm
+
     next_id = max([FIRST_OUTSIDE_ID - 1] + list(base.ids.values())) + 1
     for m in f.methods:  # a method already present keeps its id; new ones continue after the largest
         if m not in base.ids:
             base.ids[m] = next_id
             next_id += 1
-    by_key = {(s["scene"], s["sample"]): s for s in base.samples}
-    wanted = {e.sample for e in f.estimates}
-    for sid, info in infos.items():  # samples new to the results, in catalogue order
-        if sid in wanted and (info.scene, info.name) not in by_key:
-            by_key[(info.scene, info.name)] = _sample_json(info, truths.get(sid))
-            base.samples.append(by_key[(info.scene, info.name)])
+    by_sample: Dict[str, List[Estimate]] = {}
+    for e in f.estimates:
+        by_sample.setdefault(e.sample, []).append(e)
+    seed = int(base.options["run.random_seed"])
+    native = core.NativeCatalogue(catalogue_path)
+    scored, scenes = [], {}
+    for sid in [s.id for s in native.samples() if s.id in by_sample]:  # samples new to the results: catalogue order
+        sample = native.load_sample(sid)
+        if sample.scene not in scenes:
+            scenes = {sample.scene: native.load_scene(sample.scene)}  # one scene's A at a time
+        estimates = [_outside_estimate(e, f, base.ids[e.method]) for e in by_sample[sid]]
+        scored.append(mm.score_estimates(scenes[sample.scene], sample, estimates, seed))
+    base.samples = core.merge_sample_results(base.samples, scored, [])
     counts = {m: 0 for m in f.methods}
     for e in f.estimates:
-        info = infos[e.sample]
-        by_key[(info.scene, info.name)]["measures"].append(
-            _outside_measure(e, f, base.ids[e.method], info, truths.get(e.sample))
-        )
         counts[e.method] += 1
-    for s in base.samples:
-        s["measures"].sort(key=lambda m: m["measure_id"])  # stable: the evaluator's rows keep their order
     return {m: (base.ids[m], counts[m]) for m in f.methods}
 
 
@@ -689,14 +551,9 @@ def score(
         raise Error(f"{out} already holds results; pass --merge-into {out} to add to them, or --force to replace them")
     if os.path.exists(out) and not os.path.isdir(out):
         raise Error(f"--out {out}: exists and is not a directory")
-    carried = sum(len(s["measures"]) for s in base.samples)
-    _rescore_v1_rows(catalogue_path, base.samples, infos)
-    methods = _add_outside_rows(base, f, infos, _truths(catalogue_path, f, infos))
-    try:
-        texts = [json.dumps(s, allow_nan=False) for s in base.samples]
-    except ValueError as e:  # an infinite number in the details of the results merged into
-        raise Error(f"results {merge_into}: a row cannot be carried over ({e})") from None
-    results = [core.SampleResult.from_json(t) for t in texts]
+    carried = sum(len(s.measures) for s in base.samples)
+    methods = _add_outside_rows(core, catalogue_path, base, f)
+    results = base.samples
     kwargs = {"plugins": base.plugins} if base.plugins is not None and _writer_takes_plugins(core) else {}
     # mdreg-eval's results directory (eval/RESULTS.md "Writing safely"): new, or holding only the
     # four results files; never one with other files or the catalogue, --force or not; the

@@ -3,7 +3,9 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <cmath>
+#include <type_traits>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -142,6 +144,85 @@ SampleResult EvaluateFromCatalogue(Evaluator& evaluator, const Catalogue& catalo
   return EvaluateWithoutGil(evaluator, scene, sample);
 }
 
+// ResultRows from mdreg.Results' typed columns (python/mdreg/results.py): every 1-D column of
+// `rows` as strings (numpy object/str arrays) or float64 numbers, the matrices (N, 4, 4) and
+// (N, 3, 3) or None, each curve (N, K) with all-NaN rows meaning none, and the details dicts.
+ResultRows RowsFromPython(const std::string& source, const pyb::dict& rows, pyb::handle T, pyb::handle H,
+                          const pyb::dict& curves, pyb::handle details) {
+  ResultRows out;
+  out.source = source;
+  bool first = true;
+  auto count = [&](std::size_t n, const std::string& what) {
+    if (first)
+      out.n = n, first = false;
+    else if (n != out.n)
+      throw Error(source + ": " + what + " has " + std::to_string(n) + " rows, expected " + std::to_string(out.n));
+  };
+  const pyb::object numpy = pyb::module_::import("numpy");
+  for (const auto& [key, value] : rows) {
+    const std::string name = pyb::str(key);
+    const std::string kind = pyb::str(numpy.attr("asarray")(value).attr("dtype").attr("kind"));
+    if (kind == "O" || kind == "U" || kind == "S") {
+      std::vector<std::string> v;
+      for (pyb::handle x : value) {
+        if (!pyb::isinstance<pyb::str>(x))
+          throw Error(source + ": /rows/" + name + " holds " + std::string(pyb::repr(x)) + ", expected strings");
+        v.push_back(x.cast<std::string>());
+      }
+      count(v.size(), "/rows/" + name);
+      out.strings[name] = std::move(v);
+    } else {
+      pyb::buffer_info info;
+      const pyb::object keep = ContiguousArray(value, "float64", {-1}, source + ": /rows/" + name, &info);
+      const auto* p = static_cast<const double*>(info.ptr);
+      count(static_cast<std::size_t>(info.shape[0]), "/rows/" + name);
+      out.numbers[name].assign(p, p + info.shape[0]);
+    }
+  }
+  auto matrices = [&](pyb::handle obj, int r, int c, const std::string& name, auto* to) {
+    if (obj.is_none()) return;
+    pyb::buffer_info info;
+    const pyb::object keep = ContiguousArray(obj, "float64", {-1, r, c}, source + ": /rows/" + name, &info);
+    count(static_cast<std::size_t>(info.shape[0]), "/rows/" + name);
+    const auto* p = static_cast<const double*>(info.ptr);
+    for (pyb::ssize_t i = 0; i < info.shape[0]; ++i) {
+      typename std::remove_pointer_t<decltype(to)>::value_type m;
+      for (int a = 0; a < r; ++a)
+        for (int b = 0; b < c; ++b) m(a, b) = p[(i * r + a) * c + b];
+      to->push_back(m);
+    }
+  };
+  matrices(T, 4, 4, "T_sample_from_a", &out.T_sample_from_a);
+  matrices(H, 3, 3, "H_sample_from_a", &out.H_sample_from_a);
+  for (const auto& [key, value] : curves) {
+    const std::string name = pyb::str(key);
+    pyb::buffer_info info;
+    const pyb::object keep = ContiguousArray(value, "float64", {-1, -1}, source + ": /rows/" + name, &info);
+    count(static_cast<std::size_t>(info.shape[0]), "/rows/" + name);
+    const auto* p = static_cast<const double*>(info.ptr);
+    const pyb::ssize_t k = info.shape[1];
+    std::vector<std::vector<double>>& c = out.curves[name];
+    for (pyb::ssize_t i = 0; i < info.shape[0]; ++i) {
+      std::vector<double> row(p + i * k, p + (i + 1) * k);
+      bool none = true;
+      for (double v : row) none &= std::isnan(v);
+      c.push_back(none ? std::vector<double>{} : std::move(row));
+    }
+  }
+  if (!details.is_none()) {
+    for (pyb::handle d : details) {
+      try {
+        out.details.push_back(JsonFromPython(d));
+      } catch (const std::exception& e) {  // NaN or inf, which JSON has not (Python's json reads them)
+        throw Error(source + ": /rows/details_json row " + std::to_string(out.details.size()) +
+                    ": not JSON that can be written again (" + e.what() + ")");
+      }
+    }
+    count(out.details.size(), "/rows/details_json");
+  }
+  return out;
+}
+
 }  // namespace
 
 void DefineEval(pyb::module_& m) {
@@ -214,6 +295,8 @@ void DefineEval(pyb::module_& m) {
       .def_readonly("ir_mutual", &MeasureResult::ir_mutual, "3dmatch protocol's IR over all mutual matches (3D)")
       .def_readonly("mma_mutual_px", &MeasureResult::mma_mutual_px,
                     "hpatches protocol: the fraction of all mutual nearest neighbours within 1..10 px (2D descriptors)")
+      .def_readonly("ir_mutual_tau1", &MeasureResult::ir_mutual_tau1,
+                    "3dmatch protocol: IR over all mutual matches at tau1 = 1..20 cm (3D descriptors)")
       .def_readonly("bestk_fraction_px", &MeasureResult::bestk_fraction_px,
                     "2D: fraction of the best-K matches within 1, 3, 5, 10 px of the ground truth")
       .def_property_readonly("T_sample_from_a", [](const MeasureResult& r) { return MatrixToNumpy(r.T_sample_from_a); })
@@ -310,6 +393,44 @@ void DefineEval(pyb::module_& m) {
       "force: replace another catalogue's results. shared: dir also holds a batch's files (each results "
       "file renamed into place); otherwise mdreg-eval's rule (a directory of its files only, exchanged whole). "
       "protocols: the metrics protocols of the summary (eval/METRICS.md; empty: all).");
+  m.def(
+      "sample_results_from_rows",
+      [](const std::string& source, const pyb::dict& rows, pyb::handle T, pyb::handle H, const pyb::dict& curves,
+         pyb::handle details) { return SampleResultsFromRows(RowsFromPython(source, rows, T, H, curves, details)); },
+      arg("source"), arg("rows"), arg("T_sample_from_a") = pyb::none(), arg("H_sample_from_a") = pyb::none(),
+      arg("curves") = pyb::dict(), arg("details") = pyb::none(),
+      "The SampleResults of results rows (mdreg.Results' columns: rows, the matrices, the curves and the "
+      "details), typed as the writer stored them; mdreg.Error naming `source` and the row otherwise.");
+  m.def(
+      "merge_sample_results",
+      [](std::vector<SampleResult> base, const std::vector<SampleResult>& added, const std::vector<std::string>& drop) {
+        for (SampleResult& s : base) {
+          auto& ms = s.measures;
+          ms.erase(std::remove_if(ms.begin(), ms.end(),
+                                  [&](const MeasureResult& m) {
+                                    return std::find(drop.begin(), drop.end(), m.measure) != drop.end();
+                                  }),
+                   ms.end());
+        }
+        base.erase(std::remove_if(base.begin(), base.end(), [](const SampleResult& s) { return s.measures.empty(); }),
+                   base.end());
+        std::map<std::pair<std::string, std::string>, std::size_t> at;
+        for (std::size_t i = 0; i < base.size(); ++i) at[{base[i].scene, base[i].sample}] = i;
+        for (const SampleResult& a : added) {
+          const auto [it, fresh] = at.emplace(std::make_pair(a.scene, a.sample), base.size());
+          if (fresh)
+            base.push_back(a);
+          else
+            base[it->second].measures.insert(base[it->second].measures.end(), a.measures.begin(), a.measures.end());
+        }
+        for (SampleResult& s : base)  // stable: rows of one id keep their order
+          std::stable_sort(s.measures.begin(), s.measures.end(),
+                           [](const MeasureResult& x, const MeasureResult& y) { return x.measure_id < y.measure_id; });
+        return base;
+      },
+      arg("base"), arg("added"), arg("drop") = std::vector<std::string>{},
+      "base without the measures named in drop (and samples left without a measure), with added's measures "
+      "joined to their samples (new samples after), each sample's measures in id order.");
   m.def(
       "summarize_results",
       [](const std::vector<SampleResult>& results, const std::vector<std::string>& protocols) {

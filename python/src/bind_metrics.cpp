@@ -44,6 +44,18 @@ const std::map<std::string, double metrics::PairRecord::*> kNumberFields = {
     {"ir_mutual", &metrics::PairRecord::ir_mutual},
 };
 
+// A pair's curve of fractions: [] or `width` values in [0, 1], else a ValueError naming it.
+std::vector<double> Curve(pyb::handle value, std::size_t index, const std::string& key, std::size_t width,
+                          const char* what) {
+  std::vector<double> c = value.cast<std::vector<double>>();
+  bool fractions = true;
+  for (double v : c) fractions &= v >= 0 && v <= 1;
+  if (!(c.empty() || c.size() == width) || !fractions)
+    throw pyb::value_error("pairs[" + std::to_string(index) + "]['" + key + "']: expected [] or " +
+                           std::to_string(width) + " fractions in [0, 1] " + what);
+  return c;
+}
+
 // One pair from a dict with PairRecord's field names; an unknown key is an error naming it.
 metrics::PairRecord PairFromDict(const pyb::dict& d, std::size_t index) {
   metrics::PairRecord r;
@@ -65,14 +77,11 @@ metrics::PairRecord PairFromDict(const pyb::dict& d, std::size_t index) {
       r.*(field->second) = value.is_none() ? metrics::kNaN : value.cast<double>();
     else if (k == "bestk_fraction_px")
       r.bestk_fraction_px = value.cast<std::vector<double>>();
-    else if (k == "mma_mutual_px") {  // hpatches: none, or a fraction at each threshold
-      r.mma_mutual_px = value.cast<std::vector<double>>();
-      bool fractions = true;
-      for (double v : r.mma_mutual_px) fractions &= v >= 0 && v <= 1;
-      if (!(r.mma_mutual_px.empty() || r.mma_mutual_px.size() == metrics::kHpatchesThresholdsPx.size()) || !fractions)
-        throw pyb::value_error("pairs[" + std::to_string(index) +
-                               "]['mma_mutual_px']: expected [] or 10 fractions in [0, 1] (1..10 px)");
-    } else
+    else if (k == "mma_mutual_px")  // hpatches: none, or a fraction at each threshold
+      r.mma_mutual_px = Curve(value, index, k, metrics::kHpatchesThresholdsPx.size(), "(1..10 px)");
+    else if (k == "ir_mutual_tau1")  // 3dmatch: none, or the IR at each tau1
+      r.ir_mutual_tau1 = Curve(value, index, k, metrics::kTau1GridCm, "(tau1 = 1..20 cm)");
+    else
       throw pyb::value_error("pairs[" + std::to_string(index) + "]: unknown key '" + k +
                              "' (expected the fields of mdreg::metrics::PairRecord)");
   }

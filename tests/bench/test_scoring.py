@@ -128,6 +128,49 @@ def test_an_open3d_row_gets_ir_gt_and_the_3dmatch_ir_from_its_matches(sample):
     by = {x["method"]: x for x in ss}
     assert by["o3d-FPFH-RANSAC"]["3dmatch.rr"] == 1.0 and by["o3d-FPFH-RANSAC+ICP"]["3dmatch.rr"] == 0.0
     assert by["o3d-FPFH-RANSAC"]["3dmatch.fmr"] == 1.0 and by["o3d-FPFH-RANSAC"]["metrics_version"] == 2
+    # IR at each tau1 of 3dmatch's grid: the off quarter (0.5 m) is an outlier at every tau1 up to 20 cm
+    assert ok["ir_mutual_tau1"] == pytest.approx([ok["ir_mutual"]] * 20, abs=1e-12)
+    assert failed["ir_mutual_tau1"] == ok["ir_mutual_tau1"]  # the failure keeps its matches' ratios
+    assert by["o3d-FPFH-RANSAC"]["3dmatch.fmr_tau1_1cm"] == 1.0
+    assert by["o3d-FPFH-RANSAC+ICP"]["3dmatch.fmr_tau1_20cm"] == 1.0  # FMR is of the matches, not the pose
+
+
+def test_mdreg_rows_carry_their_curves_from_results_h5(view_catalogue, tmp_path):
+    """mdreg's own rows in the harness take the best-K fractions and the IR over tau1 from the
+    results.h5 beside results.csv (which carries neither), and summarise as mdreg-eval did."""
+    from peers_lib import mdreg_results
+
+    bin_dir = os.environ.get("MDREG_BIN") or os.path.join(REPO, "build", "bin")
+    out = tmp_path / "r"
+    _run(
+        [
+            os.path.join(bin_dir, "mdreg-eval"),
+            "--catalogue",
+            view_catalogue,
+            "--out",
+            out,
+            "--kind",
+            "view",
+            "--measures",
+            "SIFT,FPFH",
+            "--threads",
+            "1",
+            "--quiet",
+        ]
+    )
+    samples = cat.list_samples(view_catalogue, kinds=["view"])
+    rows, missing, _ = mdreg_results.read_results(str(out / "results.csv"), samples, threads=1)
+    assert not missing
+    by = {r["method"]: r for r in rows}
+    own = mdreg.Results(out)
+    (i,) = np.flatnonzero(own.rows["measure"] == "FPFH")
+    assert by["mdreg-FPFH"]["ir_mutual_tau1"] == list(own.ir_mutual_tau1[i]) and len(own.ir_mutual_tau1[i]) == 20
+    assert by["mdreg-SIFT"]["ir_mutual_tau1"] == [] and len(by["mdreg-SIFT"]["bestk_fraction_px"]) == 4
+    ss = {x["method"]: x for x in report.view_summarise(rows, 1, [1])}
+    k = int(np.flatnonzero(own.summary["measure"] == "FPFH")[0])
+    for cm in (1, 10, 20):
+        col = f"3dmatch.fmr_tau1_{cm}cm"
+        assert ss["mdreg-FPFH"][col] == own.summary[col][k], col
 
 
 def test_an_ok_without_a_finite_estimate_is_a_failure(sample):
@@ -137,6 +180,13 @@ def test_an_ok_without_a_finite_estimate_is_a_failure(sample):
     r = worker.make_view_row(ref, "cv-ORB-PnP-MAGSAC", 1, bad, 4, scores["cv-ORB-PnP-MAGSAC"])
     assert r["status"] == "failed" and r["reason"] == "no finite 4x4 estimate" and math.isnan(r["rre_deg"])
     assert math.isnan(r["ir_gt"])  # no match given: no ratio
+    # A pose that is not rigid (mdreg's scorer refuses one) is the row's failure, not the run's.
+    sheared = np.eye(4)
+    sheared[0, 1] = 1e-3
+    bad = peer_result(sheared)
+    scores = worker.score_sample(nscene, nsample, ["cv-ORB-PnP-MAGSAC"], {"cv-ORB-PnP-MAGSAC": bad}, 1)
+    r = worker.make_view_row(ref, "cv-ORB-PnP-MAGSAC", 1, bad, 4, scores["cv-ORB-PnP-MAGSAC"])
+    assert r["status"] == "failed" and r["reason"] == "not a rigid transform" and math.isnan(r["rre_deg"])
 
 
 def test_open3d_matches_are_its_ransac_correspondences_and_every_mutual_match(sample):

@@ -252,6 +252,7 @@ def test_view_summary_tables_and_bins():
     assert "#### view samples, exact ground truth, protocol mdreg (eval/METRICS.md, metrics_version 2)" in md
     assert "| cv-SIFT-PnP-MAGSAC | 1.250 | 1.250 | 2.000 | 30.0 | 0.333 |" in md  # RTE in mm
     assert "protocol 3dmatch: FMR over tau2" in md and "protocol 3dmatch: 3DMatch (overlap >= 0.3)" in md
+    assert "protocol 3dmatch: FMR over tau1 (IR at tau1 > 0.05)" in md
     by_angle = report.binned_markdown(rows, 1, "view_angle_deg", report.ANGLE_BINS_DEG, "angle")
     assert "[0, 5) (n=1)" in by_angle and "[35, 180] (n=1)" in by_angle and "[5, 15)" not in by_angle
     assert "| cv-SIFT-PnP-MAGSAC | 0.500 / 1.00 | 2.000 / 0.00 |  / 0.00 (1 fail) |" in by_angle

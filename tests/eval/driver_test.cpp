@@ -8,6 +8,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <sstream>
 
 #include "mdreg/error.hpp"
 #include "mdreg/eval.hpp"
@@ -16,6 +18,7 @@
 #include "mdreg/noise.hpp"
 #include "mdreg/pcd_io.hpp"
 #include "mdreg/register.hpp"
+#include "mdreg/results.hpp"
 #include "mdreg/score.hpp"
 #include "measures/vote.hpp"
 #include "mdreg/synth.hpp"
@@ -508,6 +511,69 @@ TEST(Evaluator, TwoDDescriptorsCarryTheHpatchesCurve) {
     EXPECT_TRUE(Find(r, "MD2dR").mma_mutual_px.empty());
     EXPECT_TRUE(Find(r, "FPFH").mma_mutual_px.empty());
   }
+}
+
+// 3dmatch's FMR over tau1: each 3D descriptor's IR over all its mutual matches at 1..20 cm, the
+// 10 cm entry its ir_mutual; 2D and fused measures have none.
+TEST(Evaluator, ThreeDDescriptorsCarryTheirInlierRatioOverTau1) {
+  const Fixture f = MakeView(15, -10, 0.1);
+  EvalConfig c = EvalConfig::Defaults();
+  c.Set("run.measures", "SIFT,FPFH,SHOT352,MD3dR");
+  Evaluator ev(c, 2);
+  const SampleResult r = ev.Evaluate(f.scene, f.sample);
+  for (const char* name : {"FPFH", "SHOT352"}) {
+    const MeasureResult& m = Find(r, name);
+    ASSERT_EQ(m.ir_mutual_tau1.size(), 20u) << name;
+    for (std::size_t k = 1; k < 20; ++k) EXPECT_GE(m.ir_mutual_tau1[k], m.ir_mutual_tau1[k - 1]) << name;
+    EXPECT_EQ(m.ir_mutual_tau1[9], m.ir_mutual) << name;
+    // Mutual matches of a frame against itself, moved: many within 20 cm, fewer within 1 cm.
+    EXPECT_GT(m.ir_mutual_tau1[19], m.ir_mutual_tau1[0]) << name;
+  }
+  for (const char* name : {"SIFT", "MD3dR"}) EXPECT_TRUE(Find(r, name).ir_mutual_tau1.empty()) << name;
+}
+
+// The console's protocol tables: a per-scene protocol (3dmatch, imc) prints each scene's row, then
+// the mean over scenes, the same values summary.csv holds; a pooled one (auc) prints no scene rows.
+TEST(SummaryTable, PerSceneProtocolsPrintEachSceneThenTheirMean) {
+  std::vector<SampleResult> results;
+  // Scene a: 2 pairs, one registered (info error 0.01 <= 0.04); scene b: 1 pair, registered.
+  for (const auto& [scene, info] : std::vector<std::pair<std::string, double>>{{"a", 0.01}, {"a", 0.5}, {"b", 0.0}}) {
+    SampleResult r;
+    r.scene = scene;
+    r.sample = "s" + std::to_string(results.size());
+    r.kind = SampleKind::kView;
+    MeasureResult m;
+    m.measure_id = 4;
+    m.measure = "FPFH";
+    m.ok = true;
+    m.T_sample_from_a.setIdentity();
+    m.rre_deg = m.rte_m = 0;
+    m.info_error_m2 = info;
+    r.measures.push_back(m);
+    results.push_back(r);
+  }
+  const std::vector<std::string> protocols = {"3dmatch", "auc"};
+  const std::vector<SummaryRow> all = Summarize(results, protocols);
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_DOUBLE_EQ(all[0].Metric("3dmatch.rr"), (0.5 + 1.0) / 2);  // per scene, then the mean
+  const std::string table = SummaryTable(all, SummarizeByScene(results, protocols));
+  std::istringstream in(table.substr(table.find("protocol 3dmatch")));
+  std::vector<std::vector<std::string>> lines;
+  for (std::string line; std::getline(in, line) && !line.empty();) {
+    std::istringstream words(line);
+    lines.emplace_back(std::istream_iterator<std::string>(words), std::istream_iterator<std::string>());
+  }
+  ASSERT_EQ(lines.size(), 5u) << table;  // title, header, a, b, (all)
+  EXPECT_EQ(lines[1][0], "scene");
+  EXPECT_EQ(lines[2][0], "a");
+  EXPECT_EQ(lines[2][4], "0.5000");  // rr of scene a
+  EXPECT_EQ(lines[3][0], "b");
+  EXPECT_EQ(lines[3][4], "1.0000");
+  EXPECT_EQ(lines[4][0], "(all)");
+  EXPECT_EQ(lines[4][4], "0.7500");
+  const std::string auc = table.substr(table.find("protocol auc"));
+  EXPECT_EQ(auc.find("(all)"), std::string::npos) << auc;
+  EXPECT_EQ(auc.find("\na "), std::string::npos) << auc;
 }
 
 TEST(Register, AVoteIsOneFileAndOneRegistrationLine) {

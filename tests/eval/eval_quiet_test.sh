@@ -18,14 +18,21 @@ python3 - "$TMP/out" "$TMP/err" "$TMP/r/results.csv" <<'PY' && pass "only the st
   || fail "quiet run printed more: $(head -c 600 "$TMP/err")"
 import csv, re, sys
 # stdout: the summary table (a header, a row per measure), then one per metrics protocol (its
-# name, a header, a row per measure), and where the results are.
+# name, a header, a row per measure; imc and 3dmatch, averaged per scene, a row per measure of
+# the one scene first), and where the results are.
 out = [line for line in open(sys.argv[1]).read().splitlines() if line.strip()]
 err = [r for r in re.split(r"[\r\n]", open(sys.argv[2]).read()) if r.strip()]
-ok = len(out) == 1 + 12 + 5 * (2 + 12) + 1 and out[0].split()[:3] == ["kind", "gt", "measure"]
+ok = len(out) == 1 + 12 + 3 * (2 + 12) + 2 * (2 + 2 * 12) + 1 and out[0].split()[:3] == ["kind", "gt", "measure"]
+per_scene = "; each scene, then the mean over scenes"
 ok &= [line for line in out if line.startswith("protocol ")] == [
-    f"protocol {p} (eval/METRICS.md)" for p in ("mdreg", "auc", "imc", "3dmatch", "hpatches")]
-rows_out = [line for line in out[1:-1] if not line.startswith(("protocol ", "kind "))]
-ok &= len(rows_out) == 6 * 12 and all(line.split()[0] == "rotation" for line in rows_out)
+    "protocol mdreg (eval/METRICS.md)", "protocol auc (eval/METRICS.md)",
+    f"protocol imc (eval/METRICS.md{per_scene})",
+    f"protocol 3dmatch (eval/METRICS.md{per_scene}; every column in summary.csv)",
+    "protocol hpatches (eval/METRICS.md)"]
+rows_out = [line for line in out[1:-1] if not line.startswith(("protocol ", "kind ", "scene "))]
+ok &= len(rows_out) == 8 * 12
+ok &= all(line.split()[0] == "rotation" or line.split()[:2] in (["room", "rotation"], ["(all)", "rotation"])
+          for line in rows_out)
 ok &= out[-1].startswith("results: ")
 ok &= bool(err) and re.match(r"mdreg-eval: 3 sample\(s\), 2 thread\(s\); configuration goes to ", err[0]) is not None
 progress = re.compile(r"\[\s*\d+/3\] room/rot_[-+]\d{3}\.\d\d +\d+\.\d+ samples/s, ETA \d+ s\s*$")

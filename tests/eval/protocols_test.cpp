@@ -431,8 +431,9 @@ TEST(Protocols, ThreeDMatchMatchesToolboxAndPredator) {
 }
 
 // IR and FMR over all mutual matches, per scene then averaged (run_predator_fmr.py: Predator's
-// lib/benchmark_utils.py fmr_wrt_inlier_ratio and the IR lines of scripts/evaluate_predator.py).
-// IR's < 0.1 made <=, FMR's > 0.05 made >=, or pooling over pairs: each fails here.
+// lib/benchmark_utils.py fmr_wrt_inlier_ratio and fmr_wrt_distance, and the IR lines of
+// scripts/evaluate_predator.py). IR's < 0.1 made <=, FMR's > 0.05 made >=, or pooling over pairs:
+// each fails here.
 TEST(Protocols, ThreeDMatchInlierRatioAndFmrMatchPredator) {
   std::vector<PairRecord> records;
   for (const FixturePair& f : PosePairs()) {
@@ -443,6 +444,7 @@ TEST(Protocols, ThreeDMatchInlierRatioAndFmrMatchPredator) {
     r.info_error_m2 = 0;
     const std::vector<double> d = MatchDistances(static_cast<int>(records.size()));
     r.ir_mutual = d.empty() ? 0.0 : InlierRatio(d);  // the evaluator's rule for no match
+    r.ir_mutual_tau1 = InlierRatioTau1Grid(d);
     records.push_back(r);
   }
   const std::vector<Column> cols = FindProtocol("3dmatch").summarize(records);
@@ -458,6 +460,38 @@ TEST(Protocols, ThreeDMatchInlierRatioAndFmrMatchPredator) {
   for (int k = 1; k <= 20; ++k)
     EXPECT_NEAR(ValueOf(cols, "fmr_tau2_" + std::to_string(k) + "pct"), ref_grid[k - 1], kTol) << k;
   EXPECT_EQ(ValueOf(cols, "fmr_tau2_5pct"), ValueOf(cols, "fmr"));
+  // FMR over tau1 = 1/100 .. 20/100 m at tau2 = 0.05: fmr_wrt_distance, rescaled the same way.
+  const std::vector<double> ref_tau1 = {
+      0.023809523809523808, 0.20317460317460317, 0.34126984126984133, 0.5190476190476191, 0.5746031746031747,
+      0.6222222222222222,   0.7809523809523811,  0.8285714285714286,  0.8619047619047621, 0.8619047619047621,
+      0.8857142857142857,   0.9095238095238096,  0.9095238095238096,  0.9095238095238096, 0.9095238095238096,
+      0.9095238095238096,   0.9095238095238096,  0.942857142857143,   0.942857142857143,  0.9761904761904764};
+  for (int cm = 1; cm <= kTau1GridCm; ++cm)
+    EXPECT_NEAR(ValueOf(cols, "fmr_tau1_" + std::to_string(cm) + "cm"), ref_tau1[cm - 1], kTol) << cm;
+  EXPECT_EQ(ValueOf(cols, "fmr_tau1_10cm"), ValueOf(cols, "fmr"));
+  // fmr_wrt_distance's thresholds are the doubles k / 100.0 and its IR is strict: a distance of
+  // exactly 3 / 100.0 is not an inlier at 3 cm, and is at 4 cm (<= would count it at 3).
+  const std::vector<double> edge = InlierRatioTau1Grid({3 / 100.0, 0.2, 0.25});
+  EXPECT_EQ(edge[2], 0.0);
+  EXPECT_EQ(edge[3], 1.0 / 3.0);
+  EXPECT_EQ(edge[19], 1.0 / 3.0);                                             // 0.2 at 20 cm: not below
+  EXPECT_EQ(InlierRatioTau1Grid({}), std::vector<double>(kTau1GridCm, 0.0));  // no match: IR 0
+  // A failed registration keeps its matches' IRs (FMR is of the matches); a row without matches
+  // counts IR 0 at every tau1; a row with an IR but without the grid (written before it) empties
+  // the grid's columns, not the tau2 ones.
+  {
+    std::vector<PairRecord> failed = records;
+    failed[0].ok = failed[0].pose = false;
+    EXPECT_EQ(ValueOf(FindProtocol("3dmatch").summarize(failed), "fmr_tau1_20cm"), ValueOf(cols, "fmr_tau1_20cm"));
+    ASSERT_GT(records[0].ir_mutual_tau1[19], 0.05);  // recalled at 20 cm with its matches
+    failed[0].ir_mutual = kNaN;
+    failed[0].ir_mutual_tau1.clear();
+    EXPECT_NEAR(ValueOf(FindProtocol("3dmatch").summarize(failed), "fmr_tau1_20cm"), ref_tau1[19] - 1.0 / 14 / 3,
+                kTol);  // one of scene 0's 14 pairs lost, of 3 scenes
+    failed[1].ir_mutual_tau1.clear();
+    EXPECT_TRUE(std::isnan(ValueOf(FindProtocol("3dmatch").summarize(failed), "fmr_tau1_20cm")));
+    EXPECT_FALSE(std::isnan(ValueOf(FindProtocol("3dmatch").summarize(failed), "fmr_tau2_20pct")));
+  }
   // get_inlier_ratio: (dist < 0.1).mean(), strict.
   EXPECT_DOUBLE_EQ(InlierRatio({0.1, 0.05, 0.2}), 1.0 / 3.0);
   EXPECT_TRUE(std::isnan(InlierRatio({})));

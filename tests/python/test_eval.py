@@ -89,20 +89,24 @@ def test_evaluate_sample_matches_mdreg_eval(core, catalogue, eval_results):
 
 def test_the_best_k_match_fractions_are_a_typed_field_that_survives_json(core, catalogue):
     """What the summary's mdreg.mma_bestk_* read back is a typed field of the row (issue 26), carried
-    by the batch part JSON; a part written before the field (the fractions only in the details) reads
-    the same."""
+    by the batch part JSON, and the details keep provenance only (no copy of a typed value); a part
+    written before the field (the fractions only in the details) reads the same."""
     import json
 
     result = core.evaluate_sample(str(catalogue), "milk/rot_+030.00", core.EvalOptions(run_measures="SIFT,FPFH"))
     sift, fpfh = result.measure("SIFT"), result.measure("FPFH")
-    details = sift.details["gt_match_fraction_px"]
-    assert sift.bestk_fraction_px == [details[k] for k in ("1", "3", "5", "10")]
-    assert 0 < sift.bestk_fraction_px[-1] <= 1 and fpfh.bestk_fraction_px == []
+    assert len(sift.bestk_fraction_px) == 4 and 0 < sift.bestk_fraction_px[-1] <= 1 and fpfh.bestk_fraction_px == []
+    assert sift.bestk_fraction_px == sorted(sift.bestk_fraction_px)  # within 1, 3, 5, 10 px
+    for m in (sift, fpfh):
+        assert not {"gt_match_fraction_px", "ir_gt", "ir_mutual"} & set(m.details), m.details.keys()
+    assert fpfh.details["mutual_matches"] > 0 and 0 <= fpfh.ir_mutual <= 1
     back = core.SampleResult.from_json(result.to_json())
     assert back.measure("SIFT").bestk_fraction_px == sift.bestk_fraction_px
     old = json.loads(result.to_json())
     for m in old["measures"]:
         del m["bestk_fraction_px"]
+        if m["measure"] == "SIFT":  # as the evaluator wrote them before the typed field
+            m["details"]["gt_match_fraction_px"] = dict(zip(("1", "3", "5", "10"), sift.bestk_fraction_px))
     assert core.SampleResult.from_json(json.dumps(old)).measure("SIFT").bestk_fraction_px == sift.bestk_fraction_px
 
 

@@ -289,6 +289,11 @@ def test_outside_estimates_are_scored_as_mdreg_scores_its_own(view_catalogue, co
     T = np.asarray(sample.T_sample_from_a)
     d = np.linalg.norm(a.astype(np.float32).astype(np.float64) @ T[:3, :3].T + T[:3, 3] - b.astype(np.float32), axis=1)
     assert m.ir_mutual == pytest.approx(metrics.inlier_ratio(list(d)), abs=1e-6) and m.ir_gt == own["FPFH"].ir_gt
+    # and its IR at each tau1 of 3dmatch's grid (fmr_wrt_distance's k / 100.0), 10 cm its ir_mutual
+    assert len(m.ir_mutual_tau1) == 20 and m.ir_mutual_tau1[9] == m.ir_mutual
+    for cm in (1, 5, 20):
+        assert m.ir_mutual_tau1[cm - 1] == pytest.approx(float((d < cm / 100.0).mean()), abs=1e-6), cm
+    assert got["outside-FPFH"].ir_mutual_tau1 == [] and got["outside-SIFT"].ir_mutual_tau1 == []
 
 
 def test_an_outside_match_without_depth_counts_wrong_as_mdreg_counts_its_own(view_catalogue, core):
@@ -334,9 +339,57 @@ def test_score_estimates_refuses_bad_estimates_naming_them(view_catalogue, core)
         metrics.score_estimates(scene, sample, [dict(ok, modality="3d", mutual_m_a=np.zeros((1, 3)))], 1)
     with pytest.raises(Exception, match=r"match_m_a"):
         metrics.score_estimates(scene, sample, [dict(ok, match_m_a=np.zeros((2, 2)), match_m_b=np.zeros((2, 2)))], 1)
+    # Strict: ok and modality are required, a bool is a bool and a str a str, a pose is rigid.
+    for missing in ("ok", "modality"):
+        with pytest.raises(mdreg.Error, match=rf"estimates\[0\]: no '{missing}'"):
+            metrics.score_estimates(scene, sample, [{k: v for k, v in ok.items() if k != missing}], 1)
+    for key, value, words in [
+        ("ok", 1, "expected True or False"),
+        ("ok", "yes", "expected True or False"),
+        ("measure", 5, "expected a str"),
+        ("modality", b"2d", "expected a str"),
+        ("reason", None, "expected a str"),
+    ]:
+        with pytest.raises(mdreg.Error, match=rf"estimates\[0\]\['{key}'\]: {words}"):
+            metrics.score_estimates(scene, sample, [dict(ok, **{key: value})], 1)
+    assert metrics.score_estimates(scene, sample, [dict(ok, ok=np.bool_(True))], 1).measures[0].ok
+    sheared, flipped, bottom = np.eye(4), np.diag([1.0, 1.0, -1.0, 1.0]), np.eye(4)
+    sheared[0, 1] = 1e-3
+    bottom[3, 0] = 0.5
+    for T, words in [(sheared, "not orthonormal"), (flipped, "a reflection"), (bottom, "bottom row")]:
+        with pytest.raises(mdreg.Error, match=rf"estimates\[0\]\['T_sample_from_a'\]: .*{words}"):
+            metrics.score_estimates(scene, sample, [dict(ok, T_sample_from_a=T)], 1)
     rotation = cat.load_sample([s.id for s in cat.samples("milk") if s.kind == "rotation"][0])
-    with pytest.raises(mdreg.Error, match="is a rotation sample; only 6-DoF"):
+    # A rotation sample's headline is the in-plane angle: an ok estimate gives it; its error is
+    # against the sample's reference angle, wrapped (mdreg-eval's rule).
+    with pytest.raises(mdreg.Error, match=r"estimates\[0\]: ok without a rotation_deg"):
         metrics.score_estimates(scene, rotation, [ok], 1)
+    (m,) = metrics.score_estimates(
+        scene, rotation, [dict(ok, rotation_deg=rotation.reference_angle_deg + 190.0)], 1
+    ).measures
+    assert m.ok and m.error_deg == pytest.approx(-170.0, abs=1e-9) and math.isfinite(m.rre_deg)  # T given: scored
+    with pytest.raises(mdreg.Error, match=r"estimates\[0\]\['rotation_deg'\]: expected a finite angle"):
+        metrics.score_estimates(scene, rotation, [dict(ok, rotation_deg=math.inf)], 1)
+    with pytest.raises(mdreg.Error, match=r"estimates\[0\]\['measure_id'\]: 5 is not an outside method's id"):
+        metrics.score_estimates(scene, rotation, [dict(ok, rotation_deg=0.0, measure_id=5)], 1)
+    assert metrics.score_estimates(scene, rotation, [dict(ok, rotation_deg=np.int64(3))], 1).measures[0].ok
+    half = np.eye(4)
+    half[0, 3] = np.nan
+    for extra, words in [
+        ({"rotation_deg": True}, r"\['rotation_deg'\]: expected a number"),
+        ({"rotation_deg": "3"}, r"\['rotation_deg'\]: expected a number"),
+        ({"rotation_deg": 0.0, "T_sample_from_a": half}, r"\['T_sample_from_a'\]: not finite"),
+        (
+            {"rotation_deg": 0.0, "H_sample_from_a": np.zeros((3, 3))},
+            r"\['H_sample_from_a'\]: expected a finite homography",
+        ),
+        (
+            {"modality": "other", "match_px_a": np.zeros((1, 2)), "match_px_b": np.zeros((1, 2))},
+            r": modality 'other' has no matches",
+        ),
+    ]:
+        with pytest.raises(mdreg.Error, match=r"estimates\[0\]" + words):
+            metrics.score_estimates(scene, rotation, [dict(ok, **extra)], 1)
 
 
 def test_pair_record_reads_rows_strictly():

@@ -5,6 +5,7 @@ import shutil
 
 import h5py
 import numpy as np
+import pytest
 
 import mdreg
 from conftest import ROTATIONS
@@ -113,3 +114,52 @@ def test_results_without_their_summary_are_summarised_by_mdreg_evals_own_code(ev
     pair = [i for i, k in enumerate(own.summary["kind"]) if k == "pair"]
     assert pair and all(np.isfinite(own.summary["mdreg.rr_1deg_2cm"][i]) for i in pair)
     assert all(np.isnan(from_csv["auc.auc_5deg"][i]) for i in pair)  # no pose in a results.csv
+
+
+def test_rows_read_back_natively_and_written_again_are_the_same_rows(eval_results, catalogue, tmp_path, core):
+    """mdreg.score.sample_results (the native reader of the writer's columns, issue 26) gives back
+    SampleResults that mdreg's writer turns into the same rows, every column, matrix and curve to the
+    bit; it refuses rows that are not the writer's, naming the file, the column and the row."""
+    from mdreg.score import sample_results
+
+    own = mdreg.Results(eval_results)
+    samples = sample_results(core, own)
+    assert len(samples) == len(set(zip(own.rows["scene"], own.rows["sample"])))
+    with mdreg.Catalogue(catalogue) as cat:
+        catalogue_id = cat.catalogue_id
+    out = tmp_path / "again"
+    core.write_results(str(out), samples, str(catalogue), catalogue_id, core.EvalOptions(), 2, "", shared=False)
+    again = mdreg.Results(out)
+    assert set(again.rows) == set(own.rows)
+    for name, column in own.rows.items():
+        if column.dtype.kind == "f":
+            assert np.array_equal(column, again.rows[name], equal_nan=True), name
+        else:
+            assert list(column) == list(again.rows[name]), name
+    for name in ("T_sample_from_a", "H_sample_from_a", "mma_mutual_px", "ir_mutual_tau1", "bestk_fraction_px"):
+        assert np.array_equal(getattr(own, name), getattr(again, name), equal_nan=True), name
+    assert again.details == own.details
+    rows = dict(own.rows)
+    bad = [
+        ({k: v for k, v in rows.items() if k != "measure"}, r"no /rows/measure"),
+        (dict(rows, inliers=rows["inliers"] + 0.5), r"/rows/inliers row 0 is .*expected an integer"),
+        (dict(rows, inliers=-rows["inliers"] - 1), r"/rows/inliers row 0 is .*expected an integer"),
+        (dict(rows, status=np.array(["maybe"] * len(own), dtype=object)), r"/rows/status row 0 is 'maybe'"),
+        (dict(rows, gt=np.array(["guessed"] * len(own), dtype=object)), r"row 0: .*guessed"),
+        (dict(rows, seconds=rows["seconds"][:-1]), r"/rows/seconds has \d+ rows"),
+        (dict(rows, measure=np.array([1] * len(own), dtype=object)), r"/rows/measure holds 1, expected strings"),
+    ]
+    for columns, words in bad:
+        with pytest.raises(mdreg.Error, match=r"results.h5: " + words):
+            core.sample_results_from_rows(own.path, columns, own.T_sample_from_a, own.H_sample_from_a, {}, own.details)
+    curves = {"ir_mutual_tau1": own.ir_mutual_tau1[:, :10]}  # a curve of the wrong width
+    with pytest.raises(mdreg.Error, match=r"/rows/ir_mutual_tau1 row \d+: expected none \(all NaN\) or 20 fractions"):
+        core.sample_results_from_rows(own.path, rows, None, None, curves, None)
+    nan_details = [dict(d, bad=float("nan")) for d in own.details]
+    with pytest.raises(mdreg.Error, match=r"/rows/details_json row 0: not JSON"):
+        core.sample_results_from_rows(own.path, rows, None, None, {}, nan_details)
+    moved = dict(rows, rotation_deg=rows["rotation_deg"].copy())
+    moved["rotation_deg"][1] += 1.0  # the second row of the first sample disagrees with the first
+    assert rows["sample"][0] == rows["sample"][1]
+    with pytest.raises(mdreg.Error, match=r"row 1 of sample .* disagrees"):
+        core.sample_results_from_rows(own.path, moved, None, None, {}, None)

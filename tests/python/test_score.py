@@ -16,7 +16,7 @@ import pytest
 
 import mdreg
 from conftest import REPO, run, tool
-from mdreg.score import MAX_ESTIMATES_BYTES, wrap_deg
+from mdreg.score import MAX_ESTIMATES_BYTES
 
 T_COLUMNS = [f"T{r}{c}" for r in range(3) for c in range(4)]
 H_COLUMNS = [f"H{r}{c}" for r in range(3) for c in range(3)]
@@ -209,13 +209,6 @@ def test_known_offsets_give_that_signed_error(tmp_path, catalogue, truth, core):
         assert abs(r.rows["abs_error_deg"][i] - abs(expected[m])) < 1e-9
     assert sorted(set(r.rows["measure"])) == sorted(expected)
     assert r.measures[: len(offsets)] == list(offsets)  # ids in order of first appearance
-
-
-def test_wrap_matches_the_cpp_convention():
-    # tests/dataset/geometry_test.cpp WrapIsHalfOpenAtMinus180
-    assert wrap_deg(180.0) == 180.0 and wrap_deg(-180.0) == 180.0
-    assert wrap_deg(190.0) == -170.0 and wrap_deg(-190.0) == 170.0
-    assert wrap_deg(720.5) == 0.5 and abs(wrap_deg(359.9) + 0.1) < 1e-9
 
 
 MILK0, MILK30 = "milk/rot_+000.00", "milk/rot_+030.00"
@@ -657,14 +650,17 @@ def test_t_rows_on_a_view_sample_match_the_evaluator(viewed_eval, tmp_path):
             assert (x["rre_deg"], x["rte_m"]) == (mine["rre_deg"], mine["rte_m"]), (x, mine)
             assert abs(float(x["rmse_m"]) - float(mine["rmse_m"])) < 1e-7
             assert x["kind"] == "view" and x["view_angle_deg"] and x["overlap"] == mine["overlap"]
+            # Scored by mdreg::Score itself: 3dmatch's information-matrix error over the same seeded
+            # ground-truth correspondences as the evaluator's row.
+            assert mine["info_error_m2"] and abs(float(x["info_error_m2"]) - float(mine["info_error_m2"])) < 1e-12
     # The summary's 6-DoF metrics are filled from the T rows.
     s = got.summary
     assert all(math.isfinite(v) for v in s["mdreg.mean_rre_all_deg"]) and all(
         math.isfinite(v) for v in s["mdreg.rr_1deg_2cm"]
     )
-    # auc and imc from the T rows by mdreg.metrics; 3dmatch needs the clouds: empty, not a failure.
+    # auc, imc and 3dmatch from the T rows, by the evaluator's own scorer.
     assert all(math.isfinite(v) for v in s["auc.auc_10deg"]) and all(math.isfinite(v) for v in s["imc.maa_10deg"])
-    assert all(math.isnan(v) for v in s["3dmatch.rr"])
+    assert all(0 <= v <= 1 for v in s["3dmatch.rr"])
 
 
 def test_t_rows_merge_into_view_results(viewed_eval, tmp_path):

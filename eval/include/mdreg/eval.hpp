@@ -69,6 +69,9 @@ struct MeasureResult {
   double imc_error_deg = std::numeric_limits<double>::quiet_NaN();        // imc
   double info_error_m2 = std::numeric_limits<double>::quiet_NaN();        // 3dmatch
   double ir_mutual = std::numeric_limits<double>::quiet_NaN();            // 3dmatch: IR over all mutual matches (3D)
+  // 3dmatch: the same matches' IR at tau1 = 1, 2, ..., 20 cm (metrics::InlierRatioTau1Grid); 3D
+  // descriptors on samples with a ground truth, empty otherwise.
+  std::vector<double> ir_mutual_tau1;
   // mdreg's ground-truth check of a 2D measure's best-K matches: the fraction within 1, 3, 5 and
   // 10 px (eval/METRICS.md); empty without matches or ground truth.
   std::vector<double> bestk_fraction_px;

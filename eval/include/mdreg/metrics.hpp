@@ -49,6 +49,12 @@ double InformationErrorM2(const Eigen::Matrix4d& T_est, const Eigen::Matrix4d& T
 inline constexpr double kInlierDistanceM = 0.1;  // tau1
 inline constexpr double kFmrInlierRatio = 0.05;  // tau2: FMR counts IR > tau2
 double InlierRatio(const std::vector<double>& distances_m, double tau1_m = kInlierDistanceM);
+// 3dmatch's grid of tau1 (Predator's fmr_wrt_distance): tau1 = k / 100.0 m for k = 1 .. 20, the
+// doubles its `/= 100.0` gives. A pair's InlierRatio at each of them; zeros for no match (the
+// evaluator's rule for ir_mutual). Element 9 (tau1 = 0.1 m) is the pair's ir_mutual.
+inline constexpr int kTau1GridCm = 20;
+inline double Tau1GridM(int cm) { return cm / 100.0; }
+std::vector<double> InlierRatioTau1Grid(const std::vector<double>& distances_m);
 
 // ---- Aggregates ----------------------------------------------------------------------------------
 
@@ -71,6 +77,8 @@ double RotationAccuracy10Deg(const std::vector<double>& rre_deg);
 // hpatches (D2-Net): the fraction of one pair's matches within each threshold (<=); a pair with no
 // match counts as 0 at every threshold (the notebook's dist = [inf]).
 std::vector<double> MatchAccuracy(const std::vector<double>& errors_px, const std::vector<double>& thresholds_px);
+// mdreg's best-K check of a 2D measure's matches (the mdreg protocol's mma_bestk_*): 1, 3, 5, 10 px.
+inline const std::vector<double> kBestkThresholdsPx = {1, 3, 5, 10};
 // The notebook's thresholds: 1, 2, ..., 10 px.
 inline const std::vector<double> kHpatchesThresholdsPx = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
 
@@ -86,10 +94,11 @@ struct PairRecord {
   bool pose = false;      // the estimate is a 6-DoF pose
   double overlap = kNaN;  // fraction of A visible in the sample (IMC's covisibility)
   double rre_deg = kNaN, rte_m = kNaN, rmse_m = kNaN;
-  double superglue_error_deg = kNaN;  // SuperGluePoseErrorDeg
-  double imc_error_deg = kNaN;        // ImcPoseErrorDeg
-  double info_error_m2 = kNaN;        // InformationErrorM2
-  double ir_mutual = kNaN;            // InlierRatio over all mutual matches (3D measures)
+  double superglue_error_deg = kNaN;   // SuperGluePoseErrorDeg
+  double imc_error_deg = kNaN;         // ImcPoseErrorDeg
+  double info_error_m2 = kNaN;         // InformationErrorM2
+  double ir_mutual = kNaN;             // InlierRatio over all mutual matches (3D measures)
+  std::vector<double> ir_mutual_tau1;  // InlierRatioTau1Grid of the same matches (empty: none)
   // mdreg's ground-truth checks of the measure's best-K correspondences (eval/METRICS.md):
   double ir_gt = kNaN;
   std::vector<double> bestk_fraction_px;  // within 1, 3, 5, 10 px (2D; empty: no correspondence)
@@ -115,6 +124,8 @@ struct Protocol {
   std::string reference;  // repository, commit, file and function (eval/METRICS.md)
   std::vector<Parameter> parameters;
   std::vector<std::string> columns;  // the names Summarize returns, in order
+  bool per_scene = false;            // its reference averages per scene first (mdreg-eval prints each scene)
+  std::vector<std::string> console;  // the columns mdreg-eval's console table shows (empty: all)
   std::vector<Column> (*summarize)(const std::vector<PairRecord>& pairs) = nullptr;
 };
 

@@ -1,6 +1,7 @@
 // Results files of mdreg-eval (eval/RESULTS.md): results.csv, summary.csv, results.h5, and the
 // human tables. Public: the Python batch and `score` write the same files through these.
 #pragma once
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -81,6 +82,26 @@ class ResultsDir {
 void WriteResults(const std::string& dir, const RunInfo& info, const std::vector<SampleResult>& results,
                   bool shared = true);
 
+// Results rows read back (results.h5's /rows, or results.csv's columns, read by mdreg.Results):
+// each column by its name, every number column as doubles (integers checked integral and in range
+// when converted), the matrices and curves one entry per row (a curve empty where a row has none),
+// the details parsed. Absent optional columns (a CSV's matrices and curves, a version-1 file's
+// protocol errors) leave their fields NaN or empty.
+struct ResultRows {
+  std::string source;  // names the file in errors
+  std::size_t n = 0;
+  std::map<std::string, std::vector<std::string>> strings;
+  std::map<std::string, std::vector<double>> numbers;
+  std::vector<Eigen::Matrix4d> T_sample_from_a;  // empty: none
+  std::vector<Eigen::Matrix3d> H_sample_from_a;
+  std::map<std::string, std::vector<std::vector<double>>> curves;  // mma_mutual_px, ir_mutual_tau1, bestk_fraction_px
+  std::vector<Json> details;                                       // empty: none
+};
+// One SampleResult per sample, in the order of its first row, its measures in row order; throws
+// mdreg::Error naming the source and the row for a missing column, a length that disagrees, a
+// sample whose rows disagree, a status but ok/failed, or a count that is not a count.
+std::vector<SampleResult> SampleResultsFromRows(const ResultRows& rows);
+
 // The batch part format (batch's part files, pickling in Python): a SampleResult as lossless JSON.
 // Doubles keep round-trip precision; NaN is written as null and read back as NaN. The reader takes
 // what earlier writers wrote (no 6-DoF fields, no protocol errors) and throws mdreg::Error
@@ -90,6 +111,11 @@ SampleResult SampleResultFromJson(const Json& j);
 
 // Human tables: the report's Figure 10 for one sample, and the summary.
 std::string Figure10Table(const SampleResult& r);
-std::string SummaryTable(const std::vector<SummaryRow>& rows);
+// A protocol averaged per scene (metrics::Protocol::per_scene) also shows each scene's values:
+// by_scene holds Summarize of each scene's samples alone (SummarizeByScene).
+std::string SummaryTable(const std::vector<SummaryRow>& rows,
+                         const std::map<std::string, std::vector<SummaryRow>>& by_scene = {});
+std::map<std::string, std::vector<SummaryRow>> SummarizeByScene(const std::vector<SampleResult>& results,
+                                                                const std::vector<std::string>& protocols);
 
 }  // namespace mdreg

@@ -1,5 +1,6 @@
 # The evaluator library (configuration, orchestration, results) and mdreg-eval.
-add_library(mdreg_eval STATIC config.cpp register.cpp score.cpp evaluator.cpp results_io.cpp result_json.cpp)
+add_library(mdreg_eval STATIC config.cpp register.cpp score.cpp evaluator.cpp results_io.cpp result_json.cpp
+            result_rows.cpp)
 target_include_directories(mdreg_eval PUBLIC ${CMAKE_SOURCE_DIR}/eval/include ${CMAKE_SOURCE_DIR}/eval/src)
 target_include_directories(mdreg_eval SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(mdreg_eval PUBLIC mdreg_core mdreg_features2d mdreg_features3d mdreg_fusion mdreg_measures

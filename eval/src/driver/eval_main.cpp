@@ -226,7 +226,7 @@ int main(int argc, char** argv) {
     run.config_toml = toml;
     run.protocols = protocols;
     out.Write(run, results);
-    std::cout << "\n" << SummaryTable(Summarize(results, protocols));
+    std::cout << "\n" << SummaryTable(Summarize(results, protocols), SummarizeByScene(results, protocols));
     const std::string& shown = out.shown();
     std::cout << "\nresults: " << shown << "/results.csv, " << shown << "/summary.csv, " << shown << "/results.h5, "
               << shown << "/config.toml\n";

@@ -34,6 +34,19 @@ int Int(const Json& j) {
   return static_cast<int>(v);
 }
 
+// A per-row curve of fractions (hpatches' MMA, 3dmatch's IR over tau1): none, or `width` numbers in
+// [0, 1]. A key absent (written before the curve) is none.
+void ReadCurve(const Json& mj, const char* key, std::size_t width, std::vector<double>* out) {
+  if (!mj.contains(key)) return;
+  const Json& v = mj.at(key);
+  if (!v.is_array() || !(v.empty() || v.size() == width))
+    Bad(std::string(key) + " as an array of " + std::to_string(width) + " numbers or none", v);
+  for (const Json& x : v) {
+    out->push_back(Number(x));
+    if (!(out->back() >= 0 && out->back() <= 1)) Bad(std::string(key) + " of fractions in [0, 1]", v);
+  }
+}
+
 Json Numbers(const std::vector<double>& v) {
   Json a = Json::array();
   for (double x : v) a.push_back(Number(x));
@@ -96,7 +109,8 @@ Json SampleResultToJson(const SampleResult& r) {
                         {"info_error_m2", Number(m.info_error_m2)},
                         {"ir_mutual", Number(m.ir_mutual)},
                         {"bestk_fraction_px", Numbers(m.bestk_fraction_px)},
-                        {"mma_mutual_px", Numbers(m.mma_mutual_px)}});
+                        {"mma_mutual_px", Numbers(m.mma_mutual_px)},
+                        {"ir_mutual_tau1", Numbers(m.ir_mutual_tau1)}});
   }
   j["measures"] = measures;
   return j;
@@ -154,28 +168,15 @@ SampleResult SampleResultFromJson(const Json& j) {
         m.info_error_m2 = Number(mj.at("info_error_m2"));
       }
       if (mj.contains("ir_mutual")) m.ir_mutual = Number(mj.at("ir_mutual"));
-      if (mj.contains("bestk_fraction_px")) {
-        if (!mj.at("bestk_fraction_px").is_array()) Bad("bestk_fraction_px as an array", mj.at("bestk_fraction_px"));
-        for (const Json& v : mj.at("bestk_fraction_px")) m.bestk_fraction_px.push_back(Number(v));
-      } else if (m.details.contains("gt_match_fraction_px")) {
-        // Written before the typed field (an older batch's part files, or rows rebuilt from a
-        // results.h5's details_json by `score`): the fractions from the details.
+      ReadCurve(mj, "bestk_fraction_px", metrics::kBestkThresholdsPx.size(), &m.bestk_fraction_px);  // mdreg
+      if (!mj.contains("bestk_fraction_px") && m.details.contains("gt_match_fraction_px")) {
+        // Written before the typed field (an older batch's part files): the fractions from the details.
         const Json& f = m.details["gt_match_fraction_px"];
         for (const char* t : {"1", "3", "5", "10"})
           m.bestk_fraction_px.push_back(f.contains(t) && f[t].is_number() ? f[t].get<double>() : 0.0);
       }
-      if (mj.contains("mma_mutual_px")) {  // written before the hpatches protocol: none
-        const Json& v = mj.at("mma_mutual_px");
-        if (!v.is_array() || !(v.empty() || v.size() == metrics::kHpatchesThresholdsPx.size()))
-          Bad("mma_mutual_px as an array of " + std::to_string(metrics::kHpatchesThresholdsPx.size()) +
-                  " numbers or none",
-              v);
-        for (const Json& x : v) {
-          m.mma_mutual_px.push_back(Number(x));
-          if (!(m.mma_mutual_px.back() >= 0 && m.mma_mutual_px.back() <= 1))
-            Bad("mma_mutual_px of fractions in [0, 1]", v);
-        }
-      }
+      ReadCurve(mj, "mma_mutual_px", metrics::kHpatchesThresholdsPx.size(), &m.mma_mutual_px);  // hpatches
+      ReadCurve(mj, "ir_mutual_tau1", metrics::kTau1GridCm, &m.ir_mutual_tau1);                 // 3dmatch
       r.measures.push_back(std::move(m));
     }
     return r;

@@ -88,6 +88,21 @@ void WriteNumbers(H5::Group& g, const std::string& name, const std::vector<T>& v
   H5::DataSet d = g.createDataSet(name, file_type, H5::DataSpace(1, &n));
   if (n) d.write(v.data(), mem_type);
 }
+// A per-row curve, (rows x width) float64, NaN in a row that has none (an empty vector).
+void WriteCurves(H5::Group& g, const std::string& name, const std::vector<const std::vector<double>*>& curves,
+                 std::size_t width) {
+  std::vector<double> v;
+  v.reserve(curves.size() * width);
+  for (const std::vector<double>* c : curves) {
+    if (!c->empty() && c->size() != width)  // a reader refuses a row that is neither none nor whole
+      throw Error("results: a row's " + name + " has " + std::to_string(c->size()) + " values, expected none or " +
+                  std::to_string(width));
+    for (std::size_t k = 0; k < width; ++k) v.push_back(c->empty() ? std::nan("") : (*c)[k]);
+  }
+  hsize_t dims[2] = {curves.size(), width};
+  H5::DataSet d = g.createDataSet(name, H5::PredType::IEEE_F64LE, H5::DataSpace(2, dims));
+  if (!v.empty()) d.write(v.data(), H5::PredType::NATIVE_DOUBLE);
+}
 void SetAttr(H5::H5Object& o, const std::string& name, const std::string& value) {
   H5::Attribute a = o.createAttribute(name, VarString(), H5::DataSpace(H5S_SCALAR));
   a.write(VarString(), value);
@@ -158,6 +173,7 @@ metrics::PairRecord Pair(const SampleResult& s, const MeasureResult& m) {
   p.imc_error_deg = m.imc_error_deg;
   p.info_error_m2 = m.info_error_m2;
   p.ir_mutual = m.ir_mutual;
+  p.ir_mutual_tau1 = m.ir_mutual_tau1;
   p.ir_gt = m.ir_gt;
   p.bestk_fraction_px = m.bestk_fraction_px;
   p.mma_mutual_px = m.mma_mutual_px;
@@ -310,8 +326,8 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       H5::Group g = f.createGroup("rows");
       std::vector<std::string> scene, sample, gt, measure, status, reason, details;
       std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H, overlap, view_angle, gt_t, rre, rte,
-          rmse, ir, sg_err, imc_err, info_err, ir_mutual, mma_mutual;
-      const std::size_t n_mma = metrics::kHpatchesThresholdsPx.size();
+          rmse, ir, sg_err, imc_err, info_err, ir_mutual;
+      std::vector<const std::vector<double>*> mma_mutual, ir_mutual_tau1, bestk;
       std::vector<std::string> kind;
       std::vector<long long> mid, corr, inl, iters;
       for (const Row& r : rows) {
@@ -351,8 +367,9 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
           for (int j = 0; j < 4; ++j) T.push_back(m.T_sample_from_a(i, j));
         for (int i = 0; i < 3; ++i)
           for (int j = 0; j < 3; ++j) H.push_back(m.H_sample_from_a(i, j));
-        for (std::size_t k = 0; k < n_mma; ++k)
-          mma_mutual.push_back(k < m.mma_mutual_px.size() ? m.mma_mutual_px[k] : std::nan(""));
+        mma_mutual.push_back(&m.mma_mutual_px);
+        ir_mutual_tau1.push_back(&m.ir_mutual_tau1);
+        bestk.push_back(&m.bestk_fraction_px);
       }
       WriteStrings(g, "scene", scene);
       WriteStrings(g, "sample", sample);
@@ -391,10 +408,12 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       if (n) dT.write(T.data(), H5::PredType::NATIVE_DOUBLE);
       H5::DataSet dH = g.createDataSet("H_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dh));
       if (n) dH.write(H.data(), H5::PredType::NATIVE_DOUBLE);
-      // hpatches: each row's MMA at 1..10 px over all mutual nearest neighbours, NaN without.
-      hsize_t dm[2] = {n, n_mma};
-      H5::DataSet dM = g.createDataSet("mma_mutual_px", H5::PredType::IEEE_F64LE, H5::DataSpace(2, dm));
-      if (n) dM.write(mma_mutual.data(), H5::PredType::NATIVE_DOUBLE);
+      // hpatches: each row's MMA at 1..10 px over all mutual nearest neighbours; 3dmatch: its IR at
+      // tau1 = 1..20 cm over them. NaN in a row without.
+      WriteCurves(g, "mma_mutual_px", mma_mutual, metrics::kHpatchesThresholdsPx.size());
+      WriteCurves(g, "ir_mutual_tau1", ir_mutual_tau1, metrics::kTau1GridCm);
+      // mdreg's: the fraction of a 2D measure's best-K matches within 1, 3, 5, 10 px.
+      WriteCurves(g, "bestk_fraction_px", bestk, metrics::kBestkThresholdsPx.size());
       H5::Group sg = f.createGroup("summary");
       std::vector<std::string> sgt, smeasure, skind;
       std::map<std::string, std::vector<double>> smetric;  // every name present even with no row
@@ -711,7 +730,8 @@ std::string Figure10Table(const SampleResult& r) {
   return s.str();
 }
 
-std::string SummaryTable(const std::vector<SummaryRow>& rows) {
+std::string SummaryTable(const std::vector<SummaryRow>& rows,
+                         const std::map<std::string, std::vector<SummaryRow>>& by_scene) {
   std::ostringstream s;
   char line[256];
   // The mdreg protocol's headline at the end, as before metrics_version 2 (empty without it):
@@ -730,32 +750,56 @@ std::string SummaryTable(const std::vector<SummaryRow>& rows) {
     s << line;
   }
   if (rows.empty()) return s.str();
-  // Then one table per protocol, its columns under its name (a column per value, 4 decimals).
+  // Then one table per protocol, its console columns under its name (a column per value, 4
+  // decimals); a per-scene protocol's table has each scene's rows, then the overall ones.
   std::vector<std::string> protocols;
   for (const metrics::Column& c : rows.front().metrics) {
     const std::string p = c.name.substr(0, c.name.find('.'));
     if (std::find(protocols.begin(), protocols.end(), p) == protocols.end()) protocols.push_back(p);
   }
   for (const std::string& p : protocols) {
-    s << "\nprotocol " << p << " (eval/METRICS.md)\n";
-    std::snprintf(line, sizeof line, "%-9s %-9s %-9s", "kind", "gt", "measure");
-    s << line;
-    for (const metrics::Column& c : rows.front().metrics)
-      if (c.name.compare(0, p.size() + 1, p + ".") == 0) s << " " << std::string(c.name, p.size() + 1);
-    s << "\n";
-    for (const SummaryRow& r : rows) {
+    const metrics::Protocol& protocol = metrics::FindProtocol(p);
+    const std::vector<std::string>& shown = protocol.console.empty() ? protocol.columns : protocol.console;
+    const bool scenes = protocol.per_scene && !by_scene.empty();
+    s << "\nprotocol " << p << " (eval/METRICS.md" << (scenes ? "; each scene, then the mean over scenes" : "")
+      << (protocol.console.empty() ? "" : "; every column in summary.csv") << ")\n";
+    auto row = [&](const std::string& scene, const SummaryRow& r) {
+      if (scenes) {
+        std::snprintf(line, sizeof line, "%-16s ", scene.c_str());
+        s << line;
+      }
       std::snprintf(line, sizeof line, "%-9s %-9s %-9s", r.kind.c_str(), r.gt.c_str(), r.measure.c_str());
       s << line;
-      for (const metrics::Column& c : r.metrics)
-        if (c.name.compare(0, p.size() + 1, p + ".") == 0) {
-          const std::string name(c.name, p.size() + 1);
-          std::snprintf(line, sizeof line, " %*s", static_cast<int>(name.size()), Num(c.value, 4).c_str());
-          s << line;
-        }
+      for (const std::string& name : shown) {
+        const bool count = name.size() > 6 && name.compare(name.size() - 6, 6, "_pairs") == 0;  // a pair count
+        std::snprintf(line, sizeof line, " %*s", static_cast<int>(name.size()),
+                      Num(r.Metric(p + "." + name), count ? 0 : 4).c_str());
+        s << line;
+      }
       s << "\n";
+    };
+    if (scenes) {
+      std::snprintf(line, sizeof line, "%-16s ", "scene");
+      s << line;
     }
+    std::snprintf(line, sizeof line, "%-9s %-9s %-9s", "kind", "gt", "measure");
+    s << line;
+    for (const std::string& name : shown) s << " " << name;
+    s << "\n";
+    for (const auto& [scene, scene_rows] : scenes ? by_scene : std::map<std::string, std::vector<SummaryRow>>{})
+      for (const SummaryRow& r : scene_rows) row(scene, r);
+    for (const SummaryRow& r : rows) row("(all)", r);
   }
   return s.str();
+}
+
+std::map<std::string, std::vector<SummaryRow>> SummarizeByScene(const std::vector<SampleResult>& results,
+                                                                const std::vector<std::string>& protocols) {
+  std::map<std::string, std::vector<SampleResult>> of;
+  for (const SampleResult& r : results) of[r.scene].push_back(r);
+  std::map<std::string, std::vector<SummaryRow>> out;
+  for (const auto& [scene, rs] : of) out[scene] = Summarize(rs, protocols);
+  return out;
 }
 
 }  // namespace mdreg

@@ -24,7 +24,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // and counts as wrong (infinite error). 3D: |T_gt a - b| (m) of the matched keypoints.
 constexpr double kIrThreshold2DPx = 3.0;
 constexpr double kIrThreshold3DM = 0.1;
-constexpr double kMmaThresholdsPx[] = {1, 3, 5, 10};
 
 std::vector<double> GtErrors2D(const std::vector<Eigen::Vector2f>& px_a, const std::vector<Eigen::Vector2f>& px_b,
                                const Frame& a, const Intrinsics& kb, const Eigen::Matrix4d& T_gt) {
@@ -52,25 +51,18 @@ std::vector<double> GtErrors3D(const std::vector<Eigen::Vector3f>& pa, const std
   return err;
 }
 
-// ir_gt, gt_match_fraction_px (2D: MMA at 1, 3, 5, 10 px) and ir_mutual (3D descriptors).
+// ir_gt, bestk_fraction_px (2D: within 1, 3, 5, 10 px), the hpatches curve (2D descriptors), and
+// ir_mutual with its tau1 grid (3D descriptors): typed fields; the details keep the match count.
 void ScoreMatches(const MeasureEstimate& e, const Frame& a, const Frame& b, const Eigen::Matrix4d& T_gt,
                   MeasureResult* r) {
   if (!T_gt.allFinite()) return;
   if (!e.match_px_a.empty()) {
     const std::vector<double> err = GtErrors2D(e.match_px_a, e.match_px_b, a, b.intrinsics, T_gt);
-    Json mma = Json::object();
-    for (double t : kMmaThresholdsPx) {
-      r->bestk_fraction_px.push_back(metrics::FractionWithin(err, t));
-      mma[std::to_string(static_cast<int>(t))] = r->bestk_fraction_px.back();
-    }
-    r->details["gt_match_fraction_px"] = mma;
+    for (double t : metrics::kBestkThresholdsPx) r->bestk_fraction_px.push_back(metrics::FractionWithin(err, t));
     r->ir_gt = metrics::FractionWithin(err, kIrThreshold2DPx);
-    r->details["ir_gt"] = r->ir_gt;
   }
-  if (!e.match_m_a.empty()) {
+  if (!e.match_m_a.empty())
     r->ir_gt = metrics::FractionWithin(GtErrors3D(e.match_m_a, e.match_m_b, T_gt), kIrThreshold3DM);
-    r->details["ir_gt"] = r->ir_gt;
-  }
   if (e.has_mutual_matches_2d) {
     r->mma_mutual_px = metrics::MatchAccuracy(GtErrors2D(e.mutual_px_a, e.mutual_px_b, a, b.intrinsics, T_gt),
                                               metrics::kHpatchesThresholdsPx);
@@ -78,7 +70,8 @@ void ScoreMatches(const MeasureEstimate& e, const Frame& a, const Frame& b, cons
   if (e.has_mutual_matches) {
     const std::vector<double> d = GtErrors3D(e.mutual_m_a, e.mutual_m_b, T_gt);
     r->ir_mutual = d.empty() ? 0.0 : metrics::InlierRatio(d);
-    r->details["ir_mutual"] = {{"matches", d.size()}, {"ir", r->ir_mutual}};
+    r->ir_mutual_tau1 = metrics::InlierRatioTau1Grid(d);
+    r->details["mutual_matches"] = d.size();
   }
 }
 

@@ -85,7 +85,7 @@ const Protocol& ImcProtocol() {
       {{"thresholds_deg", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10}},
        {"min_covisibility", {kMinCovisibility}},
        {"success_max_error_deg", {static_cast<double>(kMaxThresholdDeg)}}},
-      Summarize);
+      Summarize, /*per_scene=*/true);
   return p;
 }
 

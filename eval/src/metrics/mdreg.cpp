@@ -77,7 +77,7 @@ const Protocol& MdregProtocol() {
                             {"max_exact_rmse_m", {kMaxRmseM}},
                             {"rot_acc_thresholds_deg", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10}},
                             {"fmr_bestk_min_inlier_ratio", {kFmrBestkInlierRatio}},
-                            {"mma_bestk_thresholds_px", {1, 3, 5, 10}},
+                            {"mma_bestk_thresholds_px", kBestkThresholdsPx},
                             {"success_max_rre_deg_rte_m", {kMaxRreDeg, kMaxRteM}}},
                            Summarize);
   return p;

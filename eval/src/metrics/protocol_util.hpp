@@ -26,6 +26,7 @@ std::vector<Column> NanColumns(std::vector<Column> columns);
 
 // A protocol with its columns taken from what summarize returns for no pair.
 Protocol MakeProtocol(std::string name, std::string reference, std::vector<Parameter> parameters,
-                      std::vector<Column> (*summarize)(const std::vector<PairRecord>&));
+                      std::vector<Column> (*summarize)(const std::vector<PairRecord>&), bool per_scene = false,
+                      std::vector<std::string> console = {});
 
 }  // namespace mdreg::metrics::detail

@@ -33,13 +33,19 @@ const Protocol& FindProtocol(const std::string& name) {
 namespace detail {
 
 Protocol MakeProtocol(std::string name, std::string reference, std::vector<Parameter> parameters,
-                      std::vector<Column> (*summarize)(const std::vector<PairRecord>&)) {
+                      std::vector<Column> (*summarize)(const std::vector<PairRecord>&), bool per_scene,
+                      std::vector<std::string> console) {
   Protocol p;
   p.name = std::move(name);
   p.reference = std::move(reference);
   p.parameters = std::move(parameters);
   p.summarize = summarize;
   for (const Column& c : summarize({})) p.columns.push_back(c.name);
+  p.per_scene = per_scene;
+  for (const std::string& c : console)
+    if (std::find(p.columns.begin(), p.columns.end(), c) == p.columns.end())
+      throw std::logic_error("protocol " + p.name + ": console column " + c + " is not one of its columns");
+  p.console = std::move(console);
   return p;
 }
 

@@ -161,42 +161,46 @@ def read_results(csv_path, samples, threads, notes=None):
             f"{len(skipped_views)} 6-DoF sample(s) are left out (an mdreg-eval that writes "
             "the per-row metrics of eval/METRICS.md gives them)"
         )
-    bestk = bestk_fractions(os.path.join(os.path.dirname(csv_path), "results.h5"))
+    curves = row_curves(os.path.join(os.path.dirname(csv_path), "results.h5"))
     for row in rows:
         if is_six_dof(row["sample_kind"]):
-            row["bestk_fraction_px"] = bestk.get((row["scene"], row["sample"], row["details"]["measure_id"]), [])
+            found = curves.get((row["scene"], row["sample"], row["details"]["measure_id"]), {})
+            row["bestk_fraction_px"] = found.get("bestk_fraction_px", [])
+            for name in CURVES:
+                row[name] = found.get(name, [])
     missing = sorted(set(by_id) - seen - skipped_views)
     return rows, missing, per_sample
 
 
-BESTK_THRESHOLDS_PX = ("1", "3", "5", "10")  # details_json gt_match_fraction_px (eval/METRICS.md)
+BESTK_THRESHOLDS_PX = ("1", "3", "5", "10")  # details_json gt_match_fraction_px of results before the column
+CURVES = ("ir_mutual_tau1",)  # results.h5's per-row curves the protocols read (not in results.csv)
 
 
-def bestk_fractions(results_h5):
-    """{(scene, sample, measure_id): [fraction of the best-K matches within 1, 3, 5, 10 px]} of the
-    2D measures of a results.h5 (the mdreg protocol's mma_bestk columns; results.csv does not carry
-    them); empty without the file."""
+def row_curves(results_h5):
+    """{(scene, sample, measure_id): {"bestk_fraction_px": [fraction of the best-K matches within 1,
+    3, 5, 10 px] (2D), "ir_mutual_tau1": [IR at tau1 = 1..20 cm] (3D)}} of a results.h5, read and
+    checked by mdreg.Results (results.csv carries neither); empty without the file. A row without
+    one has [] for it."""
     if not os.path.exists(results_h5):
         return {}
-    import json
+    import mdreg
 
-    import h5py
-
-    out = {}
-    with h5py.File(results_h5, "r") as f:
-        if "rows/details_json" not in f:
-            return {}
-        cols = [f[f"rows/{c}"][()] for c in ("scene", "sample", "measure_id", "details_json")]
-        if len({len(c) for c in cols}) != 1:
-            raise ResultsError(f"{results_h5}: /rows datasets of different lengths")
-        text = lambda v: v.decode() if isinstance(v, bytes) else str(v)  # noqa: E731
-        for scene, sample, mid, details in zip(*cols):
-            try:
-                fractions = json.loads(text(details)).get("gt_match_fraction_px")
-            except json.JSONDecodeError as e:
-                raise ResultsError(f"{results_h5}: /rows/details_json is not JSON ({e})") from None
-            if isinstance(fractions, dict):
-                out[(text(scene), text(sample), int(mid))] = [float(fractions.get(t, 0.0)) for t in BESTK_THRESHOLDS_PX]
+    try:
+        r = mdreg.Results(results_h5)
+    except mdreg.Error as e:
+        raise ResultsError(str(e)) from None
+    rows, out = r.rows, {}
+    for i in range(len(r)):
+        bestk = [float(v) for v in r.bestk_fraction_px[i]]
+        if all(math.isnan(v) for v in bestk):  # none, or written before the column (then in the details)
+            fractions = r.details[i].get("gt_match_fraction_px") if i < len(r.details) else None
+            bestk = [float(fractions.get(t, 0.0)) for t in BESTK_THRESHOLDS_PX] if isinstance(fractions, dict) else []
+        entry = {"bestk_fraction_px": bestk}
+        for name in CURVES:
+            c = getattr(r, name)
+            values = [] if c is None else [float(v) for v in c[i]]
+            entry[name] = [] if all(math.isnan(v) for v in values) else values
+        out[(str(rows["scene"][i]), str(rows["sample"][i]), int(rows["measure_id"][i]))] = entry
     return out
 
 

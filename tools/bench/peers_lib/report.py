@@ -42,6 +42,7 @@ ROW_COLUMNS = (
     "modality",
     *metrics.PAIR_NUMBER_FIELDS[1:],
     "bestk_fraction_px",
+    "ir_mutual_tau1",
 )
 
 
@@ -364,21 +365,26 @@ def _fmt_mm(v):
 
 
 # The 3dmatch columns shown in their own tables (summary.csv has every column).
-FMR_GRID_PREFIX = "fmr_tau2_"
+FMR_GRID_PREFIXES = {
+    "fmr_tau2_": "FMR over tau2 (IR > tau2, tau1 = 0.1 m)",
+    "fmr_tau1_": "FMR over tau1 (IR at tau1 > 0.05)",
+}
 SPLIT_PREFIXES = ("3dmatch_", "3dlomatch_")
 
 
 def _protocol_tables(name):
     """[(title, columns)] of one protocol's markdown tables: its headline columns, and for 3dmatch
-    also the FMR over tau2 and the split by overlap."""
+    also the FMR over tau2 and over tau1, and the split by overlap."""
     (p,) = [p for p in metrics.protocols() if p["name"] == name]
     cols = p["columns"]
-    grid = [c for c in cols if c.startswith(FMR_GRID_PREFIX)]
+    grids = {prefix: [c for c in cols if c.startswith(prefix)] for prefix in FMR_GRID_PREFIXES}
     split = [c for c in cols if c.startswith(SPLIT_PREFIXES)]
-    head = [c for c in cols if c not in grid and c not in split]
+    gridded = {c for g in grids.values() for c in g}
+    head = [c for c in cols if c not in gridded and c not in split]
     out = [(f"protocol {name}", head)]
-    if grid:
-        out.append((f"protocol {name}: FMR over tau2 (IR > tau2, tau1 = 0.1 m)", grid))
+    for prefix, grid in grids.items():
+        if grid:
+            out.append((f"protocol {name}: {FMR_GRID_PREFIXES[prefix]}", grid))
     if split:
         out.append((f"protocol {name}: 3DMatch (overlap >= 0.3) and 3DLoMatch (0.1-0.3) splits", split))
     return out
@@ -555,7 +561,7 @@ def plot_view(path, rows, threads, title, dpi=90):
     return True
 
 
-JSON_COLUMNS = ("details", "bestk_fraction_px")
+JSON_COLUMNS = ("details", "bestk_fraction_px", "ir_mutual_tau1")
 
 
 def write_rows_csv(path, rows):

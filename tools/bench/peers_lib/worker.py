@@ -81,10 +81,24 @@ def make_row(ref, method, threads, result, scene_samples):
     }
 
 
-def estimate_ok(result):
-    """A peer's result has an estimate: status ok and a finite 4 x 4 T (never a made-up motion)."""
+RIGID_TOL = 1e-6  # max |R^T R - I| of a pose mdreg scores (as mdreg.metrics.score_estimates checks it)
+
+
+def estimate_problem(result):
+    """Why a peer's result has no estimate to score (never a made-up motion), or None: status ok
+    and a finite, rigid 4 x 4 T."""
     T = result.get("T")
-    return result["status"] == "ok" and T is not None and np.shape(T) == (4, 4) and bool(np.all(np.isfinite(T)))
+    if result["status"] != "ok" or T is None or np.shape(T) != (4, 4) or not bool(np.all(np.isfinite(T))):
+        return result["reason"] or "no finite 4x4 estimate"
+    T = np.asarray(T, dtype=np.float64)
+    R = T[:3, :3]
+    if not (np.abs(R.T @ R - np.eye(3)).max() <= RIGID_TOL and np.linalg.det(R) > 0 and (T[3] == [0, 0, 0, 1]).all()):
+        return "not a rigid transform"
+    return None
+
+
+def estimate_ok(result):
+    return estimate_problem(result) is None
 
 
 def modality_of(method):
@@ -101,7 +115,7 @@ def estimate_for_scoring(method, result):
         "measure": method,
         "modality": modality_of(method),
         "ok": ok,
-        "reason": "" if ok else (result["reason"] or "no finite 4x4 estimate"),
+        "reason": "" if ok else estimate_problem(result),
         "T_sample_from_a": np.asarray(result["T"], dtype=np.float64) if ok else None,
     }
     for key in ("match_px", "match_m", "mutual_m"):
@@ -118,6 +132,7 @@ def scores_of(measure_result):
     """The per-pair errors of one scored estimate (a mdreg MeasureResult), as a row's fields."""
     out = {k: float(getattr(measure_result, k)) for k in SCORE_FIELDS}
     out["bestk_fraction_px"] = [float(v) for v in measure_result.bestk_fraction_px]
+    out["ir_mutual_tau1"] = [float(v) for v in measure_result.ir_mutual_tau1]
     return out
 
 
@@ -128,7 +143,7 @@ def make_view_row(ref, method, threads, result, scene_samples, scores):
     lap, model = result["time"], result["model_time"]
     ok = estimate_ok(result)
     nan = float("nan")
-    reason = "" if ok else (result["reason"] or "no finite 4x4 estimate")
+    reason = "" if ok else estimate_problem(result)
     row = {
         "kind": "row",
         "sample_kind": ref.kind,
