@@ -46,14 +46,15 @@ PY
 }
 
 # run MODE NAME CALLS [FLAGS...]: mdreg-eval with the bad plugin misbehaving on the listed calls
-# (call 1 is scene A, call 2 the first sample, call 3 the second, ...).
+# (call 1 is scene A, call 2 the first sample, call 3 the second, ...: one sample at a time, so that
+# the calls' numbers follow the samples' order).
 run() {
   local mode=$1 name=$2 calls=$3
   shift 3
   rm -rf "$TMP/calls" && mkdir "$TMP/calls"
   MDREG_BAD_PLUGIN_DIR=$TMP/calls MDREG_BAD_PLUGIN_CALLS=$calls $BIN/mdreg-eval --catalogue "$CAT" \
     --out "$TMP/$mode" --plugin "$LIB/libmdreg_bad_${mode}_plugin.so" --measures $OTHERS,$name,${name}3D \
-    --set run.fusion_exclude=$name,${name}3D --quiet "$@" >"$TMP/$mode.log" 2>&1
+    --set run.fusion_exclude=$name,${name}3D --samples-at-once 1 --quiet "$@" >"$TMP/$mode.log" 2>&1
 }
 
 for spec in "segv SEGV plugin SEGV crashed (signal 11 SIGSEGV)" "abort ABORT plugin ABORT crashed (signal 6 SIGABRT)" \
@@ -87,7 +88,7 @@ cp "$LIB/libmdreg_bad_hang_plugin.so" "$TMP/term-hang.so"  # a path of its own, 
 for sig in TERM INT; do
   rm -rf "$TMP/calls" && mkdir "$TMP/calls"
   MDREG_BAD_PLUGIN_DIR=$TMP/calls MDREG_BAD_PLUGIN_CALLS=3 $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/$sig" \
-    --plugin "$TMP/term-hang.so" --measures $OTHERS,HANG --quiet >"$TMP/$sig.log" 2>&1 &
+    --plugin "$TMP/term-hang.so" --measures $OTHERS,HANG --samples-at-once 1 --quiet >"$TMP/$sig.log" 2>&1 &
   pid=$!
   for _ in $(seq 600); do
     [ "$(cat "$TMP/calls/HANG.calls" 2>/dev/null)" = 3 ] && break

@@ -2,6 +2,7 @@
 // Descriptor, matching, RANSAC and fusion internals (OpenCV, PCL) stay in eval/src.
 #pragma once
 #include <Eigen/Core>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <string>
@@ -110,6 +111,21 @@ class Evaluator {
   // The model side (scene A) is computed on first use and cached per scene name.
   SampleResult Evaluate(const SceneRecord& scene, const SampleRecord& sample);
   void ClearCache();
+
+  // One sample for EvaluateInOrder: its scene (shared by the scene's samples) and itself.
+  struct Job {
+    std::shared_ptr<const SceneRecord> scene;
+    SampleRecord sample;
+  };
+  // Evaluates a stream of samples, up to `in_flight` (>= 1) at once on the evaluator's threads, so
+  // that one sample's serial parts (reading, scoring, the model side) overlap another's work.
+  // next(&job) fills the next sample, or returns false at the end; it is called in order, by one
+  // thread at a time (a catalogue is read by one thread). done(result) gets each result in next()'s
+  // order, one at a time, and returns false to take no further sample (those in flight finish and
+  // are passed to done too). Each result is the one Evaluate gives (only its timings differ); the
+  // model side is prepared once per scene, in order, and the cache holds only the latest scene.
+  void EvaluateInOrder(const std::function<bool(Job*)>& next, const std::function<bool(SampleResult&&)>& done,
+                       int in_flight);
 
  private:
   struct Impl;

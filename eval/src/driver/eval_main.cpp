@@ -58,6 +58,10 @@ int main(int argc, char** argv) {
   app.add_option("--out", out_dir, "output directory: results.csv, summary.csv, results.h5, config.toml");
   app.add_option("--config", config_path, "configuration file (TOML or JSON) mirroring --dump-config");
   app.add_option("--threads", threads, "worker threads; results do not depend on it")->capture_default_str();
+  int at_once = 0;
+  app.add_option("--samples-at-once", at_once,
+                 "samples evaluated at once on those threads, 1..threads (default 2, or 1 at one thread); "
+                 "results do not depend on it");
   app.add_option("--scene", scene, "only this scene");
   app.add_option("--rotations", rotations, "only samples with these rotations (deg), comma-separated")->delimiter(',');
   app.add_option("--kind", kind,
@@ -130,6 +134,10 @@ int main(int argc, char** argv) {
     if (out_dir.empty()) throw Error("--out is required");
     if (threads < 1 || threads > kMaxThreads)
       throw Error("--threads must be in 1.." + std::to_string(kMaxThreads) + ", got " + std::to_string(threads));
+    if (app.count("--samples-at-once") == 0) at_once = std::min(threads, 2);
+    if (at_once < 1 || at_once > threads)
+      throw Error("--samples-at-once must be in 1.." + std::to_string(threads) + " (--threads), got " +
+                  std::to_string(at_once));
     // Quiet means quiet: PCL's and OpenCV's per-keypoint warnings are counted in the details instead.
     SetLibraryLogs(quiet);  // quiet or not, never on stdout
     SetLibraryThreads(threads);
@@ -182,38 +190,44 @@ int main(int argc, char** argv) {
     std::signal(SIGTERM, OnSignal);
     Evaluator evaluator(config, threads);
     std::vector<SampleResult> results;
-    std::map<std::string, SceneRecord> scenes;
+    std::shared_ptr<const SceneRecord> scene_record;  // samples come scene by scene: one in memory
     const auto t0 = Clock::now();
     bool interrupted = false;
-    for (std::size_t i = 0; i < samples.size(); ++i) {
-      if (g_interrupted) {
-        interrupted = true;
-        break;
-      }
-      const SampleInfo& info = samples[i];
-      if (!scenes.count(info.scene)) {
-        scenes.clear();  // samples come scene by scene; keep one scene's frames in memory
-        evaluator.ClearCache();
-        scenes[info.scene] = cat.LoadScene(info.scene, SceneFrames::kA);  // B is not evaluated against
-      }
-      const SampleRecord sample = cat.LoadSample(info.scene, info.name);
-      const std::uint64_t cut_before = InterruptedPluginCalls();
-      SampleResult result = evaluator.Evaluate(scenes[info.scene], sample);
-      if (InterruptedPluginCalls() != cut_before) {  // a plugin's rows would say "interrupted": not kept
-        interrupted = true;
-        break;
-      }
-      results.push_back(std::move(result));
-      const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-      if (quiet) {
-        std::fprintf(stderr, "\r[%4zu/%zu] %-28s %.2f samples/s, ETA %.0f s   ", i + 1, samples.size(),
-                     info.Id().c_str(), (i + 1) / elapsed, (samples.size() - i - 1) * elapsed / (i + 1));
-        std::fflush(stderr);
-      } else {
-        std::cout << "\n[" << i + 1 << "/" << samples.size() << "] " << Figure10Table(results.back()) << "sample time "
-                  << results.back().seconds << " s\n";
-      }
-    }
+    std::size_t taken = 0;
+    const std::uint64_t cut_before = InterruptedPluginCalls();
+    // Two samples at once by default (results do not depend on it): one's reading and scoring, which
+    // run on one thread, and the serial steps of its 3D chain overlap the other's work.
+    evaluator.EvaluateInOrder(
+        [&](Evaluator::Job* job) {
+          if (g_interrupted || taken == samples.size()) return false;
+          const SampleInfo& info = samples[taken++];
+          if (!scene_record || scene_record->name != info.scene)  // B is not evaluated against
+            scene_record = std::make_shared<const SceneRecord>(cat.LoadScene(info.scene, SceneFrames::kA));
+          job->scene = scene_record;
+          job->sample = cat.LoadSample(info.scene, info.name);
+          return true;
+        },
+        [&](SampleResult&& result) {
+          // A plugin's rows would say "interrupted": neither this sample's nor any later one's are kept.
+          if (interrupted || InterruptedPluginCalls() != cut_before) {
+            interrupted = true;
+            return false;
+          }
+          results.push_back(std::move(result));
+          const std::size_t i = results.size() - 1;
+          const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+          if (quiet) {
+            std::fprintf(stderr, "\r[%4zu/%zu] %-28s %.2f samples/s, ETA %.0f s   ", i + 1, samples.size(),
+                         samples[i].Id().c_str(), (i + 1) / elapsed, (samples.size() - i - 1) * elapsed / (i + 1));
+            std::fflush(stderr);
+          } else {
+            std::cout << "\n[" << i + 1 << "/" << samples.size() << "] " << Figure10Table(results.back())
+                      << "sample time " << results.back().seconds << " s\n";
+          }
+          return !g_interrupted;
+        },
+        at_once);
+    interrupted = interrupted || results.size() < samples.size();
     if (quiet) std::fprintf(stderr, "\n");
     RunInfo run;
     run.catalogue = fs::absolute(catalogue_path).string();
