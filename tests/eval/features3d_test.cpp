@@ -264,6 +264,7 @@ TEST(Features3D, FpfhIsPclsBitForBit) {
     ASSERT_EQ(got->data.size(), want_data.size());
     EXPECT_EQ(std::memcmp(got->data.data(), want_data.data(), want_data.size() * sizeof(float)), 0);
   }
+  EXPECT_EQ(FpfhPclSpfhRuns(), 0u);  // each pair's features computed once, not PCL's per-point way
 }
 
 TEST(Features3D, CombinedSetsRecoverTheRotation) {

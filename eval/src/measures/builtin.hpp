@@ -21,6 +21,9 @@ const std::vector<MeasureInfo>& BuiltinMeasures();
 Features2D ComputeFeatures2D(int measure_id, const cv::Mat& rgb, const cv::Mat& mask, const Features2DOptions& options);
 std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3DOptions& options,
                                             const Derived3D& derived, const std::vector<int>& measure_ids);
+// How many FPFH computations in this process fell back from computing each pair's features once
+// to PCL's per-point SPFH (fpfh.cpp; tests check it stays 0 on real clouds).
+std::uint64_t FpfhPclSpfhRuns();
 // The slot of a registered 3D descriptor measure, made with `config`.
 Descriptor3DSlot Slot3D(const MeasureInfo& info, const EvalConfig& config);
 

@@ -1,30 +1,152 @@
 // FPFH (Rusu et al. 2009), 33 bins: PCL's, with the scene's FPFH support radius.
 #include <pcl/common/point_tests.h>
 #include <pcl/features/fpfh.h>
+#include <pcl/features/pfh_tools.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "measures/builtin.hpp"
 #include "measures/pcl_describe.hpp"
 
 namespace mdreg::eval {
+
 namespace {
+
+std::atomic<std::uint64_t> g_fpfh_pcl_spfh{0};
 
 using PclFpfh = pcl::FPFHEstimation<pcl::PointXYZRGBA, pcl::Normal, pcl::FPFHSignature33>;
 
 // pcl::FPFHEstimation with its two passes in parallel, written here because PCL's FPFHEstimationOMP
-// would start OpenMP threads beside the evaluator's TBB arena: the SPFH of every neighbour of a
-// keypoint, then each keypoint's weighted sum. Each SPFH and each sum is PCL's own function on
-// PCL's own inputs, and each keypoint reads the same SPFH values as in PCL, so the descriptors are
-// PCL's bit for bit (tests/eval/measures_test.cpp); chunks are fixed, never by thread count.
+// would start OpenMP threads beside the evaluator's TBB arena, and computes each pair's features
+// twice (once for each point's SPFH): the SPFH of every neighbour of a keypoint, then each
+// keypoint's weighted sum. Each pair's features and each sum are PCL's own functions on PCL's own
+// inputs, and each keypoint reads the same SPFH values as in PCL, so the descriptors are PCL's bit
+// for bit (tests/eval/features3d_test.cpp); chunks are fixed, never by thread count.
 class ParallelFpfh final : public PclFpfh {
+ private:
+  static constexpr std::size_t kChunk = 256;
+  static std::size_t Chunks(std::size_t n) { return (n + kChunk - 1) / kChunk; }
+
+  // PCL's SPFH of every listed point, each with its own radius search (its computePointSPFHSignature).
+  void PclSpfh(const std::vector<int>& spfh, std::vector<char>* has_spfh) {
+    tbb::parallel_for(std::size_t(0), Chunks(spfh.size()), [&](std::size_t c) {
+      pcl::Indices nn;
+      std::vector<float> d2;
+      for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i) {
+        if (this->searchForNeighbors(*surface_, spfh[i], search_parameter_, nn, d2) == 0) continue;
+        computePointSPFHSignature(*surface_, *normals_, spfh[i], static_cast<int>(i), nn, hist_f1_, hist_f2_, hist_f3_);
+        (*has_spfh)[i] = 1;
+      }
+    });
+  }
+
+  // The bins of one pair's features, as computePointSPFHSignature maps them (f1 an angle in
+  // [-pi, pi], f2 and f3 cosines), clamped to the histograms.
+  std::array<int, 3> Bins(float f1, float f2, float f3) const {
+    auto clamp = [](int h, int bins) { return std::min(std::max(h, 0), bins - 1); };
+    return {clamp(static_cast<int>(std::floor(nr_bins_f1_ * ((f1 + M_PI) * d_pi_))), nr_bins_f1_),
+            clamp(static_cast<int>(std::floor(nr_bins_f2_ * ((f2 + 1.0) * 0.5))), nr_bins_f2_),
+            clamp(static_cast<int>(std::floor(nr_bins_f3_ * ((f3 + 1.0) * 0.5))), nr_bins_f3_)};
+  }
+
+  // The same SPFHs with each pair's features computed once for both of its points. PCL's
+  // computePairFeatures(q, p) equals computePairFeatures(p, q) bit for bit (the pair is put in the
+  // same order, the offset negated exactly) unless the two normals make equal angles with the
+  // offset, when neither call swaps, or an offset coordinate is zero (the negation's signed zero):
+  // then the reverse is PCL's own call. Each SPFH bin is a sum of one increment (100 / (neighbours
+  // - 1)), so the bins are counted, in any order, and the increments added in PCL's way after.
+  // Returns false, having written nothing, when the radius search was not symmetric or the angle
+  // test here disagreed with PCL's (its arithmetic differs): the caller then runs PCL's.
+  bool SharedPairSpfh(const std::vector<int>& spfh, std::vector<char>* has_spfh) {
+    const int bins[3] = {nr_bins_f1_, nr_bins_f2_, nr_bins_f3_};
+    const int width = bins[0] + bins[1] + bins[2];
+    std::vector<int> row_of(surface_->size(), -1);
+    for (std::size_t i = 0; i < spfh.size(); ++i) row_of[spfh[i]] = static_cast<int>(i);
+    std::vector<std::atomic<std::uint32_t>> counts(spfh.size() * width);
+    std::vector<std::atomic<std::uint32_t>> pairs(spfh.size());  // pairs counted for each row
+    std::vector<std::uint32_t> neighbours(spfh.size(), 0);
+    std::atomic<bool> agree{true};
+    auto add = [&](int row, const std::array<int, 3>& b) {
+      std::atomic<std::uint32_t>* r = counts.data() + static_cast<std::size_t>(row) * width;
+      r[b[0]].fetch_add(1, std::memory_order_relaxed);
+      r[bins[0] + b[1]].fetch_add(1, std::memory_order_relaxed);
+      r[bins[0] + bins[1] + b[2]].fetch_add(1, std::memory_order_relaxed);
+      pairs[row].fetch_add(1, std::memory_order_relaxed);
+    };
+    tbb::parallel_for(std::size_t(0), Chunks(spfh.size()), [&](std::size_t c) {
+      pcl::Indices nn;
+      std::vector<float> d2;
+      float f[4], g[4];
+      for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i) {
+        const int p = spfh[i];
+        if (this->searchForNeighbors(*surface_, p, search_parameter_, nn, d2) == 0) continue;
+        neighbours[i] = static_cast<std::uint32_t>(nn.size());
+        const auto P = (*surface_)[p].getVector4fMap();
+        const auto Np = (*normals_)[p].getNormalVector4fMap();
+        for (const pcl::index_t q : nn) {
+          const int j = row_of[q];
+          if (q == p || (j >= 0 && j < static_cast<int>(i))) continue;  // the earlier row counts it
+          const auto Q = (*surface_)[q].getVector4fMap();
+          const auto Nq = (*normals_)[q].getNormalVector4fMap();
+          const bool full = pcl::computePairFeatures(P, Np, Q, Nq, f[0], f[1], f[2], f[3]);
+          add(static_cast<int>(i), Bins(f[0], f[1], f[2]));
+          if (j < 0) continue;
+          // The angle test as PCL's computePairFeatures makes it.
+          Eigen::Vector4f d = Q - P;
+          d[3] = 0.0f;
+          Eigen::Vector4f n1 = Np, n2 = Nq;
+          n1[3] = n2[3] = 0.0f;
+          const float length = d.norm();
+          const float a1 = n1.dot(d) / length, a2 = n2.dot(d) / length;
+          const float c1 = std::acos(std::fabs(a1)), c2 = std::acos(std::fabs(a2));
+          if (full && (length != f[3] || f[2] != (c1 > c2 ? -a2 : a1))) agree = false;
+          if (c1 == c2 || d[0] == 0.0f || d[1] == 0.0f || d[2] == 0.0f) {
+            pcl::computePairFeatures(Q, Nq, P, Np, g[0], g[1], g[2], g[3]);
+            add(j, Bins(g[0], g[1], g[2]));
+          } else {
+            add(j, Bins(f[0], f[1], f[2]));
+          }
+        }
+      }
+    });
+    if (!agree) return false;
+    for (std::size_t i = 0; i < spfh.size(); ++i)
+      if (neighbours[i] > 0 && pairs[i].load() != neighbours[i] - 1) return false;  // not symmetric
+    tbb::parallel_for(std::size_t(0), Chunks(spfh.size()), [&](std::size_t c) {
+      for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i) {
+        if (neighbours[i] == 0) continue;
+        (*has_spfh)[i] = 1;
+        const float increment = 100.0f / static_cast<float>(neighbours[i] - 1);
+        const std::atomic<std::uint32_t>* r = counts.data() + i * width;
+        for (int b = 0; b < width; ++b) {
+          float v = 0.0f;
+          for (std::uint32_t k = r[b].load(std::memory_order_relaxed); k > 0; --k) v += increment;
+          if (b < bins[0])
+            hist_f1_(i, b) = v;
+          else if (b < bins[0] + bins[1])
+            hist_f2_(i, b - bins[0]) = v;
+          else
+            hist_f3_(i, b - bins[0] - bins[1]) = v;
+        }
+      }
+    });
+    return true;
+  }
+
  protected:
   void computeFeature(PointCloudOut& output) override {
-    constexpr std::size_t kChunk = 256;
     const std::size_t keypoints = indices_->size();
-    auto chunks = [&](std::size_t n) { return (n + kChunk - 1) / kChunk; };
+    auto chunks = [&](std::size_t n) { return Chunks(n); };
+    // Neither the set of points needing an SPFH nor an SPFH depends on the neighbours' order
+    // (each bin adds one increment per pair): unsorted searches until the weighted sums.
+    const bool sorted = tree_->getSortedResults();
+    tree_->setSortedResults(false);
     // The points that need an SPFH, ascending (PCL's std::set order).
     std::vector<int> spfh;
     if (surface_ != input_ || keypoints != surface_->size()) {
@@ -52,15 +174,14 @@ class ParallelFpfh final : public PclFpfh {
     // neighbours (a point always finds itself), and a point without any reads PCL's row 0: the
     // first point that has them. The rows differ, the values read are the same.
     std::vector<char> has_spfh(spfh.size(), 0);
-    tbb::parallel_for(std::size_t(0), chunks(spfh.size()), [&](std::size_t c) {
-      pcl::Indices nn;
-      std::vector<float> d2;
-      for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i) {
-        if (this->searchForNeighbors(*surface_, spfh[i], search_parameter_, nn, d2) == 0) continue;
-        computePointSPFHSignature(*surface_, *normals_, spfh[i], static_cast<int>(i), nn, hist_f1_, hist_f2_, hist_f3_);
-        has_spfh[i] = 1;
-      }
-    });
+    if (!SharedPairSpfh(spfh, &has_spfh)) {
+      ++g_fpfh_pcl_spfh;
+      hist_f1_.setZero(spfh.size(), nr_bins_f1_);
+      hist_f2_.setZero(spfh.size(), nr_bins_f2_);
+      hist_f3_.setZero(spfh.size(), nr_bins_f3_);
+      PclSpfh(spfh, &has_spfh);
+    }
+    tree_->setSortedResults(sorted);
     const auto first = std::find(has_spfh.begin(), has_spfh.end(), 1);
     std::vector<int> lookup(surface_->size(), first == has_spfh.end() ? 0 : static_cast<int>(first - has_spfh.begin()));
     for (std::size_t i = 0; i < spfh.size(); ++i)
@@ -98,5 +219,7 @@ class Fpfh final : public Descriptor3D {
 }  // namespace
 
 std::shared_ptr<const Descriptor3D> MakeFpfh(const EvalConfig&) { return std::make_shared<Fpfh>(); }
+
+std::uint64_t FpfhPclSpfhRuns() { return g_fpfh_pcl_spfh.load(); }
 
 }  // namespace mdreg::eval
