@@ -7,6 +7,7 @@
 #include <pcl/point_types.h>
 #include <pcl/features/fpfh.h>
 #include <pcl/features/normal_3d.h>
+#include <pcl/features/shot.h>
 #include <pcl/keypoints/sift_keypoint.h>
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
 #include <tbb/global_control.h>
@@ -265,6 +266,37 @@ TEST(Features3D, FpfhIsPclsBitForBit) {
     EXPECT_EQ(std::memcmp(got->data.data(), want_data.data(), want_data.size() * sizeof(float)), 0);
   }
   EXPECT_EQ(FpfhPclSpfhRuns(), 0u);  // each pair's features computed once, not PCL's per-point way
+}
+
+// SHOT352 and SHOT1344 share their local reference frames inside Prepare3D (shot_frames.hpp): the
+// descriptors are those PCL gives when each estimator computes its own frames.
+TEST(Features3D, ShotWithSharedFramesIsPclsBitForBit) {
+  const Scene& milk = Milk();
+  const Frame rotated = RotateFrame(milk.b, 20.0);
+  const std::shared_ptr<const Prepared3D> prepared = Prepare3D(rotated, milk.options, milk.derived, kAll3D);
+  const ::mdreg::Cloud3D view = CloudView(*prepared, milk.derived);
+  ASSERT_GT(view.keypoints, 50u);
+  auto expect_pcl = [&](int id, const Descriptors3DOut& want, int dims) {
+    std::vector<int> want_rows;
+    std::vector<float> want_data;
+    for (std::size_t k = 0; k < view.keypoints; ++k) {
+      const float* h = want.data.data() + dims * k;
+      if (!std::all_of(h, h + dims, [](float v) { return std::isfinite(v); })) continue;
+      want_rows.push_back(static_cast<int>(k));
+      want_data.insert(want_data.end(), h, h + dims);
+    }
+    const Descriptors3D* got = prepared->Find(id);
+    ASSERT_NE(got, nullptr);
+    EXPECT_EQ(got->rows, want_rows) << id;
+    ASSERT_EQ(got->data.size(), want_data.size()) << id;
+    EXPECT_EQ(std::memcmp(got->data.data(), want_data.data(), want_data.size() * sizeof(float)), 0) << id;
+  };
+  pcl::SHOTEstimation<Point3D, pcl::Normal, pcl::SHOT352> shot352;
+  expect_pcl(kShot352, DescribeWithPcl<decltype(shot352), pcl::SHOT352, 352>(shot352, view, view.descriptor_radius_m),
+             352);
+  pcl::SHOTColorEstimation<Point3D, pcl::Normal, pcl::SHOT1344> shot1344;
+  expect_pcl(kShot1344,
+             DescribeWithPcl<decltype(shot1344), pcl::SHOT1344, 1344>(shot1344, view, view.descriptor_radius_m), 1344);
 }
 
 TEST(Features3D, CombinedSetsRecoverTheRotation) {

@@ -8,6 +8,7 @@ add_library(mdreg_features3d STATIC
   match3d.cpp
   ransac3d.cpp
   ground_truth.cpp
+  shot_frames.cpp
 )
 # Headers are included as "features3d/features3d.hpp" and "estimate.hpp".
 target_include_directories(mdreg_features3d PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/.. ${CMAKE_SOURCE_DIR}/eval/include)

@@ -14,6 +14,7 @@
 
 #include "features3d/features3d_internal.hpp"
 #include "features3d/parallel3d.hpp"
+#include "features3d/shot_frames.hpp"
 #include "mdreg/error.hpp"
 
 namespace mdreg::eval {
@@ -218,8 +219,11 @@ std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3D
   }
   const ::mdreg::Cloud3D view = CloudView(*p, derived);
   p->descriptors.resize(descriptors.size());
-  tbb::parallel_for(std::size_t(0), descriptors.size(),
-                    [&](std::size_t k) { ComputeDescriptor(descriptors[k], *p, view, &p->descriptors[k]); });
+  {
+    const ShotFramesScope shot_frames(view);  // SHOT352's and SHOT1344's frames computed once
+    tbb::parallel_for(std::size_t(0), descriptors.size(),
+                      [&](std::size_t k) { ComputeDescriptor(descriptors[k], *p, view, &p->descriptors[k]); });
+  }
   for (std::size_t k = 0; k < descriptors.size(); ++k) {
     p->info.valid_descriptors.push_back(p->descriptors[k].rows.size());
     p->info.seconds[descriptors[k].name] = p->descriptors[k].seconds;

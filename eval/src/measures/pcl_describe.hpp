@@ -7,16 +7,20 @@
 
 #include <cmath>
 #include <limits>
+#include <type_traits>
 
 #include "features3d/parallel3d.hpp"
+#include "features3d/shot_frames.hpp"
 #include "mdreg/descriptor.hpp"
 
 namespace mdreg::eval {
 
 // Runs `est` (a pcl::Feature with normals) with the given support radius at the keypoints of
 // `cloud`; a keypoint without support (PCL writes NaN or all zeros) gets a NaN row.
-template <typename Estimator, typename Signature, int kDims>
-Descriptors3DOut DescribeWithPcl(Estimator& est, const Cloud3D& cloud, double radius_m) {
+// `before(est, points, indices)` runs just before the estimator does (SHOT: its shared frames).
+template <typename Estimator, typename Signature, int kDims,
+          typename Before = void (*)(Estimator&, const PointCloud3D::ConstPtr&, const pcl::IndicesConstPtr&)>
+Descriptors3DOut DescribeWithPcl(Estimator& est, const Cloud3D& cloud, double radius_m, Before before = nullptr) {
   Descriptors3DOut out;
   out.dims = kDims;
   if (cloud.keypoints == 0) return out;
@@ -46,6 +50,11 @@ Descriptors3DOut DescribeWithPcl(Estimator& est, const Cloud3D& cloud, double ra
   est.setIndices(indices);
   est.setSearchMethod(tree);
   est.setRadiusSearch(radius_m);
+  if constexpr (std::is_pointer_v<Before>) {
+    if (before) before(est, points, indices);
+  } else {
+    before(est, points, indices);
+  }
   pcl::PointCloud<Signature> sig;
   est.compute(sig);
   out.data.assign(cloud.keypoints * kDims, std::numeric_limits<float>::quiet_NaN());

@@ -12,7 +12,11 @@ class Shot1344 final : public Descriptor3D {
  public:
   Descriptors3DOut Compute(const Cloud3D& cloud) const override {
     pcl::SHOTColorEstimation<pcl::PointXYZRGBA, pcl::Normal, pcl::SHOT1344> est;
-    return DescribeWithPcl<decltype(est), pcl::SHOT1344, 1344>(est, cloud, cloud.descriptor_radius_m);
+    return DescribeWithPcl<decltype(est), pcl::SHOT1344, 1344>(
+        est, cloud, cloud.descriptor_radius_m,
+        [&](decltype(est)& e, const PointCloud3D::ConstPtr& points, const pcl::IndicesConstPtr& indices) {
+          e.setInputReferenceFrames(SharedShotFrames(cloud, points, indices, cloud.descriptor_radius_m));
+        });
   }
 };
 

@@ -11,7 +11,11 @@ class Shot352 final : public Descriptor3D {
  public:
   Descriptors3DOut Compute(const Cloud3D& cloud) const override {
     pcl::SHOTEstimation<pcl::PointXYZRGBA, pcl::Normal, pcl::SHOT352> est;
-    return DescribeWithPcl<decltype(est), pcl::SHOT352, 352>(est, cloud, cloud.descriptor_radius_m);
+    return DescribeWithPcl<decltype(est), pcl::SHOT352, 352>(
+        est, cloud, cloud.descriptor_radius_m,
+        [&](decltype(est)& e, const PointCloud3D::ConstPtr& points, const pcl::IndicesConstPtr& indices) {
+          e.setInputReferenceFrames(SharedShotFrames(cloud, points, indices, cloud.descriptor_radius_m));
+        });
   }
 };
 
