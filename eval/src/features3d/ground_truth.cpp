@@ -48,10 +48,8 @@ std::vector<Eigen::Vector3d> GroundTruthCorrespondences(const Frame& a, const Fr
     (*points)[i].y = (*target)[i].y;
     (*points)[i].z = (*target)[i].z;
   }
-  const eval::SearchTree3D::Ptr tree = eval::SortedTree(points);
-  tree->setSortedResults(false);  // any order: only whether one is near enough counts
-  pcl::Indices index;
-  std::vector<float> sq;
+  eval::SortedSearchTree3D tree;
+  tree.setInputCloud(points);
   for (const pcl::PointXYZ& p : *source) {
     const Eigen::Vector3d q =
         T_gt.topLeftCorner<3, 3>() * p.getVector3fMap().cast<double>() + T_gt.topRightCorner<3, 1>();
@@ -59,13 +57,7 @@ std::vector<Eigen::Vector3d> GroundTruthCorrespondences(const Frame& a, const Fr
     moved.x = static_cast<float>(q.x());
     moved.y = static_cast<float>(q.y());
     moved.z = static_cast<float>(q.z());
-    if (!std::isfinite(moved.x) || !std::isfinite(moved.y) || !std::isfinite(moved.z)) continue;
-    tree->radiusSearch(moved, kSearchM, index, sq);
-    for (const float d2 : sq)
-      if (std::sqrt(d2) < metrics::kInfoCorrespondenceM) {
-        kept.push_back(q);
-        break;
-      }
+    if (tree.AnyNearer(moved, kSearchM, metrics::kInfoCorrespondenceM)) kept.push_back(q);
   }
   if (kept.size() > metrics::kInfoMaxCorrespondences) {
     std::mt19937_64 rng(seed);
