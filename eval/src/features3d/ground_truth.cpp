@@ -1,12 +1,12 @@
 #include "features3d/ground_truth.hpp"
 
+#include <cmath>
+
 #include <pcl/filters/voxel_grid.h>
+#include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/point_types.h>
 
-#include <cmath>
 #include <random>
-
-#include "features3d/sorted_tree.hpp"
 
 namespace mdreg {
 
@@ -35,29 +35,16 @@ std::vector<Eigen::Vector3d> GroundTruthCorrespondences(const Frame& a, const Fr
   if (!T_gt.allFinite()) return kept;
   const auto source = GridAverage(a), target = GridAverage(sample);
   if (source->empty() || target->empty()) return kept;
-  // A point is kept when its nearest sample point is nearer than kInfoCorrespondenceM, the square
-  // root of their float squared distance compared: when any sample point is (the root is
-  // monotone). The sample points within a slightly larger radius are those of a radius search, whose
-  // squared distances are FLANN's (sorted_tree.hpp); a kd-tree's nearest neighbour of each point
-  // cost a sixth of a sample's CPU, the radius search's grid a fraction of it.
-  constexpr double kSearchM = metrics::kInfoCorrespondenceM * 1.1;
-  auto points = pcl::make_shared<eval::PointCloud3D>();
-  points->resize(target->size());
-  for (std::size_t i = 0; i < target->size(); ++i) {
-    (*points)[i].x = (*target)[i].x;
-    (*points)[i].y = (*target)[i].y;
-    (*points)[i].z = (*target)[i].z;
-  }
-  eval::SortedSearchTree3D tree;
-  tree.setInputCloud(points);
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  tree.setInputCloud(target);
+  std::vector<int> index(1);
+  std::vector<float> sq(1);
   for (const pcl::PointXYZ& p : *source) {
     const Eigen::Vector3d q =
         T_gt.topLeftCorner<3, 3>() * p.getVector3fMap().cast<double>() + T_gt.topRightCorner<3, 1>();
-    eval::Point3D moved;
-    moved.x = static_cast<float>(q.x());
-    moved.y = static_cast<float>(q.y());
-    moved.z = static_cast<float>(q.z());
-    if (tree.AnyNearer(moved, kSearchM, metrics::kInfoCorrespondenceM)) kept.push_back(q);
+    const pcl::PointXYZ moved(static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z()));
+    if (tree.nearestKSearch(moved, 1, index, sq) == 1 && std::sqrt(sq[0]) < metrics::kInfoCorrespondenceM)
+      kept.push_back(q);
   }
   if (kept.size() > metrics::kInfoMaxCorrespondences) {
     std::mt19937_64 rng(seed);

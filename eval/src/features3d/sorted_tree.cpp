@@ -186,33 +186,6 @@ struct SortedSearchTree3D::Grid {
     return g;
   }
 
-  // Whether any point's squared distance (as Search computes it) passes `accept`, the search
-  // stopping at the first: the 3 x 3 x 3 cells around q, so only points within the grid's radius.
-  template <class Accept>
-  bool Any(const Point3D& q, Accept accept) const {
-    const std::int64_t cx = CellX(q.x), cy = CellY(q.y), cz = CellZ(q.z);
-    const std::int64_t x0 = std::max<std::int64_t>(cx - 1, 0), x1 = std::min<std::int64_t>(cx + 1, nx - 1);
-    if (x0 > x1) return false;
-    const float qx = q.x, qy = q.y, qz = q.z;
-    for (std::int64_t rz = std::max<std::int64_t>(cz - 1, 0); rz <= std::min<std::int64_t>(cz + 1, nz - 1); ++rz)
-      for (std::int64_t ry = std::max<std::int64_t>(cy - 1, 0); ry <= std::min<std::int64_t>(cy + 1, ny - 1); ++ry) {
-        const std::size_t row = static_cast<std::size_t>(rz * ny + ry);
-        const std::uint32_t* rb = cell_x.data() + row_begin[row];
-        const std::uint32_t* re = cell_x.data() + row_begin[row + 1];
-        const std::uint32_t* b = std::lower_bound(rb, re, static_cast<std::uint32_t>(x0));
-        for (std::size_t k = static_cast<std::size_t>(b - cell_x.data()); k < row_begin[row + 1] && cell_x[k] <= x1;
-             ++k) {
-          const float tx = qx - x[k], ty = qy - y[k], tz = qz - z[k];
-          float s = 0.0f;
-          s += tx * tx;
-          s += ty * ty;
-          s += tz * tz;
-          if (accept(s)) return true;
-        }
-      }
-    return false;
-  }
-
   // Every point with (q - p)^2 summed over x, y, z in float, in that order, below r2: FLANN's
   // L2_Simple and its radius test. Appended as keys (distance bits, index): the distances of a
   // row's candidates first, in a loop the compiler vectorises, then kept without branches.
@@ -340,18 +313,6 @@ int SortedSearchTree3D::radiusSearch(const Point3D& point, double radius, pcl::I
   if (max_nn > 0 && max_nn < keys.size()) keys.resize(max_nn);  // the max_nn nearest, as FLANN's
   Unpack(keys, &k_indices, &k_sqr_distances);
   return static_cast<int>(keys.size());
-}
-
-bool SortedSearchTree3D::AnyNearer(const Point3D& point, double radius, double limit_m) const {
-  if (!std::isfinite(point.x) || !std::isfinite(point.y) || !std::isfinite(point.z)) return false;
-  const float r2 = static_cast<float>(radius * radius);  // radiusSearch's
-  auto accept = [&](float d2) { return d2 < r2 && std::sqrt(d2) < limit_m; };
-  const std::shared_ptr<const Grid> grid = use_grid_ && radius > 0 ? GridFor(radius) : nullptr;
-  if (grid) return grid->Any(point, accept);
-  pcl::Indices indices;
-  std::vector<float> sqr_distances;
-  radiusSearch(point, radius, indices, sqr_distances);
-  return std::any_of(sqr_distances.begin(), sqr_distances.end(), accept);
 }
 
 SearchTree3D::Ptr SortedTree(const PointCloud3D::ConstPtr& cloud) {

@@ -40,10 +40,6 @@ class SortedSearchTree3D : public SearchTree3D {
                      std::vector<float>& k_sqr_distances) const override;
   using SearchTree3D::nearestKSearch;
   using SearchTree3D::radiusSearch;
-  // Whether a point within `radius` of `point` (radiusSearch's set) is nearer than `limit_m`, the
-  // square root of its float squared distance compared (a nearest-neighbour test's rule, for
-  // limit_m below radius): radiusSearch's answer, stopping at the first such point.
-  bool AnyNearer(const Point3D& point, double radius, double limit_m) const;
 
  private:
   struct Grid;
