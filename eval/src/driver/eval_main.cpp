@@ -1,6 +1,7 @@
 // mdreg-eval: runs every descriptor and derived measure over a catalogue's samples and reports how
 // well each recovers the known motion.
 #include <CLI/CLI.hpp>
+#include <tbb/global_control.h>
 
 #include <algorithm>
 #include <atomic>
@@ -141,6 +142,9 @@ int main(int argc, char** argv) {
     // Quiet means quiet: PCL's and OpenCV's per-keypoint warnings are counted in the details instead.
     SetLibraryLogs(quiet);  // quiet or not, never on stdout
     SetLibraryThreads(threads);
+    // --threads caps the process: the samples' pipeline and each sample's registration run in arenas
+    // of their own, whose slots would otherwise add up past it (TBB's workers are process-wide).
+    const tbb::global_control cap(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
     Catalogue cat = Catalogue::Open(catalogue_path);
     std::vector<SampleInfo> samples = cat.Samples(scene);
     if (kind != "all")

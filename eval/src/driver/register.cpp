@@ -487,7 +487,9 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
       if (!model->p3_uniform) {
         eval::Features3DOptions o = c.features3d;
         o.keypoints = eval::ParseEnum<eval::Keypoints3D>(info.keypoint_detector, "keypoint detector");
-        model->p3_uniform = eval::Prepare3D(a, o, model->derived, d3);
+        // Isolated: while it waits inside TBB loops under the lock, this thread must not pick up
+        // another sample's task that could come here and lock the mutex again (two samples at once).
+        model->p3_uniform = tbb::this_task_arena::isolate([&] { return eval::Prepare3D(a, o, model->derived, d3); });
       }
       model3 = model->p3_uniform;
     }

@@ -106,7 +106,8 @@ class ParallelFpfh final : public PclFpfh {
           const float a1 = n1.dot(d) / length, a2 = n2.dot(d) / length;
           const float c1 = std::acos(std::fabs(a1)), c2 = std::acos(std::fabs(a2));
           if (full && (length != f[3] || f[2] != (c1 > c2 ? -a2 : a1))) agree = false;
-          if (c1 == c2 || d[0] == 0.0f || d[1] == 0.0f || d[2] == 0.0f) {
+          // Ties, and unordered angles (a NaN normal, which Prepare3D drops today), take PCL's own call.
+          if (!std::islessgreater(c1, c2) || d[0] == 0.0f || d[1] == 0.0f || d[2] == 0.0f) {
             pcl::computePairFeatures(Q, Nq, P, Np, g[0], g[1], g[2], g[3]);
             add(j, Bins(g[0], g[1], g[2]));
           } else {
