@@ -50,6 +50,7 @@ if [ -n "$BEFORE" ]; then
   labels=(before after)
   dirs=("$BEFORE" "$BIN")
 fi
+trap 'rm -f "$OUT/runs.$$"' EXIT  # also when a run fails or the benchmark is stopped
 for ((r = 1; r <= RUNS; r++)); do
   for k in "${!labels[@]}"; do
     label=${labels[$k]}
@@ -79,7 +80,6 @@ for label in "${labels[@]}"; do
       printf "| %s | %.3f | %.3f | %.2f |\n", l, w[1] / n, m / n, mc
     }' "$OUT/runs.$$"
 done
-rm -f "$OUT/runs.$$"
 echo "load now: $(cut -d' ' -f1-3 /proc/loadavg)"
 if [ -n "$BEFORE" ]; then
   "$PY" "$ROOT/tools/bench/eval/compare_results.py" "$OUT/before" "$OUT/after"
