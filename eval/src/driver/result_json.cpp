@@ -7,6 +7,7 @@
 #include "mdreg/error.hpp"
 #include "mdreg/metrics.hpp"
 #include "mdreg/results.hpp"
+#include "row_curves.hpp"
 
 namespace mdreg {
 
@@ -34,7 +35,7 @@ int Int(const Json& j) {
   return static_cast<int>(v);
 }
 
-// A per-row curve of fractions (hpatches' MMA, 3dmatch's IR over tau1): none, or `width` numbers in
+// A per-row curve of fractions (row_curves.hpp): none, or `width` numbers in
 // [0, 1]. A key absent (written before the curve) is none.
 void ReadCurve(const Json& mj, const char* key, std::size_t width, std::vector<double>* out) {
   if (!mj.contains(key)) return;
@@ -107,10 +108,8 @@ Json SampleResultToJson(const SampleResult& r) {
                         {"superglue_error_deg", Number(m.superglue_error_deg)},
                         {"imc_error_deg", Number(m.imc_error_deg)},
                         {"info_error_m2", Number(m.info_error_m2)},
-                        {"ir_mutual", Number(m.ir_mutual)},
-                        {"bestk_fraction_px", Numbers(m.bestk_fraction_px)},
-                        {"mma_mutual_px", Numbers(m.mma_mutual_px)},
-                        {"ir_mutual_tau1", Numbers(m.ir_mutual_tau1)}});
+                        {"ir_mutual", Number(m.ir_mutual)}});
+    for (const RowCurve& c : RowCurves()) measures.back()[c.name] = Numbers(m.*c.field);
   }
   j["measures"] = measures;
   return j;
@@ -168,15 +167,9 @@ SampleResult SampleResultFromJson(const Json& j) {
         m.info_error_m2 = Number(mj.at("info_error_m2"));
       }
       if (mj.contains("ir_mutual")) m.ir_mutual = Number(mj.at("ir_mutual"));
-      ReadCurve(mj, "bestk_fraction_px", metrics::kBestkThresholdsPx.size(), &m.bestk_fraction_px);  // mdreg
-      if (!mj.contains("bestk_fraction_px") && m.details.contains("gt_match_fraction_px")) {
-        // Written before the typed field (an older batch's part files): the fractions from the details.
-        const Json& f = m.details["gt_match_fraction_px"];
-        for (const char* t : {"1", "3", "5", "10"})
-          m.bestk_fraction_px.push_back(f.contains(t) && f[t].is_number() ? f[t].get<double>() : 0.0);
-      }
-      ReadCurve(mj, "mma_mutual_px", metrics::kHpatchesThresholdsPx.size(), &m.mma_mutual_px);  // hpatches
-      ReadCurve(mj, "ir_mutual_tau1", metrics::kTau1GridCm, &m.ir_mutual_tau1);                 // 3dmatch
+      for (const RowCurve& c : RowCurves()) ReadCurve(mj, c.name, c.width, &(m.*c.field));
+      // Written before the typed field (an older batch's part files): the fractions from the details.
+      if (!mj.contains("bestk_fraction_px")) m.bestk_fraction_px = BestkFromDetails(m.details);
       r.measures.push_back(std::move(m));
     }
     return r;

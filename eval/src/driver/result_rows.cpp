@@ -1,6 +1,7 @@
 // Results rows (results.h5's /rows, or results.csv's columns) back as SampleResults: the typed
 // inverse of the writer in results_io.cpp, for `score --merge-into` and for summarising results
 // read without their summary (python/mdreg/score.py, results.py).
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <string>
@@ -9,6 +10,7 @@
 #include "mdreg/error.hpp"
 #include "mdreg/metrics.hpp"
 #include "mdreg/results.hpp"
+#include "row_curves.hpp"
 
 namespace mdreg {
 
@@ -69,7 +71,11 @@ std::vector<SampleResult> SampleResultsFromRows(const ResultRows& rows) {
   if (!rows.T_sample_from_a.empty()) length("T_sample_from_a", rows.T_sample_from_a.size());
   if (!rows.H_sample_from_a.empty()) length("H_sample_from_a", rows.H_sample_from_a.size());
   if (!rows.details.empty()) length("details_json", rows.details.size());
-  for (const auto& [name, c] : rows.curves) length(name, c.size());
+  for (const auto& [name, c] : rows.curves) {
+    length(name, c.size());
+    if (std::none_of(RowCurves().begin(), RowCurves().end(), [&](const RowCurve& k) { return name == k.name; }))
+      Bad(rows, "unknown per-row curve /rows/" + name);
+  }
   auto str = [&](const char* name, std::size_t i) -> const std::string& { return rows.strings.at(name)[i]; };
   auto num = [&](const char* name, std::size_t i) { return rows.numbers.at(name)[i]; };
   auto opt = [&](const char* name, std::size_t i) {
@@ -127,30 +133,23 @@ std::vector<SampleResult> SampleResultsFromRows(const ResultRows& rows) {
     for (const auto& [name, field] : MeasureNumbers()) m.*field = opt(name, i);
     if (!rows.T_sample_from_a.empty()) m.T_sample_from_a = rows.T_sample_from_a[i];
     if (!rows.H_sample_from_a.empty()) m.H_sample_from_a = rows.H_sample_from_a[i];
-    for (const auto& [name, curve] : rows.curves) {
-      const auto [to, width] =
-          name == "mma_mutual_px"       ? std::make_pair(&m.mma_mutual_px, metrics::kHpatchesThresholdsPx.size())
-          : name == "ir_mutual_tau1"    ? std::make_pair(&m.ir_mutual_tau1, std::size_t(metrics::kTau1GridCm))
-          : name == "bestk_fraction_px" ? std::make_pair(&m.bestk_fraction_px, metrics::kBestkThresholdsPx.size())
-                                        : std::make_pair(static_cast<std::vector<double>*>(nullptr), std::size_t(0));
-      if (!to) Bad(rows, "unknown per-row curve /rows/" + name);
-      bool fractions = curve[i].empty() || curve[i].size() == width;
-      for (double v : curve[i]) fractions &= v >= 0 && v <= 1;
+    for (const RowCurve& c : RowCurves()) {
+      const auto it = rows.curves.find(c.name);
+      if (it == rows.curves.end()) continue;
+      const std::vector<double>& curve = it->second[i];
+      bool fractions = curve.empty() || curve.size() == c.width;
+      for (double v : curve) fractions &= v >= 0 && v <= 1;
       if (!fractions)
-        Bad(rows, "/rows/" + name + " row " + std::to_string(i) + ": expected none (all NaN) or " +
-                      std::to_string(width) + " fractions in [0, 1]");
-      *to = curve[i];
+        Bad(rows, "/rows/" + std::string(c.name) + " row " + std::to_string(i) + ": expected none (all NaN) or " +
+                      std::to_string(c.width) + " fractions in [0, 1]");
+      m.*c.field = curve;
     }
     if (!rows.details.empty()) {
       if (!rows.details[i].is_object())
         Bad(rows, "/rows/details_json row " + std::to_string(i) + " is not a JSON object");
       m.details = rows.details[i];
       // Results written before bestk_fraction_px was a column keep the fractions in the details.
-      if (m.bestk_fraction_px.empty() && m.details.contains("gt_match_fraction_px")) {
-        const Json& f = m.details["gt_match_fraction_px"];
-        for (const char* t : {"1", "3", "5", "10"})
-          m.bestk_fraction_px.push_back(f.contains(t) && f[t].is_number() ? f[t].get<double>() : 0.0);
-      }
+      if (m.bestk_fraction_px.empty()) m.bestk_fraction_px = BestkFromDetails(m.details);
     }
     out[found->second].measures.push_back(std::move(m));
   }

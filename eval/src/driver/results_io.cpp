@@ -22,6 +22,7 @@
 #include "mdreg/measures.hpp"
 #include "mdreg/version.hpp"
 #include "metrics/metrics.hpp"
+#include "row_curves.hpp"
 
 namespace fs = std::filesystem;
 
@@ -327,7 +328,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       std::vector<std::string> scene, sample, gt, measure, status, reason, details;
       std::vector<double> rot, ref, comp, err, abs, rate, secs, sample_secs, T, H, overlap, view_angle, gt_t, rre, rte,
           rmse, ir, sg_err, imc_err, info_err, ir_mutual;
-      std::vector<const std::vector<double>*> mma_mutual, ir_mutual_tau1, bestk;
+      std::vector<std::vector<const std::vector<double>*>> curves(RowCurves().size());
       std::vector<std::string> kind;
       std::vector<long long> mid, corr, inl, iters;
       for (const Row& r : rows) {
@@ -367,9 +368,7 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
           for (int j = 0; j < 4; ++j) T.push_back(m.T_sample_from_a(i, j));
         for (int i = 0; i < 3; ++i)
           for (int j = 0; j < 3; ++j) H.push_back(m.H_sample_from_a(i, j));
-        mma_mutual.push_back(&m.mma_mutual_px);
-        ir_mutual_tau1.push_back(&m.ir_mutual_tau1);
-        bestk.push_back(&m.bestk_fraction_px);
+        for (std::size_t c = 0; c < curves.size(); ++c) curves[c].push_back(&(m.*RowCurves()[c].field));
       }
       WriteStrings(g, "scene", scene);
       WriteStrings(g, "sample", sample);
@@ -408,12 +407,8 @@ void WriteFilesInto(const std::string& dir, const std::string& shown, const RunI
       if (n) dT.write(T.data(), H5::PredType::NATIVE_DOUBLE);
       H5::DataSet dH = g.createDataSet("H_sample_from_a", H5::PredType::IEEE_F64LE, H5::DataSpace(3, dh));
       if (n) dH.write(H.data(), H5::PredType::NATIVE_DOUBLE);
-      // hpatches: each row's MMA at 1..10 px over all mutual nearest neighbours; 3dmatch: its IR at
-      // tau1 = 1..20 cm over them. NaN in a row without.
-      WriteCurves(g, "mma_mutual_px", mma_mutual, metrics::kHpatchesThresholdsPx.size());
-      WriteCurves(g, "ir_mutual_tau1", ir_mutual_tau1, metrics::kTau1GridCm);
-      // mdreg's: the fraction of a 2D measure's best-K matches within 1, 3, 5, 10 px.
-      WriteCurves(g, "bestk_fraction_px", bestk, metrics::kBestkThresholdsPx.size());
+      for (std::size_t c = 0; c < curves.size(); ++c)  // NaN in a row without
+        WriteCurves(g, RowCurves()[c].name, curves[c], RowCurves()[c].width);
       H5::Group sg = f.createGroup("summary");
       std::vector<std::string> sgt, smeasure, skind;
       std::map<std::string, std::vector<double>> smetric;  // every name present even with no row
