@@ -47,15 +47,6 @@ struct RunOptions {
   std::string measures = "all";       // comma list of names or ids, or "all"
   std::uint64_t random_seed = 1;      // base seed; each sample and measure derives its own
   bool md3dur_with_shot1344 = false;  // MD3dUR: intersect SHOT1344 too
-  // MDv+ refines by ICP only on scenes whose median depth is below this (m): beyond it the Kinect
-  // noise (sigma > 1 cm) makes ICP less precise than the fused votes (measured on a 3-5 m room:
-  // fused 0.007 deg, ICP at pixel step 4 0.069 deg, at step 2 no convergence in 1.8 s).
-  double refine_max_depth_m = 2.5;
-  // The 2D model of MDv+'s 2D votes. Reading the angle of a full homography is what limits 2D
-  // accuracy (Kinect fixture, 156 exact samples: SIFT 0.033/0.208 deg mean/max with the
-  // homography, 0.010/0.040 with a similarity fit to the same matches), so MDv+ votes with a
-  // similarity fit whatever ransac2d.model the 2D measures use. "same": ransac2d.model.
-  PlusModel2D mdv_plus_model2d = PlusModel2D::kSimilarity;
   // Measures whose estimates do not vote in MDv and MDv+ (comma list of names or ids; "" none).
   std::string fusion_exclude = "";
   // The time limit of one plugin Compute call (s); beyond it the worker is killed and that
@@ -68,14 +59,10 @@ struct RunOptions {
     v("measures", s.measures);
     v("random_seed", s.random_seed);
     v("md3dur_with_shot1344", s.md3dur_with_shot1344);
-    v("refine_max_depth_m", s.refine_max_depth_m);
-    v("mdv_plus_model2d", s.mdv_plus_model2d);
     v("fusion_exclude", s.fusion_exclude);
     v("plugin_timeout_s", s.plugin_timeout_s);
   }
 };
-// MDv+'s 2D model in effect (defined in measures/config_object.cpp).
-eval::Model2D PlusModel(const RunOptions& run, eval::Model2D model2d);
 
 // std::uint64_t is std::size_t here (LP64), so one alternative serves both.
 static_assert(std::is_same_v<std::uint64_t, std::size_t>);
@@ -172,15 +159,13 @@ class MeasureSections {
 struct EvalConfig::Impl {
   RunOptions run;
   eval::Features2DOptions features2d;  // what every 2D descriptor shares (the image mask)
-  MeasureSections sections;            // the measures' own (features2d.sift, ...)
+  MeasureSections sections;            // the measures' own (features2d.sift, ..., vote, mdv_plus)
   eval::Match2DOptions match2d;
   eval::Ransac2DOptions ransac2d;
   eval::Pose2DOptions pose2d;
   eval::Features3DOptions features3d;
   eval::Match3DOptions match3d;
   eval::Ransac3DOptions ransac3d;
-  eval::VoteOptions vote;
-  eval::MdvPlusOptions mdv_plus;
 };
 
 }  // namespace mdreg

@@ -447,6 +447,47 @@ TEST(EvalConfig, EachDescriptorOwnsItsSection) {
   EXPECT_GT(d.measures.at(0).keypoints_a, 100u);
 }
 
+// The votes own their sections too: MDv's `vote`, MDv+'s `mdv_plus` (with the two keys that were
+// in `run`), each reaching its vote.
+TEST(EvalConfig, EachVoteOwnsItsSection) {
+  EvalConfig c = EvalConfig::Defaults();
+  EXPECT_EQ(c.ToJson()["mdv_plus"]["model2d"], "similarity");
+  EXPECT_EQ(c.ToJson()["mdv_plus"]["refine_max_depth_m"], 2.5);
+  EXPECT_EQ(c.ToJson()["vote"]["vote_threshold_deg"], 0.2);
+  EXPECT_FALSE(c.ToJson()["run"].contains("refine_max_depth_m")) << "no longer in run";
+  for (const auto& [from, to] :
+       {std::pair<std::string, std::string>{"run.refine_max_depth_m", "mdv_plus.refine_max_depth_m"},
+        {"run.mdv_plus_model2d", "mdv_plus.model2d"}}) {
+    try {
+      c.Set(from, "1");
+      ADD_FAILURE() << from << " was accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("is now '" + to + "'"), std::string::npos) << e.what();
+    }
+  }
+  EvalConfig bad = c;
+  bad.Set("mdv_plus.refine_max_depth_m", "0");
+  EXPECT_THROW(bad.Check(), Error);
+
+  const Fixture f = Make(30);
+  auto plus = [&](const std::string& key, const std::string& value) {
+    EvalConfig o = EvalConfig::Defaults();
+    o.Set("run.measures", "SIFT,ORB,FPFH,MDv+");
+    if (!key.empty()) o.Set(key, value);
+    const SampleResult r = Evaluator(o, 2).Evaluate(f.scene, f.sample);
+    return Find(r, "MDv+").details;
+  };
+  const Json defaults = plus("", "");
+  EXPECT_EQ(defaults["model2d_votes"], "similarity");
+  EXPECT_FALSE(defaults.contains("refinement") && defaults["refinement"].contains("reason") &&
+               defaults["refinement"]["reason"].get<std::string>().rfind("skipped", 0) == 0)
+      << "the milk table-top (0.74 m) is refined by default";
+  EXPECT_EQ(plus("mdv_plus.model2d", "homography")["model2d_votes"], "homography");
+  const Json shallow = plus("mdv_plus.refine_max_depth_m", "0.5");
+  EXPECT_NE(shallow["refinement"]["reason"].get<std::string>().find("mdv_plus.refine_max_depth_m"), std::string::npos)
+      << shallow.dump();
+}
+
 // A vote that needs more than the estimates declares hooks; the evaluator runs them by the entry,
 // knowing the vote by no id: prepare_model once per model, prepare_pair once per pair, and the
 // vote sees both states.

@@ -23,6 +23,7 @@
 #include <random>
 #include <set>
 
+#include "eval_config.hpp"
 #include "features3d/features3d.hpp"
 #include "features3d/features3d_internal.hpp"
 #include "features3d/parallel3d.hpp"
@@ -39,6 +40,21 @@ namespace {
 
 constexpr double kDeg = 180.0 / M_PI;
 const std::vector<int> kAll3D = {kFpfh, kShot352, kShot1344};
+
+// A number field of a measure's options section (the configuration's own fields; this test does
+// not link the driver, which parses text into them).
+double& SectionField(EvalConfig& config, const std::string& section, const std::string& field) {
+  std::vector<::mdreg::Field> fields;
+  config.impl().sections.at(section).AddFields(&fields);
+  for (const ::mdreg::Field& f : fields)
+    if (f.key == section + "." + field) return *std::get<double*>(f.ptr);
+  throw Error("no field " + section + "." + field);
+}
+// FPFH's radius in the adaptive profile: its section's default factor times the scene's descriptor radius.
+double FpfhRadius(double descriptor_radius_m) {
+  EvalConfig defaults;
+  return SectionField(defaults, "features3d.fpfh", "radius_factor") * descriptor_radius_m;
+}
 
 // One real frame as model A, B synthesised from it (exact ground truth), the model side
 // prepared once as the evaluator does.
@@ -136,8 +152,8 @@ TEST(Features3D, SortedTreeGivesPclsSortedNeighbours) {
     EXPECT_TRUE(tree->getSortedResults());
     const double sift_radius =
         3 * derived.sift_min_scale_m * std::pow(2.0, (o.sift_scales_per_octave + 1.0) / o.sift_scales_per_octave);
-    for (double radius :
-         {derived.normal_radius_m, derived.descriptor_radius_m, derived.fpfh_radius_m, sift_radius, 2 * sift_radius}) {
+    for (double radius : {derived.normal_radius_m, derived.descriptor_radius_m, FpfhRadius(derived.descriptor_radius_m),
+                          sift_radius, 2 * sift_radius}) {
       for (unsigned max_nn : {0u, 30u}) {
         pcl::Indices want_nn, nn;
         std::vector<float> want_d2, d2;
@@ -249,8 +265,8 @@ TEST(Features3D, FpfhIsPclsBitForBit) {
     const ::mdreg::Cloud3D view = CloudView(*prepared, derived);
     ASSERT_GT(view.keypoints, 50u);
     pcl::FPFHEstimation<Point3D, pcl::Normal, pcl::FPFHSignature33> pcl_fpfh;
-    const Descriptors3DOut want =
-        DescribeWithPcl<decltype(pcl_fpfh), pcl::FPFHSignature33, 33>(pcl_fpfh, view, view.fpfh_radius_m);
+    const Descriptors3DOut want = DescribeWithPcl<decltype(pcl_fpfh), pcl::FPFHSignature33, 33>(
+        pcl_fpfh, view, FpfhRadius(view.descriptor_radius_m));
     std::vector<int> want_rows;
     std::vector<float> want_data;
     for (std::size_t k = 0; k < view.keypoints; ++k) {
@@ -266,6 +282,51 @@ TEST(Features3D, FpfhIsPclsBitForBit) {
     EXPECT_EQ(std::memcmp(got->data.data(), want_data.data(), want_data.size() * sizeof(float)), 0);
   }
   EXPECT_EQ(FpfhPclSpfhRuns(), 0u);  // each pair's features computed once, not PCL's per-point way
+}
+
+// FPFH's radius is its own option, features3d.fpfh.radius_factor, times the scene's descriptor
+// radius (the shared preparation's); the report profile uses the descriptor radius itself.
+TEST(Features3D, FpfhRadiusComesFromItsOwnSection) {
+  const Scene& milk = Milk();
+  const Frame rotated = RotateFrame(milk.b, 20.0);
+  const MeasureInfo* fpfh = FindMeasure(kFpfh);
+  ASSERT_NE(fpfh, nullptr);
+  auto rows_of = [](const std::shared_ptr<const Prepared3D>& prepared) { return prepared->Find(kFpfh)->data; };
+  auto with = [&](const EvalConfig& config) {
+    return rows_of(Prepare3D(rotated, milk.options, milk.derived, {Slot3D(*fpfh, config)}));
+  };
+  // PCL's FPFH at a radius, on the same prepared cloud, finite rows only (as mdreg keeps them).
+  const std::shared_ptr<const Prepared3D> prepared = Prepare3D(rotated, milk.options, milk.derived, kAll3D);
+  const ::mdreg::Cloud3D view = CloudView(*prepared, milk.derived);
+  auto pcl_at = [&](double radius_m) {
+    pcl::FPFHEstimation<Point3D, pcl::Normal, pcl::FPFHSignature33> pcl_fpfh;
+    const Descriptors3DOut out =
+        DescribeWithPcl<decltype(pcl_fpfh), pcl::FPFHSignature33, 33>(pcl_fpfh, view, radius_m);
+    std::vector<float> rows;
+    for (std::size_t k = 0; k < view.keypoints; ++k) {
+      const float* h = out.data.data() + 33 * k;
+      if (std::all_of(h, h + 33, [](float v) { return std::isfinite(v); })) rows.insert(rows.end(), h, h + 33);
+    }
+    return rows;
+  };
+  const double r = view.descriptor_radius_m;
+  EXPECT_EQ(rows_of(prepared), pcl_at(0.5 * r));  // the default factor
+  EvalConfig narrow_config;
+  SectionField(narrow_config, "features3d.fpfh", "radius_factor") = 0.3;
+  const std::vector<float> narrow = with(narrow_config);
+  EXPECT_EQ(narrow, pcl_at(0.3 * r));
+  EXPECT_NE(narrow, pcl_at(0.5 * r));
+  EvalConfig report;
+  report.impl().features3d.profile = Profile3D::kReport;
+  EXPECT_EQ(with(report), pcl_at(r));
+
+  SectionField(narrow_config, "features3d.fpfh", "radius_factor") = 1.5;
+  try {
+    narrow_config.impl().sections.at("features3d.fpfh").Check();
+    ADD_FAILURE() << "a radius factor of 1.5 was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("features3d.fpfh.radius_factor"), std::string::npos) << e.what();
+  }
 }
 
 // SHOT352 and SHOT1344 share their local reference frames inside Prepare3D (shot_frames.hpp): the
@@ -602,7 +663,6 @@ TEST(Features3D, ProfilesAndDerivedParameters) {
   EXPECT_EQ(r.leaf_size_m, 0.01);
   EXPECT_EQ(r.normal_radius_m, 0.05);
   EXPECT_EQ(r.descriptor_radius_m, 0.1);
-  EXPECT_EQ(r.fpfh_radius_m, 0.1);
   EXPECT_EQ(r.ransac_threshold_m, 0.01);
   EXPECT_EQ(r.sift_min_scale_m, 0.005);
   const Derived3D& a = scene.derived;
@@ -613,8 +673,8 @@ TEST(Features3D, ProfilesAndDerivedParameters) {
   EXPECT_NEAR(a.descriptor_radius_m / a.leaf_size_m, 10.0, 1e-9);
   EXPECT_NEAR(a.ransac_threshold_m, a.leaf_size_m, 1e-12);
   const Json j = a.ToJson();
-  for (const char* key : {"leaf_size_m", "normal_radius_m", "descriptor_radius_m", "fpfh_radius_m",
-                          "ransac_threshold_m", "median_depth_m", "sigma_z_m"})
+  for (const char* key :
+       {"leaf_size_m", "normal_radius_m", "descriptor_radius_m", "ransac_threshold_m", "median_depth_m", "sigma_z_m"})
     EXPECT_TRUE(j.contains(key)) << key;
 
   // A far scene: the leaf follows the noise (3 sigma_z at 4 m is ~8 cm) and the cloud stays

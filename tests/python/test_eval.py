@@ -43,10 +43,20 @@ def test_options_kwargs_repr_errors(core):
     with pytest.raises(mdreg.Error, match="unknown evaluator option 'ransac2d_treshold_px'"):
         core.EvalOptions(ransac2d_treshold_px=1.0)
     # A key that moved into its descriptor's section says where it went, however it is written.
-    for kw in ({"features2d": {"sift_features": 3}}, {"features2d.orb_levels": 4}):
-        with pytest.raises(mdreg.Error, match="is now 'features2d.(sift.features|orb.levels)'"):
+    for kw in (
+        {"features2d": {"sift_features": 3}},
+        {"features2d.orb_levels": 4},
+        {"features3d.fpfh_radius_factor": 0.3},
+        {"run": {"refine_max_depth_m": 2.0}},
+    ):
+        with pytest.raises(
+            mdreg.Error,
+            match="is now '(features2d.sift.features|features2d.orb.levels|features3d.fpfh.radius_factor"
+            "|mdv_plus.refine_max_depth_m)'",
+        ):
             core.EvalOptions(**kw)
     assert core.EvalOptions(features2d_sift_features=3)["features2d.sift.features"] == 3
+    assert core.EvalOptions(features3d_fpfh_radius_factor=0.3)["features3d.fpfh.radius_factor"] == 0.3
     with pytest.raises(mdreg.Error, match="threshold_px = -1"):
         core.EvalOptions(ransac2d_threshold_px=-1.0)  # the C++ Check() names the field
     with pytest.raises(mdreg.Error, match="run.measures"):

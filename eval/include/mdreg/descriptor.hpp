@@ -15,7 +15,7 @@
 
 namespace mdreg {
 
-inline constexpr int kDescriptorApiVersion = 1;
+inline constexpr int kDescriptorApiVersion = 2;
 
 // ---- 2D: an RGB image in, keypoints and descriptors out ----
 
@@ -69,8 +69,9 @@ struct Cloud3D {
   // The keypoints: indices into the prepared cloud (positions: xyz[3 * index]).
   std::size_t keypoints = 0;
   const int* keypoint_indices = nullptr;
-  // The scene's parameters in effect (metres): voxel leaf, normal radius, support radii.
-  double leaf_size_m = 0, normal_radius_m = 0, descriptor_radius_m = 0, fpfh_radius_m = 0;
+  // The scene's parameters in effect (metres): voxel leaf, normal radius, descriptor support
+  // radius (SHOT's; FPFH's radius is a factor of it, from its own options section).
+  double leaf_size_m = 0, normal_radius_m = 0, descriptor_radius_m = 0;
 };
 
 struct Descriptors3DOut {

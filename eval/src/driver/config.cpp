@@ -16,7 +16,6 @@
 namespace mdreg {
 
 void RunOptions::Check() const {
-  if (!(refine_max_depth_m > 0)) throw Error("run.refine_max_depth_m must be > 0");
   if (!(plugin_timeout_s > 0 && plugin_timeout_s <= kMaxPluginTimeoutS))
     throw Error("run.plugin_timeout_s must be in (0, " + std::to_string(static_cast<int>(kMaxPluginTimeoutS)) +
                 "], got " + std::to_string(plugin_timeout_s));
@@ -79,17 +78,27 @@ std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int m
 
 std::vector<Field> Fields(EvalConfig::Impl& c) {
   std::vector<Field> f;
-  AddFields(f, "run.", c.run);
-  AddFields(f, "features2d.", c.features2d);
-  for (const auto& section : c.sections.all()) section->AddFields(&f);
-  AddFields(f, "match2d.", c.match2d);
-  AddFields(f, "ransac2d.", c.ransac2d);
-  AddFields(f, "pose2d.", c.pose2d);
-  AddFields(f, "features3d.", c.features3d);
-  AddFields(f, "match3d.", c.match3d);
-  AddFields(f, "ransac3d.", c.ransac3d);
-  AddFields(f, "vote.", c.vote);
-  AddFields(f, "mdv_plus.", c.mdv_plus);
+  // A measure's section follows the shared section its key extends (features2d.sift after
+  // features2d); the others (the votes' vote and mdv_plus) come last, in id order.
+  std::vector<char> placed(c.sections.all().size(), 0);
+  auto shared = [&](const std::string& key, auto& options) {
+    AddFields(f, key + ".", options);
+    for (std::size_t i = 0; i < placed.size(); ++i)
+      if (c.sections.all()[i]->key().rfind(key + ".", 0) == 0) {
+        c.sections.all()[i]->AddFields(&f);
+        placed[i] = 1;
+      }
+  };
+  shared("run", c.run);
+  shared("features2d", c.features2d);
+  shared("match2d", c.match2d);
+  shared("ransac2d", c.ransac2d);
+  shared("pose2d", c.pose2d);
+  shared("features3d", c.features3d);
+  shared("match3d", c.match3d);
+  shared("ransac3d", c.ransac3d);
+  for (std::size_t i = 0; i < placed.size(); ++i)
+    if (!placed[i]) c.sections.all()[i]->AddFields(&f);
   return f;
 }
 
@@ -130,7 +139,7 @@ void ApplyProfile(EvalConfig::Impl& c) {
   c.match3d.best_k = 140;
   c.ransac3d.threshold_m = 0.01;
   c.ransac3d.max_iterations = 10000;
-  c.vote.vote_threshold_deg = 0.2;
+  c.sections.at("vote").As<eval::VoteOptions>().vote_threshold_deg = 0.2;
 }
 
 }  // namespace
@@ -139,7 +148,7 @@ EvalConfig EvalConfig::Defaults() { return EvalConfig(); }
 
 namespace {
 
-// Keys that moved into a descriptor's own section (2026-12): refused, naming the new key.
+// Keys that moved into a measure's own section (2026-12): refused, naming the new key.
 std::string Renamed(const std::string& key) {
   static const std::pair<const char*, const char*> kRenamed[] = {
       {"features2d.sift_features", "features2d.sift.features"},
@@ -153,6 +162,9 @@ std::string Renamed(const std::string& key) {
       {"features2d.orb_fast_threshold", "features2d.orb.fast_threshold"},
       {"features2d.brisk_threshold", "features2d.brisk.threshold"},
       {"features2d.brisk_octaves", "features2d.brisk.octaves"},
+      {"features3d.fpfh_radius_factor", "features3d.fpfh.radius_factor"},
+      {"run.refine_max_depth_m", "mdv_plus.refine_max_depth_m"},
+      {"run.mdv_plus_model2d", "mdv_plus.model2d"},
   };
   for (const auto& [from, to] : kRenamed)
     if (key == from) return to;
@@ -162,7 +174,7 @@ std::string Renamed(const std::string& key) {
 [[noreturn]] void UnknownKey(const std::string& key) {
   const std::string to = Renamed(key);
   if (!to.empty())
-    throw Error("configuration key '" + key + "' is now '" + to + "' (each descriptor has its own section)");
+    throw Error("configuration key '" + key + "' is now '" + to + "' (each measure has its own section)");
   throw Error("unknown configuration key '" + key + "' (mdreg-eval --dump-config lists them)");
 }
 
@@ -254,8 +266,6 @@ void EvalConfig::Check() const {
   impl_->features3d.Check();
   impl_->match3d.Check();
   impl_->ransac3d.Check();
-  impl_->vote.Check();
-  impl_->mdv_plus.Check();
 }
 
 }  // namespace mdreg

@@ -619,7 +619,7 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
       if (m.kind != MeasureKind::kFusion && Contains(wanted, m.id) && !Contains(excluded, m.id))
         votes.push_back(est.at(m.id));
     // A vote's 2D votes refitted with its own 2D model on in-plane motions (MDv+:
-    // run.mdv_plus_model2d), on the same matches; one set per model.
+    // mdv_plus.model2d), on the same matches; one set per model.
     std::map<eval::Model2D, std::vector<eval::Estimate>> refitted;
     std::map<int, const std::vector<eval::Estimate>*> votes_of;
     for (const MeasureInfo& m : measures) {

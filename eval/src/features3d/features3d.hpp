@@ -43,12 +43,8 @@ struct Features3DOptions {
   Profile3D profile = Profile3D::kAdaptive;
   double leaf_size_m = 0.01;         // voxel grid
   double normal_radius_m = 0.05;     // normals (FPFH is very sensitive to it)
-  double descriptor_radius_m = 0.1;  // FPFH and SHOT support
-  // adaptive: FPFH radius = factor * descriptor radius. FPFH combines the histograms of the
-  // neighbours' neighbourhoods, so its support is twice its radius: 0.5 gives it SHOT's support,
-  // at a quarter of the cost and with no loss of accuracy (measured, see the report).
-  double fpfh_radius_factor = 0.5;
-  double reference_depth_m = 1.0;  // adaptive: the report's values hold at this median depth
+  double descriptor_radius_m = 0.1;  // SHOT's support; FPFH's radius is its own (features3d.fpfh)
+  double reference_depth_m = 1.0;    // adaptive: the report's values hold at this median depth
   // adaptive: the leaf is at least noise_leaf_sigmas * sigma_z(median depth) ...
   double noise_leaf_sigmas = 3.0;
   // ... and grown until the model cloud has at most this many points (cost cap: ~0.5-0.7 s CPU
@@ -73,7 +69,6 @@ struct Features3DOptions {
     v("leaf_size_m", s.leaf_size_m);
     v("normal_radius_m", s.normal_radius_m);
     v("descriptor_radius_m", s.descriptor_radius_m);
-    v("fpfh_radius_factor", s.fpfh_radius_factor);
     v("reference_depth_m", s.reference_depth_m);
     v("noise_leaf_sigmas", s.noise_leaf_sigmas);
     v("max_points", s.max_points);
@@ -124,8 +119,7 @@ struct Derived3D {
   double pixel_spacing_m = 0;  // lateral size of one pixel at the median depth
   double leaf_size_m = 0;
   double normal_radius_m = 0;
-  double descriptor_radius_m = 0;  // SHOT352, SHOT1344
-  double fpfh_radius_m = 0;
+  double descriptor_radius_m = 0;  // SHOT352, SHOT1344; FPFH's radius is a factor of it (fpfh.cpp)
   double sift_min_scale_m = 0;
   double uniform_radius_m = 0;
   double ransac_threshold_m = 0;
@@ -136,9 +130,8 @@ struct Derived3D {
 // From the model side (scene A): median valid depth, noise sigma_z(z) (KinectSigmaZ,
 // mdreg/noise.hpp). adaptive: s = median / reference_depth; leaf = max(s * leaf_size_m,
 // noise_leaf_sigmas * sigma_z), grown until the model cloud has <= max_points points; radii and
-// minimum scales keep the report's ratios to the leaf, fpfh radius = fpfh_radius_factor *
-// descriptor radius; ransac threshold = leaf (the report's 0.01 m at 0.01 m leaf). report: the
-// option values (fpfh radius = descriptor radius). Throws mdreg::Error on a frame with no
+// minimum scales keep the report's ratios to the leaf; ransac threshold = leaf (the report's
+// 0.01 m at 0.01 m leaf). report: the option values. Throws mdreg::Error on a frame with no
 // valid depth.
 Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& options, const Ransac3DOptions& ransac);
 

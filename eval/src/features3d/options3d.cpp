@@ -41,8 +41,6 @@ void Features3DOptions::Check() const {
   Positive(o, "normal_radius_m", normal_radius_m);
   Positive(o, "descriptor_radius_m", descriptor_radius_m);
   Positive(o, "reference_depth_m", reference_depth_m);
-  if (!(fpfh_radius_factor > 0 && fpfh_radius_factor <= 1))
-    Fail(o, "fpfh_radius_factor", fpfh_radius_factor, "must be in (0, 1]");
   if (!(noise_leaf_sigmas >= 0) || !std::isfinite(noise_leaf_sigmas))
     Fail(o, "noise_leaf_sigmas", noise_leaf_sigmas, "must be >= 0");
   if (max_points < 100) Fail(o, "max_points", max_points, "must be >= 100");
@@ -83,7 +81,6 @@ Json Derived3D::ToJson() const {
               {"leaf_size_m", leaf_size_m},
               {"normal_radius_m", normal_radius_m},
               {"descriptor_radius_m", descriptor_radius_m},
-              {"fpfh_radius_m", fpfh_radius_m},
               {"sift_min_scale_m", sift_min_scale_m},
               {"uniform_radius_m", uniform_radius_m},
               {"ransac_threshold_m", ransac_threshold_m},
@@ -117,7 +114,6 @@ Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& option
     d.leaf_size_m = options.leaf_size_m;
     d.normal_radius_m = options.normal_radius_m;
     d.descriptor_radius_m = options.descriptor_radius_m;
-    d.fpfh_radius_m = options.descriptor_radius_m;
     d.sift_min_scale_m = options.sift_min_scale_m;
     d.uniform_radius_m = options.uniform_radius_m;
     d.ransac_threshold_m = ransac.threshold_m;
@@ -136,7 +132,6 @@ Derived3D DeriveParameters3D(const Frame& model, const Features3DOptions& option
   d.leaf_size_m = leaf;
   d.normal_radius_m = ratio * options.normal_radius_m;
   d.descriptor_radius_m = ratio * options.descriptor_radius_m;
-  d.fpfh_radius_m = options.fpfh_radius_factor * d.descriptor_radius_m;
   d.sift_min_scale_m = ratio * options.sift_min_scale_m;
   d.uniform_radius_m = ratio * options.uniform_radius_m;
   d.ransac_threshold_m = ratio * ransac.threshold_m;

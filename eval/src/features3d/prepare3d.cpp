@@ -128,8 +128,7 @@ std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3D
     if (!slot.descriptor) throw Error("Prepare3D: descriptor " + slot.name + " is null");
     measure_ids.push_back(slot.measure_id);
   }
-  if (!(derived.leaf_size_m > 0 && derived.normal_radius_m > 0 && derived.descriptor_radius_m > 0 &&
-        derived.fpfh_radius_m > 0))
+  if (!(derived.leaf_size_m > 0 && derived.normal_radius_m > 0 && derived.descriptor_radius_m > 0))
     throw Error("Prepare3D: derived parameters are not set (call DeriveParameters3D)");
   auto p = std::make_shared<Prepared3D>();
   p->frame = frame;
@@ -255,7 +254,6 @@ std::string DescriptorError(const Prepared3D& prepared, int measure_id) {
   v.leaf_size_m = derived.leaf_size_m;
   v.normal_radius_m = derived.normal_radius_m;
   v.descriptor_radius_m = derived.descriptor_radius_m;
-  v.fpfh_radius_m = derived.fpfh_radius_m;
   return v;
 }
 

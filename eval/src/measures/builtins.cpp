@@ -11,7 +11,7 @@
 
 namespace mdreg::eval {
 
-// The descriptor factories and the 2D descriptors' options sections, each defined in its own file.
+// The descriptor factories and the descriptors' options sections, each defined in its own file.
 std::shared_ptr<const Descriptor2D> MakeSift(const EvalConfig& config);
 std::shared_ptr<const Descriptor2D> MakeSurf(const EvalConfig& config);
 std::shared_ptr<const Descriptor2D> MakeOrb(const EvalConfig& config);
@@ -21,6 +21,7 @@ std::shared_ptr<const OptionsSection> SurfSection();
 std::shared_ptr<const OptionsSection> OrbSection();
 std::shared_ptr<const OptionsSection> BriskSection();
 std::shared_ptr<const Descriptor3D> MakeFpfh(const EvalConfig& config);
+std::shared_ptr<const OptionsSection> FpfhSection();
 std::shared_ptr<const Descriptor3D> MakeShot352(const EvalConfig& config);
 std::shared_ptr<const Descriptor3D> MakeShot1344(const EvalConfig& config);
 // The 3D combinations and the votes, each defined in its own file.
@@ -29,6 +30,8 @@ std::vector<Correspondence> Md3dUR(const Combination3DInput& input);
 std::vector<PointPair2D> Md2dRPairs(const Combination2DInput& input);
 Estimate Md2dRFit(const Combination2DInput& input, const Ransac2DOptions& options);
 Estimate MdvVote(const VoteInput& input);
+std::shared_ptr<const OptionsSection> MdvSection();
+std::shared_ptr<const OptionsSection> MdvPlusOptionsSection();
 Estimate MdvPlusVote(const VoteInput& input);
 VoteState MdvPlusPrepareModel(const VoteModelInput& input);
 VoteState MdvPlusPreparePair(const VotePairInput& input);
@@ -52,9 +55,11 @@ MeasureInfo Descriptor2DEntry(int id, const char* name, Descriptor2DFactory make
   m.options = std::move(options);
   return m;
 }
-MeasureInfo Descriptor3DEntry(int id, const char* name, Descriptor3DFactory make) {
+MeasureInfo Descriptor3DEntry(int id, const char* name, Descriptor3DFactory make,
+                              std::shared_ptr<const OptionsSection> options = nullptr) {
   MeasureInfo m = Entry(id, name, Modality::k3D, MeasureKind::kDescriptor);
   m.make3d = std::move(make);
+  m.options = std::move(options);
   return m;
 }
 MeasureInfo Combination3DEntry(int id, const char* name, std::vector<int> inputs, Combine3DFn combine) {
@@ -70,9 +75,11 @@ MeasureInfo Combination2DEntry(int id, const char* name, std::vector<int> inputs
       CombinationBehaviour{std::move(inputs), nullptr, std::move(pairs), std::move(fit)});
   return m;
 }
-MeasureInfo VoteEntry(int id, const char* name, VoteFn vote, VoteHooks hooks = {}) {
+MeasureInfo VoteEntry(int id, const char* name, VoteFn vote, std::shared_ptr<const OptionsSection> options,
+                      VoteHooks hooks = {}) {
   MeasureInfo m = Entry(id, name, Modality::kFused, MeasureKind::kFusion);
   m.vote = std::make_shared<const VoteBehaviour>(VoteBehaviour{std::move(vote), std::move(hooks)});
+  m.options = std::move(options);
   return m;
 }
 
@@ -84,14 +91,14 @@ const std::vector<MeasureInfo>& BuiltinMeasures() {
       Descriptor2DEntry(kSurf, "SURF", MakeSurf, SurfSection()),
       Descriptor2DEntry(kOrb, "ORB", MakeOrb, OrbSection()),
       Descriptor2DEntry(kBrisk, "BRISK", MakeBrisk, BriskSection()),
-      Descriptor3DEntry(kFpfh, "FPFH", MakeFpfh),
+      Descriptor3DEntry(kFpfh, "FPFH", MakeFpfh, FpfhSection()),
       Descriptor3DEntry(kShot352, "SHOT352", MakeShot352),
       Descriptor3DEntry(kShot1344, "SHOT1344", MakeShot1344),
       Combination2DEntry(kMd2dR, "MD2dR", {kSift, kSurf, kOrb, kBrisk}, Md2dRPairs, Md2dRFit),
       Combination3DEntry(kMd3dR, "MD3dR", {kFpfh, kShot352, kShot1344}, Md3dR),
       Combination3DEntry(kMd3dUR, "MD3dUR", {kFpfh, kShot352, kShot1344}, Md3dUR),
-      VoteEntry(kMdv, "MDv", MdvVote),
-      VoteEntry(kMdvPlus, "MDv+", MdvPlusVote,
+      VoteEntry(kMdv, "MDv", MdvVote, MdvSection()),
+      VoteEntry(kMdvPlus, "MDv+", MdvPlusVote, MdvPlusOptionsSection(),
                 VoteHooks{MdvPlusPrepareModel, MdvPlusPreparePair, MdvPlusRefitModel2D, MdvPlusWantsEvidence,
                           /*default_pose=*/true}),
   };
@@ -125,7 +132,8 @@ Descriptor3DSlot Slot3D(const MeasureInfo& info, const EvalConfig& config) {
 std::shared_ptr<const Prepared3D> Prepare3D(const Frame& frame, const Features3DOptions& options,
                                             const Derived3D& derived, const std::vector<int>& measure_ids) {
   std::vector<Descriptor3DSlot> slots;
-  const EvalConfig config;
+  EvalConfig config;  // the defaults, with these 3D options (the FPFH radius follows their profile)
+  config.impl().features3d = options;
   for (int id : measure_ids) {
     const MeasureInfo* m = FindMeasure(id);
     if (!m || !m->builtin || !m->make3d)

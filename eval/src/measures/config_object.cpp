@@ -39,18 +39,4 @@ void ThrowSectionType(const std::string& key, const char* wanted) {
   throw Error("configuration: options section '" + key + "' is not of type " + wanted);
 }
 
-eval::Model2D PlusModel(const RunOptions& run, eval::Model2D model2d) {
-  switch (run.mdv_plus_model2d) {
-    case PlusModel2D::kSame:
-      return model2d;
-    case PlusModel2D::kHomography:
-      return eval::Model2D::kHomography;
-    case PlusModel2D::kSimilarity:
-      return eval::Model2D::kSimilarity;
-    case PlusModel2D::kAffine:
-      return eval::Model2D::kAffine;
-  }
-  return model2d;
-}
-
 }  // namespace mdreg

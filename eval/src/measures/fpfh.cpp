@@ -1,4 +1,4 @@
-// FPFH (Rusu et al. 2009), 33 bins: PCL's, with the scene's FPFH support radius.
+// FPFH (Rusu et al. 2009), 33 bins: PCL's, with its options section features3d.fpfh (its radius).
 #include <pcl/common/point_tests.h>
 #include <pcl/features/fpfh.h>
 #include <pcl/features/pfh_tools.h>
@@ -11,10 +11,28 @@
 #include <cstdint>
 #include <limits>
 
+#include "eval_config.hpp"
 #include "measures/builtin.hpp"
 #include "measures/pcl_describe.hpp"
 
 namespace mdreg::eval {
+
+// features3d.fpfh: FPFH's radius, from the scene's descriptor radius (the shared 3D preparation's).
+struct FpfhOptions {
+  // adaptive profile: radius = radius_factor * descriptor radius. FPFH combines the histograms of
+  // the neighbours' neighbourhoods, so its support is twice its radius: 0.5 gives it SHOT's
+  // support, at a quarter of the cost and with no loss of accuracy (measured, see the report).
+  // report profile: the descriptor radius, as the 2014 run (the factor is not used).
+  double radius_factor = 0.5;
+  void Check() const {
+    RequireOption(radius_factor > 0 && radius_factor <= 1, "features3d.fpfh.radius_factor", radius_factor,
+                  "must be in (0, 1]");
+  }
+  template <class Self, class Visitor>  // each field once (options.hpp)
+  static void VisitFields(Self& s, Visitor&& v) {
+    v("radius_factor", s.radius_factor);
+  }
+};
 
 namespace {
 
@@ -211,15 +229,27 @@ class ParallelFpfh final : public PclFpfh {
 
 class Fpfh final : public Descriptor3D {
  public:
+  explicit Fpfh(double radius_factor) : radius_factor_(radius_factor) {}
   Descriptors3DOut Compute(const Cloud3D& cloud) const override {
     ParallelFpfh est;
-    return DescribeWithPcl<ParallelFpfh, pcl::FPFHSignature33, 33>(est, cloud, cloud.fpfh_radius_m);
+    return DescribeWithPcl<ParallelFpfh, pcl::FPFHSignature33, 33>(est, cloud,
+                                                                   radius_factor_ * cloud.descriptor_radius_m);
   }
+
+ private:
+  double radius_factor_;
 };
 
 }  // namespace
 
-std::shared_ptr<const Descriptor3D> MakeFpfh(const EvalConfig&) { return std::make_shared<Fpfh>(); }
+std::shared_ptr<const OptionsSection> FpfhSection() { return OptionsSection::Of<FpfhOptions>("features3d.fpfh"); }
+
+std::shared_ptr<const Descriptor3D> MakeFpfh(const EvalConfig& config) {
+  // The report profile's radius is the descriptor radius itself (1.0 * r is r, bit for bit).
+  const bool report = config.impl().features3d.profile == Profile3D::kReport;
+  return std::make_shared<Fpfh>(report ? 1.0
+                                       : config.impl().sections.at("features3d.fpfh").As<FpfhOptions>().radius_factor);
+}
 
 std::uint64_t FpfhPclSpfhRuns() { return g_fpfh_pcl_spfh.load(); }
 

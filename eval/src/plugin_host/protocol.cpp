@@ -121,8 +121,7 @@ Message EncodeRequest(int index, const Cloud3D& c) {
                {"keypoints", c.keypoints},
                {"leaf_size_m", c.leaf_size_m},
                {"normal_radius_m", c.normal_radius_m},
-               {"descriptor_radius_m", c.descriptor_radius_m},
-               {"fpfh_radius_m", c.fpfh_radius_m}};
+               {"descriptor_radius_m", c.descriptor_radius_m}};
   m["frame_xyz"] = Blob(c.frame_xyz, 3 * pixels);
   m["frame_rgb"] = Blob(c.frame_rgb, 3 * pixels);
   m["xyz"] = Blob(c.xyz, 3 * c.points);
@@ -158,7 +157,6 @@ Request3D DecodeRequest3D(const Message& m) {
   c.leaf_size_m = m.at("leaf_size_m").get<double>();
   c.normal_radius_m = m.at("normal_radius_m").get<double>();
   c.descriptor_radius_m = m.at("descriptor_radius_m").get<double>();
-  c.fpfh_radius_m = m.at("fpfh_radius_m").get<double>();
   const std::size_t pixels = static_cast<std::size_t>(c.width) * c.height;
   r.frame_xyz = Unblob<float>(m, "frame_xyz");
   r.frame_rgb = Unblob<std::uint8_t>(m, "frame_rgb");
