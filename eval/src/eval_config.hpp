@@ -44,9 +44,8 @@ inline constexpr double kMaxPluginTimeoutS = 86400;  // run.plugin_timeout_s: at
 
 struct RunOptions {
   RunProfile profile = RunProfile::kDefault;
-  std::string measures = "all";       // comma list of names or ids, or "all"
-  std::uint64_t random_seed = 1;      // base seed; each sample and measure derives its own
-  bool md3dur_with_shot1344 = false;  // MD3dUR: intersect SHOT1344 too
+  std::string measures = "all";   // comma list of names or ids, or "all"
+  std::uint64_t random_seed = 1;  // base seed; each sample and measure derives its own
   // Measures whose estimates do not vote in MDv and MDv+ (comma list of names or ids; "" none).
   std::string fusion_exclude = "";
   // The time limit of one plugin Compute call (s); beyond it the worker is killed and that
@@ -58,7 +57,6 @@ struct RunOptions {
     v("profile", s.profile);
     v("measures", s.measures);
     v("random_seed", s.random_seed);
-    v("md3dur_with_shot1344", s.md3dur_with_shot1344);
     v("fusion_exclude", s.fusion_exclude);
     v("plugin_timeout_s", s.plugin_timeout_s);
   }

@@ -447,9 +447,9 @@ TEST(EvalConfig, EachDescriptorOwnsItsSection) {
   EXPECT_GT(d.measures.at(0).keypoints_a, 100u);
 }
 
-// The votes own their sections too: MDv's `vote`, MDv+'s `mdv_plus` (with the two keys that were
-// in `run`), each reaching its vote.
-TEST(EvalConfig, EachVoteOwnsItsSection) {
+// The combinations and votes own their sections too: MD3dUR's `md3dur`, MDv's `vote`, MDv+'s
+// `mdv_plus` (with the keys that were in `run`), each reaching its measure.
+TEST(EvalConfig, EachCombinationAndVoteOwnsItsSection) {
   EvalConfig c = EvalConfig::Defaults();
   EXPECT_EQ(c.ToJson()["mdv_plus"]["model2d"], "similarity");
   EXPECT_EQ(c.ToJson()["mdv_plus"]["refine_max_depth_m"], 2.5);
@@ -457,7 +457,8 @@ TEST(EvalConfig, EachVoteOwnsItsSection) {
   EXPECT_FALSE(c.ToJson()["run"].contains("refine_max_depth_m")) << "no longer in run";
   for (const auto& [from, to] :
        {std::pair<std::string, std::string>{"run.refine_max_depth_m", "mdv_plus.refine_max_depth_m"},
-        {"run.mdv_plus_model2d", "mdv_plus.model2d"}}) {
+        {"run.mdv_plus_model2d", "mdv_plus.model2d"},
+        {"run.md3dur_with_shot1344", "md3dur.with_shot1344"}}) {
     try {
       c.Set(from, "1");
       ADD_FAILURE() << from << " was accepted";
@@ -486,6 +487,16 @@ TEST(EvalConfig, EachVoteOwnsItsSection) {
   const Json shallow = plus("mdv_plus.refine_max_depth_m", "0.5");
   EXPECT_NE(shallow["refinement"]["reason"].get<std::string>().find("mdv_plus.refine_max_depth_m"), std::string::npos)
       << shallow.dump();
+
+  EXPECT_EQ(c.ToJson()["md3dur"]["with_shot1344"], false);
+  RegisterOptions three = Only("MD3dUR", 2);
+  const Registration two_way = Register(f.scene.a, f.sample.frame, three);
+  three.config.Set("md3dur.with_shot1344", "true");
+  const Registration three_way = Register(f.scene.a, f.sample.frame, three);
+  ASSERT_NE(two_way.Find("MD3dUR"), nullptr);
+  ASSERT_NE(three_way.Find("MD3dUR"), nullptr);
+  EXPECT_LT(three_way.Find("MD3dUR")->correspondences, two_way.Find("MD3dUR")->correspondences)
+      << "SHOT1344's matches intersected too";
 }
 
 // A vote that needs more than the estimates declares hooks; the evaluator runs them by the entry,

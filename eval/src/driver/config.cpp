@@ -79,7 +79,7 @@ std::uint64_t DeriveSeed(std::uint64_t base, const std::string& sample_id, int m
 std::vector<Field> Fields(EvalConfig::Impl& c) {
   std::vector<Field> f;
   // A measure's section follows the shared section its key extends (features2d.sift after
-  // features2d); the others (the votes' vote and mdv_plus) come last, in id order.
+  // features2d); the others (md3dur, the votes' vote and mdv_plus) come last, in id order.
   std::vector<char> placed(c.sections.all().size(), 0);
   auto shared = [&](const std::string& key, auto& options) {
     AddFields(f, key + ".", options);
@@ -165,6 +165,7 @@ std::string Renamed(const std::string& key) {
       {"features3d.fpfh_radius_factor", "features3d.fpfh.radius_factor"},
       {"run.refine_max_depth_m", "mdv_plus.refine_max_depth_m"},
       {"run.mdv_plus_model2d", "mdv_plus.model2d"},
+      {"run.md3dur_with_shot1344", "md3dur.with_shot1344"},
   };
   for (const auto& [from, to] : kRenamed)
     if (key == from) return to;

@@ -27,6 +27,7 @@ std::shared_ptr<const Descriptor3D> MakeShot1344(const EvalConfig& config);
 // The 3D combinations and the votes, each defined in its own file.
 std::vector<Correspondence> Md3dR(const Combination3DInput& input);
 std::vector<Correspondence> Md3dUR(const Combination3DInput& input);
+std::shared_ptr<const OptionsSection> Md3dURSection();
 std::vector<PointPair2D> Md2dRPairs(const Combination2DInput& input);
 Estimate Md2dRFit(const Combination2DInput& input, const Ransac2DOptions& options);
 Estimate MdvVote(const VoteInput& input);
@@ -62,8 +63,10 @@ MeasureInfo Descriptor3DEntry(int id, const char* name, Descriptor3DFactory make
   m.options = std::move(options);
   return m;
 }
-MeasureInfo Combination3DEntry(int id, const char* name, std::vector<int> inputs, Combine3DFn combine) {
+MeasureInfo Combination3DEntry(int id, const char* name, std::vector<int> inputs, Combine3DFn combine,
+                               std::shared_ptr<const OptionsSection> options = nullptr) {
   MeasureInfo m = Entry(id, name, Modality::k3D, MeasureKind::kCombination);
+  m.options = std::move(options);
   m.combination = std::make_shared<const CombinationBehaviour>(
       CombinationBehaviour{std::move(inputs), std::move(combine), nullptr, nullptr});
   return m;
@@ -96,7 +99,7 @@ const std::vector<MeasureInfo>& BuiltinMeasures() {
       Descriptor3DEntry(kShot1344, "SHOT1344", MakeShot1344),
       Combination2DEntry(kMd2dR, "MD2dR", {kSift, kSurf, kOrb, kBrisk}, Md2dRPairs, Md2dRFit),
       Combination3DEntry(kMd3dR, "MD3dR", {kFpfh, kShot352, kShot1344}, Md3dR),
-      Combination3DEntry(kMd3dUR, "MD3dUR", {kFpfh, kShot352, kShot1344}, Md3dUR),
+      Combination3DEntry(kMd3dUR, "MD3dUR", {kFpfh, kShot352, kShot1344}, Md3dUR, Md3dURSection()),
       VoteEntry(kMdv, "MDv", MdvVote, MdvSection()),
       VoteEntry(kMdvPlus, "MDv+", MdvPlusVote, MdvPlusOptionsSection(),
                 VoteHooks{MdvPlusPrepareModel, MdvPlusPreparePair, MdvPlusRefitModel2D, MdvPlusWantsEvidence,
