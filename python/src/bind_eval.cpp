@@ -61,42 +61,67 @@ std::string ResolveKey(const std::string& name) {
   }
   if (hits.size() == 1) return hits[0];
   if (hits.size() > 1) throw Error("option '" + name + "' is ambiguous: write it with a dot, e.g. '" + hits[0] + "'");
-  // A key that moved (into a descriptor's own section) gets the configuration's message naming
-  // where it went.
-  try {
-    EvalConfig::Defaults().SetJson(name, Json());
-  } catch (const Error& e) {
-    if (std::string(e.what()).find("' is now '") != std::string::npos) throw;
+  // A key that moved (into a measure's own section) gets the configuration's message naming where
+  // it went, written with its dot or as a keyword (run_refine_max_depth_m: run.refine_max_depth_m).
+  const std::size_t u = name.find('_');
+  for (const std::string& old_key :
+       {name, u == std::string::npos ? name : name.substr(0, u) + "." + name.substr(u + 1)}) {
+    try {
+      EvalConfig::Defaults().SetJson(old_key, Json());
+    } catch (const Error& e) {
+      if (std::string(e.what()).find("' is now '") != std::string::npos) throw;
+    }
   }
   std::string known;
   for (const auto& kv : flat) known += (known.empty() ? "" : ", ") + kv.first;
   throw Error("unknown evaluator option '" + name + "' (known: " + known + ")");
 }
 
-void SetOne(EvalConfig& config, const std::string& name, pyb::handle value) {
+// One keyword as (configuration key, value) pairs: a section given as a dict,
+// EvalOptions(ransac2d={"threshold_px": 3.0}), gives one pair per field.
+void Collect(const std::string& name, pyb::handle value, std::vector<std::pair<std::string, pyb::handle>>* out) {
   const auto& flat = FlatDefaults();
-  // A section given as a dict: EvalOptions(ransac2d={"threshold_px": 3.0}).
   if (!flat.count(name) && pyb::isinstance<pyb::dict>(value)) {
     bool is_section = false;
     for (const auto& kv : flat) is_section |= kv.first.rfind(name + ".", 0) == 0;
     if (is_section) {
-      for (auto item : pyb::reinterpret_borrow<pyb::dict>(value)) {
-        SetOne(config, name + "." + pyb::str(item.first).cast<std::string>(), item.second);
-      }
+      for (auto item : pyb::reinterpret_borrow<pyb::dict>(value))
+        Collect(name + "." + pyb::str(item.first).cast<std::string>(), item.second, out);
       return;
     }
   }
-  const std::string key = ResolveKey(name);
-  if (pyb::isinstance<pyb::str>(value) && !flat.at(key).is_string()) {
+  out->push_back({ResolveKey(name), value});
+}
+
+void SetKey(EvalConfig& config, const std::string& key, pyb::handle value) {
+  if (pyb::isinstance<pyb::str>(value) && !FlatDefaults().at(key).is_string()) {
     config.Set(key, value.cast<std::string>());  // "0.1", "true": parsed as the C++ field's type
   } else {
     config.SetJson(key, JsonFromPython(value));
   }
 }
 
+// o["key"] = value, o.set(key, value): in the order the caller sets them (a later run.profile
+// applies its values over earlier ones, as --set does).
+void SetOne(EvalConfig& config, const std::string& name, pyb::handle value) {
+  std::vector<std::pair<std::string, pyb::handle>> items;
+  Collect(name, value, &items);
+  for (const auto& [key, v] : items) SetKey(config, key, v);
+}
+
+// run.profile first, so that every explicit value overrides the profile's, whatever the order of
+// the keywords or the keys (as EvalConfig::FromFile and mdreg-eval do).
+template <class Items>
+void ProfileFirst(Items* items) {
+  std::stable_partition(items->begin(), items->end(), [](const auto& kv) { return kv.first == "run.profile"; });
+}
+
 EvalConfig FromKwargs(const pyb::kwargs& kwargs) {
   EvalConfig config = EvalConfig::Defaults();
-  for (auto item : kwargs) SetOne(config, pyb::str(item.first).cast<std::string>(), item.second);
+  std::vector<std::pair<std::string, pyb::handle>> items;
+  for (auto item : kwargs) Collect(pyb::str(item.first).cast<std::string>(), item.second, &items);
+  ProfileFirst(&items);
+  for (const auto& [key, v] : items) SetKey(config, key, v);
   config.Check();
   return config;
 }
@@ -105,7 +130,9 @@ EvalConfig FromJson(const Json& j) {
   EvalConfig config = EvalConfig::Defaults();
   std::map<std::string, Json> flat;
   Flatten(j, "", &flat);
-  for (const auto& kv : flat) config.SetJson(kv.first, kv.second);
+  std::vector<std::pair<std::string, Json>> items(flat.begin(), flat.end());
+  ProfileFirst(&items);
+  for (const auto& [key, value] : items) config.SetJson(key, value);
   config.Check();
   return config;
 }

@@ -211,6 +211,14 @@ TEST(EvalConfig, FileRoundTripAndClearErrors) {
   c.Set("ransac2d.threshold_px", "1.5");
   c.Set("ransac2d.model", "similarity");
   c.Set("match3d.best_k", "99");
+  // Keys of the measures' own sections, nested ones included ([mdv_plus] before [mdv_plus.icp]).
+  c.Set("features3d.fpfh.radius_factor", "0.25");
+  c.Set("md3dur.with_shot1344", "true");
+  c.Set("mdv_plus.model2d", "affine");
+  c.Set("mdv_plus.refine_max_depth_m", "1.75");
+  c.Set("mdv_plus.icp.max_iterations", "7");
+  c.Set("vote.vote_threshold_deg", "0.3");
+  EXPECT_NE(c.ToJson(), EvalConfig::Defaults().ToJson());
   AtomicWriteText(dir + "/c.toml", c.ToToml());
   EXPECT_EQ(EvalConfig::FromFile(dir + "/c.toml").ToJson(), c.ToJson());
   AtomicWriteText(dir + "/c.json", c.ToJson().dump());
@@ -480,12 +488,15 @@ TEST(EvalConfig, EachCombinationAndVoteOwnsItsSection) {
   };
   const Json defaults = plus("", "");
   EXPECT_EQ(defaults["model2d_votes"], "similarity");
-  EXPECT_FALSE(defaults.contains("refinement") && defaults["refinement"].contains("reason") &&
-               defaults["refinement"]["reason"].get<std::string>().rfind("skipped", 0) == 0)
-      << "the milk table-top (0.74 m) is refined by default";
+  ASSERT_TRUE(defaults.contains("refinement")) << defaults.dump();
+  EXPECT_TRUE(defaults.at("refinement").contains("initial_deg"))
+      << "the milk table-top (0.74 m) is refined by default: " << defaults.dump();
   EXPECT_EQ(plus("mdv_plus.model2d", "homography")["model2d_votes"], "homography");
   const Json shallow = plus("mdv_plus.refine_max_depth_m", "0.5");
-  EXPECT_NE(shallow["refinement"]["reason"].get<std::string>().find("mdv_plus.refine_max_depth_m"), std::string::npos)
+  ASSERT_TRUE(shallow.contains("refinement") && shallow.at("refinement").contains("reason")) << shallow.dump();
+  EXPECT_FALSE(shallow.at("refinement").contains("initial_deg")) << "not refined: " << shallow.dump();
+  EXPECT_NE(shallow.at("refinement").at("reason").get<std::string>().find("mdv_plus.refine_max_depth_m"),
+            std::string::npos)
       << shallow.dump();
 
   EXPECT_EQ(c.ToJson()["md3dur"]["with_shot1344"], false);

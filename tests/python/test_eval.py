@@ -57,6 +57,33 @@ def test_options_kwargs_repr_errors(core):
             core.EvalOptions(**kw)
     assert core.EvalOptions(features2d_sift_features=3)["features2d.sift.features"] == 3
     assert core.EvalOptions(features3d_fpfh_radius_factor=0.3)["features3d.fpfh.radius_factor"] == 0.3
+    # The keyword form of a moved key names where it went too.
+    with pytest.raises(mdreg.Error, match="is now 'mdv_plus.refine_max_depth_m'"):
+        core.EvalOptions(run_refine_max_depth_m=2.0)
+    with pytest.raises(mdreg.Error, match="is now 'md3dur.with_shot1344'"):
+        core.EvalOptions(run_md3dur_with_shot1344=True)
+
+
+def test_the_report_profile_comes_first_and_explicit_values_win():
+    """run.profile sets the 2014 run's values; an explicit value wins whatever the order of the keys,
+    as in mdreg-eval --config (EvalConfig::FromFile). from_dict sorted the keys, so run.profile came
+    after match3d and reset its best_k to the report's 140."""
+    core = mdreg._core
+    for o in (
+        core.EvalOptions(match3d_best_k=50, run_profile="report"),
+        core.EvalOptions(run_profile="report", match3d_best_k=50),
+        core.EvalOptions.from_dict({"match3d": {"best_k": 50}, "run": {"profile": "report"}}),
+        core.EvalOptions.from_json(
+            '{"features3d": {"profile": "adaptive"}, "match3d": {"best_k": 50}, "run": {"profile": "report"}}'
+        ),
+    ):
+        assert o["run.profile"] == "report"
+        assert o["match3d.best_k"] == 50
+        assert o["ransac2d.threshold_px"] == 0.1  # the profile's, not given explicitly
+    o = core.EvalOptions.from_json('{"features3d": {"profile": "adaptive"}, "run": {"profile": "report"}}')
+    assert o["features3d.profile"] == "adaptive"
+    # Round trip: what to_json wrote reads back to itself, profile and overrides alike.
+    assert core.EvalOptions.from_json(o.to_json()) == o
     with pytest.raises(mdreg.Error, match="threshold_px = -1"):
         core.EvalOptions(ransac2d_threshold_px=-1.0)  # the C++ Check() names the field
     with pytest.raises(mdreg.Error, match="run.measures"):
