@@ -63,9 +63,10 @@ std::string ResolveKey(const std::string& name) {
   if (hits.size() > 1) throw Error("option '" + name + "' is ambiguous: write it with a dot, e.g. '" + hits[0] + "'");
   // A key that moved (into a measure's own section) gets the configuration's message naming where
   // it went, written with its dot or as a keyword (run_refine_max_depth_m: run.refine_max_depth_m).
-  const std::size_t u = name.find('_');
-  for (const std::string& old_key :
-       {name, u == std::string::npos ? name : name.substr(0, u) + "." + name.substr(u + 1)}) {
+  std::vector<std::string> old_keys = {name};
+  if (const std::size_t u = name.find('_'); u != std::string::npos)
+    old_keys.push_back(name.substr(0, u) + "." + name.substr(u + 1));
+  for (const std::string& old_key : old_keys) {
     try {
       EvalConfig::Defaults().SetJson(old_key, Json());
     } catch (const Error& e) {
@@ -109,18 +110,11 @@ void SetOne(EvalConfig& config, const std::string& name, pyb::handle value) {
   for (const auto& [key, v] : items) SetKey(config, key, v);
 }
 
-// run.profile first, so that every explicit value overrides the profile's, whatever the order of
-// the keywords or the keys (as EvalConfig::FromFile and mdreg-eval do).
-template <class Items>
-void ProfileFirst(Items* items) {
-  std::stable_partition(items->begin(), items->end(), [](const auto& kv) { return kv.first == "run.profile"; });
-}
-
 EvalConfig FromKwargs(const pyb::kwargs& kwargs) {
   EvalConfig config = EvalConfig::Defaults();
   std::vector<std::pair<std::string, pyb::handle>> items;
   for (auto item : kwargs) Collect(pyb::str(item.first).cast<std::string>(), item.second, &items);
-  ProfileFirst(&items);
+  EvalConfig::ProfileFirst(&items);  // explicit values win, as in mdreg-eval --config
   for (const auto& [key, v] : items) SetKey(config, key, v);
   config.Check();
   return config;
@@ -131,7 +125,7 @@ EvalConfig FromJson(const Json& j) {
   std::map<std::string, Json> flat;
   Flatten(j, "", &flat);
   std::vector<std::pair<std::string, Json>> items(flat.begin(), flat.end());
-  ProfileFirst(&items);
+  EvalConfig::ProfileFirst(&items);
   for (const auto& [key, value] : items) config.SetJson(key, value);
   config.Check();
   return config;

@@ -2,6 +2,7 @@
 // Descriptor, matching, RANSAC and fusion internals (OpenCV, PCL) stay in eval/src.
 #pragma once
 #include <Eigen/Core>
+#include <algorithm>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -31,6 +32,13 @@ class EvalConfig {
   Json ToJson() const;  // nested: {"section": {"field": value}}
   std::string ToToml() const;
   void Check() const;  // every component's Check()
+  // The order a set of (key, value) pairs is applied in: run.profile first, so that every explicit
+  // value overrides the profile's whatever the order it came in (FromFile; the Python options from
+  // keywords, a dict or JSON). One at a time, Set and SetJson apply a profile over earlier values.
+  template <class Items>
+  static void ProfileFirst(Items* items) {
+    std::stable_partition(items->begin(), items->end(), [](const auto& kv) { return kv.first == "run.profile"; });
+  }
   EvalConfig();
   ~EvalConfig();
   EvalConfig(const EvalConfig&);

@@ -208,7 +208,7 @@ EvalConfig EvalConfig::FromFile(const std::string& path) {
     throw Error(path + ": " + e.what());
   }
   // The profile first, so that explicit values in the file override it.
-  std::stable_partition(items.begin(), items.end(), [](const auto& kv) { return kv.first == "run.profile"; });
+  ProfileFirst(&items);
   std::vector<std::string> keys;
   for (const Field& f : Fields(*config.impl_)) keys.push_back(f.key);
   for (const auto& [key, value] : items) {
