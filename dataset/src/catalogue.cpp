@@ -8,11 +8,18 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <limits>
+#include <list>
+#include <map>
+#include <mutex>
+#include <optional>
 #include <random>
+#include <set>
 #include <string_view>
 
 #include "catalogue_validate.hpp"
@@ -266,9 +273,34 @@ void StoreSharedFrame(H5::H5File& file, H5::Group& scene, const std::string& nam
   LinkFrame(file, scene, name, key);
 }
 
+// Links are followed read-only: a scene part's A, B (and a pair sample's rgb, xyz) may be external
+// links to a frames part (version 3, checked when the part was opened), which HDF5 would otherwise
+// open with the intent of the file holding the link (an editor's part is open for writing).
+hid_t ReadOnlyLinks(hid_t access_class) {  // a group or dataset access list (both are link access lists)
+  const hid_t p = H5Pcreate(access_class);
+  H5Pset_elink_acc_flags(p, H5F_ACC_RDONLY);
+  return p;
+}
+H5::Group OpenGroupReadOnly(const H5::Group& parent, const std::string& name) {
+  static const hid_t gapl = ReadOnlyLinks(H5P_GROUP_ACCESS);
+  const hid_t id = H5Gopen2(parent.getId(), name.c_str(), gapl);
+  if (id < 0) throw Error("cannot open the group " + name);
+  H5::Group g(id);  // takes a reference of its own
+  H5Gclose(id);
+  return g;
+}
+H5::DataSet OpenDataSetReadOnly(const H5::Group& parent, const std::string& name) {
+  static const hid_t dapl = ReadOnlyLinks(H5P_DATASET_ACCESS);
+  const hid_t id = H5Dopen2(parent.getId(), name.c_str(), dapl);
+  if (id < 0) throw Error("cannot open the dataset " + name);
+  H5::DataSet d(id);
+  H5Dclose(id);
+  return d;
+}
+
 Frame ReadFrame(const H5::Group& parent, const std::string& name, const Intrinsics& k) {
-  H5::Group g = parent.openGroup(name);
-  H5::DataSet rgb = g.openDataSet("rgb"), xyz = g.openDataSet("xyz");
+  H5::Group g = OpenGroupReadOnly(parent, name);
+  H5::DataSet rgb = OpenDataSetReadOnly(g, "rgb"), xyz = OpenDataSetReadOnly(g, "xyz");
   hsize_t dims[3] = {0, 0, 0};
   if (xyz.getSpace().getSimpleExtentNdims() != 3) throw Error(name + "/xyz is not H x W x 3");
   xyz.getSpace().getSimpleExtentDims(dims);
@@ -362,19 +394,88 @@ int FileVersion(const H5::H5File& file) {
   return static_cast<int>(GetAttrDouble(file.openGroup("/"), "schema_version"));
 }
 
-// The whole structure against the schema table (catalogue_validate.cpp), before any data is read.
-// Returns the file's schema version (kOldestCatalogueVersion..kCatalogueVersion).
-int CheckSchema(const H5::H5File& file, const std::string& path) {
-  ValidateCatalogue(file.getId(), path);
-  return FileVersion(file);
+// The whole structure against the schema table (catalogue_validate.cpp), before any data is read:
+// all of a version-1 or -2 file; a version-3 index and its links, `index` being the index file
+// (links resolved) whose <name>.d holds the parts. Returns the file's schema version.
+int CheckSchema(const H5::H5File& file, const std::string& path, const std::string& index) {
+  const PartsLayout layout = LayoutFor(index);
+  ValidateCatalogue(file.getId(), path, &layout);
+  const int version = FileVersion(file);
+  if (version >= kPartsVersion) RefuseExtPrefix(path);
+  return version;
 }
+
+// A version-3 catalogue's committed parts as a reader opens them (SCHEMA.md "What readers
+// check"): a link is checked against the naming rule and its part must exist beside the index
+// before the part is opened (by its path: HDF5 never resolves the index's links for us), and each
+// part is validated the first time it is opened in this process.
+struct PartsReader {
+  std::string shown;  // the catalogue as named, for messages
+  PartsLayout layout;
+  mutable std::recursive_mutex mutex;  // a scene part's check opens its frames parts
+  mutable std::set<std::string> checked;
+
+  PartsReader(std::string s, const std::string& index) : shown(std::move(s)), layout(LayoutFor(index)) {}
+
+  H5::H5File Open(const std::string& part, bool frames) const {
+    const std::string file = layout.PathOf(part);
+    H5::H5File f;
+    try {
+      f.openFile(file, H5F_ACC_RDONLY);
+    } catch (const H5::Exception&) {
+      throw Error(file + ": cannot be opened as HDF5 (truncated or corrupt); expected a part of the catalogue " +
+                  shown + " (dataset/SCHEMA.md)");
+    }
+    std::lock_guard<std::recursive_mutex> lock(mutex);
+    if (!checked.count(part)) {
+      if (frames) {
+        ValidateFramesPart(f.getId(), file);
+      } else {
+        ValidateScenePart(f.getId(), file, layout, [this](const std::string& p) { Open(p, true); });
+      }
+      checked.insert(part);
+    }
+    return f;
+  }
+  // The part an index link names (/scenes/<name> or /frames/<name>), checked.
+  std::string PartOf(const H5::H5File& index, bool frames, const std::string& name) const {
+    const std::string group = frames ? "/frames" : "/scenes";
+    ExternalLinkValue link;
+    if (!ReadExternalLink(index.openGroup(group).getId(), name, &link))
+      throw Error(shown + ": " + group + "/" + Printable(name) +
+                  ": is not an external link; expected a link to a part");
+    const std::string part = CheckIndexLink(shown, layout, frames, name, link);
+    CheckPartFile(shown, group + "/" + name, layout, part);
+    return part;
+  }
+  H5::Group Scene(const H5::H5File& index, const std::string& name) const {
+    return Open(PartOf(index, false, name), false).openGroup("/");
+  }
+};
+
+// Where scenes are found: /scenes/<name> of the file (versions 1, 2), or the part the index's
+// /scenes/<name> names (version 3; `parts` set).
+struct SceneSource {
+  const H5::H5File& file;
+  int version;
+  const PartsReader* parts = nullptr;
+  // Scenes being rewritten by an editor (version 3): their new part's root, which wins.
+  std::function<bool(const std::string&, H5::Group*)> edited;
+
+  H5::Group Scenes() const { return file.openGroup("/scenes"); }
+  bool Has(const std::string& name) const { return HasChild(Scenes(), name); }
+  H5::Group Scene(const std::string& name) const {
+    if (!Has(name)) throw Error("no scene '" + name + "' in the catalogue");
+    H5::Group g;
+    if (edited && edited(name, &g)) return g;
+    return parts ? parts->Scene(file, name) : Scenes().openGroup(name);
+  }
+};
 
 SceneFrames FramesFor(bool with_frames) { return with_frames ? SceneFrames::kBoth : SceneFrames::kNone; }
 
-SceneRecord ReadScene(const H5::H5File& file, const std::string& name, SceneFrames frames) {
-  H5::Group scenes = file.openGroup("/scenes");
-  if (!HasChild(scenes, name)) throw Error("no scene '" + name + "' in the catalogue");
-  H5::Group g = scenes.openGroup(name);
+SceneRecord ReadScene(const SceneSource& src, const std::string& name, SceneFrames frames) {
+  H5::Group g = src.Scene(name);
   SceneRecord s;
   s.name = name;
   const Intrinsics k = ReadIntrinsics(g);
@@ -393,15 +494,15 @@ SceneRecord ReadScene(const H5::H5File& file, const std::string& name, SceneFram
   return s;
 }
 
-std::vector<SampleInfo> ListSamples(const H5::H5File& file, const std::string& only) {
+std::vector<SampleInfo> ListSamples(const SceneSource& src, const std::string& only) {
   std::vector<SampleInfo> out;
-  const int version = FileVersion(file);
-  H5::Group scenes = file.openGroup("/scenes");
+  const int version = src.version;
+  H5::Group scenes = src.Scenes();
   // One scene's samples without listing every scene (verify asks for each scene in turn).
   const std::vector<std::string> names =
       only.empty() ? Children(scenes) : std::vector<std::string>(HasChild(scenes, only) ? 1 : 0, only);
   for (const std::string& scene : names) {
-    H5::Group g = scenes.openGroup(scene);
+    H5::Group g = src.Scene(scene);
     if (!HasChild(g, "samples")) continue;
     H5::Group samples = g.openGroup("samples");
     const bool scene_static = GetAttrDouble(g, "static") != 0;
@@ -433,10 +534,8 @@ std::vector<SampleInfo> ListSamples(const H5::H5File& file, const std::string& o
   return out;
 }
 
-SampleRecord ReadSample(const H5::H5File& file, const std::string& scene, const std::string& name) {
-  H5::Group scenes = file.openGroup("/scenes");
-  if (!HasChild(scenes, scene)) throw Error("no scene '" + scene + "' in the catalogue");
-  H5::Group g = scenes.openGroup(scene);
+SampleRecord ReadSample(const SceneSource& src, const std::string& scene, const std::string& name) {
+  H5::Group g = src.Scene(scene);
   if (!HasChild(g, "samples") || !HasChild(g.openGroup("samples"), name))
     throw Error("no sample '" + scene + "/" + name + "' in the catalogue");
   H5::Group sg = g.openGroup("samples").openGroup(name);
@@ -446,10 +545,10 @@ SampleRecord ReadSample(const H5::H5File& file, const std::string& scene, const 
   s.rotation_deg = GetAttrDouble(sg, "rotation_deg");
   s.reference_angle_deg = GetAttrDouble(sg, "reference_angle_deg");
   s.gt = ParseGt(GetAttrString(sg, "gt"), "sample " + scene + "/" + name);
-  s.kind = ReadKind(sg, FileVersion(file), GetAttrDouble(g, "static") != 0, "sample " + scene + "/" + name);
+  s.kind = ReadKind(sg, src.version, GetAttrDouble(g, "static") != 0, "sample " + scene + "/" + name);
   if (s.kind == SampleKind::kView) ReadViewAttrs(sg, "sample " + scene + "/" + name, &s);
   s.frame = ReadFrame(g.openGroup("samples"), name, ReadIntrinsics(g));
-  H5::DataSet mask = sg.openDataSet("image_mask");
+  H5::DataSet mask = OpenDataSetReadOnly(sg, "image_mask");
   s.image_mask.resize(s.frame.Pixels());
   hsize_t dims[2] = {0, 0};
   if (mask.getSpace().getSimpleExtentNdims() != 2)
@@ -465,7 +564,7 @@ SampleRecord ReadSample(const H5::H5File& file, const std::string& scene, const 
 
 // A version-1 file edited by this writer becomes version 2: its samples are rotation samples.
 void UpgradeToCurrentVersion(H5::H5File& file) {
-  if (FileVersion(file) >= kCatalogueVersion) return;
+  if (FileVersion(file) >= kFileCatalogueVersion) return;
   H5::Group scenes = file.openGroup("/scenes");
   for (const std::string& scene : Children(scenes)) {
     H5::Group g = scenes.openGroup(scene);
@@ -477,7 +576,7 @@ void UpgradeToCurrentVersion(H5::H5File& file) {
     }
   }
   H5::Group root = file.openGroup("/");
-  SetAttrInt(root, "schema_version", kCatalogueVersion);
+  SetAttrInt(root, "schema_version", kFileCatalogueVersion);
 }
 
 template <class F>
@@ -500,7 +599,10 @@ auto Guard(const std::string& path, F&& f) -> decltype(f()) {
 // ---------------------------------------------------------------------------------------------
 struct Catalogue::Impl {
   std::string path;
-  H5::H5File file;
+  H5::H5File file;  // version 3: the index
+  int version = 0;
+  std::unique_ptr<PartsReader> parts;  // version 3
+  SceneSource Source() const { return SceneSource{file, version, parts.get(), nullptr}; }
 };
 
 Catalogue::Catalogue(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -523,7 +625,9 @@ Catalogue Catalogue::Open(const std::string& path) {
                   ": cannot be opened as HDF5 (truncated, corrupt, or locked by a writer); expected an "
                   "mdreg catalogue (dataset/SCHEMA.md)");
     }
-    CheckSchema(impl->file, path);
+    const std::string index = fs::absolute(ResolveLinks(path)).string();
+    impl->version = CheckSchema(impl->file, path, index);
+    if (impl->version >= kPartsVersion) impl->parts = std::make_unique<PartsReader>(path, index);
     return Catalogue(std::move(impl));
   });
 }
@@ -551,10 +655,10 @@ SceneRecord Catalogue::LoadScene(const std::string& name, bool with_frames) cons
   return LoadScene(name, FramesFor(with_frames));
 }
 SceneRecord Catalogue::LoadScene(const std::string& name, SceneFrames frames) const {
-  return Guard(impl_->path, [&] { return ReadScene(impl_->file, name, frames); });
+  return Guard(impl_->path, [&] { return ReadScene(impl_->Source(), name, frames); });
 }
 std::vector<SampleInfo> Catalogue::Samples(const std::string& scene) const {
-  return Guard(impl_->path, [&] { return ListSamples(impl_->file, scene); });
+  return Guard(impl_->path, [&] { return ListSamples(impl_->Source(), scene); });
 }
 namespace {
 herr_t CountRgb(hid_t, const char* name, const H5O_info_t* info, void* count) {
@@ -567,14 +671,40 @@ herr_t CountRgb(hid_t, const char* name, const H5O_info_t* info, void* count) {
 
 std::size_t Catalogue::StoredFrames() const {
   return Guard(impl_->path, [&] {
-    std::size_t count = 0;  // H5Ovisit reports every object once, under one of its names
-    if (H5Ovisit2(impl_->file.getId(), H5_INDEX_NAME, H5_ITER_INC, CountRgb, &count, H5O_INFO_BASIC) < 0)
-      throw Error("cannot walk the file's objects");
+    // H5Ovisit reports every object once, under one of its names, and follows no external link.
+    auto visit = [](const H5::H5File& f, std::size_t* count) {
+      if (H5Ovisit2(f.getId(), H5_INDEX_NAME, H5_ITER_INC, CountRgb, count, H5O_INFO_BASIC) < 0)
+        throw Error("cannot walk the file's objects");
+    };
+    std::size_t count = 0;
+    if (!impl_->parts) {
+      visit(impl_->file, &count);
+      return count;
+    }
+    // Version 3: the frames parts' frames (each once) and the frames scenes store themselves.
+    const H5::Group root = impl_->file.openGroup("/");
+    if (HasChild(root, kFramesGroup)) count += Children(root.openGroup(kFramesGroup)).size();
+    for (const std::string& name : Children(root.openGroup("scenes")))
+      visit(impl_->parts->Open(impl_->parts->PartOf(impl_->file, false, name), false), &count);
     return count;
   });
 }
+std::uintmax_t Catalogue::StoredBytes() const {
+  return Guard(impl_->path, [&] {
+    std::uintmax_t bytes = fs::file_size(impl_->path);
+    if (!impl_->parts) return bytes;
+    std::set<std::string> named;  // a frames part holds many frames
+    const H5::Group root = impl_->file.openGroup("/");
+    for (const char* group : {"scenes", kFramesGroup})
+      if (HasChild(root, group))
+        for (const std::string& name : Children(root.openGroup(group)))
+          named.insert(impl_->parts->PartOf(impl_->file, std::string(group) == kFramesGroup, name));
+    for (const std::string& part : named) bytes += fs::file_size(impl_->parts->layout.PathOf(part));
+    return bytes;
+  });
+}
 SampleRecord Catalogue::LoadSample(const std::string& scene, const std::string& name) const {
-  return Guard(impl_->path, [&] { return ReadSample(impl_->file, scene, name); });
+  return Guard(impl_->path, [&] { return ReadSample(impl_->Source(), scene, name); });
 }
 SampleRecord Catalogue::LoadSample(const std::string& id) const {
   const auto slash = id.find('/');
@@ -583,38 +713,6 @@ SampleRecord Catalogue::LoadSample(const std::string& id) const {
 }
 
 // ---------------------------------------------------------------------------------------------
-struct CatalogueEditor::Impl {
-  std::string path;    // as given (may be a symbolic link)
-  std::string target;  // the file the links name: this is what is replaced
-  std::string tmp;
-  std::unique_ptr<FileLock> lock;
-  // Owned. After a failed close (CloseH5Checked) the wrapper is deliberately leaked: its id is
-  // dead, and closing it again would crash.
-  std::unique_ptr<H5::H5File> file;
-  bool committed = false;
-
-  H5::H5File& File() const {
-    if (!file) throw Error(path + ": the catalogue edit was already committed or failed");
-    return *file;
-  }
-  // Closes the file exactly once; throws if HDF5 could not flush or close it (a full disk).
-  void CloseFile() {
-    if (!file) return;
-    const hid_t id = file->getId();
-    H5::H5File* wrapper = file.release();
-    CloseH5Checked(id, tmp);  // the wrapper's id is now invalid, so deleting it closes nothing
-    delete wrapper;
-  }
-  void Discard() noexcept {
-    try {
-      CloseFile();
-    } catch (...) {
-    }
-    std::error_code ec;
-    if (!tmp.empty()) fs::remove(tmp, ec);
-  }
-};
-
 namespace {
 // Objects left open make H5Fclose fail instead of silently deferring the real close.
 H5::FileAccPropList EditorAccess() {
@@ -624,9 +722,287 @@ H5::FileAccPropList EditorAccess() {
   fapl.setFcloseDegree(H5F_CLOSE_SEMI);
   return fapl;
 }
+
+// A file an edit writes under a temporary name beside its target; Commit renames it into place.
+struct EditFile {
+  std::string tmp, target;
+  // Owned. After a failed close (CloseH5Checked) the wrapper is deliberately leaked: its id is
+  // dead, and closing it again would crash.
+  std::unique_ptr<H5::H5File> file;
+
+  // Closes the file exactly once; throws if HDF5 could not flush or close it (a full disk).
+  void Close() {
+    if (!file) return;
+    const hid_t id = file->getId();
+    H5::H5File* wrapper = file.release();
+    CloseH5Checked(id, tmp);  // the wrapper's id is now invalid, so deleting it closes nothing
+    delete wrapper;
+  }
+  void Discard() noexcept {
+    try {
+      Close();
+    } catch (...) {
+    }
+    std::error_code ec;
+    if (!tmp.empty()) fs::remove(tmp, ec);
+  }
+  // fsync and rename over the target.
+  void Install() {
+    FsyncPath(tmp);
+    std::error_code ec;
+    fs::rename(tmp, target, ec);
+    if (ec) throw Error("cannot rename " + tmp + " to " + target + ": " + ec.message());
+    tmp.clear();
+  }
+};
+
+// The schema version a new catalogue gets: 3 (parts), or 2 (one file) when MDREG_CATALOGUE_VERSION=2.
+int NewCatalogueVersion() {
+  const char* v = std::getenv("MDREG_CATALOGUE_VERSION");
+  if (!v || !*v || std::string(v) == "3") return kCatalogueVersion;
+  if (std::string(v) == "2") return kFileCatalogueVersion;
+  throw Error("MDREG_CATALOGUE_VERSION is '" + Printable(v) + "'; expected 2 (one file) or 3 (index and parts)");
+}
+
+void WriteNewRoot(H5::H5File& file, int version) {
+  H5::Group root = file.openGroup("/");
+  SetAttr(root, "schema", std::string(kCatalogueSchema));
+  SetAttrInt(root, "schema_version", version);
+  SetAttr(root, "created_utc", NowUtc());
+  SetAttr(root, "catalogue_id", RandomId());
+  SetAttr(root, "conventions",
+          std::string("see dataset/SCHEMA.md: camera x right, y down, z forward; "
+                      "H maps A pixels to sample pixels; angles in degrees"));
+  file.createGroup("/scenes");
+}
+
+// Every root attribute of `from` (but schema_version) copied to `to`, whatever its type.
+void CopyRootAttributes(const H5::H5File& from, H5::H5File& to) {
+  const hid_t src = H5Gopen2(from.getId(), "/", H5P_DEFAULT), dst = H5Gopen2(to.getId(), "/", H5P_DEFAULT);
+  H5O_info_t info;
+  if (src < 0 || dst < 0 || H5Oget_info(src, &info) < 0) throw Error("cannot read the root attributes");
+  for (hsize_t i = 0; i < info.num_attrs; ++i) {
+    const hid_t a = H5Aopen_by_idx(src, ".", H5_INDEX_NAME, H5_ITER_INC, i, H5P_DEFAULT, H5P_DEFAULT);
+    const ssize_t n = H5Aget_name(a, 0, nullptr);
+    std::string name(n > 0 ? static_cast<std::size_t>(n) : 0, '\0');
+    if (n > 0) H5Aget_name(a, name.size() + 1, name.data());
+    const hid_t type = H5Aget_type(a), space = H5Aget_space(a);
+    const hssize_t count = H5Sget_simple_extent_npoints(space);
+    std::vector<unsigned char> buf(H5Tget_size(type) * static_cast<std::size_t>(std::max<hssize_t>(count, 1)));
+    bool ok = H5Aread(a, type, buf.data()) >= 0;  // sizes were checked when the file was validated
+    if (ok && name != "schema_version") {
+      if (H5Aexists(dst, name.c_str()) > 0) H5Adelete(dst, name.c_str());
+      const hid_t b = H5Acreate2(dst, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT);
+      ok = b >= 0 && H5Awrite(b, type, buf.data()) >= 0;
+      if (b >= 0) H5Aclose(b);
+    }
+    if (H5Tdetect_class(type, H5T_VLEN) > 0 || H5Tis_variable_str(type) > 0)
+      H5Dvlen_reclaim(type, space, H5P_DEFAULT, buf.data());
+    H5Sclose(space);
+    H5Tclose(type);
+    H5Aclose(a);
+    if (!ok) throw Error("cannot copy the root attribute '" + Printable(name) + "'");
+  }
+  H5Gclose(src);
+  H5Gclose(dst);
+}
 }  // namespace
 
-CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s) : impl_(std::make_unique<Impl>()) {
+struct CatalogueEditor::Impl {
+  std::string path;    // as given (may be a symbolic link)
+  std::string target;  // the file the links name: this is what is replaced
+  std::unique_ptr<FileLock> lock;
+  EditFile main;  // a copy of the catalogue (versions 1, 2) or of its index (version 3)
+  bool committed = false;
+  int version = kCatalogueVersion;  // of the edited file (a version-1 file is edited as version 2)
+
+  // Version 3 (SCHEMA.md "Edits in O(edit)"): only the parts this edit changes are written, as
+  // new files under new generations; the index is rewritten and renamed into place last.
+  std::unique_ptr<PartsReader> parts;  // the committed parts
+  long long next_generation = 1;
+  // Scene -> its new part (a copy, or a new scene). At most kOpenParts of them are open at once
+  // (an import writes thousands): the others are closed, checked, and opened again when used.
+  static constexpr std::size_t kOpenParts = 8;
+  mutable std::map<std::string, EditFile> scene_parts;
+  mutable std::list<std::string> open_parts;              // most recently used first
+  std::optional<EditFile> frames_part;                    // the frames this edit stores
+  std::string frames_part_name;                           // its file name
+  std::map<std::string, std::pair<int, int>> new_frames;  // key -> width, height (in frames_part)
+  std::vector<std::string> installed;                     // parts renamed into place by a Commit that then failed
+
+  H5::H5File& File() const {
+    if (!main.file) throw Error(path + ": the catalogue edit was already committed or failed");
+    return *main.file;
+  }
+  bool Parts() const { return version >= kPartsVersion; }
+
+  SceneSource Source() const {
+    SceneSource src{File(), version, parts.get(), nullptr};
+    if (Parts())
+      src.edited = [this](const std::string& name, H5::Group* g) {
+        if (!scene_parts.count(name)) return false;
+        *g = Use(name).openGroup("/");
+        return true;
+      };
+    return src;
+  }
+
+  // The scene's new part, open (again) for writing; the least recently used beyond kOpenParts closed.
+  H5::H5File& Use(const std::string& name) const {
+    EditFile& e = scene_parts.at(name);
+    if (!e.file)
+      e.file = std::make_unique<H5::H5File>(e.tmp, H5F_ACC_RDWR, H5::FileCreatPropList::DEFAULT, EditorAccess());
+    open_parts.remove(name);
+    open_parts.push_front(name);
+    while (open_parts.size() > kOpenParts) {
+      scene_parts.at(open_parts.back()).Close();
+      open_parts.pop_back();
+    }
+    return *e.file;
+  }
+
+  // A new part file of this edit, created empty (or as a copy of `copy_of`) under a temporary name.
+  EditFile NewPart(const std::string& stem, std::string* name, const std::string& copy_of = "") {
+    *name = PartName(stem, next_generation++);
+    EditFile e;
+    e.target = parts->layout.PathOf(*name);
+    e.tmp = TempNameBeside(e.target);
+    if (copy_of.empty()) {
+      e.file = std::make_unique<H5::H5File>(e.tmp, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT, EditorAccess());
+      return e;
+    }
+    std::error_code ec;
+    fs::copy_file(copy_of, e.tmp, fs::copy_options::overwrite_existing, ec);
+    if (ec) {
+      fs::remove(e.tmp, ec);
+      throw Error(path + ": cannot copy the part " + copy_of + " to " + e.tmp + ": " + ec.message());
+    }
+    e.file = std::make_unique<H5::H5File>(e.tmp, H5F_ACC_RDWR, H5::FileCreatPropList::DEFAULT, EditorAccess());
+    return e;
+  }
+  // The index's /scenes/<name> (frames: /frames/<name>) made to name `part`.
+  void LinkPart(bool frames, const std::string& name, const std::string& part) {
+    H5::Group root = File().openGroup("/");
+    const char* group = frames ? kFramesGroup : "scenes";
+    H5::Group g = HasChild(root, group) ? root.openGroup(group) : root.createGroup(group);
+    if (HasChild(g, name)) g.unlink(name);
+    const std::string file = parts->layout.DirName() + "/" + part;
+    const std::string object = frames ? "/" + name : std::string("/");
+    if (H5Lcreate_external(file.c_str(), object.c_str(), g.getId(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT) < 0)
+      throw Error("cannot link " + std::string(group) + "/" + name + " to " + file);
+  }
+  // The scene's group to write into: version 3, its part of this edit, a copy of its committed
+  // part made on first use (that scene's size, not the catalogue's).
+  H5::Group SceneForWrite(const std::string& name) {
+    if (!HasChild(File().openGroup("/scenes"), name)) throw Error("no scene '" + name + "' in the catalogue");
+    if (!Parts()) return File().openGroup("/scenes").openGroup(name);
+    auto it = scene_parts.find(name);
+    if (it == scene_parts.end()) {
+      const std::string old = parts->PartOf(File(), false, name);
+      parts->Open(old, false);  // validated before it is copied
+      std::string part;
+      it = scene_parts.emplace(name, NewPart(name, &part, parts->layout.PathOf(old))).first;
+      LinkPart(false, name, part);
+    }
+    return Use(name).openGroup("/");
+  }
+
+  // Stores `f` as frame `key` unless the catalogue holds it (then its size must be the scene's),
+  // and links the scene's `name` (A or B) to it: version 3, an external link to its frames part.
+  void StoreFrame(H5::Group& scene, const std::string& name, const std::string& key, const Frame& f,
+                  const std::string& where) {
+    if (!Parts()) return StoreSharedFrame(File(), scene, name, key, f, where);
+    CheckPlainName(key, "frame key");
+    const H5::Group root = File().openGroup("/");
+    std::string part;
+    long long w = f.width, h = f.height;
+    if (new_frames.count(key)) {
+      part = frames_part_name;
+      w = new_frames[key].first, h = new_frames[key].second;
+    } else if (HasChild(root, kFramesGroup) && HasChild(root.openGroup(kFramesGroup), key)) {
+      part = parts->PartOf(File(), true, key);
+      const H5::Group g = parts->Open(part, true).openGroup(key);
+      w = static_cast<long long>(GetAttrDouble(g, "width"));
+      h = static_cast<long long>(GetAttrDouble(g, "height"));
+    } else {
+      f.Check(where);
+      if (!frames_part) frames_part = NewPart("frames", &frames_part_name);
+      part = frames_part_name;
+      H5::Group froot = frames_part->file->openGroup("/");
+      WriteFrame(froot, key, f);
+      H5::Group g = froot.openGroup(key);
+      SetAttrInt(g, "width", f.width);
+      SetAttrInt(g, "height", f.height);
+      new_frames[key] = {f.width, f.height};
+      LinkPart(true, key, part);
+    }
+    if (w != f.width || h != f.height)
+      throw Error(where + ": stored frame /frames/" + key + " is " + std::to_string(w) + "x" + std::to_string(h) +
+                  ", the scene " + std::to_string(f.width) + "x" + std::to_string(f.height));
+    const std::string object = "/" + key;
+    if (H5Lcreate_external(part.c_str(), object.c_str(), scene.getId(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT) < 0)
+      throw Error("cannot link " + name + " to " + part + ":" + object);
+  }
+
+  // Part files in the parts directory that the index does not name (a killed or failed writer's,
+  // and parts later edits replaced), removed under the lock; other files are left alone.
+  void RemoveOrphans(const H5::H5File& index) {
+    std::set<std::string> named;
+    const H5::Group root = index.openGroup("/");
+    for (const char* group : {"scenes", kFramesGroup}) {
+      if (!HasChild(root, group)) continue;
+      const H5::Group g = root.openGroup(group);
+      for (const std::string& name : Children(g))
+        named.insert(parts->PartOf(index, std::string(group) == kFramesGroup, name));
+    }
+    long long newest = 0;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(parts->layout.dir, ec)) {
+      const std::string file = entry.path().filename().string();
+      std::string stem;
+      long long generation = 0;
+      const bool part = ParsePartName(file, &stem, &generation);
+      if (part) newest = std::max(newest, generation);
+      const bool temp = file.size() > 1 && file[0] == '.' && file.find(".h5.tmp-") != std::string::npos;
+      if ((part || temp) && !named.count(file) && entry.is_regular_file(ec) && !entry.is_symlink(ec))
+        fs::remove(entry.path(), ec);
+    }
+    if (ec) throw Error(path + ": cannot list the parts directory " + parts->layout.dir + ": " + ec.message());
+    // A generation a file ever had is not used again.
+    const H5::Group r = index.openGroup("/");
+    const long long recorded = HasAttr(r, "next_part") ? static_cast<long long>(GetAttrDouble(r, "next_part")) : 1;
+    next_generation = std::max(recorded, newest + 1);
+  }
+
+  // The parts directory beside the index: a directory of its own (a link to one is refused).
+  void PreparePartsDir(const std::string& shown) {
+    const std::string& dir = parts->layout.dir;
+    std::error_code ec;
+    const fs::file_status st = fs::symlink_status(dir, ec);
+    if (fs::is_symlink(st) || (fs::exists(st) && !fs::is_directory(st)))
+      throw Error(shown + ": " + dir + " exists and is not a directory; expected the catalogue's parts directory");
+    if (!fs::exists(st)) {
+      fs::create_directory(dir, ec);
+      if (ec) throw Error(shown + ": cannot create the parts directory " + dir + ": " + ec.message());
+      FsyncPath(fs::path(dir).parent_path().string());
+    }
+    if (::access(dir.c_str(), W_OK) != 0) throw Error(shown + ": the parts directory " + dir + " is not writable");
+  }
+
+  void Discard() noexcept {
+    main.Discard();
+    for (auto& [name, part] : scene_parts) part.Discard();
+    if (frames_part) frames_part->Discard();
+    std::error_code ec;
+    for (const std::string& f : installed) fs::remove(f, ec);  // named by no index
+  }
+};
+
+CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s)
+    : CatalogueEditor(path, lock_timeout_s, false) {}
+
+CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s, bool upgrade)
+    : impl_(std::make_unique<Impl>()) {
   DisableHdf5Plugins();
   impl_->path = path;
   impl_->target = ResolveLinks(path);
@@ -645,34 +1021,48 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s)
   if (fs::exists(target) && (::access(target.c_str(), W_OK) != 0 ||
                              (fs::status(target).permissions() & fs::perms::owner_write) == fs::perms::none))
     throw Error(shown + ": the catalogue is read-only (no write permission); nothing was changed");
-  impl_->tmp = TempNameBeside(target);
+  if (upgrade && !fs::exists(target)) throw Error(shown + ": no such catalogue file");
+  const std::string index = fs::absolute(target).string();
+  impl_->main.target = target;
+  impl_->main.tmp = TempNameBeside(target);
   try {
     Guard(path, [&] {
-      if (fs::exists(target)) {
-        {
-          // Validate before copying so that a foreign file is refused, not overwritten.
-          if (!H5::H5File::isHdf5(target)) throw Error(shown + ": exists and is not an HDF5 catalogue");
-          H5::H5File check(target, H5F_ACC_RDONLY);
-          CheckSchema(check, path);
+      const bool exists = fs::exists(target);
+      int old_version = 0;
+      if (exists) {
+        // Validate before copying so that a foreign file is refused, not overwritten.
+        if (!H5::H5File::isHdf5(target)) throw Error(shown + ": exists and is not an HDF5 catalogue");
+        H5::H5File check(target, H5F_ACC_RDONLY);
+        old_version = CheckSchema(check, path, index);
+        if (old_version >= kPartsVersion) {
+          impl_->parts = std::make_unique<PartsReader>(path, index);
+          impl_->PreparePartsDir(shown);
+          impl_->RemoveOrphans(check);
         }
+      }
+      impl_->version = exists && !upgrade ? std::max(old_version, kFileCatalogueVersion) : NewCatalogueVersion();
+      if (upgrade) impl_->version = kCatalogueVersion;
+      if (exists && !upgrade) {
         std::error_code ec;
-        fs::copy_file(target, impl_->tmp, fs::copy_options::overwrite_existing, ec);
-        if (ec) throw Error(shown + ": cannot copy the catalogue to " + impl_->tmp + ": " + ec.message());
-        impl_->file =
-            std::make_unique<H5::H5File>(impl_->tmp, H5F_ACC_RDWR, H5::FileCreatPropList::DEFAULT, EditorAccess());
-        UpgradeToCurrentVersion(*impl_->file);
-      } else {
-        impl_->file =
-            std::make_unique<H5::H5File>(impl_->tmp, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT, EditorAccess());
-        H5::Group root = impl_->file->openGroup("/");
-        SetAttr(root, "schema", std::string(kCatalogueSchema));
-        SetAttrInt(root, "schema_version", kCatalogueVersion);
-        SetAttr(root, "created_utc", NowUtc());
-        SetAttr(root, "catalogue_id", RandomId());
-        SetAttr(root, "conventions",
-                std::string("see dataset/SCHEMA.md: camera x right, y down, z forward; "
-                            "H maps A pixels to sample pixels; angles in degrees"));
-        impl_->file->createGroup("/scenes");
+        fs::copy_file(target, impl_->main.tmp, fs::copy_options::overwrite_existing, ec);
+        if (ec) throw Error(shown + ": cannot copy the catalogue to " + impl_->main.tmp + ": " + ec.message());
+        impl_->main.file =
+            std::make_unique<H5::H5File>(impl_->main.tmp, H5F_ACC_RDWR, H5::FileCreatPropList::DEFAULT, EditorAccess());
+        if (!impl_->Parts()) UpgradeToCurrentVersion(*impl_->main.file);
+        return 0;
+      }
+      // A new catalogue, or (upgrade) a new index whose parts are written from the old file.
+      impl_->main.file =
+          std::make_unique<H5::H5File>(impl_->main.tmp, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT, EditorAccess());
+      WriteNewRoot(*impl_->main.file, impl_->version);
+      if (upgrade) {
+        H5::H5File old(target, H5F_ACC_RDONLY);
+        CopyRootAttributes(old, *impl_->main.file);
+      }
+      if (impl_->Parts() && !impl_->parts) {
+        impl_->parts = std::make_unique<PartsReader>(path, index);
+        impl_->PreparePartsDir(shown);
+        impl_->RemoveOrphans(*impl_->main.file);  // parts of a killed first edit, named by no index
       }
       return 0;
     });
@@ -687,19 +1077,25 @@ CatalogueEditor::~CatalogueEditor() {
 }
 
 bool CatalogueEditor::HasScene(const std::string& name) const {
-  return Guard(impl_->path, [&] { return HasChild(impl_->File().openGroup("/scenes"), name); });
+  return Guard(impl_->path, [&] { return impl_->Source().Has(name); });
 }
 std::vector<std::string> CatalogueEditor::Scenes() const {
-  return Guard(impl_->path, [&] { return Children(impl_->File().openGroup("/scenes")); });
+  return Guard(impl_->path, [&] { return Children(impl_->Source().Scenes()); });
 }
 SceneRecord CatalogueEditor::LoadScene(const std::string& name, bool with_frames) const {
-  return Guard(impl_->path, [&] { return ReadScene(impl_->File(), name, FramesFor(with_frames)); });
+  return Guard(impl_->path, [&] { return ReadScene(impl_->Source(), name, FramesFor(with_frames)); });
 }
 
 void CatalogueEditor::RemoveScene(const std::string& name) {
   Guard(impl_->path, [&] {
     H5::Group scenes = impl_->File().openGroup("/scenes");
     if (HasChild(scenes, name)) scenes.unlink(name);
+    const auto it = impl_->scene_parts.find(name);
+    if (it != impl_->scene_parts.end()) {
+      it->second.Discard();
+      impl_->scene_parts.erase(it);
+      impl_->open_parts.remove(name);
+    }
     return 0;
   });
 }
@@ -713,7 +1109,15 @@ void CatalogueEditor::AddScene(const SceneRecord& s) {
   Guard(impl_->path, [&] {
     H5::Group scenes = impl_->File().openGroup("/scenes");
     if (HasChild(scenes, s.name)) throw Error("scene '" + s.name + "' already exists (use --replace)");
-    H5::Group g = scenes.createGroup(s.name);
+    H5::Group g;
+    if (impl_->Parts()) {
+      std::string part;
+      impl_->scene_parts.emplace(s.name, impl_->NewPart(s.name, &part));
+      impl_->LinkPart(false, s.name, part);
+      g = impl_->Use(s.name).openGroup("/");
+    } else {
+      g = scenes.createGroup(s.name);
+    }
     SetAttr(g, "b_origin", s.b_origin);
     SetAttr(g, "gt", std::string(ToString(s.gt)));
     SetAttrInt(g, "static", s.is_static ? 1 : 0);
@@ -733,7 +1137,7 @@ void CatalogueEditor::AddScene(const SceneRecord& s) {
       if (key.empty())
         WriteFrame(g, part, frame);
       else
-        StoreSharedFrame(impl_->File(), g, part, key, frame, "scene " + s.name + " " + part);
+        impl_->StoreFrame(g, part, key, frame, "scene " + s.name + " " + part);
     };
     store("A", s.a, s.a_frame_key);
     store("B", s.b, s.b_frame_key);
@@ -746,7 +1150,15 @@ bool CatalogueEditor::HasFrame(const std::string& key, int* width, int* height) 
   return Guard(impl_->path, [&] {
     H5::Group root = impl_->File().openGroup("/");
     if (!HasChild(root, kFramesGroup) || !HasChild(root.openGroup(kFramesGroup), key)) return false;
-    H5::Group g = root.openGroup(kFramesGroup).openGroup(key);
+    const auto fresh = impl_->new_frames.find(key);
+    if (fresh != impl_->new_frames.end()) {
+      if (width) *width = fresh->second.first;
+      if (height) *height = fresh->second.second;
+      return true;
+    }
+    H5::Group g = impl_->Parts()
+                      ? impl_->parts->Open(impl_->parts->PartOf(impl_->File(), true, key), true).openGroup(key)
+                      : root.openGroup(kFramesGroup).openGroup(key);
     if (width) *width = static_cast<int>(GetAttrDouble(g, "width"));
     if (height) *height = static_cast<int>(GetAttrDouble(g, "height"));
     return true;
@@ -755,9 +1167,9 @@ bool CatalogueEditor::HasFrame(const std::string& key, int* width, int* height) 
 
 bool CatalogueEditor::HasSample(const std::string& scene, const std::string& name) const {
   return Guard(impl_->path, [&] {
-    H5::Group scenes = impl_->File().openGroup("/scenes");
-    if (!HasChild(scenes, scene)) return false;
-    H5::Group g = scenes.openGroup(scene);
+    const SceneSource src = impl_->Source();
+    if (!src.Has(scene)) return false;
+    H5::Group g = src.Scene(scene);
     return HasChild(g, "samples") && HasChild(g.openGroup("samples"), name);
   });
 }
@@ -790,17 +1202,18 @@ void CatalogueEditor::AddSample(const SampleRecord& s, bool replace) {
     throw Error("sample name '" + s.name + "' is not a plain name");
   if (s.kind == SampleKind::kPair) throw Error("sample " + s.Id() + ": pair samples are written by AddPairSample");
   Guard(impl_->path, [&] {
-    H5::Group scenes = impl_->File().openGroup("/scenes");
-    if (!HasChild(scenes, s.scene)) throw Error("no scene '" + s.scene + "' for sample " + s.name);
-    H5::Group samples = scenes.openGroup(s.scene).openGroup("samples");
-    if (HasChild(samples, s.name)) {
-      if (!replace) throw Error("sample '" + s.Id() + "' already exists (use --replace to replace it)");
-      samples.unlink(s.name);
-    }
+    if (!impl_->Source().Has(s.scene)) throw Error("no scene '" + s.scene + "' for sample " + s.name);
     s.frame.Check("sample " + s.Id());
     if (s.image_mask.size() != s.frame.Pixels()) throw Error("sample " + s.Id() + ": image_mask has the wrong size");
     if (s.kind == SampleKind::kView && !(s.overlap >= 0 && s.overlap <= 1))
       throw Error("sample " + s.Id() + ": overlap " + std::to_string(s.overlap) + " is not in [0, 1]");
+    {
+      const H5::Group current = impl_->Source().Scene(s.scene);
+      if (HasChild(current.openGroup("samples"), s.name) && !replace)
+        throw Error("sample '" + s.Id() + "' already exists (use --replace to replace it)");
+    }
+    H5::Group samples = impl_->SceneForWrite(s.scene).openGroup("samples");
+    if (HasChild(samples, s.name)) samples.unlink(s.name);
     WriteFrame(samples, s.name, s.frame);
     H5::Group g = samples.openGroup(s.name);
     WriteSampleBody(g, s);
@@ -810,17 +1223,17 @@ void CatalogueEditor::AddSample(const SampleRecord& s, bool replace) {
 
 bool CatalogueEditor::AddPairSample(const std::string& scene, bool replace) {
   return Guard(impl_->path, [&] {
-    H5::Group scenes = impl_->File().openGroup("/scenes");
-    if (!HasChild(scenes, scene)) throw Error("no scene '" + scene + "' for a pair sample");
-    H5::Group g = scenes.openGroup(scene);
-    if (GetAttrString(g, "b_origin") != "captured")
-      throw Error("scene " + scene +
-                  ": B was synthesized from A, so it has no pair sample (a pair needs a captured B)");
-    H5::Group samples = g.openGroup("samples");
-    if (HasChild(samples, kPairSampleName)) {
-      if (!replace) return false;
-      samples.unlink(kPairSampleName);
+    if (!impl_->Source().Has(scene)) throw Error("no scene '" + scene + "' for a pair sample");
+    {
+      const H5::Group current = impl_->Source().Scene(scene);
+      if (GetAttrString(current, "b_origin") != "captured")
+        throw Error("scene " + scene +
+                    ": B was synthesized from A, so it has no pair sample (a pair needs a captured B)");
+      if (HasChild(current.openGroup("samples"), kPairSampleName) && !replace) return false;
     }
+    H5::Group g = impl_->SceneForWrite(scene);
+    H5::Group samples = g.openGroup("samples");
+    if (HasChild(samples, kPairSampleName)) samples.unlink(kPairSampleName);
     SampleRecord s;
     s.scene = scene;
     s.name = kPairSampleName;
@@ -833,10 +1246,14 @@ bool CatalogueEditor::AddPairSample(const std::string& scene, bool replace) {
     s.H_sample_from_a.setConstant(std::numeric_limits<double>::quiet_NaN());  // parallax: no homography
     s.T_sample_from_a = ReadMatrix<4, 4>(g, "T_b_from_a");
     H5::Group sg = samples.createGroup(kPairSampleName);
-    // B's pixels are stored once: the sample's datasets are further (hard) links to them.
+    // B's pixels are stored once: the sample's datasets are further (hard) links to them, or, where
+    // B is a frame of a frames part (version 3), external links to the same frame.
+    ExternalLinkValue b;
+    const bool external = ReadExternalLink(g.getId(), "B", &b);
     for (const char* d : {"rgb", "xyz"}) {
-      const std::string from = "/scenes/" + scene + "/B/" + d;
-      if (H5Lcreate_hard(impl_->File().getId(), from.c_str(), sg.getId(), d, H5P_DEFAULT, H5P_DEFAULT) < 0)
+      const std::string from = std::string("B/") + d, object = b.object + "/" + d;
+      if (external ? H5Lcreate_external(b.file.c_str(), object.c_str(), sg.getId(), d, H5P_DEFAULT, H5P_DEFAULT) < 0
+                   : H5Lcreate_hard(g.getId(), from.c_str(), sg.getId(), d, H5P_DEFAULT, H5P_DEFAULT) < 0)
         throw Error("scene " + scene + ": cannot link the pair sample's " + d + " to " + from);
     }
     WriteSampleBody(sg, s);
@@ -845,32 +1262,120 @@ bool CatalogueEditor::AddPairSample(const std::string& scene, bool replace) {
 }
 
 void CatalogueEditor::Commit() {
+  Impl& m = *impl_;
   try {
-    Guard(impl_->path, [&] {
+    Guard(m.path, [&] {
       {
-        H5::Group root = impl_->File().openGroup("/");
+        H5::Group root = m.File().openGroup("/");
         SetAttr(root, "tool_version", std::string(kVersion));
         SetAttr(root, "modified_utc", NowUtc());
+        if (m.Parts()) SetAttrInt(root, "next_part", m.next_generation);
       }
-      impl_->CloseFile();
+      if (m.Parts()) {
+        // The parts first, each closed, read back, fsynced and renamed to its new name (which no
+        // index names yet): frames before the scenes that link them. Then the index: its rename is
+        // the commit. A kill before it leaves the old index and orphan parts (SCHEMA.md).
+        if (m.frames_part) {
+          m.frames_part->Close();
+          {
+            H5::H5File check(m.frames_part->tmp, H5F_ACC_RDONLY);
+            ValidateFramesPart(check.getId(), m.frames_part->tmp);
+          }
+          m.frames_part->Install();
+          m.installed.push_back(m.frames_part->target);
+        }
+        for (auto& [name, part] : m.scene_parts) {
+          part.Close();
+          {
+            H5::H5File check(part.tmp, H5F_ACC_RDONLY);
+            ValidateScenePart(check.getId(), part.tmp, m.parts->layout,
+                              [&](const std::string& p) { m.parts->Open(p, true); });
+          }
+          part.Install();
+          m.installed.push_back(part.target);
+        }
+        FsyncPath(m.parts->layout.dir);
+        // Test hook (tests/dataset/dataset_writers_test.sh): a writer killed between its parts and
+        // its index, exactly.
+        const char* kill = std::getenv("MDREG_TEST_KILL_BEFORE_INDEX");
+        if (kill && std::string(kill) == "1") std::raise(SIGKILL);
+      }
+      m.main.Close();
       {
         // Read the copy back before it replaces anything: a truncated file never goes into place.
-        H5::H5File check(impl_->tmp, H5F_ACC_RDONLY);
-        CheckSchema(check, impl_->tmp);
+        H5::H5File check(m.main.tmp, H5F_ACC_RDONLY);
+        CheckSchema(check, m.main.tmp, fs::absolute(m.target).string());
       }
-      FsyncPath(impl_->tmp);
-      std::error_code ec;
-      fs::rename(impl_->tmp, impl_->target, ec);
-      if (ec) throw Error("cannot rename " + impl_->tmp + " to " + impl_->target + ": " + ec.message());
-      impl_->committed = true;
-      const fs::path target(impl_->target);
+      m.main.Install();
+      m.committed = true;
+      const fs::path target(m.target);
       FsyncPath(target.has_parent_path() ? target.parent_path().string() : std::string("."));
       return 0;
     });
   } catch (...) {
-    if (!impl_->committed) impl_->Discard();
+    if (!m.committed) m.Discard();
     throw;
   }
+}
+
+int UpgradeCatalogue(const std::string& path, double lock_timeout_s, std::string* report) {
+  const std::string target = ResolveLinks(path);
+  {
+    if (!fs::exists(target)) throw Error(path + ": no such catalogue file");
+    const int version = Catalogue::Open(path).attributes()["schema_version"].get<int>();
+    if (version >= kPartsVersion) {
+      *report = path + ": already schema version " + std::to_string(version) + "; nothing to do";
+      return version;
+    }
+  }
+  CatalogueEditor editor(path, lock_timeout_s, /*upgrade=*/true);  // takes the lock, then re-reads
+  const Catalogue old = Catalogue::Open(path);
+  const int version = old.attributes()["schema_version"].get<int>();
+  if (version >= kPartsVersion) {
+    *report = path + ": already schema version " + std::to_string(version) + "; nothing to do";
+    return version;
+  }
+  // Which scenes' A and B are stored frames (hard links to /frames/<key>): by object address.
+  std::map<haddr_t, std::string> frame_of;
+  std::size_t samples = 0;
+  Guard(path, [&] {
+    H5::H5File f(target, H5F_ACC_RDONLY);
+    const H5::Group root = f.openGroup("/");
+    if (!HasChild(root, kFramesGroup)) return 0;
+    for (const std::string& key : Children(root.openGroup(kFramesGroup))) {
+      H5O_info_t info;
+      const std::string rgb = std::string("/") + kFramesGroup + "/" + key + "/rgb";
+      if (H5Oget_info_by_name(f.getId(), rgb.c_str(), &info, H5P_DEFAULT) < 0) throw Error("cannot read " + rgb);
+      frame_of[info.addr] = key;
+    }
+    return 0;
+  });
+  auto key_of = [&](const std::string& scene, const char* part) {
+    H5::H5File f(target, H5F_ACC_RDONLY);
+    H5O_info_t info;
+    const std::string rgb = "/scenes/" + scene + "/" + part + "/rgb";
+    if (H5Oget_info_by_name(f.getId(), rgb.c_str(), &info, H5P_DEFAULT) < 0) throw Error(path + ": cannot read " + rgb);
+    const auto it = frame_of.find(info.addr);
+    return it == frame_of.end() ? std::string() : it->second;
+  };
+  for (const std::string& name : old.Scenes()) {
+    SceneRecord scene = old.LoadScene(name, SceneFrames::kBoth);
+    scene.a_frame_key = key_of(name, "A");
+    scene.b_frame_key = key_of(name, "B");
+    editor.AddScene(scene);
+    for (const SampleInfo& info : old.Samples(name)) {
+      ++samples;
+      if (info.kind == SampleKind::kPair)
+        editor.AddPairSample(name);
+      else
+        editor.AddSample(old.LoadSample(name, info.name));
+    }
+  }
+  editor.Commit();
+  *report = path + ": schema version " + std::to_string(version) + " -> " + std::to_string(kCatalogueVersion) + ", " +
+            std::to_string(old.Scenes().size()) + " scene(s), " + std::to_string(samples) + " sample(s), " +
+            std::to_string(frame_of.size()) + " stored frame(s); parts in " + LayoutFor(target).dir;
+  return kCatalogueVersion;
 }
 
 }  // namespace mdreg

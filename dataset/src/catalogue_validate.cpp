@@ -5,16 +5,21 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdlib>
+#include <filesystem>
 #include <cstring>
 #include <mutex>
 #include <optional>
 #include <sstream>
+#include <string_view>
 #include <vector>
 
 #include "mdreg/catalogue_schema_json.hpp"  // generated from dataset/schema/catalogue.json
 #include "mdreg/error.hpp"
 #include "mdreg/frame.hpp"
 #include "mdreg/files.hpp"
+
+namespace fs = std::filesystem;
 
 namespace mdreg {
 
@@ -139,14 +144,25 @@ bool IsUtf8(const std::string& text) {
   return true;
 }
 
+[[noreturn]] void FailAt(const std::string& path, const std::string& object, const std::string& problem,
+                         const std::string& expected) {
+  throw Error(path + ": " + Printable(object) + ": " + problem + "; expected " + expected);
+}
+
 const char kUtf8Names[] = "names of UTF-8 text (dataset/SCHEMA.md)";
 
 const char kOwnObjects[] = "only groups and datasets of the catalogue file itself (hard links, dataset/SCHEMA.md)";
 const char kOwnData[] = "data stored in the catalogue file itself (dataset/SCHEMA.md)";
 
+// What a file is: a whole catalogue (versions 1 and 2), a version-3 index, or one of its parts.
+enum class FileRole { kWhole, kIndex, kScenePart, kFramesPart };
+
 struct Checker {
   std::string path;
   const Json& table = CatalogueSchemaTable();
+  FileRole role = FileRole::kWhole;
+  const PartsLayout* layout = nullptr;                        // kIndex, kScenePart
+  std::function<void(const std::string&)> check_frames_part;  // kScenePart
 
   [[noreturn]] void Fail(const std::string& object, const std::string& problem, const std::string& expected) const {
     throw Error(path + ": " + Printable(object) + ": " + problem + "; expected " + expected);
@@ -484,6 +500,57 @@ struct Checker {
     }
   }
 
+  // Whether `link` (an external link) is one the file's role allows, by the layout's naming rule
+  // (SCHEMA.md "What readers check"); throws when it has the place of one but not its form. A
+  // scene part's link is followed only after its frames part was checked (check_frames_part).
+  bool PartLink(hid_t root, const LinkEntry& link) const {
+    const std::string& n = link.name;
+    const std::size_t slash = n.find('/');
+    ExternalLinkValue value;
+    if (!ReadExternalLink(root, n, &value)) Fail("/" + n, "cannot be read", "an external link");
+    if (role == FileRole::kIndex) {
+      const std::string group = n.substr(0, slash);
+      if (slash == std::string::npos || n.find('/', slash + 1) != std::string::npos ||
+          (group != "scenes" && group != "frames"))
+        return false;
+      CheckIndexLink(path, *layout, group == "frames", n.substr(slash + 1), value);
+      return true;
+    }
+    if (role != FileRole::kScenePart) return false;
+    // A, B: /<key>; samples/<sample>/rgb and xyz: /<key>/rgb, /<key>/xyz.
+    std::string dataset;
+    if (n == "A" || n == "B") {
+    } else if (n.rfind("samples/", 0) == 0 && std::count(n.begin(), n.end(), '/') == 2 &&
+               (n.substr(n.size() - 4) == "/rgb" || n.substr(n.size() - 4) == "/xyz")) {
+      dataset = n.substr(n.size() - 3);
+    } else {
+      return false;
+    }
+    const std::string form = std::string("an external link to frames.<generation>.h5 : /<key>") +
+                             (dataset.empty() ? "" : "/" + dataset) + ", a frames part in " + layout->DirName() +
+                             " (dataset/SCHEMA.md)";
+    std::string stem, key = value.object;
+    long long generation = 0;
+    if (!ParsePartName(value.file, &stem, &generation) || stem != "frames")
+      Fail("/" + n, "is an external link to the file '" + Printable(value.file) + "'", form);
+    if (!dataset.empty()) {
+      const std::string tail = "/" + dataset;
+      if (key.size() <= tail.size() || key.compare(key.size() - tail.size(), tail.size(), tail) != 0)
+        Fail("/" + n, "is an external link to the object '" + Printable(value.object) + "'", form);
+      key = key.substr(0, key.size() - tail.size());
+    }
+    bool plain = key.size() > 1 && key[0] == '/';
+    try {
+      if (plain) CheckPlainName(key.substr(1), "frame key");
+    } catch (const Error&) {
+      plain = false;
+    }
+    if (!plain) Fail("/" + n, "is an external link to the object '" + Printable(value.object) + "'", form);
+    CheckPartFile(path, "/" + n, *layout, value.file);
+    check_frames_part(value.file);
+    return true;
+  }
+
   // Every link in the file is a hard link, and every dataset keeps its data in this file: checked
   // before any group or dataset is opened by name, so nothing outside the file is ever read,
   // written through or loaded.
@@ -495,8 +562,10 @@ struct Checker {
       const std::string object = "/" + link.name;
       if (link.type == H5L_TYPE_SOFT)
         Fail(object, "is a soft link to '" + Printable(LinkTarget(root, link)) + "'", kOwnObjects);
-      if (link.type == H5L_TYPE_EXTERNAL)
+      if (link.type == H5L_TYPE_EXTERNAL) {
+        if (PartLink(root, link)) continue;  // checked against the naming rule; never walked into
         Fail(object, "is an external link to '" + Printable(LinkTarget(root, link)) + "'", kOwnObjects);
+      }
       if (link.type != H5L_TYPE_HARD)
         Fail(object, "is a user-defined link (type " + std::to_string(static_cast<int>(link.type)) + ")", kOwnObjects);
       if (!IsUtf8(link.name)) Fail(object, "has a name that is not UTF-8", kUtf8Names);
@@ -564,11 +633,15 @@ struct Checker {
   void Frames(hid_t root) const {
     if (H5Lexists(root, "frames", H5P_DEFAULT) <= 0) return;
     Id frames(H5Gopen2(root, "frames", H5P_DEFAULT));
+    FrameGroups(frames.id, "/frames");
+  }
+  // Every child of `group` (named `where`) a frame group of the table's `frame`.
+  void FrameGroups(hid_t group, const std::string& where_group) const {
     const Json& spec = table["frame"];
-    for (const std::string& name : Children(frames.id)) {
-      const std::string where = "/frames/" + name;
-      if (ObjType(frames.id, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
-      Id frame(H5Gopen2(frames.id, name.c_str(), H5P_DEFAULT));
+    for (const std::string& name : Children(group)) {
+      const std::string where = where_group + "/" + name;
+      if (ObjType(group, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
+      Id frame(H5Gopen2(group, name.c_str(), H5P_DEFAULT));
       const Json v = Attrs(frame.id, where, spec);
       const long long w = v["width"], h = v["height"];
       FrameSize(where, w, h);
@@ -577,13 +650,7 @@ struct Checker {
   }
 
   void Run(hid_t file) const {
-    {
-      // The stored form of a variable-length string (its length and a heap address), to measure it.
-      Id fcpl(H5Fget_create_plist(file));
-      std::size_t address = 8, size = 8;
-      if (fcpl.ok()) H5Pget_sizes(fcpl.id, &address, &size);
-      t_stored_vlen_size = 4 + address + 4;
-    }
+    SetVlenSize(file);
     Id root(H5Gopen2(file, "/", H5P_DEFAULT));
     if (!root.ok()) Fail("/", "cannot be opened", "an HDF5 root group");
     const Json& rspec = table["root"];
@@ -606,33 +673,86 @@ struct Checker {
       Fail("/ attribute 'schema_version'",
            "is " + std::to_string(version) + ", a schema version this reader does not know",
            "one of " + table["read_versions"].dump());
+    if (version >= kPartsVersion) {
+      if (!layout) Fail("/", "is a schema version 3 index", "a path to check its parts against (internal error)");
+      const_cast<Checker*>(this)->role = FileRole::kIndex;
+    }
     RootAttributes(root.id);
     SelfContained(root.id);
     for (const auto& g : rspec["groups"]) Group(root.id, "", g.get<std::string>());
     for (const auto& g : rspec["optional_groups"])
       if (H5Lexists(root.id, g.get<std::string>().c_str(), H5P_DEFAULT) > 0) Group(root.id, "", g.get<std::string>());
-    Frames(root.id);
+    if (role == FileRole::kIndex) {
+      if (H5Lexists(root.id, "frames", H5P_DEFAULT) > 0) {
+        Id frames(H5Gopen2(root.id, "frames", H5P_DEFAULT));
+        for (const std::string& name : Children(frames.id)) {
+          ExternalLinkValue value;
+          if (!ReadExternalLink(frames.id, name, &value))
+            Fail("/frames/" + name, "is not an external link",
+                 "an external link to " + layout->DirName() + "/frames.<generation>.h5 : /" + name +
+                     " (dataset/SCHEMA.md)");
+        }
+      }
+    } else {
+      Frames(root.id);
+    }
     Id scenes(H5Gopen2(file, "/scenes", H5P_DEFAULT));
     for (const std::string& name : Children(scenes.id)) {
       const std::string where = "/scenes/" + name;
+      if (role == FileRole::kIndex) {
+        // Each scene is a part, named by the rule (checked above) and checked when first read.
+        ExternalLinkValue value;
+        if (!ReadExternalLink(scenes.id, name, &value))
+          Fail(where, "is not an external link",
+               "an external link to " + layout->DirName() + "/" + name + ".<generation>.h5 : / (dataset/SCHEMA.md)");
+        continue;
+      }
       if (ObjType(scenes.id, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a scene group");
       Id scene(H5Gopen2(scenes.id, name.c_str(), H5P_DEFAULT));
-      const Json& sspec = table["scene"];
-      const Json v = Attrs(scene.id, where, sspec);
-      const long long w = v["width"], h = v["height"];
-      FrameSize(where, w, h);
-      Datasets(scene.id, where, sspec, h, w);
-      for (const auto& g : sspec["groups"]) Group(scene.id, where, g.get<std::string>());
-      Id samples(H5Gopen2(scene.id, "samples", H5P_DEFAULT));
-      for (const std::string& sname : Children(samples.id)) {
-        const std::string swhere = where + "/samples/" + sname;
-        if (ObjType(samples.id, sname) != H5O_TYPE_GROUP) Fail(swhere, "is not a group", "a sample group");
-        Id sample(H5Gopen2(samples.id, sname.c_str(), H5P_DEFAULT));
-        Attrs(sample.id, swhere, table["sample"]);
-        Datasets(sample.id, swhere, table["sample"], h, w);
-        Attrs(sample.id, swhere, table["sample"]["kind"]["kinds"][Kind(sample.id, swhere, version)]);
-      }
+      Scene(scene.id, where, version);
     }
+  }
+
+  // One scene group (`where` its name, "" for a scene part's root) with its samples.
+  void Scene(hid_t scene, const std::string& where, long long version) const {
+    const std::string named = where.empty() ? "/" : where;
+    const Json& sspec = table["scene"];
+    const Json v = Attrs(scene, named, sspec);
+    const long long w = v["width"], h = v["height"];
+    FrameSize(named, w, h);
+    Datasets(scene, where, sspec, h, w);
+    for (const auto& g : sspec["groups"]) Group(scene, where, g.get<std::string>());
+    Id samples(H5Gopen2(scene, "samples", H5P_DEFAULT));
+    for (const std::string& sname : Children(samples.id)) {
+      const std::string swhere = where + "/samples/" + sname;
+      if (ObjType(samples.id, sname) != H5O_TYPE_GROUP) Fail(swhere, "is not a group", "a sample group");
+      Id sample(H5Gopen2(samples.id, sname.c_str(), H5P_DEFAULT));
+      Attrs(sample.id, swhere, table["sample"]);
+      Datasets(sample.id, swhere, table["sample"], h, w);
+      Attrs(sample.id, swhere, table["sample"]["kind"]["kinds"][Kind(sample.id, swhere, version)]);
+    }
+  }
+
+  void SetVlenSize(hid_t file) const {
+    // The stored form of a variable-length string (its length and a heap address), to measure it.
+    Id fcpl(H5Fget_create_plist(file));
+    std::size_t address = 8, size = 8;
+    if (fcpl.ok()) H5Pget_sizes(fcpl.id, &address, &size);
+    t_stored_vlen_size = 4 + address + 4;
+  }
+
+  // A version-3 part: a scene (its root group is the scene) or frames (each child a frame group).
+  void RunPart(hid_t file) const {
+    SetVlenSize(file);
+    Id root(H5Gopen2(file, "/", H5P_DEFAULT));
+    if (!root.ok()) Fail("/", "cannot be opened", "an HDF5 root group");
+    RootAttributes(root.id);
+    SelfContained(root.id);
+    if (role == FileRole::kScenePart) {
+      Scene(root.id, "", kPartsVersion);
+      return;
+    }
+    FrameGroups(root.id, "");
   }
 };
 
@@ -657,11 +777,116 @@ std::vector<std::string> LinkNames(hid_t group) {
   return names;
 }
 
-void ValidateCatalogue(hid_t file, const std::string& path) {
+void ValidateCatalogue(hid_t file, const std::string& path, const PartsLayout* layout) {
   DisableHdf5Plugins();
   Checker c;
   c.path = path;
+  c.layout = layout;
   c.Run(file);
+}
+
+void ValidateScenePart(hid_t file, const std::string& path, const PartsLayout& layout,
+                       const std::function<void(const std::string&)>& check_frames_part) {
+  DisableHdf5Plugins();
+  Checker c;
+  c.path = path;
+  c.role = FileRole::kScenePart;
+  c.layout = &layout;
+  c.check_frames_part = check_frames_part;
+  c.RunPart(file);
+}
+
+void ValidateFramesPart(hid_t file, const std::string& path) {
+  DisableHdf5Plugins();
+  Checker c;
+  c.path = path;
+  c.role = FileRole::kFramesPart;
+  c.RunPart(file);
+}
+
+PartsLayout LayoutFor(const std::string& index) {
+  const fs::path p(index);
+  PartsLayout layout;
+  layout.index_name = p.filename().string();
+  layout.dir = ((p.has_parent_path() ? p.parent_path() : fs::path(".")) / (layout.index_name + ".d")).string();
+  return layout;
+}
+
+bool ParsePartName(const std::string& file, std::string* stem, long long* generation) {
+  constexpr std::string_view kExt = ".h5";
+  if (file.size() < 6 || file.compare(file.size() - kExt.size(), kExt.size(), kExt) != 0) return false;
+  const std::string body = file.substr(0, file.size() - kExt.size());
+  const std::size_t dot = body.rfind('.');
+  if (dot == std::string::npos || dot == 0 || dot + 1 == body.size()) return false;
+  const std::string digits = body.substr(dot + 1), name = body.substr(0, dot);
+  if (digits.size() > 15 || digits[0] == '0' ||
+      !std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; }))
+    return false;
+  try {
+    CheckPlainName(name, "part");
+  } catch (const Error&) {
+    return false;
+  }
+  *stem = name;
+  *generation = std::stoll(digits);
+  return true;
+}
+
+std::string PartName(const std::string& stem, long long generation) {
+  return stem + "." + std::to_string(generation) + ".h5";
+}
+
+bool ReadExternalLink(hid_t loc, const std::string& name, ExternalLinkValue* out) {
+  H5L_info_t info;
+  if (H5Lget_info(loc, name.c_str(), &info, H5P_DEFAULT) < 0 || info.type != H5L_TYPE_EXTERNAL) return false;
+  if (info.u.val_size == 0 || info.u.val_size > 65536) return false;
+  std::vector<char> buf(info.u.val_size + 1, 0);
+  if (H5Lget_val(loc, name.c_str(), buf.data(), info.u.val_size, H5P_DEFAULT) < 0) return false;
+  unsigned flags = 0;
+  const char* file = nullptr;
+  const char* object = nullptr;
+  if (H5Lunpack_elink_val(buf.data(), info.u.val_size, &flags, &file, &object) < 0 || !file || !object) return false;
+  out->file = file;
+  out->object = object;
+  return true;
+}
+
+std::string CheckIndexLink(const std::string& path, const PartsLayout& layout, bool frames, const std::string& name,
+                           const ExternalLinkValue& link) {
+  const std::string object = (frames ? "/frames/" : "/scenes/") + name;
+  const std::string form = "an external link to " + layout.DirName() + "/" + (frames ? std::string("frames") : name) +
+                           ".<generation>.h5 : " + (frames ? "/" + name : std::string("/")) +
+                           " (a part beside the index, dataset/SCHEMA.md)";
+  const std::string prefix = layout.DirName() + "/";
+  if (link.file.compare(0, prefix.size(), prefix) != 0)
+    FailAt(path, object, "is an external link to the file '" + Printable(link.file) + "'", form);
+  const std::string part = link.file.substr(prefix.size());
+  std::string stem;
+  long long generation = 0;
+  if (!ParsePartName(part, &stem, &generation) || stem != (frames ? std::string("frames") : name))
+    FailAt(path, object, "is an external link to the file '" + Printable(link.file) + "'", form);
+  if (link.object != (frames ? "/" + name : std::string("/")))
+    FailAt(path, object, "is an external link to the object '" + Printable(link.object) + "'", form);
+  return part;
+}
+
+void CheckPartFile(const std::string& path, const std::string& object, const PartsLayout& layout,
+                   const std::string& part) {
+  std::error_code ec;
+  const fs::file_status st = fs::symlink_status(layout.PathOf(part), ec);
+  if (ec || !fs::is_regular_file(st))
+    FailAt(path, object,
+           "names the part " + Printable(layout.PathOf(part)) + ", which " +
+               (ec || !fs::exists(st) ? "does not exist" : "is not a regular file"),
+           "a part file in " + layout.DirName() + " beside the index (dataset/SCHEMA.md)");
+}
+
+void RefuseExtPrefix(const std::string& path) {
+  const char* prefix = std::getenv("HDF5_EXT_PREFIX");
+  if (prefix && *prefix)
+    throw Error(path +
+                ": HDF5_EXT_PREFIX is set, and HDF5 would look for the catalogue's parts there first; expected it "
+                "unset to read a schema version 3 catalogue (dataset/SCHEMA.md)");
 }
 
 }  // namespace mdreg

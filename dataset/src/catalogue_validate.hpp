@@ -5,6 +5,7 @@
 #pragma once
 #include <hdf5.h>
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -15,14 +16,62 @@ namespace mdreg {
 // The schema table compiled into the library.
 const Json& CatalogueSchemaTable();
 
-// Throws mdreg::Error "<path>: <object>: <problem>; expected <form>" at the first violation: also
-// any link other than a hard link, virtual or external storage, a filter not in the table, chunks
-// below its minimum size and strings over its limits. Turns HDF5's plugin loading off first.
-void ValidateCatalogue(hid_t file, const std::string& path);
-
 // The names of a group's links, in one pass over the group (H5Literate; a name by index walks
 // the group's links each time, which made 3000 scenes quadratic). Throws mdreg::Error on failure.
 std::vector<std::string> LinkNames(hid_t group);
+
+// -- schema version 3: an index file and part files (SCHEMA.md "Edits in O(edit)") -------------
+inline constexpr int kPartsVersion = 3;
+
+// Where a version-3 catalogue's parts are: <index dir>/<index name>.d. `index` is the index file
+// with links resolved (its directory holds the parts, whatever name it was opened under).
+struct PartsLayout {
+  std::string index_name;  // e.g. cat.h5
+  std::string dir;         // e.g. /data/cat.h5.d
+  std::string DirName() const { return index_name + ".d"; }
+  std::string PathOf(const std::string& part) const { return dir + "/" + part; }
+};
+PartsLayout LayoutFor(const std::string& index);
+
+// Part file names: <stem>.<generation>.h5, stem a plain name (a scene name, or "frames"),
+// generation 1.. without leading zeros. False (and nothing set) for any other name.
+bool ParsePartName(const std::string& file, std::string* stem, long long* generation);
+std::string PartName(const std::string& stem, long long generation);
+
+// An external link's value, read without following it; false when `name` (below loc) is not one.
+struct ExternalLinkValue {
+  std::string file, object;
+};
+bool ReadExternalLink(hid_t loc, const std::string& name, ExternalLinkValue* out);
+
+// The part a version-3 index's link /scenes/<name> (frames: /frames/<name>) names, checked against
+// the naming rule before anything is opened through it: `<index name>.d/<name>.<generation>.h5`
+// and object `/` (frames: `<index name>.d/frames.<generation>.h5`, object `/<name>`). Returns the
+// part's file name. Throws "<path>: <object>: ...; expected ..." otherwise.
+std::string CheckIndexLink(const std::string& path, const PartsLayout& layout, bool frames, const std::string& name,
+                           const ExternalLinkValue& link);
+// The part exists in the layout's directory as a regular file (not a link): throws naming it.
+void CheckPartFile(const std::string& path, const std::string& object, const PartsLayout& layout,
+                   const std::string& part);
+// HDF5 resolves external links through HDF5_EXT_PREFIX before anything else: set, a planted file
+// could be read, so version-3 catalogues are refused while it is set.
+void RefuseExtPrefix(const std::string& path);
+
+// A version-3 scene part (its root group is the scene; SCHEMA.md). Its A and B may be external
+// links `frames.<generation>.h5` : `/<key>` to a frames part of the layout (a pair sample's rgb and
+// xyz: `/<key>/rgb`, `/<key>/xyz`), each checked and its part handed to check_frames_part (which
+// validates it, e.g. once per reader) before the link is followed.
+void ValidateScenePart(hid_t file, const std::string& path, const PartsLayout& layout,
+                       const std::function<void(const std::string& frames_part)>& check_frames_part);
+// A version-3 frames part: every child of its root a frame group (hard links only).
+void ValidateFramesPart(hid_t file, const std::string& path);
+
+// Throws mdreg::Error "<path>: <object>: <problem>; expected <form>" at the first violation: also
+// any link other than a hard link, virtual or external storage, a filter not in the table, chunks
+// below its minimum size and strings over its limits. Turns HDF5's plugin loading off first.
+// A version-3 file is checked as an index (its links against the naming rule of `layout`, which
+// must then be given; its parts are checked when they are first read).
+void ValidateCatalogue(hid_t file, const std::string& path, const PartsLayout* layout = nullptr);
 
 // Turns HDF5's dynamic loading of filter plugins off in this process (H5PLset_loading_state(0)):
 // called before any catalogue is opened, so that no file can make HDF5 run a library's code.

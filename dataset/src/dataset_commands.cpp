@@ -181,7 +181,7 @@ int RunInfo(const std::string& path, bool json) {
   Catalogue cat = Catalogue::Open(path);
   Json out;
   out["path"] = path;
-  out["bytes"] = fs::file_size(path);
+  out["bytes"] = cat.StoredBytes();
   out["attributes"] = cat.attributes();
   out["scenes"] = Json::array();
   const auto samples = cat.Samples();

@@ -1,4 +1,4 @@
-"""Pure h5py/numpy reader of an mdreg catalogue (schema: dataset/SCHEMA.md, versions 1 and 2).
+"""Pure h5py/numpy reader of an mdreg catalogue (schema: dataset/SCHEMA.md, versions 1, 2 and 3).
 
     >>> cat = mdreg.Catalogue("catalogue.h5")
     >>> for info in cat.samples():
@@ -9,6 +9,11 @@ Version 1 files have rotation samples only (``kind`` reads as ``"rotation"``). V
 (``kind == "view"``) carry ``overlap``, ``pose`` (yaw/pitch/roll in deg, tx/ty/tz in m) and
 ``pivot_z_m``; their ``rotation_deg``, ``reference_angle_deg`` and ``H_sample_from_a`` are NaN.
 
+Version 3 is an index file whose /scenes/<scene> and /frames/<key> are external links to part
+files in <index name>.d: only links of the naming rule are accepted (checked before they are
+followed, the part a regular file beside the index), HDF5_EXT_PREFIX must be unset, the index is
+checked when the catalogue is opened and each part when it is first read.
+
 Every problem with the file (missing, not HDF5, another schema, a schema version this reader does
 not know, a missing dataset or attribute, a wrong shape, a link out of the file, storage elsewhere,
 a filter that is not built in, tiny chunks, an overlong string) raises ``mdreg.Error`` naming the
@@ -18,9 +23,12 @@ file and the object. Opening a catalogue turns HDF5's plugin loading off in the 
 
 from __future__ import annotations
 
+import collections
 import functools
 import json
 import os
+import re
+import stat
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterator, List, Optional
 
@@ -31,8 +39,12 @@ from . import _hdf5
 from .errors import Error
 
 SCHEMA = "mdreg.catalogue"
-SCHEMA_VERSION = 2  # the newest version this reader knows (what mdreg-dataset writes)
-READ_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3  # the newest version this reader knows (what mdreg-dataset writes)
+READ_VERSIONS = (1, 2, 3)
+PARTS_VERSION = 3  # an index file and part files in <index name>.d (SCHEMA.md "Edits in O(edit)")
+_PLAIN = re.compile(r"[A-Za-z0-9_.-]{1,128}")
+_PART_NAME = re.compile(r"([A-Za-z0-9_.-]{1,128})\.([1-9][0-9]{0,14})\.h5")
+_OPEN_PARTS = 32  # part files kept open at once (a large catalogue has thousands)
 GT_KINDS = ("exact", "estimated", "mocap")
 SAMPLE_KINDS = ("rotation", "view", "pair", "pair_rotation")
 # Only "rotation" is in-plane by construction; every other kind is a 6-DoF motion (SCHEMA.md).
@@ -270,6 +282,18 @@ def _moving_scene_rule(kind: str, sample: h5py.Group) -> str:
     return "rotation" if int(sample.parent.parent.attrs["static"]) != 0 else "pair_rotation"
 
 
+def _plain(name: str) -> bool:
+    return bool(_PLAIN.fullmatch(name)) and name not in (".", "..")
+
+
+def _part_name(file: str) -> Optional[tuple]:
+    """(stem, generation) of a part file name ``<stem>.<generation>.h5``, else None (as C++ ParsePartName)."""
+    m = _PART_NAME.fullmatch(file)
+    if not m or not _plain(m.group(1)):
+        return None
+    return m.group(1), int(m.group(2))
+
+
 def _catalogue_order(info: "SampleInfo"):
     rank = {"rotation": 0, "pair_rotation": 0, "view": 1}.get(info.kind, 2)
     return (rank, info.rotation_deg if rank == 0 else 0.0, info.name)
@@ -287,6 +311,16 @@ class Catalogue:
     def __init__(self, path: "os.PathLike[str] | str"):
         self.path = os.fspath(path)
         self._raw: Optional[_hdf5.CappedFile] = None
+        # Version 3: which file is being checked, its role, the parts directory, the parts checked
+        # and the part files open (at most _OPEN_PARTS, least recently used closed first).
+        self._role = "whole"  # "whole" | "index" | "scene" | "frames"
+        self._version = 0
+        self._where: Optional[str] = None
+        real = os.path.realpath(self.path)
+        self._index_name = os.path.basename(real)
+        self._parts_dir = os.path.join(os.path.dirname(real), self._index_name + ".d")
+        self._checked: set = set()
+        self._open: "collections.OrderedDict[str, h5py.File]" = collections.OrderedDict()
         if not os.path.exists(self.path):
             raise Error(f"catalogue {self.path}: no such file")
         _hdf5.disable_plugins()
@@ -307,6 +341,7 @@ class Catalogue:
             finally:
                 self._file.close()
                 self._raw = None
+                self._role = "index" if self._version >= PARTS_VERSION else "whole"
             try:
                 self._file = h5py.File(self.path, "r")
             except OSError as e:
@@ -332,7 +367,7 @@ class Catalogue:
     # types, shapes and storage are looked at, and strings are measured before they are read:
     # nothing is read or allocated before it is known to fit.
     def _fail(self, what: str) -> None:
-        raise Error(f"catalogue {self.path}: {what}")
+        raise Error(f"catalogue {self._where or self.path}: {what}")
 
     def _limit(self, name: str) -> int:
         table = schema_table()
@@ -406,6 +441,13 @@ class Catalogue:
                 f"(it reads versions {', '.join(map(str, table['read_versions']))})"
             )
         self._version = version
+        if version >= PARTS_VERSION:
+            self._role = "index"
+            if os.environ.get("HDF5_EXT_PREFIX"):
+                self._fail(
+                    "HDF5_EXT_PREFIX is set, and HDF5 would look for the catalogue's parts there first; "
+                    "expected it unset to read a schema version 3 catalogue (dataset/SCHEMA.md)"
+                )
         self._check_root_attributes()
         self._check_self_contained()
         for g in table["root"]["groups"]:
@@ -413,6 +455,18 @@ class Catalogue:
         for g in table["root"].get("optional_groups", []):
             if g in root:
                 self._need_group(root, g)
+        if self._role == "index":
+            # Every scene and frame is a part, named by the rule (checked above), checked when read.
+            for group in ("scenes", "frames"):
+                for name in root[group].keys() if group in root else ():
+                    if not isinstance(root[group].get(name, getlink=True), h5py.ExternalLink):
+                        part = "frames" if group == "frames" else name
+                        obj = f"/{name}" if group == "frames" else "/"
+                        self._fail(
+                            f"/{group}/{_shown(name)}: is not an external link; expected an external link to "
+                            f"{self._index_name}.d/{part}.<generation>.h5 : {obj} (dataset/SCHEMA.md)"
+                        )
+            return
         self._check_frames(table)
         for name, scene in self._file["scenes"].items():
             if not isinstance(scene, h5py.Group):
@@ -460,6 +514,8 @@ class Catalogue:
                 self._fail(f"{where}: is a soft link to '{_shown(root.links.get_val(name))}'; expected {own}")
             if kind == h5py.h5l.TYPE_EXTERNAL:
                 file, obj = root.links.get_val(name)
+                if self._part_link(name, file, obj):
+                    continue  # checked against the naming rule; never walked into
                 self._fail(f"{where}: is an external link to '{_shown(file + b':' + obj)}'; expected {own}")
             if kind != h5py.h5l.TYPE_HARD:
                 self._fail(f"{where}: is a user-defined link (type {kind}); expected {own}")
@@ -467,6 +523,149 @@ class Catalogue:
                 self._fail(f"{where}: has a name that is not UTF-8; expected names of UTF-8 text (dataset/SCHEMA.md)")
             if h5py.h5o.get_info(root, name).type == h5py.h5o.TYPE_DATASET:
                 self._check_storage(h5py.h5d.open(root, name), where)
+
+    # -- version 3: the index's links and the parts (SCHEMA.md "What readers check") -----------
+    def _index_link(self, frames: bool, name: str, file: bytes, obj: bytes) -> str:
+        """The part an index link /scenes/<name> (/frames/<name>) names, checked against the rule."""
+        where = f"/{'frames' if frames else 'scenes'}/{_shown(name)}"
+        stem = "frames" if frames else name
+        want_obj = f"/{name}" if frames else "/"
+        form = (
+            f"an external link to {self._index_name}.d/{_shown(stem)}.<generation>.h5 : {_shown(want_obj)} "
+            "(a part beside the index, dataset/SCHEMA.md)"
+        )
+        text = file.decode("utf-8", "surrogateescape")
+        prefix = self._index_name + ".d/"
+        parsed = _part_name(text[len(prefix) :]) if text.startswith(prefix) else None
+        if parsed is None or parsed[0] != stem:
+            self._fail(f"{where}: is an external link to the file '{_shown(file)}'; expected {form}")
+        if obj.decode("utf-8", "surrogateescape") != want_obj:
+            self._fail(f"{where}: is an external link to the object '{_shown(obj)}'; expected {form}")
+        return text[len(prefix) :]
+
+    def _part_file(self, where: str, part: str) -> str:
+        """The path of a part, which must be a regular file (not a link) in a real parts directory."""
+        path = os.path.join(self._parts_dir, part)
+        problem = None
+        try:
+            if not stat.S_ISDIR(os.lstat(self._parts_dir).st_mode):
+                problem = f"lies in {self._parts_dir}, which is not a directory"
+            elif not stat.S_ISREG(os.lstat(path).st_mode):
+                problem = "is not a regular file"
+        except OSError:
+            problem = "does not exist"
+        if problem:
+            self._fail(
+                f"{where}: names the part {_shown(path)}, which {problem}; expected a part file in "
+                f"{self._index_name}.d beside the index (dataset/SCHEMA.md)"
+            )
+        return path
+
+    def _part_link(self, name: bytes, file: bytes, obj: bytes) -> bool:
+        """Whether an external link is one the checked file's role allows (checked, its part too)."""
+        n = name.decode("utf-8", "surrogateescape")
+        if self._role == "index":
+            group, _, rest = n.partition("/")
+            if group not in ("scenes", "frames") or not rest or "/" in rest:
+                return False
+            self._index_link(group == "frames", rest, file, obj)
+            return True
+        if self._role != "scene":
+            return False
+        dataset = ""
+        if n in ("A", "B"):
+            pass
+        elif n.startswith("samples/") and n.count("/") == 2 and n.endswith(("/rgb", "/xyz")):
+            dataset = n[-3:]
+        else:
+            return False
+        where = f"/{_shown(n)}"
+        form = (
+            f"an external link to frames.<generation>.h5 : /<key>{'/' + dataset if dataset else ''}, "
+            f"a frames part in {self._index_name}.d (dataset/SCHEMA.md)"
+        )
+        ftext, otext = file.decode("utf-8", "surrogateescape"), obj.decode("utf-8", "surrogateescape")
+        parsed = _part_name(ftext)
+        if parsed is None or parsed[0] != "frames":
+            self._fail(f"{where}: is an external link to the file '{_shown(file)}'; expected {form}")
+        key = otext[: -len(dataset) - 1] if dataset and otext.endswith("/" + dataset) else (None if dataset else otext)
+        if key is None or not key.startswith("/") or not _plain(key[1:]):
+            self._fail(f"{where}: is an external link to the object '{_shown(obj)}'; expected {form}")
+        self._part_file(where, ftext)
+        self._validated_part(ftext, frames=True)
+        return True
+
+    def _frame_link(self, group: h5py.Group, name: str, h: int, w: int) -> bool:
+        """A scene part's dataset reached through an external link to a frames part (checked by
+        _part_link): its frame must be there with the scene's size. Not followed here (the part was
+        opened through a file object, whose directory HDF5 does not know)."""
+        first = name.split("/")[0]
+        link = group.get(first, getlink=True)
+        if not isinstance(link, h5py.ExternalLink):
+            return False
+        key = link.path.split("/")[1]
+        where = f"{_shown(group.name.rstrip('/'))}/{_shown(first)}"
+        with h5py.File(os.path.join(self._parts_dir, link.filename), "r") as f:
+            frame = f.get(key)
+            if not isinstance(frame, h5py.Group):
+                self._fail(
+                    f"{where}: names the frame /{_shown(key)} of {_shown(link.filename)}, which it does not hold"
+                )
+            size = (int(frame.attrs["width"]), int(frame.attrs["height"]))
+        if size != (w, h):
+            self._fail(f"{where}: names a {size[0]} x {size[1]} frame; expected the scene's {w} x {h}")
+        return True
+
+    def _validated_part(self, part: str, frames: bool) -> None:
+        """Checks a part (a scene, or frames) once: the checks of a catalogue, on its root."""
+        if part in self._checked:
+            return
+        path = os.path.join(self._parts_dir, part)
+        saved = (self._file, self._raw, self._role, self._where)
+        try:
+            raw = _hdf5.CappedFile(path)
+        except OSError as e:
+            self._fail(f"part {_shown(path)} cannot be opened ({e})")
+        with raw:
+            try:
+                f = h5py.File(raw, "r")
+            except OSError as e:
+                self._fail(f"part {_shown(path)} is not a readable HDF5 file ({e})")
+            self._file, self._raw, self._role, self._where = f, raw, "frames" if frames else "scene", path
+            try:
+                table = schema_table()
+                self._check_root_attributes()
+                self._check_self_contained()
+                if frames:
+                    for frame in f.values():
+                        if not isinstance(frame, h5py.Group):
+                            self._fail(f"{_shown(frame.name)} is not a group; expected a frame group")
+                        v = self._check_attrs(frame, table["frame"])
+                        self._check_size(frame, v["width"], v["height"], table)
+                        self._check_datasets(frame, table["frame"], v["height"], v["width"])
+                else:
+                    self._check_scene(f, table)
+            finally:
+                f.close()
+                self._file, self._raw, self._role, self._where = saved
+        self._checked.add(part)
+
+    def _part(self, name: str) -> h5py.Group:
+        """The root group (the scene) of the part the index's /scenes/<name> names: the link checked,
+        the part checked on first use, then opened by its path."""
+        link = self._file["scenes"].get(name, getlink=True)
+        if not isinstance(link, h5py.ExternalLink):
+            self._fail(f"/scenes/{_shown(name)}: is not an external link; expected a link to a part")
+        part = self._index_link(False, name, _b(link.filename), _b(link.path))
+        self._part_file(f"/scenes/{_shown(name)}", part)
+        f = self._open.pop(part, None)
+        if f is None:
+            self._validated_part(part, frames=False)
+            f = h5py.File(os.path.join(self._parts_dir, part), "r")
+        self._open[part] = f
+        while len(self._open) > _OPEN_PARTS:
+            self._open.popitem(last=False)[1].close()
+        return f["/"]
 
     def _check_storage(self, d, where: str) -> None:
         table = schema_table()
@@ -543,6 +742,8 @@ class Catalogue:
 
     def _check_datasets(self, group: h5py.Group, spec: Dict[str, Any], h: int, w: int) -> None:
         for name, want in spec.get("datasets", {}).items():
+            if self._role == "scene" and self._frame_link(group, name, h, w):
+                continue
             shape = tuple(h if d == "H" else w if d == "W" else int(d) for d in want["shape"])
             self._need(group, name, want["dtype"], shape)
 
@@ -656,11 +857,13 @@ class Catalogue:
 
     @_reading
     def has_scene(self, name: str) -> bool:
-        return name in self._file["scenes"]
+        return self._file["scenes"].get(name, getlink=True) is not None  # a link is not followed
 
     def _scene_group(self, name: str) -> h5py.Group:
-        if name not in self._file["scenes"]:
+        if self._file["scenes"].get(name, getlink=True) is None:
             self._fail(f"no scene '{_shown(name)}' (scenes: {', '.join(map(_shown, self.scenes())) or 'none'})")
+        if self._role == "index":
+            return self._part(name)
         return self._file["scenes"][name]
 
     def _read(self, group: h5py.Group, name: str) -> np.ndarray:
@@ -764,9 +967,11 @@ class Catalogue:
 
     @_reading
     def __len__(self) -> int:
-        return sum(len(self._file["scenes"][n]["samples"]) for n in self.scenes())
+        return sum(len(self._scene_group(n)["samples"]) for n in self.scenes())
 
     def close(self) -> None:
+        while self._open:
+            self._open.popitem()[1].close()
         self._file.close()
 
     def __enter__(self) -> "Catalogue":

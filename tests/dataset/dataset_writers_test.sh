@@ -2,6 +2,9 @@
 # Catalogue writers under hostile but ordinary use (issue 13): parallel writers, a lock held too
 # long, kill -9 at several points, a full disk (write-size limit, XFSZ ignored), symbolic links, a
 # read-only catalogue, sample-name collisions and absurd sweeps. Real Kinect frames from $MDREG_DATA.
+# Catalogues are of schema version 3 (an index and parts in <index>.d, SCHEMA.md "Edits in
+# O(edit)"): a kill between the parts and the index leaves the old state and orphans, which the next
+# writer removes.
 set -u
 BIN=${MDREG_BIN:?}
 SRC=${MDREG_SOURCE_DIR:?}
@@ -12,12 +15,31 @@ trap 'chmod -R u+w "$TMP"; rm -rf "$TMP"' EXIT
 fails=0
 pass() { echo "ok: $*"; }
 fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-hash() { sha256sum "$1" | cut -d' ' -f1; }
+PY=${MDREG_PYTHON:-$SRC/.venv/bin/python}
+# The state of a catalogue: its index and every part the index names (parts are never rewritten:
+# an edit writes new ones), without orphans a killed writer left.
+hash() {
+  "$PY" - "$1" <<'PY' | sha256sum | cut -d' ' -f1
+import hashlib, os, sys
+import h5py
+path = os.path.realpath(sys.argv[1])
+print(hashlib.sha256(open(path, "rb").read()).hexdigest())
+with h5py.File(path, "r") as f:
+    for group in ("scenes", "frames"):
+        for name in sorted(f[group]) if group in f else []:
+            link = f[group].get(name, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                part = os.path.join(os.path.dirname(path), link.filename)
+                print(name, hashlib.sha256(open(part, "rb").read()).hexdigest())
+PY
+}
+parts() { ls "$1.d" | grep -v '^\.' | sort | tr '\n' ' '; }  # the part files in the parts directory
+copy_cat() { cp "$1" "$2" && rm -rf "$2.d" && cp -r "$1.d" "$2.d"; }  # same file name: the index's links name <name>.d
 scenes() { $DS info --catalogue "$1" --json | python3 -c 'import json,sys; print(" ".join(sorted(s["name"] for s in json.load(sys.stdin)["scenes"])))'; }
 samples() {  # catalogue scene -> sample names
   $DS info --catalogue "$1" --json | python3 -c 'import json,sys; d=json.load(sys.stdin); print(" ".join(x["name"] for s in d["scenes"] if s["name"]==sys.argv[1] for x in s["samples"]))' "$2"
 }
-no_temp() { ! ls -a "$1" | grep -q '\.tmp-'; }
+no_temp() { ! ls -a "$1" "$1"/*.h5.d 2>/dev/null | grep -q '\.tmp-'; }
 
 [ -d "$DATA/kinect" ] || { echo "FAIL: test data not found at $DATA (set MDREG_DATA)"; exit 1; }
 MILK=$DATA/kinect/milk_cartoon_all_small_clorox.pcd
@@ -25,6 +47,8 @@ MOSD=("$DATA"/mosd/learn0.pcd "$DATA"/mosd/learn3.pcd "$DATA"/mosd/learn9.pcd "$
 
 CAT=$TMP/cat.h5
 $DS ingest --catalogue "$CAT" --scene milk --a "$MILK" --synthesize-b kinect --seed 1 2>/dev/null || fail "base ingest"
+[ -d "$CAT.d" ] && [ "$(parts "$CAT")" = "milk.1.h5 " ] && pass "a new catalogue is an index and a parts directory" \
+  || fail "new catalogue layout: $(ls -a "$TMP" "$CAT.d" 2>&1)"
 
 # --- four ingests in parallel: all four scenes survive (before: only one did)
 pids=()
@@ -88,34 +112,40 @@ ro --scene m1 --rotations 30 --replace 2>/dev/null && [ "$(samples "$CAT" m1)" =
 
 # --- symbolic links: the link stays a link, its target changes
 mkdir -p "$TMP/real"
-cp "$CAT" "$TMP/real/target.h5"
-ln -s real/target.h5 "$TMP/link.h5"
+copy_cat "$CAT" "$TMP/real/cat.h5"
+ln -s real/cat.h5 "$TMP/link.h5"
 ln -s link.h5 "$TMP/link2.h5"
-tb=$(hash "$TMP/real/target.h5")
+tb=$(hash "$TMP/real/cat.h5")
 $DS rotate --catalogue "$TMP/link2.h5" --scene m2 --rotations 15 --quiet 2>"$TMP/link.log" || fail "rotate through links: $(cat "$TMP/link.log")"
-[ -L "$TMP/link.h5" ] && [ -L "$TMP/link2.h5" ] && [ "$(readlink "$TMP/link.h5")" = real/target.h5 ] \
+[ -L "$TMP/link.h5" ] && [ -L "$TMP/link2.h5" ] && [ "$(readlink "$TMP/link.h5")" = real/cat.h5 ] \
   && pass "the links stay links" || fail "a link was replaced by a file"
-[ "$(hash "$TMP/real/target.h5")" != "$tb" ] && [ "$(samples "$TMP/real/target.h5" m2)" = "rot_+015.00" ] \
-  && pass "the link's target got the sample" || fail "the link's target did not change"
+[ "$(hash "$TMP/real/cat.h5")" != "$tb" ] && [ "$(samples "$TMP/real/cat.h5" m2)" = "rot_+015.00" ] \
+  && [ ! -e "$TMP/link.h5.d" ] && [ ! -e "$TMP/link2.h5.d" ] \
+  && pass "the link's target got the sample, in the parts beside the target" || fail "the link's target did not change"
 no_temp "$TMP" && no_temp "$TMP/real" || fail "symlink edit left a temp"
 
 # --- a read-only catalogue: refused, no temporary copy
-cp "$CAT" "$TMP/ro.h5"
-chmod a-w "$TMP/ro.h5"
-rb=$(hash "$TMP/ro.h5")
-if $DS ingest --catalogue "$TMP/ro.h5" --scene x --a "$MILK" --synthesize-b kinect 2>"$TMP/ro.log"; then
+mkdir -p "$TMP/ro"
+copy_cat "$CAT" "$TMP/ro/cat.h5"
+chmod a-w "$TMP/ro/cat.h5"
+rb=$(hash "$TMP/ro/cat.h5")
+if $DS ingest --catalogue "$TMP/ro/cat.h5" --scene x --a "$MILK" --synthesize-b kinect 2>"$TMP/ro.log"; then
   fail "read-only catalogue: exit 0"
 else
   grep -q "read-only" "$TMP/ro.log" && pass "read-only catalogue refused" || fail "read-only message: $(cat "$TMP/ro.log")"
 fi
-[ "$(hash "$TMP/ro.h5")" = "$rb" ] && no_temp "$TMP" && pass "read-only: unchanged, no temp" || fail "read-only: changed or temp left"
-chmod u+w "$TMP/ro.h5"
+[ "$(hash "$TMP/ro/cat.h5")" = "$rb" ] && no_temp "$TMP/ro" && pass "read-only: unchanged, no temp" || fail "read-only: changed or temp left"
+chmod u+w "$TMP/ro/cat.h5"
 
 # --- full disk: a write-size limit (in 1 KiB blocks) with XFSZ ignored, for ingest and rotate,
-# both where the copy fails and where the new data does not fit
+# where the copy of the index fails, where the copy of the edited scene's part fails and where the
+# new data does not fit
 size_kb=$(( $(stat -c %s "$CAT") / 1024 ))
-for limit in $((size_kb / 2)) $((size_kb + 300)) $((size_kb + 3000)); do
+part_kb=$(( $(stat -c %s "$CAT".d/m3.*.h5) / 1024 ))
+milk_kb=$(( $(stat -c %s "$CAT".d/milk.*.h5) / 1024 ))
+for limit in $((size_kb / 2)) $((part_kb / 2)) $((part_kb + 300)); do
   before=$(hash "$CAT")
+  [ $limit -lt $milk_kb ] || fail "limit ${limit}K: a new milk scene (${milk_kb}K) would fit"
   (trap '' XFSZ; ulimit -f $limit; exec $DS ingest --catalogue "$CAT" --scene full --a "$MILK" --synthesize-b kinect) \
     >"$TMP/full.log" 2>&1
   rc=$?
@@ -149,7 +179,7 @@ for delay in 0.05 0.3 0.8 1.5 3; do
     [ "$n" = 21 ] && pass "kill -9 of rotate after ${delay}s: complete new catalogue" || fail "kill -9 after ${delay}s: $n samples"
   fi
   $DS verify --catalogue "$CAT" --quiet || fail "verify after kill -9 at ${delay}s"
-  rm -f "$TMP"/.cat.h5.tmp-*  # a killed writer's copy (it cannot clean up after SIGKILL)
+  rm -f "$TMP"/.cat.h5.tmp-*  # a killed writer's copy of the index (it cannot clean up after SIGKILL)
 done
 for delay in 0.1 0.6 1.2; do
   before=$(hash "$CAT")
@@ -164,10 +194,29 @@ for delay in 0.1 0.6 1.2; do
 done
 timeout 60 $DS rotate --catalogue "$CAT" --scene m3 --rotations 5 --lock-timeout 5 --quiet 2>/dev/null \
   && pass "a killed writer does not block the next" || fail "writer after kill -9 blocked"
+no_temp "$TMP/cat.h5.d" && pass "the next writer removed the killed writers' temporary parts" \
+  || fail "temporary parts left after the next writer: $(ls -a "$CAT.d")"
+
+# --- a kill between the parts and the index (SIGKILL at that point, MDREG_TEST_KILL_BEFORE_INDEX):
+# the old state reads, the new part is an orphan, and the next writer removes it
+before=$(hash "$CAT")
+old_parts=$(parts "$CAT")
+MDREG_TEST_KILL_BEFORE_INDEX=1 $DS rotate --catalogue "$CAT" --scene m1 --rotations 50 --quiet 2>/dev/null
+rc=$?
+rm -f "$TMP"/.cat.h5.tmp-*
+orphan=$(comm -13 <(echo $old_parts | tr ' ' '\n') <(parts "$CAT" | tr ' ' '\n'))
+[ $rc = 137 ] && [ "$(hash "$CAT")" = "$before" ] && [ "$(samples "$CAT" m1)" = "rot_+030.00 rot_+040.00" ] \
+  && [[ "$orphan" == m1.*.h5 ]] && pass "killed between the parts and the index: the old state, an orphan part $orphan" \
+  || fail "kill before the index: exit $rc, samples '$(samples "$CAT" m1)', new parts '$orphan'"
+$DS verify --catalogue "$CAT" --quiet || fail "verify after a kill before the index"
+$DS rotate --catalogue "$CAT" --scene m1 --rotations 50 --quiet 2>/dev/null || fail "rotate after a kill before the index"
+[ "$(samples "$CAT" m1)" = "rot_+030.00 rot_+040.00 rot_+050.00" ] && [ -n "$orphan" ] && [ ! -e "$CAT.d/$orphan" ] \
+  && ! [[ " $(parts "$CAT") " == *" $orphan "* ]] \
+  && pass "the next writer removed the orphan and used a new generation (parts: $(parts "$CAT"))" \
+  || fail "after the next writer: parts $(parts "$CAT"), orphan $orphan"
 
 # --- import-tum, whose frames are stored once (SCHEMA.md "Frames"): a full disk and kill -9 leave
 # the catalogue as it was or complete, and a later import links the frames an earlier one stored
-PY=${MDREG_PYTHON:-$SRC/.venv/bin/python}
 PCDS=("$DATA"/kinect/grabber_sequences/pcd/*.pcd "$MILK" "${MOSD[0]}")
 SEQ=$TMP/seq
 PYTHONPATH=$SRC/python:$SRC/tests/python "$PY" "$SRC/tests/python/tum_sequence.py" "$SEQ" "${PCDS[@]:0:5}" \

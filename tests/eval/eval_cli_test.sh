@@ -64,18 +64,19 @@ expect_error "bad configuration" "$TMP/bad.toml" $BIN/mdreg-eval --catalogue "$C
 expect_error "unknown key" "unknown configuration key" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --set ransac2d.nope=1
 expect_error "no such rotation" "no samples" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --rotations 99
 # View samples (6-DoF) are scored: a pose and the metrics of eval/METRICS.md; --kind selects.
-cp "$CAT" "$TMP/v.h5"
-$BIN/mdreg-dataset view --catalogue "$TMP/v.h5" --yaw 10 --quiet >/dev/null 2>&1 || fail "view"
-$BIN/mdreg-eval --catalogue "$TMP/v.h5" --out "$TMP/v" --measures SIFT,FPFH --quiet >"$TMP/vlog" 2>&1 \
+# A copy of a version-3 catalogue is its index and parts directory, under the same file name.
+mkdir -p "$TMP/vc" && cp -r "$CAT" "$CAT.d" "$TMP/vc/"
+$BIN/mdreg-dataset view --catalogue "$TMP/vc/c.h5" --yaw 10 --quiet >/dev/null 2>&1 || fail "view"
+$BIN/mdreg-eval --catalogue "$TMP/vc/c.h5" --out "$TMP/v" --measures SIFT,FPFH --quiet >"$TMP/vlog" 2>&1 \
   && [ "$(tail -n +2 "$TMP/v/results.csv" | wc -l)" = 8 ] \
   && [ "$(awk -F, '$19 == "view" && $16 == "ok" && $23 != "" && $9 == ""' "$TMP/v/results.csv" | wc -l)" = 2 ] \
   && [ "$(awk -F, '$19 == "rotation" && $16 == "ok" && $23 != "" && $9 != ""' "$TMP/v/results.csv" | wc -l)" = 6 ] \
   && grep -q "^view" "$TMP/vlog" && ! grep -q "pcl::" "$TMP/vlog" \
   && pass "view samples scored with rre_deg, rotation samples keep the angle headline" \
   || fail "view samples: $(cat "$TMP/vlog"; head -3 "$TMP/v/results.csv")"
-$BIN/mdreg-eval --catalogue "$TMP/v.h5" --out "$TMP/vr" --measures SIFT --kind rotation --quiet >/dev/null 2>&1 \
+$BIN/mdreg-eval --catalogue "$TMP/vc/c.h5" --out "$TMP/vr" --measures SIFT --kind rotation --quiet >/dev/null 2>&1 \
   && [ "$(tail -n +2 "$TMP/vr/results.csv" | wc -l)" = 3 ] && pass "--kind rotation" || fail "--kind rotation"
-expect_error "bad --kind" "--kind" $BIN/mdreg-eval --catalogue "$TMP/v.h5" --out "$TMP/x" --kind views
+expect_error "bad --kind" "--kind" $BIN/mdreg-eval --catalogue "$TMP/vc/c.h5" --out "$TMP/x" --kind views
 # Strict parsing: nothing skipped, wrapped, rounded or ignored.
 expect_error "one unmatched rotation" "no samples with rotation 99" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --rotations 15,99
 expect_error "a rotation twice" "is given twice" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --rotations 15,15

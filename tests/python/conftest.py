@@ -89,9 +89,12 @@ def core():
 
 @pytest.fixture(scope="session")
 def catalogue(tmp_path_factory, data) -> Path:
-    """milk (B synthesized, exact ground truth) and grabber (captured pair, estimated), rotations 0 and 30."""
+    """milk (B synthesized, exact ground truth) and grabber (captured pair, estimated), rotations 0 and 30.
+    One file (schema version 2, MDREG_CATALOGUE_VERSION=2), which tests copy and edit as a file (an
+    edit keeps its version); test_catalogue_parts reads it upgraded to version 3."""
     path = tmp_path_factory.mktemp("catalogue") / "cat.h5"
     ds = tool("mdreg-dataset")
+    env = {**os.environ, "MDREG_CATALOGUE_VERSION": "2"}
     kinect = data / "kinect"
     run(
         [
@@ -107,7 +110,8 @@ def catalogue(tmp_path_factory, data) -> Path:
             "kinect",
             "--seed",
             "1",
-        ]
+        ],
+        env=env,
     )
     pcd = kinect / "grabber_sequences" / "pcd"
     run(
@@ -124,9 +128,10 @@ def catalogue(tmp_path_factory, data) -> Path:
             pcd / f"{GRABBER[1]}.pcd",
             "--intrinsics",
             "fit",
-        ]
+        ],
+        env=env,
     )
-    run([ds, "rotate", "--catalogue", path, "--rotations", *ROTATIONS, "--quiet"])
+    run([ds, "rotate", "--catalogue", path, "--rotations", *ROTATIONS, "--quiet"], env=env)
     return path
 
 

@@ -32,18 +32,24 @@ def py_catalogue(tmp_path_factory, data, core):
     path = tmp_path_factory.mktemp("pycat") / "cat.h5"
     milk, g1, g2 = sources(data)
     seen = {"ingest": [], "rotate": []}
-    r1 = mdreg.ingest(
-        path,
-        scene="milk",
-        a=milk,
-        synthesize_b="kinect",
-        noise={"random_seed": 1},
-        progress=lambda d, t: seen["ingest"].append((d, t)),
-    )
-    r2 = mdreg.ingest(path, scene="grabber", a=g1, b=g2, intrinsics="fit")
-    rr = mdreg.rotate(
-        path, rotations=[float(r) for r in ROTATIONS], progress=lambda d, t: seen["rotate"].append((d, t))
-    )
+    # One file, as the conftest catalogue (schema version 2), so that the two files compare dataset
+    # by dataset; the library creates version 3 otherwise (test_catalogue_parts).
+    os.environ["MDREG_CATALOGUE_VERSION"] = "2"
+    try:
+        r1 = mdreg.ingest(
+            path,
+            scene="milk",
+            a=milk,
+            synthesize_b="kinect",
+            noise={"random_seed": 1},
+            progress=lambda d, t: seen["ingest"].append((d, t)),
+        )
+        r2 = mdreg.ingest(path, scene="grabber", a=g1, b=g2, intrinsics="fit")
+        rr = mdreg.rotate(
+            path, rotations=[float(r) for r in ROTATIONS], progress=lambda d, t: seen["rotate"].append((d, t))
+        )
+    finally:
+        del os.environ["MDREG_CATALOGUE_VERSION"]
     return path, r1, r2, rr, seen
 
 

@@ -5,6 +5,7 @@ reader (mdreg._core.NativeCatalogue) read the same arrays, which are the source 
 group that breaks the schema is refused by both."""
 
 import json
+import os
 import shutil
 
 import h5py
@@ -23,8 +24,12 @@ def imported(tmp_path_factory, data):
     assert len(pcds) == 3
     sources = make_sequence(tmp / "seq", pcds)
     cat = tmp / "c.h5"
+    # One file (schema version 2): /frames in the file itself; version 3 keeps them in a frames part
+    # (test_catalogue_parts).
+    env = {**os.environ, "MDREG_CATALOGUE_VERSION": "2"}
     for gap in ("1", "2"):
-        run([tool("mdreg-dataset"), "import-tum", "--catalogue", cat, "--root", tmp / "seq", "--pairs-gap", gap])
+        cmd = [tool("mdreg-dataset"), "import-tum", "--catalogue", cat, "--root", tmp / "seq", "--pairs-gap", gap]
+        run(cmd, env=env)
     return cat, sources
 
 

@@ -1,6 +1,9 @@
-// The HDF5 catalogue of scenes and ground-truthed samples (schema: dataset/SCHEMA.md).
-// Readers open it read-only; a writer works on a copy and renames it into place on Commit(), so
-// the previous catalogue survives a crash or kill mid-write.
+// The HDF5 catalogue of scenes and ground-truthed samples (schema: dataset/SCHEMA.md). Version 3: an
+// index file and part files in <index>.d, a scene or a batch of stored frames each (external links
+// of a naming rule, checked before they are followed); versions 1, 2: one file.
+// Readers open it read-only; a writer writes new files by temporary names and renames them into
+// place on Commit() (version 3: only the parts it changes, then the index, whose rename commits),
+// so the previous catalogue survives a crash or kill mid-write.
 #pragma once
 #include <Eigen/Core>
 #include <memory>
@@ -16,7 +19,11 @@
 namespace mdreg {
 
 inline constexpr const char* kCatalogueSchema = "mdreg.catalogue";
-inline constexpr int kCatalogueVersion = 2;        // written (an edited version-1 file is upgraded)
+// Version 3 (an index and part files, dataset/SCHEMA.md "Edits in O(edit)") is what new catalogues
+// are; version 2 (one file) is still read and edited as it is (`mdreg-dataset upgrade` converts it),
+// and MDREG_CATALOGUE_VERSION=2 creates one. An edited version-1 file becomes version 2.
+inline constexpr int kCatalogueVersion = 3;
+inline constexpr int kFileCatalogueVersion = 2;
 inline constexpr int kOldestCatalogueVersion = 1;  // still read: its samples are kind "rotation"
 
 // exact: synthesized or static B; estimated: residual measured by our ICP; mocap: residual from an
@@ -113,6 +120,8 @@ class Catalogue {
   // The frames the file stores: distinct rgb datasets (one linked from several places, as a shared
   // frame or a pair sample is, counts once).
   std::size_t StoredFrames() const;
+  // The bytes of the file, and of every part its index names (version 3).
+  std::uintmax_t StoredBytes() const;
   SampleRecord LoadSample(const std::string& scene, const std::string& name) const;
   SampleRecord LoadSample(const std::string& id) const;  // "scene/name"
 
@@ -129,13 +138,18 @@ inline constexpr double kDefaultLockTimeoutS = 600;
 // catalogue, links resolved) from construction until it is destroyed. Edits go to a copy
 // (.<name>.tmp-<pid>-<n>) that Commit() closes, checks, fsyncs and renames over the file a
 // symbolic link names (the link stays a link); an uncommitted or failed editor removes its copy
-// and leaves the catalogue as it was.
+// and leaves the catalogue as it was. Version 3: the copy is of the index, and each scene edited
+// or added (and the frames added) is a new part file under a new generation, renamed into place
+// before the index; orphan parts (named by no index) are removed when an editor opens.
 class CatalogueEditor {
  public:
   // Creates the catalogue if it does not exist. Waits up to lock_timeout_s for another writer.
   // Throws mdreg::Error if the directory is not writable, the file is read-only or not a
   // catalogue, or the lock is not free in time.
   explicit CatalogueEditor(const std::string& path, double lock_timeout_s = kDefaultLockTimeoutS);
+  // upgrade: a new version-3 index (the root attributes of the existing file kept) with no scenes,
+  // for UpgradeCatalogue to fill; Commit replaces the old file with it.
+  CatalogueEditor(const std::string& path, double lock_timeout_s, bool upgrade);
   ~CatalogueEditor();
   CatalogueEditor(const CatalogueEditor&) = delete;
   CatalogueEditor& operator=(const CatalogueEditor&) = delete;
@@ -161,5 +175,10 @@ class CatalogueEditor {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// `mdreg-dataset upgrade`: a catalogue of schema version 1 or 2 rewritten as version 3 (every scene
+// and sample, the same arrays; frames stored once stay stored once), under the lock, committed by
+// the rename of the new index over the old file. Returns the version now; `report` says what was done.
+int UpgradeCatalogue(const std::string& path, double lock_timeout_s, std::string* report);
 
 }  // namespace mdreg

@@ -1,0 +1,286 @@
+"""Schema version 3 (issue 25, item 1; dataset/SCHEMA.md "Edits in O(edit)"): a catalogue is an
+index file and part files in <index name>.d reached through external links. `mdreg-dataset upgrade`
+converts a version-2 file with every sample and array unchanged; an edit rewrites only the scene it
+touches; both readers (mdreg.Catalogue with h5py, the C++ reader through the CLI and _core) accept
+only links of the naming rule, checked before they are followed, and refuse while HDF5_EXT_PREFIX is
+set; mdreg-eval and a Dask batch read a version-3 catalogue as they read version 2.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import mdreg
+from conftest import REPO, run, tool
+from test_batch import assert_same_results
+
+V2 = {**os.environ, "MDREG_CATALOGUE_VERSION": "2"}
+
+
+def _ds(*args, env=None, check=True):
+    r = subprocess.run([str(tool("mdreg-dataset")), *map(str, args)], capture_output=True, text=True, env=env)
+    if check and r.returncode != 0:
+        pytest.fail(f"mdreg-dataset {' '.join(map(str, args))} exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    """A catalogue copied under the same file name (a version-3 index's links name <name>.d)."""
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src, dst / src.name)
+    if Path(f"{src}.d").is_dir():
+        shutil.copytree(f"{src}.d", dst / f"{src.name}.d")
+    return dst / src.name
+
+
+@pytest.fixture(scope="module")
+def v2(tmp_path_factory, data) -> Path:
+    """A version-2 catalogue of every kind: a synthesized scene with rotation and view samples, a
+    captured pair (pair and pair_rotation samples) and a TUM sequence at gaps 1 and 2 (frames stored
+    once, pair samples linked to them)."""
+    path = tmp_path_factory.mktemp("v2") / "cat.h5"
+    kinect, pcd = data / "kinect", data / "kinect" / "grabber_sequences" / "pcd"
+    milk = kinect / "milk_cartoon_all_small_clorox.pcd"
+    frames = sorted(pcd.glob("*.pcd"))
+    _ds(
+        "ingest", "--catalogue", path, "--scene", "milk", "--a", milk, "--synthesize-b", "kinect", "--seed", "1", env=V2
+    )
+    _ds("ingest", "--catalogue", path, "--scene", "grabber", "--a", frames[0], "--b", frames[1], env=V2)
+    _ds("rotate", "--catalogue", path, "--rotations", "0,30", "--quiet", env=V2)
+    _ds("view", "--catalogue", path, "--scene", "milk", "--pose", "10,-5,0,0,0,0.1", env=V2)
+    seq = path.parent / "seq"
+    env = {**V2, "PYTHONPATH": f"{REPO / 'python'}:{REPO / 'tests' / 'python'}"}
+    subprocess.run(
+        [sys.executable, str(REPO / "tests" / "python" / "tum_sequence.py"), str(seq), *map(str, frames[:3])],
+        check=True,
+        env=env,
+    )
+    _ds("import-tum", "--catalogue", path, "--root", seq, env=V2)
+    _ds("import-tum", "--catalogue", path, "--root", seq, "--pairs-gap", "2", env=V2)
+    return path
+
+
+@pytest.fixture(scope="module")
+def v3(v2, tmp_path_factory) -> Path:
+    path = _copy(v2, tmp_path_factory.mktemp("v3"))
+    r = _ds("upgrade", "--catalogue", path)
+    assert "schema version 2 -> 3" in r.stdout
+    return path
+
+
+def _same(a, b, where):
+    if isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), where
+    elif isinstance(a, float) and np.isnan(a):
+        assert isinstance(b, float) and np.isnan(b), where
+    else:
+        assert a == b, where
+
+
+def test_upgrade_keeps_every_scene_sample_and_array(v2, v3):
+    with mdreg.Catalogue(v2) as old, mdreg.Catalogue(v3) as new:
+        assert old.schema_version == 2 and new.schema_version == 3 and not Path(f"{v2}.d").exists()
+        assert old.catalogue_id == new.catalogue_id
+        assert old.attributes["created_utc"] == new.attributes["created_utc"]
+        assert old.scenes() == new.scenes() and len(old.scenes()) == 5
+        assert list(map(repr, old.samples())) == list(map(repr, new.samples())) and len(old) == len(new) == 9
+        for name in old.scenes():
+            a, b = old.load_scene(name), new.load_scene(name)
+            for field in ("b_origin", "gt", "is_static", "width", "height", "intrinsics", "meta"):
+                _same(getattr(a, field), getattr(b, field), f"{name}.{field}")
+            _same(a.T_b_from_a, b.T_b_from_a, name)
+            for frame in ("a", "b"):
+                _same(getattr(a, frame).xyz, getattr(b, frame).xyz, f"{name}.{frame}.xyz")
+                _same(getattr(a, frame).rgb, getattr(b, frame).rgb, f"{name}.{frame}.rgb")
+        for info in old.samples():
+            sa, sb = old.load_sample(info.id), new.load_sample(info.id)
+            for field in sa.__dataclass_fields__:
+                if field != "frame":
+                    _same(getattr(sa, field), getattr(sb, field), f"{info.id}.{field}")
+            _same(sa.xyz, sb.xyz, f"{info.id}.xyz")
+            _same(sa.rgb, sb.rgb, f"{info.id}.rgb")
+    # The C++ reader sees the same catalogue, and the frames stored once stay stored once.
+    a, b = _ds("info", "--catalogue", v2, "--json"), _ds("info", "--catalogue", v3, "--json")
+    import json
+
+    ja, jb = json.loads(a.stdout), json.loads(b.stdout)
+    assert ja["scenes"] == jb["scenes"]
+    frames = [_ds("info", "--catalogue", p).stdout.splitlines()[1] for p in (v2, v3)]
+    assert frames[0].split(", about")[0] == frames[1].split(", about")[0] and "12 frames stored" in frames[0], frames
+    _ds("verify", "--catalogue", v3, "--quiet")
+    assert "nothing to do" in _ds("upgrade", "--catalogue", v3).stdout
+
+
+def test_plain_h5py_reads_through_the_links_from_anywhere(v3, tmp_path):
+    """The layout keeps h5py.File("cat.h5") the way in: the links resolve beside the index and the
+    part, whatever the working directory."""
+    with h5py.File(v3, "r") as f:
+        assert int(f.attrs["schema_version"]) == 3
+        seq = f["scenes/seq_00000_00001"]
+        assert seq["A/xyz"].shape == seq["samples/pair/rgb"].shape[:2] + (3,)
+        assert np.array_equal(seq["B/rgb"][()], f["scenes/seq_00001_00002/A/rgb"][()])
+        assert np.array_equal(seq["samples/pair/xyz"][()], seq["B/xyz"][()], equal_nan=True)
+        assert len(f["scenes/milk/samples"]) == 3
+
+
+def test_an_edit_rewrites_only_its_scene(v3, tmp_path):
+    path = _copy(v3, tmp_path)
+    d = Path(f"{path}.d")
+    before = {p.name: p.stat().st_ino for p in d.iterdir()}
+    _ds("rotate", "--catalogue", path, "--scene", "grabber", "--rotations", "45", "--quiet")
+    after = {p.name: p.stat().st_ino for p in d.iterdir()}
+    new = sorted(set(after) - set(before))
+    assert len(new) == 1 and new[0].startswith("grabber.") and new[0].endswith(".h5"), new
+    assert all(after[n] == before[n] for n in before), "a part the edit did not touch was rewritten"
+    with mdreg.Catalogue(path) as cat:
+        assert "grabber/rot_+045.00" in cat.sample_ids() and len(cat) == 10
+    # The superseded part is an orphan now, removed by the next writer.
+    old = [n for n in before if n.startswith("grabber.")]
+    _ds("rotate", "--catalogue", path, "--scene", "milk", "--rotations", "45", "--quiet")
+    assert not any((d / n).exists() for n in old) and (d / new[0]).exists()
+    _ds("verify", "--catalogue", path, "--quiet")
+
+
+def _plant(path: Path, scene: str, filename: str, obj: str = "/"):
+    with h5py.File(path, "r+") as f:
+        del f[f"scenes/{scene}"]
+        f[f"scenes/{scene}"] = h5py.ExternalLink(filename, obj)
+
+
+def _part_of(path: Path, scene: str) -> str:
+    with h5py.File(path, "r") as f:
+        return f["scenes"].get(scene, getlink=True).filename
+
+
+def _refused_by_both(path: Path, fragment: str, env=None, read_scene=None):
+    """mdreg.Catalogue (opening, or reading `read_scene`) and the C++ reader (info) refuse it."""
+    with pytest.raises(mdreg.Error) as e:
+        with mdreg.Catalogue(path) as cat:
+            if read_scene:
+                cat.load_scene(read_scene)
+    assert fragment in str(e.value), str(e.value)
+    r = _ds("info", "--catalogue", path, env=env, check=False)
+    assert r.returncode == 1 and fragment in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize(
+    "plant, fragment",
+    [
+        ("absolute", "is an external link to the file '/"),
+        ("climbs", "is an external link to the file 'cat.h5.d/../"),
+        ("other_dir", "is an external link to the file 'elsewhere/"),
+        ("wrong_name", "is an external link to the file 'cat.h5.d/grabber.1.h5'"),
+        ("leading_zero", "is an external link to the file 'cat.h5.d/milk.01.h5'"),
+        ("object", "is an external link to the object '/samples'"),
+    ],
+)
+def test_index_links_outside_the_rule_are_refused(v3, tmp_path, plant, fragment):
+    path = _copy(v3, tmp_path / "c")
+    real = _part_of(path, "milk")  # cat.h5.d/milk.<generation>.h5
+    planted = tmp_path / "elsewhere"
+    planted.mkdir()
+    shutil.copy(path.parent / real, planted / Path(real).name)  # a valid scene, in the wrong place
+    name = Path(real).name
+    target = {
+        "absolute": (str(planted / name), "/"),
+        "climbs": (f"cat.h5.d/../elsewhere/{name}", "/"),
+        "other_dir": (f"elsewhere/{name}", "/"),
+        "wrong_name": ("cat.h5.d/grabber.1.h5", "/"),
+        "leading_zero": ("cat.h5.d/milk.01.h5", "/"),
+        "object": (real, "/samples"),
+    }[plant]
+    _plant(path, "milk", *target)
+    _refused_by_both(path, fragment)
+    _refused_by_both(path, "/scenes/milk")
+    _refused_by_both(path, "expected an external link to cat.h5.d/milk.<generation>.h5 : /")
+
+
+def test_a_part_that_is_missing_or_a_link_is_refused_when_read(v3, tmp_path):
+    path = _copy(v3, tmp_path / "c")
+    part = path.parent / _part_of(path, "milk")
+    hidden = tmp_path / "hidden.h5"
+    part.rename(hidden)
+    _refused_by_both(path, "which does not exist", read_scene="milk")
+    part.symlink_to(hidden)
+    _refused_by_both(path, "which is not a regular file", read_scene="milk")
+
+
+def test_a_scene_parts_frame_link_outside_the_rule_is_refused(v3, tmp_path):
+    path = _copy(v3, tmp_path / "c")
+    part = path.parent / _part_of(path, "seq_00000_00001")
+    with h5py.File(part, "r+") as f:
+        link = f.get("A", getlink=True)
+        assert isinstance(link, h5py.ExternalLink) and link.filename.startswith("frames.")
+        del f["A"]
+        f["A"] = h5py.ExternalLink(str(part.parent / link.filename), link.path)  # absolute: refused
+    _refused_by_both(path, "/A: is an external link to the file '/", read_scene="seq_00000_00001")
+    with h5py.File(part, "r+") as f:
+        del f["A"]
+        f["A"] = h5py.ExternalLink(link.filename, "/../x")
+    _refused_by_both(path, "/A: is an external link to the object '/../x'", read_scene="seq_00000_00001")
+
+
+def test_a_bad_frame_in_a_frames_part_is_refused_when_read(v3, tmp_path):
+    path = _copy(v3, tmp_path / "c")
+    with h5py.File(path, "r") as f:
+        link = f["frames"].get(sorted(f["frames"])[0], getlink=True)
+    with h5py.File(path.parent / link.filename, "r+", libver=("earliest", "v110")) as f:
+        f[link.path].attrs["width"] = np.int64(2)
+    _refused_by_both(path, f"{link.path}/rgb", read_scene="seq_00000_00001")
+    _refused_by_both(path, "has shape (480, 640, 3)", read_scene="seq_00000_00001")
+
+
+def test_hdf5_ext_prefix_is_refused(v3, tmp_path, monkeypatch):
+    """HDF5 looks in HDF5_EXT_PREFIX first: a part planted there would be read instead of ours."""
+    planted = tmp_path / "planted"
+    shutil.copytree(Path(f"{v3}.d"), planted / f"{v3.name}.d")
+    env = {**os.environ, "HDF5_EXT_PREFIX": str(planted)}
+    monkeypatch.setenv("HDF5_EXT_PREFIX", str(planted))
+    _refused_by_both(v3, "HDF5_EXT_PREFIX is set", env=env)
+    r = _ds("rotate", "--catalogue", v3, "--scene", "milk", "--rotations", "5", env=env, check=False)
+    assert r.returncode == 1 and "HDF5_EXT_PREFIX is set" in r.stderr
+
+
+def test_a_symlinked_catalogue_is_edited_at_its_target(v3, tmp_path):
+    path = _copy(v3, tmp_path / "real")
+    link = tmp_path / "link.h5"
+    link.symlink_to(path)
+    _ds("rotate", "--catalogue", link, "--scene", "milk", "--rotations", "7", "--quiet")
+    assert link.is_symlink() and not Path(f"{link}.d").exists()
+    with mdreg.Catalogue(link) as cat:
+        assert "milk/rot_+007.00" in cat.sample_ids()
+
+
+def test_mdreg_eval_and_a_dask_batch_read_version_3_as_version_2(catalogue, eval_results, tmp_path):
+    """The session catalogue (version 2) upgraded: mdreg-eval's rows and a 2-worker batch's equal
+    mdreg-eval's on the version-2 file."""
+    path = _copy(catalogue, tmp_path / "v3")
+    _ds("upgrade", "--catalogue", path)
+    out = tmp_path / "eval"
+    run([tool("mdreg-eval"), "--catalogue", path, "--out", out, "--threads", "2", "--quiet"])
+    assert_same_results(mdreg.Results(out), mdreg.Results(eval_results))
+    batch = tmp_path / "batch"
+    run(
+        [
+            sys.executable,
+            "-m",
+            "mdreg",
+            "batch",
+            path,
+            "--out",
+            batch,
+            "--workers",
+            "2",
+            "--threads",
+            "1",
+            "--no-progress",
+        ],
+        env={**os.environ, "PYTHONPATH": str(REPO / "python")},
+    )
+    assert_same_results(mdreg.Results(batch, catalogue=path), mdreg.Results(eval_results))
