@@ -412,13 +412,20 @@ int CheckSchema(const H5::H5File& file, const std::string& path, const std::stri
 struct PartsReader {
   std::string shown;  // the catalogue as named, for messages
   PartsLayout layout;
-  mutable std::recursive_mutex mutex;  // a scene part's check opens its frames parts
-  mutable std::set<std::string> checked;
+  mutable std::recursive_mutex mutex;     // a scene part's check opens its frames parts
+  mutable std::set<std::string> checked;  // scene parts, and frames parts' frames as "<part>/<key>"
+  // Frames parts stay open while the reader lives (there are few), so that following a scene's
+  // links to them does not open and read a file of thousands of frames again each time.
+  mutable std::map<std::string, H5::H5File> frames_open;
 
   PartsReader(std::string s, const std::string& index) : shown(std::move(s)), layout(LayoutFor(index)) {}
 
-  H5::H5File Open(const std::string& part, bool frames) const {
+  // frames: `key` is the frame checked (empty: all).
+  H5::H5File Open(const std::string& part, bool frames, const std::string& key = "") const {
     const std::string file = layout.PathOf(part);
+    std::lock_guard<std::recursive_mutex> lock(mutex);
+    const std::string id = frames ? part + "/" + key : part;
+    if (frames && frames_open.count(part) && checked.count(id)) return frames_open.at(part);
     H5::H5File f;
     try {
       f.openFile(file, H5F_ACC_RDONLY);
@@ -426,15 +433,16 @@ struct PartsReader {
       throw Error(file + ": cannot be opened as HDF5 (truncated or corrupt); expected a part of the catalogue " +
                   shown + " (dataset/SCHEMA.md)");
     }
-    std::lock_guard<std::recursive_mutex> lock(mutex);
-    if (!checked.count(part)) {
+    if (!checked.count(id)) {
       if (frames) {
-        ValidateFramesPart(f.getId(), file);
+        ValidateFramesPart(f.getId(), file, key);
       } else {
-        ValidateScenePart(f.getId(), file, layout, [this](const std::string& p) { Open(p, true); });
+        ValidateScenePart(f.getId(), file, layout,
+                          [this](const std::string& p, const std::string& k) { Open(p, true, k); });
       }
-      checked.insert(part);
+      checked.insert(id);
     }
+    if (frames) frames_open.emplace(part, f);
     return f;
   }
   // The part an index link names (/scenes/<name> or /frames/<name>), checked.
@@ -921,7 +929,7 @@ struct CatalogueEditor::Impl {
       w = new_frames[key].first, h = new_frames[key].second;
     } else if (HasChild(root, kFramesGroup) && HasChild(root.openGroup(kFramesGroup), key)) {
       part = parts->PartOf(File(), true, key);
-      const H5::Group g = parts->Open(part, true).openGroup(key);
+      const H5::Group g = parts->Open(part, true, key).openGroup(key);
       w = static_cast<long long>(GetAttrDouble(g, "width"));
       h = static_cast<long long>(GetAttrDouble(g, "height"));
     } else {
@@ -1157,7 +1165,7 @@ bool CatalogueEditor::HasFrame(const std::string& key, int* width, int* height) 
       return true;
     }
     H5::Group g = impl_->Parts()
-                      ? impl_->parts->Open(impl_->parts->PartOf(impl_->File(), true, key), true).openGroup(key)
+                      ? impl_->parts->Open(impl_->parts->PartOf(impl_->File(), true, key), true, key).openGroup(key)
                       : root.openGroup(kFramesGroup).openGroup(key);
     if (width) *width = static_cast<int>(GetAttrDouble(g, "width"));
     if (height) *height = static_cast<int>(GetAttrDouble(g, "height"));
@@ -1289,7 +1297,7 @@ void CatalogueEditor::Commit() {
           {
             H5::H5File check(part.tmp, H5F_ACC_RDONLY);
             ValidateScenePart(check.getId(), part.tmp, m.parts->layout,
-                              [&](const std::string& p) { m.parts->Open(p, true); });
+                              [&](const std::string& p, const std::string& k) { m.parts->Open(p, true, k); });
           }
           part.Install();
           m.installed.push_back(part.target);

@@ -161,8 +161,9 @@ struct Checker {
   std::string path;
   const Json& table = CatalogueSchemaTable();
   FileRole role = FileRole::kWhole;
-  const PartsLayout* layout = nullptr;                        // kIndex, kScenePart
-  std::function<void(const std::string&)> check_frames_part;  // kScenePart
+  const PartsLayout* layout = nullptr;                                            // kIndex, kScenePart
+  std::function<void(const std::string&, const std::string&)> check_frames_part;  // kScenePart: part, key
+  std::string only_key;                                                           // kFramesPart: one frame
 
   [[noreturn]] void Fail(const std::string& object, const std::string& problem, const std::string& expected) const {
     throw Error(path + ": " + Printable(object) + ": " + problem + "; expected " + expected);
@@ -547,17 +548,22 @@ struct Checker {
     }
     if (!plain) Fail("/" + n, "is an external link to the object '" + Printable(value.object) + "'", form);
     CheckPartFile(path, "/" + n, *layout, value.file);
-    check_frames_part(value.file);
+    check_frames_part(value.file, key.substr(1));
     return true;
   }
 
   // Every link in the file is a hard link, and every dataset keeps its data in this file: checked
   // before any group or dataset is opened by name, so nothing outside the file is ever read,
   // written through or loaded.
-  void SelfContained(hid_t root) const {
+  // under: only the links below that child of root (itself a hard link to a group).
+  void SelfContained(hid_t root, const std::string& under = "") const {
     std::vector<LinkEntry> links;
-    if (H5Lvisit(root, H5_INDEX_NAME, H5_ITER_INC, CollectLink, &links) < 0)
-      Fail("/", "cannot be walked", "an HDF5 group tree");
+    if (under.empty()
+            ? H5Lvisit(root, H5_INDEX_NAME, H5_ITER_INC, CollectLink, &links) < 0
+            : H5Lvisit_by_name(root, under.c_str(), H5_INDEX_NAME, H5_ITER_INC, CollectLink, &links, H5P_DEFAULT) < 0)
+      Fail("/" + under, "cannot be walked", "an HDF5 group tree");
+    if (!under.empty())
+      for (LinkEntry& link : links) link.name = under + "/" + link.name;
     for (const LinkEntry& link : links) {
       const std::string object = "/" + link.name;
       if (link.type == H5L_TYPE_SOFT)
@@ -742,11 +748,30 @@ struct Checker {
   }
 
   // A version-3 part: a scene (its root group is the scene) or frames (each child a frame group).
+  // A frames part may hold thousands of frames: with only_key, the one frame a scene links is
+  // checked (its group a hard link of the root, everything below it), not the others.
   void RunPart(hid_t file) const {
     SetVlenSize(file);
     Id root(H5Gopen2(file, "/", H5P_DEFAULT));
     if (!root.ok()) Fail("/", "cannot be opened", "an HDF5 root group");
     RootAttributes(root.id);
+    if (role == FileRole::kFramesPart && !only_key.empty()) {
+      const std::string where = "/" + only_key;
+      H5L_info_t info;
+      if (H5Lexists(root.id, only_key.c_str(), H5P_DEFAULT) <= 0 ||
+          H5Lget_info(root.id, only_key.c_str(), &info, H5P_DEFAULT) < 0)
+        Fail(where, "missing", "the frame group a scene links to");
+      if (info.type != H5L_TYPE_HARD) Fail(where, "is not a hard link", kOwnObjects);
+      if (ObjType(root.id, only_key) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
+      SelfContained(root.id, only_key);
+      const Json& spec = table["frame"];
+      Id frame(H5Gopen2(root.id, only_key.c_str(), H5P_DEFAULT));
+      const Json v = Attrs(frame.id, where, spec);
+      const long long w = v["width"], h = v["height"];
+      FrameSize(where, w, h);
+      Datasets(frame.id, where, spec, h, w);
+      return;
+    }
     SelfContained(root.id);
     if (role == FileRole::kScenePart) {
       Scene(root.id, "", kPartsVersion);
@@ -786,7 +811,7 @@ void ValidateCatalogue(hid_t file, const std::string& path, const PartsLayout* l
 }
 
 void ValidateScenePart(hid_t file, const std::string& path, const PartsLayout& layout,
-                       const std::function<void(const std::string&)>& check_frames_part) {
+                       const std::function<void(const std::string&, const std::string&)>& check_frames_part) {
   DisableHdf5Plugins();
   Checker c;
   c.path = path;
@@ -796,11 +821,12 @@ void ValidateScenePart(hid_t file, const std::string& path, const PartsLayout& l
   c.RunPart(file);
 }
 
-void ValidateFramesPart(hid_t file, const std::string& path) {
+void ValidateFramesPart(hid_t file, const std::string& path, const std::string& key) {
   DisableHdf5Plugins();
   Checker c;
   c.path = path;
   c.role = FileRole::kFramesPart;
+  c.only_key = key;
   c.RunPart(file);
 }
 

@@ -59,12 +59,14 @@ void RefuseExtPrefix(const std::string& path);
 
 // A version-3 scene part (its root group is the scene; SCHEMA.md). Its A and B may be external
 // links `frames.<generation>.h5` : `/<key>` to a frames part of the layout (a pair sample's rgb and
-// xyz: `/<key>/rgb`, `/<key>/xyz`), each checked and its part handed to check_frames_part (which
-// validates it, e.g. once per reader) before the link is followed.
-void ValidateScenePart(hid_t file, const std::string& path, const PartsLayout& layout,
-                       const std::function<void(const std::string& frames_part)>& check_frames_part);
-// A version-3 frames part: every child of its root a frame group (hard links only).
-void ValidateFramesPart(hid_t file, const std::string& path);
+// xyz: `/<key>/rgb`, `/<key>/xyz`), each checked and its part and key handed to check_frames_part
+// (which validates that frame, e.g. once per reader) before the link is followed.
+void ValidateScenePart(
+    hid_t file, const std::string& path, const PartsLayout& layout,
+    const std::function<void(const std::string& frames_part, const std::string& key)>& check_frames_part);
+// A version-3 frames part: every child of its root a frame group (hard links only); with `key`,
+// only that frame (a frames part of an import holds thousands; a scene needs two).
+void ValidateFramesPart(hid_t file, const std::string& path, const std::string& key = "");
 
 // Throws mdreg::Error "<path>: <object>: <problem>; expected <form>" at the first violation: also
 // any link other than a hard link, virtual or external storage, a filter not in the table, chunks

@@ -29,6 +29,7 @@ import json
 import os
 import re
 import stat
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterator, List, Optional
 
@@ -495,15 +496,17 @@ class Catalogue:
                     f"{where}: holds {aid.get_storage_size()} bytes; expected at most {limit} bytes (dataset/SCHEMA.md)"
                 )
 
-    def _check_self_contained(self) -> None:
+    def _check_self_contained(self, under: bytes = b"") -> None:
         """Every link is a hard link with a UTF-8 name and every dataset keeps its data in this file,
         in built-in filters and chunks no smaller than the table's minimum: checked before any group or
-        dataset is opened by name (the C++ reader's SelfContained, in the same order)."""
+        dataset is opened by name (the C++ reader's SelfContained, in the same order). ``under``: only
+        the links below that child of the root."""
         own = "only groups and datasets of the catalogue file itself (hard links, dataset/SCHEMA.md)"
         root = h5py.h5g.open(self._file.id, b"/")
         links: List[tuple] = []
-        root.links.visit(
-            lambda name, info: links.append((name, info.type)),
+        start = h5py.h5g.open(root, under) if under else root
+        start.links.visit(
+            lambda name, info: links.append((under + b"/" + name if under else name, info.type)),
             idx_type=h5py.h5.INDEX_NAME,
             order=h5py.h5.ITER_INC,
             info=True,
@@ -592,7 +595,7 @@ class Catalogue:
         if key is None or not key.startswith("/") or not _plain(key[1:]):
             self._fail(f"{where}: is an external link to the object '{_shown(obj)}'; expected {form}")
         self._part_file(where, ftext)
-        self._validated_part(ftext, frames=True)
+        self._validated_part(ftext, frames=True, key=key[1:])
         return True
 
     def _frame_link(self, group: h5py.Group, name: str, h: int, w: int) -> bool:
@@ -616,9 +619,11 @@ class Catalogue:
             self._fail(f"{where}: names a {size[0]} x {size[1]} frame; expected the scene's {w} x {h}")
         return True
 
-    def _validated_part(self, part: str, frames: bool) -> None:
-        """Checks a part (a scene, or frames) once: the checks of a catalogue, on its root."""
-        if part in self._checked:
+    def _validated_part(self, part: str, frames: bool, key: str = "") -> None:
+        """Checks a part (a scene, or frames) once: the checks of a catalogue, on its root. A frames
+        part (thousands of frames) is checked one frame at a time: ``key``, the one a scene links."""
+        checked = f"{part}/{key}" if frames else part
+        if checked in self._checked:
             return
         path = os.path.join(self._parts_dir, part)
         saved = (self._file, self._raw, self._role, self._where)
@@ -635,6 +640,15 @@ class Catalogue:
             try:
                 table = schema_table()
                 self._check_root_attributes()
+                if frames and key:
+                    link = f.get(key, getlink=True)
+                    if not isinstance(link, h5py.HardLink) or not isinstance(f.get(key), h5py.Group):
+                        self._fail(f"/{_shown(key)}: is not a frame group of this file; expected a frame group")
+                    self._check_self_contained(_b(key))
+                    v = self._check_attrs(f[key], table["frame"])
+                    self._check_size(f[key], v["width"], v["height"], table)
+                    self._check_datasets(f[key], table["frame"], v["height"], v["width"])
+                    return
                 self._check_self_contained()
                 if frames:
                     for frame in f.values():
@@ -648,7 +662,8 @@ class Catalogue:
             finally:
                 f.close()
                 self._file, self._raw, self._role, self._where = saved
-        self._checked.add(part)
+                if not sys.exc_info()[0]:
+                    self._checked.add(checked)
 
     def _part(self, name: str) -> h5py.Group:
         """The root group (the scene) of the part the index's /scenes/<name> names: the link checked,

@@ -44,4 +44,13 @@ inline std::string TempDir(const std::string& tag) {
   return dir.string();
 }
 
+// While one lives, new catalogues are one file (schema version 2, MDREG_CATALOGUE_VERSION=2), for
+// tests that copy, rename or compare catalogues as files (a version-3 index names <its name>.d).
+struct OneFileCatalogues {
+  OneFileCatalogues() { ::setenv("MDREG_CATALOGUE_VERSION", "2", 1); }
+  ~OneFileCatalogues() { ::unsetenv("MDREG_CATALOGUE_VERSION"); }
+  OneFileCatalogues(const OneFileCatalogues&) = delete;
+  OneFileCatalogues& operator=(const OneFileCatalogues&) = delete;
+};
+
 }  // namespace mdreg::test

@@ -67,14 +67,14 @@ TEST(Catalogue, PairSampleIsTheCapturedBStoredOnce) {
   }
   ASSERT_EQ(Catalogue::Open(path).Samples("pair12").at(0).kind, SampleKind::kPairRotation)
       << "a rotated B of a moving scene is not in-plane, whatever kind its writer gave it";
-  const auto bytes_before = fs::file_size(path);
+  const auto bytes_before = Catalogue::Open(path).StoredBytes();  // version 3: index and parts
   ASSERT_GT(bytes_before, 2'000'000u);  // so that a copy of B (about 2.5 MB compressed) would show
 
   EXPECT_THROW(PairSamples(path, {"milk"}, {}), Error);  // a synthesized B is no observation
   const PairSamplesResult r = PairSamples(path, {}, {});
   EXPECT_EQ(r.written, std::vector<std::string>{"pair12/pair"});
   EXPECT_EQ(r.skipped.size(), 1u);
-  EXPECT_LT(fs::file_size(path) - bytes_before, 200'000u) << "B's pixels were stored a second time";
+  EXPECT_LT(Catalogue::Open(path).StoredBytes() - bytes_before, 200'000u) << "B's pixels were stored a second time";
 
   const Catalogue cat = Catalogue::Open(path);
   const std::vector<SampleInfo> infos = cat.Samples("pair12");

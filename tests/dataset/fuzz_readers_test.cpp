@@ -300,6 +300,9 @@ void WriteBaseCatalogue(const std::string& base) {
   sample.T_sample_from_a = RotationAboutOpticalAxis(10);
   sample.H_sample_from_a = HomographyFromRotation(scene.a.intrinsics, 10);
   sample.frame = RotateFrame(scene.b, 10, &sample.image_mask);
+  // One file (schema version 2): the fuzz mutates and copies it as a file. Version 3's links are
+  // tested in tests/python/test_catalogue_parts.py and tests/dataset/dataset_writers_test.sh.
+  const test::OneFileCatalogues one_file;
   CatalogueEditor editor(base);
   editor.AddScene(scene);
   editor.AddSample(sample);

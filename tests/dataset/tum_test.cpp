@@ -304,7 +304,7 @@ std::uintmax_t UnsharedBytes(const std::string& from, const std::string& to) {
     e.AddPairSample(name);
   }
   e.Commit();
-  return fs::file_size(to);
+  return Catalogue::Open(to).StoredBytes();
 }
 
 TEST(TumImport, GapOneStoresEachFrameOnce) {
@@ -320,7 +320,7 @@ TEST(TumImport, GapOneStoresEachFrameOnce) {
   EXPECT_EQ(Catalogue::Open(o.catalogue).StoredFrames(), frames);
   // Before: two frames a pair. Now one frame a pair (plus one): the file is 8/14 of that, plus
   // what every scene has besides its frames.
-  const std::uintmax_t shared = fs::file_size(o.catalogue);
+  const std::uintmax_t shared = Catalogue::Open(o.catalogue).StoredBytes();
   const std::uintmax_t unshared = UnsharedBytes(o.catalogue, cleanup.dir + "/unshared.h5");
   EXPECT_EQ(Catalogue::Open(cleanup.dir + "/unshared.h5").StoredFrames(), 2 * pairs);
   EXPECT_LT(shared, 0.62 * unshared) << shared << " bytes shared, " << unshared << " unshared";
@@ -342,7 +342,7 @@ TEST(TumImport, AnotherGapReusesTheStoredFrames) {
   o.catalogue = cleanup.dir + "/c.h5";
   o.root = root;
   ImportTum(o);
-  const std::uintmax_t one_gap = fs::file_size(o.catalogue);
+  const std::uintmax_t one_gap = Catalogue::Open(o.catalogue).StoredBytes();
   const std::size_t frames = UsableFrames().size();
   o.pairs_gap = 3;
   const TumImportResult r = ImportTum(o);
@@ -351,7 +351,7 @@ TEST(TumImport, AnotherGapReusesTheStoredFrames) {
   Catalogue c = Catalogue::Open(o.catalogue);
   EXPECT_EQ(c.StoredFrames(), frames);
   // The new scenes cost their own small datasets, not a frame (one frame is one_gap / frames).
-  EXPECT_LT(fs::file_size(o.catalogue) - one_gap, one_gap / frames) << "bytes added by the second gap";
+  EXPECT_LT(Catalogue::Open(o.catalogue).StoredBytes() - one_gap, one_gap / frames) << "bytes added by the second gap";
   // Another depth factor makes other points: new frames, and the old ones read as before.
   o.pairs_gap = 1;
   o.depth_factor = 4000;
@@ -626,6 +626,7 @@ TEST_F(TumBadInput, GroundTruthBeyondItsBoundIsRefused) {
 // metadata (the command line the library is given is the one the tool records), with progress per
 // pair.
 TEST(TumCli, LibraryWritesWhatTheCommandLineWrites) {
+  const test::OneFileCatalogues one_file;  // copied and renamed as files
   const std::string root = MakeSequence("tum-same");
   const RemoveAtEnd cleanup{fs::path(root).parent_path().string()};
   const std::string cat = cleanup.dir + "/c.h5", cli = cleanup.dir + "/cli.h5", empty = cleanup.dir + "/empty.h5";

@@ -34,6 +34,7 @@ std::string ReadBytes(const std::string& path) {
 class ViewCommand : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
+    ::setenv("MDREG_CATALOGUE_VERSION", "2", 1);  // one file: the tests copy it under other names
     dir_ = new std::string(test::TempDir("view-command"));
     IngestOptions synth;
     synth.synthesize_b = SynthesizeB::kKinect;
@@ -44,6 +45,7 @@ class ViewCommand : public ::testing::Test {
     Ingest(Base(), {{"grabber", test::GrabberPcd(1), test::GrabberPcd(2), ""}}, captured);
   }
   static void TearDownTestSuite() {
+    ::unsetenv("MDREG_CATALOGUE_VERSION");
     fs::remove_all(*dir_);
     delete dir_;
   }

@@ -472,6 +472,7 @@ void DowngradeToVersion1(const std::string& path) {
 }
 
 TEST(View, CatalogueVersion2RoundTripsAndVersion1StillReads) {
+  const test::OneFileCatalogues one_file;  // a version-2 file, opened and changed with HDF5 below
   const std::string dir = test::TempDir("view-cat");
   const std::string path = dir + "/c.h5";
   const SceneRecord scene = SynthesizedScene("plane", TiltedPlane(), 3);

@@ -228,8 +228,10 @@ def test_a_scene_parts_frame_link_outside_the_rule_is_refused(v3, tmp_path):
 
 def test_a_bad_frame_in_a_frames_part_is_refused_when_read(v3, tmp_path):
     path = _copy(v3, tmp_path / "c")
+    """A frames part is checked a frame at a time, the frames a scene links when it is first read."""
     with h5py.File(path, "r") as f:
-        link = f["frames"].get(sorted(f["frames"])[0], getlink=True)
+        key = f["scenes/seq_00000_00001"].get("A", getlink=True).path[1:]  # the scene's A
+        link = f["frames"].get(key, getlink=True)
     with h5py.File(path.parent / link.filename, "r+", libver=("earliest", "v110")) as f:
         f[link.path].attrs["width"] = np.int64(2)
     _refused_by_both(path, f"{link.path}/rgb", read_scene="seq_00000_00001")

@@ -79,6 +79,8 @@ measure add_sample "$DS" rotate --catalogue "$CAT" --scene "$first" --rotations 
 "$DS" import-tum --catalogue "$SMALL" --root "$SEQ" --intrinsics fr1 --pairs-gap 1 --max-pairs 1 --scene-prefix scale >>"$LOG" 2>&1
 measure own_work "$DS" rotate --catalogue "$SMALL" --scene "$first" --rotations 10 --quiet
 rm -rf "$OUT/batch"
+# The working tree's package (its _core built in place), not an older one installed in the venv.
+export PYTHONPATH=$ROOT/python${PYTHONPATH:+:$PYTHONPATH}
 measure batch "$PY" -m mdreg batch "$CAT" --out "$OUT/batch" --workers 2 --threads 1 --kind pair --limit "$BATCH" \
   --no-progress
 rows=$(find "$OUT/batch/parts" -name '*.json' | wc -l)
