@@ -18,11 +18,13 @@ BIN=$BUILD/bin
 mkdir -p "$OUT"
 CAT=$OUT/catalogue.h5
 if [ ! -f "$CAT" ]; then
+  # A catalogue an interrupted run left half-built: removed with its parts directory (<id>.parts).
+  if [ -f "$CAT.new" ]; then "$BIN/mdreg-dataset" remove --catalogue "$CAT.new"; fi
   "$BIN/mdreg-dataset" synth --out "$OUT/synth" --seed 1 --depth-range 0.8:3
   "$BIN/mdreg-dataset" ingest --catalogue "$CAT.new" --scene synth --a "$OUT/synth/A.pcd" --b "$OUT/synth/B.pcd" \
     --meta "$OUT/synth/meta.json"
   "$BIN/mdreg-dataset" rotate --catalogue "$CAT.new" --max-rotation 60 --rotation-res 5
-  mv "$CAT.new" "$CAT"
+  mv "$CAT.new" "$CAT" # the parts directory is named by the catalogue's id, not its file name
 fi
 "$BIN/mdreg-dataset" verify --catalogue "$CAT"
 step_done "catalogue"

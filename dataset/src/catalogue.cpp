@@ -195,7 +195,16 @@ std::string ReadTextDataset(const H5::Group& g, const std::string& name) {
   std::string text;
   H5::StrType type = d.getStrType();
   if (type.isVariableStr()) {
-    d.read(text, VarString());
+    // The C call, with a small conversion buffer: HDF5 callocs its default 1 MiB for each read of a
+    // variable-length string, a quarter of `info`'s time on 3000 summaries.
+    char* value = nullptr;
+    const H5::StrType mem = VarString();
+    H5::DSetMemXferPropList xfer;
+    if (H5Pset_buffer(xfer.getId(), 4096, nullptr, nullptr) < 0 ||
+        H5Dread(d.getId(), mem.getId(), H5S_ALL, H5S_ALL, xfer.getId(), &value) < 0)
+      throw Error("cannot read the string dataset " + name);
+    if (value) text = value;
+    H5free_memory(value);
     return text;
   }
   std::vector<char> buf(type.getSize() + 1, 0);
@@ -355,15 +364,31 @@ SampleKind ReadKind(const H5::Group& sg, int version, bool scene_static, const s
 // or copying a JSON value recurses, and a million nested arrays overflowed the stack.
 Json ParseMetaJson(const std::string& text, const std::string& where) {
   const int max_depth = CatalogueSchemaTable()["max_json_depth"].get<int>();
-  // nlohmann passes the depth outside the value being started: the outermost [] or {} is 0.
-  try {
-    return Json::parse(text, [&](int depth, Json::parse_event_t, Json&) {
-      if (depth >= max_depth)
+  // The nesting is measured by one pass over the text before it is parsed (brackets outside
+  // strings; nlohmann has no depth limit but a per-token callback, which took half of `info`'s
+  // time on 3000 scene summaries). Exact for JSON; text that is no JSON fails the parse anyway.
+  int depth = 0;
+  bool in_string = false;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (in_string) {
+      if (c == '\\')
+        ++i;
+      else if (c == '"')
+        in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > max_depth)
         throw Error(Printable(where) + ": JSON nested deeper than " + std::to_string(max_depth) +
                     " levels; expected provenance "
                     "(dataset/SCHEMA.md meta_json)");
-      return true;
-    });
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  try {
+    return Json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {  // it quotes the bytes it read: shown as \xNN
     throw Error(Printable(where) + ": is not JSON (" + Printable(e.what()) + ")");
   }
@@ -396,12 +421,15 @@ int FileVersion(const H5::H5File& file) {
 
 // The whole structure against the schema table (catalogue_validate.cpp), before any data is read:
 // all of a version-1 or -2 file; a version-3 index and its links, `index` being the index file
-// (links resolved) whose <name>.d holds the parts. Returns the file's schema version.
-int CheckSchema(const H5::H5File& file, const std::string& path, const std::string& index) {
-  const PartsLayout layout = LayoutFor(index);
-  ValidateCatalogue(file.getId(), path, &layout);
+// (links resolved) beside which <catalogue_id>.parts holds the parts. Returns the file's schema
+// version; a version-3 index's layout in *layout.
+int CheckSchema(const H5::H5File& file, const std::string& path, const std::string& index,
+                PartsLayout* layout = nullptr) {
+  PartsLayout own = LayoutFor(index);
+  ValidateCatalogue(file.getId(), path, &own);
   const int version = FileVersion(file);
   if (version >= kPartsVersion) RefuseExtPrefix(path);
+  if (layout) *layout = own;
   return version;
 }
 
@@ -418,7 +446,7 @@ struct PartsReader {
   // links to them does not open and read a file of thousands of frames again each time.
   mutable std::map<std::string, H5::H5File> frames_open;
 
-  PartsReader(std::string s, const std::string& index) : shown(std::move(s)), layout(LayoutFor(index)) {}
+  PartsReader(std::string s, PartsLayout l) : shown(std::move(s)), layout(std::move(l)) {}
 
   // frames: `key` is the frame checked (empty: all).
   H5::H5File Open(const std::string& part, bool frames, const std::string& key = "") const {
@@ -482,8 +510,7 @@ struct SceneSource {
 
 SceneFrames FramesFor(bool with_frames) { return with_frames ? SceneFrames::kBoth : SceneFrames::kNone; }
 
-SceneRecord ReadScene(const SceneSource& src, const std::string& name, SceneFrames frames) {
-  H5::Group g = src.Scene(name);
+SceneRecord ReadSceneGroup(const H5::Group& g, const std::string& name, SceneFrames frames) {
   SceneRecord s;
   s.name = name;
   const Intrinsics k = ReadIntrinsics(g);
@@ -502,40 +529,54 @@ SceneRecord ReadScene(const SceneSource& src, const std::string& name, SceneFram
   return s;
 }
 
+SceneRecord ReadScene(const SceneSource& src, const std::string& name, SceneFrames frames) {
+  return ReadSceneGroup(src.Scene(name), name, frames);
+}
+
+// What SampleInfo and SampleRecord share: the sample's names, angles, ground truth and kind.
+template <class Sample>
+void ReadSampleIdentity(const H5::Group& sg, const std::string& scene, const std::string& name, int version,
+                        bool scene_static, Sample* s) {
+  s->scene = scene;
+  s->name = name;
+  s->rotation_deg = GetAttrDouble(sg, "rotation_deg");
+  s->reference_angle_deg = GetAttrDouble(sg, "reference_angle_deg");
+  s->gt = ParseGt(GetAttrString(sg, "gt"), "sample " + scene + "/" + name);
+  s->kind = ReadKind(sg, version, scene_static, "sample " + scene + "/" + name);
+}
+
+// A scene group's samples: rotation samples by angle, then view and pair samples by name.
+std::vector<SampleInfo> ReadSceneSamples(const H5::Group& g, const std::string& scene, int version) {
+  std::vector<SampleInfo> here;
+  if (!HasChild(g, "samples")) return here;
+  H5::Group samples = g.openGroup("samples");
+  const bool scene_static = GetAttrDouble(g, "static") != 0;
+  for (const std::string& name : Children(samples)) {
+    H5::Group sg = samples.openGroup(name);
+    SampleInfo info;
+    ReadSampleIdentity(sg, scene, name, version, scene_static, &info);
+    if (HasAttr(sg, "overlap")) info.overlap = GetAttrDouble(sg, "overlap");
+    here.push_back(info);
+  }
+  auto rank = [](SampleKind k) {
+    return k == SampleKind::kRotation || k == SampleKind::kPairRotation ? 0 : k == SampleKind::kView ? 1 : 2;
+  };
+  std::sort(here.begin(), here.end(), [&](const SampleInfo& a, const SampleInfo& b) {
+    if (rank(a.kind) != rank(b.kind)) return rank(a.kind) < rank(b.kind);
+    if (rank(a.kind) == 0 && a.rotation_deg != b.rotation_deg) return a.rotation_deg < b.rotation_deg;
+    return a.name < b.name;
+  });
+  return here;
+}
+
 std::vector<SampleInfo> ListSamples(const SceneSource& src, const std::string& only) {
   std::vector<SampleInfo> out;
-  const int version = src.version;
   H5::Group scenes = src.Scenes();
   // One scene's samples without listing every scene (verify asks for each scene in turn).
   const std::vector<std::string> names =
       only.empty() ? Children(scenes) : std::vector<std::string>(HasChild(scenes, only) ? 1 : 0, only);
   for (const std::string& scene : names) {
-    H5::Group g = src.Scene(scene);
-    if (!HasChild(g, "samples")) continue;
-    H5::Group samples = g.openGroup("samples");
-    const bool scene_static = GetAttrDouble(g, "static") != 0;
-    std::vector<SampleInfo> here;
-    for (const std::string& name : Children(samples)) {
-      H5::Group sg = samples.openGroup(name);
-      SampleInfo info;
-      info.scene = scene;
-      info.name = name;
-      info.rotation_deg = GetAttrDouble(sg, "rotation_deg");
-      info.reference_angle_deg = GetAttrDouble(sg, "reference_angle_deg");
-      info.gt = ParseGt(GetAttrString(sg, "gt"), "sample " + scene + "/" + name);
-      info.kind = ReadKind(sg, version, scene_static, "sample " + scene + "/" + name);
-      if (HasAttr(sg, "overlap")) info.overlap = GetAttrDouble(sg, "overlap");
-      here.push_back(info);
-    }
-    // Rotation samples by angle; view and pair samples have NaN rotations: by name after them.
-    auto rank = [](SampleKind k) {
-      return k == SampleKind::kRotation || k == SampleKind::kPairRotation ? 0 : k == SampleKind::kView ? 1 : 2;
-    };
-    std::sort(here.begin(), here.end(), [&](const SampleInfo& a, const SampleInfo& b) {
-      if (rank(a.kind) != rank(b.kind)) return rank(a.kind) < rank(b.kind);
-      if (rank(a.kind) == 0 && a.rotation_deg != b.rotation_deg) return a.rotation_deg < b.rotation_deg;
-      return a.name < b.name;
-    });
+    const std::vector<SampleInfo> here = ReadSceneSamples(src.Scene(scene), scene, src.version);
     out.insert(out.end(), here.begin(), here.end());
   }
   if (!only.empty() && out.empty() && !HasChild(scenes, only)) throw Error("no scene '" + only + "' in the catalogue");
@@ -548,12 +589,7 @@ SampleRecord ReadSample(const SceneSource& src, const std::string& scene, const 
     throw Error("no sample '" + scene + "/" + name + "' in the catalogue");
   H5::Group sg = g.openGroup("samples").openGroup(name);
   SampleRecord s;
-  s.scene = scene;
-  s.name = name;
-  s.rotation_deg = GetAttrDouble(sg, "rotation_deg");
-  s.reference_angle_deg = GetAttrDouble(sg, "reference_angle_deg");
-  s.gt = ParseGt(GetAttrString(sg, "gt"), "sample " + scene + "/" + name);
-  s.kind = ReadKind(sg, src.version, GetAttrDouble(g, "static") != 0, "sample " + scene + "/" + name);
+  ReadSampleIdentity(sg, scene, name, src.version, GetAttrDouble(g, "static") != 0, &s);
   if (s.kind == SampleKind::kView) ReadViewAttrs(sg, "sample " + scene + "/" + name, &s);
   s.frame = ReadFrame(g.openGroup("samples"), name, ReadIntrinsics(g));
   H5::DataSet mask = OpenDataSetReadOnly(sg, "image_mask");
@@ -610,6 +646,9 @@ struct Catalogue::Impl {
   H5::H5File file;  // version 3: the index
   int version = 0;
   std::unique_ptr<PartsReader> parts;  // version 3
+  // The frames of the scene summaries already read (SCHEMA.md "Scene summaries"), so that
+  // StoredFrames after a listing does not parse them again.
+  mutable std::map<std::string, std::size_t> summary_frames;
   SceneSource Source() const { return SceneSource{file, version, parts.get(), nullptr}; }
 };
 
@@ -634,8 +673,9 @@ Catalogue Catalogue::Open(const std::string& path) {
                   "mdreg catalogue (dataset/SCHEMA.md)");
     }
     const std::string index = fs::absolute(ResolveLinks(path)).string();
-    impl->version = CheckSchema(impl->file, path, index);
-    if (impl->version >= kPartsVersion) impl->parts = std::make_unique<PartsReader>(path, index);
+    PartsLayout layout;
+    impl->version = CheckSchema(impl->file, path, index, &layout);
+    if (impl->version >= kPartsVersion) impl->parts = std::make_unique<PartsReader>(path, layout);
     return Catalogue(std::move(impl));
   });
 }
@@ -677,6 +717,142 @@ herr_t CountRgb(hid_t, const char* name, const H5O_info_t* info, void* count) {
 }
 }  // namespace
 
+namespace {
+// -- version 3: a summary of each scene in the index (SCHEMA.md "Scene summaries"), so that `info`
+// reads the index alone. Written by the edit that writes the scene's part, in the same commit.
+constexpr const char* kSummaryGroup = "summaries";
+
+// The rgb datasets a file stores itself (H5Ovisit reports every object once and follows no
+// external link): a scene part's own A, B and sample frames.
+std::size_t OwnFrames(hid_t file) {
+  std::size_t count = 0;
+  if (H5Ovisit2(file, H5_INDEX_NAME, H5_ITER_INC, CountRgb, &count, H5O_INFO_BASIC) < 0)
+    throw Error("cannot walk the file's objects");
+  return count;
+}
+
+Json FiniteOrNull(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+
+// The summary of the scene part `file` (named `part` in the parts directory), as JSON text.
+std::string SummaryOf(const H5::H5File& file, const std::string& name, const std::string& part) {
+  const H5::Group g = file.openGroup("/");
+  const SceneRecord s = ReadSceneGroup(g, name, SceneFrames::kNone);
+  const Intrinsics& k = s.a.intrinsics;
+  Json j{{"part", part},
+         {"width", s.a.width},
+         {"height", s.a.height},
+         {"intrinsics", {k.fx, k.fy, k.cx, k.cy}},
+         {"b_origin", s.b_origin},
+         {"gt", ToString(s.gt)},
+         {"static", s.is_static},
+         {"meta", s.meta},
+         {"frames", OwnFrames(file.getId())}};
+  Json t = Json::array();
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) t.push_back(s.T_b_from_a(r, c));
+  j["T_b_from_a"] = t;
+  Json samples = Json::array();
+  for (const SampleInfo& i : ReadSceneSamples(g, name, kPartsVersion))
+    samples.push_back({{"name", i.name},
+                       {"kind", ToString(i.kind)},
+                       {"gt", ToString(i.gt)},
+                       {"rotation_deg", FiniteOrNull(i.rotation_deg)},
+                       {"reference_angle_deg", FiniteOrNull(i.reference_angle_deg)},
+                       {"overlap", FiniteOrNull(i.overlap)}});
+  j["samples"] = samples;
+  return j.dump();
+}
+
+// A summary read back, strictly: every field present with its type and range, nothing else.
+SceneSummary ParseSummary(const std::string& text, const std::string& where, const std::string& name) {
+  const Json j = ParseMetaJson(text, where);
+  auto fail = [&](const std::string& field, const std::string& expected) -> Error {
+    return Error(where + ": " + field + ": expected " + expected + " (dataset/SCHEMA.md \"Scene summaries\")");
+  };
+  static const std::set<std::string> kFields = {"part",   "width", "height", "intrinsics", "b_origin", "gt",
+                                                "static", "meta",  "frames", "T_b_from_a", "samples"};
+  if (!j.is_object()) throw fail("the summary", "a JSON object");
+  for (const auto& [key, _] : j.items())
+    if (!kFields.count(key)) throw fail(Printable(key), "only the fields of a summary");
+  for (const std::string& key : kFields)
+    if (!j.contains(key)) throw fail(key, "the field to be present");
+  auto text_of = [&](const Json& v, const std::string& field) {
+    if (!v.is_string()) throw fail(field, "a string");
+    return v.get<std::string>();
+  };
+  auto number = [&](const Json& v, const std::string& field) {
+    if (v.is_null()) return std::numeric_limits<double>::quiet_NaN();
+    if (!v.is_number()) throw fail(field, "a number or null");
+    return v.get<double>();
+  };
+  auto integer = [&](const char* field, long long lo, long long hi) {
+    const Json& v = j[field];
+    if (!v.is_number_integer() || v.get<long long>() < lo || v.get<long long>() > hi)
+      throw fail(field, "an integer in " + std::to_string(lo) + ".." + std::to_string(hi));
+    return v.get<long long>();
+  };
+  SceneSummary out;
+  SceneRecord& s = out.scene;
+  s.name = name;
+  out.part = text_of(j["part"], "part");
+  s.a.width = s.b.width = static_cast<int>(integer("width", 1, static_cast<long long>(kMaxFrameWidth)));
+  s.a.height = s.b.height = static_cast<int>(integer("height", 1, static_cast<long long>(kMaxFrameHeight)));
+  if (!j["intrinsics"].is_array() || j["intrinsics"].size() != 4) throw fail("intrinsics", "[fx, fy, cx, cy]");
+  Intrinsics& k = s.a.intrinsics;
+  k.fx = number(j["intrinsics"][0], "intrinsics"), k.fy = number(j["intrinsics"][1], "intrinsics");
+  k.cx = number(j["intrinsics"][2], "intrinsics"), k.cy = number(j["intrinsics"][3], "intrinsics");
+  s.b.intrinsics = k;
+  s.b_origin = text_of(j["b_origin"], "b_origin");
+  if (s.b_origin != "captured" && s.b_origin != "synthesized") throw fail("b_origin", "captured | synthesized");
+  s.gt = ParseGt(text_of(j["gt"], "gt"), where + ": gt");
+  if (!j["static"].is_boolean()) throw fail("static", "true or false");
+  s.is_static = j["static"].get<bool>();
+  if (!j["meta"].is_object()) throw fail("meta", "a JSON object (the scene's meta_json)");
+  s.meta = j["meta"];
+  if (!j["T_b_from_a"].is_array() || j["T_b_from_a"].size() != 16) throw fail("T_b_from_a", "16 numbers, row-major");
+  for (int i = 0; i < 16; ++i) s.T_b_from_a(i / 4, i % 4) = number(j["T_b_from_a"][i], "T_b_from_a");
+  if (!j["samples"].is_array()) throw fail("samples", "an array");
+  for (const Json& e : j["samples"]) {
+    if (!e.is_object() || e.size() != 6) throw fail("samples", "objects of name, kind, gt and three numbers");
+    SampleInfo i;
+    i.scene = name;
+    i.name = text_of(e.value("name", Json()), "samples name");
+    if (i.name.empty() || i.name.find('/') != std::string::npos || i.name[0] == '.')
+      throw fail("samples name", "a sample name (no '/', not starting with '.')");
+    try {
+      i.kind = ParseSampleKind(text_of(e.value("kind", Json()), "samples kind"));
+    } catch (const Error& err) {
+      throw fail("samples kind", err.what());
+    }
+    i.gt = ParseGt(text_of(e.value("gt", Json()), "samples gt"), where + ": samples gt");
+    for (const char* f : {"rotation_deg", "reference_angle_deg", "overlap"})
+      if (!e.contains(f)) throw fail(std::string("samples ") + f, "a number or null");
+    i.rotation_deg = number(e["rotation_deg"], "samples rotation_deg");
+    i.reference_angle_deg = number(e["reference_angle_deg"], "samples reference_angle_deg");
+    i.overlap = number(e["overlap"], "samples overlap");
+    out.samples.push_back(i);
+  }
+  out.frames = static_cast<std::size_t>(integer("frames", 0, 2 + static_cast<long long>(out.samples.size())));
+  return out;
+}
+}  // namespace
+
+bool Catalogue::Summary(const std::string& name, SceneSummary* out) const {
+  return Guard(impl_->path, [&] {
+    if (!impl_->parts) return false;
+    const H5::Group root = impl_->file.openGroup("/");
+    if (!HasChild(root, kSummaryGroup) || !HasChild(root.openGroup(kSummaryGroup), name)) return false;
+    const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
+    SceneSummary s = ParseSummary(ReadTextDataset(root.openGroup(kSummaryGroup), name), where, name);
+    // A summary of another part than the one the index names (an index edited by other means) is
+    // not this scene's: the part is read instead.
+    if (s.part != impl_->parts->PartOf(impl_->file, false, name)) return false;
+    impl_->summary_frames[name] = s.frames;
+    *out = std::move(s);
+    return true;
+  });
+}
+
 std::size_t Catalogue::StoredFrames() const {
   return Guard(impl_->path, [&] {
     // H5Ovisit reports every object once, under one of its names, and follows no external link.
@@ -692,8 +868,16 @@ std::size_t Catalogue::StoredFrames() const {
     // Version 3: the frames parts' frames (each once) and the frames scenes store themselves.
     const H5::Group root = impl_->file.openGroup("/");
     if (HasChild(root, kFramesGroup)) count += Children(root.openGroup(kFramesGroup)).size();
-    for (const std::string& name : Children(root.openGroup("scenes")))
-      visit(impl_->parts->Open(impl_->parts->PartOf(impl_->file, false, name), false), &count);
+    for (const std::string& name : Children(root.openGroup("scenes"))) {
+      SceneSummary summary;
+      const auto known = impl_->summary_frames.find(name);
+      if (known != impl_->summary_frames.end())
+        count += known->second;
+      else if (Summary(name, &summary))
+        count += summary.frames;
+      else
+        visit(impl_->parts->Open(impl_->parts->PartOf(impl_->file, false, name), false), &count);
+    }
     return count;
   });
 }
@@ -711,6 +895,7 @@ std::uintmax_t Catalogue::StoredBytes() const {
     return bytes;
   });
 }
+std::string Catalogue::PartsDirectory() const { return impl_->parts ? impl_->parts->layout.dir : std::string(); }
 SampleRecord Catalogue::LoadSample(const std::string& scene, const std::string& name) const {
   return Guard(impl_->path, [&] { return ReadSample(impl_->Source(), scene, name); });
 }
@@ -816,11 +1001,80 @@ void CopyRootAttributes(const H5::H5File& from, H5::H5File& to) {
 }
 }  // namespace
 
+// The part files a valid version-3 index names (its links were checked when it was validated).
+std::set<std::string> IndexParts(const H5::H5File& index, const std::string& shown, const PartsLayout& layout) {
+  std::set<std::string> named;
+  const H5::Group root = index.openGroup("/");
+  for (const char* group : {"scenes", kFramesGroup}) {
+    if (!HasChild(root, group)) continue;
+    const H5::Group g = root.openGroup(group);
+    const bool frames = std::string(group) == kFramesGroup;
+    for (const std::string& name : Children(g)) {
+      ExternalLinkValue link;
+      if (!ReadExternalLink(g.getId(), name, &link))
+        throw Error(shown + ": /" + group + "/" + Printable(name) +
+                    ": is not an external link; expected a link to a part");
+      named.insert(CheckIndexLink(shown, layout, frames, name, link));
+    }
+  }
+  return named;
+}
+
+// The parts named by any index in the parts' directory that carries the layout's catalogue_id
+// (SCHEMA.md "Parts": copies of an index share its parts). Each regular, non-hidden file there is
+// looked at once: HDF5 files that validate as a version-3 index (index only: its attributes and
+// links; an earlier version's file is not read past its root attributes) and have the same id.
+// A file that is no valid index names nothing. Cost: the directory's file count.
+std::set<std::string> PartsNamedInDirectory(const PartsLayout& layout) {
+  std::set<std::string> named;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(layout.base, ec)) {
+    const std::string name = entry.path().filename().string();
+    std::error_code e2;
+    if (name.empty() || name[0] == '.' || entry.is_symlink(e2) || !entry.is_regular_file(e2)) continue;
+    const std::string file = entry.path().string();
+    try {
+      if (!H5::H5File::isHdf5(file)) continue;
+      const H5::H5File f(file, H5F_ACC_RDONLY);
+      std::string id;
+      if (!ValidIndexId(f.getId(), file, fs::absolute(file).string(), &id) || id != layout.id) continue;
+      const std::set<std::string> parts = IndexParts(f, file, layout);
+      named.insert(parts.begin(), parts.end());
+    } catch (const H5::Exception&) {
+    } catch (const Error&) {
+    }
+  }
+  if (ec) throw Error(layout.base + ": cannot list the directory of the catalogue: " + ec.message());
+  return named;
+}
+
+// Removes the files of `dir` of the part form and writers' temporary names that `named` does not
+// hold (regular files only; anything else is left alone). Returns the newest generation a part
+// file there had (0: none).
+long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>& named, const std::string& shown) {
+  long long newest = 0;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    const std::string file = entry.path().filename().string();
+    std::string stem;
+    long long generation = 0;
+    const bool part = ParsePartName(file, &stem, &generation);
+    if (part) newest = std::max(newest, generation);
+    const bool temp = file.size() > 1 && file[0] == '.' && file.find(".h5.tmp-") != std::string::npos;
+    std::error_code e2;
+    if ((part || temp) && !named.count(file) && entry.is_regular_file(e2) && !entry.is_symlink(e2))
+      fs::remove(entry.path(), e2);
+  }
+  if (ec) throw Error(shown + ": cannot list the parts directory " + dir + ": " + ec.message());
+  return newest;
+}
+
 struct CatalogueEditor::Impl {
   std::string path;    // as given (may be a symbolic link)
   std::string target;  // the file the links name: this is what is replaced
   std::unique_ptr<FileLock> lock;
-  EditFile main;  // a copy of the catalogue (versions 1, 2) or of its index (version 3)
+  std::unique_ptr<FileLock> parts_lock;  // version 3: per parts directory (copies of the index share it)
+  EditFile main;                         // a copy of the catalogue (versions 1, 2) or of its index (version 3)
   bool committed = false;
   int version = kCatalogueVersion;  // of the edited file (a version-1 file is edited as version 2)
 
@@ -952,30 +1206,14 @@ struct CatalogueEditor::Impl {
       throw Error("cannot link " + name + " to " + part + ":" + object);
   }
 
-  // Part files in the parts directory that the index does not name (a killed or failed writer's,
-  // and parts later edits replaced), removed under the lock; other files are left alone.
+  // Part files in the parts directory that no index of this catalogue_id in the directory names
+  // (a killed or failed writer's, and parts later edits replaced; copies of the index keep theirs),
+  // removed under the parts lock; other files are left alone.
   void RemoveOrphans(const H5::H5File& index) {
-    std::set<std::string> named;
-    const H5::Group root = index.openGroup("/");
-    for (const char* group : {"scenes", kFramesGroup}) {
-      if (!HasChild(root, group)) continue;
-      const H5::Group g = root.openGroup(group);
-      for (const std::string& name : Children(g))
-        named.insert(parts->PartOf(index, std::string(group) == kFramesGroup, name));
-    }
-    long long newest = 0;
-    std::error_code ec;
-    for (const auto& entry : fs::directory_iterator(parts->layout.dir, ec)) {
-      const std::string file = entry.path().filename().string();
-      std::string stem;
-      long long generation = 0;
-      const bool part = ParsePartName(file, &stem, &generation);
-      if (part) newest = std::max(newest, generation);
-      const bool temp = file.size() > 1 && file[0] == '.' && file.find(".h5.tmp-") != std::string::npos;
-      if ((part || temp) && !named.count(file) && entry.is_regular_file(ec) && !entry.is_symlink(ec))
-        fs::remove(entry.path(), ec);
-    }
-    if (ec) throw Error(path + ": cannot list the parts directory " + parts->layout.dir + ": " + ec.message());
+    std::set<std::string> named = IndexParts(index, path, parts->layout);
+    const std::set<std::string> others = PartsNamedInDirectory(parts->layout);
+    named.insert(others.begin(), others.end());
+    const long long newest = RemoveUnnamedParts(parts->layout.dir, named, path);
     // A generation a file ever had is not used again.
     const H5::Group r = index.openGroup("/");
     const long long recorded = HasAttr(r, "next_part") ? static_cast<long long>(GetAttrDouble(r, "next_part")) : 1;
@@ -983,7 +1221,10 @@ struct CatalogueEditor::Impl {
   }
 
   // The parts directory beside the index: a directory of its own (a link to one is refused).
-  void PreparePartsDir(const std::string& shown) {
+  // Also takes the parts lock (after the index's own: one order for every writer).
+  void PreparePartsDir(const std::string& shown, double lock_timeout_s) {
+    parts_lock = std::make_unique<FileLock>(PartsLockPath(parts->layout.base, parts->layout.id), lock_timeout_s,
+                                            "catalogue " + shown + " (parts " + parts->layout.DirName() + ")");
     const std::string& dir = parts->layout.dir;
     std::error_code ec;
     const fs::file_status st = fs::symlink_status(dir, ec);
@@ -1041,10 +1282,11 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s,
         // Validate before copying so that a foreign file is refused, not overwritten.
         if (!H5::H5File::isHdf5(target)) throw Error(shown + ": exists and is not an HDF5 catalogue");
         H5::H5File check(target, H5F_ACC_RDONLY);
-        old_version = CheckSchema(check, path, index);
+        PartsLayout layout;
+        old_version = CheckSchema(check, path, index, &layout);
         if (old_version >= kPartsVersion) {
-          impl_->parts = std::make_unique<PartsReader>(path, index);
-          impl_->PreparePartsDir(shown);
+          impl_->parts = std::make_unique<PartsReader>(path, layout);
+          impl_->PreparePartsDir(shown, lock_timeout_s);
           impl_->RemoveOrphans(check);
         }
       }
@@ -1068,8 +1310,13 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s,
         CopyRootAttributes(old, *impl_->main.file);
       }
       if (impl_->Parts() && !impl_->parts) {
-        impl_->parts = std::make_unique<PartsReader>(path, index);
-        impl_->PreparePartsDir(shown);
+        H5::Group root = impl_->main.file->openGroup("/");
+        // An upgraded file keeps its id (validated as a string) if it can name a parts directory.
+        if (!IsPartsId(GetAttrString(root, "catalogue_id"))) SetAttr(root, "catalogue_id", RandomId());
+        PartsLayout layout = LayoutFor(index);
+        layout.SetId(GetAttrString(root, "catalogue_id"));
+        impl_->parts = std::make_unique<PartsReader>(path, layout);
+        impl_->PreparePartsDir(shown, lock_timeout_s);
         impl_->RemoveOrphans(*impl_->main.file);  // parts of a killed first edit, named by no index
       }
       return 0;
@@ -1098,6 +1345,9 @@ void CatalogueEditor::RemoveScene(const std::string& name) {
   Guard(impl_->path, [&] {
     H5::Group scenes = impl_->File().openGroup("/scenes");
     if (HasChild(scenes, name)) scenes.unlink(name);
+    const H5::Group root = impl_->File().openGroup("/");
+    if (HasChild(root, kSummaryGroup) && HasChild(root.openGroup(kSummaryGroup), name))
+      root.openGroup(kSummaryGroup).unlink(name);
     const auto it = impl_->scene_parts.find(name);
     if (it != impl_->scene_parts.end()) {
       it->second.Discard();
@@ -1292,12 +1542,21 @@ void CatalogueEditor::Commit() {
           m.frames_part->Install();
           m.installed.push_back(m.frames_part->target);
         }
+        // Each scene's summary in the index, from its new part as read back (SCHEMA.md "Scene
+        // summaries"); one too large for the limit is left out (readers then read the part).
+        H5::Group root = m.File().openGroup("/");
+        H5::Group summaries =
+            HasChild(root, kSummaryGroup) ? root.openGroup(kSummaryGroup) : root.createGroup(kSummaryGroup);
+        const std::size_t max_summary = CatalogueSchemaTable()["max_json_bytes"].get<std::size_t>();
         for (auto& [name, part] : m.scene_parts) {
           part.Close();
           {
             H5::H5File check(part.tmp, H5F_ACC_RDONLY);
             ValidateScenePart(check.getId(), part.tmp, m.parts->layout,
                               [&](const std::string& p, const std::string& k) { m.parts->Open(p, true, k); });
+            const std::string text = SummaryOf(check, name, fs::path(part.target).filename().string());
+            if (HasChild(summaries, name)) summaries.unlink(name);
+            if (text.size() <= max_summary) WriteText(summaries, name, text);
           }
           part.Install();
           m.installed.push_back(part.target);
@@ -1326,13 +1585,44 @@ void CatalogueEditor::Commit() {
   }
 }
 
+std::size_t CatalogueEditor::SummarizeMissing() {
+  return Guard(impl_->path, [&] {
+    Impl& m = *impl_;
+    if (!m.Parts()) return std::size_t{0};
+    H5::Group root = m.File().openGroup("/");
+    H5::Group summaries =
+        HasChild(root, kSummaryGroup) ? root.openGroup(kSummaryGroup) : root.createGroup(kSummaryGroup);
+    const std::size_t max_summary = CatalogueSchemaTable()["max_json_bytes"].get<std::size_t>();
+    std::size_t added = 0;
+    for (const std::string& name : Children(root.openGroup("scenes"))) {
+      if (m.scene_parts.count(name)) continue;  // summarized at Commit
+      const std::string part = m.parts->PartOf(m.File(), false, name);
+      if (HasChild(summaries, name)) {
+        const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
+        if (ParseSummary(ReadTextDataset(summaries, name), where, name).part == part) continue;
+        summaries.unlink(name);
+      }
+      const std::string text = SummaryOf(m.parts->Open(part, false), name, part);
+      if (text.size() > max_summary) continue;
+      WriteText(summaries, name, text);
+      ++added;
+    }
+    return added;
+  });
+}
+
 int UpgradeCatalogue(const std::string& path, double lock_timeout_s, std::string* report) {
   const std::string target = ResolveLinks(path);
   {
     if (!fs::exists(target)) throw Error(path + ": no such catalogue file");
     const int version = Catalogue::Open(path).attributes()["schema_version"].get<int>();
     if (version >= kPartsVersion) {
-      *report = path + ": already schema version " + std::to_string(version) + "; nothing to do";
+      // A version-3 index written before scene summaries gets them (the index alone is rewritten).
+      CatalogueEditor editor(path, lock_timeout_s);
+      const std::size_t added = editor.SummarizeMissing();
+      if (added) editor.Commit();
+      *report = path + ": already schema version " + std::to_string(version) +
+                (added ? "; added the summaries of " + std::to_string(added) + " scene(s)" : "; nothing to do");
       return version;
     }
   }
@@ -1382,8 +1672,47 @@ int UpgradeCatalogue(const std::string& path, double lock_timeout_s, std::string
   editor.Commit();
   *report = path + ": schema version " + std::to_string(version) + " -> " + std::to_string(kCatalogueVersion) + ", " +
             std::to_string(old.Scenes().size()) + " scene(s), " + std::to_string(samples) + " sample(s), " +
-            std::to_string(frame_of.size()) + " stored frame(s); parts in " + LayoutFor(target).dir;
+            std::to_string(frame_of.size()) + " stored frame(s); parts in " + Catalogue::Open(path).PartsDirectory();
   return kCatalogueVersion;
+}
+
+void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string* report) {
+  std::error_code ec;
+  if (fs::is_symlink(fs::symlink_status(path, ec)))
+    throw Error(path + ": is a symbolic link; expected the catalogue file itself (remove the file it names)");
+  if (!fs::exists(path)) throw Error(path + ": no such catalogue file");
+  const FileLock lock(LockPathFor(path), lock_timeout_s, "catalogue " + path);
+  std::string parts_dir, id;
+  {
+    const Catalogue cat = Catalogue::Open(path);  // validated: only a catalogue is removed
+    parts_dir = cat.PartsDirectory();
+    id = cat.attributes().value("catalogue_id", "");
+  }
+  if (parts_dir.empty()) {
+    fs::remove(path, ec);
+    if (ec) throw Error(path + ": cannot remove the catalogue: " + ec.message());
+    *report = path + ": removed";
+    return;
+  }
+  PartsLayout layout = LayoutFor(fs::absolute(path).string());
+  layout.SetId(id);
+  const FileLock parts_lock(PartsLockPath(layout.base, id), lock_timeout_s, "catalogue " + path + " (parts)");
+  fs::remove(path, ec);
+  if (ec) throw Error(path + ": cannot remove the catalogue: " + ec.message());
+  FsyncPath(layout.base);
+  // What the copies left in the directory name stays; the rest goes.
+  const std::set<std::string> named = PartsNamedInDirectory(layout);
+  if (fs::is_directory(fs::symlink_status(layout.dir, ec))) RemoveUnnamedParts(layout.dir, named, path);
+  std::size_t left = 0;
+  for (auto it = fs::directory_iterator(layout.dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+    ++left;
+  if (left == 0) fs::remove(layout.dir, ec);
+  *report =
+      path + ": removed, and " +
+      (named.empty() ? std::string("its parts directory ") + layout.dir +
+                           (left == 0 ? "" : " emptied of parts (" + std::to_string(left) + " other file(s) left)")
+                     : std::string("the parts in ") + layout.dir + " that no other index names (" +
+                           std::to_string(named.size()) + " part(s) kept for the copies beside it)");
 }
 
 }  // namespace mdreg

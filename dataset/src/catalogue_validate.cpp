@@ -164,6 +164,8 @@ struct Checker {
   const PartsLayout* layout = nullptr;                                            // kIndex, kScenePart
   std::function<void(const std::string&, const std::string&)> check_frames_part;  // kScenePart: part, key
   std::string only_key;                                                           // kFramesPart: one frame
+  PartsLayout* index_layout = nullptr;  // a version-3 index: gets its catalogue_id, then is `layout`
+  bool index_only = false;              // a file of an earlier version is not checked further
 
   [[noreturn]] void Fail(const std::string& object, const std::string& problem, const std::string& expected) const {
     throw Error(path + ": " + Printable(object) + ": " + problem + "; expected " + expected);
@@ -679,9 +681,23 @@ struct Checker {
       Fail("/ attribute 'schema_version'",
            "is " + std::to_string(version) + ", a schema version this reader does not know",
            "one of " + table["read_versions"].dump());
+    if (version < kPartsVersion && index_only) return;
     if (version >= kPartsVersion) {
-      if (!layout) Fail("/", "is a schema version 3 index", "a path to check its parts against (internal error)");
-      const_cast<Checker*>(this)->role = FileRole::kIndex;
+      if (!index_layout) Fail("/", "is a schema version 3 index", "a path to check its parts against (internal error)");
+      // The parts directory is named from the catalogue's own id (SCHEMA.md "Parts"), validated
+      // (a string within the limit, by Attrs above) before it names anything.
+      const std::string object = "/ attribute 'catalogue_id'";
+      Id attr(H5Aopen(root.id, "catalogue_id", H5P_DEFAULT));
+      Id type(H5Aget_type(attr.id));
+      const std::string id = ReadString(attr.id, type.id, object);
+      if (!IsPartsId(id))
+        Fail(object, "is '" + Printable(id) + "'",
+             "1 to " + std::to_string(kMaxCatalogueIdChars) +
+                 " lowercase hex digits, which name the parts directory (dataset/SCHEMA.md)");
+      index_layout->SetId(id);
+      Checker* self = const_cast<Checker*>(this);
+      self->layout = index_layout;
+      self->role = FileRole::kIndex;
     }
     RootAttributes(root.id);
     SelfContained(root.id);
@@ -703,6 +719,7 @@ struct Checker {
       Frames(root.id);
     }
     Id scenes(H5Gopen2(file, "/scenes", H5P_DEFAULT));
+    if (role == FileRole::kIndex) Summaries(root.id, scenes.id);
     for (const std::string& name : Children(scenes.id)) {
       const std::string where = "/scenes/" + name;
       if (role == FileRole::kIndex) {
@@ -716,6 +733,28 @@ struct Checker {
       if (ObjType(scenes.id, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a scene group");
       Id scene(H5Gopen2(scenes.id, name.c_str(), H5P_DEFAULT));
       Scene(scene.id, where, version);
+    }
+  }
+
+  // A version-3 index's optional /summaries (SCHEMA.md "Scene summaries"): each child a scalar
+  // string dataset named as a scene of /scenes, of at most max_json_bytes (its JSON is checked
+  // field by field when it is read).
+  void Summaries(hid_t root, hid_t scenes) const {
+    if (H5Lexists(root, "summaries", H5P_DEFAULT) <= 0) return;
+    const char* form = "a scalar string dataset (JSON) named as a scene of /scenes (dataset/SCHEMA.md)";
+    if (ObjType(root, "summaries") != H5O_TYPE_GROUP) Fail("/summaries", "is not a group", form);
+    Id group(H5Gopen2(root, "summaries", H5P_DEFAULT));
+    for (const std::string& name : Children(group.id)) {
+      const std::string object = "/summaries/" + name;
+      if (H5Lexists(scenes, name.c_str(), H5P_DEFAULT) <= 0) Fail(object, "names no scene of /scenes", form);
+      if (ObjType(group.id, name) != H5O_TYPE_DATASET) Fail(object, "is not a dataset", form);
+      Id d(H5Dopen2(group.id, name.c_str(), H5P_DEFAULT));
+      Id type(H5Dget_type(d.id));
+      Id space(H5Dget_space(d.id));
+      if (!d.ok() || !type.ok() || !space.ok()) Fail(object, "cannot be opened", form);
+      if (H5Tget_class(type.id) != H5T_STRING) Fail(object, "has type " + TypeName(type.id), form);
+      if (H5Sget_simple_extent_type(space.id) != H5S_SCALAR) Fail(object, "has shape " + Shape(Dims(space.id)), form);
+      CheckString(d.id, false, object, table["max_json_bytes"].get<std::uint64_t>());
     }
   }
 
@@ -802,12 +841,25 @@ std::vector<std::string> LinkNames(hid_t group) {
   return names;
 }
 
-void ValidateCatalogue(hid_t file, const std::string& path, const PartsLayout* layout) {
+void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout) {
   DisableHdf5Plugins();
   Checker c;
   c.path = path;
-  c.layout = layout;
+  c.index_layout = layout;
   c.Run(file);
+}
+
+bool ValidIndexId(hid_t file, const std::string& path, const std::string& index, std::string* id) {
+  DisableHdf5Plugins();
+  PartsLayout layout = LayoutFor(index);
+  Checker c;
+  c.path = path;
+  c.index_layout = &layout;
+  c.index_only = true;
+  c.Run(file);
+  if (c.role != FileRole::kIndex) return false;
+  *id = layout.id;
+  return true;
 }
 
 void ValidateScenePart(hid_t file, const std::string& path, const PartsLayout& layout,
@@ -833,9 +885,17 @@ void ValidateFramesPart(hid_t file, const std::string& path, const std::string& 
 PartsLayout LayoutFor(const std::string& index) {
   const fs::path p(index);
   PartsLayout layout;
-  layout.index_name = p.filename().string();
-  layout.dir = ((p.has_parent_path() ? p.parent_path() : fs::path(".")) / (layout.index_name + ".d")).string();
+  layout.base = (p.has_parent_path() ? p.parent_path() : fs::path(".")).string();
   return layout;
+}
+
+bool IsPartsId(const std::string& id) {
+  return !id.empty() && id.size() <= kMaxCatalogueIdChars &&
+         std::all_of(id.begin(), id.end(), [](char c) { return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'); });
+}
+
+std::string PartsLockPath(const std::string& dir, const std::string& id) {
+  return (fs::path(dir) / ("." + PartsLayout::PartsDirName(id) + ".lock")).string();
 }
 
 bool ParsePartName(const std::string& file, std::string* stem, long long* generation) {

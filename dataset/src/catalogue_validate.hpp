@@ -5,6 +5,7 @@
 #pragma once
 #include <hdf5.h>
 
+#include <cstddef>
 #include <functional>
 #include <string>
 #include <vector>
@@ -23,15 +24,29 @@ std::vector<std::string> LinkNames(hid_t group);
 // -- schema version 3: an index file and part files (SCHEMA.md "Edits in O(edit)") -------------
 inline constexpr int kPartsVersion = 3;
 
-// Where a version-3 catalogue's parts are: <index dir>/<index name>.d. `index` is the index file
-// with links resolved (its directory holds the parts, whatever name it was opened under).
+// Where a version-3 catalogue's parts are: <index dir>/<catalogue_id>.parts, named from the
+// catalogue's own id (its root attribute catalogue_id), not from the index's file name, so that
+// the index may be renamed or copied within its directory (SCHEMA.md "Parts"). `index` is the
+// index file with links resolved; the id is set from the index's validated root attribute.
+inline constexpr std::size_t kMaxCatalogueIdChars = 64;
 struct PartsLayout {
-  std::string index_name;  // e.g. cat.h5
-  std::string dir;         // e.g. /data/cat.h5.d
-  std::string DirName() const { return index_name + ".d"; }
+  std::string base;  // the index's directory, e.g. /data
+  std::string id;    // the catalogue_id, e.g. 3f2a...
+  std::string dir;   // e.g. /data/3f2a....parts
+  std::string DirName() const { return PartsDirName(id); }
   std::string PathOf(const std::string& part) const { return dir + "/" + part; }
+  static std::string PartsDirName(const std::string& id) { return id + ".parts"; }
+  void SetId(const std::string& catalogue_id) {
+    id = catalogue_id;
+    dir = base + "/" + DirName();
+  }
 };
 PartsLayout LayoutFor(const std::string& index);
+// A catalogue_id that can name a parts directory: 1..kMaxCatalogueIdChars lowercase hex digits.
+bool IsPartsId(const std::string& id);
+// The lock writers of the catalogue `id` in `dir` take besides the index's own: edits of two
+// copies of one index (which name the same parts) take turns. `.<id>.parts.lock` in dir.
+std::string PartsLockPath(const std::string& dir, const std::string& id);
 
 // Part file names: <stem>.<generation>.h5, stem a plain name (a scene name, or "frames"),
 // generation 1.. without leading zeros. False (and nothing set) for any other name.
@@ -45,8 +60,8 @@ struct ExternalLinkValue {
 bool ReadExternalLink(hid_t loc, const std::string& name, ExternalLinkValue* out);
 
 // The part a version-3 index's link /scenes/<name> (frames: /frames/<name>) names, checked against
-// the naming rule before anything is opened through it: `<index name>.d/<name>.<generation>.h5`
-// and object `/` (frames: `<index name>.d/frames.<generation>.h5`, object `/<name>`). Returns the
+// the naming rule before anything is opened through it: `<catalogue_id>.parts/<name>.<generation>.h5`
+// and object `/` (frames: `<catalogue_id>.parts/frames.<generation>.h5`, object `/<name>`). Returns the
 // part's file name. Throws "<path>: <object>: ...; expected ..." otherwise.
 std::string CheckIndexLink(const std::string& path, const PartsLayout& layout, bool frames, const std::string& name,
                            const ExternalLinkValue& link);
@@ -72,8 +87,13 @@ void ValidateFramesPart(hid_t file, const std::string& path, const std::string& 
 // any link other than a hard link, virtual or external storage, a filter not in the table, chunks
 // below its minimum size and strings over its limits. Turns HDF5's plugin loading off first.
 // A version-3 file is checked as an index (its links against the naming rule of `layout`, which
-// must then be given; its parts are checked when they are first read).
-void ValidateCatalogue(hid_t file, const std::string& path, const PartsLayout* layout = nullptr);
+// must then be given and gets the index's validated catalogue_id; its parts are checked when they
+// are first read).
+void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout = nullptr);
+// The catalogue_id of `file` if it is a valid version-3 index (checked as ValidateCatalogue
+// does, its links against its own id's parts directory beside `index`); false for a valid file
+// of an earlier version, which is not read further. Throws as ValidateCatalogue on a bad file.
+bool ValidIndexId(hid_t file, const std::string& path, const std::string& index, std::string* id);
 
 // Turns HDF5's dynamic loading of filter plugins off in this process (H5PLset_loading_state(0)):
 // called before any catalogue is opened, so that no file can make HDF5 run a library's code.

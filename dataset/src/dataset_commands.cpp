@@ -183,24 +183,33 @@ int RunInfo(const std::string& path, bool json) {
   out["path"] = path;
   out["bytes"] = cat.StoredBytes();
   out["attributes"] = cat.attributes();
+  if (!cat.PartsDirectory().empty()) out["parts_directory"] = cat.PartsDirectory();
   out["scenes"] = Json::array();
-  const auto samples = cat.Samples();
+  std::size_t sample_count = 0;
+  // Version 3: from the index's scene summaries alone, so info costs the index at any size
+  // (SCHEMA.md "Scene summaries"); a scene without one is read from its part.
   for (const std::string& name : cat.Scenes()) {
-    SceneRecord s = cat.LoadScene(name, false);
+    SceneSummary summary;
+    if (!cat.Summary(name, &summary)) {
+      summary.scene = cat.LoadScene(name, false);
+      summary.samples = cat.Samples(name);
+    }
+    const SceneRecord& s = summary.scene;
+    const std::vector<SampleInfo>& samples = summary.samples;
+    sample_count += samples.size();
     Json scene{{"name", name},           {"width", s.a.width},
                {"height", s.a.height},   {"intrinsics", IntrinsicsToJson(s.a.intrinsics)},
                {"b_origin", s.b_origin}, {"gt", ToString(s.gt)},
                {"static", s.is_static},  {"meta", s.meta}};
     Json list = Json::array();
-    for (const auto& info : samples)
-      if (info.scene == name) {
-        Json item{{"name", info.name}, {"kind", ToString(info.kind)}, {"gt", ToString(info.gt)}};
-        if (info.kind == SampleKind::kRotation || info.kind == SampleKind::kPairRotation)
-          item["rotation_deg"] = info.rotation_deg;
-        else if (info.kind == SampleKind::kView)
-          item["overlap"] = info.overlap;
-        list.push_back(item);
-      }
+    for (const auto& info : samples) {
+      Json item{{"name", info.name}, {"kind", ToString(info.kind)}, {"gt", ToString(info.gt)}};
+      if (info.kind == SampleKind::kRotation || info.kind == SampleKind::kPairRotation)
+        item["rotation_deg"] = info.rotation_deg;
+      else if (info.kind == SampleKind::kView)
+        item["overlap"] = info.overlap;
+      list.push_back(item);
+    }
     scene["samples"] = list;
     out["scenes"].push_back(scene);
   }
@@ -213,7 +222,7 @@ int RunInfo(const std::string& path, bool json) {
   std::cout << "catalogue " << path << " (" << out["bytes"].get<std::uintmax_t>() / 1e6 << " MB, schema "
             << kCatalogueSchema << " v" << out["attributes"]["schema_version"] << ", written by mdreg "
             << Printable(out["attributes"].value("tool_version", "?")) << ")\n";
-  std::cout << out["scenes"].size() << " scene(s), " << samples.size() << " sample(s)";
+  std::cout << out["scenes"].size() << " scene(s), " << sample_count << " sample(s)";
   // Pair samples are B itself and scenes of a sequence share frames (hard links): counted once.
   const std::size_t frames = cat.StoredFrames();
   if (frames)

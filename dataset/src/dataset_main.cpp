@@ -193,14 +193,25 @@ int main(int argc, char** argv) {
   auto* verify = app.add_subcommand("verify", "check shapes, units, ground-truth consistency and metadata");
   verify->add_option("--catalogue", catalogue, "catalogue file")->required();
   verify->add_flag("--quiet", quiet, "print only problems");
-  double upgrade_lock_timeout = mdreg::kDefaultLockTimeoutS;
-  auto* up = app.add_subcommand("upgrade",
-                                "rewrite a catalogue of schema version 1 or 2 (one file) as version 3 (an index and "
-                                "part files in <catalogue>.d, edited in O(edit)); dataset/SCHEMA.md");
-  up->add_option("--catalogue", catalogue, "catalogue file")->required();
-  up->add_option("--lock-timeout", upgrade_lock_timeout, "seconds to wait for another writer")
-      ->capture_default_str()
-      ->check(CLI::Range(0.0, 1e6));
+  // A writer of a whole catalogue: --catalogue and --lock-timeout.
+  auto catalogue_writer = [&](const char* name, const char* help, double* lock_timeout) {
+    auto* sub = app.add_subcommand(name, help);
+    sub->add_option("--catalogue", catalogue, "catalogue file")->required();
+    sub->add_option("--lock-timeout", *lock_timeout, "seconds to wait for another writer")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1e6));
+    return sub;
+  };
+  double upgrade_lock_timeout = mdreg::kDefaultLockTimeoutS, remove_lock_timeout = mdreg::kDefaultLockTimeoutS;
+  auto* up = catalogue_writer("upgrade",
+                              "rewrite a catalogue of schema version 1 or 2 (one file) as version 3 (an index and "
+                              "part files in <catalogue_id>.parts, edited in O(edit)), or add the scene summaries "
+                              "a version-3 index lacks; dataset/SCHEMA.md",
+                              &upgrade_lock_timeout);
+  auto* rm = catalogue_writer("remove",
+                              "remove a catalogue: the file and (version 3) its parts that no copy of it beside "
+                              "it names, with the parts directory when it is left empty; dataset/SCHEMA.md",
+                              &remove_lock_timeout);
   auto* exp = app.add_subcommand("export", "write a sample (and its scene's A) as PCD + PNG + ground-truth JSON");
   exp->add_option("--catalogue", catalogue, "catalogue file")->required();
   exp->add_option("--sample", sample, "sample id SCENE/SAMPLE, e.g. milk/rot_+030.00")->required();
@@ -244,6 +255,12 @@ int main(int argc, char** argv) {
     if (*info) return mdreg::RunInfo(catalogue, json);
     if (*verify) return mdreg::RunVerify(catalogue, quiet);
     if (*exp) return mdreg::RunExport(catalogue, sample, out);
+    if (*rm) {
+      std::string report;
+      mdreg::RemoveCatalogue(catalogue, remove_lock_timeout, &report);
+      std::cout << report << "\n";
+      return 0;
+    }
     if (*up) {
       std::string report;
       mdreg::UpgradeCatalogue(catalogue, upgrade_lock_timeout, &report);

@@ -10,7 +10,7 @@ Version 1 files have rotation samples only (``kind`` reads as ``"rotation"``). V
 ``pivot_z_m``; their ``rotation_deg``, ``reference_angle_deg`` and ``H_sample_from_a`` are NaN.
 
 Version 3 is an index file whose /scenes/<scene> and /frames/<key> are external links to part
-files in <index name>.d: only links of the naming rule are accepted (checked before they are
+files in <catalogue_id>.parts: only links of the naming rule are accepted (checked before they are
 followed, the part a regular file beside the index), HDF5_EXT_PREFIX must be unset, the index is
 checked when the catalogue is opened and each part when it is first read.
 
@@ -42,7 +42,19 @@ from .errors import Error
 SCHEMA = "mdreg.catalogue"
 SCHEMA_VERSION = 3  # the newest version this reader knows (what mdreg-dataset writes)
 READ_VERSIONS = (1, 2, 3)
-PARTS_VERSION = 3  # an index file and part files in <index name>.d (SCHEMA.md "Edits in O(edit)")
+PARTS_VERSION = 3  # an index file and part files in <catalogue_id>.parts (SCHEMA.md "Parts")
+MAX_CATALOGUE_ID_CHARS = 64  # a catalogue_id that names a parts directory: lowercase hex, 1..64
+
+
+def _parts_id(cid: str) -> bool:
+    return 0 < len(cid) <= MAX_CATALOGUE_ID_CHARS and all(c in "0123456789abcdef" for c in cid)
+
+
+def parts_dir_name(catalogue_id: str) -> str:
+    """The name of a version-3 catalogue's parts directory beside its index (SCHEMA.md "Parts")."""
+    return catalogue_id + ".parts"
+
+
 _PLAIN = re.compile(r"[A-Za-z0-9_.-]{1,128}")
 _PART_NAME = re.compile(r"([A-Za-z0-9_.-]{1,128})\.([1-9][0-9]{0,14})\.h5")
 _OPEN_PARTS = 32  # part files kept open at once (a large catalogue has thousands)
@@ -295,6 +307,22 @@ def _part_name(file: str) -> Optional[tuple]:
     return m.group(1), int(m.group(2))
 
 
+_SUMMARY_FIELDS = {
+    "part",
+    "width",
+    "height",
+    "intrinsics",
+    "b_origin",
+    "gt",
+    "static",
+    "meta",
+    "frames",
+    "T_b_from_a",
+    "samples",
+}
+_SUMMARY_SAMPLE_FIELDS = {"name", "kind", "gt", "rotation_deg", "reference_angle_deg", "overlap"}
+
+
 def _catalogue_order(info: "SampleInfo"):
     rank = {"rotation": 0, "pair_rotation": 0, "view": 1}.get(info.kind, 2)
     return (rank, info.rotation_deg if rank == 0 else 0.0, info.name)
@@ -317,9 +345,11 @@ class Catalogue:
         self._role = "whole"  # "whole" | "index" | "scene" | "frames"
         self._version = 0
         self._where: Optional[str] = None
-        real = os.path.realpath(self.path)
-        self._index_name = os.path.basename(real)
-        self._parts_dir = os.path.join(os.path.dirname(real), self._index_name + ".d")
+        # The parts directory is <catalogue_id>.parts beside the index (links resolved), named
+        # when the index's validated catalogue_id is known (_check).
+        self._index_dir = os.path.dirname(os.path.realpath(self.path))
+        self._parts_name = ""
+        self._parts_dir = ""
         self._checked: set = set()
         self._open: "collections.OrderedDict[str, h5py.File]" = collections.OrderedDict()
         if not os.path.exists(self.path):
@@ -444,6 +474,15 @@ class Catalogue:
         self._version = version
         if version >= PARTS_VERSION:
             self._role = "index"
+            where = "/ attribute 'catalogue_id'"
+            cid = self._string(root, "catalogue_id", where, table["max_string_bytes"], utf8=True)
+            if not _parts_id(cid):
+                self._fail(
+                    f"{where}: is '{_shown(cid)}'; expected 1 to {MAX_CATALOGUE_ID_CHARS} lowercase hex digits, "
+                    "which name the parts directory (dataset/SCHEMA.md)"
+                )
+            self._parts_name = parts_dir_name(cid)
+            self._parts_dir = os.path.join(self._index_dir, self._parts_name)
             if os.environ.get("HDF5_EXT_PREFIX"):
                 self._fail(
                     "HDF5_EXT_PREFIX is set, and HDF5 would look for the catalogue's parts there first; "
@@ -465,14 +504,39 @@ class Catalogue:
                         obj = f"/{name}" if group == "frames" else "/"
                         self._fail(
                             f"/{group}/{_shown(name)}: is not an external link; expected an external link to "
-                            f"{self._index_name}.d/{part}.<generation>.h5 : {obj} (dataset/SCHEMA.md)"
+                            f"{self._parts_name}/{part}.<generation>.h5 : {obj} (dataset/SCHEMA.md)"
                         )
+            self._check_summaries(table)
             return
         self._check_frames(table)
         for name, scene in self._file["scenes"].items():
             if not isinstance(scene, h5py.Group):
                 self._fail(f"{_shown(scene.name)} is not a group; expected a scene group")
             self._check_scene(scene, table)
+
+    def _check_summaries(self, table: dict) -> None:
+        """A version-3 index's optional /summaries (SCHEMA.md "Scene summaries"), as the C++ reader
+        checks it: each child a scalar string dataset named as a scene, of at most max_json_bytes
+        (mdreg-dataset info reads them; this reader reads the parts)."""
+        root = self._file
+        if "summaries" not in root:
+            return
+        form = "a scalar string dataset (JSON) named as a scene of /scenes (dataset/SCHEMA.md)"
+        group = root.get("summaries")
+        if not isinstance(group, h5py.Group):
+            self._fail(f"/summaries: is not a group; expected {form}")
+        for name in group.keys():
+            where = f"/summaries/{_shown(name)}"
+            if name not in root["scenes"]:
+                self._fail(f"{where}: names no scene of /scenes; expected {form}")
+            d = group.get(name)
+            if not isinstance(d, h5py.Dataset):
+                self._fail(f"{where}: is not a dataset; expected {form}")
+            if d.id.get_type().get_class() != h5py.h5t.STRING:
+                self._fail(f"{where}: has type {_type_name(d.id.get_type())}; expected {form}")
+            if d.shape != ():
+                self._fail(f"{where}: has shape {d.shape}; expected {form}")
+            self._string(d, None, where, table["max_json_bytes"])
 
     def _check_root_attributes(self) -> None:
         """Every root attribute (``attributes`` returns them all): a number, or a string within the
@@ -534,11 +598,11 @@ class Catalogue:
         stem = "frames" if frames else name
         want_obj = f"/{name}" if frames else "/"
         form = (
-            f"an external link to {self._index_name}.d/{_shown(stem)}.<generation>.h5 : {_shown(want_obj)} "
+            f"an external link to {self._parts_name}/{_shown(stem)}.<generation>.h5 : {_shown(want_obj)} "
             "(a part beside the index, dataset/SCHEMA.md)"
         )
         text = file.decode("utf-8", "surrogateescape")
-        prefix = self._index_name + ".d/"
+        prefix = self._parts_name + "/"
         parsed = _part_name(text[len(prefix) :]) if text.startswith(prefix) else None
         if parsed is None or parsed[0] != stem:
             self._fail(f"{where}: is an external link to the file '{_shown(file)}'; expected {form}")
@@ -560,7 +624,7 @@ class Catalogue:
         if problem:
             self._fail(
                 f"{where}: names the part {_shown(path)}, which {problem}; expected a part file in "
-                f"{self._index_name}.d beside the index (dataset/SCHEMA.md)"
+                f"{self._parts_name} beside the index (dataset/SCHEMA.md)"
             )
         return path
 
@@ -585,7 +649,7 @@ class Catalogue:
         where = f"/{_shown(n)}"
         form = (
             f"an external link to frames.<generation>.h5 : /<key>{'/' + dataset if dataset else ''}, "
-            f"a frames part in {self._index_name}.d (dataset/SCHEMA.md)"
+            f"a frames part in {self._parts_name} (dataset/SCHEMA.md)"
         )
         ftext, otext = file.decode("utf-8", "surrogateescape"), obj.decode("utf-8", "surrogateescape")
         parsed = _part_name(ftext)
@@ -926,6 +990,10 @@ class Catalogue:
         names = [scene] if scene else self.scenes()
         out = []
         for n in names:
+            summarized = self._summary_samples(n)
+            if summarized is not None:
+                out.extend(sorted(summarized, key=_catalogue_order))
+                continue
             here = []
             for sname, s in self._scene_group(n)["samples"].items():
                 here.append(
@@ -940,6 +1008,76 @@ class Catalogue:
                     )
                 )
             out.extend(sorted(here, key=_catalogue_order))
+        return out
+
+    def _check_summary_scene(self, j: dict, where: str, form: str, table: dict) -> None:
+        """The scene fields of a summary, as the C++ reader checks them (ParseSummary)."""
+
+        def number(v):
+            return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
+
+        for field, hi in (("width", table["max_width"]), ("height", table["max_height"])):
+            v = j[field]
+            if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= hi:
+                self._fail(f"{where}: {field}: expected an integer in 1..{hi} {form}")
+        if not isinstance(j["intrinsics"], list) or len(j["intrinsics"]) != 4 or not all(map(number, j["intrinsics"])):
+            self._fail(f"{where}: intrinsics: expected [fx, fy, cx, cy] {form}")
+        if j["b_origin"] not in table["scene"]["choices"]["b_origin"]:
+            self._fail(f"{where}: b_origin: expected {' | '.join(table['scene']['choices']['b_origin'])} {form}")
+        if j["gt"] not in table["scene"]["choices"]["gt"]:
+            self._fail(f"{where}: gt: expected {' | '.join(table['scene']['choices']['gt'])} {form}")
+        if not isinstance(j["static"], bool):
+            self._fail(f"{where}: static: expected true or false {form}")
+        if not isinstance(j["meta"], dict):
+            self._fail(f"{where}: meta: expected a JSON object (the scene's meta_json) {form}")
+        if not isinstance(j["T_b_from_a"], list) or len(j["T_b_from_a"]) != 16 or not all(map(number, j["T_b_from_a"])):
+            self._fail(f"{where}: T_b_from_a: expected 16 numbers, row-major {form}")
+        frames, most = j["frames"], 2 + (len(j["samples"]) if isinstance(j["samples"], list) else 0)
+        if not isinstance(frames, int) or isinstance(frames, bool) or not 0 <= frames <= most:
+            self._fail(f"{where}: frames: expected an integer in 0..{most} {form}")
+
+    def _summary_samples(self, name: str) -> Optional[List[SampleInfo]]:
+        """Version 3: a scene's samples from its summary in the index (SCHEMA.md "Scene summaries"),
+        checked as the C++ reader checks it, so that listing samples opens no part; None when the
+        index has none for the scene or it summarizes another part than the one linked."""
+        if self._role != "index" or "summaries" not in self._file:
+            return None
+        d = self._file["summaries"].get(name)
+        if not isinstance(d, h5py.Dataset):
+            return None
+        table = schema_table()
+        where = f"/summaries/{_shown(name)}"
+        j = self._json(self._string(d, None, where, table["max_json_bytes"]), where)
+        form = '(dataset/SCHEMA.md "Scene summaries")'
+        if not isinstance(j, dict) or set(j) != _SUMMARY_FIELDS:
+            self._fail(
+                f"{where}: has the fields {sorted(j) if isinstance(j, dict) else type(j).__name__}; "
+                f"expected exactly {sorted(_SUMMARY_FIELDS)} {form}"
+            )
+        link = self._file["scenes"].get(name, getlink=True)
+        if not isinstance(j["part"], str) or not isinstance(link, h5py.ExternalLink):
+            self._fail(f"{where}: part: expected a string {form}")
+        self._check_summary_scene(j, where, form, table)
+        if not isinstance(j["samples"], list):
+            self._fail(f"{where}: samples: expected an array {form}")
+        kinds, gts = table["sample"]["kind"]["kinds"], table["sample"]["choices"]["gt"]
+        out = []
+        for e in j["samples"]:
+            if not isinstance(e, dict) or set(e) != _SUMMARY_SAMPLE_FIELDS:
+                self._fail(f"{where}: samples: expected objects of {sorted(_SUMMARY_SAMPLE_FIELDS)} {form}")
+            if not isinstance(e["name"], str) or not e["name"] or "/" in e["name"] or e["name"].startswith("."):
+                self._fail(f"{where}: samples name: expected a sample name (no '/', not starting with '.') {form}")
+            if e["kind"] not in kinds or e["gt"] not in gts:
+                self._fail(f"{where}: samples kind or gt: expected {' | '.join(kinds)}; {' | '.join(gts)} {form}")
+            nums = []
+            for f in ("rotation_deg", "reference_angle_deg", "overlap"):
+                v = e[f]
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                    self._fail(f"{where}: samples {f}: expected a number or null {form}")
+                nums.append(float("nan") if v is None else float(v))
+            out.append(SampleInfo(name, e["name"], nums[0], nums[1], e["gt"], e["kind"], nums[2]))
+        if j["part"] != os.path.basename(link.filename):
+            return None  # another part's summary: the part is read instead
         return out
 
     @_reading

@@ -171,8 +171,10 @@ TEST(Catalogue, UncommittedEditsLeaveTheCatalogueAsItWas) {
   }                                               // no Commit
   EXPECT_EQ(Sha256File(path), before);
   std::size_t files = 0;
-  for (auto& e : fs::directory_iterator(dir))  // the writers' lock file stays, by design
-    files += e.is_regular_file() && e.path().filename() != ".c.h5.lock";
+  for (auto& e : fs::directory_iterator(dir)) {  // the writers' lock files stay, by design
+    const std::string name = e.path().filename().string();
+    files += e.is_regular_file() && name != ".c.h5.lock" && name.find(".parts.lock") == std::string::npos;
+  }
   EXPECT_EQ(files, 1u) << "the editor's temporary copy was not removed";
   fs::remove_all(dir);
 }

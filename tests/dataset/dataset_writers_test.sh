@@ -2,8 +2,8 @@
 # Catalogue writers under hostile but ordinary use (issue 13): parallel writers, a lock held too
 # long, kill -9 at several points, a full disk (write-size limit, XFSZ ignored), symbolic links, a
 # read-only catalogue, sample-name collisions and absurd sweeps. Real Kinect frames from $MDREG_DATA.
-# Catalogues are of schema version 3 (an index and parts in <index>.d, SCHEMA.md "Edits in
-# O(edit)"): a kill between the parts and the index leaves the old state and orphans, which the next
+# Catalogues are of schema version 3 (an index and parts in <catalogue_id>.parts beside it, SCHEMA.md
+# "Edits in O(edit)"): a kill between the parts and the index leaves the old state and orphans, which the next
 # writer removes.
 set -u
 BIN=${MDREG_BIN:?}
@@ -33,13 +33,16 @@ with h5py.File(path, "r") as f:
                 print(name, hashlib.sha256(open(part, "rb").read()).hexdigest())
 PY
 }
-parts() { ls "$1.d" | grep -v '^\.' | sort | tr '\n' ' '; }  # the part files in the parts directory
-copy_cat() { cp "$1" "$2" && rm -rf "$2.d" && cp -r "$1.d" "$2.d"; }  # same file name: the index's links name <name>.d
+pdir() { $DS info --catalogue "$1" --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["parts_directory"])'; }
+part_of() { "$PY" -c 'import h5py, sys; print(h5py.File(sys.argv[1], "r")["scenes"].get(sys.argv[2], getlink=True).filename)' "$1" "$2"; }
+parts() { ls "$(pdir "$1")" | grep -v '^\.' | sort | tr '\n' ' '; }  # the part files in the parts directory
+# A copy in another directory: the index and its parts directory (<catalogue_id>.parts) beside it.
+copy_cat() { local d; d=$(pdir "$1") && cp "$1" "$2" && rm -rf "$(dirname "$2")/${d##*/}" && cp -r "$d" "$(dirname "$2")/"; }
 scenes() { $DS info --catalogue "$1" --json | python3 -c 'import json,sys; print(" ".join(sorted(s["name"] for s in json.load(sys.stdin)["scenes"])))'; }
 samples() {  # catalogue scene -> sample names
   $DS info --catalogue "$1" --json | python3 -c 'import json,sys; d=json.load(sys.stdin); print(" ".join(x["name"] for s in d["scenes"] if s["name"]==sys.argv[1] for x in s["samples"]))' "$2"
 }
-no_temp() { ! ls -a "$1" "$1"/*.h5.d 2>/dev/null | grep -q '\.tmp-'; }
+no_temp() { ! ls -a "$1" "$1"/*.parts 2>/dev/null | grep -q '\.tmp-'; }
 
 [ -d "$DATA/kinect" ] || { echo "FAIL: test data not found at $DATA (set MDREG_DATA)"; exit 1; }
 MILK=$DATA/kinect/milk_cartoon_all_small_clorox.pcd
@@ -47,8 +50,8 @@ MOSD=("$DATA"/mosd/learn0.pcd "$DATA"/mosd/learn3.pcd "$DATA"/mosd/learn9.pcd "$
 
 CAT=$TMP/cat.h5
 $DS ingest --catalogue "$CAT" --scene milk --a "$MILK" --synthesize-b kinect --seed 1 2>/dev/null || fail "base ingest"
-[ -d "$CAT.d" ] && [ "$(parts "$CAT")" = "milk.1.h5 " ] && pass "a new catalogue is an index and a parts directory" \
-  || fail "new catalogue layout: $(ls -a "$TMP" "$CAT.d" 2>&1)"
+[ -d "$(pdir "$CAT")" ] && [ "$(parts "$CAT")" = "milk.1.h5 " ] && pass "a new catalogue is an index and a parts directory" \
+  || fail "new catalogue layout: $(ls -a "$TMP" "$(pdir "$CAT")" 2>&1)"
 
 # --- four ingests in parallel: all four scenes survive (before: only one did)
 pids=()
@@ -120,7 +123,7 @@ $DS rotate --catalogue "$TMP/link2.h5" --scene m2 --rotations 15 --quiet 2>"$TMP
 [ -L "$TMP/link.h5" ] && [ -L "$TMP/link2.h5" ] && [ "$(readlink "$TMP/link.h5")" = real/cat.h5 ] \
   && pass "the links stay links" || fail "a link was replaced by a file"
 [ "$(hash "$TMP/real/cat.h5")" != "$tb" ] && [ "$(samples "$TMP/real/cat.h5" m2)" = "rot_+015.00" ] \
-  && [ ! -e "$TMP/link.h5.d" ] && [ ! -e "$TMP/link2.h5.d" ] \
+  && m2=$(part_of "$TMP/real/cat.h5" m2) && [ -f "$TMP/real/$m2" ] && [ ! -e "$TMP/$m2" ] \
   && pass "the link's target got the sample, in the parts beside the target" || fail "the link's target did not change"
 no_temp "$TMP" && no_temp "$TMP/real" || fail "symlink edit left a temp"
 
@@ -141,8 +144,8 @@ chmod u+w "$TMP/ro/cat.h5"
 # where the copy of the index fails, where the copy of the edited scene's part fails and where the
 # new data does not fit
 size_kb=$(( $(stat -c %s "$CAT") / 1024 ))
-part_kb=$(( $(stat -c %s "$CAT".d/m3.*.h5) / 1024 ))
-milk_kb=$(( $(stat -c %s "$CAT".d/milk.*.h5) / 1024 ))
+part_kb=$(( $(stat -c %s "$(pdir "$CAT")"/m3.*.h5) / 1024 ))
+milk_kb=$(( $(stat -c %s "$(pdir "$CAT")"/milk.*.h5) / 1024 ))
 for limit in $((size_kb / 2)) $((part_kb / 2)) $((part_kb + 300)); do
   before=$(hash "$CAT")
   [ $limit -lt $milk_kb ] || fail "limit ${limit}K: a new milk scene (${milk_kb}K) would fit"
@@ -194,8 +197,8 @@ for delay in 0.1 0.6 1.2; do
 done
 timeout 60 $DS rotate --catalogue "$CAT" --scene m3 --rotations 5 --lock-timeout 5 --quiet 2>/dev/null \
   && pass "a killed writer does not block the next" || fail "writer after kill -9 blocked"
-no_temp "$TMP/cat.h5.d" && pass "the next writer removed the killed writers' temporary parts" \
-  || fail "temporary parts left after the next writer: $(ls -a "$CAT.d")"
+no_temp "$(pdir "$CAT")" && pass "the next writer removed the killed writers' temporary parts" \
+  || fail "temporary parts left after the next writer: $(ls -a "$(pdir "$CAT")")"
 
 # --- a kill between the parts and the index (SIGKILL at that point, MDREG_TEST_KILL_BEFORE_INDEX):
 # the old state reads, the new part is an orphan, and the next writer removes it
@@ -210,7 +213,7 @@ orphan=$(comm -13 <(echo $old_parts | tr ' ' '\n') <(parts "$CAT" | tr ' ' '\n')
   || fail "kill before the index: exit $rc, samples '$(samples "$CAT" m1)', new parts '$orphan'"
 $DS verify --catalogue "$CAT" --quiet || fail "verify after a kill before the index"
 $DS rotate --catalogue "$CAT" --scene m1 --rotations 50 --quiet 2>/dev/null || fail "rotate after a kill before the index"
-[ "$(samples "$CAT" m1)" = "rot_+030.00 rot_+040.00 rot_+050.00" ] && [ -n "$orphan" ] && [ ! -e "$CAT.d/$orphan" ] \
+[ "$(samples "$CAT" m1)" = "rot_+030.00 rot_+040.00 rot_+050.00" ] && [ -n "$orphan" ] && [ ! -e "$(pdir "$CAT")/$orphan" ] \
   && ! [[ " $(parts "$CAT") " == *" $orphan "* ]] \
   && pass "the next writer removed the orphan and used a new generation (parts: $(parts "$CAT"))" \
   || fail "after the next writer: parts $(parts "$CAT"), orphan $orphan"

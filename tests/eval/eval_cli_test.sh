@@ -64,8 +64,8 @@ expect_error "bad configuration" "$TMP/bad.toml" $BIN/mdreg-eval --catalogue "$C
 expect_error "unknown key" "unknown configuration key" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --set ransac2d.nope=1
 expect_error "no such rotation" "no samples" $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --rotations 99
 # View samples (6-DoF) are scored: a pose and the metrics of eval/METRICS.md; --kind selects.
-# A copy of a version-3 catalogue is its index and parts directory, under the same file name.
-mkdir -p "$TMP/vc" && cp -r "$CAT" "$CAT.d" "$TMP/vc/"
+# A copy of a version-3 catalogue in another directory is its index and parts directory.
+mkdir -p "$TMP/vc" && cp -r "$CAT" "$(dirname "$CAT")"/*.parts "$TMP/vc/"
 $BIN/mdreg-dataset view --catalogue "$TMP/vc/c.h5" --yaw 10 --quiet >/dev/null 2>&1 || fail "view"
 $BIN/mdreg-eval --catalogue "$TMP/vc/c.h5" --out "$TMP/v" --measures SIFT,FPFH --quiet >"$TMP/vlog" 2>&1 \
   && [ "$(tail -n +2 "$TMP/v/results.csv" | wc -l)" = 8 ] \

@@ -1,5 +1,5 @@
 """Schema version 3 (issue 25, item 1; dataset/SCHEMA.md "Edits in O(edit)"): a catalogue is an
-index file and part files in <index name>.d reached through external links. `mdreg-dataset upgrade`
+index file and part files in <catalogue_id>.parts reached through external links. `mdreg-dataset upgrade`
 converts a version-2 file with every sample and array unchanged; an edit rewrites only the scene it
 touches; both readers (mdreg.Catalogue with h5py, the C++ reader through the CLI and _core) accept
 only links of the naming rule, checked before they are followed, and refuse while HDF5_EXT_PREFIX is
@@ -30,12 +30,22 @@ def _ds(*args, env=None, check=True):
     return r
 
 
+def _parts_name(index: Path) -> str:
+    """The parts directory's name: <catalogue_id>.parts beside the index (SCHEMA.md "Parts")."""
+    with h5py.File(index, "r") as f:
+        return f.attrs["catalogue_id"] + ".parts"
+
+
+def _parts(index: Path) -> Path:
+    return Path(index).parent / _parts_name(index)
+
+
 def _copy(src: Path, dst: Path) -> Path:
-    """A catalogue copied under the same file name (a version-3 index's links name <name>.d)."""
+    """A catalogue copied to another directory: its index and its parts directory."""
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copy(src, dst / src.name)
-    if Path(f"{src}.d").is_dir():
-        shutil.copytree(f"{src}.d", dst / f"{src.name}.d")
+    if _parts(src).is_dir():
+        shutil.copytree(_parts(src), dst / _parts_name(src))
     return dst / src.name
 
 
@@ -85,7 +95,7 @@ def _same(a, b, where):
 
 def test_upgrade_keeps_every_scene_sample_and_array(v2, v3):
     with mdreg.Catalogue(v2) as old, mdreg.Catalogue(v3) as new:
-        assert old.schema_version == 2 and new.schema_version == 3 and not Path(f"{v2}.d").exists()
+        assert old.schema_version == 2 and new.schema_version == 3 and _parts(new.path).is_dir()
         assert old.catalogue_id == new.catalogue_id
         assert old.attributes["created_utc"] == new.attributes["created_utc"]
         assert old.scenes() == new.scenes() and len(old.scenes()) == 5
@@ -131,7 +141,7 @@ def test_plain_h5py_reads_through_the_links_from_anywhere(v3, tmp_path):
 
 def test_an_edit_rewrites_only_its_scene(v3, tmp_path):
     path = _copy(v3, tmp_path)
-    d = Path(f"{path}.d")
+    d = _parts(path)
     before = {p.name: p.stat().st_ino for p in d.iterdir()}
     _ds("rotate", "--catalogue", path, "--scene", "grabber", "--rotations", "45", "--quiet")
     after = {p.name: p.stat().st_ino for p in d.iterdir()}
@@ -159,13 +169,15 @@ def _part_of(path: Path, scene: str) -> str:
 
 
 def _refused_by_both(path: Path, fragment: str, env=None, read_scene=None):
-    """mdreg.Catalogue (opening, or reading `read_scene`) and the C++ reader (info) refuse it."""
+    """mdreg.Catalogue (opening, or reading `read_scene`) and the C++ reader (info, or verify when
+    a scene is to be read) refuse it."""
     with pytest.raises(mdreg.Error) as e:
         with mdreg.Catalogue(path) as cat:
             if read_scene:
                 cat.load_scene(read_scene)
     assert fragment in str(e.value), str(e.value)
-    r = _ds("info", "--catalogue", path, env=env, check=False)
+    # info reads the index alone (its summaries); verify reads every part.
+    r = _ds("verify" if read_scene else "info", "--catalogue", path, env=env, check=False)
     assert r.returncode == 1 and fragment in r.stderr, r.stderr
 
 
@@ -173,32 +185,129 @@ def _refused_by_both(path: Path, fragment: str, env=None, read_scene=None):
     "plant, fragment",
     [
         ("absolute", "is an external link to the file '/"),
-        ("climbs", "is an external link to the file 'cat.h5.d/../"),
+        ("climbs", "is an external link to the file '{parts}/../"),
         ("other_dir", "is an external link to the file 'elsewhere/"),
-        ("wrong_name", "is an external link to the file 'cat.h5.d/grabber.1.h5'"),
-        ("leading_zero", "is an external link to the file 'cat.h5.d/milk.01.h5'"),
+        ("wrong_name", "is an external link to the file '{parts}/grabber.1.h5'"),
+        ("leading_zero", "is an external link to the file '{parts}/milk.01.h5'"),
         ("object", "is an external link to the object '/samples'"),
+        ("old_rule", "is an external link to the file 'cat.h5.d/"),
     ],
 )
 def test_index_links_outside_the_rule_are_refused(v3, tmp_path, plant, fragment):
     path = _copy(v3, tmp_path / "c")
-    real = _part_of(path, "milk")  # cat.h5.d/milk.<generation>.h5
+    parts = _parts_name(path)
+    real = _part_of(path, "milk")  # <catalogue_id>.parts/milk.<generation>.h5
     planted = tmp_path / "elsewhere"
     planted.mkdir()
     shutil.copy(path.parent / real, planted / Path(real).name)  # a valid scene, in the wrong place
     name = Path(real).name
+    (path.parent / "cat.h5.d").mkdir()
+    shutil.copy(path.parent / real, path.parent / "cat.h5.d" / name)  # the rule before: <index name>.d
     target = {
         "absolute": (str(planted / name), "/"),
-        "climbs": (f"cat.h5.d/../elsewhere/{name}", "/"),
+        "climbs": (f"{parts}/../elsewhere/{name}", "/"),
         "other_dir": (f"elsewhere/{name}", "/"),
-        "wrong_name": ("cat.h5.d/grabber.1.h5", "/"),
-        "leading_zero": ("cat.h5.d/milk.01.h5", "/"),
+        "wrong_name": (f"{parts}/grabber.1.h5", "/"),
+        "leading_zero": (f"{parts}/milk.01.h5", "/"),
         "object": (real, "/samples"),
+        "old_rule": (f"cat.h5.d/{name}", "/"),
     }[plant]
     _plant(path, "milk", *target)
-    _refused_by_both(path, fragment)
+    _refused_by_both(path, fragment.format(parts=parts))
     _refused_by_both(path, "/scenes/milk")
-    _refused_by_both(path, "expected an external link to cat.h5.d/milk.<generation>.h5 : /")
+    _refused_by_both(path, f"expected an external link to {parts}/milk.<generation>.h5 : /")
+
+
+def test_an_index_naming_another_catalogues_parts_is_refused(v3, tmp_path):
+    """A stranger's index beside ours, its catalogue_id changed, still linking our parts: its links
+    name a parts directory that is not its own, and both readers refuse it naming the link."""
+    path = _copy(v3, tmp_path / "c")
+    ours = _parts_name(path)
+    stranger = path.parent / "stranger.h5"
+    shutil.copy(path, stranger)
+    with h5py.File(stranger, "r+") as f:
+        f.attrs["catalogue_id"] = "0123456789abcdef0123456789abcdef"
+    _refused_by_both(stranger, f"is an external link to the file '{ours}/frames.")
+    _refused_by_both(stranger, "expected an external link to 0123456789abcdef0123456789abcdef.parts/frames.")
+    r = _ds("rotate", "--catalogue", stranger, "--scene", "milk", "--rotations", "5", "--quiet", check=False)
+    assert r.returncode == 1 and f"is an external link to the file '{ours}/" in r.stderr, r.stderr
+    # An id that is no plain hex name cannot name a directory at all.
+    for bad in ("../c", "ABC", "", "a" * 65):
+        with h5py.File(stranger, "r+") as f:
+            f.attrs["catalogue_id"] = bad
+        _refused_by_both(stranger, "/ attribute 'catalogue_id': is '")
+        _refused_by_both(stranger, "lowercase hex digits, which name the parts directory")
+    _ds("verify", "--catalogue", path, "--quiet")
+
+
+def test_a_renamed_index_stays_readable(v3, tmp_path):
+    """The parts directory is named from the catalogue's id, not the index's file name: `mv` within
+    its directory keeps the catalogue whole for both readers and plain h5py."""
+    path = _copy(v3, tmp_path / "c")
+    moved = path.parent / "renamed.h5"
+    path.rename(moved)
+    with mdreg.Catalogue(moved) as cat:
+        assert len(cat) == 9 and cat.load_sample("milk/rot_+030.00").xyz.shape[2] == 3
+    with h5py.File(moved, "r") as f:
+        assert len(f["scenes/milk/samples"]) == 3 and f["scenes/grabber/B/rgb"].shape[2] == 3
+    _ds("verify", "--catalogue", moved, "--quiet")
+    assert "5 scene(s), 9 sample(s)" in _ds("info", "--catalogue", moved).stdout
+    _ds("rotate", "--catalogue", moved, "--scene", "milk", "--rotations", "12", "--quiet")
+    with mdreg.Catalogue(moved) as cat:
+        assert "milk/rot_+012.00" in cat.sample_ids()
+
+
+def test_a_copy_beside_the_original_is_edited_without_breaking_it(v3, tmp_path):
+    """`cp cat.h5 copy.h5`: both indices name the same parts. Each edit writes new parts, and a
+    writer removes a part only when no index of that catalogue_id in the directory names it, so
+    edits of either (twice, so that the second writer looks for orphans) keep the other whole."""
+    path = _copy(v3, tmp_path / "c")
+    copy = path.parent / "copy.h5"
+    shutil.copy(path, copy)
+    before = set(os.listdir(_parts(path)))
+    for angle in ("45", "50"):
+        _ds("rotate", "--catalogue", copy, "--scene", "grabber", "--rotations", angle, "--quiet")
+    assert before <= set(os.listdir(_parts(path))), "a part the original names was removed"
+    with mdreg.Catalogue(path) as cat, mdreg.Catalogue(copy) as other:
+        assert len(cat) == 9 and len(other) == 11 and "grabber/rot_+050.00" in other.sample_ids()
+        assert cat.load_sample("grabber/rot_+030.00").xyz.shape == other.load_sample("grabber/rot_+050.00").xyz.shape
+    _ds("rotate", "--catalogue", path, "--scene", "milk", "--rotations", "7", "--quiet")
+    _ds("rotate", "--catalogue", path, "--scene", "milk", "--rotations", "8", "--quiet")
+    for p in (path, copy):
+        _ds("verify", "--catalogue", p, "--quiet")
+    with mdreg.Catalogue(copy) as other:
+        assert "milk/rot_+007.00" not in other.sample_ids() and len(other) == 11
+    # `remove` of the copy keeps what the original names; of the original, the parts directory too.
+    r = _ds("remove", "--catalogue", copy)
+    assert "kept for the copies" in r.stdout and not copy.exists(), r.stdout
+    with mdreg.Catalogue(path) as cat:
+        assert len(cat) == 11
+    _ds("verify", "--catalogue", path, "--quiet")
+    named = set()
+    with h5py.File(path, "r") as f:
+        for group in ("scenes", "frames"):
+            named |= {Path(f[group].get(n, getlink=True).filename).name for n in f[group]}
+    assert set(os.listdir(_parts(path))) == named, "remove left parts that no index names"
+    parts = _parts(path)
+    r = _ds("remove", "--catalogue", path)
+    assert not path.exists() and not parts.exists(), r.stdout
+
+
+def test_writers_of_two_copies_take_turns_on_the_parts_lock(v3, tmp_path):
+    """The lock is per parts directory: a writer of a copy waits while the parts' lock is held."""
+    import fcntl
+
+    path = _copy(v3, tmp_path / "c")
+    copy = path.parent / "copy.h5"
+    shutil.copy(path, copy)
+    lock = path.parent / f".{_parts_name(path)}.lock"
+    with open(lock, "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        r = _ds(
+            "rotate", "--catalogue", copy, "--scene", "milk", "--rotations", "5", "--lock-timeout", "1", check=False
+        )
+    assert r.returncode == 1 and "is being written by another process" in r.stderr and str(lock) in r.stderr, r.stderr
+    _ds("rotate", "--catalogue", copy, "--scene", "milk", "--rotations", "5", "--quiet")
 
 
 def test_a_part_that_is_missing_or_a_link_is_refused_when_read(v3, tmp_path):
@@ -241,7 +350,7 @@ def test_a_bad_frame_in_a_frames_part_is_refused_when_read(v3, tmp_path):
 def test_hdf5_ext_prefix_is_refused(v3, tmp_path, monkeypatch):
     """HDF5 looks in HDF5_EXT_PREFIX first: a part planted there would be read instead of ours."""
     planted = tmp_path / "planted"
-    shutil.copytree(Path(f"{v3}.d"), planted / f"{v3.name}.d")
+    shutil.copytree(_parts(v3), planted / _parts_name(v3))
     env = {**os.environ, "HDF5_EXT_PREFIX": str(planted)}
     monkeypatch.setenv("HDF5_EXT_PREFIX", str(planted))
     _refused_by_both(v3, "HDF5_EXT_PREFIX is set", env=env)
@@ -254,7 +363,7 @@ def test_a_symlinked_catalogue_is_edited_at_its_target(v3, tmp_path):
     link = tmp_path / "link.h5"
     link.symlink_to(path)
     _ds("rotate", "--catalogue", link, "--scene", "milk", "--rotations", "7", "--quiet")
-    assert link.is_symlink() and not Path(f"{link}.d").exists()
+    assert link.is_symlink() and not (tmp_path / _parts_name(path)).exists() and _parts(path).is_dir()
     with mdreg.Catalogue(link) as cat:
         assert "milk/rot_+007.00" in cat.sample_ids()
 
@@ -286,3 +395,108 @@ def test_mdreg_eval_and_a_dask_batch_read_version_3_as_version_2(catalogue, eval
         env={**os.environ, "PYTHONPATH": str(REPO / "python")},
     )
     assert_same_results(mdreg.Results(batch, catalogue=path), mdreg.Results(eval_results))
+
+
+def _set_summary(path: Path, scene: str, text: str):
+    with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
+        del f[f"summaries/{scene}"]
+        f[f"summaries/{scene}"] = text
+
+
+def test_info_reads_the_index_alone(v3, tmp_path):
+    """`info` prints every scene from the index's summaries (SCHEMA.md "Scene summaries"): with a
+    scene part's bytes destroyed it still prints the same (and mdreg.Catalogue lists the samples),
+    while verify, which reads every part, fails naming that part."""
+    path = _copy(v3, tmp_path / "c")
+    before = _ds("info", "--catalogue", path, "--json").stdout
+    part = path.parent / _part_of(path, "milk")
+    size = part.stat().st_size
+    part.write_bytes(b"\0" * size)  # same size: the byte count info prints stays the same
+    assert _ds("info", "--catalogue", path, "--json").stdout == before
+    assert "5 scene(s), 9 sample(s), 12 frames stored" in _ds("info", "--catalogue", path).stdout
+    with mdreg.Catalogue(path) as cat:
+        assert len(cat.samples()) == 9
+    r = _ds("verify", "--catalogue", path, "--quiet", check=False)
+    assert r.returncode == 1 and part.name in r.stderr, r.stderr
+
+
+def test_a_summary_of_another_part_is_not_used(v3, tmp_path):
+    """A summary names the part it was made from; one of another part (an index edited by other
+    means) is ignored and the scene's part read instead, by both readers."""
+    path = _copy(v3, tmp_path / "c")
+    import json
+
+    with h5py.File(path, "r") as f:
+        summary = json.loads(f["summaries/milk"][()])
+    summary["part"], summary["samples"], summary["frames"] = "milk.999.h5", [], 0
+    _set_summary(path, "milk", json.dumps(summary))
+    info = json.loads(_ds("info", "--catalogue", path, "--json").stdout)
+    assert [len(s["samples"]) for s in info["scenes"] if s["name"] == "milk"] == [3]
+    with mdreg.Catalogue(path) as cat:
+        assert len(cat.samples("milk")) == 3
+
+
+@pytest.mark.parametrize(
+    "change, fragment",
+    [
+        (lambda s: {k: v for k, v in s.items() if k != "frames"}, "frames"),
+        (lambda s: {**s, "extra": 1}, "extra"),
+        (lambda s: {**s, "width": 99999}, "width"),
+        (lambda s: {**s, "samples": [{"name": "x"}]}, "samples"),
+        (lambda s: {**s, "samples": [{**s["samples"][0], "kind": "warp"}]}, "samples kind"),
+        (lambda s: "[" * 100 + "]" * 100, "nested deeper than 64 levels"),
+    ],
+)
+def test_a_bad_summary_is_refused_by_both_readers(v3, tmp_path, change, fragment):
+    path = _copy(v3, tmp_path / "c")
+    import json
+
+    with h5py.File(path, "r") as f:
+        summary = json.loads(f["summaries/milk"][()])
+    changed = change(summary)
+    _set_summary(path, "milk", changed if isinstance(changed, str) else json.dumps(changed))
+    r = _ds("info", "--catalogue", path, check=False)
+    assert r.returncode == 1 and "/summaries/milk" in r.stderr and fragment in r.stderr, r.stderr
+    with pytest.raises(mdreg.Error) as e:
+        with mdreg.Catalogue(path) as cat:
+            cat.samples()
+    assert "/summaries/milk" in str(e.value), str(e.value)
+
+
+def test_summaries_are_checked_when_the_index_is_opened(v3, tmp_path):
+    path = _copy(v3, tmp_path / "c")
+    with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
+        f["summaries/nosuch"] = "{}"
+    _refused_by_both(path, "/summaries/nosuch: names no scene of /scenes")
+    with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
+        del f["summaries/nosuch"]
+        del f["summaries/milk"]
+        f["summaries/milk"] = np.zeros(3)
+    _refused_by_both(path, "/summaries/milk: has type float64")
+    with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
+        del f["summaries/milk"]
+        f["summaries/milk"] = "x" * (8 * 1024 * 1024 + 1)
+    _refused_by_both(path, "8388608 bytes")
+
+
+def test_upgrade_adds_the_summaries_an_index_lacks(v3, tmp_path):
+    """An index without summaries (written before them) is read from its parts; `upgrade` adds them
+    (the index alone is rewritten) and then does nothing."""
+    import json
+
+    path = _copy(v3, tmp_path / "c")
+
+    def scenes():  # the index's own size changes with it
+        return json.loads(_ds("info", "--catalogue", path, "--json").stdout)["scenes"]
+
+    before = scenes()
+    parts = sorted(os.listdir(_parts(path)))
+    with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
+        del f["summaries"]
+    assert scenes() == before
+    assert "added the summaries of 5 scene(s)" in _ds("upgrade", "--catalogue", path).stdout
+    assert sorted(os.listdir(_parts(path))) == parts
+    with h5py.File(path, "r") as f:
+        assert sorted(f["summaries"]) == sorted(f["scenes"])
+    assert scenes() == before
+    assert "nothing to do" in _ds("upgrade", "--catalogue", path).stdout

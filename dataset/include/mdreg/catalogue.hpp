@@ -98,6 +98,15 @@ std::string SampleName(double rotation_deg);  // rot_+005.00
 // Which of a scene's frames LoadScene reads (the skipped ones keep their size, not their pixels).
 enum class SceneFrames { kNone, kA, kBoth };
 
+// Version 3: what the index records of a scene (SCHEMA.md "Scene summaries"): the scene without its
+// frames, its samples as Samples() lists them, and the frames its part stores itself.
+struct SceneSummary {
+  SceneRecord scene;
+  std::vector<SampleInfo> samples;
+  std::size_t frames = 0;
+  std::string part;  // the part file it summarizes
+};
+
 class Catalogue {
  public:
   // Read-only. Throws mdreg::Error naming the file: missing, not HDF5, wrong schema or version.
@@ -122,6 +131,11 @@ class Catalogue {
   std::size_t StoredFrames() const;
   // The bytes of the file, and of every part its index names (version 3).
   std::uintmax_t StoredBytes() const;
+  // Version 3: the scene's summary from the index alone (no part is opened); false when the index
+  // has none for it (an index written before summaries, or a summary too large to keep).
+  bool Summary(const std::string& scene, SceneSummary* out) const;
+  // Version 3: the directory of its parts (<catalogue_id>.parts beside the index); "" otherwise.
+  std::string PartsDirectory() const;
   SampleRecord LoadSample(const std::string& scene, const std::string& name) const;
   SampleRecord LoadSample(const std::string& id) const;  // "scene/name"
 
@@ -169,6 +183,9 @@ class CatalogueEditor {
   // hard links to the scene's B datasets (stored once), T_sample_from_a = T_b_from_a. Throws for a
   // scene whose B was synthesized. Returns false (and writes nothing) when it exists and !replace.
   bool AddPairSample(const std::string& scene, bool replace = false);
+  // Version 3: writes the summary (SCHEMA.md "Scene summaries") of every scene whose index entry
+  // has none or one of another part, from its committed part; returns how many. Commit writes them.
+  std::size_t SummarizeMissing();
   void Commit();
 
  private:
@@ -180,5 +197,11 @@ class CatalogueEditor {
 // and sample, the same arrays; frames stored once stay stored once), under the lock, committed by
 // the rename of the new index over the old file. Returns the version now; `report` says what was done.
 int UpgradeCatalogue(const std::string& path, double lock_timeout_s, std::string* report);
+
+// `mdreg-dataset remove`: the catalogue file removed under its locks and, for version 3, every part
+// that no other index of the same catalogue_id in its directory names (a copy keeps its parts),
+// then the parts directory if nothing else is left in it. A symbolic link is refused (remove its
+// target). `report` says what was removed.
+void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string* report);
 
 }  // namespace mdreg

@@ -39,8 +39,11 @@ CAT=$OUT/big.h5
 SMALL=$OUT/small.h5
 LOG=$OUT/scale.log
 : >"$LOG"
+# A catalogue of schema version 3 is its index and the parts in <catalogue_id>.parts beside it
+# (dataset/SCHEMA.md): `mdreg-dataset remove` removes both.
+remove_cat() { if [ -f "$1" ]; then "$DS" remove --catalogue "$1" >/dev/null; fi; }
 cleanup() {
-  [ "$KEEP" = 1 ] || rm -rf "$CAT" "$CAT.d" "$SMALL" "$SMALL.d" "$OUT/.big.h5.lock" "$OUT/.small.h5.lock" "$OUT/import.time"
+  [ "$KEEP" = 1 ] || { remove_cat "$CAT"; remove_cat "$SMALL"; rm -f "$OUT"/.*.lock "$OUT/import.time"; }
 }
 trap cleanup EXIT
 declare -A WALL RSS
@@ -59,17 +62,17 @@ if [ ! -f "$SEQ/groundtruth.txt" ]; then
   echo "making the sequence ($((PAIRS + 1)) frames from $SOURCE) in $SEQ" >&2
   nice -n 10 "$PY" "$ROOT/tools/bench/dataset/make_sequence.py" --source "$SOURCE" --out "$SEQ" --frames $((PAIRS + 1))
 fi
-rm -rf "$SMALL" "$SMALL.d"
+remove_cat "$SMALL"
 if [ "$REUSE" = 1 ] && [ -f "$CAT" ] && [ -f "$OUT/import.time" ]; then
   read -r WALL[import] RSS[import] <"$OUT/import.time"
   echo "reusing $CAT and its import figures (--reuse)"
 else
-  rm -rf "$CAT" "$CAT.d"
+  remove_cat "$CAT"
   measure import "$DS" import-tum --catalogue "$CAT" --root "$SEQ" --intrinsics fr1 --pairs-gap 1 --scene-prefix scale
   echo "${WALL[import]} ${RSS[import]}" >"$OUT/import.time"
 fi
-# A catalogue of schema version 3 is its index and the parts in <index>.d (dataset/SCHEMA.md).
-bytes=$(du -sb "$CAT" $([ -d "$CAT.d" ] && echo "$CAT.d") | awk '{s += $1} END {print s}')
+parts=$("$DS" info --catalogue "$CAT" --json | "$PY" -c 'import json,sys; print(json.load(sys.stdin).get("parts_directory", ""))')
+bytes=$(du -sb "$CAT" $([ -n "$parts" ] && echo "$parts") | awk '{s += $1} END {print s}')
 measure info "$DS" info --catalogue "$CAT"
 frames=$(grep -ao '[0-9]* frames stored' "$LOG" | tail -1 | cut -d' ' -f1)
 scenes=$("$DS" info --catalogue "$CAT" | sed -n 2p | cut -d' ' -f1)

@@ -35,7 +35,9 @@ PY=${PYTHON:-$ROOT/.venv/bin/python}
 mkdir -p "$OUT"
 CAT=$OUT/catalogue.h5
 if [ ! -f "$CAT" ]; then
-  rm -rf "$OUT/synth" "$CAT.new"
+  rm -rf "$OUT/synth"
+  # A catalogue an interrupted run left half-built: removed with its parts directory (<id>.parts).
+  if [ -f "$CAT.new" ]; then "$BIN/mdreg-dataset" remove --catalogue "$CAT.new" >/dev/null; fi
   "$BIN/mdreg-dataset" synth --out "$OUT/synth" --seed 1 --depth-range 0.8:3 >/dev/null
   "$BIN/mdreg-dataset" ingest --catalogue "$CAT.new" --scene synth --a "$OUT/synth/A.pcd" --b "$OUT/synth/B.pcd" \
     --meta "$OUT/synth/meta.json" >/dev/null
