@@ -1025,13 +1025,15 @@ std::set<std::string> IndexParts(const H5::H5File& index, const std::string& sho
 // looked at once: HDF5 files that validate as a version-3 index (index only: its attributes and
 // links; an earlier version's file is not read past its root attributes) and have the same id.
 // A file that is no valid index names nothing. Cost: the directory's file count.
-std::set<std::string> PartsNamedInDirectory(const PartsLayout& layout) {
+// `except`: an index whose parts the caller has (not read again).
+std::set<std::string> PartsNamedInDirectory(const PartsLayout& layout, const std::string& except = "") {
   std::set<std::string> named;
   std::error_code ec;
   for (const auto& entry : fs::directory_iterator(layout.base, ec)) {
     const std::string name = entry.path().filename().string();
     std::error_code e2;
     if (name.empty() || name[0] == '.' || entry.is_symlink(e2) || !entry.is_regular_file(e2)) continue;
+    if (!except.empty() && fs::equivalent(entry.path(), except, e2)) continue;
     const std::string file = entry.path().string();
     try {
       if (!H5::H5File::isHdf5(file)) continue;
@@ -1211,7 +1213,7 @@ struct CatalogueEditor::Impl {
   // removed under the parts lock; other files are left alone.
   void RemoveOrphans(const H5::H5File& index) {
     std::set<std::string> named = IndexParts(index, path, parts->layout);
-    const std::set<std::string> others = PartsNamedInDirectory(parts->layout);
+    const std::set<std::string> others = PartsNamedInDirectory(parts->layout, target);
     named.insert(others.begin(), others.end());
     const long long newest = RemoveUnnamedParts(parts->layout.dir, named, path);
     // A generation a file ever had is not used again.
