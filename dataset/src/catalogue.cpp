@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
+#include <iostream>
 #include <limits>
 #include <list>
 #include <map>
@@ -1020,40 +1021,92 @@ std::set<std::string> IndexParts(const H5::H5File& index, const std::string& sho
   return named;
 }
 
-// The parts named by any index in the parts' directory that carries the layout's catalogue_id
-// (SCHEMA.md "Parts": copies of an index share its parts). Each regular, non-hidden file there is
-// looked at once: HDF5 files that validate as a version-3 index (index only: its attributes and
-// links; an earlier version's file is not read past its root attributes) and have the same id.
-// A file that is no valid index names nothing. Cost: the directory's file count.
+// A writer's own file beside a catalogue: a temporary copy (`.<name>.tmp-<pid>-<n>`, TempNameBeside)
+// or a lock (`.<name>.lock`, `.<id>.parts.lock`). Neither is an index anyone committed.
+bool IsWriterFile(const std::string& name) {
+  if (name.size() < 2 || name[0] != '.') return false;
+  if (name.size() > 5 && name.compare(name.size() - 5, 5, ".lock") == 0) return true;
+  const std::size_t tmp = name.rfind(".tmp-");
+  if (tmp == std::string::npos) return false;
+  const std::string tail = name.substr(tmp + 5);
+  const std::size_t dash = tail.find('-');
+  auto digits = [](const std::string& t) {
+    return !t.empty() && std::all_of(t.begin(), t.end(), [](char c) { return c >= '0' && c <= '9'; });
+  };
+  return dash != std::string::npos && digits(tail.substr(0, dash)) && digits(tail.substr(dash + 1));
+}
+
+// What the indices of a catalogue_id in its directory name (SCHEMA.md "Parts": copies of an index
+// share its parts).
+struct NamedParts {
+  std::set<std::string> parts;
+  // Files that may be an index of the id but could not be read or checked (held open for writing,
+  // unreadable, a failed stat, invalid): what they name is unknown, so no orphan may be removed.
+  std::vector<std::string> unknown;
+};
+
+// Each regular file in the directory (hidden ones too, but not writers' temporary and lock files)
+// is looked at once: an HDF5 file whose root attributes say it is a catalogue of the layout's id is
+// validated as a version-3 index (index only: its attributes and links; a file of an earlier
+// version names nothing and is not read further) and its parts collected. Fail closed: a file that
+// cannot be opened, whose attributes cannot be checked, or that claims the id but does not
+// validate goes to `unknown`. Cost: the directory's file count.
 // `except`: an index whose parts the caller has (not read again).
-std::set<std::string> PartsNamedInDirectory(const PartsLayout& layout, const std::string& except = "") {
-  std::set<std::string> named;
+NamedParts PartsNamedInDirectory(const PartsLayout& layout, const std::string& except = "") {
+  NamedParts named;
   std::error_code ec;
   for (const auto& entry : fs::directory_iterator(layout.base, ec)) {
     const std::string name = entry.path().filename().string();
-    std::error_code e2;
-    if (name.empty() || name[0] == '.' || entry.is_symlink(e2) || !entry.is_regular_file(e2)) continue;
-    if (!except.empty() && fs::equivalent(entry.path(), except, e2)) continue;
     const std::string file = entry.path().string();
+    if (name.empty() || IsWriterFile(name)) continue;
+    std::error_code e2;
+    const fs::file_status st = entry.symlink_status(e2);
+    if (e2) {
+      named.unknown.push_back(file + " (cannot be examined: " + e2.message() + ")");
+      continue;
+    }
+    // A link's parts are beside its target; directories (the parts directories) are no index.
+    if (!fs::is_regular_file(st)) continue;
+    if (!except.empty()) {
+      const bool same = fs::equivalent(entry.path(), except, e2);
+      if (e2) {
+        named.unknown.push_back(file + " (cannot be examined: " + e2.message() + ")");
+        continue;
+      }
+      if (same) continue;
+    }
     try {
       if (!H5::H5File::isHdf5(file)) continue;
       const H5::H5File f(file, H5F_ACC_RDONLY);
+      if (!ClaimsCatalogueId(f.getId(), file, layout.id)) continue;
       std::string id;
-      if (!ValidIndexId(f.getId(), file, fs::absolute(file).string(), &id) || id != layout.id) continue;
+      if (!ValidIndexId(f.getId(), file, fs::absolute(file).string(), &id)) continue;  // an earlier version
+      if (id != layout.id) continue;
       const std::set<std::string> parts = IndexParts(f, file, layout);
-      named.insert(parts.begin(), parts.end());
-    } catch (const H5::Exception&) {
-    } catch (const Error&) {
+      named.parts.insert(parts.begin(), parts.end());
+    } catch (const H5::Exception& e) {
+      named.unknown.push_back(file + " (cannot be read: " + e.getDetailMsg() + ")");
+    } catch (const Error& e) {
+      named.unknown.push_back(file + " (" + e.what() + ")");
     }
   }
   if (ec) throw Error(layout.base + ": cannot list the directory of the catalogue: " + ec.message());
   return named;
 }
 
-// Removes the files of `dir` of the part form and writers' temporary names that `named` does not
-// hold (regular files only; anything else is left alone). Returns the newest generation a part
-// file there had (0: none).
-long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>& named, const std::string& shown) {
+// Says on stderr which files stopped the removal of orphan parts.
+void WarnUnknownIndices(const std::string& shown, const std::string& dir, const std::vector<std::string>& unknown) {
+  std::cerr << "warning: " << shown << ": no orphan parts were removed from " << dir
+            << ": what these files beside it name is unknown, and they may be indices of the same "
+               "catalogue_id:\n";
+  for (const std::string& f : unknown) std::cerr << "  " << f << "\n";
+}
+
+// Removes (remove: false, only looks) the files of `dir` of the part form and writers' temporary
+// names that `named` does not hold (regular files only; anything else is left alone). Returns the
+// newest generation a part file there had (0: none).
+long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>& named, const std::string& shown,
+                             bool remove = true) {
   long long newest = 0;
   std::error_code ec;
   for (const auto& entry : fs::directory_iterator(dir, ec)) {
@@ -1064,7 +1117,7 @@ long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>
     if (part) newest = std::max(newest, generation);
     const bool temp = file.size() > 1 && file[0] == '.' && file.find(".h5.tmp-") != std::string::npos;
     std::error_code e2;
-    if ((part || temp) && !named.count(file) && entry.is_regular_file(e2) && !entry.is_symlink(e2))
+    if (remove && (part || temp) && !named.count(file) && entry.is_regular_file(e2) && !entry.is_symlink(e2))
       fs::remove(entry.path(), e2);
   }
   if (ec) throw Error(shown + ": cannot list the parts directory " + dir + ": " + ec.message());
@@ -1213,9 +1266,10 @@ struct CatalogueEditor::Impl {
   // removed under the parts lock; other files are left alone.
   void RemoveOrphans(const H5::H5File& index) {
     std::set<std::string> named = IndexParts(index, path, parts->layout);
-    const std::set<std::string> others = PartsNamedInDirectory(parts->layout, target);
-    named.insert(others.begin(), others.end());
-    const long long newest = RemoveUnnamedParts(parts->layout.dir, named, path);
+    const NamedParts others = PartsNamedInDirectory(parts->layout, target);
+    named.insert(others.parts.begin(), others.parts.end());
+    if (!others.unknown.empty()) WarnUnknownIndices(path, parts->layout.dir, others.unknown);
+    const long long newest = RemoveUnnamedParts(parts->layout.dir, named, path, others.unknown.empty());
     // A generation a file ever had is not used again.
     const H5::Group r = index.openGroup("/");
     const long long recorded = HasAttr(r, "next_part") ? static_cast<long long>(GetAttrDouble(r, "next_part")) : 1;
@@ -1703,7 +1757,15 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
   if (ec) throw Error(path + ": cannot remove the catalogue: " + ec.message());
   FsyncPath(layout.base);
   // What the copies left in the directory name stays; the rest goes.
-  const std::set<std::string> named = PartsNamedInDirectory(layout);
+  const NamedParts others = PartsNamedInDirectory(layout);
+  const std::set<std::string>& named = others.parts;
+  if (!others.unknown.empty()) {
+    WarnUnknownIndices(path, layout.dir, others.unknown);
+    *report = path + ": removed; its parts in " + layout.dir +
+              " were kept: files beside it that may be indices of the same catalogue_id could not be read (the "
+              "next writer of a copy removes the parts no index names)";
+    return;
+  }
   if (fs::is_directory(fs::symlink_status(layout.dir, ec))) RemoveUnnamedParts(layout.dir, named, path);
   std::size_t left = 0;
   for (auto it = fs::directory_iterator(layout.dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec))

@@ -657,6 +657,27 @@ struct Checker {
     }
   }
 
+  // ClaimsCatalogueId: the two root attributes alone, each a string measured before it is read.
+  bool ClaimsId(hid_t file, const std::string& id) const {
+    SetVlenSize(file);
+    Id root(H5Gopen2(file, "/", H5P_DEFAULT));
+    if (!root.ok()) Fail("/", "cannot be opened", "an HDF5 root group");
+    auto value = [&](const char* name, std::string* out) {
+      const std::string object = std::string("/ attribute '") + name + "'";
+      const htri_t has = H5Aexists(root.id, name);
+      if (has < 0) Fail(object, "cannot be checked", "a readable root group");
+      if (has == 0) return false;
+      Id attr(H5Aopen(root.id, name, H5P_DEFAULT));
+      Id type(attr.ok() ? H5Aget_type(attr.id) : -1);
+      if (!type.ok()) Fail(object, "cannot be opened", "a string");
+      if (H5Tget_class(type.id) != H5T_STRING) return false;
+      *out = ReadString(attr.id, type.id, object);
+      return true;
+    };
+    std::string schema, own;
+    return value("schema", &schema) && schema == table["schema"] && value("catalogue_id", &own) && own == id;
+  }
+
   void Run(hid_t file) const {
     SetVlenSize(file);
     Id root(H5Gopen2(file, "/", H5P_DEFAULT));
@@ -860,6 +881,13 @@ bool ValidIndexId(hid_t file, const std::string& path, const std::string& index,
   if (c.role != FileRole::kIndex) return false;
   *id = layout.id;
   return true;
+}
+
+bool ClaimsCatalogueId(hid_t file, const std::string& path, const std::string& id) {
+  DisableHdf5Plugins();
+  Checker c;
+  c.path = path;
+  return c.ClaimsId(file, id);
 }
 
 void ValidateScenePart(hid_t file, const std::string& path, const PartsLayout& layout,

@@ -94,6 +94,11 @@ void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout 
 // does, its links against its own id's parts directory beside `index`); false for a valid file
 // of an earlier version, which is not read further. Throws as ValidateCatalogue on a bad file.
 bool ValidIndexId(hid_t file, const std::string& path, const std::string& index, std::string* id);
+// Whether `file` says it is an mdreg catalogue of `id`: its root attribute `schema` is the
+// catalogue's and its `catalogue_id` is `id` (both strings within the string limit). False when it
+// says otherwise (no such attributes, other values or types). Throws naming the attribute when
+// they cannot be read or checked.
+bool ClaimsCatalogueId(hid_t file, const std::string& path, const std::string& id);
 
 // Turns HDF5's dynamic loading of filter plugins off in this process (H5PLset_loading_state(0)):
 // called before any catalogue is opened, so that no file can make HDF5 run a library's code.

@@ -500,3 +500,61 @@ def test_upgrade_adds_the_summaries_an_index_lacks(v3, tmp_path):
         assert sorted(f["summaries"]) == sorted(f["scenes"])
     assert scenes() == before
     assert "nothing to do" in _ds("upgrade", "--catalogue", path).stdout
+
+
+def _rotate(path: Path, angle: str, scene: str = "grabber"):
+    return _ds("rotate", "--catalogue", path, "--scene", scene, "--rotations", angle, "--quiet")
+
+
+def test_a_copy_that_cannot_be_read_keeps_every_part(v3, tmp_path):
+    """A writer removes orphans only when it can tell what every possible index of its id beside it
+    names (SCHEMA.md "Parts"): a copy held open for writing (HDF5's file lock) makes it remove none,
+    saying which file, and the copy reads whole once it is closed."""
+    path = _copy(v3, tmp_path / "c")
+    copy = path.parent / "copy.h5"
+    shutil.copy(path, copy)
+    _rotate(copy, "45")  # a part only the copy names
+    orphan = _parts(path) / "grabber.999.h5"
+    shutil.copy(path.parent / _part_of(path, "grabber"), orphan)  # named by no index
+    with h5py.File(copy, "r+"):
+        r = _rotate(path, "46")
+        assert f"{copy}" in r.stderr and "no orphan parts were removed" in r.stderr, r.stderr
+    assert orphan.exists()
+    _ds("verify", "--catalogue", copy, "--quiet")
+    with mdreg.Catalogue(copy) as cat:
+        assert "grabber/rot_+045.00" in cat.sample_ids()
+    # Readable again: the next writer removes the orphan, and nothing the copy names.
+    r = _rotate(path, "47")
+    assert "no orphan parts" not in r.stderr and not orphan.exists(), r.stderr
+    _ds("verify", "--catalogue", copy, "--quiet")
+    # `remove` fails closed the same way: the original goes, every part stays.
+    shutil.copy(path.parent / _part_of(path, "grabber"), orphan)
+    with h5py.File(copy, "r+"):
+        r = _ds("remove", "--catalogue", path)
+        assert "no orphan parts were removed" in r.stderr and f"{copy}" in r.stderr, r.stderr
+    assert not path.exists() and orphan.exists()
+    _ds("verify", "--catalogue", copy, "--quiet")
+
+
+def test_a_hidden_copy_keeps_its_parts_and_unrelated_files_do_not_stop_cleaning(v3, tmp_path, data):
+    """`cp cat.h5 .cat.h5.bak` is a copy too; an HDF5 file that is no catalogue, another catalogue's
+    index and a text file are not, and do not keep orphans."""
+    path = _copy(v3, tmp_path / "c")
+    backup = path.parent / ".cat.h5.bak"
+    shutil.copy(path, backup)
+    with h5py.File(path.parent / "other.h5", "w") as f:
+        f["x"] = np.zeros(3)
+    (path.parent / "notes.txt").write_text("not hdf5")
+    milk = data / "kinect" / "milk_cartoon_all_small_clorox.pcd"
+    stranger = path.parent / "stranger.h5"  # another catalogue_id, its parts beside ours
+    _ds("ingest", "--catalogue", stranger, "--scene", "s", "--a", milk, "--synthesize-b", "kinect", "--seed", "1")
+    orphan = _parts(path) / "grabber.999.h5"
+    shutil.copy(path.parent / _part_of(path, "grabber"), orphan)
+    for angle in ("45", "46"):  # the second writer sees the first one's replaced part
+        r = _rotate(path, angle)
+        assert "no orphan parts" not in r.stderr, r.stderr
+    assert not orphan.exists()
+    _ds("verify", "--catalogue", backup, "--quiet")
+    with mdreg.Catalogue(backup) as cat:
+        assert len(cat) == 9
+    _ds("verify", "--catalogue", stranger, "--quiet")
