@@ -987,6 +987,13 @@ std::string CheckIndexLink(const std::string& path, const PartsLayout& layout, b
 void CheckPartFile(const std::string& path, const std::string& object, const PartsLayout& layout,
                    const std::string& part) {
   std::error_code ec;
+  // The directory too is lstat'ed: a link in its place (whose target anyone may change) is refused.
+  const fs::file_status dir = fs::symlink_status(layout.dir, ec);
+  if (!ec && fs::exists(dir) && !fs::is_directory(dir))
+    FailAt(path, object,
+           "names the part " + Printable(layout.PathOf(part)) + ", which lies in " + Printable(layout.dir) +
+               ", which is not a directory",
+           "a part file in " + layout.DirName() + " beside the index, a directory, not a link (dataset/SCHEMA.md)");
   const fs::file_status st = fs::symlink_status(layout.PathOf(part), ec);
   if (ec || !fs::is_regular_file(st))
     FailAt(path, object,

@@ -558,3 +558,16 @@ def test_a_hidden_copy_keeps_its_parts_and_unrelated_files_do_not_stop_cleaning(
     with mdreg.Catalogue(backup) as cat:
         assert len(cat) == 9
     _ds("verify", "--catalogue", stranger, "--quiet")
+
+
+def test_a_parts_directory_that_is_a_link_is_refused_by_both_readers(v3, tmp_path):
+    """SCHEMA.md "Parts": <catalogue_id>.parts is a directory of its own, not a link to one (whose
+    target anyone could change); both readers refuse it naming the index and the link."""
+    path = _copy(v3, tmp_path / "c")
+    parts = _parts(path)
+    moved = tmp_path / "elsewhere"
+    parts.rename(moved)
+    parts.symlink_to(moved)
+    _refused_by_both(path, f"lies in {parts}, which is not a directory", read_scene="milk")
+    r = _ds("verify", "--catalogue", path, check=False)
+    assert f"{path}: /scenes/" in r.stderr, r.stderr
