@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <limits>
 #include <list>
@@ -1124,6 +1125,60 @@ long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>
   return newest;
 }
 
+// A first edit (a new catalogue) marks its parts directory with the index's file name until it
+// has committed: a kill -9 before that leaves a directory no index names, under an id nobody
+// knows, and the next first edit of that name (or `mdreg-dataset remove` of it) removes it.
+constexpr const char* kFirstEditMarker = ".first-edit";
+
+// Removes the parts directories beside `index` (absolute) that a killed first edit of it left: the
+// marker names the index's file name, nobody holds the parts lock, and no file beside it names a
+// part or may be an index of that id (PartsNamedInDirectory). Only part-form and temporary files,
+// the marker and then the empty directory and its lock file go. Returns how many were removed.
+std::size_t RemoveAbandonedFirstEdits(const std::string& index) {
+  const PartsLayout beside = LayoutFor(index);
+  const std::string name = fs::path(index).filename().string();
+  const std::string suffix = PartsLayout::PartsDirName("");
+  std::vector<std::string> ids;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(beside.base, ec)) {
+    const std::string n = entry.path().filename().string();
+    std::error_code e2;
+    if (n.size() <= suffix.size() || n.compare(n.size() - suffix.size(), suffix.size(), suffix) != 0 ||
+        !fs::is_directory(entry.symlink_status(e2)) || e2)
+      continue;
+    const std::string id = n.substr(0, n.size() - suffix.size());
+    if (IsPartsId(id)) ids.push_back(id);
+  }
+  std::size_t removed = 0;
+  for (const std::string& id : ids) {
+    PartsLayout layout = beside;
+    layout.SetId(id);
+    const std::string marker = layout.dir + "/" + kFirstEditMarker;
+    std::error_code e2;
+    const fs::file_status st = fs::symlink_status(marker, e2);
+    if (e2 || !fs::is_regular_file(st) || fs::file_size(marker, e2) != name.size() || e2) continue;
+    std::string text(name.size(), '\0');
+    {
+      std::ifstream in(marker, std::ios::binary);
+      if (!in.read(text.data(), static_cast<std::streamsize>(text.size())) || text != name) continue;
+    }
+    try {
+      const std::string lock_path = PartsLockPath(beside.base, id);
+      const FileLock lock(lock_path, 0, "catalogue " + index + " (parts " + layout.DirName() + ")");
+      const NamedParts named = PartsNamedInDirectory(layout);
+      if (!named.parts.empty() || !named.unknown.empty()) continue;
+      RemoveUnnamedParts(layout.dir, {}, index);
+      fs::remove(marker, e2);
+      if (fs::remove(layout.dir, e2) && !e2) {
+        fs::remove(lock_path, e2);  // the id was never committed: no other writer can want it
+        ++removed;
+      }
+    } catch (const Error&) {  // held by a writer, or unreadable: left alone
+    }
+  }
+  return removed;
+}
+
 struct CatalogueEditor::Impl {
   std::string path;    // as given (may be a symbolic link)
   std::string target;  // the file the links name: this is what is replaced
@@ -1146,6 +1201,7 @@ struct CatalogueEditor::Impl {
   std::string frames_part_name;                           // its file name
   std::map<std::string, std::pair<int, int>> new_frames;  // key -> width, height (in frames_part)
   std::vector<std::string> installed;                     // parts renamed into place by a Commit that then failed
+  bool first_edit = false;  // this edit creates the catalogue (and its parts directory, marked)
 
   H5::H5File& File() const {
     if (!main.file) throw Error(path + ": the catalogue edit was already committed or failed");
@@ -1278,7 +1334,7 @@ struct CatalogueEditor::Impl {
 
   // The parts directory beside the index: a directory of its own (a link to one is refused).
   // Also takes the parts lock (after the index's own: one order for every writer).
-  void PreparePartsDir(const std::string& shown, double lock_timeout_s) {
+  void PreparePartsDir(const std::string& shown, double lock_timeout_s, bool first = false) {
     parts_lock = std::make_unique<FileLock>(PartsLockPath(parts->layout.base, parts->layout.id), lock_timeout_s,
                                             "catalogue " + shown + " (parts " + parts->layout.DirName() + ")");
     const std::string& dir = parts->layout.dir;
@@ -1289,6 +1345,15 @@ struct CatalogueEditor::Impl {
     if (!fs::exists(st)) {
       fs::create_directory(dir, ec);
       if (ec) throw Error(shown + ": cannot create the parts directory " + dir + ": " + ec.message());
+      first_edit = first;
+      if (first) {
+        const std::string marker = dir + "/" + kFirstEditMarker;
+        std::ofstream out(marker, std::ios::binary | std::ios::trunc);
+        out << fs::path(target).filename().string();
+        out.close();
+        if (!out) throw Error(shown + ": cannot write " + marker);
+        FsyncPath(marker);
+      }
       FsyncPath(fs::path(dir).parent_path().string());
     }
     if (::access(dir.c_str(), W_OK) != 0) throw Error(shown + ": the parts directory " + dir + " is not writable");
@@ -1300,6 +1365,11 @@ struct CatalogueEditor::Impl {
     if (frames_part) frames_part->Discard();
     std::error_code ec;
     for (const std::string& f : installed) fs::remove(f, ec);  // named by no index
+    if (first_edit && parts) {
+      // A failed first edit leaves nothing but the index's lock file: its id was never committed.
+      fs::remove(parts->layout.dir + "/" + kFirstEditMarker, ec);
+      if (fs::remove(parts->layout.dir, ec) && !ec) fs::remove(PartsLockPath(parts->layout.base, parts->layout.id), ec);
+    }
   }
 };
 
@@ -1372,8 +1442,9 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s,
         PartsLayout layout = LayoutFor(index);
         layout.SetId(GetAttrString(root, "catalogue_id"));
         impl_->parts = std::make_unique<PartsReader>(path, layout);
-        impl_->PreparePartsDir(shown, lock_timeout_s);
-        impl_->RemoveOrphans(*impl_->main.file);  // parts of a killed first edit, named by no index
+        if (!exists) RemoveAbandonedFirstEdits(index);  // what a killed first edit of this name left
+        impl_->PreparePartsDir(shown, lock_timeout_s, !exists);
+        impl_->RemoveOrphans(*impl_->main.file);
       }
       return 0;
     });
@@ -1633,6 +1704,10 @@ void CatalogueEditor::Commit() {
       m.committed = true;
       const fs::path target(m.target);
       FsyncPath(target.has_parent_path() ? target.parent_path().string() : std::string("."));
+      if (m.first_edit) {  // committed: an index names the id now
+        std::error_code ec;
+        fs::remove(m.parts->layout.dir + "/" + kFirstEditMarker, ec);
+      }
       return 0;
     });
   } catch (...) {
@@ -1736,7 +1811,19 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
   std::error_code ec;
   if (fs::is_symlink(fs::symlink_status(path, ec)))
     throw Error(path + ": is a symbolic link; expected the catalogue file itself (remove the file it names)");
-  if (!fs::exists(path)) throw Error(path + ": no such catalogue file");
+  if (!fs::exists(path)) {
+    // A first edit of it killed before its commit leaves a parts directory no index names.
+    std::size_t removed = 0;
+    const fs::path p(path);
+    if (fs::is_directory(p.has_parent_path() ? p.parent_path() : fs::path("."))) {
+      const FileLock lock(LockPathFor(path), lock_timeout_s, "catalogue " + path);
+      removed = RemoveAbandonedFirstEdits(fs::absolute(path).string());
+    }
+    if (!removed) throw Error(path + ": no such catalogue file");
+    *report = path + ": no such catalogue file; removed the parts directory of " + std::to_string(removed) +
+              " first edit(s) of it that were killed before they committed";
+    return;
+  }
   const FileLock lock(LockPathFor(path), lock_timeout_s, "catalogue " + path);
   std::string parts_dir, id;
   {

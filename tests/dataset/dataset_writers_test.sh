@@ -218,6 +218,46 @@ $DS rotate --catalogue "$CAT" --scene m1 --rotations 50 --quiet 2>/dev/null || f
   && pass "the next writer removed the orphan and used a new generation (parts: $(parts "$CAT"))" \
   || fail "after the next writer: parts $(parts "$CAT"), orphan $orphan"
 
+# --- a first edit (a new catalogue) that fails leaves nothing but the index's lock file; one killed
+# before its commit leaves a parts directory no index names, marked with the index's name, which the
+# next first edit of that name, or `mdreg-dataset remove` of it, removes (SCHEMA.md "Parts")
+NEW=$TMP/first
+mkdir -p "$NEW"
+$DS ingest --catalogue "$NEW/cat.h5" --scene x --a "$MILK" --b "${MOSD[0]}" >/dev/null 2>&1
+rc=$?
+left=$(ls -A "$NEW" | tr '\n' ' ')
+[ $rc = 1 ] && [ "$left" = ".cat.h5.lock " ] && pass "a failed first edit leaves nothing but its lock file" \
+  || fail "a failed first edit: exit $rc, left: $left"
+first_kill() {  # a first edit of $1 killed between its parts and its index; prints its parts directory
+  local before
+  before=$(ls -d "$NEW"/*.parts 2>/dev/null)
+  MDREG_TEST_KILL_BEFORE_INDEX=1 $DS ingest --catalogue "$1" --scene m --a "$MILK" --synthesize-b kinect --seed 1 \
+    >/dev/null 2>&1
+  echo "rc=$?"
+  comm -13 <(echo "$before") <(ls -d "$NEW"/*.parts)
+  rm -f "$NEW"/.*.h5.tmp-*
+}
+out=$(first_kill "$NEW/cat.h5")
+killed=$(echo "$out" | sed -n 2p)
+[ "$(echo "$out" | head -1)" = rc=137 ] && [ ! -e "$NEW/cat.h5" ] && [ -n "$(ls "$killed" 2>/dev/null)" ] \
+  && pass "a first edit killed before its index leaves its parts in ${killed##*/}" \
+  || fail "a killed first edit: $out, $(ls -A "$NEW")"
+$DS ingest --catalogue "$NEW/cat.h5" --scene m --a "$MILK" --synthesize-b kinect --seed 1 >/dev/null 2>&1 \
+  || fail "a first edit after a killed one"
+[ -n "$killed" ] && [ ! -e "$killed" ] && [ ! -e "$NEW/.${killed##*/}.lock" ] && [ "$(ls -d "$NEW"/*.parts | wc -l)" = 1 ] \
+  && $DS verify --catalogue "$NEW/cat.h5" --quiet \
+  && pass "the next first edit of that name removed what the killed one left" \
+  || fail "after the next first edit: $(ls -A "$NEW")"
+out=$(first_kill "$NEW/b.h5")
+killed=$(echo "$out" | sed -n 2p)
+r=$($DS remove --catalogue "$NEW/b.h5" 2>&1)
+[ -n "$killed" ] && [ ! -e "$killed" ] && [[ "$r" == *"removed the parts directory of 1 first edit(s)"* ]] \
+  && $DS verify --catalogue "$NEW/cat.h5" --quiet \
+  && pass "remove of a catalogue whose first edit was killed removes its parts directory (the other kept)" \
+  || fail "remove after a killed first edit: $r; $(ls -A "$NEW")"
+$DS remove --catalogue "$NEW/b.h5" >/dev/null 2>&1 && fail "remove of a missing catalogue succeeded" \
+  || pass "remove of a missing catalogue with nothing left fails"
+
 # --- import-tum, whose frames are stored once (SCHEMA.md "Frames"): a full disk and kill -9 leave
 # the catalogue as it was or complete, and a later import links the frames an earlier one stored
 PCDS=("$DATA"/kinect/grabber_sequences/pcd/*.pcd "$MILK" "${MOSD[0]}")
