@@ -1103,6 +1103,56 @@ void WarnUnknownIndices(const std::string& shown, const std::string& dir, const 
   for (const std::string& f : unknown) std::cerr << "  " << f << "\n";
 }
 
+// The parts directory's high-water mark (SCHEMA.md "Parts"): every generation below it may have been
+// named by a committed index, including one since removed, so none is used again. A decimal number
+// in `.next-part`, written under the parts lock; missing: 0.
+constexpr const char* kHighWater = ".next-part";
+constexpr long long kMaxGeneration = 999999999999999LL;  // ParsePartName's 15 digits
+
+long long ReadHighWater(const std::string& dir) {
+  const std::string file = dir + "/" + kHighWater;
+  std::error_code ec;
+  const fs::file_status st = fs::symlink_status(file, ec);
+  if (st.type() == fs::file_type::not_found) return 0;
+  const std::string form = "a regular file holding one decimal generation number (dataset/SCHEMA.md \"Parts\")";
+  if (ec || !fs::is_regular_file(st)) throw Error(file + ": is not a regular file; expected " + form);
+  const auto size = fs::file_size(file, ec);
+  if (ec || size == 0 || size > 16) throw Error(file + ": holds " + std::to_string(size) + " bytes; expected " + form);
+  std::string text(size, '\0');
+  std::ifstream in(file, std::ios::binary);
+  if (!in.read(text.data(), static_cast<std::streamsize>(size))) throw Error(file + ": cannot be read");
+  if (text.back() == '\n') text.pop_back();
+  if (text.empty() || text.size() > 15 ||
+      !std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; }))
+    throw Error(file + ": is '" + Printable(text) + "'; expected " + form);
+  return std::stoll(text);
+}
+
+// Raises the high-water mark to `next` (never lowers it): temporary name, fsync, rename, fsync.
+void RaiseHighWater(const std::string& dir, long long next) {
+  if (next <= ReadHighWater(dir)) return;
+  if (next > kMaxGeneration) throw Error(dir + ": the part generations are exhausted");
+  const std::string file = dir + "/" + kHighWater, tmp = TempNameBeside(file);
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << next << "\n";
+    out.close();
+    if (!out) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      throw Error(tmp + ": cannot be written");
+    }
+  }
+  FsyncPath(tmp);
+  std::error_code ec;
+  fs::rename(tmp, file, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw Error("cannot rename " + tmp + " to " + file + ": " + ec.message());
+  }
+  FsyncPath(dir);
+}
+
 // Removes (remove: false, only looks) the files of `dir` of the part form and writers' temporary
 // names that `named` does not hold (regular files only; anything else is left alone). Returns the
 // newest generation a part file there had (0: none).
@@ -1116,7 +1166,7 @@ long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>
     long long generation = 0;
     const bool part = ParsePartName(file, &stem, &generation);
     if (part) newest = std::max(newest, generation);
-    const bool temp = file.size() > 1 && file[0] == '.' && file.find(".h5.tmp-") != std::string::npos;
+    const bool temp = IsWriterFile(file) && file.compare(file.size() - 5, 5, ".lock") != 0;
     std::error_code e2;
     if (remove && (part || temp) && !named.count(file) && entry.is_regular_file(e2) && !entry.is_symlink(e2))
       fs::remove(entry.path(), e2);
@@ -1168,6 +1218,7 @@ std::size_t RemoveAbandonedFirstEdits(const std::string& index) {
       const NamedParts named = PartsNamedInDirectory(layout);
       if (!named.parts.empty() || !named.unknown.empty()) continue;
       RemoveUnnamedParts(layout.dir, {}, index);
+      fs::remove(layout.dir + "/" + kHighWater, e2);  // the id was never committed
       fs::remove(marker, e2);
       if (fs::remove(layout.dir, e2) && !e2) {
         fs::remove(lock_path, e2);  // the id was never committed: no other writer can want it
@@ -1329,7 +1380,7 @@ struct CatalogueEditor::Impl {
     // A generation a file ever had is not used again.
     const H5::Group r = index.openGroup("/");
     const long long recorded = HasAttr(r, "next_part") ? static_cast<long long>(GetAttrDouble(r, "next_part")) : 1;
-    next_generation = std::max(recorded, newest + 1);
+    next_generation = std::max({recorded, newest + 1, ReadHighWater(parts->layout.dir)});
   }
 
   // The parts directory beside the index: a directory of its own (a link to one is refused).
@@ -1368,6 +1419,7 @@ struct CatalogueEditor::Impl {
     if (first_edit && parts) {
       // A failed first edit leaves nothing but the index's lock file: its id was never committed.
       fs::remove(parts->layout.dir + "/" + kFirstEditMarker, ec);
+      fs::remove(parts->layout.dir + "/" + kHighWater, ec);
       if (fs::remove(parts->layout.dir, ec) && !ec) fs::remove(PartsLockPath(parts->layout.base, parts->layout.id), ec);
     }
   }
@@ -1689,6 +1741,8 @@ void CatalogueEditor::Commit() {
           m.installed.push_back(part.target);
         }
         FsyncPath(m.parts->layout.dir);
+        // Before the index names them: no generation it names is used again, even once it is removed.
+        RaiseHighWater(m.parts->layout.dir, m.next_generation);
         // Test hook (tests/dataset/dataset_writers_test.sh): a writer killed between its parts and
         // its index, exactly.
         const char* kill = std::getenv("MDREG_TEST_KILL_BEFORE_INDEX");
@@ -1840,6 +1894,17 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
   PartsLayout layout = LayoutFor(fs::absolute(path).string());
   layout.SetId(id);
   const FileLock parts_lock(PartsLockPath(layout.base, id), lock_timeout_s, "catalogue " + path + " (parts)");
+  const bool have_dir = fs::is_directory(fs::symlink_status(layout.dir, ec));
+  if (have_dir) {
+    // The generations this index named stay used (an index written before the high-water mark
+    // may be past it): a saved copy of it put back never reads another edit's part.
+    const long long next = Guard(path, [&] {
+      const H5::H5File f(path, H5F_ACC_RDONLY);
+      const H5::Group r = f.openGroup("/");
+      return HasAttr(r, "next_part") ? static_cast<long long>(GetAttrDouble(r, "next_part")) : 1LL;
+    });
+    RaiseHighWater(layout.dir, std::max(next, RemoveUnnamedParts(layout.dir, {}, path, false) + 1));
+  }
   fs::remove(path, ec);
   if (ec) throw Error(path + ": cannot remove the catalogue: " + ec.message());
   FsyncPath(layout.base);
@@ -1853,11 +1918,14 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
               "next writer of a copy removes the parts no index names)";
     return;
   }
-  if (fs::is_directory(fs::symlink_status(layout.dir, ec))) RemoveUnnamedParts(layout.dir, named, path);
+  if (have_dir) RemoveUnnamedParts(layout.dir, named, path);
   std::size_t left = 0;
   for (auto it = fs::directory_iterator(layout.dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
-    ++left;
-  if (left == 0) fs::remove(layout.dir, ec);
+    if (it->path().filename() != kHighWater) ++left;
+  if (left == 0 && have_dir) {
+    fs::remove(layout.dir + "/" + kHighWater, ec);  // no index of the id is left to use a generation
+    fs::remove(layout.dir, ec);
+  }
   *report =
       path + ": removed, and " +
       (named.empty() ? std::string("its parts directory ") + layout.dir +

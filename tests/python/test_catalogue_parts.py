@@ -142,9 +142,12 @@ def test_plain_h5py_reads_through_the_links_from_anywhere(v3, tmp_path):
 def test_an_edit_rewrites_only_its_scene(v3, tmp_path):
     path = _copy(v3, tmp_path)
     d = _parts(path)
-    before = {p.name: p.stat().st_ino for p in d.iterdir()}
+    def files():  # the part files (the high-water mark .next-part is rewritten by every edit)
+        return {p.name: p.stat().st_ino for p in d.iterdir() if not p.name.startswith(".")}
+
+    before = files()
     _ds("rotate", "--catalogue", path, "--scene", "grabber", "--rotations", "45", "--quiet")
-    after = {p.name: p.stat().st_ino for p in d.iterdir()}
+    after = files()
     new = sorted(set(after) - set(before))
     assert len(new) == 1 and new[0].startswith("grabber.") and new[0].endswith(".h5"), new
     assert all(after[n] == before[n] for n in before), "a part the edit did not touch was rewritten"
@@ -287,7 +290,8 @@ def test_a_copy_beside_the_original_is_edited_without_breaking_it(v3, tmp_path):
     with h5py.File(path, "r") as f:
         for group in ("scenes", "frames"):
             named |= {Path(f[group].get(n, getlink=True).filename).name for n in f[group]}
-    assert set(os.listdir(_parts(path))) == named, "remove left parts that no index names"
+    files = {f for f in os.listdir(_parts(path)) if not f.startswith(".")}  # not the high-water mark
+    assert files == named, "remove left parts that no index names"
     parts = _parts(path)
     r = _ds("remove", "--catalogue", path)
     assert not path.exists() and not parts.exists(), r.stdout
@@ -571,3 +575,24 @@ def test_a_parts_directory_that_is_a_link_is_refused_by_both_readers(v3, tmp_pat
     _refused_by_both(path, f"lies in {parts}, which is not a directory", read_scene="milk")
     r = _ds("verify", "--catalogue", path, check=False)
     assert f"{path}: /scenes/" in r.stderr, r.stderr
+
+
+def test_a_generation_a_removed_copy_used_is_never_used_again(v3, tmp_path):
+    """SCHEMA.md "Parts": a generation a committed index named is never used again, even once that
+    index is removed (the parts directory's high-water mark), so a saved copy of the removed index
+    put back fails naming its missing part instead of reading another edit's scene."""
+    path = _copy(v3, tmp_path / "c")
+    copy = path.parent / "copy.h5"
+    shutil.copy(path, copy)
+    _rotate(copy, "45")
+    saved = tmp_path / "saved.h5"
+    shutil.copy(copy, saved)
+    used = _part_of(copy, "grabber")
+    _ds("remove", "--catalogue", copy)
+    assert not (path.parent / used).exists()
+    _rotate(path, "46")
+    assert _part_of(path, "grabber") != used and not (path.parent / used).exists()
+    shutil.copy(saved, copy)
+    r = _ds("verify", "--catalogue", copy, "--quiet", check=False)
+    assert r.returncode == 1 and f"{Path(used).name}, which does not exist" in r.stderr, r.stderr
+    _ds("verify", "--catalogue", path, "--quiet")
