@@ -1784,7 +1784,12 @@ std::size_t CatalogueEditor::SummarizeMissing() {
       const std::string part = m.parts->PartOf(m.File(), false, name);
       if (HasChild(summaries, name)) {
         const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
-        if (ParseSummary(ReadTextDataset(summaries, name), where, name).part == part) continue;
+        // One that cannot be read or parsed (which info refuses) is written again from its part.
+        try {
+          if (ParseSummary(ReadTextDataset(summaries, name), where, name).part == part) continue;
+        } catch (const Error& e) {
+          std::cerr << "replacing a summary that cannot be used: " << e.what() << "\n";
+        }
         summaries.unlink(name);
       }
       const std::string text = SummaryOf(m.parts->Open(part, false), name, part);

@@ -142,6 +142,7 @@ def test_plain_h5py_reads_through_the_links_from_anywhere(v3, tmp_path):
 def test_an_edit_rewrites_only_its_scene(v3, tmp_path):
     path = _copy(v3, tmp_path)
     d = _parts(path)
+
     def files():  # the part files (the high-water mark .next-part is rewritten by every edit)
         return {p.name: p.stat().st_ino for p in d.iterdir() if not p.name.startswith(".")}
 
@@ -596,3 +597,22 @@ def test_a_generation_a_removed_copy_used_is_never_used_again(v3, tmp_path):
     r = _ds("verify", "--catalogue", copy, "--quiet", check=False)
     assert r.returncode == 1 and f"{Path(used).name}, which does not exist" in r.stderr, r.stderr
     _ds("verify", "--catalogue", path, "--quiet")
+
+
+def test_upgrade_replaces_a_summary_it_cannot_parse(v3, tmp_path):
+    """A summary that is no valid JSON summary (which info refuses) is written again from its part
+    by `upgrade`, not left to fail it."""
+    import json
+
+    path = _copy(v3, tmp_path / "c")
+
+    def scenes():  # the index's own size changes with it
+        return json.loads(_ds("info", "--catalogue", path, "--json").stdout)["scenes"]
+
+    before = scenes()
+    _set_summary(path, "milk", '{"part": ')
+    r = _ds("info", "--catalogue", path, check=False)
+    assert r.returncode == 1 and "/summaries/milk" in r.stderr, r.stderr
+    r = _ds("upgrade", "--catalogue", path)
+    assert "added the summaries of 1 scene(s)" in r.stdout and "/summaries/milk" in r.stderr, (r.stdout, r.stderr)
+    assert scenes() == before

@@ -29,7 +29,8 @@ PY
 }
 echo "mdreg-dataset benchmark: $(nproc) cores, threads $THREADS, $REPEAT repeats, $(date -u +%Y-%m-%dT%H:%MZ)"
 for i in $(seq 1 "$REPEAT"); do
-  rm -f "$TMP/c.h5"
+  # The catalogue with its parts directory (rm -f left one <catalogue_id>.parts per run).
+  [ ! -e "$TMP/c.h5" ] || "$BIN/mdreg-dataset" remove --catalogue "$TMP/c.h5" >/dev/null
   measure ingest "$BIN/mdreg-dataset" ingest --catalogue "$TMP/c.h5" --scene pair12 --intrinsics 525,525,320,240 \
     --a "$G/frame_20121214T142255.814212.pcd" --b "$G/frame_20121214T142256.068683.pcd"
   measure rotate13 "$BIN/mdreg-dataset" rotate --catalogue "$TMP/c.h5" --max-rotation 60 --rotation-res 5 \
@@ -38,5 +39,6 @@ done | awk '
   { t[$1] += $2; n[$1]++; if ($3 > m[$1]) m[$1] = $3; print "  run: " $1 " " $2 " s, peak " $3 " MB" }
   END { tot = 0; for (k in t) { printf "%-9s mean %.3f s  peak RSS %d MB\n", k, t[k] / n[k], m[k]; tot += t[k] / n[k] }
         printf "ingest + 13 rotations: %.3f s wall (mean of runs)\n", tot }'
-size=$(stat -c %s "$TMP/c.h5")
+# The index and its parts (schema version 3: <catalogue_id>.parts beside it; one, as remove ran).
+size=$(( $(stat -c %s "$TMP/c.h5") + $(find "$TMP" -path '*.parts/*' -type f -printf '%s\n' | awk '{ s += $1 } END { print s + 0 }') ))
 awk -v s="$size" 'BEGIN { printf "catalogue: %d bytes for 1 scene (A, B) + 13 samples: %.2f MB per stored frame\n", s, s / 15 / 1e6 }'
