@@ -12,8 +12,8 @@ from h5_catalogue import write_catalogue
 
 def test_unknown_schema_version(tmp_path, core):
     path = tmp_path / "future.h5"
-    write_catalogue(path, schema_version=3)
-    with pytest.raises(mdreg.Error, match=r"future\.h5.*schema_version 3 is not supported"):
+    write_catalogue(path, schema_version=4)
+    with pytest.raises(mdreg.Error, match=r"future\.h5.*schema_version 4 is not supported"):
         mdreg.Catalogue(path)
     with pytest.raises(mdreg.Error, match=r"future\.h5"):  # the C++ reader refuses it too
         core.NativeCatalogue(str(path))
