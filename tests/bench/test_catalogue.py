@@ -1,3 +1,9 @@
+import dataclasses
+import glob
+import os
+import shutil
+import subprocess
+
 import numpy as np
 import pytest
 
@@ -62,9 +68,120 @@ def test_valid_points_drops_nan():
 
 
 def test_refuses_other_schema_versions(tmp_path):
-    path = write_catalogue(str(tmp_path / "v3.h5"), {"a": ("exact", 0.0, [0.0])}, schema_version=3)
-    with pytest.raises(cat.CatalogueError, match="schema_version 3"):
+    path = write_catalogue(str(tmp_path / "v4.h5"), {"a": ("exact", 0.0, [0.0])}, schema_version=4)
+    with pytest.raises(cat.CatalogueError, match="schema_version 4"):
         cat.list_samples(path)
+
+
+REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+
+
+def _ds(*args, version):
+    """mdreg-dataset writing schema `version` (MDREG_CATALOGUE_VERSION, as tests/python do); fails,
+    never skips, without the tools or the data."""
+    ds = os.path.join(os.environ.get("MDREG_BIN") or os.path.join(REPO, "build", "bin"), "mdreg-dataset")
+    env = {**os.environ, "MDREG_CATALOGUE_VERSION": str(version)}
+    p = subprocess.run([ds, *map(str, args)], capture_output=True, text=True, env=env)
+    if p.returncode != 0:
+        pytest.fail(f"mdreg-dataset {' '.join(map(str, args))} exited {p.returncode}:\n{p.stderr}")
+
+
+@pytest.fixture(scope="module")
+def versions(tmp_path_factory):
+    """The same catalogue written as schema version 2 and as version 3: a synthesized scene with
+    rotation and view samples, and a captured pair (pair and pair_rotation samples)."""
+    data = os.environ.get("MDREG_DATA") or os.path.join(REPO, "..", "shared", "data")
+    kinect = os.path.join(data, "kinect")
+    frames = sorted(glob.glob(os.path.join(kinect, "grabber_sequences", "pcd", "*.pcd")))
+    out = {}
+    for version in (2, 3):
+        path = tmp_path_factory.mktemp(f"v{version}") / "cat.h5"
+        milk = os.path.join(kinect, "milk_cartoon_all_small_clorox.pcd")
+        _ds(
+            "ingest",
+            "--catalogue",
+            path,
+            "--scene",
+            "milk",
+            "--a",
+            milk,
+            "--synthesize-b",
+            "kinect",
+            "--seed",
+            "1",
+            version=version,
+        )
+        _ds("ingest", "--catalogue", path, "--scene", "grabber", "--a", frames[0], "--b", frames[1], version=version)
+        _ds("rotate", "--catalogue", path, "--rotations", "0,30", "--quiet", version=version)
+        _ds("view", "--catalogue", path, "--scene", "milk", "--pose", "10,-5,0,0,0,0.1", "--quiet", version=version)
+        out[version] = str(path)
+    return out
+
+
+def _plain(ref):
+    """A SampleRef's fields, NaN as a string (so that equal NaNs compare equal)."""
+    return [repr(v) if isinstance(v, float) else v for v in dataclasses.astuple(ref)]
+
+
+def _untimed(meta):
+    """A scene's meta without what differs between two writes: the tool's command (it names the
+    file) and the residual ICP's time."""
+    meta = {**meta, "tool": None}
+    if "residual" in meta:
+        meta["residual"] = {**meta["residual"], "seconds": None}
+    return meta
+
+
+def test_reads_version_3_as_version_2(versions):
+    """A version-3 catalogue (an index and parts, read through mdreg.Catalogue) lists and loads the
+    same samples, ground truth and arrays as the same catalogue written as version 2 (h5py)."""
+    import h5py
+
+    with h5py.File(versions[3], "r") as f:
+        assert f.attrs["schema_version"] == 3 and isinstance(f["scenes"].get("milk", getlink=True), h5py.ExternalLink)
+    refs = {v: cat.list_samples(p, kinds=cat.KINDS) for v, p in versions.items()}
+    assert len(refs[2]) == 6 and {r.kind for r in refs[2]} == {"rotation", "view", "pair", "pair_rotation"}
+    assert [_plain(r) for r in refs[3]] == [_plain(r) for r in refs[2]]
+    for ref in refs[2]:
+        a, b = (cat.load_sample(versions[v], ref) for v in (2, 3))
+        for field in ("rgb", "xyz", "image_mask", "T_sample_from_a", "H_sample_from_a"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=f"{ref.sample_id} {field}")
+    for scene in ("milk", "grabber"):
+        a, b = (cat.load_scene(versions[v], scene) for v in (2, 3))
+        np.testing.assert_array_equal(a.xyz_a, b.xyz_a)
+        np.testing.assert_array_equal(a.rgb_a, b.rgb_a)
+        np.testing.assert_array_equal(a.intrinsics, b.intrinsics)
+        assert _untimed(a.meta) == _untimed(b.meta)
+    assert len(cat.catalogue_id(versions[3])) == 32
+    with pytest.raises(cat.CatalogueError, match="no scene 'nope'"):
+        cat.load_scene(versions[3], "nope")
+
+
+def test_a_version_3_link_outside_the_catalogue_is_refused_before_it_is_followed(versions, tmp_path):
+    """An index whose scene link leaves its parts directory (a stranger's catalogue) is refused by
+    every entry point, naming the link, and the file it names is never opened."""
+    import h5py
+
+    index = tmp_path / "cat.h5"
+    shutil.copy(versions[3], index)
+    with h5py.File(versions[3], "r") as f:
+        parts = f["scenes"].get("milk", getlink=True).filename.split("/")[0]
+    shutil.copytree(os.path.join(os.path.dirname(versions[3]), parts), tmp_path / parts)
+    elsewhere = tmp_path / "elsewhere.h5"
+    with h5py.File(elsewhere, "w") as f:
+        f.create_group("samples")
+    with h5py.File(index, "r+") as f:
+        del f["scenes/milk"]
+        f["scenes/milk"] = h5py.ExternalLink(str(elsewhere), "/")
+    ref = cat.SampleRef("milk", "rot_+000.00", "exact", 0.0, 0.0)
+    for read in (
+        cat.list_samples,
+        cat.catalogue_id,
+        lambda p: cat.load_scene(p, "milk"),
+        lambda p: cat.load_sample(p, ref),
+    ):
+        with pytest.raises(cat.CatalogueError, match="/scenes/milk: is an external link to the file '/"):
+            read(str(index))
 
 
 def test_reads_version_2_and_skips_view_samples(tmp_path):

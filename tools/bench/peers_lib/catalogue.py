@@ -1,5 +1,9 @@
-"""Reads an mdreg catalogue (dataset/SCHEMA.md, versions 1 and 2) with h5py (and mdreg.metrics for
-the viewpoint angle).
+"""Reads an mdreg catalogue (dataset/SCHEMA.md) with h5py (versions 1 and 2) or mdreg.Catalogue
+(version 3), and mdreg.metrics for the viewpoint angle.
+
+Version 3 is an index with part files reached through external links, which a reader must check
+before it follows them (SCHEMA.md "Parts (version 3)"): that is mdreg.Catalogue's job, so this
+reader hands a version-3 catalogue to it rather than following the links with h5py.
 
 Sample kinds (schema 2, dataset/schema/catalogue.json "kinds"): only "rotation" (and every sample
 of version 1) is in-plane; "view" (a synthesised viewpoint), "pair" (a real sequence's B as
@@ -8,18 +12,22 @@ list_samples selects by kind, rotation by default. As mdreg's own readers, a sam
 "rotation" on a scene that is not static (attribute static = 0) reads as "pair_rotation".
 """
 
+import contextlib
 import dataclasses
 import json
+import os
 
 import h5py
 import numpy as np
 
+import mdreg
 import mdreg.metrics
 
 from .kinds import KINDS, ROTATED_KINDS, is_six_dof  # noqa: F401 (is_six_dof: part of this interface)
 
 SCHEMA = "mdreg.catalogue"
-READ_VERSIONS = (1, 2)
+READ_VERSIONS = (1, 2, 3)
+PARTS_VERSION = 3  # and later: read through mdreg.Catalogue
 POSE_ATTRS = ("yaw_deg", "pitch_deg", "roll_deg", "tx_m", "ty_m", "tz_m")
 
 
@@ -64,13 +72,45 @@ def _check_root(f, path):
         raise CatalogueError(f"{path}: attribute schema is {schema!r}, expected {SCHEMA!r}")
     version = int(f.attrs.get("schema_version", -1))
     if version not in READ_VERSIONS:
-        raise CatalogueError(f"{path}: schema_version {version} is not supported (this reader knows 1 and 2)")
+        raise CatalogueError(f"{path}: schema_version {version} is not supported (this reader knows 1, 2 and 3)")
     if "scenes" not in f:
         raise CatalogueError(f"{path}: no /scenes group")
+    return version
+
+
+def _version(path):
+    with h5py.File(path, "r") as f:
+        return _check_root(f, path)
+
+
+_OPEN = {}  # the last version-3 catalogue opened: {(path, inode, size, mtime): mdreg.Catalogue}
+
+
+@contextlib.contextmanager
+def _checked(path):
+    """mdreg.Catalogue of a version-3 catalogue, its errors as CatalogueError. The last one opened
+    stays open while its index file is unchanged (a worker reads scene after sample from one
+    catalogue; opening it again for each would check the index again)."""
+    st = os.stat(path)
+    key = (os.path.abspath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    try:
+        c = _OPEN.get(key)
+        if c is None:
+            for old in _OPEN.values():
+                old.close()
+            _OPEN.clear()
+            c = mdreg.Catalogue(path)
+            _OPEN[key] = c
+        yield c
+    except mdreg.Error as e:
+        raise CatalogueError(str(e)) from None
 
 
 def catalogue_id(path):
     """The catalogue's root catalogue_id attribute, or None when the writer did not set one."""
+    if _version(path) >= PARTS_VERSION:
+        with _checked(path) as c:
+            return c.catalogue_id
     with h5py.File(path, "r") as f:
         _check_root(f, path)
         value = f.attrs.get("catalogue_id")
@@ -90,6 +130,10 @@ def list_samples(path, scenes=None, rotations=None, kinds=("rotation",)):
         raise CatalogueError(f"unknown sample kind(s) {unknown}; known: {list(KINDS)}")
     keep_scenes = None if scenes is None else set(scenes)
     keep_rot = None if rotations is None else [float(r) for r in rotations]
+    if _version(path) >= PARTS_VERSION:
+        out = _list_checked(path, keep_scenes, keep_rot, kinds)
+        out.sort(key=_order)
+        return out
     out = []
     with h5py.File(path, "r") as f:
         _check_root(f, path)
@@ -141,7 +185,50 @@ def list_samples(path, scenes=None, rotations=None, kinds=("rotation",)):
                         tuple(float(s.attrs[a]) for a in POSE_ATTRS) if kind == "view" else (),
                     )
                 )
-    out.sort(key=lambda r: (r.scene, KINDS.index(r.kind), r.rotation_deg if r.kind in ROTATED_KINDS else 0.0, r.sample))
+    out.sort(key=_order)
+    return out
+
+
+def _order(r):
+    return (r.scene, KINDS.index(r.kind), r.rotation_deg if r.kind in ROTATED_KINDS else 0.0, r.sample)
+
+
+def _list_checked(path, keep_scenes, keep_rot, kinds):
+    """list_samples of a version-3 catalogue, through mdreg.Catalogue (which checked every field
+    list_samples checks by hand for versions 1 and 2). A 6-DoF sample's T_sample_from_a and pose
+    are in its part: its sample is loaded."""
+    out = []
+    with _checked(path) as c:
+        for info in c.samples():
+            if keep_scenes is not None and info.scene not in keep_scenes:
+                continue
+            if info.kind not in kinds:
+                continue
+            rot = float(info.rotation_deg)
+            if info.kind in ROTATED_KINDS and keep_rot is not None and not any(abs(rot - r) < 1e-6 for r in keep_rot):
+                continue
+            if not is_six_dof(info.kind):
+                out.append(SampleRef(info.scene, info.name, info.gt, rot, float(info.reference_angle_deg)))
+                continue
+            s = c.load_sample(info.scene, info.name)
+            try:
+                angle = view_angle_deg(s.T_sample_from_a)
+            except ValueError as e:
+                raise CatalogueError(f"{path}: /scenes/{info.scene}/samples/{info.name}/T_sample_from_a: {e}") from None
+            view = info.kind == "view"
+            out.append(
+                SampleRef(
+                    info.scene,
+                    info.name,
+                    info.gt,
+                    rot,
+                    float(info.reference_angle_deg),
+                    info.kind,
+                    float(s.overlap) if view else float("nan"),
+                    angle,
+                    tuple(float(s.pose[a]) for a in POSE_ATTRS) if view else (),
+                )
+            )
     return out
 
 
@@ -190,6 +277,13 @@ def _array(group, name, path, dtype, ndim):
 
 
 def load_scene(path, scene_name):
+    if _version(path) >= PARTS_VERSION:
+        with _checked(path) as c:
+            if not c.has_scene(scene_name):
+                raise CatalogueError(f"{path}: no scene {scene_name!r}")
+            s = c.load_scene(scene_name)
+            k = s.intrinsics
+            return SceneData(scene_name, np.array([k.fx, k.fy, k.cx, k.cy]), s.a.rgb, s.a.xyz, s.meta)
     with h5py.File(path, "r") as f:
         _check_root(f, path)
         if scene_name not in f["scenes"]:
@@ -206,6 +300,10 @@ def load_scene(path, scene_name):
 
 
 def load_sample(path, ref):
+    if _version(path) >= PARTS_VERSION:
+        with _checked(path) as c:
+            s = c.load_sample(ref.scene, ref.sample)
+            return SampleData(ref, s.rgb, s.xyz, s.image_mask, s.T_sample_from_a, s.H_sample_from_a)
     with h5py.File(path, "r") as f:
         _check_root(f, path)
         g = f["scenes"][ref.scene]["samples"][ref.sample]
