@@ -30,6 +30,21 @@ def text(values):
     return [v.decode() if isinstance(v, bytes) else str(v) for v in values]
 
 
+def ground_truth(path, scenes):
+    """{scene: T_b_from_a} from the catalogue. Version 3 keeps scenes in part files behind external
+    links, which a reader must check before following (dataset/SCHEMA.md): mdreg.Catalogue does."""
+    with h5py.File(path, "r") as c:
+        if int(c.attrs.get("schema_version", 1)) < 3:
+            return {s: np.array(c["scenes"][s]["T_b_from_a"]) for s in scenes}
+    import mdreg
+
+    try:
+        with mdreg.Catalogue(path) as c:
+            return {s: c.scene(s).T_b_from_a for s in scenes}
+    except mdreg.Error as e:
+        sys.exit(f"errcov.py: {e}")
+
+
 def main(argv):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("catalogue")
@@ -43,8 +58,7 @@ def main(argv):
         rows = f["rows"]
         measure, scene, status = text(rows["measure"][:]), text(rows["scene"][:]), text(rows["status"][:])
         T = rows["T_sample_from_a"][:]
-    with h5py.File(a.catalogue, "r") as c:
-        gt = {s: np.array(c["scenes"][s]["T_b_from_a"]) for s in set(scene)}
+    gt = ground_truth(a.catalogue, sorted(set(scene)))
     err = {m: {} for m in measures}
     for i, m in enumerate(measure):
         if m in err and status[i] == "ok":
