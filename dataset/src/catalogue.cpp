@@ -1041,6 +1041,7 @@ bool IsWriterFile(const std::string& name) {
 // share its parts).
 struct NamedParts {
   std::set<std::string> parts;
+  std::size_t indices = 0;  // valid indices of the id found (they may name no part: an empty catalogue)
   // Files that may be an index of the id but could not be read or checked (held open for writing,
   // unreadable, a failed stat, invalid): what they name is unknown, so no orphan may be removed.
   std::vector<std::string> unknown;
@@ -1085,6 +1086,7 @@ NamedParts PartsNamedInDirectory(const PartsLayout& layout, const std::string& e
       if (id != layout.id) continue;
       const std::set<std::string> parts = IndexParts(f, file, layout);
       named.parts.insert(parts.begin(), parts.end());
+      ++named.indices;
     } catch (const H5::Exception& e) {
       named.unknown.push_back(file + " (cannot be read: " + e.getDetailMsg() + ")");
     } catch (const Error& e) {
@@ -1184,6 +1186,32 @@ constexpr const char* kFirstEditMarker = ".first-edit";
 // marker names the index's file name, nobody holds the parts lock, and no file beside it names a
 // part or may be an index of that id (PartsNamedInDirectory). Only part-form and temporary files,
 // the marker and then the empty directory and its lock file go. Returns how many were removed.
+// Removes the temporary copies of `target` (TempNameBeside's `.<name>.tmp-<pid>-<n>`, regular files
+// only) that killed writers left beside it. Called under the target's lock, which every writer of
+// it holds from before its temporary file exists until after it is renamed or removed: any such
+// file there now is a dead writer's. Returns how many were removed.
+std::size_t RemoveStaleTemps(const std::string& target) {
+  const fs::path t(target);
+  const std::string prefix = "." + t.filename().string() + ".tmp-";
+  auto digits = [](const std::string& x) {
+    return !x.empty() && std::all_of(x.begin(), x.end(), [](char c) { return c >= '0' && c <= '9'; });
+  };
+  std::size_t removed = 0;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(t.has_parent_path() ? t.parent_path() : fs::path("."), ec)) {
+    const std::string n = entry.path().filename().string();
+    if (n.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string tail = n.substr(prefix.size());
+    const std::size_t dash = tail.find('-');
+    std::error_code e2;
+    if (dash == std::string::npos || !digits(tail.substr(0, dash)) || !digits(tail.substr(dash + 1)) ||
+        !fs::is_regular_file(entry.symlink_status(e2)) || e2)
+      continue;
+    if (fs::remove(entry.path(), e2) && !e2) ++removed;
+  }
+  return removed;
+}
+
 std::size_t RemoveAbandonedFirstEdits(const std::string& index) {
   const PartsLayout beside = LayoutFor(index);
   const std::string name = fs::path(index).filename().string();
@@ -1418,9 +1446,19 @@ struct CatalogueEditor::Impl {
     for (const std::string& f : installed) fs::remove(f, ec);  // named by no index
     if (first_edit && parts) {
       // A failed first edit leaves nothing but the index's lock file: its id was never committed.
-      fs::remove(parts->layout.dir + "/" + kFirstEditMarker, ec);
-      fs::remove(parts->layout.dir + "/" + kHighWater, ec);
-      if (fs::remove(parts->layout.dir, ec) && !ec) fs::remove(PartsLockPath(parts->layout.base, parts->layout.id), ec);
+      // The marker goes only with the directory: a file this could not remove keeps it, so that
+      // the next first edit of the name (or `remove`) still knows the directory is abandoned.
+      const std::string& dir = parts->layout.dir;
+      bool only_ours = true;
+      for (auto it = fs::directory_iterator(dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+        const std::string n = it->path().filename().string();
+        if (n != kFirstEditMarker && n != kHighWater) only_ours = false;
+      }
+      if (!ec && only_ours) {
+        fs::remove(dir + "/" + kHighWater, ec);
+        fs::remove(dir + "/" + kFirstEditMarker, ec);
+        if (fs::remove(dir, ec) && !ec) fs::remove(PartsLockPath(parts->layout.base, parts->layout.id), ec);
+      }
     }
   }
 };
@@ -1442,6 +1480,7 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s,
   // One writer at a time, and the copy is taken under the lock: a waiting writer edits the state
   // its predecessor committed, so no update is lost.
   impl_->lock = std::make_unique<FileLock>(LockPathFor(target), lock_timeout_s, "catalogue " + shown);
+  RemoveStaleTemps(target);  // a killed writer's copy of the index (or of the whole version-2 file)
   if (fs::exists(target) && !fs::is_regular_file(target))
     throw Error(shown + ": exists and is not a regular file; expected an mdreg catalogue (HDF5)");
   // The mode bits too: root may write anything, but a catalogue made read-only is meant to stay.
@@ -1884,6 +1923,7 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
     return;
   }
   const FileLock lock(LockPathFor(path), lock_timeout_s, "catalogue " + path);
+  RemoveStaleTemps(path);
   std::string parts_dir, id;
   {
     const Catalogue cat = Catalogue::Open(path);  // validated: only a catalogue is removed
@@ -1927,16 +1967,22 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
   std::size_t left = 0;
   for (auto it = fs::directory_iterator(layout.dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
     if (it->path().filename() != kHighWater) ++left;
-  if (left == 0 && have_dir) {
+  if (left == 0 && have_dir && others.indices == 0) {
     fs::remove(layout.dir + "/" + kHighWater, ec);  // no index of the id is left to use a generation
     fs::remove(layout.dir, ec);
   }
-  *report =
-      path + ": removed, and " +
-      (named.empty() ? std::string("its parts directory ") + layout.dir +
-                           (left == 0 ? "" : " emptied of parts (" + std::to_string(left) + " other file(s) left)")
-                     : std::string("the parts in ") + layout.dir + " that no other index names (" +
-                           std::to_string(named.size()) + " part(s) kept for the copies beside it)");
+  const bool dir_gone = left == 0 && have_dir && others.indices == 0;
+  if (!named.empty())
+    *report = path + ": removed, and the parts in " + layout.dir + " that no other index names (" +
+              std::to_string(named.size()) + " part(s) kept for the copies beside it)";
+  else if (dir_gone || !have_dir)
+    *report = path + ": removed, and its parts directory " + layout.dir;
+  else if (others.indices > 0)
+    *report = path + ": removed, and its parts in " + layout.dir + "; the directory stays for the " +
+              std::to_string(others.indices) + " other index(es) of catalogue_id " + id + " beside it";
+  else
+    *report = path + ": removed, and its parts directory " + layout.dir + " emptied of parts (" + std::to_string(left) +
+              " other file(s) left)";
 }
 
 }  // namespace mdreg

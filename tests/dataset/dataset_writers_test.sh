@@ -182,7 +182,6 @@ for delay in 0.05 0.3 0.8 1.5 3; do
     [ "$n" = 21 ] && pass "kill -9 of rotate after ${delay}s: complete new catalogue" || fail "kill -9 after ${delay}s: $n samples"
   fi
   $DS verify --catalogue "$CAT" --quiet || fail "verify after kill -9 at ${delay}s"
-  rm -f "$TMP"/.cat.h5.tmp-*  # a killed writer's copy of the index (it cannot clean up after SIGKILL)
 done
 for delay in 0.1 0.6 1.2; do
   before=$(hash "$CAT")
@@ -193,12 +192,11 @@ for delay in 0.1 0.6 1.2; do
   wait $pid 2>/dev/null
   [ "$(hash "$CAT")" = "$before" ] || [[ " $(scenes "$CAT") " == *" k "* ]] || fail "kill -9 of ingest at ${delay}s: neither old nor new"
   $DS verify --catalogue "$CAT" --quiet && pass "kill -9 of ingest after ${delay}s: catalogue valid" || fail "verify after ingest kill at ${delay}s"
-  rm -f "$TMP"/.cat.h5.tmp-*
 done
 timeout 60 $DS rotate --catalogue "$CAT" --scene m3 --rotations 5 --lock-timeout 5 --quiet 2>/dev/null \
   && pass "a killed writer does not block the next" || fail "writer after kill -9 blocked"
-no_temp "$(pdir "$CAT")" && pass "the next writer removed the killed writers' temporary parts" \
-  || fail "temporary parts left after the next writer: $(ls -a "$(pdir "$CAT")")"
+no_temp "$TMP" && pass "the next writer removed the killed writers' temporary index copies and parts" \
+  || fail "temporary files left after the next writer: $(ls -a "$TMP" "$(pdir "$CAT")" | grep '\.tmp-')"
 
 # --- a kill between the parts and the index (SIGKILL at that point, MDREG_TEST_KILL_BEFORE_INDEX):
 # the old state reads, the new part is an orphan, and the next writer removes it
@@ -206,7 +204,6 @@ before=$(hash "$CAT")
 old_parts=$(parts "$CAT")
 MDREG_TEST_KILL_BEFORE_INDEX=1 $DS rotate --catalogue "$CAT" --scene m1 --rotations 50 --quiet 2>/dev/null
 rc=$?
-rm -f "$TMP"/.cat.h5.tmp-*
 orphan=$(comm -13 <(echo $old_parts | tr ' ' '\n') <(parts "$CAT" | tr ' ' '\n'))
 [ $rc = 137 ] && [ "$(hash "$CAT")" = "$before" ] && [ "$(samples "$CAT" m1)" = "rot_+030.00 rot_+040.00" ] \
   && [[ "$orphan" == m1.*.h5 ]] && pass "killed between the parts and the index: the old state, an orphan part $orphan" \
@@ -214,8 +211,8 @@ orphan=$(comm -13 <(echo $old_parts | tr ' ' '\n') <(parts "$CAT" | tr ' ' '\n')
 $DS verify --catalogue "$CAT" --quiet || fail "verify after a kill before the index"
 $DS rotate --catalogue "$CAT" --scene m1 --rotations 50 --quiet 2>/dev/null || fail "rotate after a kill before the index"
 [ "$(samples "$CAT" m1)" = "rot_+030.00 rot_+040.00 rot_+050.00" ] && [ -n "$orphan" ] && [ ! -e "$(pdir "$CAT")/$orphan" ] \
-  && ! [[ " $(parts "$CAT") " == *" $orphan "* ]] \
-  && pass "the next writer removed the orphan and used a new generation (parts: $(parts "$CAT"))" \
+  && ! [[ " $(parts "$CAT") " == *" $orphan "* ]] && no_temp "$TMP" \
+  && pass "the next writer removed the orphan (and the killed writer's index copy) and used a new generation (parts: $(parts "$CAT"))" \
   || fail "after the next writer: parts $(parts "$CAT"), orphan $orphan"
 
 # --- a first edit (a new catalogue) that fails leaves nothing but the index's lock file; one killed

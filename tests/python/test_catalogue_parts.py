@@ -599,6 +599,38 @@ def test_a_generation_a_removed_copy_used_is_never_used_again(v3, tmp_path):
     _ds("verify", "--catalogue", path, "--quiet")
 
 
+def test_remove_keeps_the_high_water_mark_while_an_index_of_the_id_is_left(v3, tmp_path, data):
+    """An index of the id that names no part (every scene removed from a copy) still uses
+    generations: removing the last index that names parts keeps the parts directory and its
+    high-water mark, so the empty copy's next edit never reuses a removed index's generation."""
+    path = _copy(v3, tmp_path / "c")
+    empty = path.parent / "empty.h5"
+    shutil.copy(path, empty)
+    with h5py.File(empty, "r+") as f:
+        for group in ("scenes", "summaries", "frames"):
+            for name in list(f.get(group, {})):
+                del f[group][name]
+    with mdreg.Catalogue(empty) as cat:
+        assert cat.scenes() == []
+    _rotate(path, "45")
+    saved = tmp_path / "saved.h5"
+    shutil.copy(path, saved)
+    used = _part_of(path, "grabber")
+    parts = _parts(path)
+    r = _ds("remove", "--catalogue", path)
+    assert "the directory stays for the 1 other index(es)" in r.stdout, r.stdout
+    mark = parts / ".next-part"
+    assert mark.is_file() and int(mark.read_text()) > int(Path(used).name.split(".")[1]), r.stdout
+    assert [f for f in os.listdir(parts) if not f.startswith(".")] == []
+    shutil.copy(saved, path)  # the removed index put back: its parts are gone, and stay gone
+    frames = sorted((data / "kinect" / "grabber_sequences" / "pcd").glob("*.pcd"))
+    _ds("ingest", "--catalogue", empty, "--scene", "grabber", "--a", frames[0], "--b", frames[1])
+    _rotate(empty, "45")
+    assert not (path.parent / used).exists(), "an edit of the empty copy reused a removed index's generation"
+    r = _ds("verify", "--catalogue", path, "--quiet", check=False)
+    assert r.returncode == 1 and f"{Path(used).name}, which does not exist" in r.stderr, r.stderr
+
+
 def test_upgrade_replaces_a_summary_it_cannot_parse(v3, tmp_path):
     """A summary that is no valid JSON summary (which info refuses) is written again from its part
     by `upgrade`, not left to fail it."""
