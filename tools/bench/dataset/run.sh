@@ -39,6 +39,7 @@ done | awk '
   { t[$1] += $2; n[$1]++; if ($3 > m[$1]) m[$1] = $3; print "  run: " $1 " " $2 " s, peak " $3 " MB" }
   END { tot = 0; for (k in t) { printf "%-9s mean %.3f s  peak RSS %d MB\n", k, t[k] / n[k], m[k]; tot += t[k] / n[k] }
         printf "ingest + 13 rotations: %.3f s wall (mean of runs)\n", tot }'
-# The index and its parts (schema version 3: <catalogue_id>.parts beside it; one, as remove ran).
-size=$(( $(stat -c %s "$TMP/c.h5") + $(find "$TMP" -path '*.parts/*' -type f -printf '%s\n' | awk '{ s += $1 } END { print s + 0 }') ))
+# The index and the parts it names (info's "bytes"; not the orphan the last edit left, which the
+# next writer removes).
+size=$("$BIN/mdreg-dataset" info --catalogue "$TMP/c.h5" --json | python3 -c 'import json, sys; print(json.load(sys.stdin)["bytes"])')
 awk -v s="$size" 'BEGIN { printf "catalogue: %d bytes for 1 scene (A, B) + 13 samples: %.2f MB per stored frame\n", s, s / 15 / 1e6 }'
