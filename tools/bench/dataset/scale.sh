@@ -78,7 +78,8 @@ frames=$(grep -ao '[0-9]* frames stored' "$LOG" | tail -1 | cut -d' ' -f1)
 scenes=$("$DS" info --catalogue "$CAT" | sed -n 2p | cut -d' ' -f1)
 measure verify "$DS" verify --catalogue "$CAT" --quiet
 first=scale_00000_00001
-measure add_sample "$DS" rotate --catalogue "$CAT" --scene "$first" --rotations 10 --quiet
+# --replace: a --reuse run adds the same sample again
+measure add_sample "$DS" rotate --catalogue "$CAT" --scene "$first" --rotations 10 --replace --quiet
 "$DS" import-tum --catalogue "$SMALL" --root "$SEQ" --intrinsics fr1 --pairs-gap 1 --max-pairs 1 --scene-prefix scale >>"$LOG" 2>&1
 measure own_work "$DS" rotate --catalogue "$SMALL" --scene "$first" --rotations 10 --quiet
 rm -rf "$OUT/batch"
