@@ -1182,36 +1182,52 @@ long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>
 // knows, and the next first edit of that name (or `mdreg-dataset remove` of it) removes it.
 constexpr const char* kFirstEditMarker = ".first-edit";
 
-// Removes the parts directories beside `index` (absolute) that a killed first edit of it left: the
-// marker names the index's file name, nobody holds the parts lock, and no file beside it names a
-// part or may be an index of that id (PartsNamedInDirectory). Only part-form and temporary files,
-// the marker and then the empty directory and its lock file go. Returns how many were removed.
 // Removes the temporary copies of `target` (TempNameBeside's `.<name>.tmp-<pid>-<n>`, regular files
-// only) that killed writers left beside it. Called under the target's lock, which every writer of
-// it holds from before its temporary file exists until after it is renamed or removed: any such
-// file there now is a dead writer's. Returns how many were removed.
+// that are HDF5 files) that killed writers left beside it. Called under the target's lock, once the
+// target is known to be a catalogue or to be absent: every catalogue writer holds that lock from
+// before its temporary file exists until after it is renamed or removed, so any such file there
+// now is a dead writer's. Returns how many were removed; what cannot be removed is warned about.
 std::size_t RemoveStaleTemps(const std::string& target) {
   const fs::path t(target);
   const std::string prefix = "." + t.filename().string() + ".tmp-";
   auto digits = [](const std::string& x) {
     return !x.empty() && std::all_of(x.begin(), x.end(), [](char c) { return c >= '0' && c <= '9'; });
   };
+  const fs::path dir = t.has_parent_path() ? t.parent_path() : fs::path(".");
   std::size_t removed = 0;
   std::error_code ec;
-  for (const auto& entry : fs::directory_iterator(t.has_parent_path() ? t.parent_path() : fs::path("."), ec)) {
-    const std::string n = entry.path().filename().string();
+  for (auto it = fs::directory_iterator(dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+    const std::string n = it->path().filename().string();
     if (n.compare(0, prefix.size(), prefix) != 0) continue;
     const std::string tail = n.substr(prefix.size());
     const std::size_t dash = tail.find('-');
     std::error_code e2;
     if (dash == std::string::npos || !digits(tail.substr(0, dash)) || !digits(tail.substr(dash + 1)) ||
-        !fs::is_regular_file(entry.symlink_status(e2)) || e2)
+        !fs::is_regular_file(it->symlink_status(e2)) || e2)
       continue;
-    if (fs::remove(entry.path(), e2) && !e2) ++removed;
+    // Only HDF5 files: another program's temporary of the same name (a PCD, JSON) is not ours.
+    bool hdf5 = false;
+    try {
+      hdf5 = H5::H5File::isHdf5(it->path().string());
+    } catch (const H5::Exception&) {
+    }
+    if (!hdf5) continue;
+    if (fs::remove(it->path(), e2) && !e2)
+      ++removed;
+    else
+      std::cerr << "warning: " << target << ": cannot remove a killed writer's temporary file " << it->path().string()
+                << (e2 ? ": " + e2.message() : std::string()) << "\n";
   }
+  if (ec)
+    std::cerr << "warning: " << target << ": cannot list " << dir.string()
+              << " for killed writers' temporary files: " << ec.message() << "\n";
   return removed;
 }
 
+// Removes the parts directories beside `index` (absolute) that a killed first edit of it left: the
+// marker names the index's file name, nobody holds the parts lock, and no file beside it names a
+// part or may be an index of that id (PartsNamedInDirectory). Only part-form and temporary files,
+// the marker and then the empty directory and its lock file go. Returns how many were removed.
 std::size_t RemoveAbandonedFirstEdits(const std::string& index) {
   const PartsLayout beside = LayoutFor(index);
   const std::string name = fs::path(index).filename().string();
@@ -1244,8 +1260,13 @@ std::size_t RemoveAbandonedFirstEdits(const std::string& index) {
       const std::string lock_path = PartsLockPath(beside.base, id);
       const FileLock lock(lock_path, 0, "catalogue " + index + " (parts " + layout.DirName() + ")");
       const NamedParts named = PartsNamedInDirectory(layout);
-      if (!named.parts.empty() || !named.unknown.empty()) continue;
+      if (!named.parts.empty() || !named.unknown.empty() || named.indices) continue;
       RemoveUnnamedParts(layout.dir, {}, index);
+      // The marker goes only with the directory (as in Discard): a file left keeps it marked.
+      bool only_ours = true;
+      for (auto it = fs::directory_iterator(layout.dir, e2); !e2 && it != fs::directory_iterator(); it.increment(e2))
+        if (it->path().filename() != kFirstEditMarker && it->path().filename() != kHighWater) only_ours = false;
+      if (e2 || !only_ours) continue;
       fs::remove(layout.dir + "/" + kHighWater, e2);  // the id was never committed
       fs::remove(marker, e2);
       if (fs::remove(layout.dir, e2) && !e2) {
@@ -1480,7 +1501,6 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s,
   // One writer at a time, and the copy is taken under the lock: a waiting writer edits the state
   // its predecessor committed, so no update is lost.
   impl_->lock = std::make_unique<FileLock>(LockPathFor(target), lock_timeout_s, "catalogue " + shown);
-  RemoveStaleTemps(target);  // a killed writer's copy of the index (or of the whole version-2 file)
   if (fs::exists(target) && !fs::is_regular_file(target))
     throw Error(shown + ": exists and is not a regular file; expected an mdreg catalogue (HDF5)");
   // The mode bits too: root may write anything, but a catalogue made read-only is meant to stay.
@@ -1507,6 +1527,9 @@ CatalogueEditor::CatalogueEditor(const std::string& path, double lock_timeout_s,
           impl_->RemoveOrphans(check);
         }
       }
+      // Known now to be a catalogue (or absent): a killed writer's copy of the index, or of the
+      // whole version-2 file, is removed.
+      RemoveStaleTemps(target);
       impl_->version = exists && !upgrade ? std::max(old_version, kFileCatalogueVersion) : NewCatalogueVersion();
       if (upgrade) impl_->version = kCatalogueVersion;
       if (exists && !upgrade) {
@@ -1910,26 +1933,29 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
   if (fs::is_symlink(fs::symlink_status(path, ec)))
     throw Error(path + ": is a symbolic link; expected the catalogue file itself (remove the file it names)");
   if (!fs::exists(path)) {
-    // A first edit of it killed before its commit leaves a parts directory no index names.
-    std::size_t removed = 0;
+    // A first edit of it killed before its commit leaves a parts directory no index names, and
+    // its copy of the index.
+    std::size_t removed = 0, temps = 0;
     const fs::path p(path);
     if (fs::is_directory(p.has_parent_path() ? p.parent_path() : fs::path("."))) {
       const FileLock lock(LockPathFor(path), lock_timeout_s, "catalogue " + path);
       removed = RemoveAbandonedFirstEdits(fs::absolute(path).string());
+      temps = RemoveStaleTemps(path);
     }
-    if (!removed) throw Error(path + ": no such catalogue file");
-    *report = path + ": no such catalogue file; removed the parts directory of " + std::to_string(removed) +
-              " first edit(s) of it that were killed before they committed";
+    if (!removed && !temps) throw Error(path + ": no such catalogue file");
+    *report = path + ": no such catalogue file; removed what first edits of it killed before they committed left: " +
+              std::to_string(removed) + " parts directory(ies), " + std::to_string(temps) +
+              " temporary index copy(ies)";
     return;
   }
   const FileLock lock(LockPathFor(path), lock_timeout_s, "catalogue " + path);
-  RemoveStaleTemps(path);
   std::string parts_dir, id;
   {
     const Catalogue cat = Catalogue::Open(path);  // validated: only a catalogue is removed
     parts_dir = cat.PartsDirectory();
     id = cat.attributes().value("catalogue_id", "");
   }
+  RemoveStaleTemps(path);
   if (parts_dir.empty()) {
     fs::remove(path, ec);
     if (ec) throw Error(path + ": cannot remove the catalogue: " + ec.message());
@@ -1967,15 +1993,15 @@ void RemoveCatalogue(const std::string& path, double lock_timeout_s, std::string
   std::size_t left = 0;
   for (auto it = fs::directory_iterator(layout.dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
     if (it->path().filename() != kHighWater) ++left;
+  bool dir_gone = !have_dir;
   if (left == 0 && have_dir && others.indices == 0) {
     fs::remove(layout.dir + "/" + kHighWater, ec);  // no index of the id is left to use a generation
-    fs::remove(layout.dir, ec);
+    dir_gone = fs::remove(layout.dir, ec) && !ec;
   }
-  const bool dir_gone = left == 0 && have_dir && others.indices == 0;
   if (!named.empty())
     *report = path + ": removed, and the parts in " + layout.dir + " that no other index names (" +
               std::to_string(named.size()) + " part(s) kept for the copies beside it)";
-  else if (dir_gone || !have_dir)
+  else if (dir_gone)
     *report = path + ": removed, and its parts directory " + layout.dir;
   else if (others.indices > 0)
     *report = path + ": removed, and its parts in " + layout.dir + "; the directory stays for the " +

@@ -140,6 +140,18 @@ fi
 [ "$(hash "$TMP/ro/cat.h5")" = "$rb" ] && no_temp "$TMP/ro" && pass "read-only: unchanged, no temp" || fail "read-only: changed or temp left"
 chmod u+w "$TMP/ro/cat.h5"
 
+# --- a file that is no catalogue, while another program writes it: refused, and that program's
+# temporary file (TempNameBeside's form) is not taken for a killed catalogue writer's
+mkdir -p "$TMP/foreign"
+cp "$MILK" "$TMP/foreign/x.pcd"
+printf 'VERSION .7\n' >"$TMP/foreign/.x.pcd.tmp-4242-0"
+for cmd in "ingest --catalogue $TMP/foreign/x.pcd --scene x --a $MILK --synthesize-b kinect" "remove --catalogue $TMP/foreign/x.pcd"; do
+  $DS $cmd >/dev/null 2>&1 && fail "$cmd on a PCD: exit 0"
+done
+[ -f "$TMP/foreign/.x.pcd.tmp-4242-0" ] && cmp -s "$MILK" "$TMP/foreign/x.pcd" \
+  && pass "a PCD given as the catalogue is refused, its writer's temporary file kept" \
+  || fail "a foreign file's temporary file was removed or the file changed: $(ls -A "$TMP/foreign")"
+
 # --- full disk: a write-size limit (in 1 KiB blocks) with XFSZ ignored, for ingest and rotate,
 # where the copy of the index fails, where the copy of the edited scene's part fails and where the
 # new data does not fit
@@ -232,7 +244,6 @@ first_kill() {  # a first edit of $1 killed between its parts and its index; pri
     >/dev/null 2>&1
   echo "rc=$?"
   comm -13 <(echo "$before") <(ls -d "$NEW"/*.parts)
-  rm -f "$NEW"/.*.h5.tmp-*
 }
 out=$(first_kill "$NEW/cat.h5")
 killed=$(echo "$out" | sed -n 2p)
@@ -242,15 +253,15 @@ killed=$(echo "$out" | sed -n 2p)
 $DS ingest --catalogue "$NEW/cat.h5" --scene m --a "$MILK" --synthesize-b kinect --seed 1 >/dev/null 2>&1 \
   || fail "a first edit after a killed one"
 [ -n "$killed" ] && [ ! -e "$killed" ] && [ ! -e "$NEW/.${killed##*/}.lock" ] && [ "$(ls -d "$NEW"/*.parts | wc -l)" = 1 ] \
-  && $DS verify --catalogue "$NEW/cat.h5" --quiet \
+  && no_temp "$NEW" && $DS verify --catalogue "$NEW/cat.h5" --quiet \
   && pass "the next first edit of that name removed what the killed one left" \
   || fail "after the next first edit: $(ls -A "$NEW")"
 out=$(first_kill "$NEW/b.h5")
 killed=$(echo "$out" | sed -n 2p)
 r=$($DS remove --catalogue "$NEW/b.h5" 2>&1)
-[ -n "$killed" ] && [ ! -e "$killed" ] && [[ "$r" == *"removed the parts directory of 1 first edit(s)"* ]] \
-  && $DS verify --catalogue "$NEW/cat.h5" --quiet \
-  && pass "remove of a catalogue whose first edit was killed removes its parts directory (the other kept)" \
+[ -n "$killed" ] && [ ! -e "$killed" ] && [[ "$r" == *"left: 1 parts directory(ies), 1 temporary index copy(ies)"* ]] \
+  && no_temp "$NEW" && $DS verify --catalogue "$NEW/cat.h5" --quiet \
+  && pass "remove of a catalogue whose first edit was killed removes its parts directory and index copy (the other kept)" \
   || fail "remove after a killed first edit: $r; $(ls -A "$NEW")"
 $DS remove --catalogue "$NEW/b.h5" >/dev/null 2>&1 && fail "remove of a missing catalogue succeeded" \
   || pass "remove of a missing catalogue with nothing left fails"
@@ -281,10 +292,9 @@ for delay in 0.2 0.7 1.5; do
     || fail "kill -9 of import-tum at ${delay}s: neither old nor new"
   $DS verify --catalogue "$CAT" --quiet && pass "kill -9 of import-tum after ${delay}s: catalogue valid" \
     || fail "verify after import-tum kill at ${delay}s"
-  rm -f "$TMP"/.cat.h5.tmp-*
 done
 $DS import-tum --catalogue "$CAT" --root "$SEQ" --replace 2>"$TMP/tum.log" && grep -q "4 scene(s) added" "$TMP/tum.log" \
-  || fail "import-tum after the kills: $(tail -2 "$TMP/tum.log")"
+  && no_temp "$TMP" || fail "import-tum after the kills: $(tail -2 "$TMP/tum.log")"
 $DS import-tum --catalogue "$CAT" --root "$SEQ" --pairs-gap 2 2>"$TMP/tum.log" \
   && grep -q "3 scene(s) added .* 0 frame(s) stored" "$TMP/tum.log" && $DS verify --catalogue "$CAT" --quiet \
   && pass "import-tum --pairs-gap 2 links the 5 frames gap 1 stored" || fail "second gap: $(tail -1 "$TMP/tum.log")"
