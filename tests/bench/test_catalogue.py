@@ -1,6 +1,7 @@
 import dataclasses
 import glob
 import os
+import re
 import shutil
 import subprocess
 
@@ -159,7 +160,8 @@ def test_reads_version_3_as_version_2(versions):
 
 def test_a_version_3_link_outside_the_catalogue_is_refused_before_it_is_followed(versions, tmp_path):
     """An index whose scene link leaves its parts directory (a stranger's catalogue) is refused by
-    every entry point, naming the link, and the file it names is never opened."""
+    every entry point, naming the link, before it is followed (the file it names does not exist:
+    following it would fail otherwise)."""
     import h5py
 
     index = tmp_path / "cat.h5"
@@ -167,12 +169,9 @@ def test_a_version_3_link_outside_the_catalogue_is_refused_before_it_is_followed
     with h5py.File(versions[3], "r") as f:
         parts = f["scenes"].get("milk", getlink=True).filename.split("/")[0]
     shutil.copytree(os.path.join(os.path.dirname(versions[3]), parts), tmp_path / parts)
-    elsewhere = tmp_path / "elsewhere.h5"
-    with h5py.File(elsewhere, "w") as f:
-        f.create_group("samples")
     with h5py.File(index, "r+") as f:
         del f["scenes/milk"]
-        f["scenes/milk"] = h5py.ExternalLink(str(elsewhere), "/")
+        f["scenes/milk"] = h5py.ExternalLink(str(tmp_path / "missing.h5"), "/")  # followed: "cannot open"
     ref = cat.SampleRef("milk", "rot_+000.00", "exact", 0.0, 0.0)
     for read in (
         cat.list_samples,
@@ -205,3 +204,34 @@ def test_names_a_missing_attribute(catalogue):
         del f["scenes/milk/samples/rot_+005.00"].attrs["reference_angle_deg"]
     with pytest.raises(cat.CatalogueError, match="rot_\\+005.00 lacks attribute reference_angle_deg"):
         cat.list_samples(catalogue)
+
+
+@pytest.mark.parametrize("plant", ["external_link", "soft_link", "external_storage"])
+def test_a_version_2_catalogue_names_only_itself(catalogue, tmp_path, plant):
+    """Versions 1 and 2 keep everything in the one file (dataset/SCHEMA.md): an external or soft
+    link, or a dataset stored in another file, is refused by every entry point, naming it."""
+    import h5py
+
+    where = "scenes/milk/samples/rot_+005.00/extra"
+    with h5py.File(catalogue, "r+") as f:
+        if plant == "external_link":
+            f[where] = h5py.ExternalLink(str(tmp_path / "missing.h5"), "/x")
+        elif plant == "soft_link":
+            f[where] = h5py.SoftLink("/scenes/pair")
+        else:
+            (tmp_path / "raw.bin").write_bytes(bytes(8))
+            f.create_dataset(where, shape=(2,), dtype="<f4", external=[(str(tmp_path / "raw.bin"), 0, 8)])
+    ref = cat.SampleRef("milk", "rot_+005.00", "exact", 5.0, 5.0)
+    fragment = {
+        "external_link": "is an external link; expected only objects",
+        "soft_link": "is a soft link; expected only objects",
+        "external_storage": "stores its data in other files",
+    }[plant]
+    for read in (
+        cat.list_samples,
+        cat.catalogue_id,
+        lambda p: cat.load_scene(p, "milk"),
+        lambda p: cat.load_sample(p, ref),
+    ):
+        with pytest.raises(cat.CatalogueError, match=re.escape(f"/{where}: {fragment}")):
+            read(catalogue)

@@ -19,6 +19,7 @@ def _write(tmp_path, errors_deg, gt=None):
     if gt is None:
         gt = {"p0": ry(4.0), "p1": ry(-2.0)}
         with h5py.File(tmp_path / "cat.h5", "w") as c:
+            c.attrs["schema"], c.attrs["schema_version"] = "mdreg.catalogue", 2
             for s, R in gt.items():
                 T = np.eye(4)
                 T[:3, :3] = R
@@ -83,3 +84,14 @@ def test_a_version_3_catalogue_is_read_through_its_checked_links(tmp_path):
         c["scenes/p1"] = h5py.ExternalLink(str(tmp_path / "elsewhere.h5"), "/")
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode != 0 and "/scenes/p1: is an external link to the file '/" in r.stderr, r.stderr
+
+
+def test_a_version_2_link_out_of_the_file_is_refused(tmp_path):
+    """Versions 1 and 2 keep everything in the one file: an external link there is refused, naming
+    it, before it is followed."""
+    _write(tmp_path, {"A": [0.3, -0.1], "B": [0.2, 0.1]})
+    with h5py.File(tmp_path / "cat.h5", "r+") as c:
+        c["scenes/p1/T_b_from_a_elsewhere"] = h5py.ExternalLink(str(tmp_path / "missing.h5"), "/x")
+    cmd = [sys.executable, str(SCRIPT), str(tmp_path / "cat.h5"), str(tmp_path / "results.h5"), "--measures", "A,B"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode != 0 and "/scenes/p1/T_b_from_a_elsewhere: is an external link" in r.stderr, r.stderr

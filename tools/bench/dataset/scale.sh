@@ -71,8 +71,9 @@ else
   measure import "$DS" import-tum --catalogue "$CAT" --root "$SEQ" --intrinsics fr1 --pairs-gap 1 --scene-prefix scale
   echo "${WALL[import]} ${RSS[import]}" >"$OUT/import.time"
 fi
-parts=$("$DS" info --catalogue "$CAT" --json | "$PY" -c 'import json,sys; print(json.load(sys.stdin).get("parts_directory", ""))')
-bytes=$(du -sb "$CAT" $([ -n "$parts" ] && echo "$parts") | awk '{s += $1} END {print s}')
+# The index and the parts it names (info's "bytes"; du of the parts directory would count the
+# orphan an earlier --reuse run's edit left for the next writer).
+bytes=$("$DS" info --catalogue "$CAT" --json | "$PY" -c 'import json,sys; print(json.load(sys.stdin)["bytes"])')
 measure info "$DS" info --catalogue "$CAT"
 frames=$(grep -ao '[0-9]* frames stored' "$LOG" | tail -1 | cut -d' ' -f1)
 scenes=$("$DS" info --catalogue "$CAT" | sed -n 2p | cut -d' ' -f1)

@@ -83,7 +83,58 @@ def _version(path):
         return _check_root(f, path)
 
 
-_OPEN = {}  # the last version-3 catalogue opened: {(path, inode, size, mtime): mdreg.Catalogue}
+def _self_contained(f, path):
+    """Versions 1 and 2 keep every object in the file itself (dataset/SCHEMA.md "A catalogue names
+    only itself"): a soft or external link, or a dataset whose data lives in another file, is refused,
+    naming it, before anything is read through it."""
+
+    def bad_link(name, link):
+        if isinstance(link, h5py.HardLink):
+            return None
+        kinds = {h5py.ExternalLink: "an external link", h5py.SoftLink: "a soft link"}
+        return name, kinds.get(type(link), "a user-defined link")
+
+    found = f.visititems_links(bad_link)
+    if found:
+        raise CatalogueError(
+            f"{path}: /{found[0]}: is {found[1]}; expected only objects of the file itself (dataset/SCHEMA.md)"
+        )
+
+    def bad_storage(name, obj):
+        if isinstance(obj, h5py.Dataset) and (obj.is_virtual or obj.external):
+            return name
+        return None
+
+    found = f.visititems(bad_storage)
+    if found:
+        raise CatalogueError(
+            f"{path}: /{found}: stores its data in other files; expected data stored in the file itself (dataset/SCHEMA.md)"
+        )
+
+
+def _identity(path):
+    """What tells a file apart from the one that was at `path` before (a rename or rewrite)."""
+    st = os.stat(path)
+    return (os.path.abspath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+_SELF_CONTAINED = set()  # _identity of the version-1 and 2 files checked (the whole file is walked)
+
+
+@contextlib.contextmanager
+def open_h5(path):
+    """A version-1 or 2 catalogue open with h5py, checked to name only itself (once per file: a
+    worker reads scene after sample from one catalogue)."""
+    with h5py.File(path, "r") as f:
+        _check_root(f, path)
+        key = _identity(path)
+        if key not in _SELF_CONTAINED:
+            _self_contained(f, path)
+            _SELF_CONTAINED.add(key)
+        yield f
+
+
+_OPEN = {}  # the last version-3 catalogue opened: {(path, device, inode, size, mtime, ctime): mdreg.Catalogue}
 
 
 @contextlib.contextmanager
@@ -91,8 +142,7 @@ def _checked(path):
     """mdreg.Catalogue of a version-3 catalogue, its errors as CatalogueError. The last one opened
     stays open while its index file is unchanged (a worker reads scene after sample from one
     catalogue; opening it again for each would check the index again)."""
-    st = os.stat(path)
-    key = (os.path.abspath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    key = _identity(path)
     try:
         c = _OPEN.get(key)
         if c is None:
@@ -111,8 +161,7 @@ def catalogue_id(path):
     if _version(path) >= PARTS_VERSION:
         with _checked(path) as c:
             return c.catalogue_id
-    with h5py.File(path, "r") as f:
-        _check_root(f, path)
+    with open_h5(path) as f:
         value = f.attrs.get("catalogue_id")
         return None if value is None else _text(value)
 
@@ -135,8 +184,7 @@ def list_samples(path, scenes=None, rotations=None, kinds=("rotation",)):
         out.sort(key=_order)
         return out
     out = []
-    with h5py.File(path, "r") as f:
-        _check_root(f, path)
+    with open_h5(path) as f:
         for scene_name, scene in f["scenes"].items():
             if keep_scenes is not None and scene_name not in keep_scenes:
                 continue
@@ -284,8 +332,7 @@ def load_scene(path, scene_name):
             s = c.load_scene(scene_name)
             k = s.intrinsics
             return SceneData(scene_name, np.array([k.fx, k.fy, k.cx, k.cy]), s.a.rgb, s.a.xyz, s.meta)
-    with h5py.File(path, "r") as f:
-        _check_root(f, path)
+    with open_h5(path) as f:
         if scene_name not in f["scenes"]:
             raise CatalogueError(f"{path}: no scene {scene_name!r}")
         g = f["scenes"][scene_name]
@@ -304,8 +351,7 @@ def load_sample(path, ref):
         with _checked(path) as c:
             s = c.load_sample(ref.scene, ref.sample)
             return SampleData(ref, s.rgb, s.xyz, s.image_mask, s.T_sample_from_a, s.H_sample_from_a)
-    with h5py.File(path, "r") as f:
-        _check_root(f, path)
+    with open_h5(path) as f:
         g = f["scenes"][ref.scene]["samples"][ref.sample]
         return SampleData(
             ref=ref,

@@ -10,10 +10,14 @@ usage: errcov.py CATALOGUE.h5 RESULTS.h5 [--measures SURF,SIFT,...]
 """
 
 import argparse
+import os
 import sys
 
 import h5py
 import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from peers_lib import catalogue  # noqa: E402 (tools/bench on the path first)
 
 
 def rotation_log_deg(R):
@@ -34,8 +38,13 @@ def ground_truth(path, scenes):
     """{scene: T_b_from_a} from the catalogue. Version 3 keeps scenes in part files behind external
     links, which a reader must check before following (dataset/SCHEMA.md): mdreg.Catalogue does."""
     with h5py.File(path, "r") as c:
-        if int(c.attrs.get("schema_version", 1)) < 3:
-            return {s: np.array(c["scenes"][s]["T_b_from_a"]) for s in scenes}
+        version = int(c.attrs.get("schema_version", 1))
+    if version < 3:
+        try:
+            with catalogue.open_h5(path) as c:  # links and external storage refused first
+                return {s: np.array(c["scenes"][s]["T_b_from_a"]) for s in scenes}
+        except catalogue.CatalogueError as e:
+            sys.exit(f"errcov.py: {e}")
     import mdreg
 
     try:
