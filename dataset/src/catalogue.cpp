@@ -765,6 +765,17 @@ std::string SummaryOf(const H5::H5File& file, const std::string& name, const std
   return j.dump();
 }
 
+// The fields in which a stored summary differs from one made from its part now, as "; "-separated
+// text ("" when they agree). Both are JSON as SummaryOf writes it, so equal values compare equal.
+std::string SummaryDifference(const Json& stored, const Json& made) {
+  std::string fields;
+  for (const auto& [key, value] : made.items())
+    if (!stored.contains(key) || stored[key] != value) fields += (fields.empty() ? "" : ", ") + key;
+  if (fields.empty()) return fields;
+  return "the summary in the index disagrees with its part in " + fields +
+         " (the part was changed by other means; `mdreg-dataset upgrade` writes the summary again)";
+}
+
 // A summary read back, strictly: every field present with its type and range, nothing else.
 SceneSummary ParseSummary(const std::string& text, const std::string& where, const std::string& name) {
   const Json j = ParseMetaJson(text, where);
@@ -852,6 +863,20 @@ bool Catalogue::Summary(const std::string& name, SceneSummary* out) const {
     impl_->summary_frames[name] = s.frames;
     *out = std::move(s);
     return true;
+  });
+}
+
+std::string Catalogue::SummaryMismatch(const std::string& name) const {
+  return Guard(impl_->path, [&] {
+    if (!impl_->parts) return std::string();
+    const H5::Group root = impl_->file.openGroup("/");
+    if (!HasChild(root, kSummaryGroup) || !HasChild(root.openGroup(kSummaryGroup), name)) return std::string();
+    const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
+    const std::string text = ReadTextDataset(root.openGroup(kSummaryGroup), name);
+    const SceneSummary checked = ParseSummary(text, where, name);  // strict: refused as info refuses it
+    const std::string part = impl_->parts->PartOf(impl_->file, false, name);
+    if (checked.part != part) return std::string();  // not in use: info reads the part
+    return SummaryDifference(Json::parse(text), Json::parse(SummaryOf(impl_->parts->Open(part, false), name, part)));
   });
 }
 
@@ -1844,17 +1869,23 @@ std::size_t CatalogueEditor::SummarizeMissing() {
     for (const std::string& name : Children(root.openGroup("scenes"))) {
       if (m.scene_parts.count(name)) continue;  // summarized at Commit
       const std::string part = m.parts->PartOf(m.File(), false, name);
+      const std::string text = SummaryOf(m.parts->Open(part, false), name, part);
       if (HasChild(summaries, name)) {
         const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
-        // One that cannot be read or parsed (which info refuses) is written again from its part.
+        // One that cannot be read or parsed (which info refuses), or that disagrees with its part
+        // (changed by other means: verify names it), is written again from its part.
         try {
-          if (ParseSummary(ReadTextDataset(summaries, name), where, name).part == part) continue;
+          const std::string stored = ReadTextDataset(summaries, name);
+          if (ParseSummary(stored, where, name).part == part) {
+            const std::string why = SummaryDifference(Json::parse(stored), Json::parse(text));
+            if (why.empty()) continue;
+            std::cerr << "replacing " << where << ": " << why << "\n";
+          }
         } catch (const Error& e) {
           std::cerr << "replacing a summary that cannot be used: " << e.what() << "\n";
         }
         summaries.unlink(name);
       }
-      const std::string text = SummaryOf(m.parts->Open(part, false), name, part);
       if (text.size() > max_summary) continue;
       WriteText(summaries, name, text);
       ++added;

@@ -503,6 +503,12 @@ VerifyResult Verify(const std::string& path, const Progress& progress) {
     if (scene.b_origin != "captured" && scene.b_origin != "synthesized")
       problem("scene " + name, "b_origin '" + scene.b_origin + "' unknown");
     if (scene.meta.is_null() || !scene.meta.is_object()) problem("scene " + name, "metadata is not a JSON object");
+    try {
+      const std::string mismatch = cat.SummaryMismatch(name);
+      if (!mismatch.empty()) problem("scene " + name, mismatch);
+    } catch (const std::exception& e) {
+      problem("scene " + name, e.what());
+    }
     for (const SampleInfo& info : cat.Samples(name)) {
       const std::string where = "sample " + info.Id();
       ++result.samples;

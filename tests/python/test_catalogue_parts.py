@@ -441,6 +441,37 @@ def test_a_summary_of_another_part_is_not_used(v3, tmp_path):
         assert len(cat.samples("milk")) == 3
 
 
+@pytest.mark.parametrize("stale", ["summary", "part"])
+def test_verify_names_a_summary_that_disagrees_with_its_part_and_upgrade_rewrites_it(v3, tmp_path, stale):
+    """A summary is made from its part when the part is written; if either is changed by other means
+    (h5py) they disagree: verify names the scene and the fields (info would print the summary's),
+    and upgrade writes the summary again from the part, after which verify passes."""
+    import json
+
+    path = _copy(v3, tmp_path / "c")
+    if stale == "summary":
+        with h5py.File(path, "r") as f:
+            summary = json.loads(f["summaries/milk"][()])
+        summary["samples"][0]["reference_angle_deg"] += 1.0  # info would print the summary's
+        _set_summary(path, "milk", json.dumps(summary))
+    else:
+        with h5py.File(path.parent / _part_of(path, "milk"), "r+") as f:
+            meta = json.loads(f["meta_json"][()])
+            meta["note"] = "edited with h5py"
+            del f["meta_json"]
+            f.create_dataset("meta_json", data=json.dumps(meta), dtype=h5py.string_dtype("utf-8"))
+    field = "samples" if stale == "summary" else "meta"
+    r = _ds("verify", "--catalogue", path, "--quiet", check=False)
+    assert r.returncode == 1 and f"scene milk: the summary in the index disagrees with its part in {field} " in r.stderr
+    assert r.stderr.count("disagrees with its part") == 1, r.stderr
+    r = _ds("upgrade", "--catalogue", path)
+    assert f"replacing /summaries/milk: the summary in the index disagrees with its part in {field}" in r.stderr
+    _ds("verify", "--catalogue", path, "--quiet")
+    info = json.loads(_ds("info", "--catalogue", path, "--json").stdout)
+    (milk,) = [s for s in info["scenes"] if s["name"] == "milk"]
+    assert len(milk["samples"]) == 3 and (stale == "summary" or milk["meta"]["note"] == "edited with h5py")
+
+
 @pytest.mark.parametrize(
     "change, fragment",
     [

@@ -134,6 +134,9 @@ class Catalogue {
   // Version 3: the scene's summary from the index alone (no part is opened); false when the index
   // has none for it (an index written before summaries, or a summary too large to keep).
   bool Summary(const std::string& scene, SceneSummary* out) const;
+  // Version 3: how the scene's summary disagrees with what its part holds (the fields named), or ""
+  // when it agrees or there is none in use. Reads the part; `verify` reports it as a problem.
+  std::string SummaryMismatch(const std::string& scene) const;
   // Version 3: the directory of its parts (<catalogue_id>.parts beside the index); "" otherwise.
   std::string PartsDirectory() const;
   SampleRecord LoadSample(const std::string& scene, const std::string& name) const;
