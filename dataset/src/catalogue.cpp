@@ -448,6 +448,11 @@ struct PartsReader {
   // links to them does not open and read a file of thousands of frames again each time.
   mutable std::map<std::string, H5::H5File> frames_open;
 
+  // A read-only catalogue's index does not change while it is open: the part each of its links
+  // names, once checked, is kept (`info` asks for each scene's twice). An editor's index does.
+  bool cache_links = false;
+  mutable std::map<std::pair<bool, std::string>, std::string> part_of;
+
   PartsReader(std::string s, PartsLayout l) : shown(std::move(s)), layout(std::move(l)) {}
 
   // frames: `key` is the frame checked (empty: all).
@@ -477,6 +482,12 @@ struct PartsReader {
   }
   // The part an index link names (/scenes/<name> or /frames/<name>), checked.
   std::string PartOf(const H5::H5File& index, bool frames, const std::string& name) const {
+    std::unique_lock<std::recursive_mutex> lock(mutex, std::defer_lock);
+    if (cache_links) {
+      lock.lock();
+      const auto it = part_of.find({frames, name});
+      if (it != part_of.end()) return it->second;
+    }
     const std::string group = frames ? "/frames" : "/scenes";
     ExternalLinkValue link;
     if (!ReadExternalLink(index.openGroup(group).getId(), name, &link))
@@ -484,6 +495,7 @@ struct PartsReader {
                   ": is not an external link; expected a link to a part");
     const std::string part = CheckIndexLink(shown, layout, frames, name, link);
     CheckPartFile(shown, group + "/" + name, layout, part);
+    if (cache_links) part_of[{frames, name}] = part;
     return part;
   }
   H5::Group Scene(const H5::H5File& index, const std::string& name) const {
@@ -677,7 +689,10 @@ Catalogue Catalogue::Open(const std::string& path) {
     const std::string index = fs::absolute(ResolveLinks(path)).string();
     PartsLayout layout;
     impl->version = CheckSchema(impl->file, path, index, &layout);
-    if (impl->version >= kPartsVersion) impl->parts = std::make_unique<PartsReader>(path, layout);
+    if (impl->version >= kPartsVersion) {
+      impl->parts = std::make_unique<PartsReader>(path, layout);
+      impl->parts->cache_links = true;  // opened read-only: its links do not change
+    }
     return Catalogue(std::move(impl));
   });
 }
@@ -778,7 +793,7 @@ std::string SummaryDifference(const Json& stored, const Json& made) {
 
 // A summary read back, strictly: every field present with its type and range, nothing else.
 SceneSummary ParseSummary(const std::string& text, const std::string& where, const std::string& name) {
-  const Json j = ParseMetaJson(text, where);
+  Json j = ParseMetaJson(text, where);  // not const: its meta is moved out, not copied
   auto fail = [&](const std::string& field, const std::string& expected) -> Error {
     return Error(where + ": " + field + ": expected " + expected + " (dataset/SCHEMA.md \"Scene summaries\")");
   };
@@ -821,7 +836,7 @@ SceneSummary ParseSummary(const std::string& text, const std::string& where, con
   if (!j["static"].is_boolean()) throw fail("static", "true or false");
   s.is_static = j["static"].get<bool>();
   if (!j["meta"].is_object()) throw fail("meta", "a JSON object (the scene's meta_json)");
-  s.meta = j["meta"];
+  s.meta = std::move(j["meta"]);
   if (!j["T_b_from_a"].is_array() || j["T_b_from_a"].size() != 16) throw fail("T_b_from_a", "16 numbers, row-major");
   for (int i = 0; i < 16; ++i) s.T_b_from_a(i / 4, i % 4) = number(j["T_b_from_a"][i], "T_b_from_a");
   if (!j["samples"].is_array()) throw fail("samples", "an array");

@@ -194,13 +194,14 @@ int RunInfo(const std::string& path, bool json) {
       summary.scene = cat.LoadScene(name, false);
       summary.samples = cat.Samples(name);
     }
-    const SceneRecord& s = summary.scene;
+    SceneRecord& s = summary.scene;
     const std::vector<SampleInfo>& samples = summary.samples;
     sample_count += samples.size();
     Json scene{{"name", name},           {"width", s.a.width},
                {"height", s.a.height},   {"intrinsics", IntrinsicsToJson(s.a.intrinsics)},
                {"b_origin", s.b_origin}, {"gt", ToString(s.gt)},
-               {"static", s.is_static},  {"meta", s.meta}};
+               {"static", s.is_static}};
+    scene["meta"] = std::move(s.meta);  // moved, not copied: 3000 scenes' metadata
     Json list = Json::array();
     for (const auto& info : samples) {
       Json item{{"name", info.name}, {"kind", ToString(info.kind)}, {"gt", ToString(info.gt)}};
@@ -210,8 +211,8 @@ int RunInfo(const std::string& path, bool json) {
         item["overlap"] = info.overlap;
       list.push_back(item);
     }
-    scene["samples"] = list;
-    out["scenes"].push_back(scene);
+    scene["samples"] = std::move(list);
+    out["scenes"].push_back(std::move(scene));
   }
   if (json) {  // JSON escapes control characters itself; bytes that are not UTF-8 become U+FFFD
     std::cout << out.dump(2, ' ', false, Json::error_handler_t::replace) << "\n";
