@@ -465,6 +465,10 @@ struct PartsReader {
     try {
       f.openFile(file, H5F_ACC_RDONLY);
     } catch (const H5::Exception&) {
+      std::error_code ec;
+      if (!fs::exists(fs::symlink_status(file, ec)))  // a writer removed it since the index was read
+        throw Error(file + ": does not exist (removed since the catalogue " + shown +
+                    " was opened? open it again); expected a part of the catalogue (dataset/SCHEMA.md)");
       throw Error(file + ": cannot be opened as HDF5 (truncated or corrupt); expected a part of the catalogue " +
                   shown + " (dataset/SCHEMA.md)");
     }
@@ -780,20 +784,24 @@ std::string SummaryOf(const H5::H5File& file, const std::string& name, const std
   return j.dump();
 }
 
-// The fields in which a stored summary differs from one made from its part now, as "; "-separated
-// text ("" when they agree). Both are JSON as SummaryOf writes it, so equal values compare equal.
+// The fields in which a stored summary differs from one made from its part now, ", "-separated
+// ("" when they agree). Both are JSON as SummaryOf writes it, so equal values compare equal.
 std::string SummaryDifference(const Json& stored, const Json& made) {
   std::string fields;
   for (const auto& [key, value] : made.items())
     if (!stored.contains(key) || stored[key] != value) fields += (fields.empty() ? "" : ", ") + key;
-  if (fields.empty()) return fields;
-  return "the summary in the index disagrees with its part in " + fields +
-         " (the part was changed by other means; `mdreg-dataset upgrade` writes the summary again)";
+  return fields;
+}
+// What verify and upgrade say of a summary `where` that disagrees with its part `file`.
+std::string SummaryDisagrees(const std::string& where, const std::string& file, const std::string& fields) {
+  return where + " disagrees with its part " + file + " in " + fields +
+         " (the part or the summary was changed by other means; `mdreg-dataset upgrade` writes the summary again)";
 }
 
 // A summary read back, strictly: every field present with its type and range, nothing else.
 SceneSummary ParseSummary(const std::string& text, const std::string& where, const std::string& name) {
-  Json j = ParseMetaJson(text, where);  // not const: its meta is moved out, not copied
+  Json parsed = ParseMetaJson(text, where);  // its meta is moved out below, not copied
+  const Json& j = parsed;                    // read only through const (operator[] adds no key)
   auto fail = [&](const std::string& field, const std::string& expected) -> Error {
     return Error(where + ": " + field + ": expected " + expected + " (dataset/SCHEMA.md \"Scene summaries\")");
   };
@@ -836,7 +844,7 @@ SceneSummary ParseSummary(const std::string& text, const std::string& where, con
   if (!j["static"].is_boolean()) throw fail("static", "true or false");
   s.is_static = j["static"].get<bool>();
   if (!j["meta"].is_object()) throw fail("meta", "a JSON object (the scene's meta_json)");
-  s.meta = std::move(j["meta"]);
+  s.meta = std::move(parsed.at("meta"));
   if (!j["T_b_from_a"].is_array() || j["T_b_from_a"].size() != 16) throw fail("T_b_from_a", "16 numbers, row-major");
   for (int i = 0; i < 16; ++i) s.T_b_from_a(i / 4, i % 4) = number(j["T_b_from_a"][i], "T_b_from_a");
   if (!j["samples"].is_array()) throw fail("samples", "an array");
@@ -891,7 +899,9 @@ std::string Catalogue::SummaryMismatch(const std::string& name) const {
     const SceneSummary checked = ParseSummary(text, where, name);  // strict: refused as info refuses it
     const std::string part = impl_->parts->PartOf(impl_->file, false, name);
     if (checked.part != part) return std::string();  // not in use: info reads the part
-    return SummaryDifference(Json::parse(text), Json::parse(SummaryOf(impl_->parts->Open(part, false), name, part)));
+    const std::string fields =
+        SummaryDifference(Json::parse(text), Json::parse(SummaryOf(impl_->parts->Open(part, false), name, part)));
+    return fields.empty() ? fields : SummaryDisagrees(where, impl_->parts->layout.PathOf(part), fields);
   });
 }
 
@@ -1872,7 +1882,8 @@ void CatalogueEditor::Commit() {
   }
 }
 
-std::size_t CatalogueEditor::SummarizeMissing() {
+std::size_t CatalogueEditor::SummarizeMissing(std::size_t* removed) {
+  if (removed) *removed = 0;
   return Guard(impl_->path, [&] {
     Impl& m = *impl_;
     if (!m.Parts()) return std::size_t{0};
@@ -1892,14 +1903,15 @@ std::size_t CatalogueEditor::SummarizeMissing() {
         try {
           const std::string stored = ReadTextDataset(summaries, name);
           if (ParseSummary(stored, where, name).part == part) {
-            const std::string why = SummaryDifference(Json::parse(stored), Json::parse(text));
-            if (why.empty()) continue;
-            std::cerr << "replacing " << where << ": " << why << "\n";
+            const std::string fields = SummaryDifference(Json::parse(stored), Json::parse(text));
+            if (fields.empty()) continue;
+            std::cerr << "replacing " << SummaryDisagrees(where, m.parts->layout.PathOf(part), fields) << "\n";
           }
         } catch (const Error& e) {
           std::cerr << "replacing a summary that cannot be used: " << e.what() << "\n";
         }
         summaries.unlink(name);
+        if (text.size() > max_summary && removed) ++*removed;  // none in its place: info reads the part
       }
       if (text.size() > max_summary) continue;
       WriteText(summaries, name, text);
@@ -1917,10 +1929,15 @@ int UpgradeCatalogue(const std::string& path, double lock_timeout_s, std::string
     if (version >= kPartsVersion) {
       // A version-3 index written before scene summaries gets them (the index alone is rewritten).
       CatalogueEditor editor(path, lock_timeout_s);
-      const std::size_t added = editor.SummarizeMissing();
-      if (added) editor.Commit();
+      std::size_t removed = 0;
+      const std::size_t added = editor.SummarizeMissing(&removed);
+      if (added || removed) editor.Commit();
       *report = path + ": already schema version " + std::to_string(version) +
-                (added ? "; added the summaries of " + std::to_string(added) + " scene(s)" : "; nothing to do");
+                (added ? "; wrote the summaries of " + std::to_string(added) + " scene(s)" : "") +
+                (removed ? "; removed " + std::to_string(removed) +
+                               " summary(ies) now over max_json_bytes (info reads those scenes' parts)"
+                         : "") +
+                (added || removed ? "" : "; nothing to do");
       return version;
     }
   }

@@ -461,15 +461,38 @@ def test_verify_names_a_summary_that_disagrees_with_its_part_and_upgrade_rewrite
             del f["meta_json"]
             f.create_dataset("meta_json", data=json.dumps(meta), dtype=h5py.string_dtype("utf-8"))
     field = "samples" if stale == "summary" else "meta"
+    part = path.parent / _part_of(path, "milk")
+    said = f"/summaries/milk disagrees with its part {part} in {field} (the part or the summary was changed"
     r = _ds("verify", "--catalogue", path, "--quiet", check=False)
-    assert r.returncode == 1 and f"scene milk: the summary in the index disagrees with its part in {field} " in r.stderr
-    assert r.stderr.count("disagrees with its part") == 1, r.stderr
+    assert r.returncode == 1 and f"scene milk: {said}" in r.stderr and r.stderr.count("disagrees") == 1, r.stderr
     r = _ds("upgrade", "--catalogue", path)
-    assert f"replacing /summaries/milk: the summary in the index disagrees with its part in {field}" in r.stderr
+    assert f"replacing {said}" in r.stderr and "wrote the summaries of 1 scene(s)" in r.stdout, (r.stdout, r.stderr)
     _ds("verify", "--catalogue", path, "--quiet")
     info = json.loads(_ds("info", "--catalogue", path, "--json").stdout)
     (milk,) = [s for s in info["scenes"] if s["name"] == "milk"]
     assert len(milk["samples"]) == 3 and (stale == "summary" or milk["meta"]["note"] == "edited with h5py")
+
+
+def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
+    """A part whose meta grew (h5py) past what a summary may hold: upgrade removes the stale summary,
+    which it cannot replace, and commits (info then reads that scene's part); verify passes."""
+    import json
+
+    path = _copy(v3, tmp_path / "c")
+    limit = mdreg.catalogue.schema_table()["max_json_bytes"]
+    with h5py.File(path.parent / _part_of(path, "milk"), "r+") as f:
+        meta = json.loads(f["meta_json"][()])
+        meta["note"] = ""
+        meta["note"] = "x" * (limit - len(json.dumps(meta)) - 10)  # meta_json within the limit
+        del f["meta_json"]
+        f.create_dataset("meta_json", data=json.dumps(meta), dtype=h5py.string_dtype("utf-8"))
+    r = _ds("upgrade", "--catalogue", path)
+    assert "removed 1 summary(ies) now over max_json_bytes" in r.stdout, (r.stdout, r.stderr)
+    with h5py.File(path, "r") as f:
+        assert "milk" not in f["summaries"] and "grabber" in f["summaries"]
+    _ds("verify", "--catalogue", path, "--quiet")
+    info = json.loads(_ds("info", "--catalogue", path, "--json").stdout)
+    assert [len(s["meta"]["note"]) for s in info["scenes"] if s["name"] == "milk"] == [len(meta["note"])]
 
 
 @pytest.mark.parametrize(
@@ -530,7 +553,7 @@ def test_upgrade_adds_the_summaries_an_index_lacks(v3, tmp_path):
     with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
         del f["summaries"]
     assert scenes() == before
-    assert "added the summaries of 5 scene(s)" in _ds("upgrade", "--catalogue", path).stdout
+    assert "wrote the summaries of 5 scene(s)" in _ds("upgrade", "--catalogue", path).stdout
     assert sorted(os.listdir(_parts(path))) == parts
     with h5py.File(path, "r") as f:
         assert sorted(f["summaries"]) == sorted(f["scenes"])
@@ -677,5 +700,5 @@ def test_upgrade_replaces_a_summary_it_cannot_parse(v3, tmp_path):
     r = _ds("info", "--catalogue", path, check=False)
     assert r.returncode == 1 and "/summaries/milk" in r.stderr, r.stderr
     r = _ds("upgrade", "--catalogue", path)
-    assert "added the summaries of 1 scene(s)" in r.stdout and "/summaries/milk" in r.stderr, (r.stdout, r.stderr)
+    assert "wrote the summaries of 1 scene(s)" in r.stdout and "/summaries/milk" in r.stderr, (r.stdout, r.stderr)
     assert scenes() == before

@@ -187,8 +187,10 @@ class CatalogueEditor {
   // scene whose B was synthesized. Returns false (and writes nothing) when it exists and !replace.
   bool AddPairSample(const std::string& scene, bool replace = false);
   // Version 3: writes the summary (SCHEMA.md "Scene summaries") of every scene whose index entry
-  // has none or one of another part, from its committed part; returns how many. Commit writes them.
-  std::size_t SummarizeMissing();
+  // has none, one that cannot be parsed, one of another part or one that differs from its committed
+  // part, from that part; returns how many. `removed`: those it removed and could not replace (the
+  // new one over max_json_bytes). Commit writes them.
+  std::size_t SummarizeMissing(std::size_t* removed = nullptr);
   void Commit();
 
  private:
