@@ -460,7 +460,14 @@ struct PartsReader {
     const std::string file = layout.PathOf(part);
     std::lock_guard<std::recursive_mutex> lock(mutex);
     const std::string id = frames ? part + "/" + key : part;
-    if (frames && frames_open.count(part) && checked.count(id)) return frames_open.at(part);
+    if (frames && frames_open.count(part)) {  // open already: only a frame not checked yet is checked
+      H5::H5File f = frames_open.at(part);
+      if (!checked.count(id)) {
+        ValidateFramesPart(f.getId(), file, key);
+        checked.insert(id);
+      }
+      return f;
+    }
     H5::H5File f;
     try {
       f.openFile(file, H5F_ACC_RDONLY);
@@ -1075,16 +1082,7 @@ std::set<std::string> IndexParts(const H5::H5File& index, const std::string& sho
 // A writer's own file beside a catalogue: a temporary copy (`.<name>.tmp-<pid>-<n>`, TempNameBeside)
 // or a lock (`.<name>.lock`, `.<id>.parts.lock`). Neither is an index anyone committed.
 bool IsWriterFile(const std::string& name) {
-  if (name.size() < 2 || name[0] != '.') return false;
-  if (name.size() > 5 && name.compare(name.size() - 5, 5, ".lock") == 0) return true;
-  const std::size_t tmp = name.rfind(".tmp-");
-  if (tmp == std::string::npos) return false;
-  const std::string tail = name.substr(tmp + 5);
-  const std::size_t dash = tail.find('-');
-  auto digits = [](const std::string& t) {
-    return !t.empty() && std::all_of(t.begin(), t.end(), [](char c) { return c >= '0' && c <= '9'; });
-  };
-  return dash != std::string::npos && digits(tail.substr(0, dash)) && digits(tail.substr(dash + 1));
+  return (name.size() > 5 && name[0] == '.' && name.compare(name.size() - 5, 5, ".lock") == 0) || IsTempName(name);
 }
 
 // What the indices of a catalogue_id in its directory name (SCHEMA.md "Parts": copies of an index
@@ -1180,29 +1178,12 @@ long long ReadHighWater(const std::string& dir) {
   return std::stoll(text);
 }
 
-// Raises the high-water mark to `next` (never lowers it): temporary name, fsync, rename, fsync.
+// Raises the high-water mark to `next` (never lowers it), written atomically (AtomicWriteText:
+// temporary name, fsync, rename, fsync of the directory).
 void RaiseHighWater(const std::string& dir, long long next) {
   if (next <= ReadHighWater(dir)) return;
   if (next > kMaxGeneration) throw Error(dir + ": the part generations are exhausted");
-  const std::string file = dir + "/" + kHighWater, tmp = TempNameBeside(file);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << next << "\n";
-    out.close();
-    if (!out) {
-      std::error_code ec;
-      fs::remove(tmp, ec);
-      throw Error(tmp + ": cannot be written");
-    }
-  }
-  FsyncPath(tmp);
-  std::error_code ec;
-  fs::rename(tmp, file, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw Error("cannot rename " + tmp + " to " + file + ": " + ec.message());
-  }
-  FsyncPath(dir);
+  AtomicWriteText(dir + "/" + kHighWater, std::to_string(next) + "\n");
 }
 
 // Removes (remove: false, only looks) the files of `dir` of the part form and writers' temporary
@@ -1218,7 +1199,7 @@ long long RemoveUnnamedParts(const std::string& dir, const std::set<std::string>
     long long generation = 0;
     const bool part = ParsePartName(file, &stem, &generation);
     if (part) newest = std::max(newest, generation);
-    const bool temp = IsWriterFile(file) && file.compare(file.size() - 5, 5, ".lock") != 0;
+    const bool temp = IsTempName(file);
     std::error_code e2;
     if (remove && (part || temp) && !named.count(file) && entry.is_regular_file(e2) && !entry.is_symlink(e2))
       fs::remove(entry.path(), e2);
@@ -1239,21 +1220,13 @@ constexpr const char* kFirstEditMarker = ".first-edit";
 // now is a dead writer's. Returns how many were removed; what cannot be removed is warned about.
 std::size_t RemoveStaleTemps(const std::string& target) {
   const fs::path t(target);
-  const std::string prefix = "." + t.filename().string() + ".tmp-";
-  auto digits = [](const std::string& x) {
-    return !x.empty() && std::all_of(x.begin(), x.end(), [](char c) { return c >= '0' && c <= '9'; });
-  };
+  const std::string own = t.filename().string();
   const fs::path dir = t.has_parent_path() ? t.parent_path() : fs::path(".");
   std::size_t removed = 0;
   std::error_code ec;
   for (auto it = fs::directory_iterator(dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
-    const std::string n = it->path().filename().string();
-    if (n.compare(0, prefix.size(), prefix) != 0) continue;
-    const std::string tail = n.substr(prefix.size());
-    const std::size_t dash = tail.find('-');
     std::error_code e2;
-    if (dash == std::string::npos || !digits(tail.substr(0, dash)) || !digits(tail.substr(dash + 1)) ||
-        !fs::is_regular_file(it->symlink_status(e2)) || e2)
+    if (!IsTempName(it->path().filename().string(), own) || !fs::is_regular_file(it->symlink_status(e2)) || e2)
       continue;
     // Only HDF5 files: another program's temporary of the same name (a PCD, JSON) is not ours.
     bool hdf5 = false;
@@ -1272,6 +1245,21 @@ std::size_t RemoveStaleTemps(const std::string& target) {
     std::cerr << "warning: " << target << ": cannot list " << dir.string()
               << " for killed writers' temporary files: " << ec.message() << "\n";
   return removed;
+}
+
+// The parts directory of a first edit that never committed, removed with its lock file when
+// nothing but its marker and high-water mark is left in it; the marker goes only with the
+// directory, so one that keeps a file stays marked for the next cleaning. Never throws.
+bool RemoveFirstEditDir(const PartsLayout& layout) noexcept {
+  std::error_code ec;
+  for (auto it = fs::directory_iterator(layout.dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+    if (it->path().filename() != kFirstEditMarker && it->path().filename() != kHighWater) return false;
+  if (ec) return false;
+  fs::remove(layout.dir + "/" + kHighWater, ec);  // the id was never committed
+  fs::remove(layout.dir + "/" + kFirstEditMarker, ec);
+  if (!fs::remove(layout.dir, ec) || ec) return false;
+  fs::remove(PartsLockPath(layout.base, layout.id), ec);  // no other writer can want the id
+  return true;
 }
 
 // Removes the parts directories beside `index` (absolute) that a killed first edit of it left: the
@@ -1312,18 +1300,8 @@ std::size_t RemoveAbandonedFirstEdits(const std::string& index) {
       const NamedParts named = PartsNamedInDirectory(layout);
       if (!named.parts.empty() || !named.unknown.empty() || named.indices) continue;
       RemoveUnnamedParts(layout.dir, {}, index);
-      // The marker goes only with the directory (as in Discard): a file left keeps it marked.
-      bool only_ours = true;
-      for (auto it = fs::directory_iterator(layout.dir, e2); !e2 && it != fs::directory_iterator(); it.increment(e2))
-        if (it->path().filename() != kFirstEditMarker && it->path().filename() != kHighWater) only_ours = false;
-      if (e2 || !only_ours) continue;
-      fs::remove(layout.dir + "/" + kHighWater, e2);  // the id was never committed
-      fs::remove(marker, e2);
-      if (fs::remove(layout.dir, e2) && !e2) {
-        fs::remove(lock_path, e2);  // the id was never committed: no other writer can want it
-        ++removed;
-      }
-    } catch (const Error&) {  // held by a writer, or unreadable: left alone
+      if (RemoveFirstEditDir(layout)) ++removed;  // its lock file too: held here, released after
+    } catch (const Error&) {                      // held by a writer, or unreadable: left alone
     }
   }
   return removed;
@@ -1497,12 +1475,7 @@ struct CatalogueEditor::Impl {
       if (ec) throw Error(shown + ": cannot create the parts directory " + dir + ": " + ec.message());
       first_edit = first;
       if (first) {
-        const std::string marker = dir + "/" + kFirstEditMarker;
-        std::ofstream out(marker, std::ios::binary | std::ios::trunc);
-        out << fs::path(target).filename().string();
-        out.close();
-        if (!out) throw Error(shown + ": cannot write " + marker);
-        FsyncPath(marker);
+        WriteFileChecked(dir + "/" + kFirstEditMarker, fs::path(target).filename().string());
       }
       FsyncPath(fs::path(dir).parent_path().string());
     }
@@ -1515,22 +1488,8 @@ struct CatalogueEditor::Impl {
     if (frames_part) frames_part->Discard();
     std::error_code ec;
     for (const std::string& f : installed) fs::remove(f, ec);  // named by no index
-    if (first_edit && parts) {
-      // A failed first edit leaves nothing but the index's lock file: its id was never committed.
-      // The marker goes only with the directory: a file this could not remove keeps it, so that
-      // the next first edit of the name (or `remove`) still knows the directory is abandoned.
-      const std::string& dir = parts->layout.dir;
-      bool only_ours = true;
-      for (auto it = fs::directory_iterator(dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
-        const std::string n = it->path().filename().string();
-        if (n != kFirstEditMarker && n != kHighWater) only_ours = false;
-      }
-      if (!ec && only_ours) {
-        fs::remove(dir + "/" + kHighWater, ec);
-        fs::remove(dir + "/" + kFirstEditMarker, ec);
-        if (fs::remove(dir, ec) && !ec) fs::remove(PartsLockPath(parts->layout.base, parts->layout.id), ec);
-      }
-    }
+    // A failed first edit leaves nothing but the index's lock file: its id was never committed.
+    if (first_edit && parts) RemoveFirstEditDir(parts->layout);
   }
 };
 

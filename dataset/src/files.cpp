@@ -5,6 +5,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cctype>
 #include <cerrno>
@@ -46,6 +47,25 @@ std::string TempNameBeside(const std::string& target) {
   return (DirOf(t) /
           ("." + t.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++)))
       .string();
+}
+
+bool IsTempName(const std::string& name, const std::string& target) {
+  std::size_t tail = 0;
+  if (!target.empty()) {
+    const std::string prefix = "." + target + ".tmp-";
+    if (name.compare(0, prefix.size(), prefix) != 0) return false;
+    tail = prefix.size();
+  } else {
+    const std::size_t at = name.rfind(".tmp-");
+    if (name.size() < 2 || name[0] != '.' || at == std::string::npos) return false;
+    tail = at + 5;
+  }
+  const std::size_t dash = name.find('-', tail);
+  auto digits = [&](std::size_t from, std::size_t to) {
+    return to > from &&
+           std::all_of(name.begin() + from, name.begin() + to, [](char c) { return c >= '0' && c <= '9'; });
+  };
+  return dash != std::string::npos && digits(tail, dash) && digits(dash + 1, name.size());
 }
 
 void FsyncPath(const std::string& path) {

@@ -351,6 +351,7 @@ class Catalogue:
         self._parts_name = ""
         self._parts_dir = ""
         self._checked: set = set()
+        self._frame_sizes: Dict[str, tuple] = {}  # "<frames part>/<key>" checked: (width, height)
         self._open: "collections.OrderedDict[str, h5py.File]" = collections.OrderedDict()
         if not os.path.exists(self.path):
             raise Error(f"catalogue {self.path}: no such file")
@@ -672,6 +673,11 @@ class Catalogue:
             return False
         key = link.path.split("/")[1]
         where = f"{_shown(group.name.rstrip('/'))}/{_shown(first)}"
+        size = self._frame_sizes.get(f"{link.filename}/{key}")  # _part_link checked it: not opened again
+        if size is not None:
+            if size != (w, h):
+                self._fail(f"{where}: names a {size[0]} x {size[1]} frame; expected the scene's {w} x {h}")
+            return True
         with h5py.File(os.path.join(self._parts_dir, link.filename), "r") as f:
             frame = f.get(key)
             if not isinstance(frame, h5py.Group):
@@ -712,6 +718,7 @@ class Catalogue:
                     v = self._check_attrs(f[key], table["frame"])
                     self._check_size(f[key], v["width"], v["height"], table)
                     self._check_datasets(f[key], table["frame"], v["height"], v["width"])
+                    self._frame_sizes[checked] = (int(v["width"]), int(v["height"]))
                     return
                 self._check_self_contained()
                 if frames:

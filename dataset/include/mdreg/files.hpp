@@ -11,6 +11,9 @@ std::string ResolveLinks(const std::string& path);
 
 // A unique hidden temporary name beside `target`: <dir>/.<name>.tmp-<pid>-<n>.
 std::string TempNameBeside(const std::string& target);
+// Whether the file name `name` has TempNameBeside's form, ".<target>.tmp-<pid>-<n>": of the file
+// name `target` when one is given, of any target otherwise.
+bool IsTempName(const std::string& name, const std::string& target = "");
 
 // Calls write(tmp_path) and then fsyncs tmp_path and renames it over the target of `path` (links
 // followed), and fsyncs the directory, so that the target is either the old file or the complete

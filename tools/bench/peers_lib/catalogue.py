@@ -78,9 +78,15 @@ def _check_root(f, path):
     return version
 
 
+_VERSIONS = {}  # _identity of a file: its checked schema version (every call asks first)
+
+
 def _version(path):
-    with h5py.File(path, "r") as f:
-        return _check_root(f, path)
+    key = _identity(path)
+    if key not in _VERSIONS:
+        with h5py.File(path, "r") as f:
+            _VERSIONS[key] = _check_root(f, path)
+    return _VERSIONS[key]
 
 
 def _self_contained(f, path):
