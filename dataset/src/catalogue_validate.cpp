@@ -645,16 +645,17 @@ struct Checker {
   }
   // Every child of `group` (named `where`) a frame group of the table's `frame`.
   void FrameGroups(hid_t group, const std::string& where_group) const {
+    for (const std::string& name : Children(group)) Frame(group, name, where_group + "/" + name);
+  }
+  // One frame group, `name` in `group` (`where` its name in messages), of the table's `frame`.
+  void Frame(hid_t group, const std::string& name, const std::string& where) const {
     const Json& spec = table["frame"];
-    for (const std::string& name : Children(group)) {
-      const std::string where = where_group + "/" + name;
-      if (ObjType(group, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
-      Id frame(H5Gopen2(group, name.c_str(), H5P_DEFAULT));
-      const Json v = Attrs(frame.id, where, spec);
-      const long long w = v["width"], h = v["height"];
-      FrameSize(where, w, h);
-      Datasets(frame.id, where, spec, h, w);
-    }
+    if (ObjType(group, name) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
+    Id frame(H5Gopen2(group, name.c_str(), H5P_DEFAULT));
+    const Json v = Attrs(frame.id, where, spec);
+    const long long w = v["width"], h = v["height"];
+    FrameSize(where, w, h);
+    Datasets(frame.id, where, spec, h, w);
   }
 
   // ClaimsCatalogueId: the two root attributes alone, each a string measured before it is read.
@@ -823,13 +824,8 @@ struct Checker {
         Fail(where, "missing", "the frame group a scene links to");
       if (info.type != H5L_TYPE_HARD) Fail(where, "is not a hard link", kOwnObjects);
       if (ObjType(root.id, only_key) != H5O_TYPE_GROUP) Fail(where, "is not a group", "a frame group");
-      SelfContained(root.id, only_key);
-      const Json& spec = table["frame"];
-      Id frame(H5Gopen2(root.id, only_key.c_str(), H5P_DEFAULT));
-      const Json v = Attrs(frame.id, where, spec);
-      const long long w = v["width"], h = v["height"];
-      FrameSize(where, w, h);
-      Datasets(frame.id, where, spec, h, w);
+      SelfContained(root.id, only_key);  // before the group is opened
+      Frame(root.id, only_key, where);
       return;
     }
     SelfContained(root.id);

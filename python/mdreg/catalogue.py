@@ -691,7 +691,8 @@ class Catalogue:
 
     def _validated_part(self, part: str, frames: bool, key: str = "") -> None:
         """Checks a part (a scene, or frames) once: the checks of a catalogue, on its root. A frames
-        part (thousands of frames) is checked one frame at a time: ``key``, the one a scene links."""
+        part (thousands of frames) is checked one frame at a time: ``key``, the one a scene links
+        (never empty: _part_link checked it is a plain name)."""
         checked = f"{part}/{key}" if frames else part
         if checked in self._checked:
             return
@@ -710,26 +711,15 @@ class Catalogue:
             try:
                 table = schema_table()
                 self._check_root_attributes()
-                if frames and key:
+                if frames:  # _part_link names the frame: only it is checked
                     link = f.get(key, getlink=True)
                     if not isinstance(link, h5py.HardLink) or not isinstance(f.get(key), h5py.Group):
                         self._fail(f"/{_shown(key)}: is not a frame group of this file; expected a frame group")
                     self._check_self_contained(_b(key))
-                    v = self._check_attrs(f[key], table["frame"])
-                    self._check_size(f[key], v["width"], v["height"], table)
-                    self._check_datasets(f[key], table["frame"], v["height"], v["width"])
-                    self._frame_sizes[checked] = (int(v["width"]), int(v["height"]))
+                    self._frame_sizes[checked] = self._check_frame(f[key], table)
                     return
                 self._check_self_contained()
-                if frames:
-                    for frame in f.values():
-                        if not isinstance(frame, h5py.Group):
-                            self._fail(f"{_shown(frame.name)} is not a group; expected a frame group")
-                        v = self._check_attrs(frame, table["frame"])
-                        self._check_size(frame, v["width"], v["height"], table)
-                        self._check_datasets(frame, table["frame"], v["height"], v["width"])
-                else:
-                    self._check_scene(f, table)
+                self._check_scene(f, table)
             finally:
                 f.close()
                 self._file, self._raw, self._role, self._where = saved
@@ -847,9 +837,14 @@ class Catalogue:
         for frame in self._file["frames"].values():
             if not isinstance(frame, h5py.Group):
                 self._fail(f"{_shown(frame.name)} is not a group; expected a frame group")
-            v = self._check_attrs(frame, table["frame"])
-            self._check_size(frame, v["width"], v["height"], table)
-            self._check_datasets(frame, table["frame"], v["height"], v["width"])
+            self._check_frame(frame, table)
+
+    def _check_frame(self, frame: h5py.Group, table: Dict[str, Any]) -> tuple:
+        """One frame group of the table's ``frame``; its (width, height)."""
+        v = self._check_attrs(frame, table["frame"])
+        self._check_size(frame, v["width"], v["height"], table)
+        self._check_datasets(frame, table["frame"], v["height"], v["width"])
+        return int(v["width"]), int(v["height"])
 
     def _check_scene(self, scene: h5py.Group, table: Dict[str, Any]) -> None:
         spec = table["scene"]
