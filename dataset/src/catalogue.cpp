@@ -426,9 +426,9 @@ int FileVersion(const H5::H5File& file) {
 // (links resolved) beside which <catalogue_id>.parts holds the parts. Returns the file's schema
 // version; a version-3 index's layout in *layout.
 int CheckSchema(const H5::H5File& file, const std::string& path, const std::string& index,
-                PartsLayout* layout = nullptr) {
+                PartsLayout* layout = nullptr, IndexLinks* links = nullptr) {
   PartsLayout own = LayoutFor(index);
-  ValidateCatalogue(file.getId(), path, &own);
+  ValidateCatalogue(file.getId(), path, &own, links);
   const int version = FileVersion(file);
   if (version >= kPartsVersion) RefuseExtPrefix(path);
   if (layout) *layout = own;
@@ -452,6 +452,8 @@ struct PartsReader {
   // names, once checked, is kept (`info` asks for each scene's twice). An editor's index does.
   bool cache_links = false;
   mutable std::map<std::pair<bool, std::string>, std::string> part_of;
+  IndexLinks opened;  // a read-only index's links as its check at open read them (cache_links only)
+  mutable std::set<std::string> files_checked;  // parts CheckPartFile passed (cache_links only)
 
   PartsReader(std::string s, PartsLayout l) : shown(std::move(s)), layout(std::move(l)) {}
 
@@ -500,13 +502,20 @@ struct PartsReader {
       if (it != part_of.end()) return it->second;
     }
     const std::string group = frames ? "/frames" : "/scenes";
-    ExternalLinkValue link;
-    if (!ReadExternalLink(index.openGroup(group).getId(), name, &link))
-      throw Error(shown + ": " + group + "/" + Printable(name) +
-                  ": is not an external link; expected a link to a part");
-    const std::string part = CheckIndexLink(shown, layout, frames, name, link);
-    CheckPartFile(shown, group + "/" + name, layout, part);
-    if (cache_links) part_of[{frames, name}] = part;
+    const std::map<std::string, std::string>& read = frames ? opened.frames : opened.scenes;
+    const auto known = cache_links ? read.find(name) : read.end();
+    std::string part;
+    if (known != read.end()) {
+      part = known->second;  // checked against the naming rule when the index was opened
+    } else {
+      ExternalLinkValue link;
+      if (!ReadExternalLink(index.openGroup(group).getId(), name, &link))
+        throw Error(shown + ": " + group + "/" + Printable(name) +
+                    ": is not an external link; expected a link to a part");
+      part = CheckIndexLink(shown, layout, frames, name, link);
+    }
+    if (!cache_links || !files_checked.count(part)) CheckPartFile(shown, group + "/" + name, layout, part);
+    if (cache_links) part_of[{frames, name}] = part, files_checked.insert(part);  // 3000 frames links: 1 part
     return part;
   }
   H5::Group Scene(const H5::H5File& index, const std::string& name) const {
@@ -699,10 +708,12 @@ Catalogue Catalogue::Open(const std::string& path) {
     }
     const std::string index = fs::absolute(ResolveLinks(path)).string();
     PartsLayout layout;
-    impl->version = CheckSchema(impl->file, path, index, &layout);
+    IndexLinks links;
+    impl->version = CheckSchema(impl->file, path, index, &layout, &links);
     if (impl->version >= kPartsVersion) {
       impl->parts = std::make_unique<PartsReader>(path, layout);
       impl->parts->cache_links = true;  // opened read-only: its links do not change
+      impl->parts->opened = std::move(links);
     }
     return Catalogue(std::move(impl));
   });
@@ -761,6 +772,24 @@ std::size_t OwnFrames(hid_t file) {
 
 Json FiniteOrNull(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
 
+// Of a scene's meta_json, the fields the schema table's summary_meta names (what `info` lists: a
+// scene's whole provenance, 4 KB a TUM pair, made JSON parsing most of `info`'s time): those the
+// meta has, an object of the fields present for each object it has.
+Json SummaryMeta(const Json& meta) {
+  Json out = Json::object();
+  for (const auto& [key, fields] : CatalogueSchemaTable()["summary_meta"].items()) {
+    const auto it = meta.find(key);
+    if (it == meta.end() || !it->is_object()) continue;
+    Json kept = Json::object();
+    for (const Json& field : fields) {
+      const auto f = it->find(field.get<std::string>());
+      if (f != it->end()) kept[field.get<std::string>()] = *f;
+    }
+    out[key] = std::move(kept);
+  }
+  return out;
+}
+
 // The summary of the scene part `file` (named `part` in the parts directory), as JSON text.
 std::string SummaryOf(const H5::H5File& file, const std::string& name, const std::string& part) {
   const H5::Group g = file.openGroup("/");
@@ -773,7 +802,7 @@ std::string SummaryOf(const H5::H5File& file, const std::string& name, const std
          {"b_origin", s.b_origin},
          {"gt", ToString(s.gt)},
          {"static", s.is_static},
-         {"meta", s.meta},
+         {"meta", SummaryMeta(s.meta)},
          {"frames", OwnFrames(file.getId())}};
   Json t = Json::array();
   for (int r = 0; r < 4; ++r)
@@ -850,7 +879,20 @@ SceneSummary ParseSummary(const std::string& text, const std::string& where, con
   s.gt = ParseGt(text_of(j["gt"], "gt"), where + ": gt");
   if (!j["static"].is_boolean()) throw fail("static", "true or false");
   s.is_static = j["static"].get<bool>();
-  if (!j["meta"].is_object()) throw fail("meta", "a JSON object (the scene's meta_json)");
+  // The fields of the scene's meta that summary_meta names, nothing else (a summary written before
+  // it holds the whole meta).
+  const Json& listed = CatalogueSchemaTable()["summary_meta"];
+  auto bad_meta = [&] {
+    return fail("meta", "an object of the scene's meta fields " + listed.dump() +
+                            " only (a summary of an earlier mdreg holds the whole meta: `mdreg-dataset upgrade` "
+                            "writes it again)");
+  };
+  if (!j["meta"].is_object()) throw bad_meta();
+  for (const auto& [key, value] : j["meta"].items()) {
+    if (!listed.contains(key) || !value.is_object()) throw bad_meta();
+    for (const auto& [field, _] : value.items())
+      if (std::find(listed[key].begin(), listed[key].end(), field) == listed[key].end()) throw bad_meta();
+  }
   s.meta = std::move(parsed.at("meta"));
   if (!j["T_b_from_a"].is_array() || j["T_b_from_a"].size() != 16) throw fail("T_b_from_a", "16 numbers, row-major");
   for (int i = 0; i < 16; ++i) s.T_b_from_a(i / 4, i % 4) = number(j["T_b_from_a"][i], "T_b_from_a");
@@ -884,9 +926,11 @@ bool Catalogue::Summary(const std::string& name, SceneSummary* out) const {
   return Guard(impl_->path, [&] {
     if (!impl_->parts) return false;
     const H5::Group root = impl_->file.openGroup("/");
-    if (!HasChild(root, kSummaryGroup) || !HasChild(root.openGroup(kSummaryGroup), name)) return false;
+    if (!HasChild(root, kSummaryGroup)) return false;
+    const H5::Group group = root.openGroup(kSummaryGroup);
+    if (!HasChild(group, name)) return false;
     const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
-    SceneSummary s = ParseSummary(ReadTextDataset(root.openGroup(kSummaryGroup), name), where, name);
+    SceneSummary s = ParseSummary(ReadTextDataset(group, name), where, name);
     // A summary of another part than the one the index names (an index edited by other means) is
     // not this scene's: the part is read instead.
     if (s.part != impl_->parts->PartOf(impl_->file, false, name)) return false;

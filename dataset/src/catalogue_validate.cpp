@@ -166,6 +166,7 @@ struct Checker {
   std::string only_key;                                                           // kFramesPart: one frame
   PartsLayout* index_layout = nullptr;  // a version-3 index: gets its catalogue_id, then is `layout`
   bool index_only = false;              // a file of an earlier version is not checked further
+  mutable IndexLinks index_links;       // kIndex: what PartLink read, so that no link is read twice
 
   [[noreturn]] void Fail(const std::string& object, const std::string& problem, const std::string& expected) const {
     throw Error(path + ": " + Printable(object) + ": " + problem + "; expected " + expected);
@@ -266,8 +267,13 @@ struct Checker {
     if (n == 0) return 0;
     std::vector<std::uint64_t> lengths(n, 0);
     const hid_t probe = StoredLengthType();
+    // A conversion buffer of the lengths' own size: HDF5 callocs its default 1 MiB for each
+    // converting read (3000 scene summaries measured at an index's open).
+    Id xfer(is_attr ? H5I_INVALID_HID : H5Pcreate(H5P_DATASET_XFER));
+    if (!is_attr && (!xfer.ok() || H5Pset_buffer(xfer.id, std::max<std::size_t>(n, 1) * 64, nullptr, nullptr) < 0))
+      Fail(object, "cannot be measured", "a string");
     if ((is_attr ? H5Aread(obj, probe, lengths.data())
-                 : H5Dread(obj, probe, H5S_ALL, H5S_ALL, H5P_DEFAULT, lengths.data())) >= 0) {
+                 : H5Dread(obj, probe, H5S_ALL, H5S_ALL, xfer.id, lengths.data())) >= 0) {
       std::uint64_t sum = 0;
       for (std::uint64_t l : lengths) sum += l;
       return sum;
@@ -457,10 +463,14 @@ struct Checker {
   // (a million 4-byte chunks took 12 s and 3.6 GB to read).
   void Storage(hid_t root, const std::string& name, const std::string& object) const {
     Id d(H5Dopen2(root, name.c_str(), H5P_DEFAULT));
-    Id dcpl(d.ok() ? H5Dget_create_plist(d.id) : H5I_INVALID_HID);
-    Id type(d.ok() ? H5Dget_type(d.id) : H5I_INVALID_HID);
-    Id space(d.ok() ? H5Dget_space(d.id) : H5I_INVALID_HID);
-    if (!d.ok() || !dcpl.ok() || !type.ok() || !space.ok()) Fail(object, "cannot be opened", "a dataset");
+    Storage(d.id, object);
+  }
+  // `d` an open dataset (or an invalid id: it could not be opened).
+  void Storage(hid_t d, const std::string& object) const {
+    Id dcpl(d >= 0 ? H5Dget_create_plist(d) : H5I_INVALID_HID);
+    Id type(d >= 0 ? H5Dget_type(d) : H5I_INVALID_HID);
+    Id space(d >= 0 ? H5Dget_space(d) : H5I_INVALID_HID);
+    if (d < 0 || !dcpl.ok() || !type.ok() || !space.ok()) Fail(object, "cannot be opened", "a dataset");
     const H5D_layout_t layout = H5Pget_layout(dcpl.id);
     if (layout == H5D_VIRTUAL) Fail(object, "is a virtual dataset (its data is read from other files)", kOwnData);
     if (H5Pget_external_count(dcpl.id) > 0) {
@@ -516,7 +526,8 @@ struct Checker {
       if (slash == std::string::npos || n.find('/', slash + 1) != std::string::npos ||
           (group != "scenes" && group != "frames"))
         return false;
-      CheckIndexLink(path, *layout, group == "frames", n.substr(slash + 1), value);
+      const std::string part = CheckIndexLink(path, *layout, group == "frames", n.substr(slash + 1), value);
+      (group == "frames" ? index_links.frames : index_links.scenes)[n.substr(slash + 1)] = part;
       return true;
     }
     if (role != FileRole::kScenePart) return false;
@@ -577,6 +588,10 @@ struct Checker {
       if (link.type != H5L_TYPE_HARD)
         Fail(object, "is a user-defined link (type " + std::to_string(static_cast<int>(link.type)) + ")", kOwnObjects);
       if (!IsUtf8(link.name)) Fail(object, "has a name that is not UTF-8", kUtf8Names);
+      // An index's summaries/<scene>: its type and storage are checked by Summaries, which opens it.
+      if (role == FileRole::kIndex && under.empty() && link.name.rfind("summaries/", 0) == 0 &&
+          link.name.find('/', 10) == std::string::npos)
+        continue;
       if (ObjType(root, link.name) == H5O_TYPE_DATASET) Storage(root, link.name, object);
     }
   }
@@ -730,8 +745,7 @@ struct Checker {
       if (H5Lexists(root.id, "frames", H5P_DEFAULT) > 0) {
         Id frames(H5Gopen2(root.id, "frames", H5P_DEFAULT));
         for (const std::string& name : Children(frames.id)) {
-          ExternalLinkValue value;
-          if (!ReadExternalLink(frames.id, name, &value))
+          if (!index_links.frames.count(name))  // every external link below the root was read above
             Fail("/frames/" + name, "is not an external link",
                  "an external link to " + layout->DirName() + "/frames.<generation>.h5 : /" + name +
                      " (dataset/SCHEMA.md)");
@@ -741,13 +755,11 @@ struct Checker {
       Frames(root.id);
     }
     Id scenes(H5Gopen2(file, "/scenes", H5P_DEFAULT));
-    if (role == FileRole::kIndex) Summaries(root.id, scenes.id);
     for (const std::string& name : Children(scenes.id)) {
       const std::string where = "/scenes/" + name;
       if (role == FileRole::kIndex) {
         // Each scene is a part, named by the rule (checked above) and checked when first read.
-        ExternalLinkValue value;
-        if (!ReadExternalLink(scenes.id, name, &value))
+        if (!index_links.scenes.count(name))
           Fail(where, "is not an external link",
                "an external link to " + layout->DirName() + "/" + name + ".<generation>.h5 : / (dataset/SCHEMA.md)");
         continue;
@@ -756,21 +768,24 @@ struct Checker {
       Id scene(H5Gopen2(scenes.id, name.c_str(), H5P_DEFAULT));
       Scene(scene.id, where, version);
     }
+    if (role == FileRole::kIndex) Summaries(root.id);  // after the scenes, which they must name
   }
 
   // A version-3 index's optional /summaries (SCHEMA.md "Scene summaries"): each child a scalar
   // string dataset named as a scene of /scenes, of at most max_json_bytes (its JSON is checked
   // field by field when it is read).
-  void Summaries(hid_t root, hid_t scenes) const {
+  // Each is opened once: SelfContained left their storage to this.
+  void Summaries(hid_t root) const {
     if (H5Lexists(root, "summaries", H5P_DEFAULT) <= 0) return;
     const char* form = "a scalar string dataset (JSON) named as a scene of /scenes (dataset/SCHEMA.md)";
     if (ObjType(root, "summaries") != H5O_TYPE_GROUP) Fail("/summaries", "is not a group", form);
     Id group(H5Gopen2(root, "summaries", H5P_DEFAULT));
     for (const std::string& name : Children(group.id)) {
       const std::string object = "/summaries/" + name;
-      if (H5Lexists(scenes, name.c_str(), H5P_DEFAULT) <= 0) Fail(object, "names no scene of /scenes", form);
+      if (!index_links.scenes.count(name)) Fail(object, "names no scene of /scenes", form);  // all checked above
       if (ObjType(group.id, name) != H5O_TYPE_DATASET) Fail(object, "is not a dataset", form);
       Id d(H5Dopen2(group.id, name.c_str(), H5P_DEFAULT));
+      Storage(d.id, object);
       Id type(H5Dget_type(d.id));
       Id space(H5Dget_space(d.id));
       if (!d.ok() || !type.ok() || !space.ok()) Fail(object, "cannot be opened", form);
@@ -858,12 +873,13 @@ std::vector<std::string> LinkNames(hid_t group) {
   return names;
 }
 
-void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout) {
+void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout, IndexLinks* links) {
   DisableHdf5Plugins();
   Checker c;
   c.path = path;
   c.index_layout = layout;
   c.Run(file);
+  if (links) *links = std::move(c.index_links);
 }
 
 bool ValidIndexId(hid_t file, const std::string& path, const std::string& index, std::string* id) {

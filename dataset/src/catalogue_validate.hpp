@@ -7,6 +7,7 @@
 
 #include <cstddef>
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -89,7 +90,12 @@ void ValidateFramesPart(hid_t file, const std::string& path, const std::string& 
 // A version-3 file is checked as an index (its links against the naming rule of `layout`, which
 // must then be given and gets the index's validated catalogue_id; its parts are checked when they
 // are first read).
-void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout = nullptr);
+// A version-3 index's links as the check read them: scene (frames) name -> the part file it names,
+// checked against the naming rule (CheckIndexLink), not yet against the directory (CheckPartFile).
+struct IndexLinks {
+  std::map<std::string, std::string> scenes, frames;
+};
+void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout = nullptr, IndexLinks* links = nullptr);
 // The catalogue_id of `file` if it is a valid version-3 index (checked as ValidateCatalogue
 // does, its links against its own id's parts directory beside `index`); false for a valid file
 // of an earlier version, which is not read further. Throws as ValidateCatalogue on a bad file.

@@ -186,11 +186,12 @@ int RunInfo(const std::string& path, bool json) {
   if (!cat.PartsDirectory().empty()) out["parts_directory"] = cat.PartsDirectory();
   out["scenes"] = Json::array();
   std::size_t sample_count = 0;
-  // Version 3: from the index's scene summaries alone, so info costs the index at any size
-  // (SCHEMA.md "Scene summaries"); a scene without one is read from its part.
+  // Version 3: the listing from the index's scene summaries alone, so it costs the index at any
+  // size (SCHEMA.md "Scene summaries"); a scene without one is read from its part, and so is every
+  // scene for --json, whose meta is the scene's whole meta_json (a summary holds what is listed).
   for (const std::string& name : cat.Scenes()) {
     SceneSummary summary;
-    if (!cat.Summary(name, &summary)) {
+    if (json || !cat.Summary(name, &summary)) {
       summary.scene = cat.LoadScene(name, false);
       summary.samples = cat.Samples(name);
     }

@@ -1030,8 +1030,17 @@ class Catalogue:
             self._fail(f"{where}: gt: expected {' | '.join(table['scene']['choices']['gt'])} {form}")
         if not isinstance(j["static"], bool):
             self._fail(f"{where}: static: expected true or false {form}")
-        if not isinstance(j["meta"], dict):
-            self._fail(f"{where}: meta: expected a JSON object (the scene's meta_json) {form}")
+        listed = table["summary_meta"]  # of the scene's meta, what `info` lists
+        meta = j["meta"]
+        if not isinstance(meta, dict) or not all(
+            k in listed and isinstance(v, dict) and all(f in listed[k] for f in v) for k, v in meta.items()
+        ):
+            shown = json.dumps(listed, separators=(",", ":"), sort_keys=True)  # as nlohmann dumps it
+            self._fail(
+                f"{where}: meta: expected an object of the scene's meta fields {shown}"
+                f" only (a summary of an earlier mdreg holds the whole meta: `mdreg-dataset upgrade` writes it again)"
+                f" {form}"
+            )
         if not isinstance(j["T_b_from_a"], list) or len(j["T_b_from_a"]) != 16 or not all(map(number, j["T_b_from_a"])):
             self._fail(f"{where}: T_b_from_a: expected 16 numbers, row-major {form}")
         frames, most = j["frames"], 2 + (len(j["samples"]) if isinstance(j["samples"], list) else 0)

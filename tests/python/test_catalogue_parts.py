@@ -413,11 +413,14 @@ def test_info_reads_the_index_alone(v3, tmp_path):
     scene part's bytes destroyed it still prints the same (and mdreg.Catalogue lists the samples),
     while verify, which reads every part, fails naming that part."""
     path = _copy(v3, tmp_path / "c")
-    before = _ds("info", "--catalogue", path, "--json").stdout
+    before = _ds("info", "--catalogue", path).stdout
     part = path.parent / _part_of(path, "milk")
     size = part.stat().st_size
     part.write_bytes(b"\0" * size)  # same size: the byte count info prints stays the same
-    assert _ds("info", "--catalogue", path, "--json").stdout == before
+    assert _ds("info", "--catalogue", path).stdout == before
+    # --json prints each scene's whole record, meta included, so it reads every part
+    r = _ds("info", "--catalogue", path, "--json", check=False)
+    assert r.returncode == 1 and part.name in r.stderr, r.stderr
     assert "5 scene(s), 9 sample(s), 12 frames stored" in _ds("info", "--catalogue", path).stdout
     with mdreg.Catalogue(path) as cat:
         assert len(cat.samples()) == 9
@@ -435,8 +438,7 @@ def test_a_summary_of_another_part_is_not_used(v3, tmp_path):
         summary = json.loads(f["summaries/milk"][()])
     summary["part"], summary["samples"], summary["frames"] = "milk.999.h5", [], 0
     _set_summary(path, "milk", json.dumps(summary))
-    info = json.loads(_ds("info", "--catalogue", path, "--json").stdout)
-    assert [len(s["samples"]) for s in info["scenes"] if s["name"] == "milk"] == [3]
+    assert "  milk: 640x480, B synthesized, gt exact, 3 samples\n" in _ds("info", "--catalogue", path).stdout
     with mdreg.Catalogue(path) as cat:
         assert len(cat.samples("milk")) == 3
 
@@ -457,7 +459,7 @@ def test_verify_names_a_summary_that_disagrees_with_its_part_and_upgrade_rewrite
     else:
         with h5py.File(path.parent / _part_of(path, "milk"), "r+") as f:
             meta = json.loads(f["meta_json"][()])
-            meta["note"] = "edited with h5py"
+            meta["source_a"] = {"path": "edited with h5py"}  # a field the summary holds (info lists it)
             del f["meta_json"]
             f.create_dataset("meta_json", data=json.dumps(meta), dtype=h5py.string_dtype("utf-8"))
     field = "samples" if stale == "summary" else "meta"
@@ -470,7 +472,8 @@ def test_verify_names_a_summary_that_disagrees_with_its_part_and_upgrade_rewrite
     _ds("verify", "--catalogue", path, "--quiet")
     info = json.loads(_ds("info", "--catalogue", path, "--json").stdout)
     (milk,) = [s for s in info["scenes"] if s["name"] == "milk"]
-    assert len(milk["samples"]) == 3 and (stale == "summary" or milk["meta"]["note"] == "edited with h5py")
+    assert len(milk["samples"]) == 3 and (stale == "summary" or milk["meta"]["source_a"]["path"] == "edited with h5py")
+    assert stale == "summary" or "\n      A: edited with h5py\n" in _ds("info", "--catalogue", path).stdout
 
 
 def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
@@ -481,9 +484,10 @@ def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
     path = _copy(v3, tmp_path / "c")
     limit = mdreg.catalogue.schema_table()["max_json_bytes"]
     with h5py.File(path.parent / _part_of(path, "milk"), "r+") as f:
-        meta = json.loads(f["meta_json"][()])
-        meta["note"] = ""
-        meta["note"] = "x" * (limit - len(json.dumps(meta)) - 10)  # meta_json within the limit
+        # A field the summary holds, grown: the meta's other fields (which it does not) are dropped,
+        # so that the summary is over the limit while the meta is not.
+        meta = {"noise_model": json.loads(f["meta_json"][()])["noise_model"], "source_a": {"path": ""}}
+        meta["source_a"]["path"] = "x" * (limit - len(json.dumps(meta)) - 10)  # meta_json within the limit
         del f["meta_json"]
         f.create_dataset("meta_json", data=json.dumps(meta), dtype=h5py.string_dtype("utf-8"))
     r = _ds("upgrade", "--catalogue", path)
@@ -492,7 +496,9 @@ def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
         assert "milk" not in f["summaries"] and "grabber" in f["summaries"]
     _ds("verify", "--catalogue", path, "--quiet")
     info = json.loads(_ds("info", "--catalogue", path, "--json").stdout)
-    assert [len(s["meta"]["note"]) for s in info["scenes"] if s["name"] == "milk"] == [len(meta["note"])]
+    assert [len(s["meta"]["source_a"]["path"]) for s in info["scenes"] if s["name"] == "milk"] == [
+        len(meta["source_a"]["path"])
+    ]
 
 
 @pytest.mark.parametrize(
@@ -504,6 +510,9 @@ def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
         (lambda s: {**s, "samples": [{"name": "x"}]}, "samples"),
         (lambda s: {**s, "samples": [{**s["samples"][0], "kind": "warp"}]}, "samples kind"),
         (lambda s: "[" * 100 + "]" * 100, "nested deeper than 64 levels"),
+        (lambda s: {**s, "meta": {**s["meta"], "tool": {}}}, "meta: expected an object of the scene's meta fields"),
+        (lambda s: {**s, "meta": {"source_a": {"path": "a", "sha256": "0"}}}, "meta: expected an object"),
+        (lambda s: {**s, "meta": {"source_a": "a"}}, "meta: expected an object"),
     ],
 )
 def test_a_bad_summary_is_refused_by_both_readers(v3, tmp_path, change, fragment):
@@ -520,6 +529,46 @@ def test_a_bad_summary_is_refused_by_both_readers(v3, tmp_path, change, fragment
         with mdreg.Catalogue(path) as cat:
             cat.samples()
     assert "/summaries/milk" in str(e.value), str(e.value)
+
+
+def test_a_summary_holds_the_listed_meta_and_lists_as_the_whole_file_does(v2, v3):
+    """A summary keeps, of its scene's meta, only the fields info lists (the schema table's
+    summary_meta); the listing made from the summaries is the one a version-2 file gives."""
+    import json
+
+    listed = mdreg.catalogue.schema_table()["summary_meta"]
+    with h5py.File(v3, "r") as f:
+        metas = {n: json.loads(f["summaries"][n][()])["meta"] for n in f["summaries"]}
+    with mdreg.Catalogue(v3) as cat:
+        for name, meta in metas.items():
+            whole = cat.scene(name).meta
+            assert meta == {k: {f: whole[k][f] for f in listed[k] if f in whole[k]} for k in listed if k in whole}
+    assert any("residual" in m for m in metas.values()) and any("noise_model" in m for m in metas.values())
+    a, b = (_ds("info", "--catalogue", p).stdout.splitlines()[2:] for p in (v2, v3))
+    assert a == b and any("residual" in line for line in a) and any("B synthesized: seed" in line for line in a)
+
+
+def test_a_summary_of_the_whole_meta_is_refused_and_upgrade_writes_it_again(v3, tmp_path):
+    """A summary as an earlier mdreg wrote it (the scene's whole meta): both readers refuse it,
+    naming upgrade, which writes it again from its part."""
+    import json
+
+    path = _copy(v3, tmp_path / "c")
+    with mdreg.Catalogue(path) as cat:
+        whole = cat.scene("grabber").meta
+    with h5py.File(path, "r") as f:
+        summary = json.loads(f["summaries/grabber"][()])
+    _set_summary(path, "grabber", json.dumps({**summary, "meta": whole}))
+    r = _ds("info", "--catalogue", path, check=False)
+    assert r.returncode == 1 and "/summaries/grabber: meta: expected" in r.stderr and "upgrade" in r.stderr, r.stderr
+    with pytest.raises(mdreg.Error, match="/summaries/grabber: meta: expected .* upgrade"):
+        with mdreg.Catalogue(path) as cat:
+            cat.samples()
+    r = _ds("upgrade", "--catalogue", path)
+    assert "wrote the summaries of 1 scene(s)" in r.stdout, (r.stdout, r.stderr)
+    with h5py.File(path, "r") as f:
+        assert json.loads(f["summaries/grabber"][()]) == summary
+    _ds("verify", "--catalogue", path, "--quiet")
 
 
 def test_summaries_are_checked_when_the_index_is_opened(v3, tmp_path):

@@ -99,7 +99,8 @@ std::string SampleName(double rotation_deg);  // rot_+005.00
 enum class SceneFrames { kNone, kA, kBoth };
 
 // Version 3: what the index records of a scene (SCHEMA.md "Scene summaries"): the scene without its
-// frames, its samples as Samples() lists them, and the frames its part stores itself.
+// frames (its meta: only the fields `info` lists, the schema table's summary_meta), its samples as
+// Samples() lists them, and the frames its part stores itself.
 struct SceneSummary {
   SceneRecord scene;
   std::vector<SampleInfo> samples;

@@ -72,9 +72,19 @@ else
   echo "${WALL[import]} ${RSS[import]}" >"$OUT/import.time"
 fi
 # The index and the parts it names (info's "bytes"; du of the parts directory would count the
-# orphan an earlier --reuse run's edit left for the next writer).
-bytes=$("$DS" info --catalogue "$CAT" --json | "$PY" -c 'import json,sys; print(json.load(sys.stdin)["bytes"])')
-measure info "$DS" info --catalogue "$CAT"
+# orphan an earlier --reuse run's edit left for the next writer). `info --json` reads every part
+# (the whole meta of each scene; dataset/SCHEMA.md "Scene summaries"): timed too.
+measure info_json sh -c '"$0" info --catalogue "$1" --json >"$2"' "$DS" "$CAT" "$OUT/info.json"
+bytes=$("$PY" -c 'import json,sys; print(json.load(open(sys.argv[1]))["bytes"])' "$OUT/info.json")
+rm -f "$OUT/info.json"
+# `info` (the listing, from the index alone) five times: the median, with the range, because a
+# shared machine's speed changes by a third from one second to the next.
+INFO_RUNS=()
+for run in 1 2 3 4 5; do
+  measure info "$DS" info --catalogue "$CAT"
+  INFO_RUNS+=("${WALL[info]}")
+done
+read -r WALL[info] info_range < <(printf '%s\n' "${INFO_RUNS[@]}" | sort -n | awk '{a[NR] = $1} END {print a[3], a[1] ".." a[5]}')
 frames=$(grep -ao '[0-9]* frames stored' "$LOG" | tail -1 | cut -d' ' -f1)
 scenes=$("$DS" info --catalogue "$CAT" | sed -n 2p | cut -d' ' -f1)
 measure verify "$DS" verify --catalogue "$CAT" --quiet
@@ -91,7 +101,8 @@ measure batch "$PY" -m mdreg batch "$CAT" --out "$OUT/batch" --workers 2 --threa
 rows=$(find "$OUT/batch/parts" -name '*.json' | wc -l)
 
 awk -v pairs="$PAIRS" -v scenes="$scenes" -v bytes="$bytes" -v frames="$frames" -v batch="$rows" \
-  -v ti="${WALL[import]}" -v mi="${RSS[import]}" -v tn="${WALL[info]}" -v mn="${RSS[info]}" \
+  -v ti="${WALL[import]}" -v mi="${RSS[import]}" -v tn="${WALL[info]}" -v mn="${RSS[info]}" -v rn="$info_range" \
+  -v tj="${WALL[info_json]}" -v mj="${RSS[info_json]}" \
   -v tv="${WALL[verify]}" -v mv="${RSS[verify]}" -v ta="${WALL[add_sample]}" -v ma="${RSS[add_sample]}" \
   -v to="${WALL[own_work]}" -v tb="${WALL[batch]}" -v mb="${RSS[batch]}" 'BEGIN {
   rate = pairs / ti; per = bytes / frames / 1e6; over = ta - to
@@ -99,7 +110,8 @@ awk -v pairs="$PAIRS" -v scenes="$scenes" -v bytes="$bytes" -v frames="$frames" 
   printf "%-34s %12s %10s   %-26s %s\n", "measure", "value", "peak MB", "target (2 cores)", "met"
   printf "%-34s %9.2f /s %10d   %-26s %s\n", "import-tum --pairs-gap 1", rate, mi, ">= 5 pairs/s", (rate >= 5 ? "yes" : "NO")
   printf "%-34s %9.3f MB %10s   %-26s %s\n", "bytes per stored 640x480 frame", per, "", "<= 1.5 MB", (per <= 1.5 ? "yes" : "NO")
-  printf "%-34s %10.2f s %10d   %-26s %s\n", "info", tn, mn, "< 1 s", (tn < 1 ? "yes" : "NO")
+  printf "%-34s %10.2f s %10d   %-26s %s\n", "info (median of 5, " rn " s)", tn, mn, "< 1 s", (tn < 1 ? "yes" : "NO")
+  printf "%-34s %10.2f s %10d   %-26s %s\n", "info --json (reads every part)", tj, mj, "-", ""
   printf "%-34s %10.2f s %10d   %-26s %s\n", "verify", tv, mv, "-", ""
   printf "%-34s %10.2f s %10d   %-26s %s\n", "add one sample (rotate 1 scene)", ta, ma, "< 1 s + its own work", (over < 1 ? "yes" : "NO")
   printf "%-34s %10.2f s %10s   %-26s %s\n", "  its own work (1-pair catalogue)", to, "", "", ""
