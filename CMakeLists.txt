@@ -37,6 +37,7 @@ pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 find_package(TBB REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)
+find_package(PNG REQUIRED)
 
 # PCL's exported flags carry -march=native and friends on some builds; keep ours.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)

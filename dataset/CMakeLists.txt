@@ -26,15 +26,14 @@ target_link_libraries(mdreg_core
   PRIVATE ${PCL_LIBRARIES} ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} OpenSSL::Crypto TBB::tbb Threads::Threads
           PkgConfig::TOMLPP)
 
-# The TUM RGB-D / ETH3D import: its own small library because it decodes PNGs with OpenCV, which
-# mdreg_core (linked by every tool and the Python module) does not otherwise need.
-add_library(mdreg_tum STATIC src/tum.cpp)
-target_include_directories(mdreg_tum SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mdreg_tum PUBLIC mdreg_core PRIVATE opencv_core opencv_imgcodecs)
+# The TUM RGB-D / ETH3D import and `export`'s PNGs: their own small library because they use
+# libpng (src/png.hpp says why not OpenCV), which mdreg_core (linked by every tool and the Python
+# module) does not otherwise need.
+add_library(mdreg_tum STATIC src/tum.cpp src/png.cpp)
+target_link_libraries(mdreg_tum PUBLIC mdreg_core PRIVATE PNG::PNG)
 
 add_executable(mdreg-dataset src/dataset_main.cpp src/dataset_commands.cpp)
-target_include_directories(mdreg-dataset SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mdreg-dataset PRIVATE mdreg_core mdreg_tum CLI11::CLI11 TBB::tbb opencv_core opencv_imgproc opencv_imgcodecs)
+target_link_libraries(mdreg-dataset PRIVATE mdreg_core mdreg_tum CLI11::CLI11 TBB::tbb)
 
 # The schema table (dataset/schema/catalogue.json) compiled in, so the C++ reader checks the
 # same table python/mdreg/catalogue.py reads.

@@ -19,7 +19,7 @@ APT_PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libpcl-dev libopencv-dev libopencv-contrib-dev libopenni2-dev libfreenect-dev libfreenect-bin
   libhdf5-dev libeigen3-dev pybind11-dev libgtest-dev nlohmann-json3-dev libcli11-dev
-  libtomlplusplus-dev libtbb-dev libssl-dev python3-dev python3-venv
+  libtomlplusplus-dev libtbb-dev libssl-dev libpng-dev python3-dev python3-venv
 )
 # What only the tests need: GoogleTest, the report render test's browser (headless),
 # tools/format.sh's C++ formatter (the house format, checked by tools/test.sh) and GNU time (the

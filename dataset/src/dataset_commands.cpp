@@ -1,9 +1,5 @@
 #include "dataset_commands.hpp"
 
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -17,6 +13,7 @@
 #include "mdreg/pcd_io.hpp"
 #include "mdreg/version.hpp"
 #include "mdreg/view.hpp"
+#include "png.hpp"
 
 namespace fs = std::filesystem;
 
@@ -281,12 +278,14 @@ int RunExport(const std::string& path, const std::string& id, const std::string&
   SceneRecord scene = cat.LoadScene(s.scene);
   fs::create_directories(out);
   auto png = [&](const Frame& f, const std::string& file) {
-    cv::Mat rgb(f.height, f.width, CV_8UC3, const_cast<std::uint8_t*>(f.rgb.data())), bgr;
-    cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
     AtomicWrite(file, [&](const std::string& tmp) {
-      std::vector<uchar> buf;
-      if (!cv::imencode(".png", bgr, buf)) throw Error(file + ": PNG encoding failed");
-      AtomicWriteText(tmp, std::string(buf.begin(), buf.end()));
+      std::string bytes;
+      try {
+        bytes = EncodeRgb8Png(f.rgb.data(), f.width, f.height);
+      } catch (const Error& e) {
+        throw Error(file + ": " + e.what());
+      }
+      AtomicWriteText(tmp, bytes);
     });
   };
   const fs::path dir(out);

@@ -1,11 +1,9 @@
 // TUM RGB-D / ETH3D SLAM import (see mdreg/tum.hpp). The list files are parsed by hand: they are
-// TUM's own line format, which no library we use reads; PNGs are decoded by OpenCV after their
-// header has been checked, so a wrong bit depth or size is refused before anything is allocated.
+// TUM's own line format, which no library we use reads; PNGs are decoded by libpng (png.hpp) after
+// their header has been checked, so a wrong bit depth or size is refused before anything is allocated.
 #include "mdreg/tum.hpp"
 
 #include <Eigen/Geometry>
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
 #include <cctype>
@@ -26,6 +24,7 @@
 #include "mdreg/geometry.hpp"
 #include "mdreg/metadata.hpp"
 #include "mdreg/version.hpp"
+#include "png.hpp"
 
 namespace fs = std::filesystem;
 
@@ -384,22 +383,15 @@ Frame LoadFrame(const FrameFile& f, const Sequence& seq, const TumImportOptions&
   };
   size_check(dh, dwhere);
   size_check(ch, cwhere);
-  const cv::Mat depth = cv::imdecode(
-      cv::Mat(1, static_cast<int>(dbytes.size()), CV_8U, const_cast<char*>(dbytes.data())), cv::IMREAD_UNCHANGED);
-  const cv::Mat colour =
-      cv::imdecode(cv::Mat(1, static_cast<int>(cbytes.size()), CV_8U, const_cast<char*>(cbytes.data())),
-                   cv::IMREAD_COLOR);  // BGR, alpha dropped
-  if (depth.empty() || depth.type() != CV_16UC1 || depth.cols != *width || depth.rows != *height)
-    throw Error(dwhere + ": cannot decode as a 16-bit grayscale PNG");
-  if (colour.empty() || colour.type() != CV_8UC3 || colour.cols != *width || colour.rows != *height)
-    throw Error(cwhere + ": cannot decode as an 8-bit RGB PNG");
+  const std::vector<std::uint16_t> depth = DecodeGray16Png(dbytes, *width, *height, dwhere);
+  const std::vector<std::uint8_t> colour = DecodeRgb8Png(cbytes, *width, *height, cwhere);  // alpha dropped
   Frame frame = Frame::Allocate(*width, *height, k);
   for (int v = 0; v < *height; ++v) {
-    const std::uint16_t* d = depth.ptr<std::uint16_t>(v);
-    const cv::Vec3b* c = colour.ptr<cv::Vec3b>(v);
+    const std::uint16_t* d = depth.data() + static_cast<std::size_t>(v) * *width;
+    const std::uint8_t* c = colour.data() + static_cast<std::size_t>(v) * *width * 3;
     for (int u = 0; u < *width; ++u) {
       std::uint8_t* rgb = frame.Color(u, v);
-      rgb[0] = c[u][2], rgb[1] = c[u][1], rgb[2] = c[u][0];
+      rgb[0] = c[3 * u], rgb[1] = c[3 * u + 1], rgb[2] = c[3 * u + 2];
       float* p = frame.Point(u, v);
       if (d[u] == 0) {
         p[0] = p[1] = p[2] = kInvalidDepth;

@@ -26,6 +26,7 @@
 #include "mdreg/files.hpp"
 #include "mdreg/pcd_io.hpp"
 #include "mdreg/tum.hpp"
+#include "png.hpp"
 #include "test_data.hpp"
 
 namespace fs = std::filesystem;
@@ -165,6 +166,74 @@ std::string Name(const std::string& prefix, int i, int j) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%s_%05d_%05d", prefix.c_str(), i, j);
   return buf;
+}
+
+std::string Encoded(const cv::Mat& image) {
+  std::vector<uchar> buf;
+  EXPECT_TRUE(cv::imencode(".png", image, buf));
+  return std::string(buf.begin(), buf.end());
+}
+cv::Mat OpenCvDecoded(const std::string& bytes, int flags) {
+  return cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data())), flags);
+}
+
+// The import's PNG decoding (libpng, png.hpp) gives what OpenCV's imdecode gave before it, to the
+// bit, on the real frames: depth, colour, and colour with an alpha channel (dropped, not composed).
+TEST(Png, DecodesTheRealFramesAsOpenCvDid) {
+  for (int k = 0; k < 4; ++k) {
+    const Frame& f = SourceOf(k);
+    const std::string depth = Encoded(DepthPng(f));
+    const cv::Mat want_depth = OpenCvDecoded(depth, cv::IMREAD_UNCHANGED);
+    const std::vector<std::uint16_t> got_depth = DecodeGray16Png(depth, f.width, f.height, "depth.png");
+    ASSERT_EQ(got_depth.size(), want_depth.total());
+    EXPECT_TRUE(std::equal(got_depth.begin(), got_depth.end(), want_depth.ptr<std::uint16_t>(0))) << k;
+
+    cv::Mat bgra;
+    cv::Mat bgr = ColourPng(f);
+    std::vector<cv::Mat> channels;
+    cv::split(bgr, channels);
+    cv::Mat alpha(f.height, f.width, CV_8UC1);
+    for (int v = 0; v < f.height; ++v)
+      for (int u = 0; u < f.width; ++u) alpha.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>((u + 3 * v) % 256);
+    channels.push_back(alpha);
+    cv::merge(channels, bgra);
+    for (const cv::Mat& image : {bgr, bgra}) {
+      const std::string colour = Encoded(image);
+      const cv::Mat want = OpenCvDecoded(colour, cv::IMREAD_COLOR);
+      const std::vector<std::uint8_t> got = DecodeRgb8Png(colour, f.width, f.height, "rgb.png");
+      ASSERT_EQ(got.size(), want.total() * 3);
+      for (std::size_t i = 0; i < want.total(); ++i) {
+        const cv::Vec3b& w = want.at<cv::Vec3b>(static_cast<int>(i));
+        ASSERT_EQ(got[3 * i], w[2]) << k << " pixel " << i << " channels " << image.channels();
+        ASSERT_EQ(got[3 * i + 1], w[1]) << k << " pixel " << i;
+        ASSERT_EQ(got[3 * i + 2], w[0]) << k << " pixel " << i;
+      }
+      if (image.channels() == 3) {  // and what `export` writes reads back as the frame's colour
+        EXPECT_EQ(DecodeRgb8Png(EncodeRgb8Png(got.data(), f.width, f.height), f.width, f.height, "export.png"), got);
+      }
+    }
+  }
+}
+
+TEST(Png, BadDataIsRefusedNamingTheFile) {
+  const Frame& f = SourceOf(0);
+  const std::string depth = Encoded(DepthPng(f));
+  auto refused = [&](const std::string& bytes, int w, int h, const std::string& fragment) {
+    try {
+      DecodeGray16Png(bytes, w, h, "/data/d.png");
+      ADD_FAILURE() << "accepted; expected " << fragment;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("/data/d.png: cannot be decoded ("), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  };
+  refused(depth.substr(0, depth.size() / 2), f.width, f.height, "truncated");
+  std::string flipped = depth;
+  flipped[depth.size() / 2] ^= 0x5a;  // inside the image data: its CRC (or the inflate) fails
+  refused(flipped, f.width, f.height, "); expected a 16-bit grayscale PNG");
+  refused(depth, f.width, f.height - 1, "not of the size");
+  refused(Encoded(ColourPng(f)), f.width, f.height, "not a 16-bit grayscale image");
+  EXPECT_THROW(DecodeRgb8Png(depth, f.width, f.height, "c.png"), Error);
 }
 
 TEST(TumAssociation, ClosestPairsFirstEachFrameOnce) {
