@@ -515,7 +515,10 @@ struct PartsReader {
       part = CheckIndexLink(shown, layout, frames, name, link);
     }
     if (!cache_links || !files_checked.count(part)) CheckPartFile(shown, group + "/" + name, layout, part);
-    if (cache_links) part_of[{frames, name}] = part, files_checked.insert(part);  // 3000 frames links: 1 part
+    if (cache_links) {
+      part_of[{frames, name}] = part;
+      files_checked.insert(part);  // 3000 frames links name 1 part
+    }
     return part;
   }
   H5::Group Scene(const H5::H5File& index, const std::string& name) const {
@@ -772,24 +775,32 @@ std::size_t OwnFrames(hid_t file) {
 
 Json FiniteOrNull(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
 
-// Of a scene's meta_json, the fields the schema table's summary_meta names (what `info` lists: a
-// scene's whole provenance, 4 KB a TUM pair, made JSON parsing most of `info`'s time): those the
-// meta has, an object of the fields present for each object it has.
-Json SummaryMeta(const Json& meta) {
+// Whether `v` is of a summary_meta type: number (a JSON number, or null: NaN as JSON writes it),
+// integer or string.
+bool IsListedType(const Json& v, const std::string& type) {
+  if (type == "number") return v.is_number() || v.is_null();
+  if (type == "integer") return v.is_number_integer();
+  return type == "string" && v.is_string();
+}
+}  // namespace
+
+Json SummaryMetaOf(const Json& meta) {
   Json out = Json::object();
+  if (!meta.is_object()) return out;
   for (const auto& [key, fields] : CatalogueSchemaTable()["summary_meta"].items()) {
     const auto it = meta.find(key);
     if (it == meta.end() || !it->is_object()) continue;
     Json kept = Json::object();
-    for (const Json& field : fields) {
-      const auto f = it->find(field.get<std::string>());
-      if (f != it->end()) kept[field.get<std::string>()] = *f;
+    for (const auto& [field, type] : fields.items()) {
+      const auto f = it->find(field);
+      if (f != it->end() && IsListedType(*f, type.get<std::string>())) kept[field] = *f;
     }
     out[key] = std::move(kept);
   }
   return out;
 }
 
+namespace {
 // The summary of the scene part `file` (named `part` in the parts directory), as JSON text.
 std::string SummaryOf(const H5::H5File& file, const std::string& name, const std::string& part) {
   const H5::Group g = file.openGroup("/");
@@ -802,7 +813,7 @@ std::string SummaryOf(const H5::H5File& file, const std::string& name, const std
          {"b_origin", s.b_origin},
          {"gt", ToString(s.gt)},
          {"static", s.is_static},
-         {"meta", SummaryMeta(s.meta)},
+         {"meta", SummaryMetaOf(s.meta)},
          {"frames", OwnFrames(file.getId())}};
   Json t = Json::array();
   for (int r = 0; r < 4; ++r)
@@ -879,19 +890,19 @@ SceneSummary ParseSummary(const std::string& text, const std::string& where, con
   s.gt = ParseGt(text_of(j["gt"], "gt"), where + ": gt");
   if (!j["static"].is_boolean()) throw fail("static", "true or false");
   s.is_static = j["static"].get<bool>();
-  // The fields of the scene's meta that summary_meta names, nothing else (a summary written before
-  // it holds the whole meta).
+  // The fields of the scene's meta that summary_meta names, of its types, nothing else (a summary
+  // written before it holds the whole meta).
   const Json& listed = CatalogueSchemaTable()["summary_meta"];
   auto bad_meta = [&] {
     return fail("meta", "an object of the scene's meta fields " + listed.dump() +
-                            " only (a summary of an earlier mdreg holds the whole meta: `mdreg-dataset upgrade` "
-                            "writes it again)");
+                            " only, of those types (a summary of an earlier mdreg holds the whole meta: "
+                            "`mdreg-dataset upgrade` writes it again)");
   };
   if (!j["meta"].is_object()) throw bad_meta();
   for (const auto& [key, value] : j["meta"].items()) {
     if (!listed.contains(key) || !value.is_object()) throw bad_meta();
-    for (const auto& [field, _] : value.items())
-      if (std::find(listed[key].begin(), listed[key].end(), field) == listed[key].end()) throw bad_meta();
+    for (const auto& [field, v] : value.items())
+      if (!listed[key].contains(field) || !IsListedType(v, listed[key][field].get<std::string>())) throw bad_meta();
   }
   s.meta = std::move(parsed.at("meta"));
   if (!j["T_b_from_a"].is_array() || j["T_b_from_a"].size() != 16) throw fail("T_b_from_a", "16 numbers, row-major");

@@ -567,7 +567,8 @@ struct Checker {
 
   // Every link in the file is a hard link, and every dataset keeps its data in this file: checked
   // before any group or dataset is opened by name, so nothing outside the file is ever read,
-  // written through or loaded.
+  // written through or loaded. An index's summaries/<scene> datasets are opened and their storage
+  // checked by Summaries (once each), after the links; nothing is read before.
   // under: only the links below that child of root (itself a hard link to a group).
   void SelfContained(hid_t root, const std::string& under = "") const {
     std::vector<LinkEntry> links;
@@ -776,7 +777,9 @@ struct Checker {
   // field by field when it is read).
   // Each is opened once: SelfContained left their storage to this.
   void Summaries(hid_t root) const {
-    if (H5Lexists(root, "summaries", H5P_DEFAULT) <= 0) return;
+    const htri_t exists = H5Lexists(root, "summaries", H5P_DEFAULT);
+    if (exists < 0) Fail("/summaries", "cannot be looked up", "an optional group");
+    if (exists == 0) return;
     const char* form = "a scalar string dataset (JSON) named as a scene of /scenes (dataset/SCHEMA.md)";
     if (ObjType(root, "summaries") != H5O_TYPE_GROUP) Fail("/summaries", "is not a group", form);
     Id group(H5Gopen2(root, "summaries", H5P_DEFAULT));

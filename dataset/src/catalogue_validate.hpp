@@ -84,17 +84,17 @@ void ValidateScenePart(
 // only that frame (a frames part of an import holds thousands; a scene needs two).
 void ValidateFramesPart(hid_t file, const std::string& path, const std::string& key = "");
 
-// Throws mdreg::Error "<path>: <object>: <problem>; expected <form>" at the first violation: also
-// any link other than a hard link, virtual or external storage, a filter not in the table, chunks
-// below its minimum size and strings over its limits. Turns HDF5's plugin loading off first.
-// A version-3 file is checked as an index (its links against the naming rule of `layout`, which
-// must then be given and gets the index's validated catalogue_id; its parts are checked when they
-// are first read).
 // A version-3 index's links as the check read them: scene (frames) name -> the part file it names,
 // checked against the naming rule (CheckIndexLink), not yet against the directory (CheckPartFile).
 struct IndexLinks {
   std::map<std::string, std::string> scenes, frames;
 };
+// Throws mdreg::Error "<path>: <object>: <problem>; expected <form>" at the first violation: also
+// any link other than a hard link, virtual or external storage, a filter not in the table, chunks
+// below its minimum size and strings over its limits. Turns HDF5's plugin loading off first.
+// A version-3 file is checked as an index (its links against the naming rule of `layout`, which
+// must then be given and gets the index's validated catalogue_id; its parts are checked when they
+// are first read). `links`, when given, gets a version-3 index's links as read (each once).
 void ValidateCatalogue(hid_t file, const std::string& path, PartsLayout* layout = nullptr, IndexLinks* links = nullptr);
 // The catalogue_id of `file` if it is a valid version-3 index (checked as ValidateCatalogue
 // does, its links against its own id's parts directory beside `index`); false for a valid file

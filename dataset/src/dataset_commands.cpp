@@ -230,13 +230,20 @@ int RunInfo(const std::string& path, bool json) {
   for (const auto& s : out["scenes"]) {
     std::cout << "  " << text(s["name"]) << ": " << s["width"] << "x" << s["height"] << ", B " << text(s["b_origin"])
               << ", gt " << text(s["gt"]) << ", " << s["samples"].size() << " samples";
-    const Json& m = s["meta"];
-    if (m.contains("residual"))
+    // What the listing shows of the meta, the same from a summary and from a part: the summary's
+    // fields of their types (a part's meta_json is provenance of any form).
+    const Json m = SummaryMetaOf(s["meta"]);
+    auto has = [&](const char* key, const char* field, bool number) {
+      const auto it = m.find(key);
+      return it != m.end() && it->contains(field) && (!number || (*it)[field].is_number());
+    };
+    if (has("residual", "rotation_deg", true) && has("residual", "translation_m", true))
       std::cout << ", residual " << m["residual"]["rotation_deg"].get<double>() << " deg / "
                 << m["residual"]["translation_m"].get<double>() * 1000 << " mm";
-    if (m.contains("source_a")) std::cout << "\n      A: " << text(m["source_a"]["path"]);
-    if (m.contains("source_b")) std::cout << "\n      B: " << text(m["source_b"]["path"]);
-    if (m.contains("noise_model")) std::cout << "\n      B synthesized: seed " << m["noise_model"]["random_seed"];
+    if (has("source_a", "path", false)) std::cout << "\n      A: " << text(m["source_a"]["path"]);
+    if (has("source_b", "path", false)) std::cout << "\n      B: " << text(m["source_b"]["path"]);
+    if (has("noise_model", "random_seed", false))
+      std::cout << "\n      B synthesized: seed " << m["noise_model"]["random_seed"];
     std::vector<double> rotations, overlaps;
     std::size_t pairs = 0;
     for (const auto& item : s["samples"]) {
@@ -281,7 +288,7 @@ int RunExport(const std::string& path, const std::string& id, const std::string&
     AtomicWrite(file, [&](const std::string& tmp) {
       std::string bytes;
       try {
-        bytes = EncodeRgb8Png(f.rgb.data(), f.width, f.height);
+        bytes = EncodeRgb8Png(f.rgb, f.width, f.height);
       } catch (const Error& e) {
         throw Error(file + ": " + e.what());
       }

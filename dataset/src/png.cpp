@@ -4,6 +4,7 @@
 #include "png.hpp"
 
 #include <png.h>
+#include <zlib.h>  // Z_RLE
 
 #include <csetjmp>
 #include <cstdio>
@@ -134,6 +135,8 @@ bool Encode(const std::uint8_t* rgb, png_uint_32 width, png_uint_32 height, png_
   png_set_write_fn(png, out, WriteBytes, Flush);
   png_set_IHDR(png, info, width, height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
                PNG_FILTER_TYPE_DEFAULT);
+  png_set_compression_level(png, 1);
+  png_set_compression_strategy(png, Z_RLE);
   png_write_info(png, info);
   for (png_uint_32 v = 0; v < height; ++v) rows[v] = const_cast<png_bytep>(rgb + std::size_t(v) * width * 3);
   png_write_image(png, rows);
@@ -143,12 +146,16 @@ bool Encode(const std::uint8_t* rgb, png_uint_32 width, png_uint_32 height, png_
 }
 }  // namespace
 
-std::string EncodeRgb8Png(const std::uint8_t* rgb, int width, int height) {
+std::string EncodeRgb8Png(const std::vector<std::uint8_t>& rgb, int width, int height) {
   if (width <= 0 || height <= 0) throw Error("PNG encoding: an image of no pixels");
+  if (rgb.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 3)
+    throw Error("PNG encoding: " + std::to_string(rgb.size()) + " bytes for a " + std::to_string(width) + "x" +
+                std::to_string(height) + " RGB image");
   std::string out;
   std::vector<png_bytep> rows(static_cast<std::size_t>(height));
   char message[kMessageBytes] = {0};
-  if (!Encode(rgb, static_cast<png_uint_32>(width), static_cast<png_uint_32>(height), rows.data(), &out, message))
+  if (!Encode(rgb.data(), static_cast<png_uint_32>(width), static_cast<png_uint_32>(height), rows.data(), &out,
+              message))
     throw Error("PNG encoding failed (" + std::string(message[0] ? message : "libpng cannot start") + ")");
   return out;
 }

@@ -14,12 +14,14 @@ namespace mdreg {
 // The pixels of `bytes` (a whole PNG file, `where` naming it in errors), which must be `width` x
 // `height` and of the form named: row-major, host byte order. Throws mdreg::Error naming `where`
 // for anything else (another size or form, truncated or corrupt data, a bad CRC). The caller has
-// checked the size against its limits: width * height * 3 bytes are allocated.
+// checked the size against its limits: the pixels (2 bytes a depth pixel, 3 a colour one) are
+// allocated before the data is decoded.
 std::vector<std::uint16_t> DecodeGray16Png(const std::string& bytes, int width, int height, const std::string& where);
 // R, G, B per pixel; an alpha channel is dropped, not composed (as OpenCV's IMREAD_COLOR).
 std::vector<std::uint8_t> DecodeRgb8Png(const std::string& bytes, int width, int height, const std::string& where);
 
-// An 8-bit RGB PNG of `rgb` (width * height * 3 bytes, row-major).
-std::string EncodeRgb8Png(const std::uint8_t* rgb, int width, int height);
+// An 8-bit RGB PNG of `rgb` (width * height * 3 bytes, row-major; another size is refused). Fast
+// deflate (level 1, run-length strategy), as OpenCV's imencode wrote it: the same pixels, other bytes.
+std::string EncodeRgb8Png(const std::vector<std::uint8_t>& rgb, int width, int height);
 
 }  // namespace mdreg

@@ -564,8 +564,10 @@ class Catalogue:
     def _check_self_contained(self, under: bytes = b"") -> None:
         """Every link is a hard link with a UTF-8 name and every dataset keeps its data in this file,
         in built-in filters and chunks no smaller than the table's minimum: checked before any group or
-        dataset is opened by name (the C++ reader's SelfContained, in the same order). ``under``: only
-        the links below that child of the root."""
+        dataset is opened by name (the C++ reader's SelfContained, in the same order, but that the C++
+        reader checks an index's summaries' storage with the summaries, after the links: a file with
+        two faults may be refused for another of them first). ``under``: only the links below that
+        child of the root."""
         own = "only groups and datasets of the catalogue file itself (hard links, dataset/SCHEMA.md)"
         root = h5py.h5g.open(self._file.id, b"/")
         links: List[tuple] = []
@@ -893,9 +895,13 @@ class Catalogue:
         except UnicodeEncodeError:
             self._fail(f"{where} is not JSON (not UTF-8 text)")
         deep = object()
+
+        def constant(name):  # NaN, Infinity: Python's json takes them, JSON (and the C++ reader) does not
+            raise ValueError(f"{name} is not a JSON value")
+
         try:
-            value = json.loads(text) if text else {}
-        except json.JSONDecodeError as e:
+            value = json.loads(text, parse_constant=constant) if text else {}
+        except (json.JSONDecodeError, ValueError) as e:
             self._fail(f"{where} is not JSON ({e})")
         except RecursionError:
             value = deep
@@ -1030,15 +1036,28 @@ class Catalogue:
             self._fail(f"{where}: gt: expected {' | '.join(table['scene']['choices']['gt'])} {form}")
         if not isinstance(j["static"], bool):
             self._fail(f"{where}: static: expected true or false {form}")
-        listed = table["summary_meta"]  # of the scene's meta, what `info` lists
+        listed = table["summary_meta"]  # of the scene's meta, what `info` lists, of these types
+
+        def listed_type(v, kind):  # number: a JSON number or null (NaN as JSON writes it)
+            if isinstance(v, bool):
+                return False
+            integer = isinstance(v, int) and -(2**63) <= v < 2**64  # as nlohmann holds integers
+            return {"number": v is None or isinstance(v, (int, float)), "integer": integer}.get(
+                kind, kind == "string" and isinstance(v, str)
+            )
+
         meta = j["meta"]
         if not isinstance(meta, dict) or not all(
-            k in listed and isinstance(v, dict) and all(f in listed[k] for f in v) for k, v in meta.items()
+            k in listed
+            and isinstance(v, dict)
+            and all(f in listed[k] and listed_type(x, listed[k][f]) for f, x in v.items())
+            for k, v in meta.items()
         ):
             shown = json.dumps(listed, separators=(",", ":"), sort_keys=True)  # as nlohmann dumps it
             self._fail(
                 f"{where}: meta: expected an object of the scene's meta fields {shown}"
-                f" only (a summary of an earlier mdreg holds the whole meta: `mdreg-dataset upgrade` writes it again)"
+                f" only, of those types (a summary of an earlier mdreg holds the whole meta:"
+                f" `mdreg-dataset upgrade` writes it again)"
                 f" {form}"
             )
         if not isinstance(j["T_b_from_a"], list) or len(j["T_b_from_a"]) != 16 or not all(map(number, j["T_b_from_a"])):

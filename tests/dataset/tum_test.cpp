@@ -209,7 +209,7 @@ TEST(Png, DecodesTheRealFramesAsOpenCvDid) {
         ASSERT_EQ(got[3 * i + 2], w[0]) << k << " pixel " << i;
       }
       if (image.channels() == 3) {  // and what `export` writes reads back as the frame's colour
-        EXPECT_EQ(DecodeRgb8Png(EncodeRgb8Png(got.data(), f.width, f.height), f.width, f.height, "export.png"), got);
+        EXPECT_EQ(DecodeRgb8Png(EncodeRgb8Png(got, f.width, f.height), f.width, f.height, "export.png"), got);
       }
     }
   }

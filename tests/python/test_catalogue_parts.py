@@ -6,6 +6,7 @@ only links of the naming rule, checked before they are followed, and refuse whil
 set; mdreg-eval and a Dask batch read a version-3 catalogue as they read version 2.
 """
 
+import json
 import os
 import shutil
 import subprocess
@@ -117,8 +118,6 @@ def test_upgrade_keeps_every_scene_sample_and_array(v2, v3):
             _same(sa.rgb, sb.rgb, f"{info.id}.rgb")
     # The C++ reader sees the same catalogue, and the frames stored once stay stored once.
     a, b = _ds("info", "--catalogue", v2, "--json"), _ds("info", "--catalogue", v3, "--json")
-    import json
-
     ja, jb = json.loads(a.stdout), json.loads(b.stdout)
     assert ja["scenes"] == jb["scenes"]
     frames = [_ds("info", "--catalogue", p).stdout.splitlines()[1] for p in (v2, v3)]
@@ -432,8 +431,6 @@ def test_a_summary_of_another_part_is_not_used(v3, tmp_path):
     """A summary names the part it was made from; one of another part (an index edited by other
     means) is ignored and the scene's part read instead, by both readers."""
     path = _copy(v3, tmp_path / "c")
-    import json
-
     with h5py.File(path, "r") as f:
         summary = json.loads(f["summaries/milk"][()])
     summary["part"], summary["samples"], summary["frames"] = "milk.999.h5", [], 0
@@ -448,8 +445,6 @@ def test_verify_names_a_summary_that_disagrees_with_its_part_and_upgrade_rewrite
     """A summary is made from its part when the part is written; if either is changed by other means
     (h5py) they disagree: verify names the scene and the fields (info would print the summary's),
     and upgrade writes the summary again from the part, after which verify passes."""
-    import json
-
     path = _copy(v3, tmp_path / "c")
     if stale == "summary":
         with h5py.File(path, "r") as f:
@@ -479,8 +474,6 @@ def test_verify_names_a_summary_that_disagrees_with_its_part_and_upgrade_rewrite
 def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
     """A part whose meta grew (h5py) past what a summary may hold: upgrade removes the stale summary,
     which it cannot replace, and commits (info then reads that scene's part); verify passes."""
-    import json
-
     path = _copy(v3, tmp_path / "c")
     limit = mdreg.catalogue.schema_table()["max_json_bytes"]
     with h5py.File(path.parent / _part_of(path, "milk"), "r+") as f:
@@ -499,6 +492,8 @@ def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
     assert [len(s["meta"]["source_a"]["path"]) for s in info["scenes"] if s["name"] == "milk"] == [
         len(meta["source_a"]["path"])
     ]
+    # the listing reads that scene from its part
+    assert f"\n      A: {meta['source_a']['path']}\n" in _ds("info", "--catalogue", path).stdout
 
 
 @pytest.mark.parametrize(
@@ -513,12 +508,16 @@ def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
         (lambda s: {**s, "meta": {**s["meta"], "tool": {}}}, "meta: expected an object of the scene's meta fields"),
         (lambda s: {**s, "meta": {"source_a": {"path": "a", "sha256": "0"}}}, "meta: expected an object"),
         (lambda s: {**s, "meta": {"source_a": "a"}}, "meta: expected an object"),
+        (lambda s: {**s, "meta": {"residual": {"rotation_deg": "1"}}}, "meta: expected an object"),
+        (lambda s: {**s, "meta": {"source_b": {"path": 7}}}, "meta: expected an object"),
+        (lambda s: {**s, "meta": {"noise_model": {"random_seed": 1.5}}}, "meta: expected an object"),
+        (lambda s: {**s, "meta": {"noise_model": {"random_seed": 2**64}}}, "meta: expected an object"),
+        # NaN is no JSON: nlohmann refuses it, and Python's json (which takes it) is told to
+        (lambda s: json.dumps({**s, "samples": [{**s["samples"][0], "rotation_deg": float("nan")}]}), "is not JSON"),
     ],
 )
 def test_a_bad_summary_is_refused_by_both_readers(v3, tmp_path, change, fragment):
     path = _copy(v3, tmp_path / "c")
-    import json
-
     with h5py.File(path, "r") as f:
         summary = json.loads(f["summaries/milk"][()])
     changed = change(summary)
@@ -534,8 +533,6 @@ def test_a_bad_summary_is_refused_by_both_readers(v3, tmp_path, change, fragment
 def test_a_summary_holds_the_listed_meta_and_lists_as_the_whole_file_does(v2, v3):
     """A summary keeps, of its scene's meta, only the fields info lists (the schema table's
     summary_meta); the listing made from the summaries is the one a version-2 file gives."""
-    import json
-
     listed = mdreg.catalogue.schema_table()["summary_meta"]
     with h5py.File(v3, "r") as f:
         metas = {n: json.loads(f["summaries"][n][()])["meta"] for n in f["summaries"]}
@@ -551,8 +548,6 @@ def test_a_summary_holds_the_listed_meta_and_lists_as_the_whole_file_does(v2, v3
 def test_a_summary_of_the_whole_meta_is_refused_and_upgrade_writes_it_again(v3, tmp_path):
     """A summary as an earlier mdreg wrote it (the scene's whole meta): both readers refuse it,
     naming upgrade, which writes it again from its part."""
-    import json
-
     path = _copy(v3, tmp_path / "c")
     with mdreg.Catalogue(path) as cat:
         whole = cat.scene("grabber").meta
@@ -585,17 +580,20 @@ def test_summaries_are_checked_when_the_index_is_opened(v3, tmp_path):
         del f["summaries/milk"]
         f["summaries/milk"] = "x" * (8 * 1024 * 1024 + 1)
     _refused_by_both(path, "8388608 bytes")
+    # Its storage too (the C++ reader checks it with the summaries, after the links)
+    with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
+        del f["summaries/milk"]
+        f["summaries"].create_dataset("milk", shape=(1,), dtype="S16", external=[(str(tmp_path / "ext.bin"), 0, 16)])
+    _refused_by_both(path, "/summaries/milk: stores its data in the external file")
 
 
 def test_upgrade_adds_the_summaries_an_index_lacks(v3, tmp_path):
     """An index without summaries (written before them) is read from its parts; `upgrade` adds them
     (the index alone is rewritten) and then does nothing."""
-    import json
-
     path = _copy(v3, tmp_path / "c")
 
-    def scenes():  # the index's own size changes with it
-        return json.loads(_ds("info", "--catalogue", path, "--json").stdout)["scenes"]
+    def scenes():  # the listing (from the summaries when they are there); the index's size changes
+        return _listing(path)
 
     before = scenes()
     parts = sorted(os.listdir(_parts(path)))
@@ -608,6 +606,13 @@ def test_upgrade_adds_the_summaries_an_index_lacks(v3, tmp_path):
         assert sorted(f["summaries"]) == sorted(f["scenes"])
     assert scenes() == before
     assert "nothing to do" in _ds("upgrade", "--catalogue", path).stdout
+
+
+def _listing(path: Path) -> list:
+    """`info`'s listing of every scene (from the summaries where there are), without the lines
+    that give the index's own size."""
+    lines = _ds("info", "--catalogue", path).stdout.splitlines()
+    return [lines[1].split(", about")[0]] + lines[2:]
 
 
 def _rotate(path: Path, angle: str, scene: str = "grabber"):
@@ -737,12 +742,10 @@ def test_remove_keeps_the_high_water_mark_while_an_index_of_the_id_is_left(v3, t
 def test_upgrade_replaces_a_summary_it_cannot_parse(v3, tmp_path):
     """A summary that is no valid JSON summary (which info refuses) is written again from its part
     by `upgrade`, not left to fail it."""
-    import json
-
     path = _copy(v3, tmp_path / "c")
 
-    def scenes():  # the index's own size changes with it
-        return json.loads(_ds("info", "--catalogue", path, "--json").stdout)["scenes"]
+    def scenes():  # the listing (from the summaries when they are there); the index's size changes
+        return _listing(path)
 
     before = scenes()
     _set_summary(path, "milk", '{"part": ')
