@@ -389,9 +389,14 @@ Json ParseMetaJson(const std::string& text, const std::string& where) {
       --depth;
     }
   }
+  // A byte-order mark: nlohmann skips it, Python's json (the other reader) refuses it, and JSON
+  // text must not begin with one (RFC 8259, 8.1).
+  if (text.compare(0, 3, "\xEF\xBB\xBF") == 0)
+    throw Error(Printable(where) + ": is not JSON (it begins with a byte-order mark)");
   try {
     return Json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {  // it quotes the bytes it read: shown as \xNN
+  } catch (const nlohmann::json::exception& e) {  // a parse error (it quotes the bytes it read: shown
+    // as \xNN), or a number beyond a double (out_of_range 406)
     throw Error(Printable(where) + ": is not JSON (" + Printable(e.what()) + ")");
   }
 }
@@ -686,6 +691,7 @@ struct Catalogue::Impl {
   // The frames of the scene summaries already read (SCHEMA.md "Scene summaries"), so that
   // StoredFrames after a listing does not parse them again.
   mutable std::map<std::string, std::size_t> summary_frames;
+  mutable std::unique_ptr<H5::Group> summaries;  // the index's /summaries, opened when first read
   SceneSource Source() const { return SceneSource{file, version, parts.get(), nullptr}; }
 };
 
@@ -936,12 +942,11 @@ SceneSummary ParseSummary(const std::string& text, const std::string& where, con
 bool Catalogue::Summary(const std::string& name, SceneSummary* out) const {
   return Guard(impl_->path, [&] {
     if (!impl_->parts) return false;
-    const H5::Group root = impl_->file.openGroup("/");
-    if (!HasChild(root, kSummaryGroup)) return false;
-    const H5::Group group = root.openGroup(kSummaryGroup);
-    if (!HasChild(group, name)) return false;
+    // The summaries the index's check found (a read-only index does not change while it is open).
+    if (!impl_->parts->opened.summaries.count(name)) return false;
+    if (!impl_->summaries) impl_->summaries = std::make_unique<H5::Group>(impl_->file.openGroup(kSummaryGroup));
     const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
-    SceneSummary s = ParseSummary(ReadTextDataset(group, name), where, name);
+    SceneSummary s = ParseSummary(ReadTextDataset(*impl_->summaries, name), where, name);
     // A summary of another part than the one the index names (an index edited by other means) is
     // not this scene's: the part is read instead.
     if (s.part != impl_->parts->PartOf(impl_->file, false, name)) return false;

@@ -242,7 +242,9 @@ struct Checker {
   }
   static H5O_type_t ObjType(hid_t loc, const std::string& name) {
     H5O_info_t info;
-    if (H5Oget_info_by_name(loc, name.c_str(), &info, H5P_DEFAULT) < 0) return H5O_TYPE_UNKNOWN;
+    // The basic fields only: all of them (H5Oget_info_by_name) also count the header's attributes
+    // and messages, which 9000 links of a 3000-scene index made a tenth of opening it.
+    if (H5Oget_info_by_name2(loc, name.c_str(), &info, H5O_INFO_BASIC, H5P_DEFAULT) < 0) return H5O_TYPE_UNKNOWN;
     return info.type;
   }
 
@@ -795,6 +797,7 @@ struct Checker {
       if (H5Tget_class(type.id) != H5T_STRING) Fail(object, "has type " + TypeName(type.id), form);
       if (H5Sget_simple_extent_type(space.id) != H5S_SCALAR) Fail(object, "has shape " + Shape(Dims(space.id)), form);
       CheckString(d.id, false, object, table["max_json_bytes"].get<std::uint64_t>());
+      index_links.summaries.insert(name);
     }
   }
 

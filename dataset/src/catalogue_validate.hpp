@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <functional>
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -86,8 +87,10 @@ void ValidateFramesPart(hid_t file, const std::string& path, const std::string& 
 
 // A version-3 index's links as the check read them: scene (frames) name -> the part file it names,
 // checked against the naming rule (CheckIndexLink), not yet against the directory (CheckPartFile).
+// And the names of its /summaries children (each checked as a summary dataset).
 struct IndexLinks {
   std::map<std::string, std::string> scenes, frames;
+  std::set<std::string> summaries;
 };
 // Throws mdreg::Error "<path>: <object>: <problem>; expected <form>" at the first violation: also
 // any link other than a hard link, virtual or external storage, a filter not in the table, chunks

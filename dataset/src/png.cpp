@@ -135,7 +135,8 @@ bool Encode(const std::uint8_t* rgb, png_uint_32 width, png_uint_32 height, png_
   png_set_write_fn(png, out, WriteBytes, Flush);
   png_set_IHDR(png, info, width, height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
                PNG_FILTER_TYPE_DEFAULT);
-  png_set_compression_level(png, 1);
+  png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);  // OpenCV's defaults: one filter,
+  png_set_compression_level(png, 1);                          // fast deflate, run-length strategy
   png_set_compression_strategy(png, Z_RLE);
   png_write_info(png, info);
   for (png_uint_32 v = 0; v < height; ++v) rows[v] = const_cast<png_bytep>(rgb + std::size_t(v) * width * 3);

@@ -20,8 +20,9 @@ std::vector<std::uint16_t> DecodeGray16Png(const std::string& bytes, int width, 
 // R, G, B per pixel; an alpha channel is dropped, not composed (as OpenCV's IMREAD_COLOR).
 std::vector<std::uint8_t> DecodeRgb8Png(const std::string& bytes, int width, int height, const std::string& where);
 
-// An 8-bit RGB PNG of `rgb` (width * height * 3 bytes, row-major; another size is refused). Fast
-// deflate (level 1, run-length strategy), as OpenCV's imencode wrote it: the same pixels, other bytes.
+// An 8-bit RGB PNG of `rgb` (width * height * 3 bytes, row-major; another size is refused), with
+// OpenCV's imencode defaults (the Sub filter, deflate level 1, run-length strategy); its bytes may
+// still differ from imencode's, its pixels do not.
 std::string EncodeRgb8Png(const std::vector<std::uint8_t>& rgb, int width, int height);
 
 }  // namespace mdreg

@@ -26,6 +26,7 @@ from __future__ import annotations
 import collections
 import functools
 import json
+import math
 import os
 import re
 import stat
@@ -195,6 +196,29 @@ def _json_depth(value: Any) -> int:
             depth = max(depth, d)
             stack.extend((x, d + 1) for x in (v.values() if isinstance(v, dict) else v))
     return depth
+
+
+def _refuse_lone_surrogates(value: Any) -> None:
+    """ValueError if a key or string of the JSON value holds a lone surrogate (an escape such as
+    \\ud800 that is no UTF-16 pair): nlohmann refuses them. Without recursion."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        items = v.items() if isinstance(v, dict) else ((None, x) for x in v) if isinstance(v, list) else ()
+        for k, x in items:
+            for s in (k, x):
+                if isinstance(s, str):
+                    try:
+                        s.encode("utf-8")
+                    except UnicodeEncodeError:
+                        raise ValueError("a string holds a lone surrogate escape") from None
+            if isinstance(x, (dict, list)):
+                stack.append(x)
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ValueError("a string holds a lone surrogate escape") from None
 
 
 def _shown(text: "str | bytes") -> str:
@@ -896,12 +920,26 @@ class Catalogue:
             self._fail(f"{where} is not JSON (not UTF-8 text)")
         deep = object()
 
-        def constant(name):  # NaN, Infinity: Python's json takes them, JSON (and the C++ reader) does not
+        # What Python's json takes and JSON (and nlohmann, the C++ reader) does not: NaN, Infinity,
+        # numbers beyond a double, lone surrogate escapes. An integer is nlohmann's when it fits 64
+        # bits (signed or not); beyond, nlohmann holds it as a double.
+        def constant(name):
             raise ValueError(f"{name} is not a JSON value")
 
+        def finite(s):
+            v = float(s)
+            if not math.isfinite(v):
+                raise ValueError(f"number overflow parsing '{s[:32]}'")
+            return v
+
+        def integer(s):
+            v = int(s)
+            return v if -(2**63) <= v < 2**64 else finite(s)
+
         try:
-            value = json.loads(text, parse_constant=constant) if text else {}
-        except (json.JSONDecodeError, ValueError) as e:
+            value = json.loads(text, parse_constant=constant, parse_float=finite, parse_int=integer)
+            _refuse_lone_surrogates(value)
+        except ValueError as e:  # json.JSONDecodeError is one
             self._fail(f"{where} is not JSON ({e})")
         except RecursionError:
             value = deep
@@ -1062,9 +1100,6 @@ class Catalogue:
             )
         if not isinstance(j["T_b_from_a"], list) or len(j["T_b_from_a"]) != 16 or not all(map(number, j["T_b_from_a"])):
             self._fail(f"{where}: T_b_from_a: expected 16 numbers, row-major {form}")
-        frames, most = j["frames"], 2 + (len(j["samples"]) if isinstance(j["samples"], list) else 0)
-        if not isinstance(frames, int) or isinstance(frames, bool) or not 0 <= frames <= most:
-            self._fail(f"{where}: frames: expected an integer in 0..{most} {form}")
 
     def _summary_samples(self, name: str) -> Optional[List[SampleInfo]]:
         """Version 3: a scene's samples from its summary in the index (SCHEMA.md "Scene summaries"),
@@ -1106,6 +1141,9 @@ class Catalogue:
                     self._fail(f"{where}: samples {f}: expected a number or null {form}")
                 nums.append(float("nan") if v is None else float(v))
             out.append(SampleInfo(name, e["name"], nums[0], nums[1], e["gt"], e["kind"], nums[2]))
+        frames, most = j["frames"], 2 + len(j["samples"])  # after the samples, as the C++ reader
+        if not isinstance(frames, int) or isinstance(frames, bool) or not 0 <= frames <= most:
+            self._fail(f"{where}: frames: expected an integer in 0..{most} {form}")
         if j["part"] != os.path.basename(link.filename):
             return None  # another part's summary: the part is read instead
         return out

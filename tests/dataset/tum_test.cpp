@@ -234,6 +234,13 @@ TEST(Png, BadDataIsRefusedNamingTheFile) {
   refused(depth, f.width, f.height - 1, "not of the size");
   refused(Encoded(ColourPng(f)), f.width, f.height, "not a 16-bit grayscale image");
   EXPECT_THROW(DecodeRgb8Png(depth, f.width, f.height, "c.png"), Error);
+  const std::vector<std::uint8_t> rgb(static_cast<std::size_t>(f.width) * f.height * 3 - 1, 0);
+  try {
+    EncodeRgb8Png(rgb, f.width, f.height);
+    ADD_FAILURE() << "a buffer one byte short was encoded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("921599 bytes for a 640x480 RGB image"), std::string::npos) << e.what();
+  }
 }
 
 TEST(TumAssociation, ClosestPairsFirstEachFrameOnce) {

@@ -514,6 +514,14 @@ def test_upgrade_removes_a_summary_that_would_be_over_the_limit(v3, tmp_path):
         (lambda s: {**s, "meta": {"noise_model": {"random_seed": 2**64}}}, "meta: expected an object"),
         # NaN is no JSON: nlohmann refuses it, and Python's json (which takes it) is told to
         (lambda s: json.dumps({**s, "samples": [{**s["samples"][0], "rotation_deg": float("nan")}]}), "is not JSON"),
+        (lambda s: json.dumps({**s, "frames": 12345}).replace("12345", "1e400"), "is not JSON"),  # beyond a double
+        (lambda s: "\ufeff" + json.dumps(s), "is not JSON"),  # a byte-order mark
+        (
+            lambda s: json.dumps({**s, "samples": [{**s["samples"][0], "name": "x"}]}).replace('"x"', '"\\ud800"'),
+            "is not JSON",
+        ),
+        (lambda s: {**s, "meta": {"noise_model": {"random_seed": 1.0}}}, "meta: expected an object"),
+        (lambda s: {**s, "meta": {"residual": {"rotation_deg": True}}}, "meta: expected an object"),
     ],
 )
 def test_a_bad_summary_is_refused_by_both_readers(v3, tmp_path, change, fragment):
@@ -527,7 +535,47 @@ def test_a_bad_summary_is_refused_by_both_readers(v3, tmp_path, change, fragment
     with pytest.raises(mdreg.Error) as e:
         with mdreg.Catalogue(path) as cat:
             cat.samples()
-    assert "/summaries/milk" in str(e.value), str(e.value)
+    assert "/summaries/milk" in str(e.value) and fragment in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize(
+    "meta",
+    [
+        {"noise_model": {"random_seed": 2**64 - 1}},
+        {"noise_model": {"random_seed": -(2**63)}},
+        {"residual": {"rotation_deg": None, "translation_m": 0}},
+        {"residual": {}, "source_a": {}},
+        {},
+    ],
+)
+def test_a_summary_at_the_edges_of_its_types_is_read_by_both_readers(v3, tmp_path, meta):
+    path = _copy(v3, tmp_path / "c")
+    with h5py.File(path, "r") as f:
+        summary = json.loads(f["summaries/milk"][()])
+    _set_summary(path, "milk", json.dumps({**summary, "meta": meta}))
+    milk = _scene_block(_ds("info", "--catalogue", path).stdout, "milk")
+    seed = meta.get("noise_model", {}).get("random_seed")
+    assert ("B synthesized: seed " in milk) == (seed is not None) and ", residual " not in milk, milk
+    assert seed is None or milk.endswith(f"B synthesized: seed {seed}") or f"B synthesized: seed {seed}\n" in milk, milk
+    with mdreg.Catalogue(path) as cat:
+        assert len(cat.samples("milk")) == 3
+
+
+def test_info_lists_the_typed_fields_of_a_hostile_part_meta(v3, tmp_path):
+    """A scene read from its part (no summary): its meta_json's listed fields of another type are
+    not listed, and nothing else breaks (before, info indexed them unchecked)."""
+    path = _copy(v3, tmp_path / "c")
+    with h5py.File(path, "r+", libver=("earliest", "v110")) as f:
+        del f["summaries/grabber"]
+    with h5py.File(path.parent / _part_of(path, "grabber"), "r+") as f:
+        meta = json.loads(f["meta_json"][()])
+        meta["residual"], meta["source_a"] = {"rotation_deg": "x", "translation_m": None}, {"path": 7}
+        meta["noise_model"] = {"random_seed": [1]}
+        del f["meta_json"]
+        f.create_dataset("meta_json", data=json.dumps(meta), dtype=h5py.string_dtype("utf-8"))
+    grabber = _scene_block(_ds("info", "--catalogue", path).stdout, "grabber")
+    assert grabber.startswith("  grabber: 640x480, B captured, gt estimated, ") and "residual" not in grabber, grabber
+    assert "A: " not in grabber and "seed" not in grabber and f"B: {meta['source_b']['path']}" in grabber, grabber
 
 
 def test_a_summary_holds_the_listed_meta_and_lists_as_the_whole_file_does(v2, v3):
@@ -605,7 +653,16 @@ def test_upgrade_adds_the_summaries_an_index_lacks(v3, tmp_path):
     with h5py.File(path, "r") as f:
         assert sorted(f["summaries"]) == sorted(f["scenes"])
     assert scenes() == before
+    _ds("verify", "--catalogue", path, "--quiet")  # every summary field against its part
     assert "nothing to do" in _ds("upgrade", "--catalogue", path).stdout
+
+
+def _scene_block(listing: str, scene: str) -> str:
+    """The lines `info` lists for one scene: its own line and the indented ones below it."""
+    lines = listing.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith(f"  {scene}: "))
+    end = next((i for i in range(at + 1, len(lines)) if not lines[i].startswith("      ")), len(lines))
+    return "\n".join(lines[at:end])
 
 
 def _listing(path: Path) -> list:
@@ -754,3 +811,4 @@ def test_upgrade_replaces_a_summary_it_cannot_parse(v3, tmp_path):
     r = _ds("upgrade", "--catalogue", path)
     assert "wrote the summaries of 1 scene(s)" in r.stdout and "/summaries/milk" in r.stderr, (r.stdout, r.stderr)
     assert scenes() == before
+    _ds("verify", "--catalogue", path, "--quiet")  # every summary field against its part

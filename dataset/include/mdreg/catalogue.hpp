@@ -98,13 +98,13 @@ std::string SampleName(double rotation_deg);  // rot_+005.00
 // Which of a scene's frames LoadScene reads (the skipped ones keep their size, not their pixels).
 enum class SceneFrames { kNone, kA, kBoth };
 
-// Version 3: what the index records of a scene (SCHEMA.md "Scene summaries"): the scene without its
-// frames (its meta: only the fields `info` lists, the schema table's summary_meta), its samples as
-// Samples() lists them, and the frames its part stores itself.
 // Of a scene's meta, what a summary keeps and `info` lists: the fields the schema table's
 // summary_meta names, those present with the type it names (others are left out).
 Json SummaryMetaOf(const Json& meta);
 
+// Version 3: what the index records of a scene (SCHEMA.md "Scene summaries"): the scene without its
+// frames (its meta: only the fields `info` lists, the schema table's summary_meta), its samples as
+// Samples() lists them, and the frames its part stores itself.
 struct SceneSummary {
   SceneRecord scene;
   std::vector<SampleInfo> samples;

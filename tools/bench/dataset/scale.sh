@@ -67,7 +67,8 @@ if [ "$REUSE" = 1 ] && [ -f "$CAT" ] && [ -f "$OUT/import.time" ]; then
   read -r WALL[import] RSS[import] <"$OUT/import.time"
   echo "reusing $CAT and its import figures (--reuse)"
   # An index an earlier build wrote may hold summaries of another form: written again if so.
-  "$DS" upgrade --catalogue "$CAT" >>"$LOG" 2>&1
+  nice -n 10 "$DS" upgrade --catalogue "$CAT" >>"$LOG" 2>&1 || {
+    echo "upgrade of the reused $CAT failed (see $LOG):" >&2; tail -20 "$LOG" >&2; exit 1; }
 else
   remove_cat "$CAT"
   measure import "$DS" import-tum --catalogue "$CAT" --root "$SEQ" --intrinsics fr1 --pairs-gap 1 --scene-prefix scale
