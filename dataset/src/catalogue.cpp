@@ -683,6 +683,10 @@ auto Guard(const std::string& path, F&& f) -> decltype(f()) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
+namespace {
+constexpr const char* kSummaryGroup = "summaries";  // version 3: the index's scene summaries
+}  // namespace
+
 struct Catalogue::Impl {
   std::string path;
   H5::H5File file;  // version 3: the index
@@ -692,6 +696,10 @@ struct Catalogue::Impl {
   // StoredFrames after a listing does not parse them again.
   mutable std::map<std::string, std::size_t> summary_frames;
   mutable std::unique_ptr<H5::Group> summaries;  // the index's /summaries, opened when first read
+  const H5::Group& Summaries() const {
+    if (!summaries) summaries = std::make_unique<H5::Group>(file.openGroup(kSummaryGroup));
+    return *summaries;
+  }
   SceneSource Source() const { return SceneSource{file, version, parts.get(), nullptr}; }
 };
 
@@ -768,7 +776,6 @@ herr_t CountRgb(hid_t, const char* name, const H5O_info_t* info, void* count) {
 namespace {
 // -- version 3: a summary of each scene in the index (SCHEMA.md "Scene summaries"), so that `info`
 // reads the index alone. Written by the edit that writes the scene's part, in the same commit.
-constexpr const char* kSummaryGroup = "summaries";
 
 // The rgb datasets a file stores itself (H5Ovisit reports every object once and follows no
 // external link): a scene part's own A, B and sample frames.
@@ -944,9 +951,8 @@ bool Catalogue::Summary(const std::string& name, SceneSummary* out) const {
     if (!impl_->parts) return false;
     // The summaries the index's check found (a read-only index does not change while it is open).
     if (!impl_->parts->opened.summaries.count(name)) return false;
-    if (!impl_->summaries) impl_->summaries = std::make_unique<H5::Group>(impl_->file.openGroup(kSummaryGroup));
     const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
-    SceneSummary s = ParseSummary(ReadTextDataset(*impl_->summaries, name), where, name);
+    SceneSummary s = ParseSummary(ReadTextDataset(impl_->Summaries(), name), where, name);
     // A summary of another part than the one the index names (an index edited by other means) is
     // not this scene's: the part is read instead.
     if (s.part != impl_->parts->PartOf(impl_->file, false, name)) return false;
@@ -958,11 +964,9 @@ bool Catalogue::Summary(const std::string& name, SceneSummary* out) const {
 
 std::string Catalogue::SummaryMismatch(const std::string& name) const {
   return Guard(impl_->path, [&] {
-    if (!impl_->parts) return std::string();
-    const H5::Group root = impl_->file.openGroup("/");
-    if (!HasChild(root, kSummaryGroup) || !HasChild(root.openGroup(kSummaryGroup), name)) return std::string();
+    if (!impl_->parts || !impl_->parts->opened.summaries.count(name)) return std::string();
     const std::string where = "/" + std::string(kSummaryGroup) + "/" + Printable(name);
-    const std::string text = ReadTextDataset(root.openGroup(kSummaryGroup), name);
+    const std::string text = ReadTextDataset(impl_->Summaries(), name);
     const SceneSummary checked = ParseSummary(text, where, name);  // strict: refused as info refuses it
     const std::string part = impl_->parts->PartOf(impl_->file, false, name);
     if (checked.part != part) return std::string();  // not in use: info reads the part

@@ -592,8 +592,9 @@ struct Checker {
         Fail(object, "is a user-defined link (type " + std::to_string(static_cast<int>(link.type)) + ")", kOwnObjects);
       if (!IsUtf8(link.name)) Fail(object, "has a name that is not UTF-8", kUtf8Names);
       // An index's summaries/<scene>: its type and storage are checked by Summaries, which opens it.
-      if (role == FileRole::kIndex && under.empty() && link.name.rfind("summaries/", 0) == 0 &&
-          link.name.find('/', 10) == std::string::npos)
+      static const std::string kSummary = "summaries/";
+      if (role == FileRole::kIndex && under.empty() && link.name.rfind(kSummary, 0) == 0 &&
+          link.name.find('/', kSummary.size()) == std::string::npos)
         continue;
       if (ObjType(root, link.name) == H5O_TYPE_DATASET) Storage(root, link.name, object);
     }

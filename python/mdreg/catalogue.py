@@ -204,21 +204,16 @@ def _refuse_lone_surrogates(value: Any) -> None:
     stack = [value]
     while stack:
         v = stack.pop()
-        items = v.items() if isinstance(v, dict) else ((None, x) for x in v) if isinstance(v, list) else ()
-        for k, x in items:
-            for s in (k, x):
-                if isinstance(s, str):
-                    try:
-                        s.encode("utf-8")
-                    except UnicodeEncodeError:
-                        raise ValueError("a string holds a lone surrogate escape") from None
-            if isinstance(x, (dict, list)):
-                stack.append(x)
-    if isinstance(value, str):
-        try:
-            value.encode("utf-8")
-        except UnicodeEncodeError:
-            raise ValueError("a string holds a lone surrogate escape") from None
+        if isinstance(v, str):
+            try:
+                v.encode("utf-8")
+            except UnicodeEncodeError:
+                raise ValueError("a string holds a lone surrogate escape") from None
+        elif isinstance(v, dict):
+            stack.extend(v.keys())
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
 
 
 def _shown(text: "str | bytes") -> str:
