@@ -796,16 +796,21 @@ def test_remove_keeps_the_high_water_mark_while_an_index_of_the_id_is_left(v3, t
     assert r.returncode == 1 and f"{Path(used).name}, which does not exist" in r.stderr, r.stderr
 
 
-def test_upgrade_replaces_a_summary_it_cannot_parse(v3, tmp_path):
+@pytest.mark.parametrize("broken", ["truncated", "number beyond a double"])
+def test_upgrade_replaces_a_summary_it_cannot_parse(v3, tmp_path, broken):
     """A summary that is no valid JSON summary (which info refuses) is written again from its part
-    by `upgrade`, not left to fail it."""
+    by `upgrade`, not left to fail it (a number beyond a double was an exception upgrade did not
+    catch, before it became a refusal naming the summary)."""
     path = _copy(v3, tmp_path / "c")
 
     def scenes():  # the listing (from the summaries when they are there); the index's size changes
         return _listing(path)
 
     before = scenes()
-    _set_summary(path, "milk", '{"part": ')
+    with h5py.File(path, "r") as f:
+        summary = json.loads(f["summaries/milk"][()])
+    text = '{"part": ' if broken == "truncated" else json.dumps({**summary, "frames": 12345}).replace("12345", "1e400")
+    _set_summary(path, "milk", text)
     r = _ds("info", "--catalogue", path, check=False)
     assert r.returncode == 1 and "/summaries/milk" in r.stderr, r.stderr
     r = _ds("upgrade", "--catalogue", path)
