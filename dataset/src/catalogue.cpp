@@ -453,10 +453,9 @@ struct PartsReader {
   // links to them does not open and read a file of thousands of frames again each time.
   mutable std::map<std::string, H5::H5File> frames_open;
 
-  // A read-only catalogue's index does not change while it is open: the part each of its links
-  // names, once checked, is kept (`info` asks for each scene's twice). An editor's index does.
+  // A read-only catalogue's index does not change while it is open: the parts its links name are
+  // taken from its check at open, and each part file is looked at once. An editor's index does.
   bool cache_links = false;
-  mutable std::map<std::pair<bool, std::string>, std::string> part_of;
   IndexLinks opened;  // a read-only index's links as its check at open read them (cache_links only)
   mutable std::set<std::string> files_checked;  // parts CheckPartFile passed (cache_links only)
 
@@ -501,11 +500,7 @@ struct PartsReader {
   // The part an index link names (/scenes/<name> or /frames/<name>), checked.
   std::string PartOf(const H5::H5File& index, bool frames, const std::string& name) const {
     std::unique_lock<std::recursive_mutex> lock(mutex, std::defer_lock);
-    if (cache_links) {
-      lock.lock();
-      const auto it = part_of.find({frames, name});
-      if (it != part_of.end()) return it->second;
-    }
+    if (cache_links) lock.lock();
     const std::string group = frames ? "/frames" : "/scenes";
     const std::map<std::string, std::string>& read = frames ? opened.frames : opened.scenes;
     const auto known = cache_links ? read.find(name) : read.end();
@@ -520,10 +515,7 @@ struct PartsReader {
       part = CheckIndexLink(shown, layout, frames, name, link);
     }
     if (!cache_links || !files_checked.count(part)) CheckPartFile(shown, group + "/" + name, layout, part);
-    if (cache_links) {
-      part_of[{frames, name}] = part;
-      files_checked.insert(part);  // 3000 frames links name 1 part
-    }
+    if (cache_links) files_checked.insert(part);  // 3000 frames links name 1 part
     return part;
   }
   H5::Group Scene(const H5::H5File& index, const std::string& name) const {
@@ -911,12 +903,7 @@ SceneSummary ParseSummary(const std::string& text, const std::string& where, con
                             " only, of those types (a summary of an earlier mdreg holds the whole meta: "
                             "`mdreg-dataset upgrade` writes it again)");
   };
-  if (!j["meta"].is_object()) throw bad_meta();
-  for (const auto& [key, value] : j["meta"].items()) {
-    if (!listed.contains(key) || !value.is_object()) throw bad_meta();
-    for (const auto& [field, v] : value.items())
-      if (!listed[key].contains(field) || !IsListedType(v, listed[key][field].get<std::string>())) throw bad_meta();
-  }
+  if (!j["meta"].is_object() || SummaryMetaOf(j["meta"]) != j["meta"]) throw bad_meta();  // what a writer keeps
   s.meta = std::move(parsed.at("meta"));
   if (!j["T_b_from_a"].is_array() || j["T_b_from_a"].size() != 16) throw fail("T_b_from_a", "16 numbers, row-major");
   for (int i = 0; i < 16; ++i) s.T_b_from_a(i / 4, i % 4) = number(j["T_b_from_a"][i], "T_b_from_a");

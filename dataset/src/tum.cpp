@@ -384,14 +384,12 @@ Frame LoadFrame(const FrameFile& f, const Sequence& seq, const TumImportOptions&
   size_check(dh, dwhere);
   size_check(ch, cwhere);
   const std::vector<std::uint16_t> depth = DecodeGray16Png(dbytes, *width, *height, dwhere);
-  const std::vector<std::uint8_t> colour = DecodeRgb8Png(cbytes, *width, *height, cwhere);  // alpha dropped
+  std::vector<std::uint8_t> colour = DecodeRgb8Png(cbytes, *width, *height, cwhere);  // alpha dropped
   Frame frame = Frame::Allocate(*width, *height, k);
+  frame.rgb = std::move(colour);  // the frame's own layout: row-major R, G, B
   for (int v = 0; v < *height; ++v) {
     const std::uint16_t* d = depth.data() + static_cast<std::size_t>(v) * *width;
-    const std::uint8_t* c = colour.data() + static_cast<std::size_t>(v) * *width * 3;
     for (int u = 0; u < *width; ++u) {
-      std::uint8_t* rgb = frame.Color(u, v);
-      rgb[0] = c[3 * u], rgb[1] = c[3 * u + 1], rgb[2] = c[3 * u + 2];
       float* p = frame.Point(u, v);
       if (d[u] == 0) {
         p[0] = p[1] = p[2] = kInvalidDepth;
