@@ -8,4 +8,6 @@ endif()
 if(TARGET mdreg_features3d)
   mdreg_add_test(ground_truth_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/ground_truth_test.cpp
     LIBS mdreg_features3d mdreg_metrics mdreg_core ${PCL_LIBRARIES})
+  target_include_directories(ground_truth_test SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+  target_compile_definitions(ground_truth_test PRIVATE ${PCL_DEFINITIONS})
 endif()

@@ -1,12 +1,20 @@
 // The 3dmatch protocol's ground-truth correspondences (eval/src/features3d/ground_truth.cpp,
 // eval/METRICS.md "3dmatch"): the toolbox's rule on synthetic planes with known overlap.
 #include <gtest/gtest.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/kdtree/kdtree_flann.h>
 
+#include <Eigen/Geometry>
+#include <cmath>
+#include <random>
 #include <set>
 #include <tuple>
 
 #include "features3d/ground_truth.hpp"
 #include "mdreg/metrics.hpp"
+#include "mdreg/noise.hpp"
+#include "mdreg/pcd_io.hpp"
+#include "test_data.hpp"
 
 namespace mdreg {
 namespace {
@@ -64,6 +72,100 @@ TEST(GroundTruthCorrespondences, AtMost5000DrawnWithTheSeed) {
   EXPECT_EQ(q1, q2);                       // the same seed draws the same set, in the same order
   EXPECT_NE(AsSet(q1), AsSet(q3));         // another seed another set
   EXPECT_EQ(AsSet(q1).size(), q1.size());  // without repetition
+}
+
+// The toolbox's rule as first written here, with PCL's kd-tree: each of A's grid points moved by
+// T_gt, kept when its nearest sample grid point is nearer than 6 mm; then the seeded draw.
+std::vector<Eigen::Vector3d> WithKdTree(const Frame& a, const Frame& sample, const Eigen::Matrix4d& T_gt,
+                                        std::uint64_t seed) {
+  auto grid = [](const Frame& f) {
+    auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+    for (std::size_t i = 0; i < f.Pixels(); ++i)
+      if (f.IsValid(i)) cloud->push_back(pcl::PointXYZ(f.xyz[3 * i], f.xyz[3 * i + 1], f.xyz[3 * i + 2]));
+    auto out = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+    pcl::VoxelGrid<pcl::PointXYZ> g;
+    g.setInputCloud(cloud);
+    g.setLeafSize(metrics::kInfoGridM, metrics::kInfoGridM, metrics::kInfoGridM);
+    g.filter(*out);
+    return out;
+  };
+  const auto source = grid(a), target = grid(sample);
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  tree.setInputCloud(target);
+  std::vector<int> index(1);
+  std::vector<float> sq(1);
+  std::vector<Eigen::Vector3d> kept;
+  for (const pcl::PointXYZ& p : *source) {
+    const Eigen::Vector3d q =
+        T_gt.topLeftCorner<3, 3>() * p.getVector3fMap().cast<double>() + T_gt.topRightCorner<3, 1>();
+    const pcl::PointXYZ moved(static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z()));
+    if (tree.nearestKSearch(moved, 1, index, sq) == 1 && std::sqrt(sq[0]) < metrics::kInfoCorrespondenceM)
+      kept.push_back(q);
+  }
+  if (kept.size() > metrics::kInfoMaxCorrespondences) {
+    std::mt19937_64 rng(seed);
+    for (std::size_t i = 0; i < metrics::kInfoMaxCorrespondences; ++i) {
+      std::uniform_int_distribution<std::size_t> pick(i, kept.size() - 1);
+      std::swap(kept[i], kept[pick(rng)]);
+    }
+    kept.resize(metrics::kInfoMaxCorrespondences);
+  }
+  return kept;
+}
+
+TEST(GroundTruthCorrespondences, AreThoseOfPclsKdTreeOnARealFrame) {
+  // The milk frame against its Kinect-noised copy, moved by offsets that put many grid points'
+  // nearest partners about 6 mm away (the rule's edge), and by a small rotation: the same points,
+  // in the same order, as the kd-tree's nearest neighbours give.
+  const Frame a = LoadPcd(test::MilkPcd(), Intrinsics{});
+  KinectNoiseOptions noise;
+  noise.random_seed = 3;
+  const Frame b = SynthesizeKinectB(a, noise);
+  std::set<std::size_t> sizes;
+  for (const Eigen::Vector3d& t :
+       {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.004, 0, 0), Eigen::Vector3d(0.0055, 0.001, 0),
+        Eigen::Vector3d(0.003, 0.003, 0.003), Eigen::Vector3d(0, 0.006, 0), Eigen::Vector3d(0.05, -0.02, 0.01)}) {
+    for (const double deg : {0.0, 1.5}) {
+      Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+      T.topLeftCorner<3, 3>() = Eigen::AngleAxisd(deg * M_PI / 180, Eigen::Vector3d(0.2, 1, 0.1).normalized()).matrix();
+      T.topRightCorner<3, 1>() = t;
+      for (const Frame* sample : {&a, &b}) {
+        const auto got = GroundTruthCorrespondences(a, *sample, T, 11);
+        EXPECT_EQ(got, WithKdTree(a, *sample, T, 11)) << "t = " << t.transpose() << ", " << deg << " deg";
+        sizes.insert(got.size());
+      }
+    }
+  }
+  // The offsets keep different numbers of A's points, some fewer than the draw's 5000.
+  EXPECT_GE(sizes.size(), 4u);
+  EXPECT_GT(*sizes.begin(), 0u);
+  EXPECT_LT(*sizes.begin(), metrics::kInfoMaxCorrespondences);
+}
+
+TEST(GroundTruthCorrespondences, AreThoseOfPclsKdTreeOnTwoFramesOfARoom) {
+  // Two frames of a grabbed room sequence (metres of extent, real geometry that differs between
+  // them), compared as they are and with offsets about the 6 mm edge.
+  const Frame a = LoadPcd(test::GrabberPcd(1), Intrinsics{}), b = LoadPcd(test::GrabberPcd(2), Intrinsics{});
+  for (const Eigen::Vector3d& t : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.0045, -0.002, 0.001)}) {
+    Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+    T.topRightCorner<3, 1>() = t;
+    const auto got = GroundTruthCorrespondences(a, b, T, 5);
+    EXPECT_EQ(got, WithKdTree(a, b, T, 5)) << "t = " << t.transpose();
+    EXPECT_GT(got.size(), 0u);
+  }
+}
+
+TEST(GroundTruthCorrespondences, AreThoseOfPclsKdTreeWhenTheSampleSpansKilometres) {
+  // A sample with a point 50 km away along each axis: more cells than the grid takes, so the
+  // kd-tree answers; moved points far outside the sample keep nothing.
+  const Frame a = Plane(100, 50);
+  Frame b = Plane(100, 50, 0.003);
+  for (int k = 0; k < 3; ++k) b.Point(99, 49)[k] = 50000.0f;
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  EXPECT_EQ(GroundTruthCorrespondences(a, b, T, 1), WithKdTree(a, b, T, 1));
+  EXPECT_GT(GroundTruthCorrespondences(a, b, T, 1).size(), 0u);
+  T(2, 3) = -1e6;
+  EXPECT_TRUE(GroundTruthCorrespondences(a, Plane(100, 50), T, 1).empty());
 }
 
 }  // namespace

@@ -15,5 +15,5 @@ target_include_directories(mdreg_features3d PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/.
 target_include_directories(mdreg_features3d SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(mdreg_features3d PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(mdreg_features3d PUBLIC mdreg_core PRIVATE ${PCL_LIBRARIES} TBB::tbb)
-# The radius search's distances must round as FLANN's do (sorted_tree.cpp).
-set_source_files_properties(sorted_tree.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The squared distances must round as FLANN's do (sorted_tree.cpp, ground_truth.cpp).
+set_source_files_properties(sorted_tree.cpp ground_truth.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
