@@ -21,10 +21,27 @@ constexpr std::size_t kChunkPoints = 1024;
 
 std::size_t Chunks(std::size_t n) { return (n + kChunkPoints - 1) / kChunkPoints; }
 
+// The extrema's neighbourhood: each point's 25 nearest neighbours (PCL's findScaleSpaceExtrema).
+constexpr int kNeighbours = 25;
+
+// Each point's kNeighbours nearest, taken from its sorted radius search when they are within it:
+// `nearest` holds them row by row, `found[i]` says whether row i was filled. A row is filled only
+// when no two of the kNeighbours nearest, nor the last of them and the next, are at the same
+// distance: the sorted tree's own rule for answering a k-nearest search from the radius search's
+// points (sorted_tree.hpp), whose answer this then is. Otherwise the tree is asked.
+struct Nearest {
+  std::vector<pcl::index_t> nearest;
+  std::vector<char> found;
+};
+
 // The octave's difference of Gaussians at every point, row-major (point x scale - 1), as PCL's
 // SIFTKeypoint::computeScaleSpace computes it: a Gaussian-weighted mean of the intensity over the
-// neighbours within 3 sigma, one radius search at the largest scale serving all scales.
-std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& scales) {
+// neighbours within 3 sigma, one radius search at the largest scale serving all scales. Keeps
+// each point's nearest neighbours for Extrema (the same searches would find them again).
+std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& scales,
+                              Nearest* nearest) {
+  nearest->nearest.assign(cloud.size() * kNeighbours, 0);
+  nearest->found.assign(cloud.size(), 0);
   const pcl::SIFTKeypointFieldSelector<Point3D> intensity;
   const std::size_t cols = scales.size() - 1;
   std::vector<float> dog(cloud.size() * cols);
@@ -38,6 +55,15 @@ std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tre
     const std::size_t end = std::min(cloud.size(), (chunk + 1) * kChunkPoints);
     for (std::size_t i = chunk * kChunkPoints; i < end; ++i) {
       tree.radiusSearch(static_cast<pcl::index_t>(i), max_radius, nn, d2);
+      if (nn.size() >= static_cast<std::size_t>(kNeighbours)) {
+        const std::size_t check = std::min<std::size_t>(kNeighbours + 1, nn.size());
+        bool tie = false;
+        for (std::size_t k = 1; k < check; ++k) tie |= d2[k] == d2[k - 1];
+        if (!tie) {
+          std::copy_n(nn.begin(), kNeighbours, nearest->nearest.begin() + i * kNeighbours);
+          nearest->found[i] = 1;
+        }
+      }
       v.resize(nn.size());
       for (std::size_t k = 0; k < nn.size(); ++k) v[k] = value[nn[k]];
       float response = 0.0f;
@@ -63,8 +89,7 @@ std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tre
 // has enough contrast and is the minimum (maximum) of its 25 nearest neighbours at that scale and
 // strictly below (above) their extremes at the two adjacent scales. In point, then scale order.
 void Extrema(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& dog, std::size_t cols,
-             float min_contrast, std::vector<int>* points) {
-  constexpr int kNeighbours = 25;
+             const Nearest& nearest, float min_contrast, std::vector<int>* points) {
   std::vector<std::vector<int>> found(Chunks(cloud.size()));
   tbb::parallel_for(std::size_t(0), found.size(), [&](std::size_t chunk) {
     pcl::Indices nn(kNeighbours);
@@ -72,12 +97,17 @@ void Extrema(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vec
     std::vector<float> lo(cols), hi(cols);
     const std::size_t end = std::min(cloud.size(), (chunk + 1) * kChunkPoints);
     for (std::size_t i = chunk * kChunkPoints; i < end; ++i) {
-      const std::size_t n = tree.nearestKSearch(static_cast<pcl::index_t>(i), kNeighbours, nn, d2);
+      const pcl::index_t* row = nearest.nearest.data() + i * kNeighbours;
+      std::size_t n = kNeighbours;
+      if (!nearest.found[i]) {
+        n = tree.nearestKSearch(static_cast<pcl::index_t>(i), kNeighbours, nn, d2);
+        row = nn.data();
+      }
       for (std::size_t s = 0; s < cols; ++s) {
         lo[s] = std::numeric_limits<float>::max();
         hi[s] = -std::numeric_limits<float>::max();
         for (std::size_t k = 0; k < n; ++k) {
-          const float d = dog[static_cast<std::size_t>(nn[k]) * cols + s];
+          const float d = dog[static_cast<std::size_t>(row[k]) * cols + s];
           lo[s] = std::min(lo[s], d);
           hi[s] = std::max(hi[s], d);
         }
@@ -134,9 +164,10 @@ pcl::PointCloud<pcl::PointXYZ> ParallelSiftKeypoints(const PointCloud3D::ConstPt
     std::vector<float> scales(scales_per_octave + 3);
     for (int s = 0; s <= scales_per_octave + 2; ++s)
       scales[s] = scale * powf(2.0f, (1.0f * static_cast<float>(s) - 1.0f) / static_cast<float>(scales_per_octave));
-    const std::vector<float> dog = ScaleSpace(*cloud, *tree, scales);
+    Nearest nearest;
+    const std::vector<float> dog = ScaleSpace(*cloud, *tree, scales, &nearest);
     std::vector<int> points;
-    Extrema(*cloud, *tree, dog, scales.size() - 1, min_contrast, &points);
+    Extrema(*cloud, *tree, dog, scales.size() - 1, nearest, min_contrast, &points);
     for (int i : points) out.push_back(pcl::PointXYZ((*cloud)[i].x, (*cloud)[i].y, (*cloud)[i].z));
     scale *= 2;
   }
