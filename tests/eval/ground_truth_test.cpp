@@ -6,11 +6,13 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <set>
 #include <tuple>
 
 #include "features3d/ground_truth.hpp"
+#include "features3d/near_grid.hpp"
 #include "mdreg/metrics.hpp"
 #include "mdreg/noise.hpp"
 #include "mdreg/pcd_io.hpp"
@@ -166,6 +168,82 @@ TEST(GroundTruthCorrespondences, AreThoseOfPclsKdTreeWhenTheSampleSpansKilometre
   EXPECT_GT(GroundTruthCorrespondences(a, b, T, 1).size(), 0u);
   T(2, 3) = -1e6;
   EXPECT_TRUE(GroundTruthCorrespondences(a, Plane(100, 50), T, 1).empty());
+}
+
+TEST(GroundTruthCorrespondences, AMovedPointBeyondFloatRangeIsNeverNear) {
+  // T_gt 1e20 m off: every moved point's squared distance overflows. The kd-tree left its output
+  // distance as it was (0 before the first search), so every point was kept; now none is, on the
+  // grid and on the kd-tree (a sample spanning kilometres).
+  const Frame a = Plane(100, 50);
+  Frame wide = Plane(100, 50);
+  for (int k = 0; k < 3; ++k) wide.Point(99, 49)[k] = 50000.0f;
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T(0, 3) = 1e20;
+  EXPECT_TRUE(GroundTruthCorrespondences(a, a, T, 1).empty());
+  EXPECT_TRUE(GroundTruthCorrespondences(a, wide, T, 1).empty());
+  T(0, 3) = 1e39;  // beyond float: the moved point is infinite
+  EXPECT_TRUE(GroundTruthCorrespondences(a, wide, T, 1).empty());
+}
+
+// The brute-force answer NearGrid must give: some point with NearEnough(its L2_Simple distance).
+bool BruteForceNear(const pcl::PointCloud<pcl::PointXYZ>& cloud, const pcl::PointXYZ& q) {
+  for (const pcl::PointXYZ& p : cloud)
+    if (NearEnough(SquaredDistanceL2(q, p.x, p.y, p.z))) return true;
+  return false;
+}
+
+TEST(NearGrid, AnyNearIsBruteForceAtTheRadiusAndBeyondTheGrid) {
+  // 400 seeded points in a 20 cm box (17 cells a side) and queries 6 mm from some of them, give or
+  // take a few parts in 10^7, along 26 directions (axes, face and body diagonals: every pair of
+  // cells and every corner of the 2 x 2 x 2 block), and queries up to two cells outside the box.
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> u(0.0f, 0.2f);
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  for (int i = 0; i < 400; ++i) cloud.push_back(pcl::PointXYZ(1.0f + u(rng), -0.5f + u(rng), 2.0f + u(rng)));
+  const std::unique_ptr<NearGrid> grid = NearGrid::Build(cloud);
+  ASSERT_TRUE(grid);
+  const double r = metrics::kInfoCorrespondenceM;
+  std::size_t near = 0, far = 0;
+  for (int i = 0; i < 400; i += 7)
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          if (dx == 0 && dy == 0 && dz == 0) continue;
+          const double n = std::sqrt(double(dx * dx + dy * dy + dz * dz));
+          for (int k = -4; k <= 4; ++k) {
+            const double d = r * (1 + k * 1e-7) / n;
+            const pcl::PointXYZ q(static_cast<float>(cloud[i].x + dx * d), static_cast<float>(cloud[i].y + dy * d),
+                                  static_cast<float>(cloud[i].z + dz * d));
+            const bool want = BruteForceNear(cloud, q);
+            ASSERT_EQ(grid->AnyNear(q), want) << "point " << i << " direction " << dx << dy << dz << " k " << k;
+            ++(want ? near : far);
+          }
+        }
+  EXPECT_GT(near, 1000u);
+  EXPECT_GT(far, 1000u);  // just outside, with no other point near
+  std::uniform_real_distribution<float> around(-0.025f, 0.225f);
+  for (int i = 0; i < 20000; ++i) {
+    const pcl::PointXYZ q(1.0f + around(rng), -0.5f + around(rng), 2.0f + around(rng));
+    ASSERT_EQ(grid->AnyNear(q), BruteForceNear(cloud, q)) << q;
+  }
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_FALSE(grid->AnyNear(pcl::PointXYZ(inf, -0.5f, 2.0f)));
+  EXPECT_FALSE(grid->AnyNear(pcl::PointXYZ(1.0f, nan, 2.0f)));
+  EXPECT_FALSE(grid->AnyNear(pcl::PointXYZ(1e30f, -1e30f, 1e30f)));
+}
+
+TEST(NearGrid, IsNotBuiltForNonFinitePointsOrKilometres) {
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  EXPECT_FALSE(NearGrid::Build(cloud));  // empty
+  cloud.push_back(pcl::PointXYZ(0, 0, 1));
+  EXPECT_TRUE(NearGrid::Build(cloud));  // one point, one cell
+  cloud.push_back(pcl::PointXYZ(20000.0f, 0, 1));
+  EXPECT_TRUE(NearGrid::Build(cloud));  // 20 km: 1.66 million cells along x
+  cloud.push_back(pcl::PointXYZ(30000.0f, 0, 1));
+  EXPECT_FALSE(NearGrid::Build(cloud));  // 30 km: beyond 2^21 cells
+  cloud.resize(1);
+  cloud.push_back(pcl::PointXYZ(0, std::numeric_limits<float>::quiet_NaN(), 1));
+  EXPECT_FALSE(NearGrid::Build(cloud));
 }
 
 }  // namespace

@@ -8,6 +8,7 @@ add_library(mdreg_features3d STATIC
   match3d.cpp
   ransac3d.cpp
   ground_truth.cpp
+  near_grid.cpp
   shot_frames.cpp
 )
 # Headers are included as "features3d/features3d.hpp" and "estimate.hpp".
@@ -15,5 +16,5 @@ target_include_directories(mdreg_features3d PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/.
 target_include_directories(mdreg_features3d SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(mdreg_features3d PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(mdreg_features3d PUBLIC mdreg_core PRIVATE ${PCL_LIBRARIES} TBB::tbb)
-# The squared distances must round as FLANN's do (sorted_tree.cpp, ground_truth.cpp).
-set_source_files_properties(sorted_tree.cpp ground_truth.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The squared distances must round as FLANN's do (sorted_tree.cpp, near_grid.cpp).
+set_source_files_properties(sorted_tree.cpp near_grid.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
