@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 
 #include "mdreg/error.hpp"
@@ -80,6 +81,15 @@ PcdHeader CheckPcdHeader(const std::string& path) {
     std::istringstream words(line);
     std::string key, w;
     words >> key;
+    if (!key.empty() && key[0] == '#') continue;  // a comment after blanks
+    // PCL's reader ends its header at the first line that is none of these (a comment aside) and
+    // then reads a cloud of no fields (it crashed on one): such a line is refused here.
+    static const std::set<std::string> kPclKeys = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
+                                                   "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+    if (!kPclKeys.count(key))
+      throw Error(path + ": not a readable PCD file (header line " + std::to_string(h.header_lines) + " '" +
+                  Printable(line.substr(0, 40)) + "' is not a comment or one of VERSION, FIELDS, SIZE, TYPE, " +
+                  "COUNT, WIDTH, HEIGHT, VIEWPOINT, POINTS, DATA)");
     std::vector<std::string> values;
     while (words >> w && values.size() < 1024) values.push_back(w);
     keys[key] = values;

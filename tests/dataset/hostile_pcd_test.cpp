@@ -125,6 +125,39 @@ TEST(HostilePcd, ClaimedSizesAreCheckedBeforeAnythingIsAllocated) {
   fs::remove_all(dir);
 }
 
+TEST(HostilePcd, AHeaderLineThatEndsPclsHeaderIsRefused) {
+  // PCL's reader stops its header at a line that is neither a comment nor one of its keys, then
+  // reads a cloud of no fields: the fuzz test's input (a comment cut in two by a newline) crashed
+  // mdreg-dataset ingest with a segmentation fault. Refused, naming the line; in a child, so that
+  // a crash fails this test instead of ending it.
+  const std::string dir = test::TempDir("pcdheaderline");
+  const Frame f = LoadPcd(test::GrabberPcd(1));
+  for (auto format : {PcdFormat::kBinaryCompressed, PcdFormat::kBinary, PcdFormat::kAscii}) {
+    SavePcd(f, dir + "/good.pcd", format);
+    std::string text;
+    {
+      std::ifstream in(dir + "/good.pcd", std::ios::binary);
+      text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
+    const std::size_t version = text.find("VERSION");
+    ASSERT_NE(version, std::string::npos);
+    for (const std::string& line :
+         {std::string("d Data file format\n"), std::string("  \t\n"), std::string("COLUMNS x y z rgb\n")}) {
+      const std::string path = dir + "/cut.pcd";
+      AtomicWriteText(path, text.substr(0, version) + line + text.substr(version));
+      const ChildResult r = InChild([&] { LoadPcd(path); });
+      EXPECT_EQ(r.status, 1) << "format " << static_cast<int>(format) << " " << line << ": " << r.message;
+      EXPECT_NE(r.message.find(path + ": not a readable PCD file (header line 2"), std::string::npos) << r.message;
+    }
+    // A comment after blanks is still a comment.
+    AtomicWriteText(dir + "/comment.pcd", text.substr(0, version) + "  # a note\n" + text.substr(version));
+    const Frame g = LoadPcd(dir + "/comment.pcd");
+    ASSERT_EQ(g.xyz.size(), f.xyz.size());
+    EXPECT_EQ(std::memcmp(g.xyz.data(), f.xyz.data(), f.xyz.size() * sizeof(float)), 0);
+  }
+  fs::remove_all(dir);
+}
+
 TEST(HostilePcd, AsciiTokensAreParsedCompletely) {
   const std::string dir = test::TempDir("pcdascii");
   const std::string head = Header("ascii", 2, 2);
