@@ -13,7 +13,6 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <set>
 #include <sstream>
 
 #include "mdreg/error.hpp"
@@ -60,6 +59,46 @@ struct PcdHeader {
   std::string data;
 };
 
+// A line's first word as a C++ stream reads it (after blanks, tabs, CR, VT and FF).
+std::string FirstWord(const std::string& line) {
+  std::istringstream words(line);
+  std::string w;
+  words >> w;
+  return w;
+}
+
+// PCL's readHeader goes on after DATA: it skips empty lines and comments and applies any line whose
+// first word begins as one of its keys (it matches them by prefix), until another line; its data
+// start where the DATA line ends. The first lines of the data are read here as PCL reads them, and
+// refused when PCL would take one as a key (a second DATA, a COUNT after POINTS).
+void CheckNothingPclReadsAfterData(const std::string& path, std::istream& in, std::size_t data_line) {
+  static const char* const kPrefixes[] = {"VERSION", "FIELDS", "COLUMNS",   "SIZE",   "TYPE", "COUNT",
+                                          "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+  auto space = [](int c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; };
+  for (std::size_t line = data_line + 1;; ++line) {
+    int c = in.get();
+    if (c == EOF) return;
+    if (c == '\n') continue;  // an empty line
+    while (c != EOF && space(c)) c = in.get();
+    if (c == EOF || c == '\n') return;  // blanks only: PCL's header ends
+    std::string word;
+    while (c != EOF && c != '\n' && !space(c) && word.size() < 16) {
+      word.push_back(static_cast<char>(c));
+      c = in.get();
+    }
+    if (word[0] == '#') {  // a comment: skipped by PCL, to its end
+      while (c != EOF && c != '\n') c = in.get();
+      if (c == EOF) return;
+      continue;
+    }
+    for (const char* k : kPrefixes)
+      if (word.rfind(k, 0) == 0)
+        throw Error(path + ": not a readable PCD file (line " + std::to_string(line) + ", after DATA, begins '" +
+                    Printable(word) + "', which PCL's reader would take as a header key)");
+    return;
+  }
+}
+
 // PCL's reader trusts its input (it allocates whatever the header claims, and its ascii parser
 // turns garbage into NaN), so the header is parsed and every claimed size is checked here, against
 // the file's real size and the maximum frame size, before anything is allocated or read.
@@ -70,33 +109,54 @@ PcdHeader CheckPcdHeader(const std::string& path) {
   std::map<std::string, std::vector<std::string>> keys;
   std::string line;
   PcdHeader h;
+  // PCL's order of the keys, in which its writer puts them; each at most once.
+  static const char* const kKeys[] = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
+                                      "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+  const std::string expected =
+      "a comment (#...) or one of VERSION, FIELDS, SIZE, TYPE, COUNT, WIDTH, HEIGHT, VIEWPOINT, POINTS, DATA, each "
+      "at most once and in this order";
+  auto refuse = [&](const std::string& what) {
+    throw Error(path + ": not a readable PCD file (header line " + std::to_string(h.header_lines) + " " + what +
+                "; expected " + expected + ")");
+  };
+  int last = -1;
   while (h.header_bytes < 65536 && ReadLine(in, &line, kMaxPcdLineBytes, path)) {
     h.header_bytes += line.size() + 1;
     ++h.header_lines;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty() || line[0] == '#') continue;
+    if (line.empty()) continue;  // PCL skips only an empty line: "\r" alone ends its header
+    if (line.back() == '\r') line.pop_back();
+    if (FirstWord(line).rfind('#', 0) == 0) continue;  // a comment, as PCL sees one
+    // Only blanks and tabs separate words: PCL's split of a line knows no other (a vertical tab
+    // would give it other fields than here).
     for (unsigned char c : line)
-      if (c < 9 || (c > 13 && c < 32) || c > 126)
-        throw Error(path + ": not a readable PCD file (binary bytes in the header)");
+      if (c != '\t' && (c < 32 || c > 126))
+        refuse("holds byte " + std::to_string(static_cast<int>(c)) + " (binary or a control character)");
     std::istringstream words(line);
     std::string key, w;
     words >> key;
-    if (!key.empty() && key[0] == '#') continue;  // a comment after blanks
-    // PCL's reader ends its header at the first line that is none of these (a comment aside) and
-    // then reads a cloud of no fields (it crashed on one): such a line is refused here.
-    static const std::set<std::string> kPclKeys = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
-                                                   "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
-    if (!kPclKeys.count(key))
-      throw Error(path + ": not a readable PCD file (header line " + std::to_string(h.header_lines) + " '" +
-                  Printable(line.substr(0, 40)) + "' is not a comment or one of VERSION, FIELDS, SIZE, TYPE, " +
-                  "COUNT, WIDTH, HEIGHT, VIEWPOINT, POINTS, DATA)");
+    // PCL's reader ends its header at a line that is none of its keys and then reads a cloud of no
+    // fields (it crashed on one); it applies the keys in turn, so that a repeated or early one
+    // (COUNT after POINTS) would make its sizes differ from those checked here.
+    const auto rank = std::find(std::begin(kKeys), std::end(kKeys), key) - std::begin(kKeys);
+    if (rank == std::end(kKeys) - std::begin(kKeys))
+      refuse(key.empty() ? std::string("is blank") : "'" + Printable(line.substr(0, 40)) + "'");
+    if (rank <= last) refuse("'" + key + "' is repeated or out of order");
+    last = static_cast<int>(rank);
     std::vector<std::string> values;
-    while (words >> w && values.size() < 1024) values.push_back(w);
+    while (words >> w) {
+      if (values.size() == 1024) refuse("'" + key + "' has more than 1024 values");
+      values.push_back(w);
+    }
     keys[key] = values;
     if (key == "DATA") {
       h.data = values.empty() ? "" : values[0];
       break;
     }
+  }
+  if (!h.data.empty()) {
+    CheckNothingPclReadsAfterData(path, in, h.header_lines);
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(h.header_bytes));  // back to the data
   }
   const std::string& data = h.data;
   if (data.empty()) throw Error(path + ": not a readable PCD file (no DATA line in the header)");
@@ -113,6 +173,9 @@ PcdHeader CheckPcdHeader(const std::string& path) {
   for (std::size_t i = 0; i < fields; ++i) {
     const std::size_t size = HeaderNumber(path, "SIZE", keys["SIZE"][i], 8);
     const std::size_t count = keys.count("COUNT") ? HeaderNumber(path, "COUNT", keys["COUNT"][i], 1024) : 1;
+    if (count == 0)  // PCL drops such a field, and its values would be read as the next field's
+      throw Error(path + ": not a readable PCD file (field " + Printable(h.fields[i]) +
+                  " has COUNT 0; expected 1..1024)");
     const std::string& t = h.types[i];
     if ((t != "F" && t != "U" && t != "I") ||
         (t == "F" ? size != 4 && size != 8 : size != 1 && size != 2 && size != 4 && size != 8))

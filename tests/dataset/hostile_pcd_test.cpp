@@ -6,11 +6,15 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <stdexcept>
+#include <utility>
+#include <vector>
 
 #include "mdreg/error.hpp"
 #include "mdreg/files.hpp"
@@ -125,13 +129,20 @@ TEST(HostilePcd, ClaimedSizesAreCheckedBeforeAnythingIsAllocated) {
   fs::remove_all(dir);
 }
 
-TEST(HostilePcd, AHeaderLineThatEndsPclsHeaderIsRefused) {
-  // PCL's reader stops its header at a line that is neither a comment nor one of its keys, then
-  // reads a cloud of no fields: the fuzz test's input (a comment cut in two by a newline) crashed
-  // mdreg-dataset ingest with a segmentation fault. Refused, naming the line; in a child, so that
-  // a crash fails this test instead of ending it.
+TEST(HostilePcd, HeaderLinesPclWouldReadOtherwiseAreRefused) {
+  // PCL's readHeader ends its header at a line that is neither a comment nor one of its keys (then
+  // read a cloud of no fields: the fuzz test's input, a comment cut in two by a newline, crashed
+  // mdreg-dataset ingest), goes on after DATA, applies its keys in turn and splits words only at
+  // blanks, tabs and CR. Each such header is refused with the line it names; the readers run in a
+  // child, so that a crash fails this test instead of ending it.
   const std::string dir = test::TempDir("pcdheaderline");
   const Frame f = LoadPcd(test::GrabberPcd(1));
+  auto expect_refused = [&](const std::string& path, const std::string& fragment) {
+    const ChildResult r = InChild([&] { LoadPcd(path); });
+    EXPECT_EQ(r.status, 1) << path << " (" << fragment << "): " << r.message;
+    EXPECT_NE(r.message.find(path + ": not a readable PCD file ("), std::string::npos) << r.message;
+    EXPECT_NE(r.message.find(fragment), std::string::npos) << r.message;
+  };
   for (auto format : {PcdFormat::kBinaryCompressed, PcdFormat::kBinary, PcdFormat::kAscii}) {
     SavePcd(f, dir + "/good.pcd", format);
     std::string text;
@@ -141,20 +152,49 @@ TEST(HostilePcd, AHeaderLineThatEndsPclsHeaderIsRefused) {
     }
     const std::size_t version = text.find("VERSION");
     ASSERT_NE(version, std::string::npos);
-    for (const std::string& line :
-         {std::string("d Data file format\n"), std::string("  \t\n"), std::string("COLUMNS x y z rgb\n")}) {
-      const std::string path = dir + "/cut.pcd";
+    const long line_no = std::count(text.begin(), text.begin() + version, '\n') + 1;
+    const std::string path = dir + "/cut.pcd";
+    for (const auto& [line, fragment] :
+         std::vector<std::pair<std::string, std::string>>{{"d Data file format\n", "'d Data file format'"},
+                                                          {"  \t\n", "is blank"},
+                                                          {"\r\n", "is blank"},
+                                                          {"COLUMNS x y z rgb\n", "'COLUMNS x y z rgb'"}}) {
       AtomicWriteText(path, text.substr(0, version) + line + text.substr(version));
-      const ChildResult r = InChild([&] { LoadPcd(path); });
-      EXPECT_EQ(r.status, 1) << "format " << static_cast<int>(format) << " " << line << ": " << r.message;
-      EXPECT_NE(r.message.find(path + ": not a readable PCD file (header line 2"), std::string::npos) << r.message;
+      expect_refused(path, "header line " + std::to_string(line_no) + " " + fragment);
     }
+    AtomicWriteText(path, text.substr(0, version) + "VERSION 0.7\n" + text.substr(version));
+    expect_refused(path, "header line " + std::to_string(line_no + 1) + " 'VERSION' is repeated");
     // A comment after blanks is still a comment.
     AtomicWriteText(dir + "/comment.pcd", text.substr(0, version) + "  # a note\n" + text.substr(version));
-    const Frame g = LoadPcd(dir + "/comment.pcd");
-    ASSERT_EQ(g.xyz.size(), f.xyz.size());
-    EXPECT_EQ(std::memcmp(g.xyz.data(), f.xyz.data(), f.xyz.size() * sizeof(float)), 0);
+    const ChildResult r = InChild([&] {
+      const Frame g = LoadPcd(dir + "/comment.pcd");
+      if (g.xyz.size() != f.xyz.size() || std::memcmp(g.xyz.data(), f.xyz.data(), f.xyz.size() * sizeof(float)))
+        throw std::runtime_error("the frame differs");
+    });
+    EXPECT_EQ(r.status, 0) << r.message;
   }
+  // Within the header: a vertical tab (PCL's split keeps "x\vy" one field), COUNT after POINTS
+  // (PCL keeps POINTS' sizes), COUNT 0 (PCL drops the field), more than 1024 values.
+  const std::string body(4 * 16, '\0');
+  std::string header = Header("binary", 2, 2);
+  AtomicWriteText(dir + "/vt.pcd", std::string(header).replace(header.find("x y z"), 5, "x\vy z") + body);
+  expect_refused(dir + "/vt.pcd", "header line 3 holds byte 11");
+  std::string late = header;
+  late.erase(late.find("COUNT 1 1 1 1\n"), 14);
+  late.insert(late.find("DATA"), "COUNT 1 1 1 1\n");
+  AtomicWriteText(dir + "/late.pcd", late + body);
+  expect_refused(dir + "/late.pcd", "header line 10 'COUNT' is repeated or out of order");
+  AtomicWriteText(dir + "/count0.pcd",
+                  std::string(header).replace(header.find("COUNT 1 1 1 1"), 13, "COUNT 1 1 1 0") + body);
+  expect_refused(dir + "/count0.pcd", "field rgb has COUNT 0");
+  std::string many = "x";
+  for (int i = 0; i < 1100; ++i) many += " x";
+  AtomicWriteText(dir + "/many.pcd", std::string(header).replace(header.find("x y z rgb"), 9, many) + body);
+  expect_refused(dir + "/many.pcd", "'FIELDS' has more than 1024 values");
+  // After DATA: PCL would apply a key at the start of the data (here COUNT 1 1 100000000 1, after
+  // blank and comment lines, which it skips).
+  AtomicWriteText(dir + "/after.pcd", header + "\n# x\nCOUNT 1 1 100000000 1\n" + body);
+  expect_refused(dir + "/after.pcd", "line 14, after DATA, begins 'COUNT'");
   fs::remove_all(dir);
 }
 
