@@ -185,6 +185,35 @@ PcdHeader CheckPcdHeader(const std::string& path) {
     h.counts.push_back(count);
     h.point_step += size * count;
   }
+  // The fields a frame is read from, of the one kind PCL's conversion maps to its points (it leaves
+  // 0 in a point for a field of another type or count, without an error), each named once.
+  for (std::size_t i = 0; i < fields; ++i) {
+    const std::string& name = h.fields[i];
+    const bool coordinate = name == "x" || name == "y" || name == "z";
+    if (!coordinate && name != "rgb" && name != "rgba") {
+      // PCL's compressed reader skips padding when it unpacks, yet places the fields at offsets
+      // that count it: the points would come out shuffled.
+      if (name == "_" && data == "binary_compressed")
+        throw Error(path + ": not a readable PCD file (a padding field '_' in binary_compressed data)");
+      continue;
+    }
+    const std::string kind = h.types[i] + " " + std::to_string(h.sizes[i]);
+    const bool ok = h.counts[i] == 1 && (coordinate      ? kind == "F 4"
+                                         : name == "rgb" ? kind == "F 4" || kind == "U 4"
+                                                         : kind == "U 4");
+    if (!ok)
+      throw Error(path + ": not a readable PCD file (field " + name + " is TYPE " + Printable(h.types[i]) + " SIZE " +
+                  std::to_string(h.sizes[i]) + " COUNT " + std::to_string(h.counts[i]) + "; expected " +
+                  (coordinate      ? "F 4"
+                   : name == "rgb" ? "F 4 or U 4"
+                                   : "U 4") +
+                  " COUNT 1)");
+    if (std::count(h.fields.begin(), h.fields.end(), name) > 1)
+      throw Error(path + ": not a readable PCD file (field " + name + " is named twice)");
+  }
+  if (keys.count("VIEWPOINT") && keys["VIEWPOINT"].size() != 7)
+    throw Error(path + ": not a readable PCD file (VIEWPOINT has " + std::to_string(keys["VIEWPOINT"].size()) +
+                " values; expected 7: tx ty tz qw qx qy qz)");
   // Up to 2^31 each, so that products cannot wrap; then the frame limit.
   h.width = HeaderNumber(path, "WIDTH", keys["WIDTH"][0], 1ull << 31);
   h.height = HeaderNumber(path, "HEIGHT", keys["HEIGHT"][0], 1ull << 31);
@@ -194,6 +223,9 @@ PcdHeader CheckPcdHeader(const std::string& path) {
                 " frame; at most " + std::to_string(kMaxFrameWidth) + " x " + std::to_string(kMaxFrameHeight) +
                 " is read (kMaxFrameWidth/Height, dataset/include/mdreg/frame.hpp)");
   if (h.width * h.height != h.points) throw Error(path + ": not a readable PCD file (WIDTH x HEIGHT != POINTS)");
+  if (h.points * h.point_step > kMaxPcdDataBytes)
+    throw Error(path + ": PCD claims " + std::to_string(h.points * h.point_step) + " bytes of points; at most " +
+                std::to_string(kMaxPcdDataBytes) + " are read (kMaxPcdDataBytes, dataset/include/mdreg/pcd_io.hpp)");
   const std::size_t remaining = file_size > h.header_bytes ? file_size - h.header_bytes : 0;
   if (data == "binary" && remaining < h.points * h.point_step)
     throw Error(path + ": PCD data is truncated (" + std::to_string(remaining) + " of " +
@@ -373,7 +405,8 @@ Frame LoadPcd(const std::string& path, const Intrinsics& intrinsics) {
   if (blob.height <= 1)
     throw Error(path + ": point cloud is not organized (height " + std::to_string(blob.height) +
                 "); an organized W x H cloud is required");
-  if (static_cast<std::size_t>(blob.width) * blob.height * blob.point_step != blob.data.size())
+  if (static_cast<std::size_t>(blob.width) * blob.point_step != blob.row_step ||
+      static_cast<std::size_t>(blob.width) * blob.height * blob.point_step != blob.data.size())
     throw Error(path + ": PCD data is truncated (" + std::to_string(blob.data.size()) + " bytes for " +
                 std::to_string(blob.width) + "x" + std::to_string(blob.height) + " points)");
   const bool has_color = HasField(blob, "rgb") || HasField(blob, "rgba");

@@ -198,6 +198,47 @@ TEST(HostilePcd, HeaderLinesPclWouldReadOtherwiseAreRefused) {
   fs::remove_all(dir);
 }
 
+TEST(HostilePcd, FieldsPclWouldNotReadAsTheyClaimAreRefused) {
+  // PCL's conversion leaves 0 in a point for an x y z or colour field of another type or count,
+  // without an error (these loaded as frames of x = 0 or black); its compressed reader misplaces
+  // the fields after a padding field; a short VIEWPOINT fails its header; a claimed size beyond
+  // kMaxPcdDataBytes is refused before anything is read.
+  const std::string dir = test::TempDir("pcdfields");
+  auto expect_refused = [&](const std::string& name, const std::string& text, const std::string& fragment) {
+    const std::string path = dir + "/" + name + ".pcd";
+    AtomicWriteText(path, text);
+    const ChildResult r = InChild([&] { LoadPcd(path); });
+    EXPECT_EQ(r.status, 1) << name << ": " << r.message;
+    EXPECT_NE(r.message.find(path + ": "), std::string::npos) << r.message;
+    EXPECT_NE(r.message.find(fragment), std::string::npos) << name << ": " << r.message;
+  };
+  for (const std::string data : {"binary", "ascii"}) {
+    const std::string body =
+        data == "binary" ? std::string(4 * 24, '\0') : std::string("0 0 1 0\n0 0 1 0\n0 0 1 0\n0 0 1 0\n");
+    expect_refused("x8-" + data, Header(data, 2, 2, "x y z rgb", "8 4 4 4", "F F F U") + body,
+                   "field x is TYPE F SIZE 8 COUNT 1; expected F 4 COUNT 1");
+    expect_refused("zint-" + data, Header(data, 2, 2, "x y z rgb", "4 4 4 4", "F F I U") + body,
+                   "field z is TYPE I SIZE 4 COUNT 1; expected F 4 COUNT 1");
+    expect_refused("rgb1-" + data, Header(data, 2, 2, "x y z rgb", "4 4 4 1", "F F F U") + body,
+                   "field rgb is TYPE U SIZE 1 COUNT 1; expected F 4 or U 4 COUNT 1");
+    expect_refused("rgbaf-" + data, Header(data, 2, 2, "x y z rgba", "4 4 4 4", "F F F F") + body,
+                   "field rgba is TYPE F SIZE 4 COUNT 1; expected U 4 COUNT 1");
+    expect_refused("twice-" + data, Header(data, 2, 2, "x y z x") + body, "field x is named twice");
+    std::string viewpoint = Header(data, 2, 2);
+    viewpoint.replace(viewpoint.find("VIEWPOINT 0 0 0 1 0 0 0"), 23, "VIEWPOINT 0 0 0");
+    expect_refused("viewpoint-" + data, viewpoint + body, "VIEWPOINT has 3 values; expected 7");
+  }
+  expect_refused("padding", Header("binary_compressed", 2, 2, "x y z _") + std::string(64, '\0'),
+                 "a padding field '_' in binary_compressed data");
+  expect_refused("huge",
+                 "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z rgb label\nSIZE 4 4 4 4 8\nTYPE F F F U U\n"
+                 "COUNT 1 1 1 1 1024\nWIDTH 4096\nHEIGHT 4096\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 16777216\n"
+                 "DATA binary\n" +
+                     std::string(64, '\0'),
+                 "bytes of points; at most 1073741824 are read (kMaxPcdDataBytes");
+  fs::remove_all(dir);
+}
+
 TEST(HostilePcd, AsciiTokensAreParsedCompletely) {
   const std::string dir = test::TempDir("pcdascii");
   const std::string head = Header("ascii", 2, 2);
