@@ -6,6 +6,8 @@
 # scene; its own work measured on a one-pair catalogue), and a Dask `batch` over --batch samples with
 # 2 workers reading the catalogue concurrently. Prints a table with the targets.
 # Usage: tools/bench/dataset/scale.sh [--pairs N] [--batch N] [--out DIR] [--source DIR] [--keep] [--reuse]
+# --source: the TUM-layout folder the sequence is made from (default /work/devsets/tum-fr1rpy; make one
+# with tools/bench/real-motion/build-tum-fr1rpy.sh).
 # --reuse: keep the catalogue and import figures of an earlier --keep run (the import is then not
 # timed again).
 # Runs under nice -n 10 (the machine is shared). The work directory (default /work/runs/scale, not
@@ -59,6 +61,11 @@ measure() {  # label, command...: wall seconds and peak RSS (MB) into WALL[label
 echo "scale benchmark: $PAIRS pairs (gap 1), $(nproc) cores, $(date -u +%Y-%m-%dT%H:%MZ), load: $(uptime | sed 's/.*load average: //')"
 if [ ! -f "$SEQ/groundtruth.txt" ]; then
   rm -rf "$SEQ"
+  if [ ! -f "$SOURCE/rgb.txt" ] || [ ! -f "$SOURCE/groundtruth.txt" ]; then
+    echo "$0: --source $SOURCE is not a TUM-layout folder (rgb.txt, depth.txt, groundtruth.txt); make one with" >&2
+    echo "  tools/bench/real-motion/build-tum-fr1rpy.sh GIT_DIR OUT_DIR (tools/bench/real-motion/README.md)" >&2
+    exit 2
+  fi
   echo "making the sequence ($((PAIRS + 1)) frames from $SOURCE) in $SEQ" >&2
   nice -n 10 "$PY" "$ROOT/tools/bench/dataset/make_sequence.py" --source "$SOURCE" --out "$SEQ" --frames $((PAIRS + 1))
 fi
