@@ -59,6 +59,10 @@ struct PcdHeader {
   std::string data;
 };
 
+// PCL's header keys, in the order its writer puts them (COLUMNS, an old name of FIELDS, aside).
+constexpr const char* kPclKeys[] = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
+                                    "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+
 // A line's first word as a C++ stream reads it (after blanks, tabs, CR, VT and FF).
 std::string FirstWord(const std::string& line) {
   std::istringstream words(line);
@@ -72,8 +76,6 @@ std::string FirstWord(const std::string& line) {
 // start where the DATA line ends. The first lines of the data are read here as PCL reads them, and
 // refused when PCL would take one as a key (a second DATA, a COUNT after POINTS).
 void CheckNothingPclReadsAfterData(const std::string& path, std::istream& in, std::size_t data_line) {
-  static const char* const kPrefixes[] = {"VERSION", "FIELDS", "COLUMNS",   "SIZE",   "TYPE", "COUNT",
-                                          "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
   auto space = [](int c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; };
   for (std::size_t line = data_line + 1;; ++line) {
     int c = in.get();
@@ -91,10 +93,11 @@ void CheckNothingPclReadsAfterData(const std::string& path, std::istream& in, st
       if (c == EOF) return;
       continue;
     }
-    for (const char* k : kPrefixes)
-      if (word.rfind(k, 0) == 0)
-        throw Error(path + ": not a readable PCD file (line " + std::to_string(line) + ", after DATA, begins '" +
-                    Printable(word) + "', which PCL's reader would take as a header key)");
+    bool key = word.rfind("COLUMNS", 0) == 0;
+    for (const char* k : kPclKeys) key |= word.rfind(k, 0) == 0;
+    if (key)
+      throw Error(path + ": not a readable PCD file (line " + std::to_string(line) + ", after DATA, begins '" +
+                  Printable(word) + "', which PCL's reader would take as a header key)");
     return;
   }
 }
@@ -109,12 +112,9 @@ PcdHeader CheckPcdHeader(const std::string& path) {
   std::map<std::string, std::vector<std::string>> keys;
   std::string line;
   PcdHeader h;
-  // PCL's order of the keys, in which its writer puts them; each at most once.
-  static const char* const kKeys[] = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
-                                      "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
-  const std::string expected =
-      "a comment (#...) or one of VERSION, FIELDS, SIZE, TYPE, COUNT, WIDTH, HEIGHT, VIEWPOINT, POINTS, DATA, each "
-      "at most once and in this order";
+  std::string expected = "a comment (#...) or one of";
+  for (const char* k : kPclKeys) expected += std::string(k == kPclKeys[0] ? " " : ", ") + k;
+  expected += ", each at most once and in this order";
   auto refuse = [&](const std::string& what) {
     throw Error(path + ": not a readable PCD file (header line " + std::to_string(h.header_lines) + " " + what +
                 "; expected " + expected + ")");
@@ -137,8 +137,8 @@ PcdHeader CheckPcdHeader(const std::string& path) {
     // PCL's reader ends its header at a line that is none of its keys and then reads a cloud of no
     // fields (it crashed on one); it applies the keys in turn, so that a repeated or early one
     // (COUNT after POINTS) would make its sizes differ from those checked here.
-    const auto rank = std::find(std::begin(kKeys), std::end(kKeys), key) - std::begin(kKeys);
-    if (rank == std::end(kKeys) - std::begin(kKeys))
+    const auto rank = std::find(std::begin(kPclKeys), std::end(kPclKeys), key) - std::begin(kPclKeys);
+    if (rank == std::end(kPclKeys) - std::begin(kPclKeys))
       refuse(key.empty() ? std::string("is blank") : "'" + Printable(line.substr(0, 40)) + "'");
     if (rank <= last) refuse("'" + key + "' is repeated or out of order");
     last = static_cast<int>(rank);

@@ -35,7 +35,7 @@ std::unique_ptr<NearGrid> NearGrid::Build(const pcl::PointCloud<pcl::PointXYZ>& 
   }
   for (int a = 0; a < 3; ++a) {
     g->lo_[a] = lo[a];
-    const double cells = std::floor((hi[a] - lo[a]) / kCell) + 1;
+    const double cells = std::floor(CellCoordinate(hi[a], lo[a])) + 1;
     if (!(cells <= static_cast<double>(kAxisCells))) return nullptr;
     g->cells_[a] = static_cast<std::int64_t>(cells);
   }
@@ -46,8 +46,8 @@ std::unique_ptr<NearGrid> NearGrid::Build(const pcl::PointCloud<pcl::PointXYZ>& 
     const double v[3] = {p.x, p.y, p.z};
     std::int64_t c[3];
     for (int a = 0; a < 3; ++a)
-      c[a] =
-          std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((v[a] - lo[a]) / kCell)), 0, g->cells_[a] - 1);
+      c[a] = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor(CellCoordinate(v[a], lo[a]))), 0,
+                                      g->cells_[a] - 1);
     order[i] = {(RowKey(c[1], c[2]) << kBits) | static_cast<std::uint64_t>(c[0]), static_cast<std::uint32_t>(i)};
   }
   std::sort(order.begin(), order.end());
@@ -85,7 +85,7 @@ bool NearGrid::AnyNear(const pcl::PointXYZ& q) const {
   const double v[3] = {q.x, q.y, q.z};
   std::int64_t first[3], second[3];  // per axis the query's cell, then the neighbour on its side
   for (int a = 0; a < 3; ++a) {
-    const double u = (v[a] - lo_[a]) / kCell;
+    const double u = CellCoordinate(v[a], lo_[a]);
     // Beyond a cell outside the grid, no point is within the radius (half a cell).
     if (!(u >= -1.0 && u <= static_cast<double>(cells_[a]) + 1.0)) return false;
     const double f = std::floor(u);

@@ -49,6 +49,9 @@ class NearGrid {
     std::uint64_t row;
     std::uint32_t begin, end;  // the row's points, by cell x
   };
+  // The cell coordinate of v along an axis whose grid starts at lo: one formula for the points and
+  // the queries, so that a point's own query finds its cell.
+  static double CellCoordinate(double v, double lo) { return (v - lo) / kCell; }
   static std::uint64_t RowKey(std::int64_t y, std::int64_t z) {
     return (static_cast<std::uint64_t>(y) << kBits) | static_cast<std::uint64_t>(z);
   }
