@@ -202,6 +202,34 @@ TEST(Features3D, SortedTreeGivesPclsSortedNeighbours) {
   EXPECT_EQ(nn, want_nn);
 }
 
+// SIFT 3D's last scale is computed only where the last inner scale's extrema need it: the
+// keypoints are still PCL's at other numbers of scales an octave (with 1, the last inner scale is
+// the first), and at a contrast of 0, where every point that is an extremum at the last inner scale
+// needs it.
+TEST(Features3D, SiftKeypointsArePclsAtAnyNumberOfScales) {
+  const Scene& milk = Milk();
+  const PointCloud3D::Ptr& cloud = milk.model->cloud;
+  const float min_scale = static_cast<float>(milk.derived.sift_min_scale_m);
+  for (const auto& [scales, contrast] : {std::make_pair(1, 1.5f), std::make_pair(2, 1.5f), std::make_pair(3, 0.0f),
+                                         std::make_pair(8, 0.0f), std::make_pair(8, 3.0f)}) {
+    pcl::SIFTKeypoint<Point3D, pcl::PointWithScale> sift;
+    sift.setInputCloud(cloud);
+    sift.setSearchMethod(PclSortedTree(cloud));
+    sift.setScales(min_scale, 4, scales);
+    sift.setMinimumContrast(contrast);
+    pcl::PointCloud<pcl::PointWithScale> want;
+    sift.compute(want);
+    ASSERT_GT(want.size(), 10u) << scales << " scales, contrast " << contrast;
+    const auto got = ParallelSiftKeypoints(cloud, min_scale, 4, scales, contrast);
+    ASSERT_EQ(got.size(), want.size()) << scales << " scales, contrast " << contrast;
+    for (std::size_t i = 0; i < got.size(); ++i) {
+      ASSERT_EQ(got[i].x, want[i].x) << scales << " scales, keypoint " << i;
+      ASSERT_EQ(got[i].y, want[i].y) << scales << " scales, keypoint " << i;
+      ASSERT_EQ(got[i].z, want[i].z) << scales << " scales, keypoint " << i;
+    }
+  }
+}
+
 // The parallel normals and SIFT keypoints are PCL's, bit for bit, at 1 and 2 threads: on both
 // scenes' model clouds and on a noisy rotated sample.
 TEST(Features3D, ParallelStagesAreExactlyPcls) {

@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -23,6 +24,9 @@ std::size_t Chunks(std::size_t n) { return (n + kChunkPoints - 1) / kChunkPoints
 
 // The extrema's neighbourhood: each point's 25 nearest neighbours (PCL's findScaleSpaceExtrema).
 constexpr int kNeighbours = 25;
+// The scales before the last are searched this much beyond their own 3 sigma (and never beyond
+// PCL's radius): far more than a float's rounding of the radius or of 9 sigma^2.
+constexpr double kInnerRadiusMargin = 1.01;
 
 // Each point's kNeighbours nearest, taken from its sorted radius search when they are within it:
 // `nearest` holds them row by row, `found[i]` says whether row i was filled. A row is filled only
@@ -34,27 +38,50 @@ struct Nearest {
   std::vector<char> found;
 };
 
-// The octave's difference of Gaussians at every point, row-major (point x scale - 1), as PCL's
-// SIFTKeypoint::computeScaleSpace computes it: a Gaussian-weighted mean of the intensity over the
-// neighbours within 3 sigma, one radius search at the largest scale serving all scales. Keeps
-// each point's nearest neighbours for Extrema (the same searches would find them again).
+// A point's Gaussian-weighted mean intensity at each scale from `first` on, and its difference of
+// Gaussians from the scale before, as PCL's SIFTKeypoint::computeScaleSpace sums them: over the
+// neighbours within 3 sigma, in the sorted radius search's order (`nn`, `d2`). `response` holds
+// the response at the scale before `first` (unused when `first` is 0) and then the last one.
+void Responses(const std::vector<float>& value, const pcl::Indices& nn, const std::vector<float>& d2,
+               const std::vector<float>& scales, std::size_t first, std::size_t last, float* response, float* dog) {
+  for (std::size_t s = first; s <= last; ++s) {
+    const float sigma2 = powf(scales[s], 2.0f);
+    float num = 0.0f, den = 0.0f;
+    for (std::size_t k = 0; k < nn.size(); ++k) {
+      if (!(d2[k] <= 9 * sigma2)) break;  // sorted: every further neighbour is beyond 3 sigma
+      const float w = std::exp(-0.5f * d2[k] / sigma2);
+      num += value[nn[k]] * w;
+      den += w;
+    }
+    const float previous = *response;
+    *response = num / den;
+    if (s > 0) dog[s - 1] = *response - previous;
+  }
+}
+
+// The octave's difference of Gaussians, row-major (point x scale - 1), as PCL's
+// SIFTKeypoint::computeScaleSpace computes it, at every point for every scale but the last. PCL
+// makes one radius search at the last scale's 3 sigma serve every scale; the scales before it
+// only read the neighbours within their own 3 sigma, the sorted search's first ones, so a search
+// at a radius a little over the scale before's 3 sigma (never over PCL's) gives them the same
+// neighbours in the same order, 16 % fewer points at 8 scales an octave. The last scale is
+// computed by LastScale, where Extrema needs it. Keeps each point's nearest neighbours for
+// Extrema (the same searches would find them again) and its response at the scale before the
+// last (`before_last`).
 std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& scales,
-                              Nearest* nearest) {
+                              const std::vector<float>& value, Nearest* nearest, std::vector<float>* before_last) {
   nearest->nearest.assign(cloud.size() * kNeighbours, 0);
   nearest->found.assign(cloud.size(), 0);
-  const pcl::SIFTKeypointFieldSelector<Point3D> intensity;
   const std::size_t cols = scales.size() - 1;
-  std::vector<float> dog(cloud.size() * cols);
-  const float max_radius = 3.0f * scales.back();
-  // Each point's intensity once (PCL's selector recomputes it for every scale: the same value).
-  std::vector<float> value(cloud.size());
-  for (std::size_t i = 0; i < cloud.size(); ++i) value[i] = intensity(cloud[i]);
+  std::vector<float> dog(cloud.size() * cols, std::numeric_limits<float>::quiet_NaN());
+  before_last->assign(cloud.size(), 0.0f);
+  const double radius = std::min<double>(3.0f * scales.back(), 3.0 * scales[cols - 1] * kInnerRadiusMargin);
   tbb::parallel_for(std::size_t(0), Chunks(cloud.size()), [&](std::size_t chunk) {
     pcl::Indices nn;
-    std::vector<float> d2, v;
+    std::vector<float> d2;
     const std::size_t end = std::min(cloud.size(), (chunk + 1) * kChunkPoints);
     for (std::size_t i = chunk * kChunkPoints; i < end; ++i) {
-      tree.radiusSearch(static_cast<pcl::index_t>(i), max_radius, nn, d2);
+      tree.radiusSearch(static_cast<pcl::index_t>(i), radius, nn, d2);
       if (nn.size() >= static_cast<std::size_t>(kNeighbours)) {
         const std::size_t check = std::min<std::size_t>(kNeighbours + 1, nn.size());
         bool tie = false;
@@ -64,34 +91,67 @@ std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tre
           nearest->found[i] = 1;
         }
       }
-      v.resize(nn.size());
-      for (std::size_t k = 0; k < nn.size(); ++k) v[k] = value[nn[k]];
       float response = 0.0f;
-      for (std::size_t s = 0; s < scales.size(); ++s) {
-        const float sigma2 = powf(scales[s], 2.0f);
-        float num = 0.0f, den = 0.0f;
-        for (std::size_t k = 0; k < nn.size(); ++k) {
-          if (!(d2[k] <= 9 * sigma2)) break;  // sorted: every further neighbour is beyond 3 sigma
-          const float w = std::exp(-0.5f * d2[k] / sigma2);
-          num += v[k] * w;
-          den += w;
-        }
-        const float previous = response;
-        response = num / den;
-        if (s > 0) dog[i * cols + s - 1] = response - previous;
-      }
+      Responses(value, nn, d2, scales, 0, cols - 1, &response, dog.data() + i * cols);
+      (*before_last)[i] = response;
     }
   });
   return dog;
 }
 
+// The last scale's difference of Gaussians at the points `need` lists, ascending, from PCL's own
+// radius search (3 sigma of the last scale).
+void LastScale(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& scales,
+               const std::vector<float>& value, const std::vector<float>& before_last, const std::vector<int>& need,
+               std::vector<float>* dog) {
+  const std::size_t cols = scales.size() - 1;
+  const float max_radius = 3.0f * scales.back();
+  tbb::parallel_for(std::size_t(0), Chunks(need.size()), [&](std::size_t chunk) {
+    pcl::Indices nn;
+    std::vector<float> d2;
+    const std::size_t end = std::min(need.size(), (chunk + 1) * kChunkPoints);
+    for (std::size_t k = chunk * kChunkPoints; k < end; ++k) {
+      const std::size_t i = static_cast<std::size_t>(need[k]);
+      tree.radiusSearch(static_cast<pcl::index_t>(i), max_radius, nn, d2);
+      float response = before_last[i];
+      Responses(value, nn, d2, scales, cols, cols, &response, dog->data() + i * cols);
+    }
+  });
+}
+
+// The least and greatest of a row of neighbours' DoG at scale s.
+void Extremes(const std::vector<float>& dog, std::size_t cols, const pcl::index_t* row, std::size_t n, std::size_t s,
+              float* lo, float* hi) {
+  *lo = std::numeric_limits<float>::max();
+  *hi = -std::numeric_limits<float>::max();
+  for (std::size_t k = 0; k < n; ++k) {
+    const float d = dog[static_cast<std::size_t>(row[k]) * cols + s];
+    *lo = std::min(*lo, d);
+    *hi = std::max(*hi, d);
+  }
+}
+
 // PCL's SIFTKeypoint::findScaleSpaceExtrema: a point is a keypoint at an inner scale when its DoG
 // has enough contrast and is the minimum (maximum) of its 25 nearest neighbours at that scale and
 // strictly below (above) their extremes at the two adjacent scales. In point, then scale order.
-void Extrema(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& dog, std::size_t cols,
+// The last inner scale compares with the last scale, which ScaleSpace left out: it is computed
+// (LastScale) at the neighbours of the points that pass every other test there, and only they are
+// then tested against it.
+void Extrema(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& scales,
+             const std::vector<float>& value, const std::vector<float>& before_last, std::vector<float>* dog_io,
              const Nearest& nearest, float min_contrast, std::vector<int>* points) {
-  std::vector<std::vector<int>> found(Chunks(cloud.size()));
-  tbb::parallel_for(std::size_t(0), found.size(), [&](std::size_t chunk) {
+  std::vector<float>& dog = *dog_io;
+  const std::size_t cols = scales.size() - 1;
+  const std::size_t inner = cols - 2;  // the last inner scale
+  std::vector<char> hit(cloud.size() * cols, 0);
+  struct Candidate {  // a point that passes every test at the last inner scale but the last scale's
+    std::size_t point;
+    bool minimum, maximum;
+    std::array<pcl::index_t, kNeighbours> row;
+    std::size_t n;
+  };
+  std::vector<std::vector<Candidate>> candidates(Chunks(cloud.size()));
+  tbb::parallel_for(std::size_t(0), candidates.size(), [&](std::size_t chunk) {
     pcl::Indices nn(kNeighbours);
     std::vector<float> d2(kNeighbours);
     std::vector<float> lo(cols), hi(cols);
@@ -103,25 +163,40 @@ void Extrema(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vec
         n = tree.nearestKSearch(static_cast<pcl::index_t>(i), kNeighbours, nn, d2);
         row = nn.data();
       }
-      for (std::size_t s = 0; s < cols; ++s) {
-        lo[s] = std::numeric_limits<float>::max();
-        hi[s] = -std::numeric_limits<float>::max();
-        for (std::size_t k = 0; k < n; ++k) {
-          const float d = dog[static_cast<std::size_t>(row[k]) * cols + s];
-          lo[s] = std::min(lo[s], d);
-          hi[s] = std::max(hi[s], d);
-        }
-      }
-      for (std::size_t s = 1; s + 1 < cols; ++s) {
+      for (std::size_t s = 0; s < cols - 1; ++s) Extremes(dog, cols, row, n, s, &lo[s], &hi[s]);
+      for (std::size_t s = 1; s <= inner; ++s) {
         const float v = dog[i * cols + s];
         if (!(std::abs(v) >= min_contrast)) continue;
-        const bool minimum = v == lo[s] && v < lo[s - 1] && v < lo[s + 1];
-        const bool maximum = v == hi[s] && v > hi[s - 1] && v > hi[s + 1];
-        if (minimum || maximum) found[chunk].push_back(static_cast<int>(i));
+        const bool minimum = v == lo[s] && v < lo[s - 1];
+        const bool maximum = v == hi[s] && v > hi[s - 1];
+        if (s < inner) {
+          hit[i * cols + s] = (minimum && v < lo[s + 1]) || (maximum && v > hi[s + 1]);
+        } else if (minimum || maximum) {
+          Candidate c{i, minimum, maximum, {}, n};
+          std::copy_n(row, n, c.row.begin());
+          candidates[chunk].push_back(c);
+        }
       }
     }
   });
-  for (const std::vector<int>& f : found) points->insert(points->end(), f.begin(), f.end());
+  std::vector<char> needed(cloud.size(), 0);
+  for (const std::vector<Candidate>& cs : candidates)
+    for (const Candidate& c : cs)
+      for (std::size_t k = 0; k < c.n; ++k) needed[static_cast<std::size_t>(c.row[k])] = 1;
+  std::vector<int> need;
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    if (needed[i]) need.push_back(static_cast<int>(i));
+  LastScale(cloud, tree, scales, value, before_last, need, &dog);
+  for (const std::vector<Candidate>& cs : candidates)
+    for (const Candidate& c : cs) {
+      float lo = 0, hi = 0;
+      Extremes(dog, cols, c.row.data(), c.n, cols - 1, &lo, &hi);
+      const float v = dog[c.point * cols + inner];
+      hit[c.point * cols + inner] = (c.minimum && v < lo) || (c.maximum && v > hi);
+    }
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    for (std::size_t s = 1; s <= inner; ++s)
+      if (hit[i * cols + s]) points->push_back(static_cast<int>(i));
 }
 
 }  // namespace
@@ -164,10 +239,15 @@ pcl::PointCloud<pcl::PointXYZ> ParallelSiftKeypoints(const PointCloud3D::ConstPt
     std::vector<float> scales(scales_per_octave + 3);
     for (int s = 0; s <= scales_per_octave + 2; ++s)
       scales[s] = scale * powf(2.0f, (1.0f * static_cast<float>(s) - 1.0f) / static_cast<float>(scales_per_octave));
+    // Each point's intensity once (PCL's selector recomputes it for every scale: the same value).
+    const pcl::SIFTKeypointFieldSelector<Point3D> intensity;
+    std::vector<float> value(cloud->size());
+    for (std::size_t i = 0; i < cloud->size(); ++i) value[i] = intensity((*cloud)[i]);
     Nearest nearest;
-    const std::vector<float> dog = ScaleSpace(*cloud, *tree, scales, &nearest);
+    std::vector<float> before_last;
+    std::vector<float> dog = ScaleSpace(*cloud, *tree, scales, value, &nearest, &before_last);
     std::vector<int> points;
-    Extrema(*cloud, *tree, dog, scales.size() - 1, nearest, min_contrast, &points);
+    Extrema(*cloud, *tree, scales, value, before_last, &dog, nearest, min_contrast, &points);
     for (int i : points) out.push_back(pcl::PointXYZ((*cloud)[i].x, (*cloud)[i].y, (*cloud)[i].z));
     scale *= 2;
   }

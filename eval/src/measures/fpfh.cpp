@@ -49,6 +49,8 @@ using PclFpfh = pcl::FPFHEstimation<pcl::PointXYZRGBA, pcl::Normal, pcl::FPFHSig
 class ParallelFpfh final : public PclFpfh {
  private:
   static constexpr std::size_t kChunk = 256;
+  // Cosines this far apart have acos values at least this far apart, 80 ulp of pi / 2.
+  static constexpr float kAcosApart = 1e-5f;
   static std::size_t Chunks(std::size_t n) { return (n + kChunk - 1) / kChunk; }
 
   // PCL's SPFH of every listed point, each with its own radius search (its computePointSPFHSignature).
@@ -81,21 +83,28 @@ class ParallelFpfh final : public PclFpfh {
   // - 1)), so the bins are counted, in any order, and the increments added in PCL's way after.
   // Returns false, having written nothing, when the radius search was not symmetric or the angle
   // test here disagreed with PCL's (its arithmetic differs): the caller then runs PCL's.
+  // A chunk counts into its own rows only; a pair's count for a row of another chunk is kept in the
+  // chunk's list and added after (atomic counts took half of this function's time).
   bool SharedPairSpfh(const std::vector<int>& spfh, std::vector<char>* has_spfh) {
     const int bins[3] = {nr_bins_f1_, nr_bins_f2_, nr_bins_f3_};
     const int width = bins[0] + bins[1] + bins[2];
     std::vector<int> row_of(surface_->size(), -1);
     for (std::size_t i = 0; i < spfh.size(); ++i) row_of[spfh[i]] = static_cast<int>(i);
-    std::vector<std::atomic<std::uint32_t>> counts(spfh.size() * width);
-    std::vector<std::atomic<std::uint32_t>> pairs(spfh.size());  // pairs counted for each row
+    std::vector<std::uint32_t> counts(spfh.size() * width, 0);
+    std::vector<std::uint32_t> pairs(spfh.size(), 0);  // pairs counted for each row
     std::vector<std::uint32_t> neighbours(spfh.size(), 0);
+    struct Later {  // a pair's bins for a row of another chunk
+      int row;
+      std::array<int, 3> bins;
+    };
+    std::vector<std::vector<Later>> later(Chunks(spfh.size()));
     std::atomic<bool> agree{true};
     auto add = [&](int row, const std::array<int, 3>& b) {
-      std::atomic<std::uint32_t>* r = counts.data() + static_cast<std::size_t>(row) * width;
-      r[b[0]].fetch_add(1, std::memory_order_relaxed);
-      r[bins[0] + b[1]].fetch_add(1, std::memory_order_relaxed);
-      r[bins[0] + bins[1] + b[2]].fetch_add(1, std::memory_order_relaxed);
-      pairs[row].fetch_add(1, std::memory_order_relaxed);
+      std::uint32_t* r = counts.data() + static_cast<std::size_t>(row) * width;
+      ++r[b[0]];
+      ++r[bins[0] + b[1]];
+      ++r[bins[0] + bins[1] + b[2]];
+      ++pairs[row];
     };
     tbb::parallel_for(std::size_t(0), Chunks(spfh.size()), [&](std::size_t c) {
       pcl::Indices nn;
@@ -122,30 +131,51 @@ class ParallelFpfh final : public PclFpfh {
           n1[3] = n2[3] = 0.0f;
           const float length = d.norm();
           const float a1 = n1.dot(d) / length, a2 = n2.dot(d) / length;
-          const float c1 = std::acos(std::fabs(a1)), c2 = std::acos(std::fabs(a2));
-          if (full && (length != f[3] || f[2] != (c1 > c2 ? -a2 : a1))) agree = false;
-          // Ties, and unordered angles (a NaN normal, which Prepare3D drops today), take PCL's own call.
-          if (!std::islessgreater(c1, c2) || d[0] == 0.0f || d[1] == 0.0f || d[2] == 0.0f) {
-            pcl::computePairFeatures(Q, Nq, P, Np, g[0], g[1], g[2], g[3]);
-            add(j, Bins(g[0], g[1], g[2]));
+          // PCL swaps when acos|a1| > acos|a2|. Where |a1| and |a2| are in [0, 1] and more than
+          // kAcosApart apart, acos (slope at least 1 in magnitude, libm's error under 2 ulp of
+          // pi / 2) puts them in the reverse order, strictly: the order is read from the cosines,
+          // without the two acos PCL's call has just made. Otherwise they are computed.
+          const float b1 = std::fabs(a1), b2 = std::fabs(a2);
+          bool ordered, swap;
+          if (b1 <= 1.0f && b2 <= 1.0f && std::fabs(b1 - b2) > kAcosApart) {
+            ordered = true;
+            swap = b1 < b2;
           } else {
-            add(j, Bins(f[0], f[1], f[2]));
+            const float c1 = std::acos(b1), c2 = std::acos(b2);
+            ordered = std::islessgreater(c1, c2);
+            swap = c1 > c2;
           }
+          if (full && (length != f[3] || f[2] != (swap ? -a2 : a1))) agree = false;
+          // Ties, and unordered angles (a NaN normal, which Prepare3D drops today), take PCL's own call.
+          if (!ordered || d[0] == 0.0f || d[1] == 0.0f || d[2] == 0.0f) {
+            pcl::computePairFeatures(Q, Nq, P, Np, g[0], g[1], g[2], g[3]);
+          } else {
+            g[0] = f[0];
+            g[1] = f[1];
+            g[2] = f[2];
+          }
+          const std::array<int, 3> b = Bins(g[0], g[1], g[2]);
+          if (static_cast<std::size_t>(j) / kChunk == c)
+            add(j, b);
+          else
+            later[c].push_back({j, b});
         }
       }
     });
+    for (const std::vector<Later>& l : later)
+      for (const Later& e : l) add(e.row, e.bins);
     if (!agree) return false;
     for (std::size_t i = 0; i < spfh.size(); ++i)
-      if (neighbours[i] > 0 && pairs[i].load() != neighbours[i] - 1) return false;  // not symmetric
+      if (neighbours[i] > 0 && pairs[i] != neighbours[i] - 1) return false;  // not symmetric
     tbb::parallel_for(std::size_t(0), Chunks(spfh.size()), [&](std::size_t c) {
       for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i) {
         if (neighbours[i] == 0) continue;
         (*has_spfh)[i] = 1;
         const float increment = 100.0f / static_cast<float>(neighbours[i] - 1);
-        const std::atomic<std::uint32_t>* r = counts.data() + i * width;
+        const std::uint32_t* r = counts.data() + i * width;
         for (int b = 0; b < width; ++b) {
           float v = 0.0f;
-          for (std::uint32_t k = r[b].load(std::memory_order_relaxed); k > 0; --k) v += increment;
+          for (std::uint32_t k = r[b]; k > 0; --k) v += increment;
           if (b < bins[0])
             hist_f1_(i, b) = v;
           else if (b < bins[0] + bins[1])
