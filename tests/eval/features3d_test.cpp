@@ -7,6 +7,8 @@
 #include <pcl/point_types.h>
 #include <pcl/features/fpfh.h>
 #include <pcl/features/normal_3d.h>
+#include <pcl/features/pfh_tools.h>
+#include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/features/shot.h>
 #include <pcl/keypoints/sift_keypoint.h>
 #include <pcl/registration/correspondence_rejection_sample_consensus.h>
@@ -26,6 +28,7 @@
 #include "eval_config.hpp"
 #include "features3d/features3d.hpp"
 #include "features3d/features3d_internal.hpp"
+#include "features3d/pair_features.hpp"
 #include "features3d/parallel3d.hpp"
 #include "measures/builtin.hpp"
 #include "measures/pcl_describe.hpp"
@@ -273,6 +276,80 @@ TEST(Features3D, ParallelStagesAreExactlyPcls) {
       }
     }
   }
+}
+
+// FPFH's pair features are pcl::computePairFeatures' bit for bit, its return value included, and
+// a pair said to be ordered with no zero offset coordinate gives the same features both ways: on
+// every pair within FPFH's radius in milk's model cloud (real normals), on pairs whose two angles
+// tie or nearly tie, whose normals are parallel to the offset or NaN, and whose points coincide or
+// share a coordinate.
+TEST(Features3D, PairFeaturesArePclsBitForBit) {
+  const Scene& milk = Milk();
+  const PointCloud3D& cloud = *milk.model->cloud;
+  const Normals3D& normals = *milk.model->normals;
+  std::size_t checked = 0, ordered = 0, near_ties = 0;
+  auto check = [&](const Eigen::Vector4f& p1, const Eigen::Vector4f& n1, const Eigen::Vector4f& p2,
+                   const Eigen::Vector4f& n2) {
+    float want[4];
+    const bool full = pcl::computePairFeatures(p1, n1, p2, n2, want[0], want[1], want[2], want[3]);
+    const PairFeatures got = ComputePairFeatures(p1, n1, p2, n2);
+    const float have[4] = {got.f1, got.f2, got.f3, got.f4};
+    ASSERT_EQ(got.full, full) << checked;
+    ASSERT_EQ(std::memcmp(have, want, sizeof want), 0)
+        << "pair " << checked << ": " << have[0] << " " << have[1] << " " << have[2] << " " << have[3] << " against "
+        << want[0] << " " << want[1] << " " << want[2] << " " << want[3];
+    ++checked;
+    if (got.ordered && p1[0] != p2[0] && p1[1] != p2[1] && p1[2] != p2[2]) {
+      ++ordered;
+      float back[4];
+      pcl::computePairFeatures(p2, n2, p1, n1, back[0], back[1], back[2], back[3]);
+      ASSERT_EQ(std::memcmp(back, want, 3 * sizeof(float)), 0) << "pair " << checked << " reversed";
+    }
+  };
+  pcl::KdTreeFLANN<Point3D> tree;
+  tree.setInputCloud(milk.model->cloud);
+  const double radius = FpfhRadius(CloudView(*milk.model, milk.derived).descriptor_radius_m);
+  pcl::Indices nn;
+  std::vector<float> d2;
+  for (std::size_t i = 0; i < cloud.size(); i += 7) {
+    tree.radiusSearch(cloud[i], radius, nn, d2);
+    for (const pcl::index_t j : nn) {
+      check(cloud[i].getVector4fMap(), normals[i].getNormalVector4fMap(), cloud[j].getVector4fMap(),
+            normals[j].getNormalVector4fMap());
+      if (::testing::Test::HasFatalFailure()) return;
+    }
+  }
+  ASSERT_GT(checked, 100000u);
+  // Crafted pairs: the second normal is the first reflected in the plane normal to the offset
+  // (equal angles), then turned by a few ulp, or made parallel to the offset, NaN or zero.
+  std::mt19937 rng(20261224);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (int k = 0; k < 20000; ++k) {
+    const Eigen::Vector4f p1(u(rng), u(rng), 1.5f + u(rng), 1.0f);
+    Eigen::Vector4f p2 = p1 + Eigen::Vector4f(0.01f * u(rng), 0.01f * u(rng), 0.01f * u(rng), 0.0f);
+    if (k % 5 == 0) p2[k % 3] = p1[k % 3];  // a shared coordinate
+    if (k % 97 == 0) p2 = p1;               // the same point
+    Eigen::Vector3f d = (p2 - p1).head<3>();
+    Eigen::Vector3f a(u(rng), u(rng), u(rng));
+    a.normalize();
+    const Eigen::Vector3f dn = d.norm() > 0 ? Eigen::Vector3f(d.normalized()) : Eigen::Vector3f::UnitZ();
+    Eigen::Vector3f b = a - 2.0f * a.dot(dn) * dn;  // the same angle with the offset, up to rounding
+    for (int ulp = k % 4; ulp > 0; --ulp) b[0] = std::nextafter(b[0], 2.0f);
+    if (k % 11 == 0) b = dn;  // along the offset: d x u = 0 once swapped
+    if (k % 13 == 0) a = dn;
+    Eigen::Vector4f n1(a.x(), a.y(), a.z(), 0.0f), n2(b.x(), b.y(), b.z(), 0.0f);
+    if (k % 101 == 0) n2[1] = std::numeric_limits<float>::quiet_NaN();
+    if (k % 103 == 0) n1 = Eigen::Vector4f::Zero();
+    const float c1 = std::acos(std::fabs(n1.head<3>().dot(d) / d.norm()));
+    const float c2 = std::acos(std::fabs(n2.head<3>().dot(d) / d.norm()));
+    near_ties += std::fabs(c1 - c2) < 1e-5f;
+    check(p1, n1, p2, n2);
+    if (::testing::Test::HasFatalFailure()) return;
+    check(p2, n2, p1, n1);
+    if (::testing::Test::HasFatalFailure()) return;
+  }
+  EXPECT_GT(ordered, checked / 2);
+  EXPECT_GT(near_ties, 5000u);  // the acos path is taken, not only the cosines' order
 }
 
 // The FPFH measure runs PCL's FPFH passes in parallel: its descriptors are PCL's FPFHEstimation's,

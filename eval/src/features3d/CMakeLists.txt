@@ -10,11 +10,13 @@ add_library(mdreg_features3d STATIC
   ground_truth.cpp
   near_grid.cpp
   shot_frames.cpp
+  pair_features.cpp
 )
 # Headers are included as "features3d/features3d.hpp" and "estimate.hpp".
 target_include_directories(mdreg_features3d PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/.. ${CMAKE_SOURCE_DIR}/eval/include)
 target_include_directories(mdreg_features3d SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(mdreg_features3d PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(mdreg_features3d PUBLIC mdreg_core PRIVATE ${PCL_LIBRARIES} TBB::tbb)
-# The squared distances must round as FLANN's do (sorted_tree.cpp, near_grid.cpp).
-set_source_files_properties(sorted_tree.cpp near_grid.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The squared distances must round as FLANN's do (sorted_tree.cpp, near_grid.cpp), the pair features
+# as PCL's build computes them (pair_features.cpp).
+set_source_files_properties(sorted_tree.cpp near_grid.cpp pair_features.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

@@ -1,7 +1,6 @@
 // FPFH (Rusu et al. 2009), 33 bins: PCL's, with its options section features3d.fpfh (its radius).
 #include <pcl/common/point_tests.h>
 #include <pcl/features/fpfh.h>
-#include <pcl/features/pfh_tools.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -12,6 +11,7 @@
 #include <limits>
 
 #include "eval_config.hpp"
+#include "features3d/pair_features.hpp"
 #include "measures/builtin.hpp"
 #include "measures/pcl_describe.hpp"
 
@@ -49,8 +49,6 @@ using PclFpfh = pcl::FPFHEstimation<pcl::PointXYZRGBA, pcl::Normal, pcl::FPFHSig
 class ParallelFpfh final : public PclFpfh {
  private:
   static constexpr std::size_t kChunk = 256;
-  // Cosines this far apart have acos values at least this far apart, 80 ulp of pi / 2.
-  static constexpr float kAcosApart = 1e-5f;
   static std::size_t Chunks(std::size_t n) { return (n + kChunk - 1) / kChunk; }
 
   // PCL's SPFH of every listed point, each with its own radius search (its computePointSPFHSignature).
@@ -75,16 +73,16 @@ class ParallelFpfh final : public PclFpfh {
             clamp(static_cast<int>(std::floor(nr_bins_f3_ * ((f3 + 1.0) * 0.5))), nr_bins_f3_)};
   }
 
-  // The same SPFHs with each pair's features computed once for both of its points. PCL's
-  // computePairFeatures(q, p) equals computePairFeatures(p, q) bit for bit (the pair is put in the
-  // same order, the offset negated exactly) unless the two normals make equal angles with the
-  // offset, when neither call swaps, or an offset coordinate is zero (the negation's signed zero):
-  // then the reverse is PCL's own call. Each SPFH bin is a sum of one increment (100 / (neighbours
-  // - 1)), so the bins are counted, in any order, and the increments added in PCL's way after.
-  // Returns false, having written nothing, when the radius search was not symmetric or the angle
-  // test here disagreed with PCL's (its arithmetic differs): the caller then runs PCL's.
-  // A chunk counts into its own rows only; a pair's count for a row of another chunk is kept in the
-  // chunk's list and added after (atomic counts took half of this function's time).
+  // The same SPFHs with each pair's features computed once for both of its points
+  // (ComputePairFeatures, PCL's computePairFeatures bit for bit). computePairFeatures(q, p) equals
+  // computePairFeatures(p, q) (the pair is put in the same order, the offset negated exactly)
+  // unless the two normals make equal angles with the offset, when neither call swaps, or an
+  // offset coordinate is zero (the negation's signed zero): then the reverse is computed too. Each
+  // SPFH bin is a sum of one increment (100 / (neighbours - 1)), so the bins are counted, in any
+  // order, and the increments added in PCL's way after. A chunk counts into its own rows only; a
+  // pair's count for a row of another chunk is kept in the chunk's list and added after (atomic
+  // counts took half of this function's time). Returns false, having written nothing, when the
+  // radius search was not symmetric: the caller then runs PCL's.
   bool SharedPairSpfh(const std::vector<int>& spfh, std::vector<char>* has_spfh) {
     const int bins[3] = {nr_bins_f1_, nr_bins_f2_, nr_bins_f3_};
     const int width = bins[0] + bins[1] + bins[2];
@@ -98,7 +96,6 @@ class ParallelFpfh final : public PclFpfh {
       std::array<int, 3> bins;
     };
     std::vector<std::vector<Later>> later(Chunks(spfh.size()));
-    std::atomic<bool> agree{true};
     auto add = [&](int row, const std::array<int, 3>& b) {
       std::uint32_t* r = counts.data() + static_cast<std::size_t>(row) * width;
       ++r[b[0]];
@@ -109,7 +106,6 @@ class ParallelFpfh final : public PclFpfh {
     tbb::parallel_for(std::size_t(0), Chunks(spfh.size()), [&](std::size_t c) {
       pcl::Indices nn;
       std::vector<float> d2;
-      float f[4], g[4];
       for (std::size_t i = c * kChunk; i < std::min(spfh.size(), (c + 1) * kChunk); ++i) {
         const int p = spfh[i];
         if (this->searchForNeighbors(*surface_, p, search_parameter_, nn, d2) == 0) continue;
@@ -121,40 +117,14 @@ class ParallelFpfh final : public PclFpfh {
           if (q == p || (j >= 0 && j < static_cast<int>(i))) continue;  // the earlier row counts it
           const auto Q = (*surface_)[q].getVector4fMap();
           const auto Nq = (*normals_)[q].getNormalVector4fMap();
-          const bool full = pcl::computePairFeatures(P, Np, Q, Nq, f[0], f[1], f[2], f[3]);
-          add(static_cast<int>(i), Bins(f[0], f[1], f[2]));
+          const PairFeatures f = ComputePairFeatures(P, Np, Q, Nq);
+          add(static_cast<int>(i), Bins(f.f1, f.f2, f.f3));
           if (j < 0) continue;
-          // The angle test as PCL's computePairFeatures makes it.
-          Eigen::Vector4f d = Q - P;
-          d[3] = 0.0f;
-          Eigen::Vector4f n1 = Np, n2 = Nq;
-          n1[3] = n2[3] = 0.0f;
-          const float length = d.norm();
-          const float a1 = n1.dot(d) / length, a2 = n2.dot(d) / length;
-          // PCL swaps when acos|a1| > acos|a2|. Where |a1| and |a2| are in [0, 1] and more than
-          // kAcosApart apart, acos (slope at least 1 in magnitude, libm's error under 2 ulp of
-          // pi / 2) puts them in the reverse order, strictly: the order is read from the cosines,
-          // without the two acos PCL's call has just made. Otherwise they are computed.
-          const float b1 = std::fabs(a1), b2 = std::fabs(a2);
-          bool ordered, swap;
-          if (b1 <= 1.0f && b2 <= 1.0f && std::fabs(b1 - b2) > kAcosApart) {
-            ordered = true;
-            swap = b1 < b2;
-          } else {
-            const float c1 = std::acos(b1), c2 = std::acos(b2);
-            ordered = std::islessgreater(c1, c2);
-            swap = c1 > c2;
-          }
-          if (full && (length != f[3] || f[2] != (swap ? -a2 : a1))) agree = false;
-          // Ties, and unordered angles (a NaN normal, which Prepare3D drops today), take PCL's own call.
-          if (!ordered || d[0] == 0.0f || d[1] == 0.0f || d[2] == 0.0f) {
-            pcl::computePairFeatures(Q, Nq, P, Np, g[0], g[1], g[2], g[3]);
-          } else {
-            g[0] = f[0];
-            g[1] = f[1];
-            g[2] = f[2];
-          }
-          const std::array<int, 3> b = Bins(g[0], g[1], g[2]);
+          // Ties, unordered angles (a NaN normal, which Prepare3D drops today) and a zero offset
+          // coordinate (its negation's sign) take the reverse pair's own computation.
+          const bool same = f.ordered && P[0] != Q[0] && P[1] != Q[1] && P[2] != Q[2];
+          const PairFeatures g = same ? f : ComputePairFeatures(Q, Nq, P, Np);
+          const std::array<int, 3> b = Bins(g.f1, g.f2, g.f3);
           if (static_cast<std::size_t>(j) / kChunk == c)
             add(j, b);
           else
@@ -164,7 +134,6 @@ class ParallelFpfh final : public PclFpfh {
     });
     for (const std::vector<Later>& l : later)
       for (const Later& e : l) add(e.row, e.bins);
-    if (!agree) return false;
     for (std::size_t i = 0; i < spfh.size(); ++i)
       if (neighbours[i] > 0 && pairs[i] != neighbours[i] - 1) return false;  // not symmetric
     tbb::parallel_for(std::size_t(0), Chunks(spfh.size()), [&](std::size_t c) {
