@@ -192,6 +192,31 @@ bool BruteForceNear(const pcl::PointCloud<pcl::PointXYZ>& cloud, const pcl::Poin
   return false;
 }
 
+// NearEnough is the toolbox's rule as first written here, sqrt(d) < 6 mm, without the square root:
+// for every float within 2^20 ulp of the bound, a million seeded ones up to 1 m^2, and the specials.
+TEST(NearGrid, NearEnoughIsTheSquareRootRule) {
+  auto rule = [](float d) { return std::sqrt(d) < metrics::kInfoCorrespondenceM; };
+  const float r2 = static_cast<float>(metrics::kInfoCorrespondenceM * metrics::kInfoCorrespondenceM);
+  float d = r2;
+  for (int k = 0; k < (1 << 20); ++k) d = std::nextafter(d, 0.0f);
+  std::size_t near = 0;
+  for (int k = 0; k < (1 << 21); ++k, d = std::nextafter(d, 1.0f)) {
+    ASSERT_EQ(NearEnough(d), rule(d)) << d;
+    near += rule(d);
+  }
+  EXPECT_GT(near, 1000000u);  // the bound lies inside the range
+  EXPECT_LT(near, 1100000u);
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  for (int k = 0; k < 1000000; ++k) {
+    const float v = k % 2 ? u(rng) : u(rng) * 1e-4f;
+    ASSERT_EQ(NearEnough(v), rule(v)) << v;
+  }
+  for (float v : {0.0f, -0.0f, -1e-9f, std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
+                  std::numeric_limits<float>::denorm_min()})
+    EXPECT_EQ(NearEnough(v), rule(v)) << v;
+}
+
 TEST(NearGrid, AnyNearIsBruteForceAtTheRadiusAndBeyondTheGrid) {
   // 400 seeded points in a 20 cm box (17 cells a side) and queries 6 mm from some of them, give or
   // take a few parts in 10^7, along 26 directions (axes, face and body diagonals: every pair of

@@ -11,6 +11,7 @@
 #include "mdreg/error.hpp"
 #include "mdreg/eval.hpp"
 #include "mdreg/register.hpp"
+#include "driver/score_internal.hpp"
 #include "mdreg/score.hpp"
 
 namespace mdreg {
@@ -19,7 +20,12 @@ struct Evaluator::Impl {
   Registrar registrar;
   tbb::task_arena arena;  // EvaluateInOrder's samples; each enters the registrar's own arena
   std::mutex mutex;
-  std::map<std::string, PreparedModel> models;
+  // Per scene: A's prepared model and what scoring reads of A.
+  struct Scene {
+    PreparedModel model;
+    std::shared_ptr<const SceneScoring> scoring;
+  };
+  std::map<std::string, Scene> models;
   static RegisterOptions Options(const EvalConfig& config, int threads) {
     RegisterOptions o;
     o.config = config;
@@ -28,13 +34,13 @@ struct Evaluator::Impl {
     return o;
   }
   Impl(const EvalConfig& config, int threads) : registrar(Options(config, threads)), arena(threads) {}
-  PreparedModel ModelFor(const SceneRecord& scene) {
+  Scene ModelFor(const SceneRecord& scene) {
     {
       std::lock_guard<std::mutex> lock(mutex);
       auto it = models.find(scene.name);
       if (it != models.end()) return it->second;
     }
-    PreparedModel m = registrar.PrepareModel(scene.a);
+    Scene m{registrar.PrepareModel(scene.a), SceneScoring::Of(scene.a)};
     std::lock_guard<std::mutex> lock(mutex);
     return models.emplace(scene.name, m).first->second;
   }
@@ -49,8 +55,9 @@ Evaluator::Evaluator(const EvalConfig& config, int threads) {
 Evaluator::~Evaluator() = default;
 SampleResult Evaluator::Evaluate(const SceneRecord& scene, const SampleRecord& sample) {
   const auto t0 = std::chrono::steady_clock::now();
-  const PreparedModel model = impl_->ModelFor(scene);
-  SampleResult out = Score(scene, sample, impl_->registrar.Register(model, sample.frame, PairOptionsFor(sample)));
+  const Impl::Scene model = impl_->ModelFor(scene);
+  SampleResult out = Score(*model.scoring, scene, sample,
+                           impl_->registrar.Register(model.model, sample.frame, PairOptionsFor(sample)));
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
@@ -61,7 +68,7 @@ void Evaluator::EvaluateInOrder(const std::function<bool(Job*)>& next, const std
   if (in_flight < 1) throw Error("EvaluateInOrder: in_flight must be >= 1, got " + std::to_string(in_flight));
   struct Token {
     Job job;
-    PreparedModel model;
+    Impl::Scene model;
     double model_seconds = 0;  // counted in the sample's seconds, as Evaluate counts it
     SampleResult result;
   };
@@ -90,10 +97,11 @@ void Evaluator::EvaluateInOrder(const std::function<bool(Job*)>& next, const std
   auto evaluate = [&](TokenPtr t) {
     const auto t0 = Clock::now();
     const SampleRecord& s = t->job.sample;
-    t->result = Score(*t->job.scene, s, impl.registrar.Register(t->model, s.frame, PairOptionsFor(s)));
+    t->result =
+        Score(*t->model.scoring, *t->job.scene, s, impl.registrar.Register(t->model.model, s.frame, PairOptionsFor(s)));
     t->result.seconds = t->model_seconds + since(t0);
     t->job = Job();  // the frames, freed before the result waits for its turn
-    t->model = PreparedModel();
+    t->model = Impl::Scene();
     return t;
   };
   // In order, one at a time: the caller's.

@@ -3,9 +3,11 @@
 #include "mdreg/score.hpp"
 
 #include <cmath>
+#include <memory>
 #include <limits>
 
 #include "config_internal.hpp"
+#include "driver/score_internal.hpp"
 #include "features2d/pose2d.hpp"
 #include "features3d/ground_truth.hpp"
 #include "mdreg/error.hpp"
@@ -89,7 +91,23 @@ PairOptions PairOptionsFor(const SampleRecord& sample) {
   return p;
 }
 
+std::shared_ptr<const SceneScoring> SceneScoring::Of(const Frame& a) {
+  auto s = std::make_shared<SceneScoring>();
+  for (std::size_t i = 0; i < a.Pixels(); ++i)
+    if (a.IsValid(i)) s->points.emplace_back(a.xyz[3 * i], a.xyz[3 * i + 1], a.xyz[3 * i + 2]);
+  s->grid = InfoGrid(a);
+  return s;
+}
+
 SampleResult Score(const SceneRecord& scene, const SampleRecord& sample, const Registration& registration) {
+  // Without a ground truth neither is read.
+  const std::shared_ptr<const SceneScoring> a =
+      sample.T_sample_from_a.allFinite() ? SceneScoring::Of(scene.a) : std::make_shared<SceneScoring>();
+  return Score(*a, scene, sample, registration);
+}
+
+SampleResult Score(const SceneScoring& scene_a, const SceneRecord& scene, const SampleRecord& sample,
+                   const Registration& registration) {
   if (registration.motion != SampleMotion(sample.kind))
     throw Error("Score: " + sample.Id() + " is a " + ToString(sample.kind) + " sample (" +
                 ToString(SampleMotion(sample.kind)) + "), the registration was made for " +
@@ -106,15 +124,11 @@ SampleResult Score(const SceneRecord& scene, const SampleRecord& sample, const R
   out.view_angle_deg = T_gt.allFinite() ? RotationMagnitudeDeg(T_gt) : kNaN;
   out.gt_translation_m = T_gt.allFinite() ? T_gt.topRightCorner<3, 1>().norm() : kNaN;
   const Frame& a = scene.a;
-  // A's valid points, for the true RMSE.
-  std::vector<Eigen::Vector3d> points;
-  if (T_gt.allFinite())
-    for (std::size_t i = 0; i < a.Pixels(); ++i)
-      if (a.IsValid(i)) points.emplace_back(a.xyz[3 * i], a.xyz[3 * i + 1], a.xyz[3 * i + 2]);
+  const std::vector<Eigen::Vector3d>& points = scene_a.points;  // A's valid points, for the true RMSE
   // The 3dmatch protocol's information matrix: the toolbox's ground-truth correspondences, sampled
   // with a seed of their own (recorded in each row's details), a property of the sample.
   const std::uint64_t gt_seed = DeriveSeed(registration.random_seed, sample.Id(), -1);
-  const std::vector<Eigen::Vector3d> gt_corr = GroundTruthCorrespondences(a, sample.frame, T_gt, gt_seed);
+  const std::vector<Eigen::Vector3d> gt_corr = GroundTruthCorrespondences(scene_a.grid, sample.frame, T_gt, gt_seed);
   const metrics::Matrix6d info = metrics::InformationMatrix(gt_corr);
   for (const MeasureEstimate& e : registration.measures) {
     MeasureResult r;

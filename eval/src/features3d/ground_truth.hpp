@@ -16,4 +16,11 @@ namespace mdreg {
 std::vector<Eigen::Vector3d> GroundTruthCorrespondences(const Frame& a, const Frame& sample,
                                                         const Eigen::Matrix4d& T_gt, std::uint64_t seed);
 
+// A frame's valid points averaged on the 1 cm grid (PCL's VoxelGrid: each voxel's centroid), in
+// the voxel grid's order.
+std::vector<Eigen::Vector3f> InfoGrid(const Frame& f);
+// The same correspondences from A's grid, InfoGrid(a), made once for all of A's samples.
+std::vector<Eigen::Vector3d> GroundTruthCorrespondences(const std::vector<Eigen::Vector3f>& a_grid, const Frame& sample,
+                                                        const Eigen::Matrix4d& T_gt, std::uint64_t seed);
+
 }  // namespace mdreg

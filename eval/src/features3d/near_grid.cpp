@@ -4,11 +4,29 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 namespace mdreg {
 
-bool NearEnough(float sqr_distance) { return std::sqrt(sqr_distance) < metrics::kInfoCorrespondenceM; }
+namespace {
+
+// The least squared distance whose float square root is not below the radius. The square root is
+// correctly rounded, so monotone: a squared distance passes the rule exactly when it is below this
+// bound, with no square root per point.
+float NearBound() {
+  const double r = metrics::kInfoCorrespondenceM;
+  float s = static_cast<float>(r * r);
+  while (!(std::sqrt(s) >= r)) s = std::nextafter(s, std::numeric_limits<float>::infinity());
+  for (float below = std::nextafter(s, 0.0f); std::sqrt(below) >= r; below = std::nextafter(s, 0.0f)) s = below;
+  return s;
+}
+
+const float kNearBound = NearBound();
+
+}  // namespace
+
+bool NearEnough(float sqr_distance) { return sqr_distance >= 0.0f && sqr_distance < kNearBound; }
 
 float SquaredDistanceL2(const pcl::PointXYZ& q, float x, float y, float z) {
   const float dx = q.x - x, dy = q.y - y, dz = q.z - z;
