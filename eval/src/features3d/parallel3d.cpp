@@ -44,13 +44,23 @@ struct Nearest {
 // the response at the scale before `first` (unused when `first` is 0) and then the last one.
 void Responses(const std::vector<float>& value, const pcl::Indices& nn, const std::vector<float>& d2,
                const std::vector<float>& scales, std::size_t first, std::size_t last, float* response, float* dog) {
+  // Per neighbour, once for all scales: its intensity and PCL's -0.5 d^2 (the exponent's numerator,
+  // rounded as PCL's -0.5f * d2 / sigma2 rounds its first product).
+  thread_local std::vector<float> v, h;
+  v.resize(nn.size());
+  h.resize(nn.size());
+  for (std::size_t k = 0; k < nn.size(); ++k) {
+    v[k] = value[nn[k]];
+    h[k] = -0.5f * d2[k];
+  }
+  std::size_t n = 0;  // the neighbours within 3 sigma: sorted, a prefix that grows with the scale
   for (std::size_t s = first; s <= last; ++s) {
     const float sigma2 = powf(scales[s], 2.0f);
+    while (n < nn.size() && d2[n] <= 9 * sigma2) ++n;
     float num = 0.0f, den = 0.0f;
-    for (std::size_t k = 0; k < nn.size(); ++k) {
-      if (!(d2[k] <= 9 * sigma2)) break;  // sorted: every further neighbour is beyond 3 sigma
-      const float w = std::exp(-0.5f * d2[k] / sigma2);
-      num += value[nn[k]] * w;
+    for (std::size_t k = 0; k < n; ++k) {
+      const float w = std::exp(h[k] / sigma2);
+      num += v[k] * w;
       den += w;
     }
     const float previous = *response;
