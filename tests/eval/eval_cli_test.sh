@@ -37,7 +37,7 @@ mdvp = [s for s in summary if s["measure"] == "MDv+"][0]
 assert float(mdvp["max_abs_error_deg"]) < 0.05, mdvp
 PY
 [ -s "$TMP/r/results.h5" ] && [ -s "$TMP/r/config.toml" ] && pass "results.h5 and config.toml" || fail "results.h5/config.toml"
-# Two samples at once (the default at 2 threads) or one: the same rows, timings aside.
+# Three samples at once (the default at 2 threads) or one: the same rows, timings aside.
 $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/one" --rotations 15,45 --threads 2 --samples-at-once 1 --quiet \
   >/dev/null 2>&1 || fail "--samples-at-once 1"
 python3 - "$TMP/r" "$TMP/one" <<'PY' && pass "--samples-at-once: the same rows" || fail "--samples-at-once changes rows"
@@ -46,8 +46,8 @@ a, b = ([{k: v for k, v in r.items() if "seconds" not in k} for r in csv.DictRea
         for d in sys.argv[1:])
 assert a == b and len(a) == 24, (len(a), len(b))
 PY
-expect_error "too many at once" "--samples-at-once must be in 1..2 (--threads), got 3" \
-  $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --threads 2 --samples-at-once 3
+expect_error "too many at once" "--samples-at-once must be in 1..3 (--threads + 1), got 4" \
+  $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --threads 2 --samples-at-once 4
 # Measures and seeds: a subset, and the seed recorded.
 $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/s" --rotations 15 --measures SIFT,MDv --seed 7 --quiet >/dev/null 2>&1 \
   && [ "$(tail -n +2 "$TMP/s/results.csv" | cut -d, -f7 | tr '\n' ' ')" = "SIFT MDv " ] \

@@ -215,9 +215,8 @@ TEST(Features3D, SiftKeypointsArePclsAtAnyNumberOfScales) {
   const float min_scale = static_cast<float>(milk.derived.sift_min_scale_m);
   for (const auto& [scales, contrast] : {std::make_pair(1, 1.5f), std::make_pair(2, 1.5f), std::make_pair(3, 0.0f),
                                          std::make_pair(8, 0.0f), std::make_pair(8, 3.0f)}) {
-    pcl::SIFTKeypoint<Point3D, pcl::PointWithScale> sift;
+    pcl::SIFTKeypoint<Point3D, pcl::PointWithScale> sift;  // with its own kd-tree (initCompute)
     sift.setInputCloud(cloud);
-    sift.setSearchMethod(PclSortedTree(cloud));
     sift.setScales(min_scale, 4, scales);
     sift.setMinimumContrast(contrast);
     pcl::PointCloud<pcl::PointWithScale> want;

@@ -193,7 +193,7 @@ bool BruteForceNear(const pcl::PointCloud<pcl::PointXYZ>& cloud, const pcl::Poin
 }
 
 // NearEnough is the toolbox's rule as first written here, sqrt(d) < 6 mm, without the square root:
-// for every float within 2^20 ulp of the bound, a million seeded ones up to 1 m^2, and the specials.
+// for every float within 2^20 ulp of (6 mm)^2, a million seeded ones up to 1 m^2, and the specials.
 TEST(NearGrid, NearEnoughIsTheSquareRootRule) {
   auto rule = [](float d) { return std::sqrt(d) < metrics::kInfoCorrespondenceM; };
   const float r2 = static_cast<float>(metrics::kInfoCorrespondenceM * metrics::kInfoCorrespondenceM);

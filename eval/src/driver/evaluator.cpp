@@ -1,5 +1,6 @@
 // mdreg-eval's per-sample step: Register (register.cpp, no ground truth) then Score (score.cpp),
-// with frame A's prepared model cached per scene name; and a stream of them, several at once.
+// with frame A's prepared model and what scoring reads of A (SceneScoring) cached per scene name;
+// and a stream of them, several at once.
 #include <tbb/parallel_pipeline.h>
 #include <tbb/task_arena.h>
 

@@ -488,7 +488,7 @@ Registration Registrar::Impl::Register(const PreparedModel::Impl& prepared, cons
         eval::Features3DOptions o = c.features3d;
         o.keypoints = eval::ParseEnum<eval::Keypoints3D>(info.keypoint_detector, "keypoint detector");
         // Isolated: while it waits inside TBB loops under the lock, this thread must not pick up
-        // another sample's task that could come here and lock the mutex again (two samples at once).
+        // another sample's task that could come here and lock the mutex again (samples at once).
         model->p3_uniform = tbb::this_task_arena::isolate([&] { return eval::Prepare3D(a, o, model->derived, d3); });
       }
       model3 = model->p3_uniform;

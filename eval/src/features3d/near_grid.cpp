@@ -22,11 +22,12 @@ float NearBound() {
   return s;
 }
 
-const float kNearBound = NearBound();
-
 }  // namespace
 
-bool NearEnough(float sqr_distance) { return sqr_distance >= 0.0f && sqr_distance < kNearBound; }
+bool NearEnough(float sqr_distance) {
+  static const float bound = NearBound();  // on first use: safe from any static initialiser
+  return sqr_distance >= 0.0f && sqr_distance < bound;
+}
 
 float SquaredDistanceL2(const pcl::PointXYZ& q, float x, float y, float z) {
   const float dx = q.x - x, dy = q.y - y, dz = q.z - z;

@@ -24,8 +24,8 @@ std::size_t Chunks(std::size_t n) { return (n + kChunkPoints - 1) / kChunkPoints
 
 // The extrema's neighbourhood: each point's 25 nearest neighbours (PCL's findScaleSpaceExtrema).
 constexpr int kNeighbours = 25;
-// The scales before the last are searched this much beyond their own 3 sigma (and never beyond
-// PCL's radius): far more than a float's rounding of the radius or of 9 sigma^2.
+// The scales before the last are searched at this much more than 3 sigma of the one before the last
+// (and never beyond PCL's radius): far more than a float's rounding of the radius or of 9 sigma^2.
 constexpr double kInnerRadiusMargin = 1.01;
 
 // Each point's kNeighbours nearest, taken from its sorted radius search when they are within it:

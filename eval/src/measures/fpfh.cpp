@@ -1,6 +1,7 @@
 // FPFH (Rusu et al. 2009), 33 bins: PCL's, with its options section features3d.fpfh (its radius).
 #include <pcl/common/point_tests.h>
 #include <pcl/features/fpfh.h>
+#include <pcl/features/pfh_tools.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -8,7 +9,9 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
+#include <random>
 
 #include "eval_config.hpp"
 #include "features3d/pair_features.hpp"
@@ -40,12 +43,39 @@ std::atomic<std::uint64_t> g_fpfh_pcl_spfh{0};
 
 using PclFpfh = pcl::FPFHEstimation<pcl::PointXYZRGBA, pcl::Normal, pcl::FPFHSignature33>;
 
+// Whether ComputePairFeatures gives pcl::computePairFeatures' bits with the PCL this process has
+// loaded, on 4096 seeded pairs (1 in 8 with a shared coordinate), checked once: its exactness
+// rests on PCL's build (SSE2 lanes, no fused multiply-add). A PCL built otherwise gets PCL's own
+// SPFH pass (FpfhPclSpfhRuns counts it).
+bool PairFeaturesMatchThisPcl() {
+  static const bool match = [] {
+    std::mt19937 rng(33);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+    for (int k = 0; k < 4096; ++k) {
+      const Eigen::Vector4f p1(u(rng), u(rng), 1.5f + u(rng), 1.0f);
+      Eigen::Vector4f p2 = p1 + Eigen::Vector4f(0.02f * u(rng), 0.02f * u(rng), 0.02f * u(rng), 0.0f);
+      if (k % 8 == 0) p2[k % 3] = p1[k % 3];
+      Eigen::Vector4f n1(u(rng), u(rng), u(rng), 0.0f), n2(u(rng), u(rng), u(rng), 0.0f);
+      n1.head<3>().normalize();
+      n2.head<3>().normalize();
+      float want[4];
+      const bool full = pcl::computePairFeatures(p1, n1, p2, n2, want[0], want[1], want[2], want[3]);
+      const PairFeatures got = ComputePairFeatures(p1, n1, p2, n2);
+      const float have[4] = {got.f1, got.f2, got.f3, got.f4};
+      if (got.full != full || std::memcmp(have, want, sizeof want) != 0) return false;
+    }
+    return true;
+  }();
+  return match;
+}
+
 // pcl::FPFHEstimation with its two passes in parallel, written here because PCL's FPFHEstimationOMP
 // would start OpenMP threads beside the evaluator's TBB arena, and computes each pair's features
 // twice (once for each point's SPFH): the SPFH of every neighbour of a keypoint, then each
-// keypoint's weighted sum. Each pair's features and each sum are PCL's own functions on PCL's own
-// inputs, and each keypoint reads the same SPFH values as in PCL, so the descriptors are PCL's bit
-// for bit (tests/eval/features3d_test.cpp); chunks are fixed, never by thread count.
+// keypoint's weighted sum. Each pair's features are PCL's (ComputePairFeatures, checked against
+// this process's PCL), each sum is PCL's own function on PCL's own inputs, and each keypoint reads
+// the same SPFH values as in PCL, so the descriptors are PCL's bit for bit
+// (tests/eval/features3d_test.cpp); chunks are fixed, never by thread count.
 class ParallelFpfh final : public PclFpfh {
  private:
   static constexpr std::size_t kChunk = 256;
@@ -192,7 +222,7 @@ class ParallelFpfh final : public PclFpfh {
     // neighbours (a point always finds itself), and a point without any reads PCL's row 0: the
     // first point that has them. The rows differ, the values read are the same.
     std::vector<char> has_spfh(spfh.size(), 0);
-    if (!SharedPairSpfh(spfh, &has_spfh)) {
+    if (!PairFeaturesMatchThisPcl() || !SharedPairSpfh(spfh, &has_spfh)) {
       ++g_fpfh_pcl_spfh;
       hist_f1_.setZero(spfh.size(), nr_bins_f1_);
       hist_f2_.setZero(spfh.size(), nr_bins_f2_);
