@@ -46,6 +46,17 @@ a, b = ([{k: v for k, v in r.items() if "seconds" not in k} for r in csv.DictRea
         for d in sys.argv[1:])
 assert a == b and len(a) == 24, (len(a), len(b))
 PY
+# Three at once on every sample (the third slot used) against one at a time: the same rows.
+$BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/three" --threads 2 --samples-at-once 3 --quiet \
+  >/dev/null 2>&1 || fail "--samples-at-once 3"
+$BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/one4" --threads 2 --samples-at-once 1 --quiet \
+  >/dev/null 2>&1 || fail "--samples-at-once 1, every sample"
+python3 - "$TMP/three" "$TMP/one4" <<'PY' && pass "--samples-at-once 3: the same rows" || fail "--samples-at-once 3 changes rows"
+import csv, sys
+a, b = ([{k: v for k, v in r.items() if "seconds" not in k} for r in csv.DictReader(open(d + "/results.csv"))]
+        for d in sys.argv[1:])
+assert a == b and len(a) >= 36, (len(a), len(b))  # three samples or more
+PY
 expect_error "too many at once" "--samples-at-once must be in 1..3 (--threads + 1), got 4" \
   $BIN/mdreg-eval --catalogue "$CAT" --out "$TMP/x" --threads 2 --samples-at-once 4
 # Measures and seeds: a subset, and the seed recorded.

@@ -29,7 +29,8 @@ namespace fs = std::filesystem;
 
 namespace {
 std::atomic<bool> g_interrupted{false};
-// The sample in progress finishes; a plugin call in progress ends at once (its worker killed).
+// The samples in progress (up to --samples-at-once) finish; a plugin call in progress ends at once
+// (its worker killed).
 void OnSignal(int) {
   g_interrupted = true;
   mdreg::InterruptPluginCalls();
@@ -136,8 +137,8 @@ int main(int argc, char** argv) {
     if (threads < 1 || threads > kMaxThreads)
       throw Error("--threads must be in 1.." + std::to_string(kMaxThreads) + ", got " + std::to_string(threads));
     // One more sample than the two a pair of threads runs: while one reads its frames or scores (one
-    // thread each), a third keeps the other thread busy (the quick-start sweep's threads idled 12 %
-    // of its time at two at once, 5 % at three, at the same peak memory).
+    // thread each), a third keeps the other thread busy (between A's model and the last sample, the
+    // quick-start sweep's two threads were busy 94 % of the time at two at once, 99 % at three).
     if (app.count("--samples-at-once") == 0) at_once = threads == 1 ? 1 : std::min(threads, 2) + 1;
     if (at_once < 1 || at_once > threads + 1)
       throw Error("--samples-at-once must be in 1.." + std::to_string(threads + 1) + " (--threads + 1), got " +
