@@ -111,9 +111,8 @@ std::vector<float> ScaleSpace(const PointCloud3D& cloud, const SearchTree3D& tre
 
 // The last scale's difference of Gaussians at the points `need` lists, ascending, from PCL's own
 // radius search (3 sigma of the last scale).
-void LastScale(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vector<float>& scales,
-               const std::vector<float>& value, const std::vector<float>& before_last, const std::vector<int>& need,
-               std::vector<float>* dog) {
+void LastScale(const SearchTree3D& tree, const std::vector<float>& scales, const std::vector<float>& value,
+               const std::vector<float>& before_last, const std::vector<int>& need, std::vector<float>* dog) {
   const std::size_t cols = scales.size() - 1;
   const float max_radius = 3.0f * scales.back();
   tbb::parallel_for(std::size_t(0), Chunks(need.size()), [&](std::size_t chunk) {
@@ -196,7 +195,7 @@ void Extrema(const PointCloud3D& cloud, const SearchTree3D& tree, const std::vec
   std::vector<int> need;
   for (std::size_t i = 0; i < cloud.size(); ++i)
     if (needed[i]) need.push_back(static_cast<int>(i));
-  LastScale(cloud, tree, scales, value, before_last, need, &dog);
+  LastScale(tree, scales, value, before_last, need, &dog);
   for (const std::vector<Candidate>& cs : candidates)
     for (const Candidate& c : cs) {
       float lo = 0, hi = 0;
